@@ -1,0 +1,277 @@
+"""The multi-agent optimal control problem of theory §4, as a plain description."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from lieswarm.agents import Agent
+from lieswarm.formation import Formation
+from lieswarm.potentials import CollisionBarrier, PairPotential
+
+__all__ = ["FormationProblem", "Interaction", "ProblemError", "ValidationIssue"]
+
+
+@dataclass(frozen=True)
+class ValidationIssue:
+    """One problem with a problem description: the offending field and what was expected."""
+
+    field: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.field}: {self.message}"
+
+
+class ProblemError(ValueError):
+    """A problem description that cannot be solved; lists every :class:`ValidationIssue`."""
+
+    def __init__(self, issues: Sequence[ValidationIssue]):
+        self.issues = tuple(issues)
+        super().__init__("; ".join(str(issue) for issue in self.issues))
+
+
+@dataclass(frozen=True)
+class Interaction:
+    """A potential between agents ``first < second`` (indices into the problem's agents)."""
+
+    first: int
+    second: int
+    potential: PairPotential
+
+
+class FormationProblem:
+    """Agents, the formation graph and the horizon ``T``: minimise theory §4's ``J``.
+
+    ``J = sum_i ∫ C_i(u_i) dt + ∫ sum_{(i,j) ∈ E, i<j} V_ij(g_i, g_j) dt`` subject to
+    ``ġ_i = g_i u_i`` with fixed ``g_i(0)`` and ``g_i(T)``.
+
+    Parameters
+    ----------
+    agents
+        The agents, in order. The order fixes ``i < j`` in the σ convention and the
+        default priority of the prioritized mode (last agent first).
+    horizon
+        Final time ``T > 0``.
+    formation
+        Which pairs interact. Default: the complete graph with
+        ``CollisionBarrier(safety_distance=1.0)`` and the paper's σ convention.
+
+    Notes
+    -----
+    Construction does not raise for an infeasible description; :meth:`validate` lists
+    every issue it finds and :meth:`check` raises :class:`ProblemError` with all of them.
+    Solvers call :meth:`check` first.
+    """
+
+    def __init__(self, agents: Sequence[Agent], horizon: float, formation: Formation | None = None):
+        self.agents: tuple[Agent, ...] = tuple(agents)
+        self.horizon = float(horizon)
+        names = [agent.name for agent in self.agents]
+        self.formation = formation if formation is not None else Formation.complete(names)
+        self._index = {agent.name: index for index, agent in enumerate(self.agents)}
+
+    # --- structure -----------------------------------------------------------------------
+    @property
+    def names(self) -> list[str]:
+        return [agent.name for agent in self.agents]
+
+    @property
+    def size(self) -> int:
+        return len(self.agents)
+
+    def index(self, name: str) -> int:
+        try:
+            return self._index[name]
+        except KeyError:
+            raise KeyError(f"no agent named {name!r}; agents are {self.names}") from None
+
+    @cached_property
+    def interactions(self) -> tuple[Interaction, ...]:
+        """Every (pair, potential) with ``first < second`` and σ resolved (paper convention)."""
+        interactions = []
+        for left, right, potentials in self.formation.edges():
+            if left not in self._index or right not in self._index:
+                continue
+            first, second = sorted((self._index[left], self._index[right]))
+            for potential in potentials:
+                if isinstance(potential, CollisionBarrier) and potential.sigma is None:
+                    potential = dataclasses.replace(potential, sigma=self.agents[second].sigma)
+                interactions.append(Interaction(first, second, potential))
+        interactions.sort(key=lambda item: (item.first, item.second))
+        return tuple(interactions)
+
+    @property
+    def pairs(self) -> list[tuple[int, int]]:
+        """Distinct interacting pairs ``(i, j)``, ``i < j``."""
+        return sorted({(item.first, item.second) for item in self.interactions})
+
+    @property
+    def barrier_interactions(self) -> tuple[Interaction, ...]:
+        return tuple(item for item in self.interactions if item.potential.is_barrier)
+
+    # --- the cost functional ----------------------------------------------------------------
+    def potential_energy(self, configurations: Sequence) -> object:
+        """``V(g) = sum over interactions of V_ij(g_i, g_j)`` for one configuration per agent."""
+        total = 0.0
+        for item in self.interactions:
+            total = total + item.potential.value(
+                configurations[item.first],
+                configurations[item.second],
+                self.agents[item.first].group,
+                self.agents[item.second].group,
+            )
+        return total
+
+    def kinetic_energy(self, controls: Sequence) -> object:
+        """``sum_i C_i(u_i)`` for one control vector per agent."""
+        total = 0.0
+        for agent, u in zip(self.agents, controls, strict=True):
+            total = total + agent.energy(u)
+        return total
+
+    def running_cost(self, configurations: Sequence, controls: Sequence) -> object:
+        """The integrand of ``J``: ``sum_i C_i(u_i) + V(g)``."""
+        return self.kinetic_energy(controls) + self.potential_energy(configurations)
+
+    def hamiltonian(self, configurations: Sequence, controls: Sequence) -> object:
+        """``H = sum_i C_i(u_i) - V(g)`` on an extremal (theory §6), constant in time."""
+        return self.kinetic_energy(controls) - self.potential_energy(configurations)
+
+    def margins(self, configurations: Sequence) -> list:
+        """``φ`` of every barrier interaction, in the order of :attr:`barrier_interactions`."""
+        return [
+            item.potential.margin(
+                configurations[item.first],
+                configurations[item.second],
+                self.agents[item.first].group,
+                self.agents[item.second].group,
+            )
+            for item in self.barrier_interactions
+        ]
+
+    def separation(self, configurations: Sequence, first: int, second: int) -> float:
+        """Distance between the positions of two agents (NumPy)."""
+        p = np.asarray(self.agents[first].position(configurations[first]), dtype=float)
+        q = np.asarray(self.agents[second].position(configurations[second]), dtype=float)
+        return float(np.linalg.norm(p - q))
+
+    # --- validation -----------------------------------------------------------------------------
+    def validate(self) -> list[ValidationIssue]:
+        """Every problem found with this description (empty when it can be solved)."""
+        issues: list[ValidationIssue] = []
+        if not self.agents:
+            issues.append(ValidationIssue("agent", "expected at least one agent"))
+        if not np.isfinite(self.horizon) or self.horizon <= 0:
+            issues.append(ValidationIssue("horizon", f"expected a positive number T, got {self.horizon!r}"))
+        seen: dict[str, int] = {}
+        for index, agent in enumerate(self.agents):
+            if agent.name in seen:
+                issues.append(
+                    ValidationIssue(
+                        f"agent[{index}].name",
+                        f"expected a unique name, {agent.name!r} is also agent[{seen[agent.name]}]",
+                    )
+                )
+            else:
+                seen[agent.name] = index
+            for label, configuration in (("start", agent.start), ("goal", agent.goal)):
+                pose = np.asarray(agent.group.to_pose(configuration), dtype=float)
+                reason = agent.group.validate_pose(pose)
+                if reason is None and not np.allclose(
+                    agent.group.from_pose(pose), configuration, atol=1e-6
+                ):
+                    reason = f"expected an element of {agent.group.name}"
+                if reason:
+                    issues.append(ValidationIssue(f"agent[{index}].{label}", reason))
+        for left, right, potentials in self.formation.edges():
+            for name in (left, right):
+                if name not in self._index:
+                    issues.append(
+                        ValidationIssue(
+                            f"formation.edge({left}, {right})",
+                            f"names unknown agent {name!r}; agents are {self.names}",
+                        )
+                    )
+        for item in self.interactions:
+            label = f"formation.edge({self.agents[item.first].name}, {self.agents[item.second].name})"
+            for problem in item.potential.check():
+                issues.append(ValidationIssue(label, problem))
+            group_i, group_j = self.agents[item.first].group, self.agents[item.second].group
+            if item.potential.is_barrier and (
+                group_i.position_dimension == 0 or group_i.position_dimension != group_j.position_dimension
+            ):
+                issues.append(
+                    ValidationIssue(
+                        label,
+                        f"a barrier needs positions of one dimension; {group_i.name} gives "
+                        f"{group_i.position_dimension}, {group_j.name} gives {group_j.position_dimension}",
+                    )
+                )
+        if not issues:
+            issues.extend(self._boundary_feasibility())
+        return issues
+
+    def _boundary_feasibility(self) -> list[ValidationIssue]:
+        issues = []
+        for label, attribute in (("start", "start"), ("goal", "goal")):
+            configurations = [getattr(agent, attribute) for agent in self.agents]
+            for item, margin in zip(self.barrier_interactions, self.margins(configurations), strict=True):
+                margin = float(margin)
+                if not margin > 0:
+                    first, second = self.agents[item.first], self.agents[item.second]
+                    distance = self.separation(configurations, item.first, item.second)
+                    safety = getattr(item.potential, "safety_distance", None)
+                    detail = f", closer than the safety distance {safety:g}" if safety is not None else ""
+                    issues.append(
+                        ValidationIssue(
+                            f"agent[{item.second}].{label}",
+                            f"{first.name!r} and {second.name!r} are {distance:.6g} apart at the {label}"
+                            f"{detail} (phi = {margin:.6g} <= 0): expected phi > 0",
+                        )
+                    )
+        return issues
+
+    def check(self) -> None:
+        """Raise :class:`ProblemError` listing every issue, if any."""
+        issues = self.validate()
+        if issues:
+            raise ProblemError(issues)
+
+    # --- derived problems ----------------------------------------------------------------------
+    def with_agents(self, agents: Sequence[Agent]) -> FormationProblem:
+        return FormationProblem(agents, self.horizon, self.formation)
+
+    def with_horizon(self, horizon: float) -> FormationProblem:
+        return FormationProblem(self.agents, horizon, self.formation)
+
+    def transformed(self, element: np.ndarray) -> FormationProblem:
+        """Every start and goal moved by the left action ``g ↦ element · g``."""
+        return self.with_agents(
+            [
+                agent.with_boundary(start=element @ agent.start, goal=element @ agent.goal)
+                for agent in self.agents
+            ]
+        )
+
+    def structure_key(self) -> tuple:
+        """What a built solver depends on, apart from boundary values, T and parameters."""
+        return (
+            tuple(agent.structure_key() for agent in self.agents),
+            tuple((item.first, item.second, item.potential.structure_key()) for item in self.interactions),
+        )
+
+    def parameter_vector(self) -> np.ndarray:
+        """All potential parameters, in interaction order."""
+        values = [item.potential.parameters() for item in self.interactions]
+        return np.concatenate(values) if values else np.zeros(0)
+
+    def __repr__(self) -> str:
+        return (
+            f"FormationProblem({self.size} agents, {len(self.pairs)} interacting pairs, T={self.horizon:g})"
+        )
+

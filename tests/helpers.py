@@ -1,0 +1,63 @@
+"""Shared test fixtures: every group, a seeded sampler, named tolerances."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lieswarm.backend import NUMPY
+from lieswarm.groups import SE2, SE3, SO3, CustomGroup
+from lieswarm.groups.so3 import skew
+
+# so(3) given only by its matrices, and the Heisenberg algebra (nilpotent: a different
+# structure entirely), both through CustomGroup and scipy's expm.
+CUSTOM_SO3 = CustomGroup(np.array([skew(NUMPY, axis) for axis in np.eye(3)]), name="custom-so3")
+HEISENBERG = CustomGroup(
+    np.array(
+        [
+            [[0, 1, 0], [0, 0, 0], [0, 0, 0]],
+            [[0, 0, 0], [0, 0, 1], [0, 0, 0]],
+            [[0, 0, 1], [0, 0, 0], [0, 0, 0]],
+        ],
+        dtype=float,
+    ),
+    name="heisenberg",
+    default_actuated=(0, 1),
+)
+
+ALL_GROUPS = [SE2(), SO3(), SE3(), CUSTOM_SO3, HEISENBERG]
+GROUP_IDS = [group.name for group in ALL_GROUPS]
+
+# Roundoff on O(1) matrices is ~1e-16; compositions of a few closed forms stay well below
+# this. Used for identities that hold exactly in exact arithmetic.
+EXACT = 1e-10
+# scipy's expm and logm are accurate to ~1e-13 on these sizes; leave a margin.
+EXPM = 1e-9
+
+# Scales of tangent samples: exactly zero, near identity (the Taylor branches), around the
+# branch switches (θ² = 1e-6 and 0.05), generic, and close to the cut locus θ = π.
+SCALES = [0.0, 1e-9, 1e-7, 1e-3, 0.2236, 0.5, 1.0, 2.0, 3.0]
+
+
+def rotation_angle(group, xi) -> float:
+    """The rotation angle of a tangent vector, for deciding the injectivity domain."""
+    if group.name == "SE2":
+        return abs(float(xi[0]))
+    if group.name in ("SO3", "SE3", "custom-so3"):
+        return float(np.linalg.norm(xi[:3]))
+    return 0.0
+
+
+def sample_tangent(group, seed: int, scale: float) -> np.ndarray:
+    """A tangent vector whose rotation angle is ``scale`` (others are N(0, 1)·max(scale, ·))."""
+    rng = np.random.default_rng(seed)
+    xi = rng.normal(size=group.dimension)
+    angle = rotation_angle(group, xi)
+    if angle > 0:
+        xi = xi * (scale / angle)
+    else:
+        xi = xi * scale
+    return xi
+
+
+def sample_element(group, seed: int, scale: float = 1.0) -> np.ndarray:
+    return group.exp(sample_tangent(group, seed, scale))
