@@ -73,8 +73,8 @@ def summarize(scenario: Scenario) -> str:
     )
     lines.append(f"  agents ({problem.size}):")
     for item in problem.agents:
-        start = ", ".join(f"{value:.6g}" for value in item.start_pose)
-        goal = ", ".join(f"{value:.6g}" for value in item.goal_pose)
+        start = ", ".join(f"{value + 0.0:.6g}" for value in item.start_pose)
+        goal = ", ".join(f"{value + 0.0:.6g}" for value in item.goal_pose)
         lines.append(f"    {item.name}: start [{start}] -> goal [{goal}], sigma {item.sigma:g}")
     lines.append(f"  interacting pairs ({len(problem.interactions)}, graph {scenario.graph}):")
     for interaction in problem.interactions:

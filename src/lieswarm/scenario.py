@@ -138,12 +138,16 @@ class Scenario:
     source: str | None = None
 
 
-def _format_location(location: Sequence[Any]) -> str:
+def _format_location(location: Sequence[Any], *, last_is_key: bool = False) -> str:
     text = ""
-    for part in location:
+    for position, part in enumerate(location):
         if isinstance(part, int):
             text += f"[{part}]"
-        elif isinstance(part, str) and (part.startswith(("literal[", "list[", "constrained")) or part in ("float", "int", "str")):
+        elif (
+            isinstance(part, str)
+            and not (last_is_key and position == len(location) - 1)  # a user's key, e.g. `int = 3`
+            and (part.startswith(("literal[", "list[", "constrained")) or part in ("float", "int", "str"))
+        ):
             continue  # union branch tags added by pydantic
         else:
             text += ("." if text else "") + str(part)
@@ -193,7 +197,11 @@ def _pydantic_message(error: dict) -> str:
     if kind == "less_than":
         return f"expected a number < {context.get('lt')}, got {_describe(given)}"
     if kind == "too_short":
-        return f"expected at least {context.get('min_length')} entries"
+        count = context.get("min_length")
+        found = len(given) if isinstance(given, (list, tuple, str)) else 0
+        return f"expected at least {count} {'entry' if count == 1 else 'entries'}, got {found}"
+    if kind == "string_too_short":
+        return f"expected a non-empty string, got {_describe(given)}"
     if kind in ("model_type", "dict_type"):
         return f"expected a table, got {_describe(given)}"
     if kind == "value_error":
@@ -226,7 +234,8 @@ def parse_scenario(
     except ValidationError as error:
         lines = []
         for item in error.errors():
-            line = f"{_format_location(item['loc'])}: {_pydantic_message(item)}"
+            where = _format_location(item["loc"], last_is_key=item["type"] == "extra_forbidden")
+            line = f"{where}: {_pydantic_message(item)}"
             if line not in lines:
                 lines.append(line)
         raise ScenarioError(lines, source) from None
@@ -263,9 +272,8 @@ def parse_scenario(
                     f"{where}: expected {group.pose_size} numbers [{labels}] for {group.name}, got {values.size}"
                 )
                 continue
-            if normalize_quaternions:
-                norm_check = values if group.name == "SE2" else values[-4:]
-                if np.linalg.norm(norm_check) == 0:
+            if normalize_quaternions and group.name in ("SO3", "SE3"):  # SE2 poses have no quaternion
+                if np.linalg.norm(values[-4:]) == 0:
                     errors.append(f"{where}: expected a nonzero quaternion")
                     continue
                 values = group.normalize_pose(values)
@@ -425,6 +433,11 @@ def _toml_value(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, str):
         escaped = value.replace("\\", "\\\\").replace('"', '\\"')
+        # TOML basic strings may not hold control characters (other than tab) unescaped.
+        escaped = "".join(
+            f"\\u{ord(char):04X}" if (ord(char) < 0x20 and char != "\t") or ord(char) == 0x7F else char
+            for char in escaped
+        )
         return f'"{escaped}"'
     if isinstance(value, (int, np.integer)):
         return str(int(value))

@@ -1,0 +1,347 @@
+"""Solver results: trajectories, costs, status with actionable messages, and the certificate."""
+
+from __future__ import annotations
+
+import enum
+import json
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Certificate", "Solution", "SolveError", "Status"]
+
+
+class Status(enum.Enum):
+    """How a solve ended. ``status.message`` says what happened and what to try."""
+
+    CONVERGED = "converged"
+    ACCEPTABLE = "acceptable"
+    ITERATION_LIMIT = "iteration_limit"
+    INFEASIBLE = "infeasible"
+    RESTORATION_FAILED = "restoration_failed"
+    NUMERICAL_ERROR = "numerical_error"
+    GUESS_COLLIDES = "guess_collides"
+    LEFT_BARRIER_DOMAIN = "left_barrier_domain"
+    BVP_MESH_LIMIT = "bvp_mesh_limit"
+    BVP_SINGULAR = "bvp_singular"
+    NOT_CERTIFIED = "not_certified"
+    INTERRUPTED = "interrupted"
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self]
+
+    @property
+    def is_successful(self) -> bool:
+        return self is Status.CONVERGED
+
+
+_MESSAGES = {
+    Status.CONVERGED: "converged",
+    Status.ACCEPTABLE: (
+        "stopped at IPOPT's acceptable tolerance, not the requested one: the result is approximate; "
+        "try more intervals, a warm start from a coarser solve (warm_start=...), or a looser tolerance"
+    ),
+    Status.ITERATION_LIMIT: (
+        "hit the iteration limit before converging: raise max_iterations, warm-start from a coarser "
+        "solve (fewer intervals), or lengthen the horizon if the agents must crowd"
+    ),
+    Status.INFEASIBLE: (
+        "the NLP appears locally infeasible: check that each goal is reachable with the actuated "
+        "directions, that the safety distances leave room to pass, and try another initial guess"
+    ),
+    Status.RESTORATION_FAILED: (
+        "IPOPT's feasibility restoration failed: the guess is probably poor; try another guess "
+        "(guess='prioritized' or explore), more intervals, or a smaller safety distance"
+    ),
+    Status.NUMERICAL_ERROR: (
+        "the solver stopped on a numerical error (NaN/inf or a failed step): check the scenario "
+        "scales (distances, horizon, sigma) and try more intervals"
+    ),
+    Status.GUESS_COLLIDES: (
+        "no initial guess inside the barrier's domain was found: some pair is closer than its safety "
+        "distance at every attempt; lengthen the horizon, reduce the safety distance or pass a guess"
+    ),
+    Status.LEFT_BARRIER_DOMAIN: (
+        "an iterate of the boundary-value solver left the barrier's domain (a pair came closer than "
+        "its safety distance): refine the direct solution (more intervals) before the indirect stage"
+    ),
+    Status.BVP_MESH_LIMIT: (
+        "the boundary-value solver hit its mesh-node limit: raise max_nodes, or warm-start it from a "
+        "direct solve with more intervals"
+    ),
+    Status.BVP_SINGULAR: (
+        "the boundary-value solver met a singular Jacobian: the direct solution may sit near a "
+        "degenerate extremal; try more intervals or another initial guess"
+    ),
+    Status.NOT_CERTIFIED: (
+        "the indirect solve finished but a certificate check failed (see certificate.failures): "
+        "refine with more intervals or a tighter tolerance"
+    ),
+    Status.INTERRUPTED: "interrupted by the user",
+}
+
+
+class SolveError(RuntimeError):
+    """Raised with ``throw=True`` when a solve does not succeed. Holds the solution."""
+
+    def __init__(self, solution: Solution):
+        self.solution = solution
+        super().__init__(f"{solution.status.value}: {solution.message}")
+
+
+@dataclass
+class Certificate:
+    """Evidence that a solution satisfies the necessary conditions (theory §5–§6).
+
+    Every figure is compared with its documented tolerance in :attr:`tolerances`;
+    ``certified`` is true only when all pass.
+    """
+
+    bvp_residual: float
+    boundary_residual: float
+    hamiltonian_drift: float
+    direct_cost: float
+    direct_cost_extrapolated: float
+    indirect_cost: float
+    direct_indirect_gap: float
+    min_separation: float
+    min_margin: float
+    tolerances: dict[str, float]
+    failures: list[str] = field(default_factory=list)
+
+    @property
+    def certified(self) -> bool:
+        return not self.failures
+
+    def to_dict(self, strict: bool = True) -> dict[str, Any]:
+        data = {item.name: getattr(self, item.name) for item in fields(self)}
+        data["certified"] = self.certified
+        return _jsonable(data, strict)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Certificate:
+        names = {item.name for item in fields(cls)}
+        return cls(**{key: _float_or_value(value) for key, value in data.items() if key in names})
+
+    def verdict(self) -> str:
+        if self.certified:
+            return (
+                f"certified: bvp residual {self.bvp_residual:.1e}, boundary {self.boundary_residual:.1e}, "
+                f"Hamiltonian drift {self.hamiltonian_drift:.1e}, direct/indirect gap {self.direct_indirect_gap:.1e}"
+            )
+        return "not certified: " + "; ".join(self.failures)
+
+
+@dataclass
+class Solution:
+    """The result of a solve.
+
+    Arrays are per agent (lists indexed like the problem's agents), because agents may live
+    on different groups.
+
+    Attributes
+    ----------
+    times
+        Knot times ``(M,)``.
+    configurations
+        Per agent, ``(M, N, N)`` matrices at the knots.
+    control_times
+        Times ``(Mc,)`` of the controls: interval midpoints for the direct method (controls
+        are constant on each interval), the knots for the indirect one.
+    controls
+        Per agent, ``(Mc, m)``.
+    costate_times, costates
+        Body-frame costates ``μ`` ``(Mμ, n)`` per agent (theory §8 for the direct method).
+    cost
+        ``J``: the discrete objective for the direct method, the integral along the continuous
+        solution for the indirect one.
+    energies
+        ``∫ C_i`` per agent name. ``potential`` is the potential part of ``J``.
+    min_separation
+        Per pair ``"a-b"``: ``{"distance": ..., "time": ...}``.
+    status, message
+        How the solve ended; the message suggests a fix when it failed.
+    """
+
+    method: str
+    agent_names: list[str]
+    group_names: list[str]
+    times: np.ndarray
+    configurations: list[np.ndarray]
+    poses: list[np.ndarray]
+    control_times: np.ndarray
+    controls: list[np.ndarray]
+    costate_times: np.ndarray
+    costates: list[np.ndarray]
+    cost: float
+    energies: dict[str, float]
+    potential: float
+    min_separation: dict[str, dict[str, float]]
+    status: Status
+    message: str
+    iterations: int
+    timings: dict[str, float]
+    intervals: int
+    boundary_residual: float = float("nan")
+    barrier_multipliers: np.ndarray | None = None
+    certificate: Certificate | None = None
+    stats: dict[str, Any] = field(default_factory=dict)
+    stages: dict[str, Solution] = field(default_factory=dict)
+
+    @property
+    def converged(self) -> bool:
+        return self.status.is_successful
+
+    @property
+    def certified(self) -> bool:
+        return self.certificate is not None and self.certificate.certified
+
+    @property
+    def smallest_separation(self) -> float:
+        if not self.min_separation:
+            return float("inf")
+        return min(entry["distance"] for entry in self.min_separation.values())
+
+    def pose_trajectory(self, name: str) -> np.ndarray:
+        return self.poses[self.agent_names.index(name)]
+
+    # --- persistence ------------------------------------------------------------------------
+    _ARRAY_LISTS = ("configurations", "poses", "controls", "costates")
+
+    def save(self, path: str | Path) -> None:
+        """Write every field to a ``.npz`` file; :meth:`load` restores it exactly."""
+        arrays: dict[str, np.ndarray] = {
+            "times": self.times,
+            "control_times": self.control_times,
+            "costate_times": self.costate_times,
+        }
+        for name in self._ARRAY_LISTS:
+            for index, array in enumerate(getattr(self, name)):
+                arrays[f"{name}_{index}"] = np.asarray(array)
+        if self.barrier_multipliers is not None:
+            arrays["barrier_multipliers"] = self.barrier_multipliers
+        metadata = {
+            "method": self.method,
+            "agent_names": self.agent_names,
+            "group_names": self.group_names,
+            "cost": self.cost,
+            "energies": self.energies,
+            "potential": self.potential,
+            "min_separation": self.min_separation,
+            "status": self.status.value,
+            "message": self.message,
+            "iterations": self.iterations,
+            "timings": self.timings,
+            "intervals": self.intervals,
+            "boundary_residual": self.boundary_residual,
+            "certificate": self.certificate.to_dict(strict=False) if self.certificate else None,
+            "stats": self.stats,
+            "stages": list(self.stages),
+        }
+        arrays["metadata"] = np.array(json.dumps(_jsonable(metadata, strict=False)))
+        for stage_name, stage in self.stages.items():
+            stage_arrays = stage._to_arrays()
+            for key, value in stage_arrays.items():
+                arrays[f"stage.{stage_name}.{key}"] = value
+        np.savez_compressed(Path(path), **arrays)
+
+    def _to_arrays(self) -> dict[str, np.ndarray]:
+        import io
+
+        buffer = io.BytesIO()
+        self.save(buffer)
+        return {"blob": np.frombuffer(buffer.getvalue(), dtype=np.uint8)}
+
+    @classmethod
+    def load(cls, path) -> Solution:
+        with np.load(path, allow_pickle=False) as data:
+            metadata = json.loads(str(data["metadata"]))
+            count = len(metadata["agent_names"])
+            lists = {
+                name: [np.array(data[f"{name}_{index}"]) for index in range(count)]
+                for name in cls._ARRAY_LISTS
+            }
+            stages = {}
+            for stage_name in metadata.get("stages", []):
+                import io
+
+                blob = data[f"stage.{stage_name}.blob"].tobytes()
+                stages[stage_name] = cls.load(io.BytesIO(blob))
+            certificate = metadata.get("certificate")
+            return cls(
+                method=metadata["method"],
+                agent_names=metadata["agent_names"],
+                group_names=metadata["group_names"],
+                times=np.array(data["times"]),
+                control_times=np.array(data["control_times"]),
+                costate_times=np.array(data["costate_times"]),
+                cost=metadata["cost"],
+                energies=metadata["energies"],
+                potential=metadata["potential"],
+                min_separation=metadata["min_separation"],
+                status=Status(metadata["status"]),
+                message=metadata["message"],
+                iterations=metadata["iterations"],
+                timings=metadata["timings"],
+                intervals=metadata["intervals"],
+                boundary_residual=metadata["boundary_residual"],
+                barrier_multipliers=(
+                    np.array(data["barrier_multipliers"]) if "barrier_multipliers" in data else None
+                ),
+                certificate=Certificate.from_dict(certificate) if certificate else None,
+                stats=metadata["stats"],
+                stages=stages,
+                **lists,
+            )
+
+    def summary(self) -> dict[str, Any]:
+        """The fields of ``summary.json`` that come from the solution itself."""
+        data = {
+            "method": self.method,
+            "intervals": self.intervals,
+            "status": self.status.value,
+            "converged": self.converged,
+            "message": self.message,
+            "cost": self.cost,
+            "energy": self.energies,
+            "potential": self.potential,
+            "min_separation": self.smallest_separation,
+            "pair_min_separation": self.min_separation,
+            "boundary_residual": self.boundary_residual,
+            "iterations": self.iterations,
+            "timings": self.timings,
+        }
+        if self.certificate is not None:
+            data["certificate"] = self.certificate.to_dict()
+        return _jsonable(data)
+
+
+def _jsonable(value: Any, strict: bool = True) -> Any:
+    """Plain JSON types. With ``strict``, NaN and inf become strings (valid JSON for any reader)."""
+    if isinstance(value, dict):
+        return {str(key): _jsonable(item, strict) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(item, strict) for item in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist(), strict)
+    if isinstance(value, (np.floating, float)):
+        value = float(value)
+        if np.isfinite(value) or not strict:
+            return value
+        return str(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.bool_,)):
+        return bool(value)
+    if isinstance(value, enum.Enum):
+        return value.value
+    return value
+
+
+def _float_or_value(value: Any) -> Any:
+    if isinstance(value, str) and value in ("nan", "inf", "-inf"):
+        return float(value)
+    return value

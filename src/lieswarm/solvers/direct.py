@@ -1,0 +1,877 @@
+"""The direct method: an exact Lie-group transcription solved as a sparse NLP (theory §8).
+
+With ``K`` intervals and ``h = T/K``:
+
+* configurations ``g_k`` at the knots and constant controls ``u_k`` on the intervals;
+* the exact update ``g_{k+1} = g_k exp(h u_k)`` (closed-form exp), as equality constraints;
+* cost ``sum_k h C(u_k)`` plus the trapezoid rule on the pair potentials at the knots;
+* ``g_0`` fixed, ``log(g_goal^{-1} g_K) = 0`` (one equation per degree of freedom);
+* ``φ_ij ≥ ε`` at every free knot, alongside the barrier, whose value is +inf outside
+  ``φ > 0`` so that IPOPT's line search never accepts a point outside the domain.
+
+The NLP is built from one SX stage function, mapped over the knots, and assembled in MX with
+variables and constraints in stage order ``[x_0, u_0, x_1, u_1, ..., x_K]`` (what FATROP's
+structure detection needs). Built solvers are cached per problem structure, so a new start,
+goal, horizon, safety distance or σ reuses them.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi
+import numpy as np
+
+from lieswarm.guess import Guess, detour_guess, guess_margins, roundabout_guess
+from lieswarm.problem import FormationProblem
+from lieswarm.solution import Solution, Status
+from lieswarm.solvers._common import (
+    IterationInfo,
+    ProgressCallback,
+    StateLayout,
+    boundary_residual,
+    finish,
+    poses_of,
+    separation_report,
+)
+
+__all__ = ["DirectTranscription", "solve"]
+
+# φ ≥ MARGIN_FLOOR · d² at every free knot. The barrier σ/(2φ) keeps optimal solutions far
+# from this floor; it only guards iterates. 1e-6 d² is a separation of d(1 + 5e-7).
+MARGIN_FLOOR = 1e-6
+
+# IPOPT's KKT tolerance. The cost is then accurate to well below 1e-10 relative, which the
+# Richardson extrapolation of two grids (theory §6) needs to reach 1e-6 agreement.
+DEFAULT_TOLERANCE = 1e-10
+
+_IPOPT_STATUS = {
+    "Solve_Succeeded": Status.CONVERGED,
+    "Solved_To_Acceptable_Level": Status.ACCEPTABLE,
+    "Maximum_Iterations_Exceeded": Status.ITERATION_LIMIT,
+    "Maximum_CpuTime_Exceeded": Status.ITERATION_LIMIT,
+    "Maximum_WallTime_Exceeded": Status.ITERATION_LIMIT,
+    "Infeasible_Problem_Detected": Status.INFEASIBLE,
+    "Restoration_Failed": Status.RESTORATION_FAILED,
+    "User_Requested_Stop": Status.INTERRUPTED,
+}
+
+
+@dataclass(frozen=True)
+class _Key:
+    structure: tuple
+    intervals: int
+    solver: str
+    derivatives: str
+    tolerance: float
+    max_iterations: int
+    warm: bool
+    solver_options: tuple
+
+
+class _Progress(casadi.Callback):
+    """Forwards IPOPT iterations to whatever callback the current solve set."""
+
+    def __init__(self, transcription: DirectTranscription):
+        casadi.Callback.__init__(self)
+        self._transcription = transcription
+        self.target: ProgressCallback | None = None
+        self.stage = "direct"
+        self.bounds: tuple[np.ndarray, np.ndarray] | None = None
+        self.iteration = 0
+        self.construct("lieswarm_progress", {})
+
+    def get_n_in(self):
+        return casadi.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, index):
+        return casadi.nlpsol_out(index)
+
+    def get_name_out(self, index):
+        return "ret"
+
+    def get_sparsity_in(self, index):
+        name = casadi.nlpsol_out(index)
+        transcription = self._transcription
+        sizes = {
+            "x": transcription.variable_count,
+            "lam_x": transcription.variable_count,
+            "g": transcription.constraint_count,
+            "lam_g": transcription.constraint_count,
+            "f": 1,
+            "lam_p": transcription.parameter_count,
+        }
+        return casadi.Sparsity.dense(sizes[name], 1)
+
+    def eval(self, arguments):
+        if self.target is not None:
+            values = dict(zip(casadi.nlpsol_out(), arguments, strict=False))
+            g = np.asarray(values["g"]).ravel()
+            lower, upper = self.bounds
+            violation = np.maximum(np.maximum(lower - g, g - upper), 0.0)
+            self.target(
+                IterationInfo(
+                    self.stage,
+                    self.iteration,
+                    float(values["f"]),
+                    float(violation.max()) if violation.size else 0.0,
+                )
+            )
+        self.iteration += 1
+        return [0]
+
+
+class DirectTranscription:
+    """The built NLP for one problem structure and grid (the solver's workspace).
+
+    Parameters
+    ----------
+    problem
+        Any problem with this structure; boundary values, ``T`` and potential parameters are
+        NLP parameters, set per solve.
+    intervals
+        ``K``.
+    solver
+        ``"ipopt"`` or ``"fatrop"``.
+    derivatives
+        ``"structured"`` (default): the gradient, constraint Jacobian and Lagrangian Hessian
+        are assembled from per-stage SX derivatives mapped over the knots (exact, and cheap
+        to build because the stage structure is known: the Hessian is block diagonal in
+        ``(x_k, u_k)``). ``"automatic"``: CasADi derives them from the whole expanded NLP.
+
+    Notes
+    -----
+    Decision vector ``w = [z_0, ..., z_{K-1}, x_K]`` with ``z_k = (x_k, u_k)``. Constraint rows:
+    ``[gap_0; start]`` (start rows only for FATROP), then ``[gap_k; φ(x_k) - ε]`` for
+    ``k = 1..K-1``, then ``[φ(x_K) - ε; log(g_goal^{-1} g_K)]``, where
+    ``gap_k = x_{k+1} - F(x_k, u_k)``.
+    """
+
+    def __init__(
+        self,
+        problem: FormationProblem,
+        intervals: int,
+        solver: str = "ipopt",
+        *,
+        derivatives: str = "structured",
+        tolerance: float = DEFAULT_TOLERANCE,
+        max_iterations: int = 1000,
+        warm: bool = False,
+        solver_options: dict | None = None,
+    ):
+        if solver not in ("ipopt", "fatrop"):
+            raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
+        if derivatives not in ("structured", "automatic"):
+            raise ValueError(f"derivatives: expected 'structured' or 'automatic', got {derivatives!r}")
+        started = time.perf_counter()
+        self.intervals = K = intervals
+        self.solver_name = solver
+        self.layout = layout = StateLayout(problem)
+        self.barriers = problem.barrier_interactions
+        self.interactions = problem.interactions
+        self.nx = nx = layout.state_size
+        self.nu = nu = layout.control_size
+        self.nz = nz = nx + nu
+        self.nb = nb = len(self.barriers)
+        self.n_potential_parameters = int(sum(len(item.potential.parameter_fields) for item in self.interactions))
+        # p = [h, goal coordinates, potential parameters, margin floors, start coordinates].
+        self.parameter_count = 1 + nx + self.n_potential_parameters + nb + nx
+        self.start_as_constraint = solver == "fatrop"
+        self._first_rows = nx * (2 if self.start_as_constraint else 1)
+        self._row_block = nx + nb
+
+        stage, terminal = self._stage_functions(problem)
+        self.stage_function = stage
+        self.residual_size = int(terminal.size1_out(2))
+        self.variable_count = K * nz + nx
+        self.constraint_count = self._first_rows + (K - 1) * self._row_block + nb + self.residual_size
+
+        w = casadi.MX.sym("w", self.variable_count)
+        p = casadi.MX.sym("p", self.parameter_count)
+        Z, state_last = self._split(w)
+        weights = self._weights()
+        predicted, costs, margins = stage.map(K, "serial")(Z, weights, p)
+        terminal_cost, terminal_margin, residual = terminal(state_last, p)
+        states_tail = casadi.horzcat(Z[:nx, 1:], state_last)
+        gaps = states_tail - predicted
+        first = [gaps[:, 0]]
+        if self.start_as_constraint:
+            first.append(Z[:nx, 0] - self._start_parameter(p))
+        middle = casadi.vertcat(gaps[:, 1:], margins[:, 1:]) if nb else gaps[:, 1:]
+        g = casadi.vertcat(*first, casadi.vec(middle), terminal_margin, residual)
+        f = casadi.sum2(costs) + terminal_cost
+
+        options: dict = {"print_time": False, "show_eval_warnings": False}
+        self._progress = _Progress(self)
+        options["iteration_callback"] = self._progress
+        if derivatives == "automatic":
+            options["expand"] = True
+        elif solver == "ipopt":
+            options.update(self._structured_derivatives(stage, terminal))
+        else:
+            # FATROP's plugin derives its own functions; expanding makes them SX-fast.
+            options["expand"] = True
+        if solver == "ipopt":
+            ipopt = {
+                "print_level": 0,
+                "sb": "yes",
+                "tol": tolerance,
+                "acceptable_tol": max(1e3 * tolerance, 1e-7),
+                "acceptable_iter": 15,
+                "max_iter": max_iterations,
+                "mu_strategy": "adaptive",
+                "linear_solver": "mumps",
+            }
+            if warm:
+                ipopt.update(
+                    {
+                        "warm_start_init_point": "yes",
+                        "warm_start_bound_push": 1e-9,
+                        "warm_start_bound_frac": 1e-9,
+                        "warm_start_slack_bound_push": 1e-9,
+                        "warm_start_slack_bound_frac": 1e-9,
+                        "warm_start_mult_bound_push": 1e-9,
+                        "mu_init": 1e-9,
+                        "mu_strategy": "monotone",
+                    }
+                )
+            ipopt.update(solver_options or {})
+            options["ipopt"] = ipopt
+        else:
+            equality = [True] * self._first_rows + ([True] * nx + [False] * nb) * (K - 1)
+            options["structure_detection"] = "auto"
+            options["equality"] = equality + [False] * nb + [True] * self.residual_size
+            options["fatrop"] = {"print_level": 0, "tol": tolerance, "max_iter": max_iterations}
+            options["fatrop"].update(solver_options or {})
+        self.nlp = casadi.nlpsol("lieswarm_direct", solver, {"x": w, "p": p, "f": f, "g": g}, options)
+        self.build_time = time.perf_counter() - started
+
+    # --- layout helpers -------------------------------------------------------------------------
+    def _split(self, w):
+        K, nz = self.intervals, self.nz
+        return casadi.reshape(w[: K * nz], nz, K), w[K * nz :]
+
+    def _weights(self) -> casadi.DM:
+        # Trapezoid weights of V at knots 0..K-1 (knot K is in the terminal function).
+        weights = casadi.DM.ones(1, self.intervals)
+        weights[0] = 0.5
+        return weights
+
+    def _start_parameter(self, p):
+        return p[self.parameter_count - self.nx :]
+
+    # --- symbolic pieces ---------------------------------------------------------------------
+    def _stage_functions(self, problem: FormationProblem):
+        layout = self.layout
+        nx, nu, nb = self.nx, self.nu, self.nb
+        z = casadi.SX.sym("z", nx + nu)
+        x, u = z[:nx], z[nx:]
+        weight = casadi.SX.sym("weight")
+        p = casadi.SX.sym("p", self.parameter_count)
+        h = p[0]
+        goal_state = p[1 : 1 + nx]
+        offset = 1 + nx
+        potential_parameters = p[offset : offset + self.n_potential_parameters]
+        offset += self.n_potential_parameters
+        floors = p[offset : offset + nb]
+
+        configurations = layout.matrices(x)
+        next_coordinates = []
+        kinetic = 0
+        for index, agent in enumerate(problem.agents):
+            controls = layout.controls(index, u)
+            step = agent.group.exp(h * agent.algebra_element(controls))
+            next_coordinates.append(layout.coordinates(index, casadi.mtimes(configurations[index], step)))
+            kinetic = kinetic + agent.energy(controls)
+
+        potentials = []
+        cursor = 0
+        for item in self.interactions:
+            count = len(item.potential.parameter_fields)
+            potentials.append(item.potential.substitute([potential_parameters[cursor + k] for k in range(count)]))
+            cursor += count
+
+        total = 0
+        margins = []
+        for item, potential in zip(self.interactions, potentials, strict=True):
+            g_i, g_j = configurations[item.first], configurations[item.second]
+            group_i, group_j = problem.agents[item.first].group, problem.agents[item.second].group
+            value = potential.value(g_i, g_j, group_i, group_j)
+            if item.potential.is_barrier:
+                margin = potential.margin(g_i, g_j, group_i, group_j)
+                # +inf outside the domain: IPOPT's line search then rejects the trial point.
+                value = casadi.if_else(margin > 0, value, np.inf)
+                margins.append(margin)
+            total = total + value
+        margin_vector = casadi.vertcat(*margins) - floors if margins else casadi.SX(0, 1)
+        stage = casadi.Function(
+            "stage",
+            [z, weight, p],
+            [casadi.vertcat(*next_coordinates), h * kinetic + weight * h * total, margin_vector],
+            ["z", "weight", "p"],
+            ["x_next", "cost", "margin"],
+        )
+        goal_configurations = layout.matrices(goal_state)
+        residuals = [
+            agent.group.log(agent.group.between(goal_configurations[index], configurations[index]))
+            for index, agent in enumerate(problem.agents)
+        ]
+        terminal_cost = 0.5 * h * total
+        terminal = casadi.Function(
+            "terminal",
+            [x, p],
+            [casadi.substitute(terminal_cost, u, casadi.DM.zeros(nu)), margin_vector, casadi.vertcat(*residuals)],
+            ["x", "p"],
+            ["cost", "margin", "residual"],
+        )
+        return stage, terminal
+
+    def _structured_derivatives(self, stage: casadi.Function, terminal: casadi.Function) -> dict:
+        """``grad_f``, ``jac_g`` and ``hess_lag`` for IPOPT, assembled from per-stage pieces."""
+        K, nx, nz, nb, nr = self.intervals, self.nx, self.nz, self.nb, self.residual_size
+        z = casadi.SX.sym("z", nz)
+        xK = casadi.SX.sym("x", nx)
+        weight = casadi.SX.sym("weight")
+        p = casadi.SX.sym("p", self.parameter_count)
+        lam_f = casadi.SX.sym("lam_f")
+        lam_gap = casadi.SX.sym("lam_gap", nx)
+        lam_margin = casadi.SX.sym("lam_margin", nb)
+        lam_residual = casadi.SX.sym("lam_residual", nr)
+
+        x_next, cost, margin = stage(z, weight, p)
+        term_cost, term_margin, term_residual = terminal(xK, p)
+        stage_grad = casadi.Function("stage_grad", [z, weight, p], [cost, casadi.gradient(cost, z)])
+        jac_F = casadi.jacobian(x_next, z)
+        jac_margin = casadi.jacobian(margin, z[:nx])
+        stage_jac = casadi.Function("stage_jac", [z, p], [jac_F, jac_margin])
+        stage_lagrangian = lam_f * cost - casadi.dot(lam_gap, x_next) + casadi.dot(lam_margin, margin)
+        stage_hess = casadi.Function(
+            "stage_hess",
+            [z, weight, p, lam_f, lam_gap, lam_margin],
+            [casadi.triu(casadi.hessian(stage_lagrangian, z)[0])],
+        )
+        terminal_grad = casadi.Function("terminal_grad", [xK, p], [term_cost, casadi.gradient(term_cost, xK)])
+        terminal_jac = casadi.Function(
+            "terminal_jac", [xK, p], [casadi.jacobian(term_margin, xK), casadi.jacobian(term_residual, xK)]
+        )
+        terminal_lagrangian = lam_f * term_cost + casadi.dot(lam_margin, term_margin) + casadi.dot(lam_residual, term_residual)
+        terminal_hess = casadi.Function(
+            "terminal_hess",
+            [xK, p, lam_f, lam_margin, lam_residual],
+            [casadi.triu(casadi.hessian(terminal_lagrangian, xK)[0])],
+        )
+
+        w = casadi.MX.sym("w", self.variable_count)
+        pm = casadi.MX.sym("p", self.parameter_count)
+        lam_f_mx = casadi.MX.sym("lam_f")
+        lam_g = casadi.MX.sym("lam_g", self.constraint_count)
+        Z, state_last = self._split(w)
+        weights = self._weights()
+
+        costs, gradients = stage_grad.map(K, "serial")(Z, weights, pm)
+        t_cost, t_gradient = terminal_grad(state_last, pm)
+        grad_f = casadi.Function(
+            "grad_f", [w, pm], [casadi.sum2(costs) + t_cost, casadi.vertcat(casadi.vec(gradients), t_gradient)],
+            ["x", "p"], ["f", "grad_f"],
+        )
+
+        # Constraint Jacobian: every block's nonzeros stacked, then permuted into CCS order.
+        jac_Fs, jac_margins = stage_jac.map(K, "serial")(Z, pm)
+        t_jac_margin, t_jac_residual = terminal_jac(state_last, pm)
+        pieces, rows, columns = [], [], []
+
+        def add(values_nz, sparsity, row_offsets, column_offsets, sign=1.0):
+            block_rows, block_columns = sparsity.get_triplet()
+            block_rows, block_columns = np.array(block_rows, int), np.array(block_columns, int)
+            for row_offset, column_offset in zip(row_offsets, column_offsets, strict=True):
+                rows.append(block_rows + row_offset)
+                columns.append(block_columns + column_offset)
+            pieces.append(sign * values_nz)
+
+        def gap_row(k):
+            return 0 if k == 0 else self._first_rows + (k - 1) * self._row_block
+
+        sparsity_F = stage_jac.sparsity_out(0)
+        add(jac_Fs.nz[:], sparsity_F, [gap_row(k) for k in range(K)], [k * nz for k in range(K)], -1.0)
+        identity = casadi.Sparsity.diag(nx)
+        add(casadi.DM.ones(nx * K), identity, [gap_row(k) for k in range(K)], [(k + 1) * nz for k in range(K)])
+        if self.start_as_constraint:
+            add(casadi.DM.ones(nx), identity, [nx], [0])
+        if nb:
+            sparsity_margin = stage_jac.sparsity_out(1)
+            count = sparsity_margin.nnz()
+            add(jac_margins.nz[count:], sparsity_margin, [gap_row(k) + nx for k in range(1, K)], [k * nz for k in range(1, K)])
+        terminal_row = self._first_rows + (K - 1) * self._row_block
+        if nb:
+            add(t_jac_margin.nz[:], terminal_jac.sparsity_out(0), [terminal_row], [K * nz])
+        add(t_jac_residual.nz[:], terminal_jac.sparsity_out(1), [terminal_row + nb], [K * nz])
+        jac_sparsity, order = _ccs(np.concatenate(rows), np.concatenate(columns), self.constraint_count, self.variable_count)
+        stacked = casadi.vertcat(*pieces)
+        jacobian = casadi.MX(jac_sparsity, stacked[order.tolist()])
+        jac_g = casadi.Function("jac_g", [w, pm], [self._constraints_of(w, pm, stage, terminal), jacobian], ["x", "p"], ["g", "jac_g"])
+
+        # Lagrangian Hessian: block diagonal in (x_k, u_k), then x_K.
+        lam_gap_stage, lam_margin_stage, lam_margin_terminal, lam_residual_terminal = self._multiplier_blocks(lam_g)
+        hessians = stage_hess.map(K, "serial")(Z, weights, pm, lam_f_mx, lam_gap_stage, lam_margin_stage)
+        t_hessian = terminal_hess(state_last, pm, lam_f_mx, lam_margin_terminal, lam_residual_terminal)
+        rows, columns, pieces = [], [], []
+        add(hessians.nz[:], stage_hess.sparsity_out(0), [k * nz for k in range(K)], [k * nz for k in range(K)])
+        add(t_hessian.nz[:], terminal_hess.sparsity_out(0), [K * nz], [K * nz])
+        hess_sparsity, order = _ccs(np.concatenate(rows), np.concatenate(columns), self.variable_count, self.variable_count)
+        hessian = casadi.MX(hess_sparsity, casadi.vertcat(*pieces)[order.tolist()])
+        hess_lag = casadi.Function("hess_lag", [w, pm, lam_f_mx, lam_g], [hessian], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+        return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag}
+
+    def _constraints_of(self, w, p, stage, terminal):
+        Z, state_last = self._split(w)
+        predicted, _, margins = stage.map(self.intervals, "serial")(Z, self._weights(), p)
+        _, terminal_margin, residual = terminal(state_last, p)
+        gaps = casadi.horzcat(Z[: self.nx, 1:], state_last) - predicted
+        first = [gaps[:, 0]]
+        if self.start_as_constraint:
+            first.append(Z[: self.nx, 0] - self._start_parameter(p))
+        middle = casadi.vertcat(gaps[:, 1:], margins[:, 1:]) if self.nb else gaps[:, 1:]
+        return casadi.vertcat(*first, casadi.vec(middle), terminal_margin, residual)
+
+    def _multiplier_blocks(self, lam_g):
+        """Per-stage multipliers (gap ``nx × K``, margin ``nb × K``) and the terminal ones."""
+        K, nx, nb = self.intervals, self.nx, self.nb
+        middle = casadi.reshape(lam_g[self._first_rows : self._first_rows + (K - 1) * self._row_block], self._row_block, K - 1)
+        lam_gap = casadi.horzcat(lam_g[:nx], middle[:nx, :])
+        lam_margin = casadi.horzcat(casadi.MX.zeros(nb, 1), middle[nx:, :])
+        terminal_row = self._first_rows + (K - 1) * self._row_block
+        return lam_gap, lam_margin, lam_g[terminal_row : terminal_row + nb], lam_g[terminal_row + nb :]
+
+    # --- numbers in and out -------------------------------------------------------------------------
+    def parameters(self, problem: FormationProblem) -> np.ndarray:
+        layout = self.layout
+        h = problem.horizon / self.intervals
+        goal = layout.stack_states([agent.goal for agent in problem.agents])
+        floors = [
+            MARGIN_FLOOR * float(getattr(item.potential, "safety_distance", 1.0)) ** 2 for item in self.barriers
+        ]
+        start = layout.stack_states([agent.start for agent in problem.agents])
+        return np.concatenate([[h], goal, problem.parameter_vector(), floors, start])
+
+    def bounds(self, problem: FormationProblem):
+        nx, nb, K = self.nx, self.nb, self.intervals
+        lbx = np.full(self.variable_count, -np.inf)
+        ubx = np.full(self.variable_count, np.inf)
+        if not self.start_as_constraint:
+            start = self.layout.stack_states([agent.start for agent in problem.agents])
+            lbx[:nx] = start
+            ubx[:nx] = start
+        lbg = np.zeros(self.constraint_count)
+        ubg = np.zeros(self.constraint_count)
+        if nb:
+            for k in range(1, K):
+                offset = self._first_rows + (k - 1) * self._row_block + nx
+                ubg[offset : offset + nb] = np.inf
+            offset = self._first_rows + (K - 1) * self._row_block
+            ubg[offset : offset + nb] = np.inf
+        return lbx, ubx, lbg, ubg
+
+    def pack(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        """Decision vector from states ``(K+1, nx)`` and controls ``(K, nu)``."""
+        K = self.intervals
+        head = np.concatenate([states[:K], controls], axis=1).ravel()
+        return np.concatenate([head, states[K]])
+
+    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        K, nx, nz = self.intervals, self.nx, self.nz
+        head = w[: K * nz].reshape(K, nz)
+        states = np.vstack([head[:, :nx], w[K * nz :][None, :]])
+        return states, head[:, nx:]
+
+    def split_multipliers(self, lam_g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gap multipliers ``(K, nx)`` and barrier multipliers at knots 1..K ``(K, n_barrier)``."""
+        K, nx, nb, block = self.intervals, self.nx, self.nb, self._row_block
+        middle = lam_g[self._first_rows : self._first_rows + (K - 1) * block].reshape(K - 1, block)
+        gaps = np.vstack([lam_g[None, :nx], middle[:, :nx]])
+        last = lam_g[self._first_rows + (K - 1) * block : self._first_rows + (K - 1) * block + nb]
+        barriers = np.vstack([middle[:, nx:], last[None, :]])
+        return gaps, barriers
+
+    def join_multipliers(self, gaps: np.ndarray, barriers: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`split_multipliers` (start-constraint multipliers are zero)."""
+        K, nx, nb = self.intervals, self.nx, self.nb
+        lam_g = np.zeros(self.constraint_count)
+        lam_g[:nx] = gaps[0]
+        middle = np.concatenate([gaps[1:], barriers[: K - 1]], axis=1).ravel()
+        lam_g[self._first_rows : self._first_rows + middle.size] = middle
+        offset = self._first_rows + middle.size
+        lam_g[offset : offset + nb] = barriers[K - 1]
+        return lam_g
+
+
+def _ccs(rows: np.ndarray, columns: np.ndarray, row_count: int, column_count: int):
+    """CasADi sparsity of the triplets, and the order that sorts them into CCS (column-major)."""
+    order = np.lexsort((rows, columns))
+    sorted_rows, sorted_columns = rows[order], columns[order]
+    if np.any((np.diff(sorted_columns) == 0) & (np.diff(sorted_rows) == 0)):
+        raise RuntimeError("internal error: duplicate entries in an assembled derivative")
+    column_pointers = np.searchsorted(sorted_columns, np.arange(column_count + 1)).tolist()
+    sparsity = casadi.Sparsity(row_count, column_count, column_pointers, sorted_rows.tolist())
+    return sparsity, order
+
+
+_CACHE: OrderedDict[_Key, DirectTranscription] = OrderedDict()
+_CACHE_SIZE = 8
+
+
+def transcription_for(
+    problem: FormationProblem,
+    intervals: int,
+    solver: str = "ipopt",
+    *,
+    derivatives: str = "structured",
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_iterations: int = 1000,
+    warm: bool = False,
+    solver_options: dict | None = None,
+) -> tuple[DirectTranscription, bool]:
+    """The cached transcription for this structure, building it if needed; and whether it was."""
+    options_key = tuple(sorted((solver_options or {}).items()))
+    key = _Key(problem.structure_key(), intervals, solver, derivatives, tolerance, max_iterations, warm, options_key)
+    if key in _CACHE:
+        _CACHE.move_to_end(key)
+        return _CACHE[key], False
+    transcription = DirectTranscription(
+        problem,
+        intervals,
+        solver,
+        derivatives=derivatives,
+        tolerance=tolerance,
+        max_iterations=max_iterations,
+        warm=warm,
+        solver_options=solver_options,
+    )
+    _CACHE[key] = transcription
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return transcription, True
+
+
+def clear_cache() -> None:
+    """Forget every built solver (for benchmarks that time cold builds)."""
+    _CACHE.clear()
+
+
+# --- initial guesses and warm starts -----------------------------------------------------------------
+def _controls_from_configurations(problem: FormationProblem, configurations: Sequence[np.ndarray], h: float) -> list[np.ndarray]:
+    controls = []
+    for agent, path in zip(problem.agents, configurations, strict=True):
+        group = agent.group
+        twists = np.array([np.asarray(group.log(group.between(a, b)), dtype=float) for a, b in zip(path[:-1], path[1:], strict=True)])
+        controls.append(twists[:, list(agent.actuated)] / h)
+    return controls
+
+
+def default_guess(problem: FormationProblem, times: np.ndarray) -> Guess:
+    """The first of a fixed list of guesses whose every knot is inside the barriers' domain."""
+    candidates = [
+        lambda: detour_guess(problem, times),
+        lambda: roundabout_guess(problem, times, +1, 0.8),
+        lambda: roundabout_guess(problem, times, -1, 0.8),
+        lambda: detour_guess(problem, times, order=list(range(problem.size))),
+    ]
+    best, best_margin = None, -np.inf
+    for make in candidates:
+        guess = make()
+        margins = guess_margins(problem, guess.configurations)
+        smallest = float(margins[:, 1:-1].min()) if margins.size and margins.shape[1] > 2 else np.inf
+        if smallest > 0:
+            return guess
+        if smallest > best_margin:
+            best, best_margin = guess, smallest
+    return best
+
+
+def _interpolate_configurations(group, times_old, path_old, times_new) -> np.ndarray:
+    result = []
+    for t in times_new:
+        k = int(np.clip(np.searchsorted(times_old, t, side="right") - 1, 0, len(times_old) - 2))
+        fraction = (t - times_old[k]) / (times_old[k + 1] - times_old[k])
+        result.append(np.asarray(group.interpolate(path_old[k], path_old[k + 1], float(np.clip(fraction, 0, 1))), dtype=float))
+    return np.array(result)
+
+
+def _interpolate_rows(times_old, values_old, times_new) -> np.ndarray:
+    values_old = np.asarray(values_old)
+    if values_old.shape[0] == 1:
+        return np.repeat(values_old, len(times_new), axis=0)
+    return np.stack([np.interp(times_new, times_old, values_old[:, column]) for column in range(values_old.shape[1])], axis=1)
+
+
+def _costate_to_multipliers(layout: StateLayout, problem: FormationProblem, states_next: np.ndarray, costates) -> np.ndarray:
+    """Minimum-norm gap multipliers λ_k with ``<λ_k, q(g_{k+1} E_a)> = μ_a`` (theory §8)."""
+    multipliers = np.zeros((states_next.shape[0], layout.state_size))
+    for index in range(problem.size):
+        for k in range(states_next.shape[0]):
+            rows = layout.tangent_rows(index, np.asarray(layout.matrix(index, states_next[k]), dtype=float))
+            multipliers[k, layout.state_slices[index]] = rows.T @ np.linalg.solve(rows @ rows.T, costates[index][k])
+    return multipliers
+
+
+def _multipliers_to_costate(layout: StateLayout, problem: FormationProblem, states: np.ndarray, gap_multipliers: np.ndarray) -> list[np.ndarray]:
+    """μ_a(t_{k+1}) = <λ_k, q(g_{k+1} E_a)>: the body-frame costate at the knots (theory §8).
+
+    Stationarity in ``u_k`` gives ``M u_k = dexp_{-h u_k}^T μ(t_{k+1})``, so this estimate sits
+    at knot ``k+1``; IPOPT's convention ``L = f + λᵀ g`` with ``g = q_{k+1} - q(g_k exp(h u_k))``
+    makes the sign positive (checked against ``μ|r ≈ M u``).
+    """
+    costates = []
+    for index, agent in enumerate(problem.agents):
+        values = np.zeros((gap_multipliers.shape[0], agent.group.dimension))
+        for k in range(gap_multipliers.shape[0]):
+            rows = layout.tangent_rows(index, np.asarray(layout.matrix(index, states[k + 1]), dtype=float))
+            values[k] = rows @ gap_multipliers[k, layout.state_slices[index]]
+        costates.append(values)
+    return costates
+
+
+# --- the solve -------------------------------------------------------------------------------------------
+def solve(
+    problem: FormationProblem,
+    *,
+    intervals: int = 200,
+    guess: Guess | None = None,
+    warm_start: Solution | None = None,
+    solver: str = "ipopt",
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_iterations: int = 1000,
+    callback: ProgressCallback | None = None,
+    throw: bool = False,
+    derivatives: str = "structured",
+    solver_options: dict | None = None,
+) -> Solution:
+    """Solve ``problem`` by the direct method.
+
+    Parameters
+    ----------
+    problem
+        The problem; :meth:`~lieswarm.problem.FormationProblem.check` is called first.
+    intervals
+        ``K >= 2``.
+    guess
+        Initial configurations (default: :func:`default_guess`, a detour guess in the barriers'
+        domain). Ignored when ``warm_start`` is given.
+    warm_start
+        A previous :class:`Solution` (any grid): its configurations, controls, costates and
+        barrier multipliers start the solve.
+    solver
+        ``"ipopt"`` (default) or ``"fatrop"``.
+    tolerance, max_iterations
+        Passed to the NLP solver.
+    callback
+        Called with an :class:`IterationInfo` at every iteration.
+    throw
+        Raise :class:`~lieswarm.solution.SolveError` instead of returning a failed solution.
+    derivatives
+        ``"structured"`` (per-stage derivatives assembled by the stage structure) or
+        ``"automatic"`` (CasADi differentiates the whole expanded NLP); both exact.
+    solver_options
+        Extra options for IPOPT or FATROP, e.g. ``{"print_level": 5}``.
+
+    Returns
+    -------
+    Solution
+        ``status`` and ``message`` say how it ended; a failure never has ``converged=True``.
+    """
+    if not isinstance(intervals, (int, np.integer)) or intervals < 2:
+        raise ValueError(f"intervals: expected an integer >= 2, got {intervals!r}")
+    if solver not in ("ipopt", "fatrop"):
+        raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
+    if not tolerance > 0:
+        raise ValueError(f"tolerance: expected a positive number, got {tolerance!r}")
+    if warm_start is not None and warm_start.agent_names != problem.names:
+        raise ValueError(
+            f"warm_start: expected a solution for agents {problem.names}, got one for {warm_start.agent_names}"
+        )
+    problem.check()
+    started = time.perf_counter()
+    intervals = int(intervals)
+    warm = warm_start is not None and solver == "ipopt"
+    transcription, built = transcription_for(
+        problem,
+        intervals,
+        solver,
+        derivatives=derivatives,
+        tolerance=tolerance,
+        max_iterations=max_iterations,
+        warm=warm,
+        solver_options=solver_options,
+    )
+    layout = transcription.layout
+    times = np.linspace(0.0, problem.horizon, intervals + 1)
+    h = problem.horizon / intervals
+    midpoints = times[:-1] + 0.5 * h
+
+    lam_g0 = np.zeros(transcription.constraint_count)
+    if warm_start is not None:
+        configurations = [
+            _interpolate_configurations(agent.group, warm_start.times, path, times)
+            for agent, path in zip(problem.agents, warm_start.configurations, strict=True)
+        ]
+        controls = [_interpolate_rows(warm_start.control_times, u, midpoints) for u in warm_start.controls]
+        description = f"warm start ({warm_start.method}, K={warm_start.intervals})"
+    else:
+        guess = guess or default_guess(problem, times)
+        if guess.configurations[0].shape[0] != intervals + 1:
+            raise ValueError(
+                f"guess: expected configurations at {intervals + 1} knots, got {guess.configurations[0].shape[0]}"
+            )
+        configurations = guess.configurations
+        controls = _controls_from_configurations(problem, configurations, h)
+        description = guess.description
+
+    margins = guess_margins(problem, configurations)
+    if margins.size and margins[:, 1:-1].size and float(margins[:, 1:-1].min()) <= 0:
+        solution = _failed_before_solving(problem, transcription, times, configurations, controls, description)
+        return finish(solution, throw)
+
+    states = np.array([layout.stack_states([path[k] for path in configurations]) for k in range(intervals + 1)])
+    stacked_controls = np.concatenate(controls, axis=1)
+    w0 = transcription.pack(states, stacked_controls)
+    if warm_start is not None:
+        costates = [_interpolate_rows(warm_start.costate_times, mu, times[1:]) for mu in warm_start.costates]
+        gap_multipliers = _costate_to_multipliers(layout, problem, states[1:], costates)
+        barrier_multipliers = np.zeros((intervals, transcription.nb))
+        if warm_start.barrier_multipliers is not None and transcription.nb:
+            scale = h / (warm_start.times[1] - warm_start.times[0])
+            old = warm_start.barrier_multipliers.T  # (M_old, n_barrier) at knots
+            barrier_multipliers = _interpolate_rows(warm_start.times, old, times[1:]) * scale
+        lam_g0 = transcription.join_multipliers(gap_multipliers, barrier_multipliers)
+
+    lbx, ubx, lbg, ubg = transcription.bounds(problem)
+    progress = transcription._progress
+    progress.target, progress.bounds, progress.iteration, progress.stage = callback, (lbg, ubg), 0, "direct"
+    solve_started = time.perf_counter()
+    try:
+        result = transcription.nlp(
+            x0=w0, p=transcription.parameters(problem), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0
+        )
+    finally:
+        progress.target = None
+    solve_time = time.perf_counter() - solve_started
+    stats = transcription.nlp.stats()
+    return_status = stats.get("return_status", "unknown")
+    status = _IPOPT_STATUS.get(return_status, Status.NUMERICAL_ERROR)
+    if solver == "fatrop" and stats.get("success", False):
+        status = Status.CONVERGED
+
+    w = np.asarray(result["x"]).ravel()
+    states, stacked_controls = transcription.unpack(w)
+    gap_multipliers, barrier_multipliers = transcription.split_multipliers(np.asarray(result["lam_g"]).ravel())
+    configurations = [np.array([np.asarray(layout.matrix(i, s), dtype=float) for s in states]) for i in range(problem.size)]
+    controls = [stacked_controls[:, layout.control_slices[i]] for i in range(problem.size)]
+    solution = _assemble(
+        problem,
+        transcription,
+        times,
+        configurations,
+        controls,
+        _multipliers_to_costate(layout, problem, states, gap_multipliers),
+        barrier_multipliers,
+        float(result["f"]),
+        status,
+        int(stats.get("iter_count", 0)),
+        {
+            "build_s": transcription.build_time if built else 0.0,
+            "solve_s": solve_time,
+            "total_s": time.perf_counter() - started,
+        },
+        {
+            "nlp_solver": solver,
+            "return_status": return_status,
+            "guess": description,
+            "built": built,
+            "variables": transcription.variable_count,
+            "constraints": transcription.constraint_count,
+        },
+    )
+    return finish(solution, throw)
+
+
+def _assemble(
+    problem, transcription, times, configurations, controls, costates, barrier_multipliers, cost, status, iterations, timings, stats
+) -> Solution:
+    h = times[1] - times[0]
+    energies = {
+        agent.name: float(sum(h * agent.energy(u) for u in control))
+        for agent, control in zip(problem.agents, controls, strict=True)
+    }
+    potentials = np.array([float(problem.potential_energy([path[k] for path in configurations])) for k in range(len(times))])
+    potential = float(h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
+    residual = boundary_residual(problem, configurations)
+    gap = _dynamics_gap(problem, configurations, controls, h)
+    message = status.message
+    if status is Status.CONVERGED:
+        margins = guess_margins(problem, configurations)
+        problems = []
+        if not np.isfinite(cost):
+            problems.append("the cost is not finite")
+        if margins.size and float(margins.min()) <= 0:
+            problems.append("a pair is closer than its safety distance at a knot")
+        # Feasibility is IPOPT's tol on the (scaled) constraints; 1e3 of slack covers scaling.
+        if max(residual, gap) > 1e3 * max(DEFAULT_TOLERANCE, 1e-9):
+            problems.append(f"constraint residual {max(residual, gap):.1e} is too large")
+        if problems:
+            status = Status.NUMERICAL_ERROR
+            message = status.message + " (" + "; ".join(problems) + ")"
+    knots_multipliers = None
+    if barrier_multipliers is not None and barrier_multipliers.size:
+        knots_multipliers = np.vstack([np.zeros((1, barrier_multipliers.shape[1])), barrier_multipliers]).T
+    midpoints = times[:-1] + 0.5 * h
+    return Solution(
+        method="direct",
+        agent_names=problem.names,
+        group_names=[agent.group.name for agent in problem.agents],
+        times=times,
+        configurations=configurations,
+        poses=poses_of(problem, configurations),
+        control_times=midpoints,
+        controls=controls,
+        costate_times=times[1:],
+        costates=costates,
+        cost=cost,
+        energies=energies,
+        potential=potential,
+        min_separation=separation_report(problem, times, configurations),
+        status=status,
+        message=message,
+        iterations=iterations,
+        timings=timings,
+        intervals=len(times) - 1,
+        boundary_residual=max(residual, gap),
+        barrier_multipliers=knots_multipliers,
+        stats=stats,
+    )
+
+
+def _dynamics_gap(problem, configurations, controls, h) -> float:
+    worst = 0.0
+    for agent, path, control in zip(problem.agents, configurations, controls, strict=True):
+        group = agent.group
+        for k in range(len(control)):
+            predicted = path[k] @ np.asarray(group.exp(h * agent.algebra_element(control[k])), dtype=float)
+            worst = max(worst, float(np.abs(predicted - path[k + 1]).max()))
+    return worst
+
+
+def _failed_before_solving(problem, transcription, times, configurations, controls, description) -> Solution:
+    status = Status.GUESS_COLLIDES
+    costates = [np.zeros((len(times) - 1, agent.group.dimension)) for agent in problem.agents]
+    solution = _assemble(
+        problem, transcription, times, configurations, controls, costates, None, float("nan"), status, 0,
+        {"build_s": 0.0, "solve_s": 0.0, "total_s": 0.0}, {"guess": description},
+    )
+    solution.status = status
+    solution.message = status.message
+    return solution
