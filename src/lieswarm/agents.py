@@ -160,6 +160,11 @@ class Agent:
         xp = namespace_of(u)
         return 0.5 * xp.dot(u, xp.matmul(xp.constant(self._metric_matrix), u))
 
+    def energies(self, controls: np.ndarray) -> np.ndarray:
+        """``C(u_k)`` for a stack of NumPy controls ``(M, m)`` -> ``(M,)``."""
+        controls = np.asarray(controls, dtype=float)
+        return 0.5 * np.einsum("ki,ij,kj->k", controls, self._metric_matrix, controls)
+
     @property
     def start_pose(self) -> np.ndarray:
         return np.asarray(self.group.to_pose(self.start), dtype=float)

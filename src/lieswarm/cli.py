@@ -10,6 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from lieswarm.problem import ProblemError
 from lieswarm.scenario import Scenario, ScenarioError, load_scenario
 
 EXIT_OK = 0
@@ -44,7 +45,45 @@ def build_parser() -> argparse.ArgumentParser:
 
     check = commands.add_parser("check", help="validate a scenario file and summarise it")
     _add_scenario_argument(check)
+
+    solve = commands.add_parser(
+        "solve",
+        help="solve a scenario and write summary.json, trajectory.csv and solution.npz",
+        description="Solve a scenario. Options override the file's [solver] table.",
+    )
+    _add_scenario_argument(solve)
+    solve.add_argument("--method", choices=["direct", "indirect", "prioritized"], help="solution method")
+    solve.add_argument("--intervals", type=_positive_int(2), metavar="K", help="number of intervals K (>= 2)")
+    solve.add_argument("--solver", choices=["ipopt", "fatrop"], help="NLP solver for the direct method")
+    solve.add_argument("--tolerance", type=_positive_float, help="NLP tolerance (default 1e-10)")
+    solve.add_argument("--out", metavar="DIR", help="output directory (default results/<scenario name>/)")
+    solve.add_argument("--quiet", action="store_true", help="no progress display")
+    solve.add_argument("--plot", action="store_true", help="also write trajectories/controls/separations PNGs")
+    solve.add_argument("--animate", action="store_true", help="also write an animation.gif")
     return parser
+
+
+def _positive_int(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (value > 0 and value < 1):
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}")
+    return value
 
 
 def _load(arguments) -> Scenario:
@@ -104,14 +143,108 @@ def _command_check(arguments) -> int:
     return EXIT_OK
 
 
+class _Progress:
+    """A live display of solver iterations on stderr (rich)."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled and sys.stderr.isatty() or (enabled and _force_progress())
+        self._live = None
+        self._last = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.live import Live
+
+            self._live = Live(self._render(), console=Console(stderr=True), refresh_per_second=8, transient=True)
+            self._live.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        if self._live is not None:
+            self._live.__exit__(*exc)
+
+    def _render(self):
+        from rich.table import Table
+
+        table = Table(box=None, show_header=True, header_style="bold")
+        for column in ("stage", "iteration", "objective", "infeasibility"):
+            table.add_column(column, justify="right")
+        if self._last is not None:
+            info = self._last
+            table.add_row(info.stage, str(info.iteration), f"{info.objective:.10g}", f"{info.infeasibility:.2e}")
+        return table
+
+    def __call__(self, info) -> None:
+        self._last = info
+        if self._live is not None:
+            self._live.update(self._render())
+
+
+def _force_progress() -> bool:
+    import os
+
+    return os.environ.get("LIESWARM_PROGRESS") == "1"
+
+
+def _command_solve(arguments) -> int:
+    from pathlib import Path
+
+    from lieswarm import pipeline
+
+    scenario = _load(arguments)
+    settings = scenario.solver
+    method = arguments.method or settings.method
+    intervals = arguments.intervals or settings.intervals
+    solver = arguments.solver or settings.solver
+    tolerance = arguments.tolerance or settings.tolerance
+    out = Path(arguments.out) if arguments.out else Path("results") / scenario.name
+    with _Progress(not arguments.quiet) as progress:
+        solution = pipeline.solve(
+            scenario.problem,
+            method=method,
+            intervals=intervals,
+            solver=solver,
+            tolerance=tolerance,
+            priority=list(settings.priority) if settings.priority else None,
+            callback=progress if progress.enabled else None,
+        )
+    summary = pipeline.write_outputs(solution, out, scenario.name)
+    if arguments.plot:
+        from lieswarm import plotting
+
+        plotting.plot_solution(solution, out)
+    if arguments.animate:
+        from lieswarm import animation
+
+        animation.animate(solution, out / "animation.gif")
+    verdict = ""
+    if solution.certificate is not None:
+        verdict = solution.certificate.verdict()
+    print(
+        f"{scenario.name}: {method}, K={intervals}: {solution.status.value}; J = {solution.cost:.12g}; "
+        f"min separation {summary['min_separation']:.6g}; {summary['solve_time_s']:.3f} s"
+    )
+    if verdict:
+        print(verdict)
+    if not solution.converged:
+        print(f"  {solution.message}")
+    print(f"  wrote {out}/summary.json, trajectory.csv, solution.npz")
+    return EXIT_OK if solution.converged and (solution.certificate is None or solution.certified) else EXIT_FAILED
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     arguments = parser.parse_args(argv)
-    handlers = {"check": _command_check}
+    handlers = {"check": _command_check, "solve": _command_solve}
     try:
         return handlers[arguments.command](arguments)
     except ScenarioError as error:
         return _report_invalid(error)
+    except ProblemError as error:
+        for issue in error.issues:
+            sys.stderr.write(f"{issue}\n")
+        return EXIT_INVALID
     except KeyboardInterrupt:
         sys.stderr.write("lieswarm: interrupted\n")
         return 130

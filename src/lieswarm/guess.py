@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lieswarm.groups import SE2, SE3, SO3, MatrixLieGroup
+from lieswarm.groups._batch import batch
 from lieswarm.problem import FormationProblem
 
 __all__ = ["Guess", "detour_guess", "geodesic_guess", "guess_margins", "roundabout_guess"]
@@ -42,7 +43,7 @@ class Guess:
 def geodesic_path(group: MatrixLieGroup, start: np.ndarray, goal: np.ndarray, fractions: np.ndarray) -> np.ndarray:
     """``start · exp(s log(start^{-1} goal))`` for each ``s`` in ``fractions`` -> ``(M, N, N)``."""
     twist = np.asarray(group.log(group.between(start, goal)), dtype=float)
-    path = np.array([start @ np.asarray(group.exp(s * twist), dtype=float) for s in fractions])
+    path = np.einsum("ij,kjl->kil", start, batch(group).exp(np.outer(fractions, twist)))
     path[-1] = goal
     return path
 
@@ -55,22 +56,15 @@ def geodesic_guess(problem: FormationProblem, times: np.ndarray) -> Guess:
 
 def positions_of(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> list[np.ndarray | None]:
     """Positions ``(M, d)`` per agent (None for groups without a position map)."""
-    result = []
-    for agent, path in zip(problem.agents, configurations, strict=True):
-        if agent.group.position_dimension == 0:
-            result.append(None)
-        else:
-            result.append(np.array([np.asarray(agent.group.position(g), dtype=float) for g in path]))
-    return result
+    return [
+        agent.group.positions(path) if agent.group.position_dimension else None
+        for agent, path in zip(problem.agents, configurations, strict=True)
+    ]
 
 
 def guess_margins(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> np.ndarray:
     """Barrier margins ``φ`` ``(n_barrier, M)`` along a guess."""
-    count = configurations[0].shape[0] if configurations else 0
-    margins = np.zeros((len(problem.barrier_interactions), count))
-    for k in range(count):
-        margins[:, k] = [float(value) for value in problem.margins([path[k] for path in configurations])]
-    return margins
+    return problem.evaluator(configurations)[1]
 
 
 def _bump(times: np.ndarray, center: float, width: float) -> np.ndarray:
@@ -102,47 +96,114 @@ def _velocities(positions: np.ndarray, times: np.ndarray) -> np.ndarray:
     return np.gradient(positions, times, axis=0)
 
 
+def _required_clearance(times: np.ndarray, distance: float) -> np.ndarray:
+    """Clearance demanded at each knot: CLEARANCE·d inside, relaxed towards d at both ends
+    (where start and goal, valid but possibly close, fix the positions)."""
+    fraction = (times - times[0]) / (times[-1] - times[0])
+    ramp = np.minimum(1.0, 4.0 * np.minimum(fraction, 1.0 - fraction))
+    return distance * (1.02 + (CLEARANCE - 1.02) * ramp)
+
+
+def _frames(positions: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangent and normal of the path at every knot (the normal is the left one in 2-D)."""
+    velocity = _velocities(positions, times)
+    chord = positions[-1] - positions[0]
+    fallback = chord if np.linalg.norm(chord) > 1e-9 else np.eye(positions.shape[1])[0]
+    tangents, normals = [], []
+    for vector in velocity:
+        direction = vector if np.linalg.norm(vector) > 1e-9 * max(1.0, np.linalg.norm(fallback)) else fallback
+        tangents.append(_unit(direction))
+        normals.append(_perpendicular(direction, 1))
+    return np.array(tangents), np.array(normals)
+
+
 def _clear_agent(
     positions: np.ndarray,
     others: list[tuple[np.ndarray, float]],
     times: np.ndarray,
     default_side: int,
-    attempts: int = 40,
+    cross_offsets: int = 41,
+    along_offsets: int = 21,
 ) -> np.ndarray:
-    """Add lateral bumps to ``positions`` until every other path is at least CLEARANCE·d away."""
-    offset = np.zeros_like(positions)
-    width = (times[-1] - times[0]) / 6.0
-    interior = slice(1, len(times) - 1)
-    for _ in range(attempts):
-        current = positions + offset
-        worst_ratio, worst = np.inf, None
+    """Offsets along and across the path that clear every other path.
+
+    A dynamic program over a grid of local offsets ``(r_k, s_k)`` (along the tangent and the
+    normal) picks the sequence that starts and ends at zero and minimises
+    ``sum |Δ(r, s)|² + λ sum (r² + s²)``, subject to the clearance of
+    :func:`_required_clearance` from every other path at every knot. Moves between knots
+    are limited to half a safety distance, so the path cannot jump across another agent.
+    Along-track offsets let the agent wait or hurry, which lateral detours alone cannot
+    replace when two agents with nearly parallel paths swap sides. Ties go to
+    ``default_side``. Returns the new positions, or the old ones when nothing is feasible.
+    """
+    if not others:
+        return positions
+    count = len(times)
+    length = float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
+    largest = max(distance for _, distance in others)
+    tangents, normals = _frames(positions, times)
+    # Lateral detours first (they keep the timing); along-track offsets only when needed.
+    attempts = [(1.0, 1), (1.0, along_offsets), (2.0, along_offsets)]
+    for scale, along_count in attempts:
+        along_offsets = along_count
+        cross_reach = scale * max(3.0 * largest, 0.5 * length)
+        along_reach = scale * max(2.0 * largest, 0.2 * length) if along_count > 1 else 0.0
+        cross = np.linspace(-cross_reach, cross_reach, cross_offsets)
+        along = np.linspace(-along_reach, along_reach, along_offsets) if along_count > 1 else np.zeros(1)
+        cross_step = cross[1] - cross[0]
+        along_step = along[1] - along[0] if along_count > 1 else 1.0
+        feasible = np.ones((count, along_offsets, cross_offsets), dtype=bool)
         for other, distance in others:
-            ratio = np.linalg.norm(current - other, axis=1)[interior] / distance
-            k = int(np.argmin(ratio)) + 1
-            if ratio[k - 1] < worst_ratio:
-                worst_ratio, worst = ratio[k - 1], (k, other, distance)
-        if worst is None or worst_ratio >= CLEARANCE:
-            break
-        k, other, distance = worst
-        velocity = _velocities(current, times)[k]
-        if np.linalg.norm(velocity) < 1e-9:
-            velocity = current[-1] - current[0]
-        if np.linalg.norm(velocity) < 1e-9:
-            velocity = np.eye(positions.shape[1])[0]
-        relative = current[k] - other[k]
-        normal = _perpendicular(velocity, 1)
-        if positions.shape[1] == 3 and np.linalg.norm(relative - np.dot(relative, _unit(velocity)) * _unit(velocity)) > 1e-6:
-            normal = _unit(relative - np.dot(relative, _unit(velocity)) * _unit(velocity))
-            side = 1
-        else:
-            lateral = float(np.dot(relative, normal))
-            side = int(np.sign(lateral)) if abs(lateral) > 1e-6 * distance else default_side
-        lateral = float(np.dot(relative, side * normal))
-        along = relative - np.dot(relative, normal) * normal
-        needed = np.sqrt(max((1.1 * CLEARANCE * distance) ** 2 - float(np.dot(along, along)), 0.0))
-        amplitude = max(needed - lateral, 0.1 * distance)
-        offset = offset + amplitude * side * _bump(times, times[k], width)[:, None] * normal[None, :]
-    return positions + offset
+            relative = other - positions
+            if np.min(np.linalg.norm(relative, axis=1)) > cross_reach + along_reach + CLEARANCE * distance:
+                continue
+            a = np.einsum("kd,kd->k", relative, tangents)
+            b = np.einsum("kd,kd->k", relative, normals)
+            rest = np.maximum(np.einsum("kd,kd->k", relative, relative) - a**2 - b**2, 0.0)
+            gaps = (
+                (along[None, :, None] - a[:, None, None]) ** 2
+                + (cross[None, None, :] - b[:, None, None]) ** 2
+                + rest[:, None, None]
+            )
+            feasible &= gaps >= (_required_clearance(times, distance) ** 2)[:, None, None]
+        centre = (along_offsets // 2, cross_offsets // 2)
+        feasible[0] = False
+        feasible[0][centre] = True
+        feasible[-1] = False
+        feasible[-1][centre] = True
+        reach_along = max(1, int(np.floor(0.5 * largest / along_step))) if along_count > 1 else 0
+        reach_cross = max(1, int(np.floor(0.5 * largest / cross_step)))
+        shifts = [(i, j) for i in range(-reach_along, reach_along + 1) for j in range(-reach_cross, reach_cross + 1)]
+        size = 1e-3 * ((along[:, None] / along_step) ** 2 + (cross[None, :] / cross_step) ** 2)
+        size = size - 1e-6 * default_side * cross[None, :] / cross_step
+        cost = np.where(feasible[0], 0.0, np.inf)
+        back = np.zeros((count, along_offsets, cross_offsets), dtype=np.int16)
+        for k in range(1, count):
+            best = np.full_like(cost, np.inf)
+            choice = np.zeros(cost.shape, dtype=np.int16)
+            for number, (i, j) in enumerate(shifts):
+                moved = np.full_like(cost, np.inf)
+                # moved[r, s] = cost[r - i, s - j]: arriving at (r, s) from (r - i, s - j).
+                target_r = slice(max(i, 0), along_offsets + min(i, 0))
+                source_r = slice(max(-i, 0), along_offsets + min(-i, 0))
+                target_s = slice(max(j, 0), cross_offsets + min(j, 0))
+                source_s = slice(max(-j, 0), cross_offsets + min(-j, 0))
+                moved[target_r, target_s] = cost[source_r, source_s] + (
+                    (i * along_step) ** 2 + (j * cross_step) ** 2
+                ) / max(along_step, cross_step) ** 2
+                better = moved < best
+                best = np.where(better, moved, best)
+                choice = np.where(better, number, choice)
+            back[k] = choice
+            cost = np.where(feasible[k], best + size, np.inf)
+        if np.isfinite(cost[centre]):
+            chosen_r, chosen_s = np.zeros(count, dtype=int), np.zeros(count, dtype=int)
+            chosen_r[-1], chosen_s[-1] = centre
+            for k in range(count - 1, 0, -1):
+                i, j = shifts[back[k, chosen_r[k], chosen_s[k]]]
+                chosen_r[k - 1], chosen_s[k - 1] = chosen_r[k] - i, chosen_s[k] - j
+            return positions + along[chosen_r][:, None] * tangents + cross[chosen_s][:, None] * normals
+    return positions
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -165,7 +226,7 @@ def lift_positions(group: MatrixLieGroup, path: np.ndarray, new_positions: np.nd
     minimal rotation carries each pointing direction to its new place. Affine custom groups:
     translations move. Other groups keep ``path``.
     """
-    old_positions = np.array([np.asarray(group.position(g), dtype=float) for g in path])
+    old_positions = group.positions(path)
     lifted = path.copy()
     if isinstance(group, SO3):
         for k in range(len(path)):
@@ -196,6 +257,7 @@ def detour_guess(
     order: Sequence[int] | None = None,
     sides: Sequence[int] | None = None,
     base: Guess | None = None,
+    fixed: dict[int, np.ndarray] | None = None,
 ) -> Guess:
     """Geodesics with lateral detours, planned one agent at a time.
 
@@ -209,10 +271,16 @@ def detour_guess(
         side is not decided by the geometry (a head-on meeting). Default: all +1.
     base
         Paths to start from (default: geodesics).
+    fixed
+        Agents whose configurations ``(M, N, N)`` are given and must not move: they count as
+        already placed, and the guess keeps them.
     """
     base = base or geodesic_guess(problem, times)
+    fixed = dict(fixed or {})
+    base = Guess([fixed.get(index, path) for index, path in enumerate(base.configurations)], base.description)
     count = problem.size
     order = list(order) if order is not None else list(range(count - 1, -1, -1))
+    order = [index for index in order if index not in fixed]
     sides = list(sides) if sides is not None else [1] * count
     positions = positions_of(problem, base.configurations)
     distances: dict[tuple[int, int], float] = {}
@@ -220,7 +288,7 @@ def detour_guess(
         distance = float(getattr(item.potential, "safety_distance", 0.0))
         key = (item.first, item.second)
         distances[key] = max(distances.get(key, 0.0), distance)
-    placed: list[int] = []
+    placed: list[int] = list(fixed)
     planned = list(positions)
     for index in order:
         if positions[index] is None:

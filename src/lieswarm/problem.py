@@ -105,6 +105,13 @@ class FormationProblem:
         interactions.sort(key=lambda item: (item.first, item.second))
         return tuple(interactions)
 
+    @cached_property
+    def evaluator(self):
+        """A :class:`~lieswarm.layout.PotentialEvaluator` of every interaction (NumPy, batched)."""
+        from lieswarm.layout import PotentialEvaluator
+
+        return PotentialEvaluator(self)
+
     @property
     def pairs(self) -> list[tuple[int, int]]:
         """Distinct interacting pairs ``(i, j)``, ``i < j``."""

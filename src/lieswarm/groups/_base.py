@@ -68,6 +68,11 @@ class MatrixLieGroup(abc.ABC):
         """
         return self.translation(g)
 
+    def positions(self, configurations: np.ndarray) -> np.ndarray:
+        """:meth:`position` of a stack of NumPy matrices ``(M, N, N)`` -> ``(M, d)``."""
+        configurations = np.asarray(configurations, dtype=float)
+        return np.array([np.asarray(self.position(g), dtype=float) for g in configurations])
+
     def translation(self, g):
         """Translation part (N-1,) of a homogeneous matrix (N, N)."""
         xp = namespace_of(g)
@@ -186,6 +191,10 @@ class MatrixLieGroup(abc.ABC):
 
 class HomogeneousGroup(MatrixLieGroup):
     """Groups of homogeneous matrices ``[[R, t], [0, 1]]`` (SE(2), SE(3))."""
+
+    def positions(self, configurations: np.ndarray) -> np.ndarray:
+        size = self.matrix_size
+        return np.asarray(configurations, dtype=float)[:, : size - 1, size - 1].copy()
 
     def inverse(self, g):
         xp = namespace_of(g)

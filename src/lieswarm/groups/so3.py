@@ -168,6 +168,9 @@ class SO3(MatrixLieGroup):
         xp = namespace_of(g)
         return xp.vector([g[0, 0], g[1, 0], g[2, 0]])
 
+    def positions(self, configurations):
+        return np.asarray(configurations, dtype=float)[:, :, 0].copy()
+
     def translation(self, g):
         raise TypeError("SO3 has no translation part; position() gives the pointing direction R e1")
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import casadi
 import numpy as np
 
+from lieswarm.groups._batch import batch
 from lieswarm.guess import Guess, detour_guess, guess_margins, roundabout_guess
 from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution, Status
@@ -32,7 +33,7 @@ from lieswarm.solvers._common import (
     IterationInfo,
     ProgressCallback,
     StateLayout,
-    boundary_residual,
+    boundary_residual_of,
     finish,
     poses_of,
     separation_report,
@@ -164,6 +165,8 @@ class DirectTranscription:
         max_iterations: int = 1000,
         warm: bool = False,
         solver_options: dict | None = None,
+        free: Sequence[int] | None = None,
+        constrained: Sequence[int] | None = None,
     ):
         if solver not in ("ipopt", "fatrop"):
             raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
@@ -172,16 +175,30 @@ class DirectTranscription:
         started = time.perf_counter()
         self.intervals = K = intervals
         self.solver_name = solver
-        self.layout = layout = StateLayout(problem)
-        self.barriers = problem.barrier_interactions
-        self.interactions = problem.interactions
+        self.tolerance = tolerance
+        self.free = tuple(range(problem.size)) if free is None else tuple(free)
+        self.fixed = tuple(index for index in range(problem.size) if index not in self.free)
+        self.layout = layout = StateLayout(problem, self.free)
+        self.fixed_layout = StateLayout(problem, self.fixed)
+        # Interactions between two fixed agents are constant: they are not part of the NLP.
+        self.interactions = tuple(
+            item for item in problem.interactions if item.first in self.free or item.second in self.free
+        )
+        all_barriers = tuple(item for item in self.interactions if item.potential.is_barrier)
+        # Barrier interactions that also get the inequality φ ≥ ε (default: all of them).
+        self.constrained = tuple(range(len(all_barriers))) if constrained is None else tuple(constrained)
+        self.barriers = tuple(all_barriers[index] for index in self.constrained)
+        self.all_barriers = all_barriers
+        self.n_fixed = self.fixed_layout.state_size
         self.nx = nx = layout.state_size
         self.nu = nu = layout.control_size
         self.nz = nz = nx + nu
         self.nb = nb = len(self.barriers)
         self.n_potential_parameters = int(sum(len(item.potential.parameter_fields) for item in self.interactions))
-        # p = [h, goal coordinates, potential parameters, margin floors, start coordinates].
-        self.parameter_count = 1 + nx + self.n_potential_parameters + nb + nx
+        # p = [h, goal coordinates, potential parameters, margin floors, start coordinates,
+        #      fixed agents' coordinates at the knots (column-major, n_fixed × (K+1))].
+        self.global_parameter_count = 1 + nx + self.n_potential_parameters + nb + nx
+        self.parameter_count = self.global_parameter_count + self.n_fixed * (K + 1)
         self.start_as_constraint = solver == "fatrop"
         self._first_rows = nx * (2 if self.start_as_constraint else 1)
         self._row_block = nx + nb
@@ -196,8 +213,9 @@ class DirectTranscription:
         p = casadi.MX.sym("p", self.parameter_count)
         Z, state_last = self._split(w)
         weights = self._weights()
-        predicted, costs, margins = stage.map(K, "serial")(Z, weights, p)
-        terminal_cost, terminal_margin, residual = terminal(state_last, p)
+        pg, fixed_head, fixed_last = self._split_parameters(p)
+        predicted, costs, margins = stage.map(K, "serial")(Z, weights, pg, fixed_head)
+        terminal_cost, terminal_margin, residual = terminal(state_last, pg, fixed_last)
         states_tail = casadi.horzcat(Z[:nx, 1:], state_last)
         gaps = states_tail - predicted
         first = [gaps[:, 0]]
@@ -215,8 +233,8 @@ class DirectTranscription:
         elif solver == "ipopt":
             options.update(self._structured_derivatives(stage, terminal))
         else:
-            # FATROP's plugin derives its own functions; expanding makes them SX-fast.
-            options["expand"] = True
+            # FATROP's plugin derives its own functions from the MX graph of mapped stages.
+            pass
         if solver == "ipopt":
             ipopt = {
                 "print_level": 0,
@@ -264,7 +282,13 @@ class DirectTranscription:
         return weights
 
     def _start_parameter(self, p):
-        return p[self.parameter_count - self.nx :]
+        return p[self.global_parameter_count - self.nx : self.global_parameter_count]
+
+    def _split_parameters(self, p):
+        """Global parameters, fixed coordinates at knots 0..K-1 (n_fixed × K) and at K."""
+        K, count = self.intervals, self.global_parameter_count
+        fixed = casadi.reshape(p[count:], self.n_fixed, K + 1)
+        return p[:count], fixed[:, :K], fixed[:, K]
 
     # --- symbolic pieces ---------------------------------------------------------------------
     def _stage_functions(self, problem: FormationProblem):
@@ -273,7 +297,8 @@ class DirectTranscription:
         z = casadi.SX.sym("z", nx + nu)
         x, u = z[:nx], z[nx:]
         weight = casadi.SX.sym("weight")
-        p = casadi.SX.sym("p", self.parameter_count)
+        p = casadi.SX.sym("p", self.global_parameter_count)
+        fixed_state = casadi.SX.sym("fixed", self.n_fixed)
         h = p[0]
         goal_state = p[1 : 1 + nx]
         offset = 1 + nx
@@ -281,14 +306,19 @@ class DirectTranscription:
         offset += self.n_potential_parameters
         floors = p[offset : offset + nb]
 
-        configurations = layout.matrices(x)
+        free_configurations = layout.matrices(x)
         next_coordinates = []
         kinetic = 0
-        for index, agent in enumerate(problem.agents):
+        for index, agent in enumerate(layout.agents):
             controls = layout.controls(index, u)
             step = agent.group.exp(h * agent.algebra_element(controls))
-            next_coordinates.append(layout.coordinates(index, casadi.mtimes(configurations[index], step)))
+            next_coordinates.append(layout.coordinates(index, casadi.mtimes(free_configurations[index], step)))
             kinetic = kinetic + agent.energy(controls)
+        configurations: list = [None] * problem.size
+        for position, index in enumerate(self.free):
+            configurations[index] = free_configurations[position]
+        for position, matrix in enumerate(self.fixed_layout.matrices(fixed_state)):
+            configurations[self.fixed[position]] = matrix
 
         potentials = []
         cursor = 0
@@ -307,27 +337,27 @@ class DirectTranscription:
                 margin = potential.margin(g_i, g_j, group_i, group_j)
                 # +inf outside the domain: IPOPT's line search then rejects the trial point.
                 value = casadi.if_else(margin > 0, value, np.inf)
-                margins.append(margin)
+                if any(item is self.barriers[k] for k in range(len(self.barriers))):
+                    margins.append(margin)
             total = total + value
         margin_vector = casadi.vertcat(*margins) - floors if margins else casadi.SX(0, 1)
         stage = casadi.Function(
             "stage",
-            [z, weight, p],
+            [z, weight, p, fixed_state],
             [casadi.vertcat(*next_coordinates), h * kinetic + weight * h * total, margin_vector],
-            ["z", "weight", "p"],
+            ["z", "weight", "p", "fixed"],
             ["x_next", "cost", "margin"],
         )
         goal_configurations = layout.matrices(goal_state)
         residuals = [
-            agent.group.log(agent.group.between(goal_configurations[index], configurations[index]))
-            for index, agent in enumerate(problem.agents)
+            agent.group.log(agent.group.between(goal_configurations[index], free_configurations[index]))
+            for index, agent in enumerate(layout.agents)
         ]
-        terminal_cost = 0.5 * h * total
         terminal = casadi.Function(
             "terminal",
-            [x, p],
-            [casadi.substitute(terminal_cost, u, casadi.DM.zeros(nu)), margin_vector, casadi.vertcat(*residuals)],
-            ["x", "p"],
+            [x, p, fixed_state],
+            [0.5 * h * total, margin_vector, casadi.vertcat(*residuals)],
+            ["x", "p", "fixed"],
             ["cost", "margin", "residual"],
         )
         return stage, terminal
@@ -338,32 +368,33 @@ class DirectTranscription:
         z = casadi.SX.sym("z", nz)
         xK = casadi.SX.sym("x", nx)
         weight = casadi.SX.sym("weight")
-        p = casadi.SX.sym("p", self.parameter_count)
+        p = casadi.SX.sym("p", self.global_parameter_count)
+        fixed = casadi.SX.sym("fixed", self.n_fixed)
         lam_f = casadi.SX.sym("lam_f")
         lam_gap = casadi.SX.sym("lam_gap", nx)
         lam_margin = casadi.SX.sym("lam_margin", nb)
         lam_residual = casadi.SX.sym("lam_residual", nr)
 
-        x_next, cost, margin = stage(z, weight, p)
-        term_cost, term_margin, term_residual = terminal(xK, p)
-        stage_grad = casadi.Function("stage_grad", [z, weight, p], [cost, casadi.gradient(cost, z)])
+        x_next, cost, margin = stage(z, weight, p, fixed)
+        term_cost, term_margin, term_residual = terminal(xK, p, fixed)
+        stage_grad = casadi.Function("stage_grad", [z, weight, p, fixed], [cost, casadi.gradient(cost, z)])
         jac_F = casadi.jacobian(x_next, z)
         jac_margin = casadi.jacobian(margin, z[:nx])
-        stage_jac = casadi.Function("stage_jac", [z, p], [jac_F, jac_margin])
+        stage_jac = casadi.Function("stage_jac", [z, p, fixed], [jac_F, jac_margin])
         stage_lagrangian = lam_f * cost - casadi.dot(lam_gap, x_next) + casadi.dot(lam_margin, margin)
         stage_hess = casadi.Function(
             "stage_hess",
-            [z, weight, p, lam_f, lam_gap, lam_margin],
+            [z, weight, p, fixed, lam_f, lam_gap, lam_margin],
             [casadi.triu(casadi.hessian(stage_lagrangian, z)[0])],
         )
-        terminal_grad = casadi.Function("terminal_grad", [xK, p], [term_cost, casadi.gradient(term_cost, xK)])
+        terminal_grad = casadi.Function("terminal_grad", [xK, p, fixed], [term_cost, casadi.gradient(term_cost, xK)])
         terminal_jac = casadi.Function(
-            "terminal_jac", [xK, p], [casadi.jacobian(term_margin, xK), casadi.jacobian(term_residual, xK)]
+            "terminal_jac", [xK, p, fixed], [casadi.jacobian(term_margin, xK), casadi.jacobian(term_residual, xK)]
         )
         terminal_lagrangian = lam_f * term_cost + casadi.dot(lam_margin, term_margin) + casadi.dot(lam_residual, term_residual)
         terminal_hess = casadi.Function(
             "terminal_hess",
-            [xK, p, lam_f, lam_margin, lam_residual],
+            [xK, p, fixed, lam_f, lam_margin, lam_residual],
             [casadi.triu(casadi.hessian(terminal_lagrangian, xK)[0])],
         )
 
@@ -373,17 +404,18 @@ class DirectTranscription:
         lam_g = casadi.MX.sym("lam_g", self.constraint_count)
         Z, state_last = self._split(w)
         weights = self._weights()
+        pg, fixed_head, fixed_last = self._split_parameters(pm)
 
-        costs, gradients = stage_grad.map(K, "serial")(Z, weights, pm)
-        t_cost, t_gradient = terminal_grad(state_last, pm)
+        costs, gradients = stage_grad.map(K, "serial")(Z, weights, pg, fixed_head)
+        t_cost, t_gradient = terminal_grad(state_last, pg, fixed_last)
         grad_f = casadi.Function(
             "grad_f", [w, pm], [casadi.sum2(costs) + t_cost, casadi.vertcat(casadi.vec(gradients), t_gradient)],
             ["x", "p"], ["f", "grad_f"],
         )
 
         # Constraint Jacobian: every block's nonzeros stacked, then permuted into CCS order.
-        jac_Fs, jac_margins = stage_jac.map(K, "serial")(Z, pm)
-        t_jac_margin, t_jac_residual = terminal_jac(state_last, pm)
+        jac_Fs, jac_margins = stage_jac.map(K, "serial")(Z, pg, fixed_head)
+        t_jac_margin, t_jac_residual = terminal_jac(state_last, pg, fixed_last)
         pieces, rows, columns = [], [], []
 
         def add(values_nz, sparsity, row_offsets, column_offsets, sign=1.0):
@@ -392,7 +424,7 @@ class DirectTranscription:
             for row_offset, column_offset in zip(row_offsets, column_offsets, strict=True):
                 rows.append(block_rows + row_offset)
                 columns.append(block_columns + column_offset)
-            pieces.append(sign * values_nz)
+            pieces.append(sign * casadi.vec(values_nz))
 
         def gap_row(k):
             return 0 if k == 0 else self._first_rows + (k - 1) * self._row_block
@@ -418,8 +450,8 @@ class DirectTranscription:
 
         # Lagrangian Hessian: block diagonal in (x_k, u_k), then x_K.
         lam_gap_stage, lam_margin_stage, lam_margin_terminal, lam_residual_terminal = self._multiplier_blocks(lam_g)
-        hessians = stage_hess.map(K, "serial")(Z, weights, pm, lam_f_mx, lam_gap_stage, lam_margin_stage)
-        t_hessian = terminal_hess(state_last, pm, lam_f_mx, lam_margin_terminal, lam_residual_terminal)
+        hessians = stage_hess.map(K, "serial")(Z, weights, pg, fixed_head, lam_f_mx, lam_gap_stage, lam_margin_stage)
+        t_hessian = terminal_hess(state_last, pg, fixed_last, lam_f_mx, lam_margin_terminal, lam_residual_terminal)
         rows, columns, pieces = [], [], []
         add(hessians.nz[:], stage_hess.sparsity_out(0), [k * nz for k in range(K)], [k * nz for k in range(K)])
         add(t_hessian.nz[:], terminal_hess.sparsity_out(0), [K * nz], [K * nz])
@@ -430,8 +462,9 @@ class DirectTranscription:
 
     def _constraints_of(self, w, p, stage, terminal):
         Z, state_last = self._split(w)
-        predicted, _, margins = stage.map(self.intervals, "serial")(Z, self._weights(), p)
-        _, terminal_margin, residual = terminal(state_last, p)
+        pg, fixed_head, fixed_last = self._split_parameters(p)
+        predicted, _, margins = stage.map(self.intervals, "serial")(Z, self._weights(), pg, fixed_head)
+        _, terminal_margin, residual = terminal(state_last, pg, fixed_last)
         gaps = casadi.horzcat(Z[: self.nx, 1:], state_last) - predicted
         first = [gaps[:, 0]]
         if self.start_as_constraint:
@@ -449,22 +482,32 @@ class DirectTranscription:
         return lam_gap, lam_margin, lam_g[terminal_row : terminal_row + nb], lam_g[terminal_row + nb :]
 
     # --- numbers in and out -------------------------------------------------------------------------
-    def parameters(self, problem: FormationProblem) -> np.ndarray:
+    def parameters(self, problem: FormationProblem, fixed_configurations: Sequence[np.ndarray] = ()) -> np.ndarray:
+        """The NLP parameters; ``fixed_configurations`` holds ``(K+1, N, N)`` per fixed agent."""
         layout = self.layout
         h = problem.horizon / self.intervals
-        goal = layout.stack_states([agent.goal for agent in problem.agents])
+        goal = layout.stack_states([agent.goal for agent in layout.agents])
         floors = [
             MARGIN_FLOOR * float(getattr(item.potential, "safety_distance", 1.0)) ** 2 for item in self.barriers
         ]
-        start = layout.stack_states([agent.start for agent in problem.agents])
-        return np.concatenate([[h], goal, problem.parameter_vector(), floors, start])
+        start = layout.stack_states([agent.start for agent in layout.agents])
+        potential_parameters = [item.potential.parameters() for item in self.interactions]
+        pieces = [[h], goal, *potential_parameters, floors, start]
+        if self.fixed:
+            if len(fixed_configurations) != len(self.fixed):
+                raise ValueError(f"fixed_configurations: expected {len(self.fixed)} trajectories")
+            fixed = np.array(
+                [self.fixed_layout.stack_states([path[k] for path in fixed_configurations]) for k in range(self.intervals + 1)]
+            )
+            pieces.append(fixed.ravel())  # row k holds knot k: column-major (n_fixed × (K+1))
+        return np.concatenate([np.asarray(piece, dtype=float).ravel() for piece in pieces])
 
     def bounds(self, problem: FormationProblem):
         nx, nb, K = self.nx, self.nb, self.intervals
         lbx = np.full(self.variable_count, -np.inf)
         ubx = np.full(self.variable_count, np.inf)
         if not self.start_as_constraint:
-            start = self.layout.stack_states([agent.start for agent in problem.agents])
+            start = self.layout.stack_states([agent.start for agent in self.layout.agents])
             lbx[:nx] = start
             ubx[:nx] = start
         lbg = np.zeros(self.constraint_count)
@@ -535,10 +578,14 @@ def transcription_for(
     max_iterations: int = 1000,
     warm: bool = False,
     solver_options: dict | None = None,
+    free: Sequence[int] | None = None,
 ) -> tuple[DirectTranscription, bool]:
     """The cached transcription for this structure, building it if needed; and whether it was."""
+    free = tuple(range(problem.size)) if free is None else tuple(free)
     options_key = tuple(sorted((solver_options or {}).items()))
-    key = _Key(problem.structure_key(), intervals, solver, derivatives, tolerance, max_iterations, warm, options_key)
+    key = _Key(
+        (problem.structure_key(), free), intervals, solver, derivatives, tolerance, max_iterations, warm, options_key
+    )
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key], False
@@ -551,6 +598,7 @@ def transcription_for(
         max_iterations=max_iterations,
         warm=warm,
         solver_options=solver_options,
+        free=free,
     )
     _CACHE[key] = transcription
     while len(_CACHE) > _CACHE_SIZE:
@@ -564,23 +612,35 @@ def clear_cache() -> None:
 
 
 # --- initial guesses and warm starts -----------------------------------------------------------------
-def _controls_from_configurations(problem: FormationProblem, configurations: Sequence[np.ndarray], h: float) -> list[np.ndarray]:
+def controls_from_configurations(agents, configurations: Sequence[np.ndarray], h: float) -> list[np.ndarray]:
+    """Per agent, the actuated part of ``log(g_k^{-1} g_{k+1}) / h`` on each interval."""
     controls = []
-    for agent, path in zip(problem.agents, configurations, strict=True):
-        group = agent.group
-        twists = np.array([np.asarray(group.log(group.between(a, b)), dtype=float) for a, b in zip(path[:-1], path[1:], strict=True)])
+    for agent, path in zip(agents, configurations, strict=True):
+        twists = batch(agent.group).between_log(path[:-1], path[1:])
         controls.append(twists[:, list(agent.actuated)] / h)
     return controls
 
 
-def default_guess(problem: FormationProblem, times: np.ndarray) -> Guess:
-    """The first of a fixed list of guesses whose every knot is inside the barriers' domain."""
-    candidates = [
-        lambda: detour_guess(problem, times),
-        lambda: roundabout_guess(problem, times, +1, 0.8),
-        lambda: roundabout_guess(problem, times, -1, 0.8),
-        lambda: detour_guess(problem, times, order=list(range(problem.size))),
-    ]
+def default_guess(
+    problem: FormationProblem,
+    times: np.ndarray,
+    free: Sequence[int] | None = None,
+    fixed_configurations: Sequence[np.ndarray] = (),
+) -> Guess:
+    """The first of a fixed list of guesses whose every knot is inside the barriers' domain.
+
+    With ``free``, only those agents are planned; the others follow ``fixed_configurations``.
+    """
+    free = list(range(problem.size)) if free is None else list(free)
+    fixed = [index for index in range(problem.size) if index not in free]
+    fixed_map = dict(zip(fixed, fixed_configurations, strict=True))
+    candidates = [lambda: detour_guess(problem, times, order=free[::-1], fixed=fixed_map)]
+    if not fixed:
+        candidates += [
+            lambda: roundabout_guess(problem, times, +1, 0.8),
+            lambda: roundabout_guess(problem, times, -1, 0.8),
+            lambda: detour_guess(problem, times, order=free),
+        ]
     best, best_margin = None, -np.inf
     for make in candidates:
         guess = make()
@@ -594,12 +654,19 @@ def default_guess(problem: FormationProblem, times: np.ndarray) -> Guess:
 
 
 def _interpolate_configurations(group, times_old, path_old, times_new) -> np.ndarray:
-    result = []
-    for t in times_new:
-        k = int(np.clip(np.searchsorted(times_old, t, side="right") - 1, 0, len(times_old) - 2))
-        fraction = (t - times_old[k]) / (times_old[k + 1] - times_old[k])
-        result.append(np.asarray(group.interpolate(path_old[k], path_old[k + 1], float(np.clip(fraction, 0, 1))), dtype=float))
-    return np.array(result)
+    """Geodesic interpolation on the group between the knots that bracket each new time."""
+    times_new = np.asarray(times_new, dtype=float)
+    k = np.clip(np.searchsorted(times_old, times_new, side="right") - 1, 0, len(times_old) - 2)
+    fraction = np.clip((times_new - times_old[k]) / (times_old[k + 1] - times_old[k]), 0.0, 1.0)
+    return batch(group).interpolate(path_old[k], path_old[k + 1], fraction)
+
+
+def resample_configurations(agents, solution: Solution, times: np.ndarray) -> list[np.ndarray]:
+    """A solution's configurations at new times, interpolated along group geodesics."""
+    return [
+        _interpolate_configurations(agent.group, solution.times, path, times)
+        for agent, path in zip(agents, solution.configurations, strict=True)
+    ]
 
 
 def _interpolate_rows(times_old, values_old, times_new) -> np.ndarray:
@@ -609,17 +676,18 @@ def _interpolate_rows(times_old, values_old, times_new) -> np.ndarray:
     return np.stack([np.interp(times_new, times_old, values_old[:, column]) for column in range(values_old.shape[1])], axis=1)
 
 
-def _costate_to_multipliers(layout: StateLayout, problem: FormationProblem, states_next: np.ndarray, costates) -> np.ndarray:
+def _costate_to_multipliers(layout: StateLayout, states_next: np.ndarray, costates) -> np.ndarray:
     """Minimum-norm gap multipliers λ_k with ``<λ_k, q(g_{k+1} E_a)> = μ_a`` (theory §8)."""
     multipliers = np.zeros((states_next.shape[0], layout.state_size))
-    for index in range(problem.size):
-        for k in range(states_next.shape[0]):
-            rows = layout.tangent_rows(index, np.asarray(layout.matrix(index, states_next[k]), dtype=float))
-            multipliers[k, layout.state_slices[index]] = rows.T @ np.linalg.solve(rows @ rows.T, costates[index][k])
+    for index in range(len(layout.agents)):
+        rows = layout.batched_tangent_rows(index, states_next[:, layout.state_slices[index]])  # (M, n, P)
+        gram = np.einsum("map,mbp->mab", rows, rows)
+        coefficients = np.linalg.solve(gram, np.asarray(costates[index])[..., None])[..., 0]
+        multipliers[:, layout.state_slices[index]] = np.einsum("map,ma->mp", rows, coefficients)
     return multipliers
 
 
-def _multipliers_to_costate(layout: StateLayout, problem: FormationProblem, states: np.ndarray, gap_multipliers: np.ndarray) -> list[np.ndarray]:
+def _multipliers_to_costate(layout: StateLayout, states: np.ndarray, gap_multipliers: np.ndarray) -> list[np.ndarray]:
     """μ_a(t_{k+1}) = <λ_k, q(g_{k+1} E_a)>: the body-frame costate at the knots (theory §8).
 
     Stationarity in ``u_k`` gives ``M u_k = dexp_{-h u_k}^T μ(t_{k+1})``, so this estimate sits
@@ -627,12 +695,9 @@ def _multipliers_to_costate(layout: StateLayout, problem: FormationProblem, stat
     makes the sign positive (checked against ``μ|r ≈ M u``).
     """
     costates = []
-    for index, agent in enumerate(problem.agents):
-        values = np.zeros((gap_multipliers.shape[0], agent.group.dimension))
-        for k in range(gap_multipliers.shape[0]):
-            rows = layout.tangent_rows(index, np.asarray(layout.matrix(index, states[k + 1]), dtype=float))
-            values[k] = rows @ gap_multipliers[k, layout.state_slices[index]]
-        costates.append(values)
+    for index in range(len(layout.agents)):
+        rows = layout.batched_tangent_rows(index, states[1:, layout.state_slices[index]])
+        costates.append(np.einsum("map,mp->ma", rows, gap_multipliers[:, layout.state_slices[index]]))
     return costates
 
 
@@ -684,17 +749,58 @@ def solve(
     Solution
         ``status`` and ``message`` say how it ended; a failure never has ``converged=True``.
     """
+    problem.check()
+    return solve_subset(
+        problem,
+        intervals=intervals,
+        guess=guess,
+        warm_start=warm_start,
+        solver=solver,
+        tolerance=tolerance,
+        max_iterations=max_iterations,
+        callback=callback,
+        throw=throw,
+        derivatives=derivatives,
+        solver_options=solver_options,
+    )
+
+
+def solve_subset(
+    problem: FormationProblem,
+    *,
+    free: Sequence[int] | None = None,
+    fixed_configurations: Sequence[np.ndarray] = (),
+    intervals: int = 200,
+    guess: Guess | None = None,
+    warm_start: Solution | None = None,
+    solver: str = "ipopt",
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_iterations: int = 1000,
+    callback: ProgressCallback | None = None,
+    throw: bool = False,
+    derivatives: str = "structured",
+    solver_options: dict | None = None,
+    stage: str = "direct",
+) -> Solution:
+    """The direct solve of the agents ``free``, the others following ``fixed_configurations``.
+
+    ``fixed_configurations`` holds ``(K+1, N, N)`` per agent not in ``free`` (in agent order),
+    sampled at the knots. Only interactions involving a free agent enter the NLP; the
+    solution lists the free agents, and its ``potential`` is the trapezoid of those
+    interactions. :func:`solve` is the case ``free = all``.
+    """
     if not isinstance(intervals, (int, np.integer)) or intervals < 2:
         raise ValueError(f"intervals: expected an integer >= 2, got {intervals!r}")
     if solver not in ("ipopt", "fatrop"):
         raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
     if not tolerance > 0:
         raise ValueError(f"tolerance: expected a positive number, got {tolerance!r}")
-    if warm_start is not None and warm_start.agent_names != problem.names:
+    free = tuple(range(problem.size)) if free is None else tuple(free)
+    free_names = [problem.agents[index].name for index in free]
+    if warm_start is not None and warm_start.agent_names != free_names:
         raise ValueError(
-            f"warm_start: expected a solution for agents {problem.names}, got one for {warm_start.agent_names}"
+            f"warm_start: expected a solution for agents {free_names}, got one for {warm_start.agent_names}"
         )
-    problem.check()
     started = time.perf_counter()
     intervals = int(intervals)
     warm = warm_start is not None and solver == "ipopt"
@@ -707,43 +813,53 @@ def solve(
         max_iterations=max_iterations,
         warm=warm,
         solver_options=solver_options,
+        free=free,
     )
     layout = transcription.layout
+    agents = layout.agents
     times = np.linspace(0.0, problem.horizon, intervals + 1)
     h = problem.horizon / intervals
     midpoints = times[:-1] + 0.5 * h
+    fixed_configurations = [np.asarray(path, dtype=float) for path in fixed_configurations]
+    for path in fixed_configurations:
+        if path.shape[0] != intervals + 1:
+            raise ValueError(f"fixed_configurations: expected {intervals + 1} knots, got {path.shape[0]}")
 
     lam_g0 = np.zeros(transcription.constraint_count)
     if warm_start is not None:
-        configurations = [
-            _interpolate_configurations(agent.group, warm_start.times, path, times)
-            for agent, path in zip(problem.agents, warm_start.configurations, strict=True)
-        ]
+        configurations = resample_configurations(agents, warm_start, times)
         controls = [_interpolate_rows(warm_start.control_times, u, midpoints) for u in warm_start.controls]
         description = f"warm start ({warm_start.method}, K={warm_start.intervals})"
     else:
-        guess = guess or default_guess(problem, times)
+        if guess is None:
+            full = default_guess(problem, times, free, fixed_configurations)
+            guess = Guess([full.configurations[index] for index in free], full.description)
         if guess.configurations[0].shape[0] != intervals + 1:
             raise ValueError(
                 f"guess: expected configurations at {intervals + 1} knots, got {guess.configurations[0].shape[0]}"
             )
-        configurations = guess.configurations
-        controls = _controls_from_configurations(problem, configurations, h)
+        configurations = list(guess.configurations)
+        controls = controls_from_configurations(agents, configurations, h)
         description = guess.description
 
-    margins = guess_margins(problem, configurations)
+    everyone = _merge(problem, free, configurations, transcription.fixed, fixed_configurations)
+    margins = _margins(problem, transcription.barriers, everyone)
     if margins.size and margins[:, 1:-1].size and float(margins[:, 1:-1].min()) <= 0:
-        solution = _failed_before_solving(problem, transcription, times, configurations, controls, description)
+        solution = _assemble(
+            problem, transcription, times, configurations, controls,
+            [np.zeros((intervals, agent.group.dimension)) for agent in agents], None, float("nan"),
+            Status.GUESS_COLLIDES, 0, {"build_s": 0.0, "solve_s": 0.0, "total_s": 0.0}, {"guess": description},
+            fixed_configurations, stage,
+        )
         return finish(solution, throw)
 
     states = np.array([layout.stack_states([path[k] for path in configurations]) for k in range(intervals + 1)])
-    stacked_controls = np.concatenate(controls, axis=1)
-    w0 = transcription.pack(states, stacked_controls)
+    w0 = transcription.pack(states, np.concatenate(controls, axis=1))
     if warm_start is not None:
         costates = [_interpolate_rows(warm_start.costate_times, mu, times[1:]) for mu in warm_start.costates]
-        gap_multipliers = _costate_to_multipliers(layout, problem, states[1:], costates)
+        gap_multipliers = _costate_to_multipliers(layout, states[1:], costates)
         barrier_multipliers = np.zeros((intervals, transcription.nb))
-        if warm_start.barrier_multipliers is not None and transcription.nb:
+        if warm_start.barrier_multipliers is not None and transcription.nb == warm_start.barrier_multipliers.shape[0]:
             scale = h / (warm_start.times[1] - warm_start.times[0])
             old = warm_start.barrier_multipliers.T  # (M_old, n_barrier) at knots
             barrier_multipliers = _interpolate_rows(warm_start.times, old, times[1:]) * scale
@@ -751,11 +867,17 @@ def solve(
 
     lbx, ubx, lbg, ubg = transcription.bounds(problem)
     progress = transcription._progress
-    progress.target, progress.bounds, progress.iteration, progress.stage = callback, (lbg, ubg), 0, "direct"
+    progress.target, progress.bounds, progress.iteration, progress.stage = callback, (lbg, ubg), 0, stage
     solve_started = time.perf_counter()
     try:
         result = transcription.nlp(
-            x0=w0, p=transcription.parameters(problem), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0
+            x0=w0,
+            p=transcription.parameters(problem, fixed_configurations),
+            lbx=lbx,
+            ubx=ubx,
+            lbg=lbg,
+            ubg=ubg,
+            lam_g0=lam_g0,
         )
     finally:
         progress.target = None
@@ -763,21 +885,22 @@ def solve(
     stats = transcription.nlp.stats()
     return_status = stats.get("return_status", "unknown")
     status = _IPOPT_STATUS.get(return_status, Status.NUMERICAL_ERROR)
-    if solver == "fatrop" and stats.get("success", False):
-        status = Status.CONVERGED
+    if solver == "fatrop":
+        status = Status.CONVERGED if stats.get("success", False) else Status.NUMERICAL_ERROR
 
-    w = np.asarray(result["x"]).ravel()
-    states, stacked_controls = transcription.unpack(w)
+    states, stacked_controls = transcription.unpack(np.asarray(result["x"]).ravel())
     gap_multipliers, barrier_multipliers = transcription.split_multipliers(np.asarray(result["lam_g"]).ravel())
-    configurations = [np.array([np.asarray(layout.matrix(i, s), dtype=float) for s in states]) for i in range(problem.size)]
-    controls = [stacked_controls[:, layout.control_slices[i]] for i in range(problem.size)]
+    configurations = [
+        np.array([np.asarray(layout.matrix(i, state), dtype=float) for state in states]) for i in range(len(agents))
+    ]
+    controls = [stacked_controls[:, layout.control_slices[i]] for i in range(len(agents))]
     solution = _assemble(
         problem,
         transcription,
         times,
         configurations,
         controls,
-        _multipliers_to_costate(layout, problem, states, gap_multipliers),
+        _multipliers_to_costate(layout, states, gap_multipliers),
         barrier_multipliers,
         float(result["f"]),
         status,
@@ -789,89 +912,111 @@ def solve(
         },
         {
             "nlp_solver": solver,
-            "return_status": return_status,
+            "return_status": str(return_status),
             "guess": description,
             "built": built,
             "variables": transcription.variable_count,
             "constraints": transcription.constraint_count,
         },
+        fixed_configurations,
+        stage,
     )
     return finish(solution, throw)
 
 
+def _merge(problem, free, free_configurations, fixed, fixed_configurations) -> list[np.ndarray]:
+    """Configurations of every agent (in problem order) from the free and fixed parts."""
+    merged: list = [None] * problem.size
+    for index, path in zip(free, free_configurations, strict=True):
+        merged[index] = path
+    for index, path in zip(fixed, fixed_configurations, strict=True):
+        merged[index] = path
+    return merged
+
+
+def _margins(problem, barriers, configurations) -> np.ndarray:
+    """``φ`` ``(n_barrier, M)`` of the given barrier interactions along trajectories."""
+    wanted = {id(item) for item in barriers}
+    margins = problem.evaluator(configurations)[1]
+    rows = [row for row, item in enumerate(problem.evaluator.barriers) if id(item) in wanted]
+    return margins[rows]
+
+
 def _assemble(
-    problem, transcription, times, configurations, controls, costates, barrier_multipliers, cost, status, iterations, timings, stats
+    problem, transcription, times, configurations, controls, costates, barrier_multipliers, cost, status,
+    iterations, timings, stats, fixed_configurations, stage,
 ) -> Solution:
     h = times[1] - times[0]
+    agents = transcription.layout.agents
+    everyone = _merge(problem, transcription.free, configurations, transcription.fixed, fixed_configurations)
     energies = {
-        agent.name: float(sum(h * agent.energy(u) for u in control))
-        for agent, control in zip(problem.agents, controls, strict=True)
+        agent.name: float(h * agent.energies(control).sum()) for agent, control in zip(agents, controls, strict=True)
     }
-    potentials = np.array([float(problem.potential_energy([path[k] for path in configurations])) for k in range(len(times))])
+    values, _ = problem.evaluator(everyone)
+    wanted = {id(item) for item in transcription.interactions}
+    rows = [row for row, item in enumerate(problem.evaluator.interactions) if id(item) in wanted]
+    potentials = values[rows].sum(axis=0) if rows else np.zeros(len(times))
     potential = float(h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
-    residual = boundary_residual(problem, configurations)
-    gap = _dynamics_gap(problem, configurations, controls, h)
+    residual = max(
+        boundary_residual_of(agents, configurations), _dynamics_gap(agents, configurations, controls, h)
+    )
     message = status.message
     if status is Status.CONVERGED:
-        margins = guess_margins(problem, configurations)
+        margins = _margins(problem, transcription.barriers, everyone)
         problems = []
         if not np.isfinite(cost):
             problems.append("the cost is not finite")
         if margins.size and float(margins.min()) <= 0:
             problems.append("a pair is closer than its safety distance at a knot")
-        # Feasibility is IPOPT's tol on the (scaled) constraints; 1e3 of slack covers scaling.
-        if max(residual, gap) > 1e3 * max(DEFAULT_TOLERANCE, 1e-9):
-            problems.append(f"constraint residual {max(residual, gap):.1e} is too large")
+        # IPOPT's tol bounds the scaled constraint violation; 1e3 of slack covers the scaling.
+        if residual > 1e3 * max(transcription_tolerance(transcription), 1e-9):
+            problems.append(f"constraint residual {residual:.1e} is too large")
         if problems:
             status = Status.NUMERICAL_ERROR
             message = status.message + " (" + "; ".join(problems) + ")"
     knots_multipliers = None
     if barrier_multipliers is not None and barrier_multipliers.size:
         knots_multipliers = np.vstack([np.zeros((1, barrier_multipliers.shape[1])), barrier_multipliers]).T
-    midpoints = times[:-1] + 0.5 * h
+    pairs = sorted({(item.first, item.second) for item in transcription.interactions})
+    stats = dict(stats)
+    stats["safety_distance"] = max(
+        (float(getattr(item.potential, "safety_distance", 0.0)) for item in transcription.barriers), default=0.0
+    )
     return Solution(
-        method="direct",
-        agent_names=problem.names,
-        group_names=[agent.group.name for agent in problem.agents],
+        method=stage,
+        agent_names=[agent.name for agent in agents],
+        group_names=[agent.group.name for agent in agents],
         times=times,
         configurations=configurations,
-        poses=poses_of(problem, configurations),
-        control_times=midpoints,
+        poses=poses_of(agents, configurations),
+        control_times=times[:-1] + 0.5 * h,
         controls=controls,
         costate_times=times[1:],
         costates=costates,
         cost=cost,
         energies=energies,
         potential=potential,
-        min_separation=separation_report(problem, times, configurations),
+        min_separation=separation_report(problem, times, everyone, pairs),
         status=status,
         message=message,
         iterations=iterations,
         timings=timings,
         intervals=len(times) - 1,
-        boundary_residual=max(residual, gap),
+        boundary_residual=residual,
         barrier_multipliers=knots_multipliers,
         stats=stats,
     )
 
 
-def _dynamics_gap(problem, configurations, controls, h) -> float:
+def transcription_tolerance(transcription: DirectTranscription) -> float:
+    return transcription.tolerance
+
+
+def _dynamics_gap(agents, configurations, controls, h) -> float:
+    """Largest entry of ``g_k exp(h u_k) - g_{k+1}`` over the knots."""
     worst = 0.0
-    for agent, path, control in zip(problem.agents, configurations, controls, strict=True):
-        group = agent.group
-        for k in range(len(control)):
-            predicted = path[k] @ np.asarray(group.exp(h * agent.algebra_element(control[k])), dtype=float)
-            worst = max(worst, float(np.abs(predicted - path[k + 1]).max()))
+    for agent, path, control in zip(agents, configurations, controls, strict=True):
+        steps = batch(agent.group).exp(h * control @ agent.actuation_matrix.T)
+        predicted = np.einsum("kij,kjl->kil", path[:-1], steps)
+        worst = max(worst, float(np.abs(predicted - path[1:]).max()))
     return worst
-
-
-def _failed_before_solving(problem, transcription, times, configurations, controls, description) -> Solution:
-    status = Status.GUESS_COLLIDES
-    costates = [np.zeros((len(times) - 1, agent.group.dimension)) for agent in problem.agents]
-    solution = _assemble(
-        problem, transcription, times, configurations, controls, costates, None, float("nan"), status, 0,
-        {"build_s": 0.0, "solve_s": 0.0, "total_s": 0.0}, {"guess": description},
-    )
-    solution.status = status
-    solution.message = status.message
-    return solution

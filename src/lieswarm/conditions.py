@@ -1,0 +1,325 @@
+"""The reduced necessary conditions (theory §5), for any group, actuation, metric and potential.
+
+For every agent ``i``::
+
+    ġ_i = g_i u_i,    μ̇_i = ad*_{u_i} μ_i + F_i,    u_i = M_i⁻¹ μ_i|𝔯,
+    (F_i)_a = d/dε|₀ V(..., g_i exp(ε E_a), ...)
+
+``F_i`` is computed by algorithmic differentiation (CasADi) through the same potential code the
+direct solver uses: since ``g ↦ g exp(εE_a)`` moves the linear coordinates ``q`` of ``g`` by
+``ε q(g E_a)`` to first order, ``F_i = R(g_i) ∇_{q_i} V`` with ``R[a, p] = <A_p, g_i E_a>``.
+
+The boundary-value state is ``y = [q_1, μ_1, ..., q_N, μ_N, c]`` where ``q_i`` are the linear
+coordinates of ``g_i`` (see :class:`~lieswarm.solvers._common.StateLayout`) and ``c`` is the
+running cost ``∫ (sum_i C_i + V)``, integrated alongside so that ``J = c(T)`` has the accuracy of
+the collocation. The boundary conditions are ``q_i(0) = q(g_i,start)``,
+``log(g_i,goal^{-1} g_i(T)) = 0`` (one equation per degree of freedom) and ``c(0) = 0``.
+
+Where the Proposition's splitting holds, :meth:`EulerPoincare.splitting_rhs` gives the same
+flow in the paper's ``(u, λ)`` variables (theory §5).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import cached_property
+
+import casadi
+import numpy as np
+
+from lieswarm.problem import FormationProblem
+from lieswarm.solvers._common import StateLayout
+
+__all__ = ["EulerPoincare"]
+
+
+class EulerPoincare:
+    """The Euler–Poincaré boundary-value problem of a (sub)problem, as CasADi functions.
+
+    Parameters
+    ----------
+    problem
+        The problem.
+    free
+        Agents whose conditions are solved (default: all). The others are given trajectories:
+        their coordinates enter as a time-dependent parameter (the prioritized mode), and only
+        interactions with a free agent count.
+    """
+
+    def __init__(self, problem: FormationProblem, free: Sequence[int] | None = None):
+        self.problem = problem
+        self.free = tuple(range(problem.size)) if free is None else tuple(free)
+        self.fixed = tuple(index for index in range(problem.size) if index not in self.free)
+        self.layout = StateLayout(problem, self.free)
+        self.fixed_layout = StateLayout(problem, self.fixed)
+        self.interactions = tuple(
+            item for item in problem.interactions if item.first in self.free or item.second in self.free
+        )
+        self.barriers = tuple(item for item in self.interactions if item.potential.is_barrier)
+        self.state_slices: list[slice] = []
+        self.costate_slices: list[slice] = []
+        offset = 0
+        for agent in self.layout.agents:
+            size = agent.group.coordinate_basis.shape[0]
+            self.state_slices.append(slice(offset, offset + size))
+            offset += size
+            self.costate_slices.append(slice(offset, offset + agent.group.dimension))
+            offset += agent.group.dimension
+        self.cost_index = offset
+        self.size = offset + 1
+        self.n_fixed = self.fixed_layout.state_size
+        self._build()
+
+    # --- symbolic construction -----------------------------------------------------------------
+    def _as_layout_state(self, position: int, coordinates):
+        # StateLayout.matrix reads its own slice of a stacked vector: build that vector.
+        stacked = casadi.SX.zeros(self.layout.state_size)
+        stacked[self.layout.state_slices[position]] = coordinates
+        return stacked
+
+    def potential(self, configurations):
+        total = 0
+        for item in self.interactions:
+            total = total + item.potential.value(
+                configurations[item.first],
+                configurations[item.second],
+                self.problem.agents[item.first].group,
+                self.problem.agents[item.second].group,
+            )
+        return total
+
+    def _build(self) -> None:
+        y = casadi.SX.sym("y", self.size)
+        fixed = casadi.SX.sym("fixed", self.n_fixed)
+        configurations: list = [None] * self.problem.size
+        coordinate_symbols = []
+        for position, index in enumerate(self.free):
+            coordinates = y[self.state_slices[position]]
+            coordinate_symbols.append(coordinates)
+            configurations[index] = self.layout.matrix(position, self._as_layout_state(position, coordinates))
+        for position, matrix in enumerate(self.fixed_layout.matrices(fixed)):
+            configurations[self.fixed[position]] = matrix
+        potential = self.potential(configurations)
+        margins = [
+            item.potential.margin(
+                configurations[item.first],
+                configurations[item.second],
+                self.problem.agents[item.first].group,
+                self.problem.agents[item.second].group,
+            )
+            for item in self.barriers
+        ]
+        derivative = []
+        kinetic = 0
+        controls = []
+        forces = []
+        for position, index in enumerate(self.free):
+            agent = self.problem.agents[index]
+            group = agent.group
+            g = configurations[index]
+            mu = y[self.costate_slices[position]]
+            actuated = list(agent.actuated)
+            u = casadi.solve(casadi.DM(agent.metric_matrix), casadi.vertcat(*[mu[a] for a in actuated]))
+            xi = agent.algebra_element(u)
+            controls.append(u)
+            kinetic = kinetic + agent.energy(u)
+            # ġ = g û  ⇒  q̇ = q(g û) - q(0): coordinates are linear in g - I.
+            g_dot = casadi.mtimes(g, group.hat(xi))
+            q_dot = casadi.mtimes(casadi.DM(self.layout._coordinates[position]), casadi.vec(g_dot.T))
+            # F_i = R(g_i) ∇_{q_i} V, R[a, p] = <A_p, g E_a> (the left-trivialised differential).
+            gradient = casadi.gradient(potential, coordinate_symbols[position])
+            rows = casadi.vertcat(
+                *[
+                    casadi.mtimes(casadi.DM(self.layout._coordinates[position]), casadi.vec(casadi.mtimes(g, casadi.DM(basis)).T)).T
+                    for basis in group.basis
+                ]
+            )
+            force = casadi.mtimes(rows, gradient)
+            forces.append(force)
+            mu_dot = group.algebra.ad_star(xi, mu) + force
+            derivative += [q_dot, mu_dot]
+        running_cost = kinetic + potential
+        derivative.append(running_cost)
+        rhs = casadi.vertcat(*derivative)
+        margin_vector = casadi.vertcat(*margins) if margins else casadi.SX(0, 1)
+        self.rhs_function = casadi.Function("ep_rhs", [y, fixed], [rhs, margin_vector], ["y", "fixed"], ["ydot", "margin"])
+        self.jacobian_function = casadi.Function("ep_jac", [y, fixed], [casadi.jacobian(rhs, y)], ["y", "fixed"], ["jac"])
+        self.hamiltonian_function = casadi.Function(
+            "ep_hamiltonian", [y, fixed], [kinetic - potential, kinetic, potential], ["y", "fixed"], ["H", "kinetic", "V"]
+        )
+        self.controls_function = casadi.Function("ep_controls", [y], [casadi.vertcat(*controls)], ["y"], ["u"])
+        self.forces_function = casadi.Function("ep_forces", [y, fixed], [casadi.vertcat(*forces)], ["y", "fixed"], ["F"])
+
+        ya = casadi.SX.sym("ya", self.size)
+        yb = casadi.SX.sym("yb", self.size)
+        start = casadi.SX.sym("start", self.layout.state_size)
+        goal = casadi.SX.sym("goal", self.layout.state_size)
+        residual = []
+        for position, index in enumerate(self.free):
+            group = self.problem.agents[index].group
+            residual.append(ya[self.state_slices[position]] - start[self.layout.state_slices[position]])
+        for position, index in enumerate(self.free):
+            group = self.problem.agents[index].group
+            g_end = self.layout.matrix(position, self._as_layout_state(position, yb[self.state_slices[position]]))
+            g_goal = self.layout.matrix(position, goal)
+            residual.append(group.log(group.between(g_goal, g_end)))
+        residual.append(ya[self.cost_index])
+        residual = casadi.vertcat(*residual)
+        self.bc_function = casadi.Function(
+            "ep_bc",
+            [ya, yb, start, goal],
+            [residual, casadi.jacobian(residual, ya), casadi.jacobian(residual, yb)],
+            ["ya", "yb", "start", "goal"],
+            ["residual", "d_ya", "d_yb"],
+        )
+        self._maps: dict[tuple[str, int], casadi.Function] = {}
+
+    # --- numeric evaluation on many points ---------------------------------------------------------
+    def _mapped(self, name: str, function: casadi.Function, count: int) -> casadi.Function:
+        key = (name, count)
+        if key not in self._maps:
+            if len(self._maps) > 64:
+                self._maps.clear()
+            self._maps[key] = function.map(count, "serial")
+        return self._maps[key]
+
+    def evaluate(self, y: np.ndarray, fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``ẏ`` ``(n, m)`` and margins ``(n_barrier, m)`` at ``m`` points ``y`` ``(n, m)``."""
+        count = y.shape[1]
+        fixed = np.zeros((self.n_fixed, count)) if fixed is None else fixed
+        derivative, margins = self._mapped("rhs", self.rhs_function, count)(y, fixed)
+        return np.asarray(derivative), np.asarray(margins).reshape(len(self.barriers), count)
+
+    def jacobian(self, y: np.ndarray, fixed: np.ndarray | None = None) -> np.ndarray:
+        """``∂ẏ/∂y`` as ``(n, n, m)``, the layout ``solve_bvp`` expects."""
+        count = y.shape[1]
+        fixed = np.zeros((self.n_fixed, count)) if fixed is None else fixed
+        stacked = np.asarray(self._mapped("jac", self.jacobian_function, count)(y, fixed))
+        return stacked.reshape(self.size, count, self.size).transpose(0, 2, 1)
+
+    def hamiltonian(self, y: np.ndarray, fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``H = sum C - V``, ``sum C`` and ``V`` at ``m`` points."""
+        count = y.shape[1]
+        fixed = np.zeros((self.n_fixed, count)) if fixed is None else fixed
+        values = self._mapped("hamiltonian", self.hamiltonian_function, count)(y, fixed)
+        return tuple(np.asarray(value).ravel() for value in values)
+
+    def controls(self, y: np.ndarray) -> list[np.ndarray]:
+        """Per free agent, controls ``(m_points, m_i)``."""
+        stacked = np.asarray(self._mapped("controls", self.controls_function, y.shape[1])(y))
+        result, offset = [], 0
+        for agent in self.layout.agents:
+            result.append(stacked[offset : offset + agent.control_dimension].T)
+            offset += agent.control_dimension
+        return result
+
+    def boundary(self, ya: np.ndarray, yb: np.ndarray, problem: FormationProblem | None = None):
+        """Residual and its Jacobians with respect to ``y(0)`` and ``y(T)``."""
+        problem = problem or self.problem
+        start = self.layout.stack_states([problem.agents[index].start for index in self.free])
+        goal = self.layout.stack_states([problem.agents[index].goal for index in self.free])
+        residual, d_ya, d_yb = self.bc_function(ya, yb, start, goal)
+        return np.asarray(residual).ravel(), np.asarray(d_ya), np.asarray(d_yb)
+
+    # --- conversions -----------------------------------------------------------------------------------
+    def stack(self, configurations: Sequence[np.ndarray], costates: Sequence[np.ndarray], cost: np.ndarray) -> np.ndarray:
+        """``y`` ``(n, m)`` from per-agent configurations ``(m, N, N)``, costates ``(m, n_i)`` and ``c``."""
+        count = cost.shape[0]
+        y = np.zeros((self.size, count))
+        for position in range(len(self.free)):
+            for k in range(count):
+                y[self.state_slices[position], k] = np.asarray(
+                    self.layout.coordinates(position, configurations[position][k]), dtype=float
+                ).ravel()
+            y[self.costate_slices[position]] = np.asarray(costates[position]).T
+        y[self.cost_index] = cost
+        return y
+
+    def configurations(self, y: np.ndarray) -> list[np.ndarray]:
+        """Per free agent, matrices ``(m, N, N)`` from ``y`` ``(n, m)``."""
+        result = []
+        for position, agent in enumerate(self.layout.agents):
+            basis = agent.group.coordinate_basis
+            coordinates = y[self.state_slices[position]]
+            result.append(np.eye(agent.group.matrix_size)[None] + np.einsum("pm,pij->mij", coordinates, basis))
+        return result
+
+    def fixed_layout_matrices(self, fixed: np.ndarray) -> list[np.ndarray]:
+        """Per fixed agent, matrices ``(m, N, N)`` from their coordinates ``(n_fixed, m)``."""
+        result = []
+        for position, agent in enumerate(self.fixed_layout.agents):
+            coordinates = fixed[self.fixed_layout.state_slices[position]]
+            basis = agent.group.coordinate_basis
+            result.append(np.eye(agent.group.matrix_size)[None] + np.einsum("pm,pij->mij", coordinates, basis))
+        return result
+
+    def costates(self, y: np.ndarray) -> list[np.ndarray]:
+        return [y[part].T for part in self.costate_slices]
+
+    @cached_property
+    def splitting_holds(self) -> bool:
+        return all(agent.splitting.holds for agent in self.layout.agents)
+
+    def splitting_rhs(self) -> casadi.Function:
+        """The same flow in the paper's variables ``[q_i, u_i, λ_i]`` (theory §5, splitting form).
+
+        ``M u̇ = (ad*_u λ)|𝔯 + F|𝔯``, ``λ̇ = (ad*_u M u)|𝔰 + F|𝔰``. Raises ``ValueError`` when the
+        splitting does not hold for some agent.
+        """
+        if not self.splitting_holds:
+            failing = [agent.name for agent in self.layout.agents if not agent.splitting.holds]
+            raise ValueError(f"the Proposition's splitting does not hold for agents {failing}")
+        z = casadi.SX.sym("z", self.size)
+        fixed = casadi.SX.sym("fixed", self.n_fixed)
+        # Map (q, u, λ) to (q, μ) and reuse the general right-hand side for F and ġ.
+        mu_state = casadi.SX(z)
+        pieces = []
+        for position, index in enumerate(self.free):
+            agent = self.problem.agents[index]
+            actuated = list(agent.actuated)
+            unactuated = [a for a in range(agent.group.dimension) if a not in actuated]
+            block = z[self.costate_slices[position]]
+            u = block[: len(actuated)]
+            lam = block[len(actuated) :]
+            mu = casadi.SX.zeros(agent.group.dimension)
+            momentum = casadi.mtimes(casadi.DM(agent.metric_matrix), u)
+            for k, a in enumerate(actuated):
+                mu[a] = momentum[k]
+            for k, a in enumerate(unactuated):
+                mu[a] = lam[k]
+            mu_state[self.costate_slices[position]] = mu
+            pieces.append((agent, actuated, unactuated, u, lam, momentum))
+        general, _ = self.rhs_function(mu_state, fixed)
+        forces = self.forces_function(mu_state, fixed)
+        derivative = casadi.SX(general)
+        offset = 0
+        for position, (agent, actuated, unactuated, u, lam, momentum) in enumerate(pieces):
+            algebra = agent.group.algebra
+            xi = agent.algebra_element(u)
+            force = forces[offset : offset + agent.group.dimension]
+            offset += agent.group.dimension
+            lam_full = casadi.SX.zeros(agent.group.dimension)
+            for k, a in enumerate(unactuated):
+                lam_full[a] = lam[k]
+            momentum_full = casadi.SX.zeros(agent.group.dimension)
+            for k, a in enumerate(actuated):
+                momentum_full[a] = momentum[k]
+            ad_lam = algebra.ad_star(xi, lam_full)
+            ad_momentum = algebra.ad_star(xi, momentum_full)
+            u_dot = casadi.solve(
+                casadi.DM(agent.metric_matrix), casadi.vertcat(*[ad_lam[a] + force[a] for a in actuated])
+            )
+            lam_dot = casadi.vertcat(*[ad_momentum[a] + force[a] for a in unactuated])
+            derivative[self.costate_slices[position]] = casadi.vertcat(u_dot, lam_dot)
+        return casadi.Function("ep_splitting_rhs", [z, fixed], [derivative], ["z", "fixed"], ["zdot"])
+
+    def to_splitting_state(self, y: np.ndarray) -> np.ndarray:
+        """``[q, μ] -> [q, u, λ]`` for every free agent (points as columns)."""
+        z = np.array(y, dtype=float, copy=True)
+        for position, agent in enumerate(self.layout.agents):
+            actuated = list(agent.actuated)
+            unactuated = [a for a in range(agent.group.dimension) if a not in actuated]
+            mu = y[self.costate_slices[position]]
+            u = np.linalg.solve(agent.metric_matrix, mu[actuated])
+            z[self.costate_slices[position]] = np.vstack([u, mu[unactuated]])
+        return z

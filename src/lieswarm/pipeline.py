@@ -1,0 +1,114 @@
+"""One entry point for every method: what the command line and the Python API both call."""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lieswarm.problem import FormationProblem
+from lieswarm.solution import Solution
+from lieswarm.solvers._common import ProgressCallback
+
+__all__ = ["METHODS", "solve", "write_outputs"]
+
+METHODS = ("direct", "indirect", "prioritized")
+
+
+def solve(
+    problem: FormationProblem,
+    *,
+    method: str = "indirect",
+    intervals: int = 200,
+    solver: str = "ipopt",
+    tolerance: float | None = None,
+    priority: list[str] | None = None,
+    explore: int | None = None,
+    callback: ProgressCallback | None = None,
+    throw: bool = False,
+) -> Solution:
+    """Solve ``problem`` with ``method`` (``"direct"``, ``"indirect"`` or ``"prioritized"``).
+
+    ``indirect`` runs the direct method, refines it with the boundary-value solver and
+    certifies the result; ``prioritized`` plans agents one at a time (theory §7), each
+    refined and certified. ``priority`` lists agent names in planning order (default: the
+    last agent first). The solution's ``timings["total_s"]`` covers building and solving.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    problem.check()
+    started = time.perf_counter()
+    options: dict[str, Any] = {"intervals": intervals, "solver": solver, "callback": callback, "throw": throw}
+    if tolerance is not None:
+        options["tolerance"] = tolerance
+    if method == "direct":
+        from lieswarm.solvers import direct
+
+        solution = direct.solve(problem, **options)
+    elif method == "indirect":
+        from lieswarm.solvers import indirect
+
+        solution = indirect.solve(problem, **options)
+    else:
+        from lieswarm.solvers import prioritized
+
+        order = None
+        if priority is not None:
+            order = [problem.index(name) for name in priority]
+        solution = prioritized.solve(problem, order=order, **options)
+    solution.timings["wall_s"] = time.perf_counter() - started
+    return solution
+
+
+def write_outputs(solution: Solution, directory: str | Path, scenario_name: str, extra: dict | None = None) -> dict:
+    """Write ``summary.json``, ``trajectory.csv`` and ``solution.npz`` into ``directory``.
+
+    Returns the summary written.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    summary = {"scenario": scenario_name}
+    summary.update(solution.summary())
+    summary["solve_time_s"] = float(solution.timings.get("wall_s", solution.timings.get("total_s", float("nan"))))
+    summary["nlp_solver"] = solution.stats.get("nlp_solver")
+    summary.update(extra or {})
+    (directory / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    write_trajectory_csv(solution, directory / "trajectory.csv")
+    solution.save(directory / "solution.npz")
+    return summary
+
+
+def write_trajectory_csv(solution: Solution, path: Path) -> None:
+    """One row per (t, agent): pose coordinates and controls.
+
+    Direct solutions hold constant controls on each interval; the row at a knot carries the
+    control of the interval that starts there (the last knot repeats the last interval's).
+    """
+    from lieswarm.groups import GROUPS
+
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        labels = []
+        for name in dict.fromkeys(solution.group_names):
+            group_type = GROUPS.get(name)
+            labels.append(group_type.pose_labels if group_type else None)
+        width = max(control.shape[1] for control in solution.controls)
+        pose_width = max(poses.shape[1] for poses in solution.poses)
+        pose_header = list(labels[0]) if len(labels) == 1 and labels[0] else [f"q{i}" for i in range(pose_width)]
+        writer.writerow(["t", "agent", *pose_header, *[f"u{i + 1}" for i in range(width)]])
+        for index, name in enumerate(solution.agent_names):
+            poses = solution.poses[index]
+            controls = solution.controls[index]
+            for k, t in enumerate(solution.times):
+                if solution.control_times.shape[0] == solution.times.shape[0]:
+                    control = controls[k]
+                else:
+                    control = controls[min(k, controls.shape[0] - 1)]
+                writer.writerow(
+                    [f"{t:.12g}", name, *[f"{value:.12g}" for value in poses[k]],
+                     *[f"{value:.12g}" for value in np.pad(control, (0, width - control.size), constant_values=np.nan)]]
+                )

@@ -1,0 +1,359 @@
+"""The indirect method: the Euler–Poincaré boundary-value problem, solved with ``solve_bvp``.
+
+The default pipeline for ``method = "indirect"`` is:
+
+1. the direct method at ``K`` intervals, then at ``2K`` warm-started from it (the pair gives
+   the Richardson extrapolation ``(4 J(2K) - J(K)) / 3`` of the cost, theory §6);
+2. ``scipy.integrate.solve_bvp`` on the conditions of :mod:`lieswarm.conditions`, with the exact
+   Jacobians of the right-hand side and of the boundary conditions, warm-started from the
+   ``2K`` solution: configurations from its knots, costates from its NLP multipliers (theory §8);
+3. the certificate: collocation residual, boundary residual on the group, Hamiltonian drift,
+   direct/indirect agreement and the continuous minimum separation, each against the
+   tolerance in :data:`CERTIFICATE_TOLERANCES`.
+
+A failure of step 2 or 3 keeps the direct solution, says what failed and never reports the
+direct answer as certified.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import scipy.integrate
+
+from lieswarm.conditions import EulerPoincare
+from lieswarm.problem import FormationProblem
+from lieswarm.solution import Certificate, Solution, Status
+from lieswarm.solvers import direct
+from lieswarm.solvers._common import ProgressCallback, boundary_residual_of, finish, poses_of, separation_report
+
+__all__ = ["CERTIFICATE_TOLERANCES", "refine", "solve"]
+
+#: What ``certified`` requires. ``bvp_residual``: solve_bvp is run at BVP_TOLERANCE (1e-8), so its
+#: largest relative residual is at most ~1e-8; 1e-6 leaves room for the mesh's last refinement.
+#: ``boundary_residual``: the collocation system satisfies the conditions to ~1e-12; 1e-8 is well
+#: above roundoff. ``hamiltonian_drift``: H was seen constant to 4e-11 (theory §6); a drift above
+#: 1e-6 means the trajectory is not an extremal to solver accuracy. ``direct_indirect_gap``:
+#: Richardson extrapolation of K and 2K agreed to 1e-7 (theory §6); 1e-5 allows coarser grids.
+#: ``min_margin``: every pair must stay outside its safety distance (φ > 0) along the continuous
+#: solution.
+CERTIFICATE_TOLERANCES = {
+    "bvp_residual": 1e-6,
+    "boundary_residual": 1e-8,
+    "hamiltonian_drift": 1e-6,
+    "direct_indirect_gap": 1e-5,
+    "min_margin": 0.0,
+}
+
+# solve_bvp's relative residual tolerance and the boundary-condition tolerance.
+BVP_TOLERANCE = 1e-8
+BC_TOLERANCE = 1e-11
+
+
+class _LeftDomain(RuntimeError):
+    """An iterate of the collocation left the barriers' domain (φ ≤ 0 somewhere)."""
+
+
+def _initial_costates(solution: Solution) -> list[np.ndarray]:
+    """Costates at every knot: the direct costate sits at knots 1..K (theory §8); knot 0 is
+    extrapolated linearly."""
+    result = []
+    for mu in solution.costates:
+        if mu.shape[0] >= 2:
+            first = 2 * mu[0] - mu[1]
+        else:
+            first = mu[0]
+        result.append(np.vstack([first, mu]))
+    return result
+
+
+def _running_cost(problem: FormationProblem, conditions: EulerPoincare, solution: Solution, fixed: np.ndarray | None) -> np.ndarray:
+    """``c(t_k)`` along a direct solution: cumulative energy plus trapezoid potential."""
+    times = solution.times
+    h = np.diff(times)
+    agents = conditions.layout.agents
+    kinetic = sum(agent.energies(control) for agent, control in zip(agents, solution.controls, strict=True))
+    y_probe = conditions.stack(solution.configurations, _initial_costates(solution), np.zeros(len(times)))
+    _, _, potential = conditions.hamiltonian(y_probe, fixed)
+    increments = h * kinetic + 0.5 * h * (potential[:-1] + potential[1:])
+    return np.concatenate([[0.0], np.cumsum(increments)])
+
+
+def refine(
+    problem: FormationProblem,
+    warm: Solution,
+    *,
+    free: Sequence[int] | None = None,
+    fixed: Callable[[np.ndarray], np.ndarray] | None = None,
+    tolerance: float = BVP_TOLERANCE,
+    max_nodes: int = 200000,
+) -> tuple[Solution, object]:
+    """Solve the boundary-value problem from the direct solution ``warm``.
+
+    Parameters
+    ----------
+    free
+        Agents solved (default: all); with ``fixed``, a function ``t (m,) -> (n_fixed, m)``
+        giving the other agents' coordinates, for the prioritized mode.
+
+    Returns
+    -------
+    (Solution, scipy result)
+        The solution on the BVP's final mesh; its status says whether the BVP converged.
+    """
+    started = time.perf_counter()
+    conditions = EulerPoincare(problem, free)
+    if conditions.n_fixed and fixed is None:
+        raise ValueError("fixed: expected the trajectories of the agents that are not free")
+
+    def fixed_at(t):
+        if fixed is None:
+            return None
+        return np.asarray(fixed(np.atleast_1d(t)), dtype=float).reshape(conditions.n_fixed, -1)
+
+    fixed_warm = fixed_at(warm.times)
+    y0 = conditions.stack(warm.configurations, _initial_costates(warm), _running_cost(problem, conditions, warm, fixed_warm))
+
+    def fun(t, y):
+        derivative, margins = conditions.evaluate(y, fixed_at(t))
+        if margins.size and (not np.all(np.isfinite(margins)) or margins.min() <= 0):
+            raise _LeftDomain
+        return derivative
+
+    def fun_jac(t, y):
+        return conditions.jacobian(y, fixed_at(t))
+
+    def bc(ya, yb):
+        return conditions.boundary(ya, yb, problem)[0]
+
+    def bc_jac(ya, yb):
+        _, d_ya, d_yb = conditions.boundary(ya, yb, problem)
+        return d_ya, d_yb
+
+    status = Status.CONVERGED
+    result = None
+    try:
+        result = scipy.integrate.solve_bvp(
+            fun, bc, warm.times, y0, fun_jac=fun_jac, bc_jac=bc_jac, tol=tolerance,
+            max_nodes=max_nodes, bc_tol=BC_TOLERANCE,
+        )
+        if result.status == 1:
+            status = Status.BVP_MESH_LIMIT
+        elif result.status == 2:
+            status = Status.BVP_SINGULAR
+        elif result.status != 0:
+            status = Status.NUMERICAL_ERROR
+    except _LeftDomain:
+        status = Status.LEFT_BARRIER_DOMAIN
+    elapsed = time.perf_counter() - started
+    if result is None or status is Status.LEFT_BARRIER_DOMAIN:
+        failed = _copy_with_status(warm, status)
+        failed.timings = dict(warm.timings, bvp_s=elapsed)
+        return failed, result
+    solution = _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed)
+    return solution, result
+
+
+def _copy_with_status(solution: Solution, status: Status) -> Solution:
+    from dataclasses import replace
+
+    return replace(solution, status=status, message=status.message, certificate=None)
+
+
+def _dense_times(result, factor: int = 8) -> np.ndarray:
+    """The BVP mesh with ``factor - 1`` extra points in every interval."""
+    mesh = result.x
+    fractions = np.linspace(0.0, 1.0, factor, endpoint=False)
+    inner = (mesh[:-1, None] + np.diff(mesh)[:, None] * fractions[None, :]).ravel()
+    return np.concatenate([inner, mesh[-1:]])
+
+
+def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -> Solution:
+    mesh = result.x
+    y = result.y
+    agents = conditions.layout.agents
+    configurations = conditions.configurations(y)
+    controls = conditions.controls(y)
+    # Energies by Simpson's rule on a dense sample of the interpolant (error O(h⁴) ≪ 1e-10).
+    dense = _dense_times(result)
+    y_dense = result.sol(dense)
+    dense_controls = conditions.controls(y_dense)
+    energies = {
+        agent.name: float(scipy.integrate.simpson(agent.energies(control), x=dense))
+        for agent, control in zip(agents, dense_controls, strict=True)
+    }
+    cost = float(y[conditions.cost_index, -1])
+    potential = cost - float(sum(energies.values()))
+    dense_configurations = conditions.configurations(y_dense)
+    everyone: list = [None] * problem.size
+    for position, index in enumerate(conditions.free):
+        everyone[index] = dense_configurations[position]
+    fixed_dense = fixed_at(dense)
+    if conditions.fixed:
+        for position, matrices in enumerate(conditions.fixed_layout_matrices(fixed_dense)):
+            everyone[conditions.fixed[position]] = matrices
+    pairs = sorted({(item.first, item.second) for item in conditions.interactions})
+    hamiltonian, _, _ = conditions.hamiltonian(y_dense, fixed_dense)
+    return Solution(
+        method="indirect",
+        agent_names=[agent.name for agent in agents],
+        group_names=[agent.group.name for agent in agents],
+        times=mesh,
+        configurations=configurations,
+        poses=poses_of(agents, configurations),
+        control_times=mesh,
+        controls=controls,
+        costate_times=mesh,
+        costates=conditions.costates(y),
+        cost=cost,
+        energies=energies,
+        potential=potential,
+        min_separation=separation_report(problem, dense, everyone, pairs),
+        status=status,
+        message=status.message,
+        iterations=int(getattr(result, "niter", 0)),
+        timings={"bvp_s": elapsed},
+        intervals=len(mesh) - 1,
+        boundary_residual=boundary_residual_of(agents, configurations),
+        stats={
+            "bvp_status": int(result.status),
+            "bvp_message": str(result.message),
+            "mesh_nodes": int(len(mesh)),
+            "bvp_max_rms_residual": float(np.max(result.rms_residuals)) if len(result.rms_residuals) else 0.0,
+            "hamiltonian": hamiltonian[:: max(len(hamiltonian) // 400, 1)].tolist(),
+            "safety_distance": max(
+                (float(getattr(item.potential, "safety_distance", 0.0)) for item in conditions.barriers), default=0.0
+            ),
+        },
+    )
+
+
+def certify(
+    problem: FormationProblem,
+    conditions: EulerPoincare,
+    result,
+    indirect_solution: Solution,
+    coarse: Solution,
+    fine: Solution,
+    fixed_at: Callable | None = None,
+) -> Certificate:
+    """The evidence of theory §6 for an indirect solution, against :data:`CERTIFICATE_TOLERANCES`."""
+    fixed_at = fixed_at or (lambda t: None)
+    dense = _dense_times(result, 16)
+    y_dense = result.sol(dense)
+    fixed_dense = fixed_at(dense)
+    hamiltonian, _, _ = conditions.hamiltonian(y_dense, fixed_dense)
+    drift = float(np.max(np.abs(hamiltonian - hamiltonian[0])) / max(1.0, abs(hamiltonian[0])))
+    _, margins = conditions.evaluate(y_dense, fixed_dense)
+    min_margin = float(margins.min()) if margins.size else float("inf")
+    separation = min(
+        (entry["distance"] for entry in indirect_solution.min_separation.values()), default=float("inf")
+    )
+    residual = conditions.boundary(result.y[:, 0], result.y[:, -1], problem)[0]
+    extrapolated = (4.0 * fine.cost - coarse.cost) / 3.0
+    gap = abs(extrapolated - indirect_solution.cost) / max(abs(indirect_solution.cost), 1e-300)
+    figures = {
+        "bvp_residual": float(np.max(result.rms_residuals)) if len(result.rms_residuals) else 0.0,
+        "boundary_residual": float(np.max(np.abs(residual))),
+        "hamiltonian_drift": drift,
+        "direct_indirect_gap": float(gap),
+    }
+    failures = []
+    for name, value in figures.items():
+        limit = CERTIFICATE_TOLERANCES[name]
+        if not (value <= limit):
+            failures.append(f"{name} {value:.2e} > {limit:.0e}")
+    if not (min_margin > CERTIFICATE_TOLERANCES["min_margin"]):
+        failures.append(f"min_margin {min_margin:.3e} <= 0: a pair comes closer than its safety distance")
+    return Certificate(
+        bvp_residual=figures["bvp_residual"],
+        boundary_residual=figures["boundary_residual"],
+        hamiltonian_drift=drift,
+        direct_cost=float(coarse.cost),
+        direct_cost_extrapolated=float(extrapolated),
+        indirect_cost=float(indirect_solution.cost),
+        direct_indirect_gap=float(gap),
+        min_separation=float(separation),
+        min_margin=min_margin,
+        tolerances=dict(CERTIFICATE_TOLERANCES),
+        failures=failures,
+    )
+
+
+def solve(
+    problem: FormationProblem,
+    *,
+    intervals: int = 200,
+    solver: str = "ipopt",
+    tolerance: float = direct.DEFAULT_TOLERANCE,
+    callback: ProgressCallback | None = None,
+    throw: bool = False,
+    warm_start: Solution | None = None,
+    guess=None,
+) -> Solution:
+    """Direct solve, indirect refinement and certificate (the module docstring's pipeline).
+
+    Returns the certified indirect solution (``method="indirect"``), or, when the indirect
+    stage fails, the direct solution at ``2K`` with ``certificate=None`` (or a failing one), a
+    status that says what failed and a message that suggests a fix. ``solution.stages`` holds
+    the ``direct`` solutions at ``K`` and ``2K``.
+    """
+    problem.check()
+    started = time.perf_counter()
+    coarse = direct.solve(
+        problem, intervals=intervals, solver=solver, tolerance=tolerance, callback=callback,
+        warm_start=warm_start, guess=guess,
+    )
+    if not coarse.converged:
+        coarse.message = f"the direct stage failed, so the indirect stage was not attempted: {coarse.message}"
+        return finish(coarse, throw)
+    fine = direct.solve(problem, intervals=2 * intervals, solver=solver, tolerance=tolerance, warm_start=coarse, callback=callback)
+    if not fine.converged:
+        fine.message = f"the direct solve at 2K = {2 * intervals} failed: {fine.message}"
+        fine.stages = {"direct": coarse}
+        return finish(fine, throw)
+    return finish(_refine_and_certify(problem, coarse, fine, started), throw)
+
+
+def _refine_and_certify(problem, coarse, fine, started, free=None, fixed=None) -> Solution:
+    from dataclasses import replace
+
+    solution, result = refine(problem, fine, free=free, fixed=fixed)
+    stages = {"direct": coarse, "direct_2K": fine}
+    if not solution.converged or result is None:
+        fallback = replace(
+            fine,
+            status=solution.status,
+            message=(
+                f"indirect stage failed ({solution.status.value}): {solution.status.message}. "
+                "The direct solution at 2K is returned, not certified."
+            ),
+            certificate=None,
+            stages=stages,
+        )
+        fallback.timings = dict(fine.timings, total_s=time.perf_counter() - started)
+        return fallback
+    conditions = EulerPoincare(problem, free)
+
+    def fixed_at(t):
+        if fixed is None:
+            return None
+        return np.asarray(fixed(np.atleast_1d(t)), dtype=float).reshape(conditions.n_fixed, -1)
+
+    certificate = certify(problem, conditions, result, solution, coarse, fine, fixed_at)
+    solution.certificate = certificate
+    solution.stages = stages
+    if not certificate.certified:
+        solution.status = Status.NOT_CERTIFIED
+        solution.message = Status.NOT_CERTIFIED.message + ": " + "; ".join(certificate.failures)
+    solution.iterations = coarse.iterations + fine.iterations + solution.iterations
+    solution.timings = {
+        "direct_s": coarse.timings.get("total_s", 0.0),
+        "direct_2K_s": fine.timings.get("total_s", 0.0),
+        "bvp_s": solution.timings.get("bvp_s", 0.0),
+        "total_s": time.perf_counter() - started,
+    }
+    solution.stats["nlp_solver"] = coarse.stats.get("nlp_solver")
+    return solution
