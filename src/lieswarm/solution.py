@@ -246,7 +246,7 @@ class Solution:
             stage_arrays = stage._to_arrays()
             for key, value in stage_arrays.items():
                 arrays[f"stage.{stage_name}.{key}"] = value
-        np.savez_compressed(Path(path), **arrays)
+        np.savez_compressed(path if hasattr(path, "write") else Path(path), **arrays)
 
     def _to_arrays(self) -> dict[str, np.ndarray]:
         import io

@@ -341,6 +341,21 @@ class DirectTranscription:
                     margins.append(margin)
             total = total + value
         margin_vector = casadi.vertcat(*margins) - floors if margins else casadi.SX(0, 1)
+        # F_i = R(g_i) ∇_{q_i} V at a knot (theory §5): for the costate estimate of theory §8.
+        forces = []
+        for index, agent in enumerate(layout.agents):
+            coordinates = x[layout.state_slices[index]]
+            rows = casadi.vertcat(
+                *[
+                    casadi.mtimes(
+                        casadi.DM(layout._coordinates[index]),
+                        casadi.vec(casadi.mtimes(free_configurations[index], casadi.DM(basis)).T),
+                    ).T
+                    for basis in agent.group.basis
+                ]
+            )
+            forces.append(casadi.mtimes(rows, casadi.gradient(total, coordinates)))
+        self.force_function = casadi.Function("knot_forces", [x, p, fixed_state], [casadi.vertcat(*forces)])
         stage = casadi.Function(
             "stage",
             [z, weight, p, fixed_state],
@@ -687,17 +702,26 @@ def _costate_to_multipliers(layout: StateLayout, states_next: np.ndarray, costat
     return multipliers
 
 
-def _multipliers_to_costate(layout: StateLayout, states: np.ndarray, gap_multipliers: np.ndarray) -> list[np.ndarray]:
-    """μ_a(t_{k+1}) = <λ_k, q(g_{k+1} E_a)>: the body-frame costate at the knots (theory §8).
+def _multipliers_to_costate(
+    layout: StateLayout, states: np.ndarray, gap_multipliers: np.ndarray, forces: np.ndarray, h: float
+) -> list[np.ndarray]:
+    """The body-frame costate at knots 1..K from the gap multipliers (theory §8).
 
-    Stationarity in ``u_k`` gives ``M u_k = dexp_{-h u_k}^T μ(t_{k+1})``, so this estimate sits
-    at knot ``k+1``; IPOPT's convention ``L = f + λᵀ g`` with ``g = q_{k+1} - q(g_k exp(h u_k))``
-    makes the sign positive (checked against ``μ|r ≈ M u``).
+    ``μ̃_{k+1,a} = <λ_k, q(g_{k+1} E_a)>``: stationarity in ``u_k`` gives
+    ``M u_k = dexp_{-h u_k}^T μ̃_{k+1}``; IPOPT's convention ``L = f + λᵀ g`` with
+    ``g = q_{k+1} - q(g_k exp(h u_k))`` makes the sign positive. The trapezoid rule applies the
+    potential as an impulse ``h F`` at each knot, and ``μ̃_{k+1}`` is the costate just before
+    it: adding half the impulse, ``μ(t_{k+1}) ≈ μ̃_{k+1} + (h/2) F(g_{k+1})``, makes the estimate
+    second order (the tests check ``μ|r`` against ``M u`` at O(h²)).
     """
     costates = []
-    for index in range(len(layout.agents)):
+    offset = 0
+    for index, agent in enumerate(layout.agents):
         rows = layout.batched_tangent_rows(index, states[1:, layout.state_slices[index]])
-        costates.append(np.einsum("map,mp->ma", rows, gap_multipliers[:, layout.state_slices[index]]))
+        raw = np.einsum("map,mp->ma", rows, gap_multipliers[:, layout.state_slices[index]])
+        dimension = agent.group.dimension
+        costates.append(raw + 0.5 * h * forces[1:, offset : offset + dimension])
+        offset += dimension
     return costates
 
 
@@ -715,6 +739,7 @@ def solve(
     throw: bool = False,
     derivatives: str = "structured",
     solver_options: dict | None = None,
+    coarse_intervals: int | None = None,
 ) -> Solution:
     """Solve ``problem`` by the direct method.
 
@@ -743,6 +768,10 @@ def solve(
         ``"automatic"`` (CasADi differentiates the whole expanded NLP); both exact.
     solver_options
         Extra options for IPOPT or FATROP, e.g. ``{"print_level": 5}``.
+    coarse_intervals
+        Solve first on this coarser grid and warm-start the requested one from it (mesh
+        sequencing). Default: ``K // 4`` when ``K >= 40`` and no warm start is given; ``0``
+        turns it off. A failed coarse solve falls back to solving on ``K`` directly.
 
     Returns
     -------
@@ -750,6 +779,28 @@ def solve(
         ``status`` and ``message`` say how it ended; a failure never has ``converged=True``.
     """
     problem.check()
+    if coarse_intervals is None:
+        coarse_intervals = intervals // 4 if intervals >= 40 and warm_start is None else 0
+    if coarse_intervals and warm_start is None and solver == "ipopt" and 2 <= coarse_intervals < intervals:
+        started = time.perf_counter()
+        coarse = solve_subset(
+            problem, intervals=coarse_intervals, guess=None if guess is None else _resample_guess(problem, guess, coarse_intervals),
+            solver=solver, tolerance=tolerance, max_iterations=max_iterations, callback=callback,
+            derivatives=derivatives, solver_options=solver_options, stage=f"direct K={coarse_intervals}",
+        )
+        if coarse.converged:
+            fine = solve_subset(
+                problem, intervals=intervals, warm_start=coarse, solver=solver, tolerance=tolerance,
+                max_iterations=max_iterations, callback=callback, throw=throw, derivatives=derivatives,
+                solver_options=solver_options,
+            )
+            fine.stats["coarse"] = {"intervals": coarse_intervals, "iterations": coarse.iterations, "guess": coarse.stats.get("guess")}
+            fine.stats["guess"] = coarse.stats.get("guess")
+            fine.iterations += coarse.iterations
+            fine.timings["build_s"] = fine.timings.get("build_s", 0.0) + coarse.timings.get("build_s", 0.0)
+            fine.timings["total_s"] = time.perf_counter() - started
+            if fine.converged:
+                return fine
     return solve_subset(
         problem,
         intervals=intervals,
@@ -857,6 +908,9 @@ def solve_subset(
     w0 = transcription.pack(states, np.concatenate(controls, axis=1))
     if warm_start is not None:
         costates = [_interpolate_rows(warm_start.costate_times, mu, times[1:]) for mu in warm_start.costates]
+        forces = _knot_forces(transcription, problem, states, fixed_configurations)
+        offsets = np.cumsum([0] + [agent.group.dimension for agent in agents])
+        costates = [mu - 0.5 * h * forces[1:, offsets[i] : offsets[i + 1]] for i, mu in enumerate(costates)]
         gap_multipliers = _costate_to_multipliers(layout, states[1:], costates)
         barrier_multipliers = np.zeros((intervals, transcription.nb))
         if warm_start.barrier_multipliers is not None and transcription.nb == warm_start.barrier_multipliers.shape[0]:
@@ -900,7 +954,9 @@ def solve_subset(
         times,
         configurations,
         controls,
-        _multipliers_to_costate(layout, states, gap_multipliers),
+        _multipliers_to_costate(
+            layout, states, gap_multipliers, _knot_forces(transcription, problem, states, fixed_configurations), h
+        ),
         barrier_multipliers,
         float(result["f"]),
         status,
@@ -922,6 +978,26 @@ def solve_subset(
         stage,
     )
     return finish(solution, throw)
+
+
+def _knot_forces(transcription, problem, states: np.ndarray, fixed_configurations) -> np.ndarray:
+    """``F`` of every free agent at every knot, ``(K+1, sum n_i)``."""
+    parameters = transcription.parameters(problem, fixed_configurations)
+    global_parameters = parameters[: transcription.global_parameter_count]
+    count = states.shape[0]
+    fixed = parameters[transcription.global_parameter_count :].reshape(count, transcription.n_fixed).T
+    mapped = transcription.force_function.map(count, "serial")
+    return np.asarray(mapped(states.T, global_parameters, fixed)).T
+
+
+def _resample_guess(problem: FormationProblem, guess: Guess, intervals: int) -> Guess:
+    times_old = np.linspace(0.0, problem.horizon, guess.configurations[0].shape[0])
+    times_new = np.linspace(0.0, problem.horizon, intervals + 1)
+    configurations = [
+        _interpolate_configurations(agent.group, times_old, path, times_new)
+        for agent, path in zip(problem.agents, guess.configurations, strict=True)
+    ]
+    return Guess(configurations, guess.description)
 
 
 def _merge(problem, free, free_configurations, fixed, fixed_configurations) -> list[np.ndarray]:

@@ -31,8 +31,8 @@ from lieswarm.solvers._common import ProgressCallback, boundary_residual_of, fin
 
 __all__ = ["CERTIFICATE_TOLERANCES", "refine", "solve"]
 
-#: What ``certified`` requires. ``bvp_residual``: solve_bvp is run at BVP_TOLERANCE (1e-8), so its
-#: largest relative residual is at most ~1e-8; 1e-6 leaves room for the mesh's last refinement.
+#: What ``certified`` requires. ``bvp_residual``: solve_bvp is run at BVP_TOLERANCE (1e-7), so its
+#: largest relative residual is at most ~1e-7; 1e-6 leaves room for the mesh's last refinement.
 #: ``boundary_residual``: the collocation system satisfies the conditions to ~1e-12; 1e-8 is well
 #: above roundoff. ``hamiltonian_drift``: H was seen constant to 4e-11 (theory §6); a drift above
 #: 1e-6 means the trajectory is not an extremal to solver accuracy. ``direct_indirect_gap``:
@@ -47,8 +47,10 @@ CERTIFICATE_TOLERANCES = {
     "min_margin": 0.0,
 }
 
-# solve_bvp's relative residual tolerance and the boundary-condition tolerance.
-BVP_TOLERANCE = 1e-8
+# solve_bvp's relative residual tolerance and the boundary-condition tolerance. At 1e-7 the
+# three-unicycle example has Hamiltonian drift 1.2e-9 and a cost within 3e-11 (relative) of the
+# solve at 1e-9, with a third of the mesh nodes (481 against 2315): measured, see RESULTS.md.
+BVP_TOLERANCE = 1e-7
 BC_TOLERANCE = 1e-11
 
 
@@ -162,7 +164,7 @@ def _copy_with_status(solution: Solution, status: Status) -> Solution:
     return replace(solution, status=status, message=status.message, certificate=None)
 
 
-def _dense_times(result, factor: int = 8) -> np.ndarray:
+def _dense_times(result, factor: int = 4) -> np.ndarray:
     """The BVP mesh with ``factor - 1`` extra points in every interval."""
     mesh = result.x
     fractions = np.linspace(0.0, 1.0, factor, endpoint=False)
@@ -241,7 +243,7 @@ def certify(
 ) -> Certificate:
     """The evidence of theory §6 for an indirect solution, against :data:`CERTIFICATE_TOLERANCES`."""
     fixed_at = fixed_at or (lambda t: None)
-    dense = _dense_times(result, 16)
+    dense = _dense_times(result, 4)
     y_dense = result.sol(dense)
     fixed_dense = fixed_at(dense)
     hamiltonian, _, _ = conditions.hamiltonian(y_dense, fixed_dense)

@@ -1,0 +1,202 @@
+"""The direct method: theory §6's identities, convergence order, invariances, warm starts."""
+
+from __future__ import annotations
+
+import casadi
+import numpy as np
+import pytest
+from scenarios import circle_swap, free_unicycle, three_unicycles
+
+from lieswarm.groups import SE2
+from lieswarm.solution import Solution, SolveError, Status
+from lieswarm.solvers import direct
+
+# The NLP is solved to IPOPT tol 1e-10 on the KKT conditions; the optimal cost is then exact to
+# ~1e-10 relative, so invariances of the discrete problem should hold to 1e-8 with margin.
+COST_TOLERANCE = 1e-8
+
+
+@pytest.fixture(scope="module")
+def example_chain():
+    """The example at K = 50, 100, 200, 400, each warm-started from the previous grid."""
+    problem = three_unicycles()
+    solutions = [direct.solve(problem, intervals=50)]
+    for intervals in (100, 200, 400):
+        solutions.append(direct.solve(problem, intervals=intervals, warm_start=solutions[-1]))
+    return problem, solutions
+
+
+def test_convergence_order_is_two(example_chain):
+    _, solutions = example_chain
+    assert all(solution.converged for solution in solutions)
+    costs = np.array([solution.cost for solution in solutions])
+    steps = np.array([10.0 / solution.intervals for solution in solutions])
+    differences = np.abs(np.diff(costs))
+    # |J(h) - J(h/2)| ~ C h^p: the slope of log|ΔJ| against log h is the order p.
+    slope = np.polyfit(np.log(steps[:-1]), np.log(differences), 1)[0]
+    assert 1.7 <= slope <= 2.3, f"order {slope:.3f}"
+
+
+def test_every_solution_keeps_the_safety_distance(example_chain):
+    _, solutions = example_chain
+    for solution in solutions:
+        assert solution.smallest_separation > 1.0
+        assert solution.boundary_residual < 1e-8
+
+
+def test_straight_line_is_driven_at_constant_speed():
+    length, horizon = 3.0, 2.0
+    solution = direct.solve(free_unicycle([length, 0.0, 0.0], horizon), intervals=40)
+    assert solution.converged
+    controls = solution.controls[0]
+    np.testing.assert_allclose(controls[:, 0], 0.0, atol=1e-8)
+    np.testing.assert_allclose(controls[:, 1], length / horizon, atol=1e-8)
+    # Energy ½ M₂₂ L²/T with M₂₂ = 1 (trace metric, forward generator).
+    assert solution.energies["solo"] == pytest.approx(0.5 * length**2 / horizon, rel=COST_TOLERANCE)
+
+
+def test_cost_times_horizon_is_constant_for_a_free_agent():
+    # A sideways goal needs turning: a genuinely nonlinear free-agent problem.
+    values = []
+    for horizon in (1.0, 2.0, 4.0):
+        solution = direct.solve(free_unicycle([1.0, 1.0, 0.0], horizon), intervals=40)
+        assert solution.converged
+        values.append(solution.cost * horizon)
+    np.testing.assert_allclose(values, values[0], rtol=COST_TOLERANCE)
+
+
+def test_left_invariance_of_a_free_agent():
+    group = SE2()
+    g0 = group.from_pose(np.array([2.0, -1.0, 0.7]))
+    g1 = group.from_pose(np.array([0.5, 2.0, -1.2]))
+    moved = direct.solve(free_unicycle(group.to_pose(g1), 3.0, start=group.to_pose(g0)), intervals=40)
+    at_identity = direct.solve(free_unicycle(group.to_pose(group.between(g0, g1)), 3.0), intervals=40)
+    assert moved.cost == pytest.approx(at_identity.cost, rel=COST_TOLERANCE)
+
+
+def test_rotating_and_translating_the_scenario_leaves_the_cost(example_chain):
+    problem, solutions = example_chain
+    reference = next(solution for solution in solutions if solution.intervals == 100)
+    element = SE2().from_pose(np.array([4.0, -2.5, 1.1]))
+    moved = direct.solve(problem.transformed(element), intervals=100)
+    assert moved.converged
+    assert moved.cost == pytest.approx(reference.cost, rel=COST_TOLERANCE)
+
+
+def test_warm_start_from_a_converged_solution_takes_at_most_three_iterations(example_chain):
+    problem, solutions = example_chain
+    start = next(solution for solution in solutions if solution.intervals == 100)
+    again = direct.solve(problem, intervals=100, warm_start=start)
+    assert again.converged
+    assert again.iterations <= 3
+    assert again.cost == pytest.approx(start.cost, rel=COST_TOLERANCE)
+
+
+def test_warm_start_on_a_different_grid(example_chain):
+    problem, solutions = example_chain
+    coarse = solutions[0]
+    fine = direct.solve(problem, intervals=150, warm_start=coarse)
+    assert fine.converged and fine.iterations <= 10
+
+
+def test_costate_from_multipliers_matches_the_momentum(example_chain):
+    # μ|r ≈ M u (theory §8): the multiplier estimate sits at knot k+1, the control on (k, k+1);
+    # compared with the average of the two neighbouring controls the mismatch is O(h²).
+    problem, solutions = example_chain
+    errors = []
+    for solution in solutions[1:]:
+        agent = problem.agents[0]
+        momentum = solution.costates[0][:-1, list(agent.actuated)]
+        averaged = 0.5 * (solution.controls[0][:-1] + solution.controls[0][1:]) @ agent.metric_matrix
+        errors.append(np.abs(momentum - averaged).max())
+    assert errors[-1] < 1e-3
+    assert errors[0] / errors[-1] > 10  # four times finer: at least second order
+
+
+def test_iteration_limit_is_reported_not_raised():
+    solution = direct.solve(circle_swap(4), intervals=30, max_iterations=2, coarse_intervals=0)
+    assert not solution.converged
+    assert solution.status is Status.ITERATION_LIMIT
+    assert "max_iterations" in solution.message
+    with pytest.raises(SolveError, match="iteration_limit"):
+        direct.solve(circle_swap(4), intervals=30, max_iterations=2, coarse_intervals=0, throw=True)
+
+
+def test_an_unreachable_goal_never_looks_converged():
+    # Only the forward direction is actuated: a sideways goal cannot be reached.
+    from lieswarm import Agent, Formation, FormationProblem
+
+    agent = Agent("a", SE2(), np.zeros(3), np.array([0.0, 1.0, 0.0]), actuated=[1])
+    problem = FormationProblem([agent], 1.0, Formation.empty(["a"]))
+    solution = direct.solve(problem, intervals=20, max_iterations=200)
+    assert not solution.converged
+    assert solution.message and solution.message != "converged"
+
+
+def test_invalid_arguments_raise_naming_the_argument():
+    problem = three_unicycles()
+    with pytest.raises(ValueError, match="intervals"):
+        direct.solve(problem, intervals=1)
+    with pytest.raises(ValueError, match="solver"):
+        direct.solve(problem, intervals=10, solver="snopt")
+
+
+def test_structured_derivatives_equal_casadi_automatic_ones():
+    problem = circle_swap(3)
+    structured = direct.DirectTranscription(problem, 12, derivatives="structured")
+    automatic = direct.DirectTranscription(problem, 12, derivatives="automatic")
+    rng = np.random.default_rng(3)
+    times = np.linspace(0, problem.horizon, 13)
+    guess = direct.default_guess(problem, times)
+    states = np.array([structured.layout.stack_states([path[k] for path in guess.configurations]) for k in range(13)])
+    controls = np.concatenate(direct.controls_from_configurations(problem.agents, guess.configurations, 10 / 12), axis=1)
+    w = structured.pack(states, controls) + rng.normal(scale=1e-2, size=structured.variable_count)
+    p = structured.parameters(problem)
+    lam = rng.normal(size=structured.constraint_count)
+    for name in ("nlp_grad_f", "nlp_jac_g", "nlp_hess_l"):
+        arguments = [w, p] if name != "nlp_hess_l" else [w, p, 0.7, lam]
+        ours = structured.nlp.get_function(name)(*arguments)
+        theirs = automatic.nlp.get_function(name)(*arguments)
+        ours = ours if isinstance(ours, (list, tuple)) else [ours]
+        theirs = theirs if isinstance(theirs, (list, tuple)) else [theirs]
+        for a, b in zip(ours, theirs, strict=True):
+            np.testing.assert_allclose(np.array(casadi.densify(a)), np.array(casadi.densify(b)), atol=1e-12, rtol=1e-12)
+
+
+def test_solver_is_cached_per_structure():
+    problem = three_unicycles()
+    direct.solve(problem, intervals=30, coarse_intervals=0)
+    moved = problem.transformed(SE2().from_pose(np.array([1.0, 2.0, 0.3])))
+    again = direct.solve(moved, intervals=30, coarse_intervals=0)
+    assert again.stats["built"] is False
+
+
+def test_fatrop_reaches_the_same_cost():
+    problem = circle_swap(3)
+    with_ipopt = direct.solve(problem, intervals=30, coarse_intervals=0)
+    with_fatrop = direct.solve(problem, intervals=30, solver="fatrop", coarse_intervals=0)
+    assert with_fatrop.converged
+    assert with_fatrop.cost == pytest.approx(with_ipopt.cost, rel=1e-7)
+
+
+def test_solution_round_trips_through_npz(tmp_path, example_chain):
+    _, solutions = example_chain
+    solution = solutions[1]
+    path = tmp_path / "solution.npz"
+    solution.save(path)
+    loaded = Solution.load(path)
+    assert loaded.status is solution.status and loaded.cost == solution.cost
+    assert loaded.energies == solution.energies and loaded.min_separation == solution.min_separation
+    for name in ("configurations", "poses", "controls", "costates"):
+        for a, b in zip(getattr(loaded, name), getattr(solution, name), strict=True):
+            np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(loaded.times, solution.times)
+    np.testing.assert_array_equal(loaded.barrier_multipliers, solution.barrier_multipliers)
+    assert loaded.stats == solution.stats
+
+
+def test_progress_callback_sees_every_iteration():
+    seen = []
+    solution = direct.solve(three_unicycles(), intervals=30, coarse_intervals=0, callback=seen.append)
+    assert len(seen) == solution.iterations + 1
+    assert seen[-1].infeasibility < 1e-8
