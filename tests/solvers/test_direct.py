@@ -200,3 +200,14 @@ def test_progress_callback_sees_every_iteration():
     solution = direct.solve(three_unicycles(), intervals=30, coarse_intervals=0, callback=seen.append)
     assert len(seen) == solution.iterations + 1
     assert seen[-1].infeasibility < 1e-8
+
+
+@pytest.mark.parametrize("problem_factory", [lambda: free_unicycle([1.0, 1.0, 0.0], 2.0), lambda: circle_swap(3)])
+def test_repeated_solves_are_bit_identical(problem_factory):
+    # Regression: a sparse gradient output once let IPOPT read uninitialised memory, so the
+    # same solve gave different iterates (and sometimes 0 iterations with J = 0).
+    problem = problem_factory()
+    runs = [direct.solve(problem, intervals=40) for _ in range(4)]
+    assert all(run.converged for run in runs)
+    assert len({(run.iterations, run.cost) for run in runs}) == 1
+    assert runs[0].cost > 0

@@ -423,9 +423,14 @@ class DirectTranscription:
 
         costs, gradients = stage_grad.map(K, "serial")(Z, weights, pg, fixed_head)
         t_cost, t_gradient = terminal_grad(state_last, pg, fixed_last)
+        # Dense outputs: IPOPT reads the gradient as a dense vector, and a structural zero
+        # (a variable the cost does not depend on) would otherwise be left unwritten.
         grad_f = casadi.Function(
-            "grad_f", [w, pm], [casadi.sum2(costs) + t_cost, casadi.vertcat(casadi.vec(gradients), t_gradient)],
-            ["x", "p"], ["f", "grad_f"],
+            "grad_f",
+            [w, pm],
+            [casadi.densify(casadi.sum2(costs) + t_cost), casadi.densify(casadi.vertcat(casadi.vec(gradients), t_gradient))],
+            ["x", "p"],
+            ["f", "grad_f"],
         )
 
         # Constraint Jacobian: every block's nonzeros stacked, then permuted into CCS order.
@@ -461,7 +466,9 @@ class DirectTranscription:
         jac_sparsity, order = _ccs(np.concatenate(rows), np.concatenate(columns), self.constraint_count, self.variable_count)
         stacked = casadi.vertcat(*pieces)
         jacobian = casadi.MX(jac_sparsity, stacked[order.tolist()])
-        jac_g = casadi.Function("jac_g", [w, pm], [self._constraints_of(w, pm, stage, terminal), jacobian], ["x", "p"], ["g", "jac_g"])
+        jac_g = casadi.Function(
+            "jac_g", [w, pm], [casadi.densify(self._constraints_of(w, pm, stage, terminal)), jacobian], ["x", "p"], ["g", "jac_g"]
+        )
 
         # Lagrangian Hessian: block diagonal in (x_k, u_k), then x_K.
         lam_gap_stage, lam_margin_stage, lam_margin_terminal, lam_residual_terminal = self._multiplier_blocks(lam_g)
