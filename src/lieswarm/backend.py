@@ -314,10 +314,10 @@ class SympyNamespace(Namespace):
         return exact(square)
 
     def vector(self, entries):
-        return sympy.Matrix(list(entries))
+        return sympy.Matrix([_exact(entry) for entry in entries])
 
     def matrix(self, rows):
-        return sympy.Matrix([list(row) for row in rows])
+        return sympy.Matrix([[_exact(entry) for entry in row] for row in rows])
 
     def constant(self, array):
         array = np.asarray(array, dtype=float)
@@ -339,6 +339,13 @@ class SympyNamespace(Namespace):
 
     def logm(self, a):
         return a.log()
+
+
+def _exact(value):
+    """Plain floats in symbolic matrices become exact rationals (0.5 -> 1/2)."""
+    if isinstance(value, (float, np.floating)):
+        return sympy.nsimplify(float(value), rational=True)
+    return value
 
 
 NUMPY = NumpyNamespace()

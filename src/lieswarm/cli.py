@@ -60,6 +60,12 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--quiet", action="store_true", help="no progress display")
     solve.add_argument("--plot", action="store_true", help="also write trajectories/controls/separations PNGs")
     solve.add_argument("--animate", action="store_true", help="also write an animation.gif")
+
+    equations = commands.add_parser(
+        "equations", help="print each agent's reduced equations, derived symbolically"
+    )
+    _add_scenario_argument(equations)
+    equations.add_argument("--latex", action="store_true", help="print LaTeX instead of Unicode text")
     return parser
 
 
@@ -223,7 +229,7 @@ def _command_solve(arguments) -> int:
         verdict = solution.certificate.verdict()
     print(
         f"{scenario.name}: {method}, K={intervals}: {solution.status.value}; J = {solution.cost:.12g}; "
-        f"min separation {summary['min_separation']:.6g}; {summary['solve_time_s']:.3f} s"
+        f"min separation {solution.smallest_separation:.6g}; {summary['solve_time_s']:.3f} s"
     )
     if verdict:
         print(verdict)
@@ -233,10 +239,21 @@ def _command_solve(arguments) -> int:
     return EXIT_OK if solution.converged and (solution.certificate is None or solution.certified) else EXIT_FAILED
 
 
+def _command_equations(arguments) -> int:
+    from lieswarm import equations
+
+    scenario = _load(arguments)
+    if arguments.latex:
+        print(equations.render_latex(scenario.problem), end="")
+    else:
+        print(equations.render_text(scenario.problem), end="")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     arguments = parser.parse_args(argv)
-    handlers = {"check": _command_check, "solve": _command_solve}
+    handlers = {"check": _command_check, "solve": _command_solve, "equations": _command_equations}
     try:
         return handlers[arguments.command](arguments)
     except ScenarioError as error:

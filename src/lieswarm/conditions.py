@@ -149,6 +149,12 @@ class EulerPoincare:
         )
         self.controls_function = casadi.Function("ep_controls", [y], [casadi.vertcat(*controls)], ["y"], ["u"])
         self.forces_function = casadi.Function("ep_forces", [y, fixed], [casadi.vertcat(*forces)], ["y", "fixed"], ["F"])
+        # ∂V/∂t through the given agents' motion: H = sum C - V then obeys dH/dt = -∂V/∂t.
+        fixed_rate = casadi.SX.sym("fixed_rate", self.n_fixed)
+        explicit = casadi.dot(casadi.gradient(potential, fixed), fixed_rate) if self.n_fixed else casadi.SX(0)
+        self.potential_rate_function = casadi.Function(
+            "ep_potential_rate", [y, fixed, fixed_rate], [explicit], ["y", "fixed", "fixed_rate"], ["dVdt"]
+        )
 
         ya = casadi.SX.sym("ya", self.size)
         yb = casadi.SX.sym("yb", self.size)
@@ -203,6 +209,11 @@ class EulerPoincare:
         fixed = np.zeros((self.n_fixed, count)) if fixed is None else fixed
         values = self._mapped("hamiltonian", self.hamiltonian_function, count)(y, fixed)
         return tuple(np.asarray(value).ravel() for value in values)
+
+    def potential_rate(self, y: np.ndarray, fixed: np.ndarray, fixed_rate: np.ndarray) -> np.ndarray:
+        """``∂V/∂t`` at ``m`` points: the change of V through the given agents' motion alone."""
+        count = y.shape[1]
+        return np.asarray(self._mapped("rate", self.potential_rate_function, count)(y, fixed, fixed_rate)).ravel()
 
     def controls(self, y: np.ndarray) -> list[np.ndarray]:
         """Per free agent, controls ``(m_points, m_i)``."""

@@ -104,16 +104,24 @@ def _required_clearance(times: np.ndarray, distance: float) -> np.ndarray:
     return distance * (1.02 + (CLEARANCE - 1.02) * ramp)
 
 
-def _frames(positions: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit tangent and normal of the path at every knot (the normal is the left one in 2-D)."""
+def _frames(positions: np.ndarray, times: np.ndarray, on_sphere: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangent and normal of the path at every knot (the normal is the left one in 2-D).
+
+    On the unit sphere (SO(3) pointing directions) the normal is tangent to the sphere,
+    ``p × t``: a detour along it changes the pointing direction, where a radial one would not.
+    """
     velocity = _velocities(positions, times)
     chord = positions[-1] - positions[0]
     fallback = chord if np.linalg.norm(chord) > 1e-9 else np.eye(positions.shape[1])[0]
     tangents, normals = [], []
-    for vector in velocity:
+    for point, vector in zip(positions, velocity, strict=True):
         direction = vector if np.linalg.norm(vector) > 1e-9 * max(1.0, np.linalg.norm(fallback)) else fallback
         tangents.append(_unit(direction))
-        normals.append(_perpendicular(direction, 1))
+        if on_sphere:
+            normal = _unit(np.cross(point, direction))
+            normals.append(normal if np.linalg.norm(normal) > 0 else _perpendicular(direction, 1))
+        else:
+            normals.append(_perpendicular(direction, 1))
     return np.array(tangents), np.array(normals)
 
 
@@ -124,6 +132,7 @@ def _clear_agent(
     default_side: int,
     cross_offsets: int = 41,
     along_offsets: int = 21,
+    on_sphere: bool = False,
 ) -> np.ndarray:
     """Offsets along and across the path that clear every other path.
 
@@ -141,7 +150,7 @@ def _clear_agent(
     count = len(times)
     length = float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
     largest = max(distance for _, distance in others)
-    tangents, normals = _frames(positions, times)
+    tangents, normals = _frames(positions, times, on_sphere)
     # Lateral detours first (they keep the timing); along-track offsets only when needed.
     attempts = [(1.0, 1), (1.0, along_offsets), (2.0, along_offsets)]
     for scale, along_count in attempts:
@@ -300,7 +309,8 @@ def detour_guess(
             if tuple(sorted((index, other))) in distances and planned[other] is not None
         ]
         if others:
-            planned[index] = _clear_agent(positions[index], others, times, sides[index])
+            on_sphere = isinstance(problem.agents[index].group, SO3)
+            planned[index] = _clear_agent(positions[index], others, times, sides[index], on_sphere=on_sphere)
         placed.append(index)
     configurations = [
         path if planned[index] is None or planned[index] is positions[index]

@@ -106,7 +106,7 @@ class CollisionBarrier(PairPotential):
         return xp.sum_squares(delta) - self.safety_distance**2
 
     def value(self, g_i, g_j, group_i, group_j):
-        return self.sigma / (2.0 * self.margin(g_i, g_j, group_i, group_j))
+        return self.sigma / (2 * self.margin(g_i, g_j, group_i, group_j))
 
     def check(self) -> list[str]:
         problems = []

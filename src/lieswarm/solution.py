@@ -190,6 +190,8 @@ class Solution:
     certificate: Certificate | None = None
     stats: dict[str, Any] = field(default_factory=dict)
     stages: dict[str, Solution] = field(default_factory=dict)
+    #: For indirect solutions, ``t -> y(t)`` of the boundary-value state (not saved to .npz).
+    interpolant: Any = field(default=None, repr=False, compare=False)
 
     @property
     def converged(self) -> bool:
@@ -308,7 +310,8 @@ class Solution:
             "cost": self.cost,
             "energy": self.energies,
             "potential": self.potential,
-            "min_separation": self.smallest_separation,
+            # No interacting pair: null rather than an infinite distance.
+            "min_separation": self.smallest_separation if np.isfinite(self.smallest_separation) else None,
             "pair_min_separation": self.min_separation,
             "boundary_residual": self.boundary_residual,
             "iterations": self.iterations,

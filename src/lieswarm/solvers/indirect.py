@@ -155,6 +155,7 @@ def refine(
         failed.timings = dict(warm.timings, bvp_s=elapsed)
         return failed, result
     solution = _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed)
+    solution.interpolant = result.sol
     return solution, result
 
 
@@ -240,13 +241,22 @@ def certify(
     coarse: Solution,
     fine: Solution,
     fixed_at: Callable | None = None,
+    fixed_rate_at: Callable | None = None,
 ) -> Certificate:
-    """The evidence of theory §6 for an indirect solution, against :data:`CERTIFICATE_TOLERANCES`."""
+    """The evidence of theory §6 for an indirect solution, against :data:`CERTIFICATE_TOLERANCES`.
+
+    With agents that follow given motions (the prioritized mode), ``H = sum C - V`` is not
+    constant: ``dH/dt = -∂V/∂t``. The drift is then that of ``H(t) + ∫₀ᵗ ∂V/∂τ dτ``, the
+    integral by cumulative Simpson's rule on the dense sample.
+    """
     fixed_at = fixed_at or (lambda t: None)
     dense = _dense_times(result, 4)
     y_dense = result.sol(dense)
     fixed_dense = fixed_at(dense)
     hamiltonian, _, _ = conditions.hamiltonian(y_dense, fixed_dense)
+    if conditions.n_fixed and fixed_rate_at is not None:
+        rate = conditions.potential_rate(y_dense, fixed_dense, fixed_rate_at(dense))
+        hamiltonian = hamiltonian + scipy.integrate.cumulative_simpson(rate, x=dense, initial=0.0)
     drift = float(np.max(np.abs(hamiltonian - hamiltonian[0])) / max(1.0, abs(hamiltonian[0])))
     _, margins = conditions.evaluate(y_dense, fixed_dense)
     min_margin = float(margins.min()) if margins.size else float("inf")
@@ -294,6 +304,7 @@ def solve(
     throw: bool = False,
     warm_start: Solution | None = None,
     guess=None,
+    max_nodes: int = 200000,
 ) -> Solution:
     """Direct solve, indirect refinement and certificate (the module docstring's pipeline).
 
@@ -316,13 +327,15 @@ def solve(
         fine.message = f"the direct solve at 2K = {2 * intervals} failed: {fine.message}"
         fine.stages = {"direct": coarse}
         return finish(fine, throw)
-    return finish(_refine_and_certify(problem, coarse, fine, started), throw)
+    return finish(_refine_and_certify(problem, coarse, fine, started, max_nodes=max_nodes), throw)
 
 
-def _refine_and_certify(problem, coarse, fine, started, free=None, fixed=None) -> Solution:
+def _refine_and_certify(
+    problem, coarse, fine, started, free=None, fixed=None, fixed_rate=None, max_nodes: int = 200000
+) -> Solution:
     from dataclasses import replace
 
-    solution, result = refine(problem, fine, free=free, fixed=fixed)
+    solution, result = refine(problem, fine, free=free, fixed=fixed, max_nodes=max_nodes)
     stages = {"direct": coarse, "direct_2K": fine}
     if not solution.converged or result is None:
         fallback = replace(
@@ -344,7 +357,10 @@ def _refine_and_certify(problem, coarse, fine, started, free=None, fixed=None) -
             return None
         return np.asarray(fixed(np.atleast_1d(t)), dtype=float).reshape(conditions.n_fixed, -1)
 
-    certificate = certify(problem, conditions, result, solution, coarse, fine, fixed_at)
+    def fixed_rate_at(t):
+        return np.asarray(fixed_rate(np.atleast_1d(t)), dtype=float).reshape(conditions.n_fixed, -1)
+
+    certificate = certify(problem, conditions, result, solution, coarse, fine, fixed_at, fixed_rate_at if fixed_rate else None)
     solution.certificate = certificate
     solution.stages = stages
     if not certificate.certified:

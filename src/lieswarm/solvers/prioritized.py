@@ -15,6 +15,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+import scipy.integrate
 
 from lieswarm.formation import Formation
 from lieswarm.problem import FormationProblem
@@ -141,6 +142,164 @@ def combine(problem: FormationProblem, plans: Sequence[Solution], order: Sequenc
     )
 
 
+def _coordinates_at(problem: FormationProblem, index: int, solution: Solution, times: np.ndarray) -> np.ndarray:
+    """Linear coordinates ``(P, m)`` of a planned agent at ``times``, from its continuous solution."""
+    size = problem.agents[index].group.coordinate_basis.shape[0]
+    return np.asarray(solution.interpolant(np.asarray(times, dtype=float)))[:size]
+
+
+def _matrices(problem: FormationProblem, index: int, coordinates: np.ndarray) -> np.ndarray:
+    group = problem.agents[index].group
+    return np.eye(group.matrix_size)[None] + np.einsum("pm,pij->mij", coordinates, group.coordinate_basis)
+
+
+def solve(
+    problem: FormationProblem,
+    *,
+    order: Sequence[int] | None = None,
+    intervals: int = 200,
+    solver: str = "ipopt",
+    tolerance: float = direct.DEFAULT_TOLERANCE,
+    callback: ProgressCallback | None = None,
+    throw: bool = False,
+) -> Solution:
+    """The prioritized mode (theory §7), each agent solved directly, refined indirectly, certified.
+
+    Agent ``i`` is planned against the continuous (indirect) motions of the agents planned
+    before it: its direct solves at ``K`` and ``2K`` see them sampled at their knots, and its
+    boundary-value problem sees them at any time. The result is the combined motion with the
+    full cost ``J`` of theory §4 (by Simpson's rule on a dense sample of the continuous
+    solutions), one certificate per agent in ``stages``, and a combined certificate holding
+    the worst figure of each kind; ``certified`` needs every agent's.
+    """
+    from lieswarm.solvers import indirect
+
+    problem.check()
+    started = time.perf_counter()
+    order = default_order(problem) if order is None else [int(index) for index in order]
+    if sorted(order) != list(range(problem.size)):
+        raise ValueError(f"order: expected a permutation of 0..{problem.size - 1}, got {order}")
+    planned: list[int] = []
+    refined: dict[int, Solution] = {}
+    stages: dict[str, Solution] = {}
+    for index in order:
+        members = sorted(planned + [index])
+        sub = restricted_problem(problem, members)
+        position = members.index(index)
+        others = [member for member in members if member != index]
+
+        def knots(count, others=others):
+            times = np.linspace(0.0, problem.horizon, count + 1)
+            return [_matrices(problem, member, _coordinates_at(problem, member, refined[member], times)) for member in others]
+
+        def fixed(times, others=others):
+            return np.vstack([_coordinates_at(problem, member, refined[member], times) for member in others])
+
+        def fixed_rate(times, others=others):
+            rates = []
+            for member in others:
+                size = problem.agents[member].group.coordinate_basis.shape[0]
+                rates.append(np.asarray(refined[member].interpolant.derivative()(np.asarray(times, dtype=float)))[:size])
+            return np.vstack(rates)
+
+        name = problem.agents[index].name
+        coarse = direct.solve_subset(
+            sub, free=[position], fixed_configurations=knots(intervals), intervals=intervals, solver=solver,
+            tolerance=tolerance, callback=callback, stage=f"prioritized:{name}",
+        )
+        if coarse.converged:
+            fine = direct.solve_subset(
+                sub, free=[position], fixed_configurations=knots(2 * intervals), intervals=2 * intervals,
+                solver=solver, tolerance=tolerance, warm_start=coarse, callback=callback, stage=f"prioritized:{name}",
+            )
+        if not coarse.converged or not fine.converged:
+            failed = coarse if not coarse.converged else fine
+            failed.message = f"planning agent {name!r} failed: {failed.message}"
+            return finish(failed, throw)
+        agent_solution = indirect._refine_and_certify(
+            sub, coarse, fine, started, free=[position], fixed=fixed if others else None,
+            fixed_rate=fixed_rate if others else None,
+        )
+        stages[f"agent:{name}"] = agent_solution
+        if agent_solution.interpolant is None:
+            agent_solution.message = f"agent {name!r}: {agent_solution.message}"
+            return finish(agent_solution, throw)
+        refined[index] = agent_solution
+        planned.append(index)
+    solution = _combine_continuous(problem, refined, order, intervals, stages)
+    solution.timings = {"total_s": time.perf_counter() - started}
+    return finish(solution, throw)
+
+
+def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
+    from lieswarm.solution import Certificate
+
+    times = np.linspace(0.0, problem.horizon, 2 * intervals + 1)
+    dense = np.linspace(0.0, problem.horizon, 16 * intervals + 1)
+    configurations, controls, costates, energies = [], [], [], {}
+    dense_configurations = []
+    for index, agent in enumerate(problem.agents):
+        solution = refined[index]
+        y = np.asarray(solution.interpolant(times))
+        size = agent.group.coordinate_basis.shape[0]
+        configurations.append(_matrices(problem, index, y[:size]))
+        mu = y[size : size + agent.group.dimension].T
+        costates.append(mu)
+        controls.append(np.linalg.solve(agent.metric_matrix, mu[:, list(agent.actuated)].T).T)
+        y_dense = np.asarray(solution.interpolant(dense))
+        dense_configurations.append(_matrices(problem, index, y_dense[:size]))
+        u_dense = np.linalg.solve(agent.metric_matrix, y_dense[size : size + agent.group.dimension][list(agent.actuated)]).T
+        energies[agent.name] = float(scipy.integrate.simpson(agent.energies(u_dense), x=dense))
+    values, _ = problem.evaluator(dense_configurations)
+    potential = float(scipy.integrate.simpson(values.sum(axis=0), x=dense)) if values.size else 0.0
+    certificates = [stage.certificate for stage in stages.values() if stage.certificate is not None]
+    worst = Certificate(
+        bvp_residual=max(c.bvp_residual for c in certificates),
+        boundary_residual=max(c.boundary_residual for c in certificates),
+        hamiltonian_drift=max(c.hamiltonian_drift for c in certificates),
+        direct_cost=float(sum(c.direct_cost for c in certificates)),
+        direct_cost_extrapolated=float(sum(c.direct_cost_extrapolated for c in certificates)),
+        indirect_cost=float(sum(c.indirect_cost for c in certificates)),
+        direct_indirect_gap=max(c.direct_indirect_gap for c in certificates),
+        min_separation=min(c.min_separation for c in certificates),
+        min_margin=min(c.min_margin for c in certificates),
+        tolerances=dict(certificates[0].tolerances),
+        failures=[f"{name}: {failure}" for name, stage in stages.items() for failure in (stage.certificate.failures if stage.certificate else ["no certificate"])],
+    )
+    status = Status.CONVERGED if worst.certified else Status.NOT_CERTIFIED
+    return Solution(
+        method="prioritized",
+        agent_names=problem.names,
+        group_names=[agent.group.name for agent in problem.agents],
+        times=times,
+        configurations=configurations,
+        poses=poses_of(problem.agents, configurations),
+        control_times=times,
+        controls=controls,
+        costate_times=times,
+        costates=costates,
+        cost=float(sum(energies.values()) + potential),
+        energies=energies,
+        potential=potential,
+        min_separation=separation_report(problem, dense, dense_configurations),
+        status=status,
+        message=status.message if status is not Status.CONVERGED else "converged",
+        iterations=int(sum(stage.iterations for stage in stages.values())),
+        timings={},
+        intervals=2 * intervals,
+        boundary_residual=float(max(stage.boundary_residual for stage in stages.values())),
+        certificate=worst,
+        stats={
+            "order": [problem.agents[index].name for index in order],
+            "agent_costs": {name: stage.cost for name, stage in stages.items()},
+            "safety_distance": max(
+                (float(getattr(item.potential, "safety_distance", 0.0)) for item in problem.barrier_interactions), default=0.0
+            ),
+        },
+        stages=stages,
+    )
+
+
 def solve_direct(
     problem: FormationProblem,
     *,
@@ -161,5 +320,3 @@ def solve_direct(
     solution.timings["total_s"] = time.perf_counter() - started
     return finish(solution, throw)
 
-
-solve = solve_direct

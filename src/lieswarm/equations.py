@@ -1,0 +1,347 @@
+"""The reduced equations of every agent, derived symbolically with SymPy (theory §5).
+
+Nothing here is typed by hand: the coadjoint terms come from the structure constants computed
+from the basis matrices, the mass matrix from the agent's metric, and the forces from the same
+potential code the solvers use, evaluated on SymPy symbols and differentiated along
+``g_i ↦ g_i (I + ε E_a)`` (the left-trivialised differential).
+
+Where the Proposition's splitting holds the equations are given in the paper's ``(u, λ)``
+form; otherwise in the general form ``μ̇ = ad*_u μ + F`` with ``u = M⁻¹ μ|𝔯``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy
+from sympy.printing.latex import LatexPrinter
+from sympy.printing.str import StrPrinter
+
+from lieswarm.problem import FormationProblem
+
+__all__ = ["AgentEquations", "derive", "render_latex", "render_text"]
+
+_SUPERSCRIPTS = str.maketrans("0123456789", "⁰¹²³⁴⁵⁶⁷⁸⁹")
+_SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+_DOT = "\u0307"
+
+
+def _rational(value: float):
+    return sympy.nsimplify(float(value), rational=True, tolerance=1e-12)
+
+
+@dataclass
+class AgentEquations:
+    """One agent's equations: ``lhs[k] = rhs[k] + forces[k]`` (``forces[k]`` may be 0)."""
+
+    name: str
+    group: str
+    form: str  # "splitting" or "general"
+    note: str
+    lhs: list = field(default_factory=list)
+    rhs: list = field(default_factory=list)
+    forces: list = field(default_factory=list)  # symbol or 0, per equation
+    force_definitions: dict = field(default_factory=dict)  # symbol -> expression
+    margin_definitions: dict = field(default_factory=dict)  # φ symbol -> expression
+    latex_names: dict = field(default_factory=dict)  # symbol -> LaTeX
+
+    def equations(self) -> list[sympy.Eq]:
+        return [sympy.Eq(lhs, rhs + force) for lhs, rhs, force in zip(self.lhs, self.rhs, self.forces, strict=True)]
+
+
+def _pose_symbols(agent, tag: str):
+    labels = {"theta": "theta"}
+    return sympy.Matrix([sympy.Symbol(f"{labels.get(label, label)}_{tag}", real=True) for label in agent.group.pose_labels])
+
+
+def _force_expressions(problem: FormationProblem, index: int):
+    """``(F_i)_a`` for every basis direction ``a`` of agent ``index``, one term per interaction.
+
+    Returns ``(terms, margins)``: ``terms[a]`` lists the simplified contribution of each
+    interaction, written with the symbol ``φ`` of its barrier where there is one;
+    ``margins`` maps those symbols to their expressions.
+    """
+    agent = problem.agents[index]
+    poses = {k: _pose_symbols(problem.agents[k], problem.agents[k].name) for k in range(problem.size)}
+    configurations = {k: problem.agents[k].group.from_pose(poses[k]) for k in range(problem.size)}
+    epsilon = sympy.Symbol("epsilon")
+    unit = sympy.eye(agent.group.matrix_size)
+    terms: list[list] = [[] for _ in range(agent.group.dimension)]
+    margins: dict = {}
+    for item in problem.interactions:
+        if index not in (item.first, item.second):
+            continue
+        potential = item.potential
+        symbolic = potential.substitute([_rational(getattr(potential, name)) for name in potential.parameter_fields])
+        groups = (problem.agents[item.first].group, problem.agents[item.second].group)
+        margin_symbol = None
+        margin_expression = None
+        if potential.is_barrier:
+            margin_expression = sympy.expand(symbolic.margin(configurations[item.first], configurations[item.second], *groups))
+            names = f"{problem.agents[item.first].name},{problem.agents[item.second].name}"
+            margin_symbol = sympy.Symbol(f"φ_{names}")
+            margins[margin_symbol] = margin_expression
+        for a, basis in enumerate(agent.group.basis):
+            moved = dict(configurations)
+            moved[index] = configurations[index] * (unit + epsilon * sympy.Matrix(basis.tolist()).applyfunc(_rational))
+            value = symbolic.value(moved[item.first], moved[item.second], *groups)
+            derivative = sympy.diff(value, epsilon).subs(epsilon, 0)
+            terms[a].append(_simplify(derivative, margin_expression, margin_symbol))
+    return terms, margins
+
+
+def _simplify(expression, margin=None, symbol=None):
+    """Simplify one interaction's force; powers of the margin become powers of ``φ``."""
+    if expression == 0:
+        return sympy.Integer(0)
+    expression = sympy.nsimplify(sympy.together(sympy.expand(expression)), rational=True)
+    numerator, denominator = sympy.fraction(expression)
+    if margin is not None:
+        factors = sympy.factor_list(sympy.expand(denominator))
+        rebuilt = factors[0]
+        for base, exponent in factors[1]:
+            rebuilt *= (symbol if sympy.expand(base - margin) == 0 else base) ** exponent
+        denominator = rebuilt
+    numerator = sympy.factor(sympy.simplify(sympy.expand_trig(numerator)))
+    return numerator / denominator
+
+
+def derive(problem: FormationProblem, index: int) -> AgentEquations:
+    """The reduced equations of agent ``index``."""
+    agent = problem.agents[index]
+    group = agent.group
+    algebra = group.algebra
+    dimension = group.dimension
+    actuated = list(agent.actuated)
+    unactuated = [a for a in range(dimension) if a not in actuated]
+    constants = np.vectorize(_rational, otypes=[object])(algebra.structure_constants)
+    metric = sympy.Matrix(agent.metric_matrix.tolist()).applyfunc(_rational)
+
+    def ad_star(xi, mu):
+        # (ad*_ξ μ)_b = sum_{a,k} ξ^a c^k_ab μ_k (theory §1).
+        return [sympy.expand(sum(xi[a] * constants[k, a, b] * mu[k] for a in range(dimension) for k in range(dimension))) for b in range(dimension)]
+
+    u_symbols = {a: sympy.Symbol(f"u{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
+    u_dots = {a: sympy.Symbol(f"u{_DOT}{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
+    single = len(unactuated) == 1
+    lambda_symbols = {
+        b: sympy.Symbol("λ" if single else f"λ{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated
+    }
+    lambda_dots = {
+        b: sympy.Symbol(f"λ{_DOT}" if single else f"λ{_DOT}{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated
+    }
+    latex = {}
+    for a in actuated:
+        latex[u_symbols[a]] = f"u^{{{a + 1}}}"
+        latex[u_dots[a]] = f"\\dot{{u}}^{{{a + 1}}}"
+    for b in unactuated:
+        latex[lambda_symbols[b]] = "\\lambda" if single else f"\\lambda^{{{b + 1}}}"
+        latex[lambda_dots[b]] = "\\dot{\\lambda}" if single else f"\\dot{{\\lambda}}^{{{b + 1}}}"
+
+    force_terms, margin_definitions = _force_expressions(problem, index)
+    force_symbols = []
+    definitions = {}
+    for a in range(dimension):
+        nonzero = [term for term in force_terms[a] if term != 0]
+        if not nonzero:
+            force_symbols.append(sympy.Integer(0))
+        else:
+            symbol = sympy.Symbol(f"F{str(a + 1).translate(_SUBSCRIPTS)}")
+            latex[symbol] = f"F_{{{a + 1}}}"
+            force_symbols.append(symbol)
+            definitions[symbol] = sympy.Add(*nonzero, evaluate=False) if len(nonzero) > 1 else nonzero[0]
+    for symbol in margin_definitions:
+        first, second = symbol.name.removeprefix("φ_").split(",")
+        latex[symbol] = f"\\varphi_{{\\mathrm{{{first}}},\\mathrm{{{second}}}}}"
+    for name in {str(s) for expression in list(definitions.values()) + list(margin_definitions.values()) for s in expression.free_symbols}:
+        if name.startswith(("theta_", "x_", "y_", "z_", "q")) and "_" in name:
+            label, owner = name.split("_", 1)
+            base = {"theta": "\\theta"}.get(label, label)
+            latex[sympy.Symbol(name, real=True)] = f"{base}_{{\\mathrm{{{owner}}}}}"
+
+    xi = [u_symbols.get(a, 0) for a in range(dimension)]
+    result = AgentEquations(name=agent.name, group=group.name, form="", note="", latex_names=latex, force_definitions=definitions)
+    result.margin_definitions = margin_definitions
+    if agent.splitting.holds:
+        result.form = "splitting"
+        result.note = "the Proposition's splitting holds: the paper's (u, λ) form"
+        lam = [lambda_symbols.get(a, 0) for a in range(dimension)]
+        momentum_vector = metric * sympy.Matrix([u_symbols[a] for a in actuated])
+        momentum = [0] * dimension
+        for k, a in enumerate(actuated):
+            momentum[a] = momentum_vector[k]
+        ad_lambda = ad_star(xi, lam)
+        ad_momentum = ad_star(xi, momentum)
+        udot_vector = sympy.Matrix([u_dots[a] for a in actuated])
+        lhs_vector = metric * udot_vector
+        for k, a in enumerate(actuated):
+            result.lhs.append(sympy.expand(lhs_vector[k]))
+            result.rhs.append(ad_lambda[a])
+            result.forces.append(force_symbols[a])
+        for b in unactuated:
+            result.lhs.append(lambda_dots[b])
+            result.rhs.append(ad_momentum[b])
+            result.forces.append(force_symbols[b])
+    else:
+        result.form = "general"
+        result.note = "the splitting does not hold (" + "; ".join(agent.splitting.failures) + "): μ' = ad*_u μ + F"
+        mu = [sympy.Symbol(f"μ{str(a + 1).translate(_SUBSCRIPTS)}") for a in range(dimension)]
+        mu_dots = [sympy.Symbol(f"μ{_DOT}{str(a + 1).translate(_SUBSCRIPTS)}") for a in range(dimension)]
+        for a in range(dimension):
+            latex[mu[a]] = f"\\mu_{{{a + 1}}}"
+            latex[mu_dots[a]] = f"\\dot{{\\mu}}_{{{a + 1}}}"
+        inverse = metric.inv()
+        controls = inverse * sympy.Matrix([mu[a] for a in actuated])
+        for k, a in enumerate(actuated):
+            # The control law u = M⁻¹ μ|𝔯, written as equations of the form u^a = ....
+            result.lhs.append(u_symbols[a])
+            result.rhs.append(sympy.expand(controls[k]))
+            result.forces.append(sympy.Integer(0))
+        coadjoint = ad_star(xi, mu)
+        for a in range(dimension):
+            result.lhs.append(mu_dots[a])
+            result.rhs.append(coadjoint[a])
+            result.forces.append(force_symbols[a])
+    return result
+
+
+def _index_key(symbol) -> tuple:
+    """Sort factors like the theory writes them: u¹ before u² before λ."""
+    name = str(symbol)
+    digits = name.translate(str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹₀₁₂₃₄₅₆₇₈₉", "01234567890123456789"))
+    order = {"u": 0, "λ": 1, "μ": 2, "F": 3}
+    return (order.get(name[0], 4), digits)
+
+
+class _Printer(StrPrinter):
+    """Juxtaposed products in theory order, Unicode powers and minus signs, a/b for quotients."""
+
+    def _print_Mul(self, expression):
+        coefficient, factors = expression.as_coeff_mul()
+        numerator = [f for f in factors if not (f.is_Pow and f.exp.is_negative)]
+        denominator = [f.base ** (-f.exp) for f in factors if f.is_Pow and f.exp.is_negative]
+        text = "".join(self._factor(f) for f in sorted(numerator, key=self._key))
+        sign = ""
+        if coefficient == -1:
+            sign = "-"
+        elif coefficient != 1:
+            text = self._print(coefficient) + text
+        if denominator:
+            below = "".join(self._factor(f) for f in sorted(denominator, key=self._key))
+            text = f"{text or '1'}/{below if len(denominator) == 1 and not denominator[0].is_Add else '(' + below + ')'}"
+        return sign + text
+
+    @staticmethod
+    def _key(factor):
+        return _index_key(factor.base if factor.is_Pow else factor)
+
+    def _print_Pow(self, expression):
+        if expression.exp.is_Integer and expression.exp > 0:
+            return self._atom(expression.base) + str(int(expression.exp)).translate(_SUPERSCRIPTS)
+        return super()._print_Pow(expression)
+
+    def _factor(self, factor):
+        if factor.is_Pow and factor.exp.is_Integer and factor.exp > 0:
+            return self._print_Pow(factor)
+        return self._atom(factor)
+
+    def _atom(self, factor):
+        text = self._print(factor)
+        return f"({text})" if factor.is_Add or (factor.is_Pow and not factor.exp.is_Integer) else text
+
+
+class _Latex(LatexPrinter):
+    """LaTeX with products in theory order (u¹ before u² before λ)."""
+
+    def _print_Mul(self, expression):
+        coefficient, factors = expression.as_coeff_mul()
+        if any(not (f.is_Symbol or (f.is_Pow and f.base.is_Symbol)) for f in factors):
+            return super()._print_Mul(expression)
+        symbols = sorted(factors, key=lambda f: _index_key(f.base if f.is_Pow else f))
+        body = " ".join(self._print(f) for f in symbols)
+        if coefficient == 1:
+            return body
+        if coefficient == -1:
+            return "- " + body
+        return self._print(coefficient) + " " + body
+
+
+def _latex(expression, names) -> str:
+    return _Latex({"symbol_names": names}).doprint(expression)
+
+
+def _plain(expression) -> str:
+    if expression.is_Add:
+        pieces = []
+        for index, term in enumerate(expression.as_ordered_terms()):
+            text = _Printer().doprint(term)
+            if index == 0:
+                pieces.append(text)
+            elif text.startswith("-"):
+                pieces.append(" - " + text[1:])
+            else:
+                pieces.append(" + " + text)
+        text = "".join(pieces)
+    else:
+        text = _Printer().doprint(expression)
+    return text.replace("**", "^").replace("*", "").replace("-", "−")
+
+
+def render_text(problem: FormationProblem) -> str:
+    """Every agent's equations, in the notation of theory §5 (Unicode)."""
+    lines = []
+    for index, agent in enumerate(problem.agents):
+        equations = derive(problem, index)
+        actuated = ", ".join(agent.group.basis_names[a] for a in agent.actuated)
+        lines.append(f"agent {agent.name} ({agent.group.name}; actuated {actuated}; metric {agent.metric if isinstance(agent.metric, str) else list(agent.metric)})")
+        lines.append(f"  {equations.note}")
+        for lhs, rhs, force in zip(equations.lhs, equations.rhs, equations.forces, strict=True):
+            right = _plain(rhs) if rhs != 0 else ""
+            if force != 0:
+                right = f"{right} + {force}" if right else str(force)
+            lines.append(f"  {_plain(lhs)} = {right or '0'}")
+        for symbol, expression in equations.force_definitions.items():
+            lines.append(f"  where {symbol} = {_plain(expression)}")
+        for symbol, expression in equations.margin_definitions.items():
+            lines.append(f"        {symbol} = {_plain(sympy.factor(expression))}")
+        lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def render_latex(problem: FormationProblem) -> str:
+    """Every agent's equations as LaTeX, one ``\\begin{aligned}`` block per agent."""
+    blocks = []
+    for index in range(problem.size):
+        equations = derive(problem, index)
+        names = equations.latex_names
+        rows = []
+        for lhs, rhs, force in zip(equations.lhs, equations.rhs, equations.forces, strict=True):
+            right = _latex(rhs, names) if rhs != 0 else ""
+            if force != 0:
+                right = f"{right} + {_latex(force, names)}" if right else _latex(force, names)
+            rows.append(f"{_latex(lhs, names)} &= {right or '0'}")
+        for symbol, expression in equations.force_definitions.items():
+            rows.append(f"{_latex(symbol, names)} &= {_latex(expression, names)}")
+        for symbol, expression in equations.margin_definitions.items():
+            rows.append(f"{_latex(symbol, names)} &= {_latex(sympy.factor(expression), names)}")
+        blocks.append(f"% agent {equations.name} ({equations.form} form)\n\\begin{{aligned}}\n" + " \\\\\n".join(rows) + "\n\\end{aligned}")
+    return "\n\n".join(blocks) + "\n"
+
+
+def latex_equations(problem: FormationProblem) -> list[str]:
+    """Each equation alone as LaTeX (for rendering one at a time)."""
+    result = []
+    for index in range(problem.size):
+        equations = derive(problem, index)
+        names = equations.latex_names
+        for lhs, rhs, force in zip(equations.lhs, equations.rhs, equations.forces, strict=True):
+            right = _latex(rhs, names) if rhs != 0 else ""
+            if force != 0:
+                right = f"{right} + {_latex(force, names)}" if right else _latex(force, names)
+            result.append(f"{_latex(lhs, names)} = {right or '0'}")
+        for symbol, expression in equations.force_definitions.items():
+            result.append(f"{_latex(symbol, names)} = {_latex(expression, names)}")
+        for symbol, expression in equations.margin_definitions.items():
+            result.append(f"{_latex(symbol, names)} = {_latex(sympy.factor(expression), names)}")
+    return result

@@ -1,0 +1,228 @@
+"""The indirect method and its certificate (issue 4): theory §5–§6 as tests."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi
+import numpy as np
+import pytest
+import scipy.integrate
+import sympy
+from scenarios import free_unicycle, three_unicycles
+
+from lieswarm import Agent, Formation, FormationProblem, equations
+from lieswarm.conditions import EulerPoincare
+from lieswarm.groups import SE2, SE3, SO3
+from lieswarm.solution import Status
+from lieswarm.solvers import direct, indirect, prioritized
+
+# theory §6: H was seen constant to 4e-11 and the issue asks for 1e-8.
+HAMILTONIAN_TOLERANCE = 1e-8
+
+
+@pytest.fixture(scope="module")
+def example():
+    problem = three_unicycles()
+    return problem, indirect.solve(problem, intervals=200)
+
+
+@pytest.fixture(scope="module")
+def example_prioritized():
+    problem = three_unicycles()
+    return problem, prioritized.solve(problem, intervals=100)
+
+
+def test_example_is_certified(example):
+    _, solution = example
+    assert solution.converged and solution.certified, solution.message
+    certificate = solution.certificate
+    assert certificate.hamiltonian_drift <= HAMILTONIAN_TOLERANCE
+    assert certificate.boundary_residual <= 1e-8
+    assert certificate.min_separation > 1.0
+
+
+def test_richardson_extrapolation_meets_the_indirect_cost(example):
+    # K = 200 and 400: (4 J(2K) - J(K)) / 3 agrees with the indirect J to 1e-6 (theory §6).
+    _, solution = example
+    assert solution.stages["direct"].intervals == 200 and solution.stages["direct_2K"].intervals == 400
+    assert solution.certificate.direct_indirect_gap <= 1e-6
+
+
+def test_indirect_cost_is_the_quadrature_of_the_running_cost(example):
+    problem, solution = example
+    # Independent check: Simpson on a fine sample of the continuous solution.
+    times = np.linspace(0, problem.horizon, 40001)
+    conditions = EulerPoincare(problem)
+    y = solution.interpolant(times)
+    _, kinetic, potential = conditions.hamiltonian(y)
+    quadrature = scipy.integrate.simpson(kinetic + potential, x=times)
+    assert quadrature == pytest.approx(solution.cost, rel=1e-9)
+
+
+def test_prioritized_mode_is_certified_and_never_beats_the_cooperative_optimum(example, example_prioritized):
+    _, cooperative = example
+    _, solution = example_prioritized
+    assert solution.certified, solution.certificate.failures
+    for stage in solution.stages.values():
+        assert stage.certified
+        assert stage.certificate.hamiltonian_drift <= HAMILTONIAN_TOLERANCE
+    assert solution.cost >= cooperative.cost
+    # The first agent planned (the last in the file) is free: it drives its straight line.
+    first = solution.stages["agent:a3"]
+    assert first.cost == pytest.approx(0.5 * 6.0**2 / 10.0, rel=1e-9)
+
+
+def test_casimir_of_a_free_se2_agent_is_conserved():
+    problem = free_unicycle([1.0, 1.0, 0.5], 2.0)
+    solution = indirect.solve(problem, intervals=60)
+    assert solution.certified, solution.message
+    times = np.linspace(0, problem.horizon, 4001)
+    mu = solution.interpolant(times)[4:7]  # y = [q (4), μ (3), c]
+    casimir = mu[1] ** 2 + mu[2] ** 2
+    assert np.max(np.abs(casimir - casimir[0])) / max(1.0, abs(casimir[0])) <= 1e-8
+
+
+def test_free_unicycle_equations_are_the_papers_symbolically():
+    derived = equations.derive(free_unicycle([1.0, 0.0, 0.0]), 0)
+    u1, u2, lam = sympy.symbols("u¹ u² λ")
+    u1dot, u2dot, lamdot = sympy.symbols("u̇¹ u̇² λ̇")
+    expected = {u1dot: -u2 * lam / 2, u2dot: u1 * lam, lamdot: -u1 * u2}
+    solved = sympy.solve(derived.equations(), [u1dot, u2dot, lamdot], dict=True)[0]
+    for symbol, value in expected.items():
+        assert sympy.simplify(solved[symbol] - value) == 0
+
+
+def test_free_unicycle_equations_print_exactly_as_in_theory():
+    text = equations.render_text(free_unicycle([1.0, 0.0, 0.0]))
+    lines = [line.strip() for line in text.splitlines()]
+    assert lines[2:5] == ["2u̇¹ = −u²λ", "u̇² = u¹λ", "λ̇ = −u¹u²"]
+
+
+def test_identity_metric_drops_the_factor_two():
+    text = equations.render_text(free_unicycle([1.0, 0.0, 0.0], metric="identity"))
+    assert "u̇¹ = −u²λ" in text and "2u̇¹" not in text
+
+
+def test_free_unicycle_general_rhs_equals_the_papers_numerically():
+    problem = free_unicycle([1.0, 0.0, 0.0])
+    conditions = EulerPoincare(problem)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        g = SE2().exp(rng.normal(size=3))
+        mu = rng.normal(size=3)
+        y = conditions.stack([g[None]], [mu[None]], np.zeros(1))
+        derivative, _ = conditions.evaluate(y)
+        u1, u2, lam = mu[0] / 2.0, mu[1], mu[2]  # u = M⁻¹ μ|r with M = diag(2, 1)
+        mu_dot = derivative[4:7, 0]
+        np.testing.assert_allclose(mu_dot[0] / 2.0, -u2 * lam / 2.0, atol=1e-12)  # 2u̇¹ = -u²λ
+        np.testing.assert_allclose(mu_dot[1], u1 * lam, atol=1e-12)
+        np.testing.assert_allclose(mu_dot[2], -u1 * u2, atol=1e-12)
+
+
+def test_splitting_form_gives_the_same_trajectories(example):
+    problem, solution = example
+    conditions = EulerPoincare(problem)
+    general = conditions.rhs_function
+    splitting = conditions.splitting_rhs()
+    y0 = solution.interpolant(0.0).reshape(-1)
+
+    def general_rhs(t, y):
+        return np.asarray(general(y, np.zeros(0))[0]).ravel()
+
+    def splitting_rhs(t, z):
+        return np.asarray(splitting(z, np.zeros(0))).ravel()
+
+    options = {"rtol": 1e-11, "atol": 1e-12, "method": "DOP853", "t_eval": np.linspace(0, 3.0, 31)}
+    a = scipy.integrate.solve_ivp(general_rhs, (0, 3.0), y0, **options)
+    b = scipy.integrate.solve_ivp(splitting_rhs, (0, 3.0), conditions.to_splitting_state(y0[:, None]).ravel(), **options)
+    np.testing.assert_allclose(conditions.to_splitting_state(a.y), b.y, atol=1e-8)
+
+
+def test_potential_force_matches_central_differences_on_the_group():
+    problem = three_unicycles()
+    conditions = EulerPoincare(problem)
+    group = SE2()
+    rng = np.random.default_rng(9)
+    poses = [np.array([3.0, 0.2, 2.9]), np.array([-1.2, 2.1, -0.8]), np.array([-1.0, -2.4, 1.3])]
+    matrices = [group.from_pose(pose) for pose in poses]
+    y = conditions.stack([m[None] for m in matrices], [rng.normal(size=(1, 3)) for _ in matrices], np.zeros(1))
+    forces = np.asarray(conditions.forces_function(y, np.zeros(0))).ravel()
+    epsilon = 1e-6
+    for index in range(3):
+        for a in range(3):
+            step = np.zeros(3)
+            step[a] = epsilon
+            plus, minus = list(matrices), list(matrices)
+            plus[index] = matrices[index] @ group.exp(step)
+            minus[index] = matrices[index] @ group.exp(-step)
+            central = (problem.potential_energy(plus) - problem.potential_energy(minus)) / (2 * epsilon)
+            # Central differences are exact to O(ε²) ~ 1e-12 plus roundoff 1e-16/ε ~ 1e-10.
+            assert forces[3 * index + a] == pytest.approx(central, abs=1e-8)
+
+
+@pytest.mark.parametrize(
+    "group, starts, goals, distance",
+    [
+        (
+            SO3(),
+            [[1.0, 0.0, 0.0, 0.0], [np.cos(0.6), 0.0, 0.0, np.sin(0.6)]],
+            [[np.cos(0.6), 0.0, 0.0, np.sin(0.6)], [1.0, 0.0, 0.0, 0.0]],
+            0.3,
+        ),
+        (
+            SE3(),
+            [[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [4.0, 0.3, 0.0, 0.0, 0.0, 0.0, 1.0]],
+            [[4.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.3, 0.0, 0.0, 0.0, 0.0, 1.0]],
+            1.0,
+        ),
+    ],
+    ids=["SO3", "SE3"],
+)
+def test_two_agent_so3_and_se3_problems_are_certified(group, starts, goals, distance):
+    agents = [
+        Agent(f"b{k}", group, np.array(start), np.array(goal)) for k, (start, goal) in enumerate(zip(starts, goals))
+    ]
+    problem = FormationProblem(agents, 4.0, Formation.complete(["b0", "b1"], safety_distance=distance))
+    solution = indirect.solve(problem, intervals=40)
+    assert solution.certified, solution.message
+    assert solution.certificate.hamiltonian_drift <= HAMILTONIAN_TOLERANCE
+    assert solution.certificate.min_separation > distance
+
+
+def test_indirect_failure_keeps_the_direct_solution_uncertified():
+    solution = indirect.solve(three_unicycles(), intervals=40, max_nodes=60)
+    assert not solution.certified and not solution.converged
+    assert solution.status is Status.BVP_MESH_LIMIT
+    assert "not certified" in solution.message and "max_nodes" in solution.message
+    assert solution.method == "direct"
+
+
+def test_an_iterate_leaving_the_barrier_domain_is_reported():
+    problem = three_unicycles()
+    warm = direct.solve(problem, intervals=40)
+    crashed = [path.copy() for path in warm.configurations]
+    crashed[1][15:25] = crashed[0][15:25]  # two agents on top of each other: φ < 0
+    broken = dataclasses.replace(warm, configurations=crashed)
+    solution, _ = indirect.refine(problem, broken)
+    assert solution.status is Status.LEFT_BARRIER_DOMAIN
+    assert "barrier" in solution.message
+
+
+def test_latex_equations_render_with_mathtext():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.mathtext import MathTextParser
+
+    parser = MathTextParser("path")
+    for problem in (three_unicycles(), free_unicycle([1.0, 0.0, 0.0])):
+        for equation in equations.latex_equations(problem):
+            parser.parse(f"${equation}$")
+
+
+def test_general_form_is_printed_where_the_splitting_fails():
+    agent = Agent("body", SE3(), np.eye(4), SE3().exp(np.array([0.1, 0.2, 0.3, 1.0, 0.0, 0.0])))
+    problem = FormationProblem([agent], 1.0, Formation.empty(["body"]))
+    text = equations.render_text(problem)
+    assert "splitting does not hold" in text and "μ̇" in text

@@ -1,0 +1,120 @@
+"""The command line: outputs, exit codes, and nothing written for bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from lieswarm.cli import main
+
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml"
+SUMMARY_KEYS = {
+    "scenario", "method", "intervals", "status", "converged", "cost", "energy", "potential",
+    "min_separation", "boundary_residual", "iterations", "solve_time_s",
+}
+
+
+def test_solve_direct_writes_the_three_outputs(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "60", "--out", str(out), "--quiet"])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["method"] == "direct" and summary["intervals"] == 60 and summary["converged"] is True
+    assert set(summary["energy"]) == {"a1", "a2", "a3"}
+    assert summary["min_separation"] > 1.0
+    rows = (out / "trajectory.csv").read_text().splitlines()
+    assert rows[0] == "t,agent,x,y,theta,u1,u2"
+    assert len(rows) == 1 + 3 * 61
+    assert (out / "solution.npz").exists()
+
+
+def test_solve_indirect_prints_the_certificate_verdict(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["solve", str(EXAMPLE), "--method", "indirect", "--intervals", "100", "--out", str(out), "--quiet"])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "certified" in printed and "not certified" not in printed
+    certificate = json.loads((out / "summary.json").read_text())["certificate"]
+    for key in ("bvp_residual", "boundary_residual", "hamiltonian_drift", "direct_cost",
+                "direct_cost_extrapolated", "direct_indirect_gap", "min_separation", "certified"):
+        assert key in certificate
+    assert certificate["certified"] is True
+
+
+def test_command_line_options_override_the_file(tmp_path):
+    out = tmp_path / "run"
+    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "30", "--out", str(out), "--quiet"]) == 0
+    assert json.loads((out / "summary.json").read_text())["intervals"] == 30
+
+
+def test_default_output_directory_is_results_scenario_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--quiet"]) == 0
+    assert (tmp_path / "results" / "three-unicycles" / "summary.json").exists()
+
+
+@pytest.mark.parametrize(
+    "arguments, fragment",
+    [
+        (["--intervals", "1"], "--intervals: expected an integer >= 2"),
+        (["--intervals", "ten"], "--intervals: expected an integer >= 2"),
+        (["--method", "shooting"], "--method: invalid choice"),
+        (["--solver", "snopt"], "--solver: invalid choice"),
+        (["--tolerance", "2"], "--tolerance: expected a number in (0, 1)"),
+    ],
+)
+def test_bad_options_exit_2_with_one_line_and_write_nothing(tmp_path, capsys, arguments, fragment):
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["solve", str(EXAMPLE), "--out", str(out), *arguments])
+    assert exit_info.value.code == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and fragment in error[0]
+    assert not out.exists()
+
+
+def test_invalid_scenario_exits_2_and_writes_nothing(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(EXAMPLE.read_text().replace("horizon = 10.0", "horizon = -1.0"))
+    out = tmp_path / "run"
+    assert main(["solve", str(bad), "--out", str(out)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert error == [f"{bad}: horizon: expected a number > 0.0, got -1.0"]
+    assert not out.exists()
+
+
+def test_a_failed_solve_exits_1_and_still_writes_its_outputs(tmp_path, capsys):
+    # Only the forward direction is actuated: the sideways goal is unreachable.
+    scenario = tmp_path / "stuck.toml"
+    scenario.write_text(
+        'group = "SE2"\nhorizon = 1.0\nactuated = [1]\n'
+        '[[agent]]\nname = "a"\nstart = [0.0, 0.0, 0.0]\ngoal = [0.0, 1.0, 0.0]\n'
+    )
+    out = tmp_path / "run"
+    assert main(["solve", str(scenario), "--method", "direct", "--intervals", "20", "--out", str(out), "--quiet"]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["converged"] is False and summary["status"] != "converged"
+    assert capsys.readouterr().out.count("\n") >= 2
+
+
+def test_equations_command_prints_the_free_unicycle_exactly(tmp_path, capsys):
+    scenario = tmp_path / "solo.toml"
+    scenario.write_text('group = "SE2"\nhorizon = 1.0\n[[agent]]\nname = "a"\nstart = [0.0, 0.0, 0.0]\ngoal = [1.0, 0.0, 0.0]\n')
+    assert main(["equations", str(scenario)]) == 0
+    lines = [line.strip() for line in capsys.readouterr().out.splitlines()]
+    assert ["2u̇¹ = −u²λ", "u̇² = u¹λ", "λ̇ = −u¹u²"] == lines[2:5]
+    assert main(["equations", str(scenario), "--latex"]) == 0
+    assert "\\dot{u}^{1}" in capsys.readouterr().out
+
+
+def test_module_entry_point_runs_check():
+    result = subprocess.run(
+        [sys.executable, "-m", "lieswarm", "check", str(EXAMPLE)], capture_output=True, text=True, check=False
+    )
+    assert result.returncode == 0
+    assert "valid" in result.stdout and "splitting" in result.stdout
