@@ -56,6 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--intervals", type=_positive_int(2), metavar="K", help="number of intervals K (>= 2)")
     solve.add_argument("--solver", choices=["ipopt", "fatrop"], help="NLP solver for the direct method")
     solve.add_argument("--tolerance", type=_positive_float, help="NLP tolerance (default 1e-10)")
+    solve.add_argument(
+        "--explore", type=_positive_int(0), metavar="N",
+        help="solve from N initial guesses and keep the cheapest local optimum (0 turns the default exploration off)",
+    )
     solve.add_argument("--out", metavar="DIR", help="output directory (default results/<scenario name>/)")
     solve.add_argument("--quiet", action="store_true", help="no progress display")
     solve.add_argument("--plot", action="store_true", help="also write trajectories/controls/separations PNGs")
@@ -204,6 +208,7 @@ def _command_solve(arguments) -> int:
     intervals = arguments.intervals or settings.intervals
     solver = arguments.solver or settings.solver
     tolerance = arguments.tolerance or settings.tolerance
+    explore = arguments.explore if arguments.explore is not None else settings.explore
     out = Path(arguments.out) if arguments.out else Path("results") / scenario.name
     with _Progress(not arguments.quiet) as progress:
         solution = pipeline.solve(
@@ -213,9 +218,10 @@ def _command_solve(arguments) -> int:
             solver=solver,
             tolerance=tolerance,
             priority=list(settings.priority) if settings.priority else None,
+            explore=explore,
             callback=progress if progress.enabled else None,
         )
-    summary = pipeline.write_outputs(solution, out, scenario.name)
+    summary = pipeline.write_outputs(solution, out, scenario.name, problem=scenario.problem)
     if arguments.plot:
         from lieswarm import plotting
 
@@ -233,9 +239,18 @@ def _command_solve(arguments) -> int:
     )
     if verdict:
         print(verdict)
+    if solution.exploration is not None:
+        exploration = solution.exploration
+        print(
+            f"  explored {exploration.tried} guesses on K={exploration.coarse_intervals}: "
+            f"{exploration.converged} converged, {len(exploration.optima)} distinct optima"
+        )
+        for line in exploration.table().splitlines()[: 1 + 10]:
+            print("  " + line)
     if not solution.converged:
         print(f"  {solution.message}")
-    print(f"  wrote {out}/summary.json, trajectory.csv, solution.npz")
+    written = "summary.json, trajectory.csv, solution.npz" + (", alternatives.json" if solution.exploration else "")
+    print(f"  wrote {out}/{written}")
     return EXIT_OK if solution.converged and (solution.certificate is None or solution.certified) else EXIT_FAILED
 
 

@@ -237,11 +237,9 @@ class EulerPoincare:
         """``y`` ``(n, m)`` from per-agent configurations ``(m, N, N)``, costates ``(m, n_i)`` and ``c``."""
         count = cost.shape[0]
         y = np.zeros((self.size, count))
+        states = self.layout.stack_paths(configurations)
         for position in range(len(self.free)):
-            for k in range(count):
-                y[self.state_slices[position], k] = np.asarray(
-                    self.layout.coordinates(position, configurations[position][k]), dtype=float
-                ).ravel()
+            y[self.state_slices[position]] = states[:, self.layout.state_slices[position]].T
             y[self.costate_slices[position]] = np.asarray(costates[position]).T
         y[self.cost_index] = cost
         return y

@@ -73,6 +73,24 @@ class StateLayout:
             [np.asarray(self.coordinates(index, np.asarray(m, dtype=float)), dtype=float).ravel() for index, m in enumerate(matrices)]
         )
 
+    def stack_paths(self, paths: Sequence[np.ndarray]) -> np.ndarray:
+        """Stacked states ``(M, n_state)`` of one path ``(M, N, N)`` per layout position."""
+        blocks = []
+        for index, path in enumerate(paths):
+            size = self.agents[index].group.matrix_size
+            deviation = np.asarray(path, dtype=float) - np.eye(size)[None]
+            blocks.append(deviation.reshape(deviation.shape[0], -1) @ self._coordinates[index].T)
+        return np.hstack(blocks) if blocks else np.zeros((0, 0))
+
+    def unstack_paths(self, states: np.ndarray) -> list[np.ndarray]:
+        """Inverse of :meth:`stack_paths`: one path ``(M, N, N)`` per layout position."""
+        paths = []
+        for index, agent in enumerate(self.agents):
+            basis = agent.group.coordinate_basis
+            coordinates = states[:, self.state_slices[index]]
+            paths.append(np.eye(agent.group.matrix_size)[None] + np.einsum("mp,pij->mij", coordinates, basis))
+        return paths
+
     def controls(self, index: int, stacked):
         return stacked[self.control_slices[index]]
 

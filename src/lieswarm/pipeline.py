@@ -45,14 +45,39 @@ def solve(
     options: dict[str, Any] = {"intervals": intervals, "solver": solver, "callback": callback, "throw": throw}
     if tolerance is not None:
         options["tolerance"] = tolerance
+    exploration = None
+    count = explore
+    refine_within = None
+    if count is None:
+        from lieswarm.explore import DEFAULT_REFINE_WITHIN, default_exploration
+
+        count = default_exploration(problem) if method != "prioritized" else 0
+        refine_within = DEFAULT_REFINE_WITHIN
+    warm = None
+    if count and count > 1 and method != "prioritized":
+        from lieswarm.explore import explore as run_exploration
+
+        exploration = run_exploration(
+            problem, count=count, intervals=intervals, solver=solver, callback=callback, refine_within=refine_within,
+            **({"tolerance": tolerance} if tolerance is not None else {}),
+        )
+        if exploration.best is not None:
+            warm = exploration.best.solution
     if method == "direct":
         from lieswarm.solvers import direct
 
-        solution = direct.solve(problem, **options)
+        if warm is not None:
+            solution = warm
+            if throw and not solution.converged:
+                from lieswarm.solution import SolveError
+
+                raise SolveError(solution)
+        else:
+            solution = direct.solve(problem, **options)
     elif method == "indirect":
         from lieswarm.solvers import indirect
 
-        solution = indirect.solve(problem, **options)
+        solution = indirect.solve(problem, warm_start=warm, **options)
     else:
         from lieswarm.solvers import prioritized
 
@@ -61,11 +86,25 @@ def solve(
             order = [problem.index(name) for name in priority]
         solution = prioritized.solve(problem, order=order, **options)
     solution.timings["wall_s"] = time.perf_counter() - started
+    solution.exploration = exploration
     return solution
 
 
-def write_outputs(solution: Solution, directory: str | Path, scenario_name: str, extra: dict | None = None) -> dict:
-    """Write ``summary.json``, ``trajectory.csv`` and ``solution.npz`` into ``directory``.
+def _strict(value):
+    from lieswarm.solution import _jsonable
+
+    return _jsonable(value)
+
+
+def write_outputs(
+    solution: Solution,
+    directory: str | Path,
+    scenario_name: str,
+    extra: dict | None = None,
+    problem: FormationProblem | None = None,
+) -> dict:
+    """Write ``summary.json``, ``trajectory.csv`` and ``solution.npz`` into ``directory``; with an
+    exploration, also ``alternatives.json`` (the other optima found, by cost).
 
     Returns the summary written.
     """
@@ -75,8 +114,25 @@ def write_outputs(solution: Solution, directory: str | Path, scenario_name: str,
     summary.update(solution.summary())
     summary["solve_time_s"] = float(solution.timings.get("wall_s", solution.timings.get("total_s", float("nan"))))
     summary["nlp_solver"] = solution.stats.get("nlp_solver")
+    exploration = getattr(solution, "exploration", None)
+    if problem is not None:
+        from lieswarm.windings import pair_windings, winding_classes
+
+        summary["windings"] = pair_windings(problem, solution)
+        summary["winding_classes"] = winding_classes(problem, solution)
+    if exploration is not None:
+        summary["exploration"] = {
+            "guesses": exploration.tried,
+            "converged": exploration.converged,
+            "distinct_optima": len(exploration.optima),
+            "coarse_intervals": exploration.coarse_intervals,
+            "time_s": exploration.timings.get("total_s"),
+        }
+        chosen = exploration.best
+        alternatives = [optimum.to_dict() for optimum in exploration.optima if optimum is not chosen]
+        (directory / "alternatives.json").write_text(json.dumps(_strict(alternatives), indent=2, allow_nan=False) + "\n")
     summary.update(extra or {})
-    (directory / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    (directory / "summary.json").write_text(json.dumps(_strict(summary), indent=2, allow_nan=False) + "\n")
     write_trajectory_csv(solution, directory / "trajectory.csv")
     solution.save(directory / "solution.npz")
     return summary

@@ -192,6 +192,8 @@ class Solution:
     stages: dict[str, Solution] = field(default_factory=dict)
     #: For indirect solutions, ``t -> y(t)`` of the boundary-value state (not saved to .npz).
     interpolant: Any = field(default=None, repr=False, compare=False)
+    #: The :class:`~lieswarm.explore.Exploration` that chose this optimum, if any (not saved).
+    exploration: Any = field(default=None, repr=False, compare=False)
 
     @property
     def converged(self) -> bool:

@@ -504,23 +504,30 @@ class DirectTranscription:
         return lam_gap, lam_margin, lam_g[terminal_row : terminal_row + nb], lam_g[terminal_row + nb :]
 
     # --- numbers in and out -------------------------------------------------------------------------
+    def bind(self, problem: FormationProblem) -> _Bound:
+        """The problem-specific view (agents, interactions) of a transcription built for its structure."""
+        return _Bound(self, problem)
+
     def parameters(self, problem: FormationProblem, fixed_configurations: Sequence[np.ndarray] = ()) -> np.ndarray:
-        """The NLP parameters; ``fixed_configurations`` holds ``(K+1, N, N)`` per fixed agent."""
-        layout = self.layout
+        """The NLP parameters; ``fixed_configurations`` holds ``(K+1, N, N)`` per fixed agent.
+
+        Everything comes from ``problem``: a cached transcription serves every problem with
+        the same structure, whatever its boundary values, horizon and potential parameters.
+        """
+        bound = self.bind(problem)
+        layout = bound.layout
         h = problem.horizon / self.intervals
         goal = layout.stack_states([agent.goal for agent in layout.agents])
         floors = [
-            MARGIN_FLOOR * float(getattr(item.potential, "safety_distance", 1.0)) ** 2 for item in self.barriers
+            MARGIN_FLOOR * float(getattr(item.potential, "safety_distance", 1.0)) ** 2 for item in bound.barriers
         ]
         start = layout.stack_states([agent.start for agent in layout.agents])
-        potential_parameters = [item.potential.parameters() for item in self.interactions]
+        potential_parameters = [item.potential.parameters() for item in bound.interactions]
         pieces = [[h], goal, *potential_parameters, floors, start]
         if self.fixed:
             if len(fixed_configurations) != len(self.fixed):
                 raise ValueError(f"fixed_configurations: expected {len(self.fixed)} trajectories")
-            fixed = np.array(
-                [self.fixed_layout.stack_states([path[k] for path in fixed_configurations]) for k in range(self.intervals + 1)]
-            )
+            fixed = bound.fixed_layout.stack_paths(fixed_configurations)
             pieces.append(fixed.ravel())  # row k holds knot k: column-major (n_fixed × (K+1))
         return np.concatenate([np.asarray(piece, dtype=float).ravel() for piece in pieces])
 
@@ -529,7 +536,8 @@ class DirectTranscription:
         lbx = np.full(self.variable_count, -np.inf)
         ubx = np.full(self.variable_count, np.inf)
         if not self.start_as_constraint:
-            start = self.layout.stack_states([agent.start for agent in self.layout.agents])
+            layout = self.bind(problem).layout
+            start = layout.stack_states([agent.start for agent in layout.agents])
             lbx[:nx] = start
             ubx[:nx] = start
         lbg = np.zeros(self.constraint_count)
@@ -573,6 +581,25 @@ class DirectTranscription:
         offset = self._first_rows + middle.size
         lam_g[offset : offset + nb] = barriers[K - 1]
         return lam_g
+
+
+class _Bound:
+    """A transcription's structure with one problem's agents and interactions."""
+
+    def __init__(self, transcription: DirectTranscription, problem: FormationProblem):
+        self.problem = problem
+        self.free = transcription.free
+        self.fixed = transcription.fixed
+        self.layout = StateLayout(problem, transcription.free)
+        self.fixed_layout = StateLayout(problem, transcription.fixed)
+        self.interactions = tuple(
+            item for item in problem.interactions if item.first in self.free or item.second in self.free
+        )
+        all_barriers = tuple(item for item in self.interactions if item.potential.is_barrier)
+        self.barriers = tuple(all_barriers[index] for index in transcription.constrained)
+        self.all_barriers = all_barriers
+        self.nb = transcription.nb
+        self.tolerance = transcription.tolerance
 
 
 def _ccs(rows: np.ndarray, columns: np.ndarray, row_count: int, column_count: int):
@@ -873,7 +900,8 @@ def solve_subset(
         solver_options=solver_options,
         free=free,
     )
-    layout = transcription.layout
+    bound = transcription.bind(problem)
+    layout = bound.layout
     agents = layout.agents
     times = np.linspace(0.0, problem.horizon, intervals + 1)
     h = problem.horizon / intervals
@@ -901,17 +929,17 @@ def solve_subset(
         description = guess.description
 
     everyone = _merge(problem, free, configurations, transcription.fixed, fixed_configurations)
-    margins = _margins(problem, transcription.barriers, everyone)
+    margins = _margins(problem, bound.all_barriers, everyone)
     if margins.size and margins[:, 1:-1].size and float(margins[:, 1:-1].min()) <= 0:
         solution = _assemble(
-            problem, transcription, times, configurations, controls,
+            problem, bound, times, configurations, controls,
             [np.zeros((intervals, agent.group.dimension)) for agent in agents], None, float("nan"),
             Status.GUESS_COLLIDES, 0, {"build_s": 0.0, "solve_s": 0.0, "total_s": 0.0}, {"guess": description},
             fixed_configurations, stage,
         )
         return finish(solution, throw)
 
-    states = np.array([layout.stack_states([path[k] for path in configurations]) for k in range(intervals + 1)])
+    states = layout.stack_paths(configurations)
     w0 = transcription.pack(states, np.concatenate(controls, axis=1))
     if warm_start is not None:
         costates = [_interpolate_rows(warm_start.costate_times, mu, times[1:]) for mu in warm_start.costates]
@@ -951,13 +979,11 @@ def solve_subset(
 
     states, stacked_controls = transcription.unpack(np.asarray(result["x"]).ravel())
     gap_multipliers, barrier_multipliers = transcription.split_multipliers(np.asarray(result["lam_g"]).ravel())
-    configurations = [
-        np.array([np.asarray(layout.matrix(i, state), dtype=float) for state in states]) for i in range(len(agents))
-    ]
+    configurations = layout.unstack_paths(states)
     controls = [stacked_controls[:, layout.control_slices[i]] for i in range(len(agents))]
     solution = _assemble(
         problem,
-        transcription,
+        bound,
         times,
         configurations,
         controls,
@@ -1026,17 +1052,17 @@ def _margins(problem, barriers, configurations) -> np.ndarray:
 
 
 def _assemble(
-    problem, transcription, times, configurations, controls, costates, barrier_multipliers, cost, status,
+    problem, bound, times, configurations, controls, costates, barrier_multipliers, cost, status,
     iterations, timings, stats, fixed_configurations, stage,
 ) -> Solution:
     h = times[1] - times[0]
-    agents = transcription.layout.agents
-    everyone = _merge(problem, transcription.free, configurations, transcription.fixed, fixed_configurations)
+    agents = bound.layout.agents
+    everyone = _merge(problem, bound.free, configurations, bound.fixed, fixed_configurations)
     energies = {
         agent.name: float(h * agent.energies(control).sum()) for agent, control in zip(agents, controls, strict=True)
     }
     values, _ = problem.evaluator(everyone)
-    wanted = {id(item) for item in transcription.interactions}
+    wanted = {id(item) for item in bound.interactions}
     rows = [row for row, item in enumerate(problem.evaluator.interactions) if id(item) in wanted]
     potentials = values[rows].sum(axis=0) if rows else np.zeros(len(times))
     potential = float(h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
@@ -1045,14 +1071,14 @@ def _assemble(
     )
     message = status.message
     if status is Status.CONVERGED:
-        margins = _margins(problem, transcription.barriers, everyone)
+        margins = _margins(problem, bound.all_barriers, everyone)
         problems = []
         if not np.isfinite(cost):
             problems.append("the cost is not finite")
         if margins.size and float(margins.min()) <= 0:
             problems.append("a pair is closer than its safety distance at a knot")
         # IPOPT's tol bounds the scaled constraint violation; 1e3 of slack covers the scaling.
-        if residual > 1e3 * max(transcription_tolerance(transcription), 1e-9):
+        if residual > 1e3 * max(bound.tolerance, 1e-9):
             problems.append(f"constraint residual {residual:.1e} is too large")
         if problems:
             status = Status.NUMERICAL_ERROR
@@ -1060,10 +1086,10 @@ def _assemble(
     knots_multipliers = None
     if barrier_multipliers is not None and barrier_multipliers.size:
         knots_multipliers = np.vstack([np.zeros((1, barrier_multipliers.shape[1])), barrier_multipliers]).T
-    pairs = sorted({(item.first, item.second) for item in transcription.interactions})
+    pairs = sorted({(item.first, item.second) for item in bound.interactions})
     stats = dict(stats)
     stats["safety_distance"] = max(
-        (float(getattr(item.potential, "safety_distance", 0.0)) for item in transcription.barriers), default=0.0
+        (float(getattr(item.potential, "safety_distance", 0.0)) for item in bound.all_barriers), default=0.0
     )
     return Solution(
         method=stage,
@@ -1089,10 +1115,6 @@ def _assemble(
         barrier_multipliers=knots_multipliers,
         stats=stats,
     )
-
-
-def transcription_tolerance(transcription: DirectTranscription) -> float:
-    return transcription.tolerance
 
 
 def _dynamics_gap(agents, configurations, controls, h) -> float:

@@ -315,10 +315,19 @@ def solve(
     """
     problem.check()
     started = time.perf_counter()
-    coarse = direct.solve(
-        problem, intervals=intervals, solver=solver, tolerance=tolerance, callback=callback,
-        warm_start=warm_start, guess=guess,
-    )
+    if (
+        warm_start is not None
+        and warm_start.method == "direct"
+        and warm_start.intervals == intervals
+        and warm_start.converged
+        and warm_start.agent_names == problem.names
+    ):
+        coarse = warm_start  # already the direct solution on this grid (e.g. from an exploration)
+    else:
+        coarse = direct.solve(
+            problem, intervals=intervals, solver=solver, tolerance=tolerance, callback=callback,
+            warm_start=warm_start, guess=guess,
+        )
     if not coarse.converged:
         coarse.message = f"the direct stage failed, so the indirect stage was not attempted: {coarse.message}"
         return finish(coarse, throw)

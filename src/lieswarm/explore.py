@@ -1,0 +1,253 @@
+"""Multi-start exploration of the local optima, and the cheapest motion among them.
+
+A certificate proves that an answer is an extremal, not that it is the best: teams of agents
+have many local optima (each pair passes left or right, the team turns one way or the other).
+:func:`explore` solves the direct problem from a deterministic list of initial guesses that
+cover those classes, on a coarse grid; keeps one optimum per winding class
+(:mod:`lieswarm.windings`); refines the distinct ones at the requested grid; and returns them
+sorted by cost. The cheapest is then the answer (certified by the indirect method when asked).
+
+The guesses (:func:`exploration_guesses`), in order:
+
+1. detours planned last agent first, every agent passing on its left; then on its right;
+2. the roundabout: the whole team turning around its centre, both ways;
+3. detours planned first agent first, both sides;
+4. prioritized plans (theory §7) in two orders, when at least 8 guesses are asked for;
+5. seeded random perturbations: random planning orders, random sides per agent, and random
+   lateral bumps of the base paths before they are cleared.
+
+Everything is seeded, so a run gives the same table every time.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lieswarm.guess import Guess, detour_guess, geodesic_guess, guess_margins, lift_positions, positions_of, roundabout_guess
+from lieswarm.problem import FormationProblem
+from lieswarm.solution import Solution
+from lieswarm.solvers import direct
+from lieswarm.solvers._common import ProgressCallback
+from lieswarm.windings import pair_windings, signature
+
+__all__ = ["Exploration", "Optimum", "default_exploration", "explore", "exploration_guesses"]
+
+#: Seed of the random guesses (the table is the same on every run).
+SEED = 20261214
+
+#: The built-in exploration refines only classes whose coarse cost is within 2% of the best:
+#: the coarse grid's O(h²) cost error is alike across classes, and it is what keeps the
+#: default cheap (the tests check that it reaches the optimum a broad search finds).
+DEFAULT_REFINE_WITHIN = 0.02
+
+
+@dataclass
+class Optimum:
+    """One distinct local optimum."""
+
+    solution: Solution
+    windings: dict[str, float]
+    classes: tuple[int, ...]
+    guess: str
+
+    @property
+    def cost(self) -> float:
+        return self.solution.cost
+
+    def to_dict(self) -> dict:
+        return {
+            "cost": self.solution.cost,
+            "windings": self.windings,
+            "classes": list(self.classes),
+            "status": self.solution.status.value,
+            "intervals": self.solution.intervals,
+            "guess": self.guess,
+        }
+
+
+@dataclass
+class Exploration:
+    """What :func:`explore` found: distinct optima sorted by cost, the cheapest first."""
+
+    optima: list[Optimum]
+    tried: int
+    converged: int
+    coarse_intervals: int
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def best(self) -> Optimum | None:
+        return self.optima[0] if self.optima else None
+
+    def table(self) -> str:
+        lines = [f"{'rank':>4}  {'cost':>16}  {'status':<14} windings (turns per pair)   guess"]
+        for rank, optimum in enumerate(self.optima, 1):
+            windings = " ".join(f"{value:+.2f}" for value in optimum.windings.values())
+            lines.append(f"{rank:>4}  {optimum.cost:16.10g}  {optimum.solution.status.value:<14} {windings:<27} {optimum.guess}")
+        return "\n".join(lines)
+
+
+def default_exploration(problem: FormationProblem) -> int:
+    """How many guesses plain ``solve`` explores: 6 while that is cheap (N ≤ 12), fewer beyond.
+
+    One agent has one class; 13–25 agents try two guesses; larger teams one.
+    """
+    if problem.size <= 1 or not problem.barrier_interactions:
+        return 0
+    if problem.size <= 12:
+        return 6
+    if problem.size <= 25:
+        return 2
+    return 0
+
+
+def _random_guess(problem: FormationProblem, times: np.ndarray, rng: np.random.Generator, number: int) -> Guess:
+    base = geodesic_guess(problem, times)
+    positions = positions_of(problem, base.configurations)
+    distances = [float(getattr(item.potential, "safety_distance", 1.0)) for item in problem.barrier_interactions]
+    scale = max(distances) if distances else 1.0
+    configurations = []
+    fraction = (times - times[0]) / (times[-1] - times[0])
+    for agent, path, points in zip(problem.agents, base.configurations, positions, strict=True):
+        if points is None or points.shape[1] not in (2, 3):
+            configurations.append(path)
+            continue
+        centre = rng.uniform(0.25, 0.75)
+        width = rng.uniform(0.15, 0.35)
+        bump = np.exp(-(((fraction - centre) / width) ** 2)) * np.sin(np.pi * fraction) ** 2
+        direction = rng.normal(size=points.shape[1])
+        direction /= np.linalg.norm(direction)
+        moved = points + rng.uniform(0.5, 2.5) * scale * bump[:, None] * direction[None, :]
+        configurations.append(lift_positions(agent.group, path, moved, times))
+    shaken = Guess(configurations, "random")
+    order = list(rng.permutation(problem.size))
+    sides = list(rng.choice([-1, 1], size=problem.size))
+    guess = detour_guess(problem, times, order=order, sides=sides, base=shaken)
+    guess.description = f"random #{number}"
+    return guess
+
+
+def exploration_guesses(problem: FormationProblem, times: np.ndarray, count: int, seed: int = SEED) -> list[Guess]:
+    """``count`` deterministic initial guesses (module docstring), each inside the barriers'
+    domain where one could be found (the exploration skips those that are not)."""
+    everyone = list(range(problem.size))
+    fixed: list[tuple[str, Callable[[], Guess]]] = [
+        ("detour last-first, left", lambda: detour_guess(problem, times, order=everyone[::-1], sides=[1] * problem.size)),
+        ("detour last-first, right", lambda: detour_guess(problem, times, order=everyone[::-1], sides=[-1] * problem.size)),
+        ("roundabout +", lambda: roundabout_guess(problem, times, +1, 0.7)),
+        ("roundabout -", lambda: roundabout_guess(problem, times, -1, 0.7)),
+        ("detour first-first, left", lambda: detour_guess(problem, times, order=everyone, sides=[1] * problem.size)),
+        ("detour first-first, right", lambda: detour_guess(problem, times, order=everyone, sides=[-1] * problem.size)),
+    ]
+    guesses: list[Guess] = []
+    for label, make in fixed[:count]:
+        guess = make()
+        guess.description = label
+        guesses.append(guess)
+    if count >= 8:
+        from lieswarm.solvers import prioritized
+
+        for order in (everyone[::-1], everyone):
+            if len(guesses) >= count:
+                break
+            plans, used = prioritized.plan(problem, order=order, intervals=len(times) - 1)
+            if len(plans) == problem.size and all(plan.converged for plan in plans):
+                combined = prioritized.combine(problem, plans, used)
+                names = ",".join(problem.agents[index].name for index in used)
+                guesses.append(Guess(combined.configurations, f"prioritized(order={names})"))
+    rng = np.random.default_rng(seed)
+    number = 1
+    while len(guesses) < count:
+        guesses.append(_random_guess(problem, times, rng, number))
+        number += 1
+    return guesses
+
+
+def explore(
+    problem: FormationProblem,
+    *,
+    count: int,
+    intervals: int = 200,
+    coarse_intervals: int | None = None,
+    solver: str = "ipopt",
+    tolerance: float = direct.DEFAULT_TOLERANCE,
+    callback: ProgressCallback | None = None,
+    refine_within: float | None = None,
+) -> Exploration:
+    """Solve from ``count`` guesses on a coarse grid, keep one optimum per winding class, refine.
+
+    Parameters
+    ----------
+    count
+        Number of initial guesses (``>= 1``).
+    intervals
+        The grid the distinct optima are refined on (warm-started from the coarse solves).
+    coarse_intervals
+        The exploration grid (default ``max(12, min(K // 8, 30))``): it only has to tell the
+        classes apart, since every distinct optimum is then refined on ``intervals``.
+
+    refine_within
+        Refine only the classes whose coarse cost is within this fraction of the cheapest
+        (the built-in default exploration uses 0.02); ``None`` refines every distinct optimum.
+
+    Returns
+    -------
+    Exploration
+        Distinct optima sorted by cost at ``intervals``; failed solves are not listed.
+    """
+    if count < 1:
+        raise ValueError(f"count: expected at least 1 guess, got {count}")
+    problem.check()
+    started = time.perf_counter()
+    coarse = coarse_intervals or max(12, min(intervals // 8, 30))
+    times = np.linspace(0.0, problem.horizon, coarse + 1)
+    guesses = exploration_guesses(problem, times, count)
+    by_class: dict[tuple[int, ...], Optimum] = {}
+    converged = 0
+    for guess in guesses:
+        margins = guess_margins(problem, guess.configurations)[:, 1:-1]
+        if margins.size and margins.min() <= 0:
+            continue
+        solution = direct.solve_subset(
+            problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance, callback=callback,
+            stage=f"explore K={coarse}",
+        )
+        if not solution.converged:
+            continue
+        converged += 1
+        key = signature(problem, solution)
+        if key not in by_class or solution.cost < by_class[key].solution.cost:
+            by_class[key] = Optimum(solution, pair_windings(problem, solution), key, guess.description)
+    explored = time.perf_counter() - started
+    refined: dict[tuple[int, ...], Optimum] = {}
+    candidates = sorted(by_class.values(), key=lambda item: item.cost)
+    if refine_within is not None and candidates:
+        limit = candidates[0].cost * (1.0 + refine_within)
+        candidates = [item for item in candidates if item.cost <= limit]
+    for optimum in candidates:
+        if intervals != coarse:
+            solution = direct.solve_subset(
+                problem, intervals=intervals, warm_start=optimum.solution, solver=solver, tolerance=tolerance,
+                callback=callback,
+            )
+            if not solution.converged:
+                continue
+        else:
+            solution = optimum.solution
+        solution.stats["guess"] = optimum.guess
+        key = signature(problem, solution)
+        if key not in refined or solution.cost < refined[key].solution.cost:
+            refined[key] = Optimum(solution, pair_windings(problem, solution), key, optimum.guess)
+    optima = sorted(refined.values(), key=lambda item: item.cost)
+    return Exploration(
+        optima=optima,
+        tried=len(guesses),
+        converged=converged,
+        coarse_intervals=coarse,
+        timings={"explore_s": explored, "refine_s": time.perf_counter() - started - explored,
+                 "total_s": time.perf_counter() - started},
+    )

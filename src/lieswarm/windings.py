@@ -1,0 +1,99 @@
+"""Windings: which way each pair of agents goes around each other (the homotopy class).
+
+For a pair ``(i, j)`` the winding is the net turn of ``p_j − p_i`` over ``[0, T]``, in turns.
+Start and goal fix it up to an integer: ``w = w₀ + n`` with ``w₀ ∈ (−½, ½]`` the turn between
+the boundary relative vectors. The integer ``n`` (the winding *class*) is what separates local
+optima that pass left from those that pass right, or that loop around once more.
+
+Positions are planar for SE(2); SE(3) uses the projection on the x-y plane; SO(3) pointing
+agents use their pointing directions projected on the plane normal to the pair's mean pointing
+direction over the motion (``docs/theory.md``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from lieswarm.problem import FormationProblem
+from lieswarm.solution import Solution
+
+__all__ = ["pair_windings", "winding_classes", "signature"]
+
+# Boundary relative vectors at (numerically) opposite directions: w₀ is then taken as +½, so
+# that "pass left" (w = +½) and "pass right" (w = −½) land in classes 0 and −1.
+_HALF_TURN_TOLERANCE = 1e-9
+
+
+def _planar(problem: FormationProblem, first: int, second: int, configurations: Sequence[np.ndarray]) -> np.ndarray:
+    """The relative vector ``p_j − p_i`` in the plane used for the winding, ``(M, 2)``."""
+    group_i = problem.agents[first].group
+    group_j = problem.agents[second].group
+    p_i = group_i.positions(configurations[first])
+    p_j = group_j.positions(configurations[second])
+    relative = p_j - p_i
+    if relative.shape[1] == 2:
+        return relative
+    if group_i.name == "SO3" and group_j.name == "SO3":
+        axis = np.mean(p_i + p_j, axis=0)
+        if np.linalg.norm(axis) < 1e-9:
+            axis = np.array([0.0, 0.0, 1.0])
+        axis = axis / np.linalg.norm(axis)
+        # An orthonormal frame (e1, e2) of the plane normal to the axis.
+        helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        e1 = np.cross(axis, helper)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        return np.stack([relative @ e1, relative @ e2], axis=1)
+    return relative[:, :2]
+
+
+def _turns(relative: np.ndarray) -> float:
+    angles = np.unwrap(np.arctan2(relative[:, 1], relative[:, 0]))
+    return float((angles[-1] - angles[0]) / (2 * np.pi))
+
+
+def _boundary_turn(relative: np.ndarray) -> float:
+    start, end = relative[0], relative[-1]
+    angle = np.arctan2(start[0] * end[1] - start[1] * end[0], start @ end) / (2 * np.pi)
+    if abs(abs(angle) - 0.5) < _HALF_TURN_TOLERANCE:
+        angle = 0.5
+    return float(angle)
+
+
+def pair_windings(problem: FormationProblem, solution: Solution) -> dict[str, float]:
+    """The winding (turns) of every interacting pair, keyed ``"a-b"``."""
+    configurations = _full_configurations(problem, solution)
+    result = {}
+    for first, second in problem.pairs:
+        if problem.agents[first].group.position_dimension == 0:
+            continue
+        relative = _planar(problem, first, second, configurations)
+        result[f"{problem.agents[first].name}-{problem.agents[second].name}"] = _turns(relative)
+    return result
+
+
+def winding_classes(problem: FormationProblem, solution: Solution) -> dict[str, int]:
+    """The integer class ``n = round(w − w₀)`` of every interacting pair."""
+    configurations = _full_configurations(problem, solution)
+    result = {}
+    for first, second in problem.pairs:
+        if problem.agents[first].group.position_dimension == 0:
+            continue
+        relative = _planar(problem, first, second, configurations)
+        result[f"{problem.agents[first].name}-{problem.agents[second].name}"] = int(
+            round(_turns(relative) - _boundary_turn(relative))
+        )
+    return result
+
+
+def signature(problem: FormationProblem, solution: Solution) -> tuple[int, ...]:
+    """The classes of all pairs in pair order: equal signatures, same homotopy class."""
+    return tuple(winding_classes(problem, solution).values())
+
+
+def _full_configurations(problem: FormationProblem, solution: Solution) -> list[np.ndarray]:
+    if solution.agent_names != problem.names:
+        raise ValueError(f"solution: expected agents {problem.names}, got {solution.agent_names}")
+    return solution.configurations
