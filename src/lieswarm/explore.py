@@ -9,12 +9,13 @@ sorted by cost. The cheapest is then the answer (certified by the indirect metho
 
 The guesses (:func:`exploration_guesses`), in order:
 
-1. detours planned last agent first, every agent passing on its left; then on its right;
+1. one detour guess per pass-left/pass-right assignment of the *conflicting* pairs (those whose
+   geodesics meet): every assignment when there are few, else all-left, all-right and seeded
+   random ones;
 2. the roundabout: the whole team turning around its centre, both ways;
-3. detours planned first agent first, both sides;
-4. prioritized plans (theory §7) in two orders, when at least 8 guesses are asked for;
-5. seeded random perturbations: random planning orders, random sides per agent, and random
-   lateral bumps of the base paths before they are cleared.
+3. prioritized plans (theory §7) in two orders, when at least 8 guesses are asked for;
+4. seeded random perturbations: random planning orders and sides, and random lateral bumps of
+   the base paths before they are cleared.
 
 Everything is seeded, so a run gives the same table every time.
 """
@@ -27,12 +28,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lieswarm.guess import Guess, detour_guess, geodesic_guess, guess_margins, lift_positions, positions_of, roundabout_guess
+from lieswarm.guess import (
+    Guess,
+    conflicting_pairs,
+    detour_guess,
+    geodesic_guess,
+    guess_margins,
+    lift_positions,
+    positions_of,
+    roundabout_guess,
+)
 from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution
 from lieswarm.solvers import direct
 from lieswarm.solvers._common import ProgressCallback
-from lieswarm.windings import pair_windings, signature
+from lieswarm.windings import pair_windings, signature, signature_of
 
 __all__ = ["Exploration", "Optimum", "default_exploration", "explore", "exploration_guesses"]
 
@@ -92,14 +102,18 @@ class Exploration:
 
 
 def default_exploration(problem: FormationProblem) -> int:
-    """How many guesses plain ``solve`` explores: 6 while that is cheap (N ≤ 12), fewer beyond.
+    """How many guesses plain ``solve`` explores, while that is cheap.
 
-    One agent has one class; 13–25 agents try two guesses; larger teams one.
+    Every side assignment of up to three conflicting pairs plus the two roundabouts (at most
+    10) for teams of up to 12; two guesses up to 25 agents; none beyond (one solve). One agent,
+    or no interaction, has a single class.
     """
     if problem.size <= 1 or not problem.barrier_interactions:
         return 0
     if problem.size <= 12:
-        return 6
+        times = np.linspace(0.0, problem.horizon, 31)
+        conflicts = len(conflicting_pairs(problem, times))
+        return min(2 ** min(conflicts, 3), 8) + 2
     if problem.size <= 25:
         return 2
     return 0
@@ -131,23 +145,64 @@ def _random_guess(problem: FormationProblem, times: np.ndarray, rng: np.random.G
     return guess
 
 
+def side_patterns(pairs: list[tuple[int, int]], count: int, rng: np.random.Generator) -> list[dict]:
+    """Up to ``count`` pass-left/pass-right assignments over ``pairs``: all of them when there
+    are few enough, else all-left, all-right and seeded random ones."""
+    if not pairs:
+        return []
+    total = 2 ** len(pairs)
+    if total <= count:
+        patterns = [[1 if (number >> bit) & 1 == 0 else -1 for bit in range(len(pairs))] for number in range(total)]
+    else:
+        patterns = [[1] * len(pairs), [-1] * len(pairs)]
+        seen = {tuple(pattern) for pattern in patterns}
+        while len(patterns) < count and len(seen) < total:
+            pattern = list(rng.choice([-1, 1], size=len(pairs)))
+            if tuple(pattern) not in seen:
+                seen.add(tuple(pattern))
+                patterns.append(pattern)
+    return [dict(zip(pairs, pattern, strict=True)) for pattern in patterns]
+
+
 def exploration_guesses(problem: FormationProblem, times: np.ndarray, count: int, seed: int = SEED) -> list[Guess]:
-    """``count`` deterministic initial guesses (module docstring), each inside the barriers'
-    domain where one could be found (the exploration skips those that are not)."""
+    """``count`` deterministic initial guesses (module docstring).
+
+    First one detour guess per pass-left/pass-right assignment of the conflicting pairs (all
+    of them when there are few), then the two roundabouts, then prioritized plans and seeded
+    random perturbations. Guesses that the exploration finds outside the barriers' domain
+    are skipped there.
+    """
+    rng = np.random.default_rng(seed)
     everyone = list(range(problem.size))
-    fixed: list[tuple[str, Callable[[], Guess]]] = [
-        ("detour last-first, left", lambda: detour_guess(problem, times, order=everyone[::-1], sides=[1] * problem.size)),
-        ("detour last-first, right", lambda: detour_guess(problem, times, order=everyone[::-1], sides=[-1] * problem.size)),
-        ("roundabout +", lambda: roundabout_guess(problem, times, +1, 0.7)),
-        ("roundabout -", lambda: roundabout_guess(problem, times, -1, 0.7)),
-        ("detour first-first, left", lambda: detour_guess(problem, times, order=everyone, sides=[1] * problem.size)),
-        ("detour first-first, right", lambda: detour_guess(problem, times, order=everyone, sides=[-1] * problem.size)),
-    ]
+    pairs = conflicting_pairs(problem, times)
     guesses: list[Guess] = []
-    for label, make in fixed[:count]:
-        guess = make()
-        guess.description = label
+    seen: set[tuple[int, ...]] = set()
+    budget = max(count - 2, 1) if count >= 4 else count
+    orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
+    for pattern in side_patterns(pairs, budget, rng):
+        label = "".join("L" if side > 0 else "R" for side in pattern.values())
+        first = None
+        # A pattern may be unreachable in one planning order (an earlier agent already blocks
+        # it): try other orders until the guess lands in a class not covered yet.
+        for order in orders[: max(2, min(len(orders), 4))]:
+            guess = detour_guess(problem, times, order=order, pair_sides=pattern)
+            guess.description = f"detour sides {label}"
+            first = first or guess
+            key = signature_of(problem, guess.configurations)
+            if key not in seen:
+                seen.add(key)
+                first = guess
+                break
+        guesses.append(first)
+    if not guesses:
+        guess = detour_guess(problem, times, order=everyone[::-1])
+        guess.description = "detour"
         guesses.append(guess)
+    for direction in (+1, -1):
+        if len(guesses) < count:
+            guess = roundabout_guess(problem, times, direction, 0.7)
+            guess.description = f"roundabout {'+' if direction > 0 else '-'}"
+            guesses.append(guess)
     if count >= 8:
         from lieswarm.solvers import prioritized
 
@@ -159,12 +214,11 @@ def exploration_guesses(problem: FormationProblem, times: np.ndarray, count: int
                 combined = prioritized.combine(problem, plans, used)
                 names = ",".join(problem.agents[index].name for index in used)
                 guesses.append(Guess(combined.configurations, f"prioritized(order={names})"))
-    rng = np.random.default_rng(seed)
     number = 1
     while len(guesses) < count:
         guesses.append(_random_guess(problem, times, rng, number))
         number += 1
-    return guesses
+    return guesses[:count]
 
 
 def explore(

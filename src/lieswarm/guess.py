@@ -13,6 +13,7 @@ which is how symmetric scenarios (where every agent would meet at the centre) ar
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -22,7 +23,7 @@ from lieswarm.groups import SE2, SE3, SO3, MatrixLieGroup
 from lieswarm.groups._batch import batch
 from lieswarm.problem import FormationProblem
 
-__all__ = ["Guess", "detour_guess", "geodesic_guess", "guess_margins", "roundabout_guess"]
+__all__ = ["Guess", "conflicting_pairs", "detour_guess", "geodesic_guess", "guess_margins", "roundabout_guess"]
 
 # A pair is "clear" in the guess when its distance is at least this multiple of its
 # safety distance. 1.5 leaves the barrier value moderate (φ = 1.25 d²) at closest approach.
@@ -65,6 +66,21 @@ def positions_of(problem: FormationProblem, configurations: Sequence[np.ndarray]
 def guess_margins(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> np.ndarray:
     """Barrier margins ``φ`` ``(n_barrier, M)`` along a guess."""
     return problem.evaluator(configurations)[1]
+
+
+def conflicting_pairs(problem: FormationProblem, times: np.ndarray) -> list[tuple[int, int]]:
+    """Pairs whose geodesics come within a few safety distances of each other at the same time:
+    the pairs whose pass-left/pass-right choice matters."""
+    positions = positions_of(problem, geodesic_guess(problem, times).configurations)
+    pairs = []
+    for item in problem.barrier_interactions:
+        first, second = item.first, item.second
+        if positions[first] is None or positions[second] is None or (first, second) in pairs:
+            continue
+        distance = float(getattr(item.potential, "safety_distance", 1.0))
+        if np.min(np.linalg.norm(positions[first] - positions[second], axis=1)) < 2.0 * CLEARANCE * distance:
+            pairs.append((first, second))
+    return pairs
 
 
 def _bump(times: np.ndarray, center: float, width: float) -> np.ndarray:
@@ -127,7 +143,7 @@ def _frames(positions: np.ndarray, times: np.ndarray, on_sphere: bool = False) -
 
 def _clear_agent(
     positions: np.ndarray,
-    others: list[tuple[np.ndarray, float]],
+    others: list[tuple],
     times: np.ndarray,
     default_side: int,
     cross_offsets: int = 41,
@@ -144,12 +160,37 @@ def _clear_agent(
     Along-track offsets let the agent wait or hurry, which lateral detours alone cannot
     replace when two agents with nearly parallel paths swap sides. Ties go to
     ``default_side``. Returns the new positions, or the old ones when nothing is feasible.
+
+    An entry of ``others`` may carry a third element, a side ``±1`` (planar paths): while the
+    other path is near, the relative path ``Δ = p_other − p`` must pass the origin on that
+    side (the sign of ``Δv × Δ``, with ``Δv`` the relative velocity of the base paths at
+    their closest approach). The two signs are the pair's two winding classes: this is how
+    guesses of every pass-left/pass-right combination are made. Sides that cannot all be met
+    are dropped.
     """
     if not others:
         return positions
+    sided = [index for index, entry in enumerate(others) if len(entry) > 2 and entry[2]]
+    # Keep as many of the requested sides as can be met: all of them, then every subset with
+    # one fewer, and so on (few sided entries in practice: the conflicting pairs of one agent).
+    for size in range(len(sided), -1, -1):
+        for kept in itertools.combinations(sided, size):
+            trial = [entry if index in kept else entry[:2] for index, entry in enumerate(others)]
+            result = _clear_agent_once(positions, trial, times, default_side, cross_offsets, along_offsets, on_sphere)
+            if result is not positions:
+                return result
+        if len(sided) > 4:
+            break  # too many combinations: fall back to no sides at once
+    return _clear_agent_once(
+        positions, [entry[:2] for entry in others], times, default_side, cross_offsets, along_offsets, on_sphere
+    )
+
+
+def _clear_agent_once(positions, others, times, default_side, cross_offsets, along_offsets, on_sphere):
+    """One dynamic-programming pass of :func:`_clear_agent`."""
     count = len(times)
     length = float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
-    largest = max(distance for _, distance in others)
+    largest = max(entry[1] for entry in others)
     tangents, normals = _frames(positions, times, on_sphere)
     # Lateral detours first (they keep the timing); along-track offsets only when needed.
     attempts = [(1.0, 1), (1.0, along_offsets), (2.0, along_offsets)]
@@ -162,7 +203,9 @@ def _clear_agent(
         cross_step = cross[1] - cross[0]
         along_step = along[1] - along[0] if along_count > 1 else 1.0
         feasible = np.ones((count, along_offsets, cross_offsets), dtype=bool)
-        for other, distance in others:
+        for entry in others:
+            other, distance = entry[0], entry[1]
+            side = entry[2] if len(entry) > 2 else 0
             relative = other - positions
             if np.min(np.linalg.norm(relative, axis=1)) > cross_reach + along_reach + CLEARANCE * distance:
                 continue
@@ -175,6 +218,25 @@ def _clear_agent(
                 + rest[:, None, None]
             )
             feasible &= gaps >= (_required_clearance(times, distance) ** 2)[:, None, None]
+            if side and positions.shape[1] == 2:
+                # The class of the pair is the side of the origin that the relative path
+                # Δ(t) = p_other - p passes: the sign of Δv × Δ near the closest approach.
+                distance_k = np.linalg.norm(relative, axis=1)
+                closest = int(np.clip(np.argmin(distance_k), 1, count - 2))
+                drift = (relative[closest + 1] - relative[closest - 1]) / (times[closest + 1] - times[closest - 1])
+                if np.linalg.norm(drift) > 1e-6:
+                    near = distance_k < 2.0 * CLEARANCE * distance
+                    near[0] = near[-1] = False
+
+                    def cross2(u, v):
+                        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+                    value = (
+                        cross2(drift, relative)[:, None, None]
+                        - along[None, :, None] * cross2(drift, tangents)[:, None, None]
+                        - cross[None, None, :] * cross2(drift, normals)[:, None, None]
+                    )
+                    feasible &= ~(near[:, None, None] & (side * value < 0))
         centre = (along_offsets // 2, cross_offsets // 2)
         feasible[0] = False
         feasible[0][centre] = True
@@ -267,6 +329,7 @@ def detour_guess(
     sides: Sequence[int] | None = None,
     base: Guess | None = None,
     fixed: dict[int, np.ndarray] | None = None,
+    pair_sides: dict[tuple[int, int], int] | None = None,
 ) -> Guess:
     """Geodesics with lateral detours, planned one agent at a time.
 
@@ -283,7 +346,11 @@ def detour_guess(
     fixed
         Agents whose configurations ``(M, N, N)`` are given and must not move: they count as
         already placed, and the guess keeps them.
+    pair_sides
+        ``{(i, j): ±1}`` for pairs ``i < j``: when the later-planned agent of the pair is
+        planned, it must pass the other on that side (see :func:`_clear_agent`).
     """
+    pair_sides = dict(pair_sides or {})
     base = base or geodesic_guess(problem, times)
     fixed = dict(fixed or {})
     base = Guess([fixed.get(index, path) for index, path in enumerate(base.configurations)], base.description)
@@ -304,7 +371,7 @@ def detour_guess(
             placed.append(index)
             continue
         others = [
-            (planned[other], distances[tuple(sorted((index, other)))])
+            (planned[other], distances[tuple(sorted((index, other)))], pair_sides.get(tuple(sorted((index, other))), 0))
             for other in placed
             if tuple(sorted((index, other))) in distances and planned[other] is not None
         ]

@@ -19,7 +19,7 @@ import numpy as np
 from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution
 
-__all__ = ["pair_windings", "winding_classes", "signature"]
+__all__ = ["pair_windings", "signature", "signature_of", "winding_classes"]
 
 # Boundary relative vectors at (numerically) opposite directions: w₀ is then taken as +½, so
 # that "pass left" (w = +½) and "pass right" (w = −½) land in classes 0 and −1.
@@ -91,6 +91,17 @@ def winding_classes(problem: FormationProblem, solution: Solution) -> dict[str, 
 def signature(problem: FormationProblem, solution: Solution) -> tuple[int, ...]:
     """The classes of all pairs in pair order: equal signatures, same homotopy class."""
     return tuple(winding_classes(problem, solution).values())
+
+
+def signature_of(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> tuple[int, ...]:
+    """:func:`signature` of trajectories given as one ``(M, N, N)`` array per agent."""
+    classes = []
+    for first, second in problem.pairs:
+        if problem.agents[first].group.position_dimension == 0:
+            continue
+        relative = _planar(problem, first, second, configurations)
+        classes.append(int(round(_turns(relative) - _boundary_turn(relative))))
+    return tuple(classes)
 
 
 def _full_configurations(problem: FormationProblem, solution: Solution) -> list[np.ndarray]:

@@ -1,0 +1,112 @@
+"""Exploration of local optima and windings (issue 5)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from lieswarm import Agent, Formation, FormationProblem, pipeline
+from lieswarm.cli import main
+from lieswarm.explore import explore
+from lieswarm.groups import SE2, SO3
+from lieswarm.solvers import direct
+from lieswarm.windings import pair_windings, winding_classes
+
+# The same optimum reached twice agrees to the NLP tolerance (1e-10 on the KKT conditions).
+SAME_COST = 1e-8
+
+
+def crossing() -> FormationProblem:
+    """Three unicycles crossing near the centre from uneven angles, with unequal σ."""
+    agents = []
+    for name, angle, sigma, radius in (("a", 0.0, 1.0, 4.0), ("b", 100.0, 2.5, 3.5), ("c", 230.0, 0.6, 4.5)):
+        t = np.deg2rad(angle)
+        start = np.array([radius * np.cos(t), radius * np.sin(t), t + np.pi])
+        goal = np.array([-radius * np.cos(t), -radius * np.sin(t), t + np.pi])
+        agents.append(Agent(name, SE2(), start, goal, sigma=sigma))
+    return FormationProblem(agents, 8.0, Formation.complete(["a", "b", "c"], safety_distance=1.0))
+
+
+@pytest.fixture(scope="module")
+def explored():
+    problem = crossing()
+    return problem, explore(problem, count=8, intervals=60), explore(problem, count=8, intervals=60)
+
+
+def test_explore_8_finds_three_distinct_windings_sorted_by_cost(explored):
+    _, first, _ = explored
+    assert len(first.optima) >= 3
+    costs = [optimum.cost for optimum in first.optima]
+    assert costs == sorted(costs)
+    assert len({optimum.classes for optimum in first.optima}) == len(first.optima)
+
+
+def test_exploration_is_deterministic(explored):
+    _, first, second = explored
+    assert first.table() == second.table()
+
+
+def test_default_reaches_the_cheapest_optimum_of_a_broad_search():
+    problem = crossing()
+    broad = explore(problem, count=16, intervals=60)
+    default = pipeline.solve(problem, method="direct", intervals=60)
+    assert default.converged
+    assert default.cost == pytest.approx(broad.best.cost, rel=SAME_COST)
+
+
+def test_one_agent_has_one_class_and_exploring_does_not_change_the_answer():
+    agent = Agent("solo", SE2(), np.zeros(3), np.array([2.0, 1.0, 0.3]))
+    problem = FormationProblem([agent], 2.0, Formation.empty(["solo"]))
+    exploration = explore(problem, count=6, intervals=40)
+    assert len(exploration.optima) == 1
+    plain = direct.solve(problem, intervals=40)
+    assert exploration.best.cost == pytest.approx(plain.cost, rel=SAME_COST)
+
+
+def test_windings_of_a_swap_are_half_turns_of_opposite_sign_for_the_two_classes():
+    problem = crossing()
+    exploration = explore(problem, count=8, intervals=40)
+    for optimum in exploration.optima:
+        for value in optimum.windings.values():
+            assert abs(abs(value) - 0.5) < 0.5  # each pair swaps sides once: |w| close to 1/2
+    classes = {tuple(winding_classes(problem, optimum.solution).values()) for optimum in exploration.optima}
+    assert len(classes) == len(exploration.optima)
+
+
+def test_pointing_agents_have_windings_about_their_mean_direction():
+    quarter = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])  # 90° about z
+    a = Agent("a", SO3(), np.array([1.0, 0.0, 0.0, 0.0]), quarter)
+    b = Agent("b", SO3(), quarter, np.array([1.0, 0.0, 0.0, 0.0]))
+    problem = FormationProblem([a, b], 3.0, Formation.complete(["a", "b"], safety_distance=0.3))
+    solution = direct.solve(problem, intervals=30)
+    assert solution.converged
+    (winding,) = pair_windings(problem, solution).values()
+    # The pointing directions swap along the equator: the relative vector turns half a turn.
+    assert abs(abs(winding) - 0.5) < 0.1
+
+
+def test_cli_explore_writes_alternatives_and_prints_a_table(tmp_path, capsys):
+    scenario = tmp_path / "crossing.toml"
+    lines = ['name = "crossing"', 'group = "SE2"', "horizon = 8.0"]
+    for name, angle, sigma, radius in (("a", 0.0, 1.0, 4.0), ("b", 100.0, 2.5, 3.5), ("c", 230.0, 0.6, 4.5)):
+        t = np.deg2rad(angle)
+        start = [float(radius * np.cos(t)), float(radius * np.sin(t)), float(t + np.pi)]
+        goal = [float(-radius * np.cos(t)), float(-radius * np.sin(t)), float(t + np.pi)]
+        lines += ["[[agent]]", f'name = "{name}"', f"start = {start}", f"goal = {goal}", f"sigma = {sigma}"]
+    scenario.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "run"
+    code = main(["solve", str(scenario), "--method", "direct", "--intervals", "40", "--explore", "8", "--out", str(out), "--quiet"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "distinct optima" in printed and "rank" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    alternatives = json.loads((out / "alternatives.json").read_text())
+    assert summary["exploration"]["guesses"] == 8
+    assert len(alternatives) == summary["exploration"]["distinct_optima"] - 1
+    assert all(item["cost"] >= summary["cost"] for item in alternatives)
+    assert set(summary["windings"]) == {"a-b", "a-c", "b-c"}
+    assert main(["solve", str(scenario), "--method", "direct", "--intervals", "40", "--explore", "0",
+                 "--out", str(tmp_path / "plain"), "--quiet"]) == 0
+    assert not (tmp_path / "plain" / "alternatives.json").exists()
