@@ -241,8 +241,10 @@ def explore(
     intervals
         The grid the distinct optima are refined on (warm-started from the coarse solves).
     coarse_intervals
-        The exploration grid (default ``max(12, min(K // 8, 30))``): it only has to tell the
-        classes apart, since every distinct optimum is then refined on ``intervals``.
+        The exploration grid (default ``max(12, min(K // 8, 30))``, or finer where pairs would
+        otherwise move more than half a safety distance relative to each other per interval):
+        it only has to tell the classes apart, since every distinct optimum is then refined on
+        ``intervals``.
 
     refine_within
         Refine only the classes whose coarse cost is within this fraction of the cheapest
@@ -257,7 +259,7 @@ def explore(
         raise ValueError(f"count: expected at least 1 guess, got {count}")
     problem.check()
     started = time.perf_counter()
-    coarse = coarse_intervals or max(12, min(intervals // 8, 30))
+    coarse = coarse_intervals or min(intervals, max(12, min(intervals // 8, 30), direct.tunnelling_grid(problem)))
     times = np.linspace(0.0, problem.horizon, coarse + 1)
     guesses = exploration_guesses(problem, times, count)
     by_class: dict[tuple[int, ...], Optimum] = {}

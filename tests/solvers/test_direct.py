@@ -211,3 +211,45 @@ def test_repeated_solves_are_bit_identical(problem_factory):
     assert all(run.converged for run in runs)
     assert len({(run.iterations, run.cost) for run in runs}) == 1
     assert runs[0].cost > 0
+
+
+def test_pairwise_transcription_is_the_same_nlp():
+    # Pair terms mapped over (pair, knot) entries: same cost, gradient, Jacobian (through Jᵀλ
+    # with corresponding multipliers) and Hessian as CasADi's automatic derivatives.
+    from lieswarm.solvers._pairwise import PairwiseTranscription
+
+    problem = circle_swap(3)
+    intervals = 12
+    automatic = direct.DirectTranscription(problem, intervals, derivatives="automatic")
+    pairwise = PairwiseTranscription(problem, intervals, tolerance=1e-10, max_iterations=50)
+    rng = np.random.default_rng(2)
+    times = np.linspace(0, problem.horizon, intervals + 1)
+    guess = direct.default_guess(problem, times)
+    states = automatic.layout.stack_paths(guess.configurations)
+    controls = np.concatenate(direct.controls_from_configurations(problem.agents, guess.configurations, 10 / 12), axis=1)
+    w = automatic.pack(states, controls) + rng.normal(scale=1e-3, size=automatic.variable_count)
+    p = automatic.parameters(problem)
+    f_a, g_a = automatic.nlp.get_function("nlp_grad_f")(w, p)
+    f_b, g_b = pairwise.nlp.get_function("nlp_grad_f")(w, p)
+    assert float(f_a) == pytest.approx(float(f_b), rel=1e-14)
+    np.testing.assert_allclose(np.array(g_a), np.array(g_b), atol=1e-12)
+    gaps, barriers = automatic.split_multipliers(rng.normal(size=automatic.constraint_count))
+    lam_a, lam_b = automatic.join_multipliers(gaps, barriers), pairwise.join_multipliers(gaps, barriers)
+    residual = rng.normal(size=automatic.residual_size)
+    lam_a[-automatic.residual_size:] = residual
+    lam_b[intervals * pairwise.nx : intervals * pairwise.nx + pairwise.residual_size] = residual
+    _, jac_a = automatic.nlp.get_function("nlp_jac_g")(w, p)
+    _, jac_b = pairwise.nlp.get_function("nlp_jac_g")(w, p)
+    np.testing.assert_allclose(np.array(casadi.densify(jac_a)).T @ lam_a, np.array(casadi.densify(jac_b)).T @ lam_b, atol=1e-11)
+    hess_a = np.array(casadi.densify(automatic.nlp.get_function("nlp_hess_l")(w, p, 1.3, lam_a)))
+    hess_b = np.array(casadi.densify(pairwise.nlp.get_function("nlp_hess_l")(w, p, 1.3, lam_b)))
+    np.testing.assert_allclose(hess_a, hess_b, atol=1e-12)
+
+
+def test_inequality_rows_only_near_give_the_same_optimum():
+    problem = circle_swap(5)
+    everywhere = direct.solve(problem, intervals=40, pair_rows="all")
+    near = direct.solve(problem, intervals=40, pair_rows="near")
+    assert near.converged and near.stats["pair_rows"].startswith("near")
+    assert near.cost == pytest.approx(everywhere.cost, rel=COST_TOLERANCE)
+    assert near.smallest_separation > 1.0

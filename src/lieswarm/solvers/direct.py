@@ -73,6 +73,36 @@ class _Key:
     solver_options: tuple
 
 
+def ipopt_options(tolerance: float, max_iterations: int, warm: bool, extra: dict | None) -> dict:
+    """IPOPT's options: cold or warm start, and the caller's overrides."""
+    options = {
+        "print_level": 0,
+        "sb": "yes",
+        "tol": tolerance,
+        "acceptable_tol": max(1e3 * tolerance, 1e-7),
+        "acceptable_iter": 15,
+        "max_iter": max_iterations,
+        "mu_strategy": "adaptive",
+        "linear_solver": "mumps",
+    }
+    if warm:
+        # Start from the given primal-dual point: tiny pushes off the bounds, small barrier.
+        options.update(
+            {
+                "warm_start_init_point": "yes",
+                "warm_start_bound_push": 1e-9,
+                "warm_start_bound_frac": 1e-9,
+                "warm_start_slack_bound_push": 1e-9,
+                "warm_start_slack_bound_frac": 1e-9,
+                "warm_start_mult_bound_push": 1e-9,
+                "mu_init": 1e-9,
+                "mu_strategy": "monotone",
+            }
+        )
+    options.update(extra or {})
+    return options
+
+
 class _Progress(casadi.Callback):
     """Forwards IPOPT iterations to whatever callback the current solve set."""
 
@@ -236,31 +266,7 @@ class DirectTranscription:
             # FATROP's plugin derives its own functions from the MX graph of mapped stages.
             pass
         if solver == "ipopt":
-            ipopt = {
-                "print_level": 0,
-                "sb": "yes",
-                "tol": tolerance,
-                "acceptable_tol": max(1e3 * tolerance, 1e-7),
-                "acceptable_iter": 15,
-                "max_iter": max_iterations,
-                "mu_strategy": "adaptive",
-                "linear_solver": "mumps",
-            }
-            if warm:
-                ipopt.update(
-                    {
-                        "warm_start_init_point": "yes",
-                        "warm_start_bound_push": 1e-9,
-                        "warm_start_bound_frac": 1e-9,
-                        "warm_start_slack_bound_push": 1e-9,
-                        "warm_start_slack_bound_frac": 1e-9,
-                        "warm_start_mult_bound_push": 1e-9,
-                        "mu_init": 1e-9,
-                        "mu_strategy": "monotone",
-                    }
-                )
-            ipopt.update(solver_options or {})
-            options["ipopt"] = ipopt
+            options["ipopt"] = ipopt_options(tolerance, max_iterations, warm, solver_options)
         else:
             equality = [True] * self._first_rows + ([True] * nx + [False] * nb) * (K - 1)
             options["structure_detection"] = "auto"
@@ -628,27 +634,45 @@ def transcription_for(
     warm: bool = False,
     solver_options: dict | None = None,
     free: Sequence[int] | None = None,
+    selection: frozenset | None = None,
+    row_selection: frozenset | None = None,
 ) -> tuple[DirectTranscription, bool]:
-    """The cached transcription for this structure, building it if needed; and whether it was."""
+    """The cached transcription for this structure, building it if needed; and whether it was.
+
+    ``derivatives="pairwise"`` builds the mapped-pair transcription of
+    :mod:`lieswarm.solvers._pairwise`, whose Hessian holds the ``selection`` of (pair, knot)
+    entries (``None``: all, exact).
+    """
     free = tuple(range(problem.size)) if free is None else tuple(free)
     options_key = tuple(sorted((solver_options or {}).items()))
     key = _Key(
-        (problem.structure_key(), free), intervals, solver, derivatives, tolerance, max_iterations, warm, options_key
+        (problem.structure_key(), free, selection, row_selection), intervals, solver, derivatives, tolerance,
+        max_iterations, warm, options_key
     )
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key], False
-    transcription = DirectTranscription(
-        problem,
-        intervals,
-        solver,
-        derivatives=derivatives,
-        tolerance=tolerance,
-        max_iterations=max_iterations,
-        warm=warm,
-        solver_options=solver_options,
-        free=free,
-    )
+    if derivatives == "pairwise":
+        from lieswarm.solvers._pairwise import PairwiseTranscription
+
+        if solver != "ipopt":
+            raise ValueError("derivatives: 'pairwise' works with the ipopt solver only")
+        transcription = PairwiseTranscription(
+            problem, intervals, tolerance=tolerance, max_iterations=max_iterations, warm=warm,
+            solver_options=solver_options, free=free, selection=selection, row_selection=row_selection,
+        )
+    else:
+        transcription = DirectTranscription(
+            problem,
+            intervals,
+            solver,
+            derivatives=derivatives,
+            tolerance=tolerance,
+            max_iterations=max_iterations,
+            warm=warm,
+            solver_options=solver_options,
+            free=free,
+        )
     _CACHE[key] = transcription
     while len(_CACHE) > _CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -771,7 +795,8 @@ def solve(
     max_iterations: int = 1000,
     callback: ProgressCallback | None = None,
     throw: bool = False,
-    derivatives: str = "structured",
+    derivatives: str = "auto",
+    pair_rows: str = "auto",
     solver_options: dict | None = None,
     coarse_intervals: int | None = None,
 ) -> Solution:
@@ -798,14 +823,22 @@ def solve(
     throw
         Raise :class:`~lieswarm.solution.SolveError` instead of returning a failed solution.
     derivatives
-        ``"structured"`` (per-stage derivatives assembled by the stage structure) or
-        ``"automatic"`` (CasADi differentiates the whole expanded NLP); both exact.
+        ``"structured"`` (per-stage derivatives assembled by the stage structure),
+        ``"pairwise"`` (pair terms mapped over (pair, knot) entries) or ``"automatic"``
+        (CasADi differentiates the whole expanded NLP); ``"auto"`` picks by ``hessian_pairs``.
+    pair_rows
+        Which pair-knots get the inequality ``φ ≥ ε``: ``"all"``, ``"near"`` (those that come
+        within a few safety distances) or ``"auto"`` (all up to 12 agents); see
+        :func:`solve_subset`.
     solver_options
         Extra options for IPOPT or FATROP, e.g. ``{"print_level": 5}``.
     coarse_intervals
         Solve first on this coarser grid and warm-start the requested one from it (mesh
-        sequencing). Default: ``K // 4`` when ``K >= 40`` and no warm start is given; ``0``
-        turns it off. A failed coarse solve falls back to solving on ``K`` directly.
+        sequencing). Default: ``K // 4``, or finer when the agents would move more than half a
+        safety distance relative to each other per interval (the barrier acts at the knots
+        only: a coarser grid would let pairs pass through each other between knots), and
+        none when that is not coarser than about ``2K/3``; ``0`` turns it off. A failed coarse
+        solve falls back to solving on ``K`` directly.
 
     Returns
     -------
@@ -814,19 +847,20 @@ def solve(
     """
     problem.check()
     if coarse_intervals is None:
-        coarse_intervals = intervals // 4 if intervals >= 40 and warm_start is None else 0
+        coarse_intervals = _coarse_grid(problem, intervals) if intervals >= 40 and warm_start is None else 0
     if coarse_intervals and warm_start is None and solver == "ipopt" and 2 <= coarse_intervals < intervals:
         started = time.perf_counter()
         coarse = solve_subset(
             problem, intervals=coarse_intervals, guess=None if guess is None else _resample_guess(problem, guess, coarse_intervals),
             solver=solver, tolerance=tolerance, max_iterations=max_iterations, callback=callback,
-            derivatives=derivatives, solver_options=solver_options, stage=f"direct K={coarse_intervals}",
+            derivatives=derivatives, pair_rows=pair_rows, solver_options=solver_options,
+            stage=f"direct K={coarse_intervals}",
         )
         if coarse.converged:
             fine = solve_subset(
                 problem, intervals=intervals, warm_start=coarse, solver=solver, tolerance=tolerance,
                 max_iterations=max_iterations, callback=callback, throw=throw, derivatives=derivatives,
-                solver_options=solver_options,
+                pair_rows=pair_rows, solver_options=solver_options,
             )
             fine.stats["coarse"] = {"intervals": coarse_intervals, "iterations": coarse.iterations, "guess": coarse.stats.get("guess")}
             fine.stats["guess"] = coarse.stats.get("guess")
@@ -846,8 +880,19 @@ def solve(
         callback=callback,
         throw=throw,
         derivatives=derivatives,
+        pair_rows=pair_rows,
         solver_options=solver_options,
     )
+
+
+#: Up to this many free agents every pair-knot gets its inequality row φ ≥ ε. Beyond, only the
+#: pair-knots within NEAR_FACTOR·d of each other in the starting trajectory do (the barrier keeps
+#: the others in the domain; see :mod:`lieswarm.solvers._pairwise`). The Hessian stays exact.
+ALL_ROWS_AGENTS = 12
+#: Pair-knots within this many safety distances (in the starting trajectory) get rows.
+NEAR_FACTOR = 4.0
+#: After convergence, an unconstrained pair-knot closer than this many d triggers a re-solve.
+NEAR_CHECK_FACTOR = 3.0
 
 
 def solve_subset(
@@ -863,7 +908,8 @@ def solve_subset(
     max_iterations: int = 1000,
     callback: ProgressCallback | None = None,
     throw: bool = False,
-    derivatives: str = "structured",
+    derivatives: str = "auto",
+    pair_rows: str = "auto",
     solver_options: dict | None = None,
     stage: str = "direct",
 ) -> Solution:
@@ -873,6 +919,13 @@ def solve_subset(
     sampled at the knots. Only interactions involving a free agent enter the NLP; the
     solution lists the free agents, and its ``potential`` is the trapezoid of those
     interactions. :func:`solve` is the case ``free = all``.
+
+    ``pair_rows``: ``"all"`` gives every pair-knot its inequality row φ ≥ ε; ``"near"`` only the
+    pair-knots within ``NEAR_FACTOR`` safety distances in the starting trajectory (an
+    unconstrained pair found closer than ``NEAR_CHECK_FACTOR`` d at the solution triggers a
+    re-solve with its rows); ``"auto"`` is ``"all"`` up to ``ALL_ROWS_AGENTS`` free agents.
+    Cost, gradient and Hessian are exact either way. ``derivatives="auto"`` takes the
+    stage-structured derivatives with all rows and the mapped-pair ones with ``"near"``.
     """
     if not isinstance(intervals, (int, np.integer)) or intervals < 2:
         raise ValueError(f"intervals: expected an integer >= 2, got {intervals!r}")
@@ -880,14 +933,84 @@ def solve_subset(
         raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
     if not tolerance > 0:
         raise ValueError(f"tolerance: expected a positive number, got {tolerance!r}")
+    if pair_rows not in ("auto", "all", "near"):
+        raise ValueError(f"pair_rows: expected 'auto', 'all' or 'near', got {pair_rows!r}")
     free = tuple(range(problem.size)) if free is None else tuple(free)
     free_names = [problem.agents[index].name for index in free]
     if warm_start is not None and warm_start.agent_names != free_names:
         raise ValueError(
             f"warm_start: expected a solution for agents {free_names}, got one for {warm_start.agent_names}"
         )
+    if pair_rows == "auto":
+        pair_rows = "all" if len(free) <= ALL_ROWS_AGENTS or solver != "ipopt" else "near"
+    if derivatives == "auto":
+        derivatives = "pairwise" if pair_rows == "near" else "structured"
+    if pair_rows == "near" and derivatives != "pairwise":
+        raise ValueError("pair_rows: 'near' needs derivatives='pairwise' (or 'auto')")
     started = time.perf_counter()
     intervals = int(intervals)
+    times = np.linspace(0.0, problem.horizon, intervals + 1)
+    fixed_configurations = [np.asarray(path, dtype=float) for path in fixed_configurations]
+    for path in fixed_configurations:
+        if path.shape[0] != intervals + 1:
+            raise ValueError(f"fixed_configurations: expected {intervals + 1} knots, got {path.shape[0]}")
+    layout = StateLayout(problem, free)
+    if warm_start is None and guess is None:
+        full = default_guess(problem, times, free, fixed_configurations)
+        guess = Guess([full.configurations[index] for index in free], full.description)
+    if warm_start is None and guess.configurations[0].shape[0] != intervals + 1:
+        raise ValueError(
+            f"guess: expected configurations at {intervals + 1} knots, got {guess.configurations[0].shape[0]}"
+        )
+    fixed = tuple(index for index in range(problem.size) if index not in free)
+    reference = resample_configurations(layout.agents, warm_start, times) if warm_start is not None else list(guess.configurations)
+    selection = None
+    if pair_rows == "near":
+        from lieswarm.solvers._pairwise import near_entries
+
+        selection = near_entries(problem, free, _merge(problem, free, reference, fixed, fixed_configurations), NEAR_FACTOR)
+    rounds = 0
+    total_built = 0.0
+    iterations = 0
+    while True:
+        solution, built_time = _solve_once(
+            problem, free, fixed_configurations, intervals, times, guess, warm_start, solver, tolerance,
+            max_iterations, callback, derivatives, solver_options, stage, selection,
+        )
+        total_built += built_time
+        iterations += solution.iterations
+        if selection is None or not solution.converged or rounds >= 2:
+            break
+        from lieswarm.solvers._pairwise import near_entries
+
+        everyone = _merge(problem, free, solution.configurations, fixed, fixed_configurations)
+        close = near_entries(problem, free, everyone, NEAR_CHECK_FACTOR)
+        if close <= selection:
+            break
+        # An unconstrained pair came close: give it (and its neighbours in time) rows and
+        # re-solve from this solution.
+        selection = selection | near_entries(problem, free, everyone, NEAR_FACTOR)
+        warm_start, guess = solution, None
+        rounds += 1
+    solution.iterations = iterations
+    solution.timings["build_s"] = total_built
+    solution.timings["total_s"] = time.perf_counter() - started
+    solution.stats["pair_rows"] = (
+        "all" if selection is None else f"near: {len(selection)} of {_entry_count(problem, free, intervals)} pair-knots"
+    )
+    solution.stats["pair_row_rounds"] = rounds + 1
+    return finish(solution, throw)
+
+
+def _entry_count(problem, free, intervals) -> int:
+    return sum(1 for item in problem.interactions if item.first in free or item.second in free) * (intervals + 1)
+
+
+def _solve_once(
+    problem, free, fixed_configurations, intervals, times, guess, warm_start, solver, tolerance,
+    max_iterations, callback, derivatives, solver_options, stage, selection,
+) -> tuple[Solution, float]:
+    started = time.perf_counter()
     warm = warm_start is not None and solver == "ipopt"
     transcription, built = transcription_for(
         problem,
@@ -899,17 +1022,13 @@ def solve_subset(
         warm=warm,
         solver_options=solver_options,
         free=free,
+        row_selection=selection,
     )
     bound = transcription.bind(problem)
     layout = bound.layout
     agents = layout.agents
-    times = np.linspace(0.0, problem.horizon, intervals + 1)
     h = problem.horizon / intervals
     midpoints = times[:-1] + 0.5 * h
-    fixed_configurations = [np.asarray(path, dtype=float) for path in fixed_configurations]
-    for path in fixed_configurations:
-        if path.shape[0] != intervals + 1:
-            raise ValueError(f"fixed_configurations: expected {intervals + 1} knots, got {path.shape[0]}")
 
     lam_g0 = np.zeros(transcription.constraint_count)
     if warm_start is not None:
@@ -917,13 +1036,6 @@ def solve_subset(
         controls = [_interpolate_rows(warm_start.control_times, u, midpoints) for u in warm_start.controls]
         description = f"warm start ({warm_start.method}, K={warm_start.intervals})"
     else:
-        if guess is None:
-            full = default_guess(problem, times, free, fixed_configurations)
-            guess = Guess([full.configurations[index] for index in free], full.description)
-        if guess.configurations[0].shape[0] != intervals + 1:
-            raise ValueError(
-                f"guess: expected configurations at {intervals + 1} knots, got {guess.configurations[0].shape[0]}"
-            )
         configurations = list(guess.configurations)
         controls = controls_from_configurations(agents, configurations, h)
         description = guess.description
@@ -937,7 +1049,7 @@ def solve_subset(
             Status.GUESS_COLLIDES, 0, {"build_s": 0.0, "solve_s": 0.0, "total_s": 0.0}, {"guess": description},
             fixed_configurations, stage,
         )
-        return finish(solution, throw)
+        return solution, 0.0
 
     states = layout.stack_paths(configurations)
     w0 = transcription.pack(states, np.concatenate(controls, axis=1))
@@ -1010,7 +1122,35 @@ def solve_subset(
         fixed_configurations,
         stage,
     )
-    return finish(solution, throw)
+    return solution, (transcription.build_time if built else 0.0)
+
+
+def tunnelling_grid(problem: FormationProblem) -> int:
+    """The fewest intervals for which no pair moves more than half its safety distance relative
+    to each other per interval along the geodesics (the barrier acts at the knots only)."""
+    times = np.linspace(0.0, problem.horizon, 65)
+    positions = positions_of_geodesics(problem, times)
+    needed = 0
+    for item in problem.barrier_interactions:
+        first, second = positions[item.first], positions[item.second]
+        if first is None or second is None:
+            continue
+        relative = np.linalg.norm(np.diff(second - first, axis=0), axis=1).sum()
+        distance = float(getattr(item.potential, "safety_distance", 1.0))
+        needed = max(needed, int(np.ceil(2.0 * relative / distance)))
+    return needed
+
+
+def _coarse_grid(problem: FormationProblem, intervals: int) -> int:
+    """The coarse grid of mesh sequencing (see :func:`solve`), 0 for none."""
+    coarse = max(intervals // 4, tunnelling_grid(problem), 10)
+    return coarse if coarse <= (2 * intervals) // 3 else 0
+
+
+def positions_of_geodesics(problem: FormationProblem, times: np.ndarray):
+    from lieswarm.guess import geodesic_guess, positions_of
+
+    return positions_of(problem, geodesic_guess(problem, times).configurations)
 
 
 def _knot_forces(transcription, problem, states: np.ndarray, fixed_configurations) -> np.ndarray:

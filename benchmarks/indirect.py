@@ -1,0 +1,135 @@
+"""The indirect pipeline (issue 4), with its baseline in the same run.
+
+1. The example, ``method="indirect"`` (direct at K and 2K, boundary-value problem, certificate),
+   timed cold (solver cache cleared) and warm, medians over repeats.
+2. The indirect stage alone: ``solve_bvp`` with lieswarm's exact CasADi Jacobians against
+   ``solve_bvp`` with its default finite-difference Jacobians, on the same warm start (the direct
+   solution at 2K) and the same tolerance; median times and the ratio.
+3. The N = 10 circle swap: certified or not, and the time.
+
+Usage::
+
+    python benchmarks/indirect.py [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.integrate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from scenarios import circle_swap, three_unicycles  # noqa: E402
+
+from lieswarm.conditions import EulerPoincare  # noqa: E402
+from lieswarm.solvers import direct, indirect  # noqa: E402
+
+
+def pipeline_times(problem, intervals, repeats, cold):
+    times, solution = [], None
+    for _ in range(repeats):
+        if cold:
+            direct.clear_cache()
+        started = time.perf_counter()
+        solution = indirect.solve(problem, intervals=intervals)
+        times.append(time.perf_counter() - started)
+    return solution, times
+
+
+def bvp_stage(problem, warm, use_jacobians: bool):
+    """solve_bvp from the same warm start, with or without the exact Jacobians."""
+    conditions = EulerPoincare(problem)
+    y0 = conditions.stack(warm.configurations, indirect._initial_costates(warm),
+                          indirect._running_cost(problem, conditions, warm, None))
+
+    def fun(t, y):
+        return conditions.evaluate(y)[0]
+
+    def bc(ya, yb):
+        return conditions.boundary(ya, yb, problem)[0]
+
+    def fun_jac(t, y):
+        return conditions.jacobian(y)
+
+    def bc_jac(ya, yb):
+        _, a, b = conditions.boundary(ya, yb, problem)
+        return a, b
+
+    options = {"tol": indirect.BVP_TOLERANCE, "max_nodes": 200000, "bc_tol": indirect.BC_TOLERANCE}
+    if use_jacobians:
+        options.update(fun_jac=fun_jac, bc_jac=bc_jac)
+    started = time.perf_counter()
+    result = scipy.integrate.solve_bvp(fun, bc, warm.times, y0, **options)
+    return time.perf_counter() - started, result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    arguments = parser.parse_args()
+    problem = three_unicycles()
+    record = {}
+
+    solution, cold = pipeline_times(problem, 200, arguments.repeats, cold=True)
+    _, warm = pipeline_times(problem, 200, arguments.repeats, cold=False)
+    record["example_indirect"] = {
+        "certified": solution.certified,
+        "cost": solution.cost,
+        "median_cold_s": statistics.median(cold),
+        "median_warm_s": statistics.median(warm),
+        "times_cold_s": cold,
+        "certificate": solution.certificate.to_dict() if solution.certificate else None,
+    }
+    print(f"example, indirect: certified={solution.certified}, J={solution.cost:.12g}, "
+          f"median {statistics.median(cold):.3f} s (cold cache), {statistics.median(warm):.3f} s (warm)", flush=True)
+
+    fine = solution.stages["direct_2K"]
+    exact, finite = [], []
+    for _ in range(arguments.repeats):
+        seconds, exact_result = bvp_stage(problem, fine, True)
+        exact.append(seconds)
+        seconds, finite_result = bvp_stage(problem, fine, False)
+        finite.append(seconds)
+    ratio = statistics.median(finite) / statistics.median(exact)
+    record["bvp_stage"] = {
+        "exact_jacobians_median_s": statistics.median(exact),
+        "finite_differences_median_s": statistics.median(finite),
+        "ratio": ratio,
+        "exact_status": int(exact_result.status),
+        "finite_status": int(finite_result.status),
+        "exact_nodes": int(len(exact_result.x)),
+        "finite_nodes": int(len(finite_result.x)),
+        "cost_difference": float(abs(exact_result.y[-1, -1] - finite_result.y[-1, -1])),
+    }
+    print(f"BVP stage: exact Jacobians {statistics.median(exact):.3f} s, finite differences "
+          f"{statistics.median(finite):.3f} s, ratio {ratio:.1f}x (both status {exact_result.status}/{finite_result.status})",
+          flush=True)
+
+    swap = circle_swap(10)
+    started = time.perf_counter()
+    swap_solution = indirect.solve(swap, intervals=100)
+    elapsed = time.perf_counter() - started
+    record["circle_swap_10"] = {
+        "certified": swap_solution.certified,
+        "status": swap_solution.status.value,
+        "cost": swap_solution.cost,
+        "time_s": elapsed,
+        "certificate": swap_solution.certificate.to_dict() if swap_solution.certificate else None,
+    }
+    print(f"circle swap N=10, indirect: certified={swap_solution.certified}, J={swap_solution.cost:.10g}, {elapsed:.2f} s",
+          flush=True)
+
+    out = Path(__file__).resolve().parent / "_out"
+    out.mkdir(exist_ok=True)
+    (out / "indirect.json").write_text(json.dumps(record, indent=2, default=float))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,113 @@
+"""Many independent solves at once, on Dask.
+
+Each solve runs in its own worker process (CasADi and IPOPT hold the GIL), so a sweep over
+scenarios, horizons or safety distances uses every core. Results come back in input order;
+a solve that fails returns its failed :class:`~lieswarm.solution.Solution` (``converged`` is
+false), and one that raises comes back as a failed solution whose message quotes the error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from lieswarm.problem import FormationProblem
+from lieswarm.solution import Solution
+
+__all__ = ["solve_many"]
+
+
+def _solve_one(problem: FormationProblem, options: dict[str, Any]) -> Solution:
+    from lieswarm import pipeline
+
+    solution = pipeline.solve(problem, **options)
+    solution.interpolant = None  # a spline of the BVP state: large, and not needed remotely
+    solution.exploration = None
+    return solution
+
+
+def solve_many(
+    problems: Sequence[FormationProblem],
+    *,
+    client=None,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    **options,
+) -> list[Solution]:
+    """Solve every problem with :func:`lieswarm.pipeline.solve` on a Dask cluster.
+
+    Parameters
+    ----------
+    problems
+        The problems, solved independently.
+    client
+        A ``dask.distributed.Client``; default: a local cluster of ``workers`` processes with one
+        thread each (default: the number of cores), closed afterwards.
+    progress
+        Called with ``(done, total)`` as results arrive.
+    **options
+        Passed to :func:`lieswarm.pipeline.solve` (``method``, ``intervals``, ``explore`` ...).
+
+    Returns
+    -------
+    list[Solution]
+        In the order of ``problems``.
+    """
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    own = client is None
+    cluster = None
+    if own:
+        import os
+
+        count = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    try:
+        futures = [client.submit(_solve_one, problem, options, pure=False) for problem in problems]
+        index = {future.key: position for position, future in enumerate(futures)}
+        results: list[Solution | None] = [None] * len(futures)
+        done = 0
+        for future in as_completed(futures):
+            position = index[future.key]
+            try:
+                results[position] = future.result()
+            except Exception as error:  # a crash in one solve must not lose the others
+                results[position] = _failed(problems[position], error)
+            done += 1
+            if progress is not None:
+                progress(done, len(futures))
+        return results
+    finally:
+        if own:
+            client.close()
+            cluster.close()
+
+
+def _failed(problem: FormationProblem, error: Exception) -> Solution:
+    import numpy as np
+
+    from lieswarm.solution import Status
+
+    status = Status.NUMERICAL_ERROR
+    return Solution(
+        method="batch",
+        agent_names=problem.names,
+        group_names=[agent.group.name for agent in problem.agents],
+        times=np.zeros(0),
+        configurations=[np.zeros((0, a.group.matrix_size, a.group.matrix_size)) for a in problem.agents],
+        poses=[np.zeros((0, a.group.pose_size)) for a in problem.agents],
+        control_times=np.zeros(0),
+        controls=[np.zeros((0, a.control_dimension)) for a in problem.agents],
+        costate_times=np.zeros(0),
+        costates=[np.zeros((0, a.group.dimension)) for a in problem.agents],
+        cost=float("nan"),
+        energies={},
+        potential=float("nan"),
+        min_separation={},
+        status=status,
+        message=f"{status.message} (the worker raised {type(error).__name__}: {error})",
+        iterations=0,
+        timings={},
+        intervals=0,
+    )

@@ -1,0 +1,554 @@
+"""The direct transcription with pair terms mapped over (pair, knot) entries.
+
+Same discrete problem as :class:`~lieswarm.solvers.direct.DirectTranscription`; what changes is
+how the pair potentials enter the NLP. Instead of one stage function holding every pair, a
+small function of the two agents' coordinates is mapped over all ``(pair, knot)`` entries:
+
+* the cost and its gradient include **every** entry (exact);
+* the Lagrangian Hessian includes the entries of ``selection`` (default: all, exact);
+* the inequalities ``φ ≥ ε`` are rows for the entries of ``row_selection`` (default: all).
+
+With every entry selected this is the same NLP as the stage-structured transcription. For
+large teams the solve keeps the exact Hessian and puts the inequality rows only on the
+pair-knots where two agents come within a few safety distances: the barrier itself (+∞
+outside φ > 0) already keeps every iterate in the domain, the inequality is a safeguard where
+it can bind, and with a complete formation graph the N(N−1)/2 rows per knot would otherwise
+dominate the KKT system. :func:`lieswarm.solvers.direct.solve_subset` checks after
+convergence that no unconstrained pair came close, and re-solves with its rows if one did.
+
+(Selecting Hessian entries as well, an inexact Newton method, was measured and rejected: on the
+25-agent circle swap it did not converge in 500 iterations where the exact Hessian took 46.)
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Sequence
+
+import casadi
+import numpy as np
+import scipy.sparse
+
+from lieswarm.layout import StateLayout
+from lieswarm.problem import FormationProblem
+
+__all__ = ["PairwiseTranscription", "near_entries"]
+
+
+def near_entries(problem: FormationProblem, free: Sequence[int], configurations: Sequence[np.ndarray], factor: float) -> frozenset:
+    """``(interaction, knot)`` entries whose agents are within ``factor × d`` at that knot.
+
+    ``configurations`` holds ``(K+1, N, N)`` per agent (all agents, problem order); interaction
+    indices count the interactions that involve a free agent, in problem order.
+    """
+    interactions = [item for item in problem.interactions if item.first in free or item.second in free]
+    positions = [
+        agent.group.positions(path) if agent.group.position_dimension else None
+        for agent, path in zip(problem.agents, configurations, strict=True)
+    ]
+    selected = set()
+    for number, item in enumerate(interactions):
+        if positions[item.first] is None or positions[item.second] is None:
+            continue
+        distance = float(getattr(item.potential, "safety_distance", 1.0))
+        gaps = np.linalg.norm(positions[item.first] - positions[item.second], axis=1)
+        for k in np.nonzero(gaps < factor * distance)[0]:
+            selected.add((number, int(k)))
+    return frozenset(selected)
+
+
+class PairwiseTranscription:
+    """The direct NLP with mapped pair terms (module docstring). Same interface as
+    :class:`~lieswarm.solvers.direct.DirectTranscription` for the solve."""
+
+    def __init__(
+        self,
+        problem: FormationProblem,
+        intervals: int,
+        *,
+        tolerance: float,
+        max_iterations: int,
+        warm: bool = False,
+        solver_options: dict | None = None,
+        free: Sequence[int] | None = None,
+        selection: Iterable[tuple[int, int]] | None = None,
+        row_selection: Iterable[tuple[int, int]] | None = None,
+    ):
+        from lieswarm.solvers import direct
+
+        started = time.perf_counter()
+        self.intervals = K = intervals
+        self.solver_name = "ipopt"
+        self.tolerance = tolerance
+        self.free = tuple(range(problem.size)) if free is None else tuple(free)
+        self.fixed = tuple(index for index in range(problem.size) if index not in self.free)
+        self.layout = layout = StateLayout(problem, self.free)
+        self.fixed_layout = StateLayout(problem, self.fixed)
+        self.interactions = tuple(
+            item for item in problem.interactions if item.first in self.free or item.second in self.free
+        )
+        self.all_barriers = tuple(item for item in self.interactions if item.potential.is_barrier)
+        self.constrained = tuple(range(len(self.all_barriers)))
+        self.barriers = self.all_barriers
+        self.nb = len(self.all_barriers)
+        self.n_fixed = self.fixed_layout.state_size
+        self.nx = nx = layout.state_size
+        self.nu = nu = layout.control_size
+        self.nz = nz = nx + nu
+        self.n_potential_parameters = int(sum(len(item.potential.parameter_fields) for item in self.interactions))
+        self.global_parameter_count = 1 + nx + self.n_potential_parameters + self.nb + nx
+        self.parameter_count = self.global_parameter_count + self.n_fixed * (K + 1)
+        self.start_as_constraint = False
+        self.selection = None if selection is None else frozenset(selection)
+        self.row_selection = None if row_selection is None else frozenset(row_selection)
+
+        stage, terminal, self.force_function = self._stage_functions(problem)
+        self.residual_size = int(terminal.size1_out(1))
+        self._entries = self._pair_entries(problem)
+        self.variable_count = K * nz + nx
+        margin_rows = [entry for kind in self._entries for entry in kind["rows"]]
+        self.margin_row_count = len(margin_rows)
+        self.constraint_count = K * nx + self.residual_size + self.margin_row_count
+
+        w = casadi.MX.sym("w", self.variable_count)
+        p = casadi.MX.sym("p", self.parameter_count)
+        lam_f = casadi.MX.sym("lam_f")
+        lam_g = casadi.MX.sym("lam_g", self.constraint_count)
+        f, g, grad_f, jac_g, hess_lag = self._assemble(stage, terminal, w, p, lam_f, lam_g)
+        options: dict = {"print_time": False, "show_eval_warnings": False}
+        self._progress = direct._Progress(self)
+        options["iteration_callback"] = self._progress
+        options["grad_f"] = casadi.Function("grad_f", [w, p], [casadi.densify(f), casadi.densify(grad_f)], ["x", "p"], ["f", "grad_f"])
+        options["jac_g"] = casadi.Function("jac_g", [w, p], [casadi.densify(g), jac_g], ["x", "p"], ["g", "jac_g"])
+        options["hess_lag"] = casadi.Function(
+            "hess_lag", [w, p, lam_f, lam_g], [hess_lag], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
+        )
+        options["ipopt"] = direct.ipopt_options(tolerance, max_iterations, warm, solver_options)
+        self.nlp = casadi.nlpsol("lieswarm_direct_pairwise", "ipopt", {"x": w, "p": p, "f": f, "g": g}, options)
+        self.build_time = time.perf_counter() - started
+
+    # --- pieces ------------------------------------------------------------------------------
+    def _split(self, w):
+        K, nz = self.intervals, self.nz
+        return casadi.reshape(w[: K * nz], nz, K), w[K * nz :]
+
+    def _fixed_columns(self, p):
+        K, count = self.intervals, self.global_parameter_count
+        fixed = casadi.reshape(p[count:], self.n_fixed, K + 1)
+        return p[:count], fixed[:, :K], fixed[:, K]
+
+    def _stage_functions(self, problem):
+        layout = self.layout
+        nx, nu = self.nx, self.nu
+        z = casadi.SX.sym("z", nx + nu)
+        x, u = z[:nx], z[nx:]
+        p = casadi.SX.sym("p", self.global_parameter_count)
+        fixed_state = casadi.SX.sym("fixed", self.n_fixed)
+        h = p[0]
+        goal_state = p[1 : 1 + nx]
+        free_configurations = layout.matrices(x)
+        next_coordinates, kinetic = [], 0
+        for index, agent in enumerate(layout.agents):
+            controls = layout.controls(index, u)
+            step = agent.group.exp(h * agent.algebra_element(controls))
+            next_coordinates.append(layout.coordinates(index, casadi.mtimes(free_configurations[index], step)))
+            kinetic = kinetic + agent.energy(controls)
+        stage = casadi.Function("stage", [z, p, fixed_state], [casadi.vertcat(*next_coordinates), h * kinetic])
+        goal_configurations = layout.matrices(goal_state)
+        residuals = [
+            agent.group.log(agent.group.between(goal_configurations[index], free_configurations[index]))
+            for index, agent in enumerate(layout.agents)
+        ]
+        terminal = casadi.Function("terminal", [x, p, fixed_state], [casadi.SX(0), casadi.vertcat(*residuals)])
+        # Forces at a knot for the costate estimate: the full potential, all pairs.
+        configurations: list = [None] * problem.size
+        for position, index in enumerate(self.free):
+            configurations[index] = free_configurations[position]
+        for position, matrix in enumerate(self.fixed_layout.matrices(fixed_state)):
+            configurations[self.fixed[position]] = matrix
+        offset = 1 + nx
+        potential_parameters = p[offset : offset + self.n_potential_parameters]
+        total, cursor = 0, 0
+        for item in self.interactions:
+            count = len(item.potential.parameter_fields)
+            potential = item.potential.substitute([potential_parameters[cursor + k] for k in range(count)])
+            cursor += count
+            total = total + potential.value(
+                configurations[item.first], configurations[item.second],
+                problem.agents[item.first].group, problem.agents[item.second].group,
+            )
+        forces = []
+        for index, agent in enumerate(layout.agents):
+            rows = casadi.vertcat(*[
+                casadi.mtimes(casadi.DM(layout._coordinates[index]), casadi.vec(casadi.mtimes(free_configurations[index], casadi.DM(basis)).T)).T
+                for basis in agent.group.basis
+            ])
+            forces.append(casadi.mtimes(rows, casadi.gradient(total, x[layout.state_slices[index]])))
+        force_function = casadi.Function("knot_forces", [x, p, fixed_state], [casadi.vertcat(*forces)])
+        return stage, terminal, force_function
+
+    def _variable_index(self, agent_index: int, k: int) -> np.ndarray:
+        """Indices in ``w`` of an agent's coordinates at knot ``k``."""
+        position = self.free.index(agent_index)
+        part = self.layout.state_slices[position]
+        base = k * self.nz if k < self.intervals else self.intervals * self.nz
+        return np.arange(base + part.start, base + part.stop)
+
+    def _fixed_index(self, agent_index: int, k: int) -> np.ndarray:
+        """Indices in ``p`` of a fixed agent's coordinates at knot ``k``."""
+        position = self.fixed.index(agent_index)
+        part = self.fixed_layout.state_slices[position]
+        base = self.global_parameter_count + k * self.n_fixed
+        return np.arange(base + part.start, base + part.stop)
+
+    def _pair_entries(self, problem):
+        """Group the (interaction, knot) entries by kind (same formula and free pattern)."""
+        K = self.intervals
+        kinds: dict[tuple, dict] = {}
+        parameter_offset = 1 + self.nx
+        floor_offset = 1 + self.nx + self.n_potential_parameters
+        barrier_number = {id(item): number for number, item in enumerate(self.all_barriers)}
+        for number, item in enumerate(self.interactions):
+            count = len(item.potential.parameter_fields)
+            parameters = np.arange(parameter_offset, parameter_offset + count)
+            parameter_offset += count
+            free_first, free_second = item.first in self.free, item.second in self.free
+            groups = (problem.agents[item.first].group, problem.agents[item.second].group)
+            key = (item.potential.structure_key(), free_first, free_second, groups[0].name, hash(groups[0]), groups[1].name, hash(groups[1]))
+            if key not in kinds:
+                kinds[key] = {"item": item, "groups": groups, "free": (free_first, free_second), "entries": [], "rows": []}
+            kind = kinds[key]
+            barrier = barrier_number.get(id(item))
+            for k in range(K + 1):
+                variables, others = [], []
+                for agent_index, is_free in ((item.first, free_first), (item.second, free_second)):
+                    (variables if is_free else others).append(
+                        self._variable_index(agent_index, k) if is_free else self._fixed_index(agent_index, k)
+                    )
+                weight = 0.5 if k in (0, K) else 1.0
+                selected = self.selection is None or (number, k) in self.selection
+                constrained = self.row_selection is None or (number, k) in self.row_selection
+                entry = {
+                    "position": len(kind["entries"]),
+                    "variables": np.concatenate(variables),
+                    "others": np.concatenate(others) if others else np.zeros(0, dtype=int),
+                    "parameters": parameters,
+                    "weight": weight,
+                    "hessian": selected,
+                    "knot": k,
+                    "barrier": barrier,
+                    "floor": floor_offset + barrier if barrier is not None else None,
+                }
+                kind["entries"].append(entry)
+                # φ ≥ ε rows at the free knots 1..K, for the selected entries.
+                if barrier is not None and constrained and k >= 1:
+                    kind["rows"].append(entry)
+        return list(kinds.values())
+
+    def _pair_functions(self, kind):
+        item, (group_i, group_j) = kind["item"], kind["groups"]
+        free_first, free_second = kind["free"]
+        size_i, size_j = group_i.coordinate_basis.shape[0], group_j.coordinate_basis.shape[0]
+        sizes = [size for size, is_free in ((size_i, free_first), (size_j, free_second)) if is_free]
+        other_sizes = [size for size, is_free in ((size_i, free_first), (size_j, free_second)) if not is_free]
+        variables = casadi.SX.sym("v", sum(sizes))
+        others = casadi.SX.sym("o", sum(other_sizes))
+        parameters = casadi.SX.sym("k", len(item.potential.parameter_fields))
+        weight = casadi.SX.sym("w")
+        h = casadi.SX.sym("h")
+        lam_f = casadi.SX.sym("lam_f")
+        nu = casadi.SX.sym("nu")
+        floor = casadi.SX.sym("floor")
+        pieces, cursor, other_cursor = [], 0, 0
+        for group, size, is_free in ((group_i, size_i, free_first), (group_j, size_j, free_second)):
+            if is_free:
+                coordinates = variables[cursor : cursor + size]
+                cursor += size
+            else:
+                coordinates = others[other_cursor : other_cursor + size]
+                other_cursor += size
+            basis = group.coordinate_basis
+            matrix = casadi.DM.eye(group.matrix_size) + sum(
+                (coordinates[p] * casadi.DM(basis[p]) for p in range(size)), casadi.SX.zeros(group.matrix_size, group.matrix_size)
+            )
+            pieces.append(matrix)
+        potential = item.potential.substitute([parameters[k] for k in range(parameters.numel())])
+        value = potential.value(pieces[0], pieces[1], group_i, group_j)
+        margin = potential.margin(pieces[0], pieces[1], group_i, group_j) if item.potential.is_barrier else None
+        if margin is not None:
+            value = casadi.if_else(margin > 0, value, np.inf)
+        cost = weight * h * value
+        inputs = [variables, others, parameters, weight, h]
+        names = ["v", "o", "k", "w", "h"]
+        functions = {
+            "cost": casadi.Function("pair_cost", inputs, [cost, casadi.gradient(cost, variables)]),
+        }
+        lagrangian = lam_f * cost
+        if margin is not None:
+            functions["margin"] = casadi.Function(
+                "pair_margin", inputs + [floor], [margin - floor, casadi.gradient(margin, variables).T]
+            )
+            lagrangian = lagrangian + nu * margin
+        hessian = casadi.hessian(lagrangian, variables)[0]
+        # Keep the structural sparsity: pairs couple only through the position coordinates.
+        functions["hessian"] = casadi.Function("pair_hessian", inputs + [lam_f, nu], [hessian])
+        del names
+        return functions, sum(sizes)
+
+    def _assemble(self, stage, terminal, w, p, lam_f, lam_g):
+        K, nx, nz, nr = self.intervals, self.nx, self.nz, self.residual_size
+        Z, state_last = self._split(w)
+        pg, fixed_head, fixed_last = self._fixed_columns(p)
+        h = p[0]
+        source = casadi.vertcat(w, p)
+        variable_count = self.variable_count
+
+        # --- stage part (dynamics and kinetic energy), as in the stage-structured transcription
+        z = casadi.SX.sym("z", nz)
+        xK = casadi.SX.sym("x", nx)
+        ps = casadi.SX.sym("p", self.global_parameter_count)
+        fx = casadi.SX.sym("fixed", self.n_fixed)
+        sf = casadi.SX.sym("lam_f")
+        sl = casadi.SX.sym("lam_gap", nx)
+        sr = casadi.SX.sym("lam_residual", nr)
+        x_next, kinetic = stage(z, ps, fx)
+        _, residual_expression = terminal(xK, ps, fx)
+        stage_grad = casadi.Function("stage_grad", [z, ps, fx], [kinetic, casadi.gradient(kinetic, z)])
+        stage_jac = casadi.Function("stage_jac", [z, ps, fx], [casadi.jacobian(x_next, z)])
+        stage_hess = casadi.Function(
+            "stage_hess", [z, ps, fx, sf, sl], [casadi.triu(casadi.hessian(sf * kinetic - casadi.dot(sl, x_next), z)[0])]
+        )
+        terminal_jac = casadi.Function("terminal_jac", [xK, ps, fx], [casadi.jacobian(residual_expression, xK)])
+        terminal_hess = casadi.Function(
+            "terminal_hess", [xK, ps, fx, sr], [casadi.triu(casadi.hessian(casadi.dot(sr, residual_expression), xK)[0])]
+        )
+        predicted, kinetic_costs = stage.map(K, "serial")(Z, pg, fixed_head)
+        _, residual = terminal(state_last, pg, fixed_last)
+        gaps = casadi.horzcat(Z[:nx, 1:], state_last) - predicted
+
+        # --- pair part, one mapped function per kind of entry
+        costs = [casadi.sum2(kinetic_costs)]
+        gradient_pieces, gradient_rows = [], []
+        hessian_pieces, hessian_rows, hessian_columns = [], [], []
+        jac_pieces, jac_rows, jac_columns = [], [], []
+        margins = []
+        row = K * nx + nr
+        margin_multiplier_index = []
+        for kind in self._entries:
+            functions, width = self._pair_functions(kind)
+            entries = kind["entries"]
+            count = len(entries)
+            V = np.array([entry["variables"] for entry in entries]).T  # (width, count)
+            O = np.array([entry["others"] for entry in entries]).T if entries[0]["others"].size else None
+            P = np.array([entry["parameters"] for entry in entries]).T if entries[0]["parameters"].size else None
+            gather = lambda matrix, rows: casadi.reshape(source[matrix.ravel(order="F").tolist()], rows, count)  # noqa: E731
+            variables = gather(V, width)
+            others = gather(O + variable_count, O.shape[0]) if O is not None else casadi.MX(0, count)
+            parameters = gather(P + variable_count, P.shape[0]) if P is not None else casadi.MX(0, count)
+            weights = casadi.DM([entry["weight"] for entry in entries]).T
+            value, gradient = functions["cost"].map(count, "serial")(variables, others, parameters, weights, h)
+            costs.append(casadi.sum2(value))
+            gradient_pieces.append(casadi.vec(gradient))
+            gradient_rows.append(V.ravel(order="F"))
+            # Hessian blocks of the selected entries (multiplier ν of their φ row, 0 if none).
+            chosen = [number for number, entry in enumerate(entries) if entry["hessian"]]
+            row_of = {}
+            for entry in kind["rows"]:
+                row_of[id(entry)] = row
+                margin_multiplier_index.append(row)
+                row += 1
+            if chosen:
+                if kind["rows"]:
+                    nus = casadi.vertcat(
+                        *[lam_g[row_of[id(entries[n])]] if id(entries[n]) in row_of else casadi.MX(0) for n in chosen]
+                    )
+                else:
+                    nus = casadi.MX.zeros(len(chosen))
+                sub = lambda matrix: matrix[:, chosen]  # noqa: E731
+                block = functions["hessian"].map(len(chosen), "serial")(
+                    sub(variables), sub(others) if O is not None else casadi.MX(0, len(chosen)),
+                    sub(parameters) if P is not None else casadi.MX(0, len(chosen)),
+                    casadi.DM([entries[n]["weight"] for n in chosen]).T, h, lam_f, nus.T,
+                )
+                pattern = functions["hessian"].sparsity_out(0)
+                local_rows, local_columns = (np.array(part, dtype=int) for part in pattern.get_triplet())
+                per_block = pattern.nnz()
+                block = block.nz[:]  # the mapped blocks' nonzeros, block after block
+                for position, n in enumerate(chosen):
+                    indices = entries[n]["variables"]
+                    global_rows, global_columns = indices[local_rows], indices[local_columns]
+                    keep = global_rows <= global_columns
+                    hessian_rows.append(global_rows[keep])
+                    hessian_columns.append(global_columns[keep])
+                    offset = position * per_block
+                    hessian_pieces.append((block, offset + np.nonzero(keep)[0]))
+            if kind["rows"]:
+                rows_entries = kind["rows"]
+                index = [entry["position"] for entry in rows_entries]
+                floors = source[[variable_count + entry["floor"] for entry in rows_entries]]
+                margin, margin_gradient = functions["margin"].map(len(index), "serial")(
+                    variables[:, index], others[:, index] if O is not None else casadi.MX(0, len(index)),
+                    parameters[:, index] if P is not None else casadi.MX(0, len(index)),
+                    casadi.DM([entry["weight"] for entry in rows_entries]).T, h, floors.T,
+                )
+                margins.append(casadi.vec(margin))
+                base_row = row - len(rows_entries)
+                for position, entry in enumerate(rows_entries):
+                    jac_rows.append(np.full(width, base_row + position))
+                    jac_columns.append(entry["variables"])
+                jac_pieces.append(casadi.vec(margin_gradient.T))
+
+        f = sum(costs[1:], costs[0])
+        g = casadi.vertcat(casadi.vec(gaps), residual, *margins)
+
+        # Gradient: the stage part in order, plus every pair contribution scattered (summed).
+        _, stage_gradients = stage_grad.map(K, "serial")(Z, pg, fixed_head)
+        stage_gradient = casadi.vertcat(casadi.vec(stage_gradients), casadi.MX.zeros(nx))
+        if gradient_pieces:
+            contributions = casadi.vertcat(*gradient_pieces)
+            targets = np.concatenate(gradient_rows)
+            scatter = scipy.sparse.csc_matrix(
+                (np.ones(targets.size), (targets, np.arange(targets.size))), shape=(variable_count, targets.size)
+            )
+            gradient = stage_gradient + casadi.mtimes(_dm(scatter), contributions)
+        else:
+            gradient = stage_gradient
+
+        # Jacobian: gaps (−∂F/∂z on z_k, I on x_{k+1}), terminal residual, φ rows.
+        rows, columns, pieces = [], [], []
+        jac_F = stage_jac.map(K, "serial")(Z, pg, fixed_head)
+        sparsity_F = stage_jac.sparsity_out(0)
+        fr, fc = (np.array(part, dtype=int) for part in sparsity_F.get_triplet())
+        for k in range(K):
+            rows.append(fr + k * nx)
+            columns.append(fc + k * nz)
+        pieces.append(-casadi.vec(jac_F.nz[:]))
+        for k in range(K):
+            rows.append(np.arange(nx) + k * nx)
+            columns.append(np.arange(nx) + (k + 1) * nz)
+        pieces.append(casadi.DM.ones(nx * K))
+        jac_residual = terminal_jac(state_last, pg, fixed_last)
+        rr, rc = (np.array(part, dtype=int) for part in terminal_jac.sparsity_out(0).get_triplet())
+        rows.append(rr + K * nx)
+        columns.append(rc + K * nz)
+        pieces.append(casadi.vec(jac_residual.nz[:]))
+        rows += jac_rows
+        columns += jac_columns
+        pieces += jac_pieces
+        from lieswarm.solvers.direct import _ccs
+
+        jac_sparsity, order = _ccs(np.concatenate(rows), np.concatenate(columns), self.constraint_count, variable_count)
+        jacobian = casadi.MX(jac_sparsity, casadi.vertcat(*pieces)[order.tolist()])
+
+        # Hessian: stage blocks, terminal block, selected pair blocks; duplicates summed.
+        lam_gap = casadi.reshape(lam_g[: K * nx], nx, K)
+        lam_residual = lam_g[K * nx : K * nx + nr]
+        stage_blocks = stage_hess.map(K, "serial")(Z, pg, fixed_head, lam_f, lam_gap)
+        terminal_block = terminal_hess(state_last, pg, fixed_last, lam_residual)
+        h_rows, h_columns, h_pieces = [], [], []
+        sr_, sc_ = (np.array(part, dtype=int) for part in stage_hess.sparsity_out(0).get_triplet())
+        for k in range(K):
+            h_rows.append(sr_ + k * nz)
+            h_columns.append(sc_ + k * nz)
+        h_pieces.append(casadi.vec(stage_blocks.nz[:]))
+        tr_, tc_ = (np.array(part, dtype=int) for part in terminal_hess.sparsity_out(0).get_triplet())
+        h_rows.append(tr_ + K * nz)
+        h_columns.append(tc_ + K * nz)
+        h_pieces.append(casadi.vec(terminal_block.nz[:]))
+        # Pair blocks: the dense local Hessians, of which the upper-triangle entries were kept.
+        blocks_by_call = {}
+        for block, keep in hessian_pieces:
+            blocks_by_call.setdefault(id(block), (block, []))[1].append(keep)
+        for (block, keeps), rows_part, columns_part in zip(
+            blocks_by_call.values(), _group(hessian_rows, hessian_pieces), _group(hessian_columns, hessian_pieces), strict=True
+        ):
+            flat = casadi.vec(block)
+            h_pieces.append(flat[np.concatenate(keeps).tolist()])
+            h_rows.append(np.concatenate(rows_part))
+            h_columns.append(np.concatenate(columns_part))
+        all_rows, all_columns = np.concatenate(h_rows), np.concatenate(h_columns)
+        unique, inverse = np.unique(all_columns.astype(np.int64) * variable_count + all_rows, return_inverse=True)
+        unique_rows, unique_columns = unique % variable_count, unique // variable_count
+        column_pointers = np.searchsorted(unique_columns, np.arange(variable_count + 1)).tolist()
+        hess_sparsity = casadi.Sparsity(variable_count, variable_count, column_pointers, unique_rows.tolist())
+        scatter = scipy.sparse.csc_matrix(
+            (np.ones(inverse.size), (inverse, np.arange(inverse.size))), shape=(unique.size, inverse.size)
+        )
+        hessian = casadi.MX(hess_sparsity, casadi.mtimes(_dm(scatter), casadi.vertcat(*h_pieces)))
+        return f, g, gradient, jacobian, hessian
+
+    # --- numbers in and out (the interface the solve uses) ------------------------------------------
+    def bind(self, problem: FormationProblem):
+        from lieswarm.solvers.direct import _Bound
+
+        return _Bound(self, problem)
+
+    def parameters(self, problem, fixed_configurations=()):
+        from lieswarm.solvers.direct import DirectTranscription
+
+        return DirectTranscription.parameters(self, problem, fixed_configurations)
+
+    def bounds(self, problem):
+        nx, K = self.nx, self.intervals
+        lbx = np.full(self.variable_count, -np.inf)
+        ubx = np.full(self.variable_count, np.inf)
+        layout = self.bind(problem).layout
+        start = layout.stack_states([agent.start for agent in layout.agents])
+        lbx[:nx] = start
+        ubx[:nx] = start
+        lbg = np.zeros(self.constraint_count)
+        ubg = np.zeros(self.constraint_count)
+        ubg[K * nx + self.residual_size :] = np.inf
+        return lbx, ubx, lbg, ubg
+
+    def pack(self, states, controls):
+        K = self.intervals
+        head = np.concatenate([states[:K], controls], axis=1).ravel()
+        return np.concatenate([head, states[K]])
+
+    def unpack(self, w):
+        K, nx, nz = self.intervals, self.nx, self.nz
+        head = w[: K * nz].reshape(K, nz)
+        return np.vstack([head[:, :nx], w[K * nz :][None, :]]), head[:, nx:]
+
+    def _margin_rows(self):
+        """(row, barrier number, knot) of every φ row, in row order."""
+        row = self.intervals * self.nx + self.residual_size
+        result = []
+        for kind in self._entries:
+            for entry in kind["rows"]:
+                result.append((row, entry["barrier"], entry["knot"]))
+                row += 1
+        return result
+
+    def split_multipliers(self, lam_g):
+        K, nx = self.intervals, self.nx
+        gaps = lam_g[: K * nx].reshape(K, nx)
+        barriers = np.zeros((K, self.nb))
+        for row, barrier, knot in self._margin_rows():
+            barriers[knot - 1, barrier] = lam_g[row]
+        return gaps, barriers
+
+    def join_multipliers(self, gaps, barriers):
+        K, nx = self.intervals, self.nx
+        lam_g = np.zeros(self.constraint_count)
+        lam_g[: K * nx] = gaps.ravel()
+        for row, barrier, knot in self._margin_rows():
+            lam_g[row] = barriers[knot - 1, barrier]
+        return lam_g
+
+
+def _dm(matrix: scipy.sparse.csc_matrix) -> casadi.DM:
+    matrix = matrix.tocsc()
+    matrix.sum_duplicates()
+    matrix.sort_indices()
+    sparsity = casadi.Sparsity(matrix.shape[0], matrix.shape[1], matrix.indptr.tolist(), matrix.indices.tolist())
+    return casadi.DM(sparsity, matrix.data.tolist())
+
+
+def _group(values, pieces):
+    """Group per-entry index arrays by the mapped call they belong to (same order as pieces)."""
+    groups: dict[int, list] = {}
+    for value, (block, _) in zip(values, pieces, strict=True):
+        groups.setdefault(id(block), []).append(value)
+    return list(groups.values())
