@@ -144,6 +144,8 @@ class EulerPoincare:
         margin_vector = casadi.vertcat(*margins) if margins else casadi.SX(0, 1)
         self.rhs_function = casadi.Function("ep_rhs", [y, fixed], [rhs, margin_vector], ["y", "fixed"], ["ydot", "margin"])
         self.jacobian_function = casadi.Function("ep_jac", [y, fixed], [casadi.jacobian(rhs, y)], ["y", "fixed"], ["jac"])
+        pattern = self.jacobian_function.sparsity_out(0)
+        self._jacobian_pattern = tuple(np.array(part, dtype=int) for part in pattern.get_triplet())
         self.hamiltonian_function = casadi.Function(
             "ep_hamiltonian", [y, fixed], [kinetic - potential, kinetic, potential], ["y", "fixed"], ["H", "kinetic", "V"]
         )
@@ -200,8 +202,14 @@ class EulerPoincare:
         """``∂ẏ/∂y`` as ``(n, n, m)``, the layout ``solve_bvp`` expects."""
         count = y.shape[1]
         fixed = np.zeros((self.n_fixed, count)) if fixed is None else fixed
-        stacked = np.asarray(self._mapped("jac", self.jacobian_function, count)(y, fixed))
-        return stacked.reshape(self.size, count, self.size).transpose(0, 2, 1)
+        stacked = self._mapped("jac", self.jacobian_function, count)(y, fixed)
+        # The mapped output repeats one sparsity pattern block after block: scatter its
+        # nonzeros (much cheaper than densifying the whole stacked matrix).
+        rows, columns = self._jacobian_pattern
+        values = np.array(stacked.nonzeros()).reshape(count, rows.size)
+        result = np.zeros((self.size, self.size, count))
+        result[rows, columns, :] = values.T
+        return result
 
     def hamiltonian(self, y: np.ndarray, fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``H = sum C - V``, ``sum C`` and ``V`` at ``m`` points."""

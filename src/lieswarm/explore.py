@@ -63,6 +63,8 @@ class Optimum:
     windings: dict[str, float]
     classes: tuple[int, ...]
     guess: str
+    #: Position of the guess that found it: it breaks exact cost ties (mirror images).
+    found: int = 0
 
     @property
     def cost(self) -> float:
@@ -104,16 +106,19 @@ class Exploration:
 def default_exploration(problem: FormationProblem) -> int:
     """How many guesses plain ``solve`` explores, while that is cheap.
 
-    Every side assignment of up to three conflicting pairs plus the two roundabouts (at most
-    10) for teams of up to 12; two guesses up to 25 agents; none beyond (one solve). One agent,
-    or no interaction, has a single class.
+    Every side assignment of up to three conflicting pairs (8 guesses at most, the two
+    roundabouts added when there are fewer than two conflicts) for teams of up to 12; two
+    guesses up to 25 agents; none beyond (one solve). One agent, or no interaction, has a
+    single class.
     """
     if problem.size <= 1 or not problem.barrier_interactions:
         return 0
     if problem.size <= 12:
         times = np.linspace(0.0, problem.horizon, 31)
         conflicts = len(conflicting_pairs(problem, times))
-        return min(2 ** min(conflicts, 3), 8) + 2
+        # All side assignments of up to three conflicting pairs (the all-same-side ones are the
+        # roundabouts); with fewer conflicts, the two roundabouts as well.
+        return 2 ** min(conflicts, 3) + (2 if conflicts < 2 else 0)
     if problem.size <= 25:
         return 2
     return 0
@@ -164,6 +169,31 @@ def side_patterns(pairs: list[tuple[int, int]], count: int, rng: np.random.Gener
     return [dict(zip(pairs, pattern, strict=True)) for pattern in patterns]
 
 
+def solution_sides(problem: FormationProblem, configurations, pairs) -> dict:
+    """The side (±1) each conflicting pair passes on in a solution: the sign of Δv × Δ at the
+    pair's closest approach, the quantity the detour guesses are steered by."""
+    sides = {}
+    for first, second in pairs:
+        p_i = problem.agents[first].group.positions(configurations[first])
+        p_j = problem.agents[second].group.positions(configurations[second])
+        relative = (p_j - p_i)[:, :2]
+        k = int(np.clip(np.argmin(np.linalg.norm(relative, axis=1)), 1, len(relative) - 2))
+        drift = relative[k + 1] - relative[k - 1]
+        cross = drift[0] * relative[k][1] - drift[1] * relative[k][0]
+        sides[(first, second)] = 1 if cross >= 0 else -1
+    return sides
+
+
+def _closeness(problem: FormationProblem, configurations, pairs) -> list:
+    """Conflicting pairs, the closest (in a solution) first."""
+    distances = []
+    for first, second in pairs:
+        p_i = problem.agents[first].group.positions(configurations[first])
+        p_j = problem.agents[second].group.positions(configurations[second])
+        distances.append((float(np.min(np.linalg.norm(p_j - p_i, axis=1))), (first, second)))
+    return [pair for _, pair in sorted(distances)]
+
+
 def exploration_guesses(problem: FormationProblem, times: np.ndarray, count: int, seed: int = SEED) -> list[Guess]:
     """``count`` deterministic initial guesses (module docstring).
 
@@ -177,14 +207,14 @@ def exploration_guesses(problem: FormationProblem, times: np.ndarray, count: int
     pairs = conflicting_pairs(problem, times)
     guesses: list[Guess] = []
     seen: set[tuple[int, ...]] = set()
-    budget = max(count - 2, 1) if count >= 4 else count
+    budget = count if len(pairs) >= 2 and 2 ** len(pairs) >= count else (max(count - 2, 1) if count >= 4 else count)
     orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
     for pattern in side_patterns(pairs, budget, rng):
         label = "".join("L" if side > 0 else "R" for side in pattern.values())
         first = None
         # A pattern may be unreachable in one planning order (an earlier agent already blocks
         # it): try other orders until the guess lands in a class not covered yet.
-        for order in orders[: max(2, min(len(orders), 4))]:
+        for order in orders[:2]:
             guess = detour_guess(problem, times, order=order, pair_sides=pattern)
             guess.description = f"detour sides {label}"
             first = first or guess
@@ -221,6 +251,11 @@ def exploration_guesses(problem: FormationProblem, times: np.ndarray, count: int
     return guesses[:count]
 
 
+def _rank(optimum: Optimum) -> tuple:
+    """Sort by cost; costs equal to 1e-9 (relative) keep the order their guesses came in."""
+    return (float(f"{optimum.cost:.9g}"), optimum.found)
+
+
 def explore(
     problem: FormationProblem,
     *,
@@ -231,6 +266,7 @@ def explore(
     tolerance: float = direct.DEFAULT_TOLERANCE,
     callback: ProgressCallback | None = None,
     refine_within: float | None = None,
+    local_search: bool = True,
 ) -> Exploration:
     """Solve from ``count`` guesses on a coarse grid, keep one optimum per winding class, refine.
 
@@ -259,31 +295,81 @@ def explore(
         raise ValueError(f"count: expected at least 1 guess, got {count}")
     problem.check()
     started = time.perf_counter()
-    coarse = coarse_intervals or min(intervals, max(12, min(intervals // 8, 30), direct.tunnelling_grid(problem)))
+    # Classes only need telling apart here: up to d of relative motion per interval (half the
+    # direct solver's no-tunnelling margin); a class that tunnelled fails to refine and drops out.
+    coarse = coarse_intervals or min(intervals, max(12, min(intervals // 8, 30), (direct.tunnelling_grid(problem) + 1) // 2))
     times = np.linspace(0.0, problem.horizon, coarse + 1)
     guesses = exploration_guesses(problem, times, count)
     by_class: dict[tuple[int, ...], Optimum] = {}
     converged = 0
-    for guess in guesses:
+    tried = 0
+
+    def attempt(guess):
+        nonlocal converged, tried
+        tried += 1
         margins = guess_margins(problem, guess.configurations)[:, 1:-1]
         if margins.size and margins.min() <= 0:
-            continue
+            return None
         solution = direct.solve_subset(
             problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance, callback=callback,
             stage=f"explore K={coarse}",
         )
         if not solution.converged:
-            continue
+            return None
         converged += 1
         key = signature(problem, solution)
         if key not in by_class or solution.cost < by_class[key].solution.cost:
-            by_class[key] = Optimum(solution, pair_windings(problem, solution), key, guess.description)
+            by_class[key] = Optimum(solution, pair_windings(problem, solution), key, guess.description, tried)
+        return solution
+
+    pairs = conflicting_pairs(problem, times)
+    # With many conflicting pairs the side assignments are too many to enumerate: half of the
+    # budget seeds, the rest is a local search over classes (flip one pair's side at a time).
+    searching = local_search and len(pairs) > 3 and count >= 6
+    seeds = guesses[: max(3, count // 2)] if searching else guesses
+    for guess in seeds:
+        attempt(guess)
+    if searching:
+        everyone = list(range(problem.size))
+        orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
+        visited = set(by_class)
+        improved = True
+        while tried < count and improved and by_class:
+            improved = False
+            best = min(by_class.values(), key=lambda item: item.cost)
+            sides = solution_sides(problem, best.solution.configurations, pairs)
+            for pair in _closeness(problem, best.solution.configurations, pairs):
+                if tried >= count:
+                    break
+                pattern = dict(sides)
+                pattern[pair] = -pattern[pair]
+                candidate = None
+                for order in orders[:3]:
+                    guess = detour_guess(problem, times, order=order, pair_sides=pattern)
+                    key = signature_of(problem, guess.configurations)
+                    if key not in visited:
+                        candidate = guess
+                        visited.add(key)
+                        break
+                if candidate is None:
+                    continue
+                candidate.description = f"flip {problem.agents[pair[0]].name}-{problem.agents[pair[1]].name}"
+                solution = attempt(candidate)
+                if solution is not None and solution.cost < best.cost * (1 - 1e-9):
+                    improved = True
+                    break
     explored = time.perf_counter() - started
     refined: dict[tuple[int, ...], Optimum] = {}
-    candidates = sorted(by_class.values(), key=lambda item: item.cost)
+    candidates = sorted(by_class.values(), key=_rank)
+    unrefined: list[Optimum] = []
     if refine_within is not None and candidates:
         limit = candidates[0].cost * (1.0 + refine_within)
-        candidates = [item for item in candidates if item.cost <= limit]
+        kept = []
+        for item in candidates:
+            tie = any(abs(item.cost - other.cost) <= 1e-9 * abs(other.cost) for other in kept)
+            # Exact ties are mirror images of a symmetric scenario: one refinement serves.
+            (kept if item.cost <= limit and not tie else unrefined).append(item)
+        candidates = kept
     for optimum in candidates:
         if intervals != coarse:
             solution = direct.solve_subset(
@@ -297,11 +383,12 @@ def explore(
         solution.stats["guess"] = optimum.guess
         key = signature(problem, solution)
         if key not in refined or solution.cost < refined[key].solution.cost:
-            refined[key] = Optimum(solution, pair_windings(problem, solution), key, optimum.guess)
-    optima = sorted(refined.values(), key=lambda item: item.cost)
+            refined[key] = Optimum(solution, pair_windings(problem, solution), key, optimum.guess, optimum.found)
+    optima = sorted(refined.values(), key=_rank)
+    optima += [item for item in unrefined if item.classes not in refined]
     return Exploration(
         optima=optima,
-        tried=len(guesses),
+        tried=tried,
         converged=converged,
         coarse_intervals=coarse,
         timings={"explore_s": explored, "refine_s": time.perf_counter() - started - explored,

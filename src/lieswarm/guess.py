@@ -244,34 +244,47 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
         feasible[-1][centre] = True
         reach_along = max(1, int(np.floor(0.5 * largest / along_step))) if along_count > 1 else 0
         reach_cross = max(1, int(np.floor(0.5 * largest / cross_step)))
-        shifts = [(i, j) for i in range(-reach_along, reach_along + 1) for j in range(-reach_cross, reach_cross + 1)]
         size = 1e-3 * ((along[:, None] / along_step) ** 2 + (cross[None, :] / cross_step) ** 2)
         size = size - 1e-6 * default_side * cross[None, :] / cross_step
         cost = np.where(feasible[0], 0.0, np.inf)
-        back = np.zeros((count, along_offsets, cross_offsets), dtype=np.int16)
+        # The move cost (i Δr)² + (j Δs)² is separable: minimise over the cross shift j, then
+        # over the along shift i (two 1-D min-plus passes instead of one over all (i, j)).
+        scale = max(along_step, cross_step) ** 2
+        cross_shifts = range(-reach_cross, reach_cross + 1)
+        along_shifts = range(-reach_along, reach_along + 1)
+        back_cross = np.zeros((count, along_offsets, cross_offsets), dtype=np.int16)
+        back_along = np.zeros((count, along_offsets, cross_offsets), dtype=np.int16)
         for k in range(1, count):
+            partial = np.full_like(cost, np.inf)
+            partial_choice = np.zeros(cost.shape, dtype=np.int16)
+            for j in cross_shifts:
+                moved = np.full_like(cost, np.inf)
+                # moved[r, s] = cost[r, s - j]: arriving at s from s - j.
+                target = slice(max(j, 0), cross_offsets + min(j, 0))
+                source = slice(max(-j, 0), cross_offsets + min(-j, 0))
+                moved[:, target] = cost[:, source] + (j * cross_step) ** 2 / scale
+                better = moved < partial
+                partial = np.where(better, moved, partial)
+                partial_choice = np.where(better, j, partial_choice)
             best = np.full_like(cost, np.inf)
             choice = np.zeros(cost.shape, dtype=np.int16)
-            for number, (i, j) in enumerate(shifts):
+            for i in along_shifts:
                 moved = np.full_like(cost, np.inf)
-                # moved[r, s] = cost[r - i, s - j]: arriving at (r, s) from (r - i, s - j).
-                target_r = slice(max(i, 0), along_offsets + min(i, 0))
-                source_r = slice(max(-i, 0), along_offsets + min(-i, 0))
-                target_s = slice(max(j, 0), cross_offsets + min(j, 0))
-                source_s = slice(max(-j, 0), cross_offsets + min(-j, 0))
-                moved[target_r, target_s] = cost[source_r, source_s] + (
-                    (i * along_step) ** 2 + (j * cross_step) ** 2
-                ) / max(along_step, cross_step) ** 2
+                target = slice(max(i, 0), along_offsets + min(i, 0))
+                source = slice(max(-i, 0), along_offsets + min(-i, 0))
+                moved[target, :] = partial[source, :] + (i * along_step) ** 2 / scale
                 better = moved < best
                 best = np.where(better, moved, best)
-                choice = np.where(better, number, choice)
-            back[k] = choice
+                choice = np.where(better, i, choice)
+            back_along[k] = choice
+            back_cross[k] = partial_choice
             cost = np.where(feasible[k], best + size, np.inf)
         if np.isfinite(cost[centre]):
             chosen_r, chosen_s = np.zeros(count, dtype=int), np.zeros(count, dtype=int)
             chosen_r[-1], chosen_s[-1] = centre
             for k in range(count - 1, 0, -1):
-                i, j = shifts[back[k, chosen_r[k], chosen_s[k]]]
+                i = int(back_along[k, chosen_r[k], chosen_s[k]])
+                j = int(back_cross[k, chosen_r[k] - i, chosen_s[k]])
                 chosen_r[k - 1], chosen_s[k - 1] = chosen_r[k] - i, chosen_s[k] - j
             return positions + along[chosen_r][:, None] * tangents + cross[chosen_s][:, None] * normals
     return positions
