@@ -90,32 +90,35 @@ def main() -> None:
     print(f"example, indirect: certified={solution.certified}, J={solution.cost:.12g}, "
           f"median {statistics.median(cold):.3f} s (cold cache), {statistics.median(warm):.3f} s (warm)", flush=True)
 
-    fine = solution.stages["direct_2K"]
-    exact, finite = [], []
-    for _ in range(arguments.repeats):
-        seconds, exact_result = bvp_stage(problem, fine, True)
-        exact.append(seconds)
-        seconds, finite_result = bvp_stage(problem, fine, False)
-        finite.append(seconds)
-    ratio = statistics.median(finite) / statistics.median(exact)
-    record["bvp_stage"] = {
-        "exact_jacobians_median_s": statistics.median(exact),
-        "finite_differences_median_s": statistics.median(finite),
-        "ratio": ratio,
-        "exact_status": int(exact_result.status),
-        "finite_status": int(finite_result.status),
-        "exact_nodes": int(len(exact_result.x)),
-        "finite_nodes": int(len(finite_result.x)),
-        "cost_difference": float(abs(exact_result.y[-1, -1] - finite_result.y[-1, -1])),
-    }
-    print(f"BVP stage: exact Jacobians {statistics.median(exact):.3f} s, finite differences "
-          f"{statistics.median(finite):.3f} s, ratio {ratio:.1f}x (both status {exact_result.status}/{finite_result.status})",
-          flush=True)
-
     swap = circle_swap(10)
     started = time.perf_counter()
     swap_solution = indirect.solve(swap, intervals=100)
     elapsed = time.perf_counter() - started
+
+    record["bvp_stage"] = {}
+    for label, case, result in (("example", problem, solution), ("circle_swap_10", swap, swap_solution)):
+        fine = result.stages["direct_2K"]
+        exact, finite = [], []
+        for _ in range(arguments.repeats if label == "example" else max(1, arguments.repeats // 2)):
+            seconds, exact_result = bvp_stage(case, fine, True)
+            exact.append(seconds)
+            seconds, finite_result = bvp_stage(case, fine, False)
+            finite.append(seconds)
+        ratio = statistics.median(finite) / statistics.median(exact)
+        record["bvp_stage"][label] = {
+            "state_dimension": int(exact_result.y.shape[0]),
+            "exact_jacobians_median_s": statistics.median(exact),
+            "finite_differences_median_s": statistics.median(finite),
+            "ratio": ratio,
+            "exact_status": int(exact_result.status),
+            "finite_status": int(finite_result.status),
+            "exact_nodes": int(len(exact_result.x)),
+            "finite_nodes": int(len(finite_result.x)),
+            "cost_difference": float(abs(exact_result.y[-1, -1] - finite_result.y[-1, -1])),
+        }
+        print(f"BVP stage ({label}, n = {exact_result.y.shape[0]}): exact Jacobians {statistics.median(exact):.3f} s, "
+              f"finite differences {statistics.median(finite):.3f} s, ratio {ratio:.1f}x "
+              f"(status {exact_result.status}/{finite_result.status})", flush=True)
     record["circle_swap_10"] = {
         "certified": swap_solution.certified,
         "status": swap_solution.status.value,

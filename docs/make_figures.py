@@ -4,21 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
-from lieswarm import Agent, Formation, FormationProblem, plotting
+from lieswarm import FormationProblem, load_scenario, plotting
 from lieswarm.explore import explore
-from lieswarm.groups import SE2
 
 
 def crossing() -> FormationProblem:
-    agents = []
-    for name, angle, sigma, radius in (("a", 0.0, 1.0, 4.0), ("b", 100.0, 2.5, 3.5), ("c", 230.0, 0.6, 4.5)):
-        t = np.deg2rad(angle)
-        start = np.array([radius * np.cos(t), radius * np.sin(t), t + np.pi])
-        goal = np.array([-radius * np.cos(t), -radius * np.sin(t), t + np.pi])
-        agents.append(Agent(name, SE2(), start, goal, sigma=sigma))
-    return FormationProblem(agents, 8.0, Formation.complete(["a", "b", "c"], safety_distance=1.0))
+    return load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_agent_crossing.toml").problem
 
 
 def main() -> None:

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from lieswarm import Agent, Formation, FormationProblem, pipeline
+from lieswarm import Agent, Formation, FormationProblem, load_scenario, pipeline
 from lieswarm.cli import main
 from lieswarm.explore import explore
 from lieswarm.groups import SE2, SO3
@@ -18,15 +19,12 @@ from lieswarm.windings import pair_windings, winding_classes
 SAME_COST = 1e-8
 
 
+CROSSING = Path(__file__).resolve().parent.parent / "examples" / "three_agent_crossing.toml"
+
+
 def crossing() -> FormationProblem:
     """Three unicycles crossing near the centre from uneven angles, with unequal σ."""
-    agents = []
-    for name, angle, sigma, radius in (("a", 0.0, 1.0, 4.0), ("b", 100.0, 2.5, 3.5), ("c", 230.0, 0.6, 4.5)):
-        t = np.deg2rad(angle)
-        start = np.array([radius * np.cos(t), radius * np.sin(t), t + np.pi])
-        goal = np.array([-radius * np.cos(t), -radius * np.sin(t), t + np.pi])
-        agents.append(Agent(name, SE2(), start, goal, sigma=sigma))
-    return FormationProblem(agents, 8.0, Formation.complete(["a", "b", "c"], safety_distance=1.0))
+    return load_scenario(CROSSING).problem
 
 
 @pytest.fixture(scope="module")
@@ -88,14 +86,7 @@ def test_pointing_agents_have_windings_about_their_mean_direction():
 
 
 def test_cli_explore_writes_alternatives_and_prints_a_table(tmp_path, capsys):
-    scenario = tmp_path / "crossing.toml"
-    lines = ['name = "crossing"', 'group = "SE2"', "horizon = 8.0"]
-    for name, angle, sigma, radius in (("a", 0.0, 1.0, 4.0), ("b", 100.0, 2.5, 3.5), ("c", 230.0, 0.6, 4.5)):
-        t = np.deg2rad(angle)
-        start = [float(radius * np.cos(t)), float(radius * np.sin(t)), float(t + np.pi)]
-        goal = [float(-radius * np.cos(t)), float(-radius * np.sin(t)), float(t + np.pi)]
-        lines += ["[[agent]]", f'name = "{name}"', f"start = {start}", f"goal = {goal}", f"sigma = {sigma}"]
-    scenario.write_text("\n".join(lines) + "\n")
+    scenario = CROSSING
     out = tmp_path / "run"
     code = main(["solve", str(scenario), "--method", "direct", "--intervals", "40", "--explore", "8", "--out", str(out), "--quiet"])
     assert code == 0

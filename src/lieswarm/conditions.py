@@ -52,10 +52,7 @@ class EulerPoincare:
         self.fixed = tuple(index for index in range(problem.size) if index not in self.free)
         self.layout = StateLayout(problem, self.free)
         self.fixed_layout = StateLayout(problem, self.fixed)
-        self.interactions = tuple(
-            item for item in problem.interactions if item.first in self.free or item.second in self.free
-        )
-        self.barriers = tuple(item for item in self.interactions if item.potential.is_barrier)
+        self.interactions, self.barriers = problem.interactions_with(self.free)
         self.state_slices: list[slice] = []
         self.costate_slices: list[slice] = []
         offset = 0

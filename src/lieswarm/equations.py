@@ -309,39 +309,32 @@ def render_text(problem: FormationProblem) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
+def _latex_rows(equations: AgentEquations) -> list[tuple[str, str]]:
+    """``(left, right)`` LaTeX of every equation and definition of one agent."""
+    names = equations.latex_names
+    rows = []
+    for lhs, rhs, force in zip(equations.lhs, equations.rhs, equations.forces, strict=True):
+        right = _latex(rhs, names) if rhs != 0 else ""
+        if force != 0:
+            right = f"{right} + {_latex(force, names)}" if right else _latex(force, names)
+        rows.append((_latex(lhs, names), right or "0"))
+    for symbol, expression in equations.force_definitions.items():
+        rows.append((_latex(symbol, names), _latex(expression, names)))
+    for symbol, expression in equations.margin_definitions.items():
+        rows.append((_latex(symbol, names), _latex(sympy.factor(expression), names)))
+    return rows
+
+
 def render_latex(problem: FormationProblem) -> str:
     """Every agent's equations as LaTeX, one ``\\begin{aligned}`` block per agent."""
     blocks = []
     for index in range(problem.size):
         equations = derive(problem, index)
-        names = equations.latex_names
-        rows = []
-        for lhs, rhs, force in zip(equations.lhs, equations.rhs, equations.forces, strict=True):
-            right = _latex(rhs, names) if rhs != 0 else ""
-            if force != 0:
-                right = f"{right} + {_latex(force, names)}" if right else _latex(force, names)
-            rows.append(f"{_latex(lhs, names)} &= {right or '0'}")
-        for symbol, expression in equations.force_definitions.items():
-            rows.append(f"{_latex(symbol, names)} &= {_latex(expression, names)}")
-        for symbol, expression in equations.margin_definitions.items():
-            rows.append(f"{_latex(symbol, names)} &= {_latex(sympy.factor(expression), names)}")
-        blocks.append(f"% agent {equations.name} ({equations.form} form)\n\\begin{{aligned}}\n" + " \\\\\n".join(rows) + "\n\\end{aligned}")
+        body = " \\\\\n".join(f"{left} &= {right}" for left, right in _latex_rows(equations))
+        blocks.append(f"% agent {equations.name} ({equations.form} form)\n\\begin{{aligned}}\n{body}\n\\end{{aligned}}")
     return "\n\n".join(blocks) + "\n"
 
 
 def latex_equations(problem: FormationProblem) -> list[str]:
     """Each equation alone as LaTeX (for rendering one at a time)."""
-    result = []
-    for index in range(problem.size):
-        equations = derive(problem, index)
-        names = equations.latex_names
-        for lhs, rhs, force in zip(equations.lhs, equations.rhs, equations.forces, strict=True):
-            right = _latex(rhs, names) if rhs != 0 else ""
-            if force != 0:
-                right = f"{right} + {_latex(force, names)}" if right else _latex(force, names)
-            result.append(f"{_latex(lhs, names)} = {right or '0'}")
-        for symbol, expression in equations.force_definitions.items():
-            result.append(f"{_latex(symbol, names)} = {_latex(expression, names)}")
-        for symbol, expression in equations.margin_definitions.items():
-            result.append(f"{_latex(symbol, names)} = {_latex(sympy.factor(expression), names)}")
-    return result
+    return [f"{left} = {right}" for index in range(problem.size) for left, right in _latex_rows(derive(problem, index))]

@@ -295,9 +295,9 @@ def explore(
         raise ValueError(f"count: expected at least 1 guess, got {count}")
     problem.check()
     started = time.perf_counter()
-    # Classes only need telling apart here: up to d of relative motion per interval (half the
-    # direct solver's no-tunnelling margin); a class that tunnelled fails to refine and drops out.
-    coarse = coarse_intervals or min(intervals, max(12, min(intervals // 8, 30), (direct.tunnelling_grid(problem) + 1) // 2))
+    # The coarse grid only has to tell the classes apart, but no finer than needed to keep
+    # pairs from passing through each other between knots.
+    coarse = coarse_intervals or min(intervals, max(12, min(intervals // 8, 30), direct.tunnelling_grid(problem)))
     times = np.linspace(0.0, problem.horizon, coarse + 1)
     guesses = exploration_guesses(problem, times, count)
     by_class: dict[tuple[int, ...], Optimum] = {}

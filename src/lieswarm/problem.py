@@ -112,6 +112,15 @@ class FormationProblem:
 
         return PotentialEvaluator(self)
 
+    def interactions_with(self, free) -> tuple[tuple[Interaction, ...], tuple[Interaction, ...]]:
+        """The interactions that involve an agent of ``free``, and the barriers among them.
+
+        Interactions between two agents outside ``free`` are constant when those agents follow
+        given motions (the prioritized mode): they are not part of a solve of ``free``.
+        """
+        interactions = tuple(item for item in self.interactions if item.first in free or item.second in free)
+        return interactions, tuple(item for item in interactions if item.potential.is_barrier)
+
     @property
     def pairs(self) -> list[tuple[int, int]]:
         """Distinct interacting pairs ``(i, j)``, ``i < j``."""

@@ -62,30 +62,30 @@ def _boundary_turn(relative: np.ndarray) -> float:
     return float(angle)
 
 
-def pair_windings(problem: FormationProblem, solution: Solution) -> dict[str, float]:
-    """The winding (turns) of every interacting pair, keyed ``"a-b"``."""
-    configurations = _full_configurations(problem, solution)
-    result = {}
+def _relatives(problem: FormationProblem, configurations: Sequence[np.ndarray]):
+    """``("a-b", relative vector (M, 2))`` for every interacting pair with positions."""
     for first, second in problem.pairs:
         if problem.agents[first].group.position_dimension == 0:
             continue
-        relative = _planar(problem, first, second, configurations)
-        result[f"{problem.agents[first].name}-{problem.agents[second].name}"] = _turns(relative)
-    return result
+        label = f"{problem.agents[first].name}-{problem.agents[second].name}"
+        yield label, _planar(problem, first, second, configurations)
+
+
+def _classes(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> dict[str, int]:
+    return {
+        label: int(round(_turns(relative) - _boundary_turn(relative)))
+        for label, relative in _relatives(problem, configurations)
+    }
+
+
+def pair_windings(problem: FormationProblem, solution: Solution) -> dict[str, float]:
+    """The winding (turns) of every interacting pair, keyed ``"a-b"``."""
+    return {label: _turns(relative) for label, relative in _relatives(problem, _full_configurations(problem, solution))}
 
 
 def winding_classes(problem: FormationProblem, solution: Solution) -> dict[str, int]:
     """The integer class ``n = round(w − w₀)`` of every interacting pair."""
-    configurations = _full_configurations(problem, solution)
-    result = {}
-    for first, second in problem.pairs:
-        if problem.agents[first].group.position_dimension == 0:
-            continue
-        relative = _planar(problem, first, second, configurations)
-        result[f"{problem.agents[first].name}-{problem.agents[second].name}"] = int(
-            round(_turns(relative) - _boundary_turn(relative))
-        )
-    return result
+    return _classes(problem, _full_configurations(problem, solution))
 
 
 def signature(problem: FormationProblem, solution: Solution) -> tuple[int, ...]:
@@ -95,13 +95,7 @@ def signature(problem: FormationProblem, solution: Solution) -> tuple[int, ...]:
 
 def signature_of(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> tuple[int, ...]:
     """:func:`signature` of trajectories given as one ``(M, N, N)`` array per agent."""
-    classes = []
-    for first, second in problem.pairs:
-        if problem.agents[first].group.position_dimension == 0:
-            continue
-        relative = _planar(problem, first, second, configurations)
-        classes.append(int(round(_turns(relative) - _boundary_turn(relative))))
-    return tuple(classes)
+    return tuple(_classes(problem, configurations).values())
 
 
 def _full_configurations(problem: FormationProblem, solution: Solution) -> list[np.ndarray]:

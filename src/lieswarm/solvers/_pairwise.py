@@ -41,7 +41,7 @@ def near_entries(problem: FormationProblem, free: Sequence[int], configurations:
     ``configurations`` holds ``(K+1, N, N)`` per agent (all agents, problem order); interaction
     indices count the interactions that involve a free agent, in problem order.
     """
-    interactions = [item for item in problem.interactions if item.first in free or item.second in free]
+    interactions, _ = problem.interactions_with(free)
     positions = [
         agent.group.positions(path) if agent.group.position_dimension else None
         for agent, path in zip(problem.agents, configurations, strict=True)
@@ -84,10 +84,7 @@ class PairwiseTranscription:
         self.fixed = tuple(index for index in range(problem.size) if index not in self.free)
         self.layout = layout = StateLayout(problem, self.free)
         self.fixed_layout = StateLayout(problem, self.fixed)
-        self.interactions = tuple(
-            item for item in problem.interactions if item.first in self.free or item.second in self.free
-        )
-        self.all_barriers = tuple(item for item in self.interactions if item.potential.is_barrier)
+        self.interactions, self.all_barriers = problem.interactions_with(self.free)
         self.constrained = tuple(range(len(self.all_barriers)))
         self.barriers = self.all_barriers
         self.nb = len(self.all_barriers)
