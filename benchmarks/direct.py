@@ -56,12 +56,15 @@ def measure_baseline(problem, intervals, guess, repeats, max_wall):
     return results
 
 
-def run_case(name, problem, intervals, repeats, baseline_repeats, max_wall):
+def run_case(name, problem, intervals, repeats, baseline_repeats, max_wall, same_guess=True):
     times = np.linspace(0.0, problem.horizon, intervals + 1)
     guess = direct.default_guess(problem, times)
     ours, our_times = measure_lieswarm(problem, intervals, repeats)
     # Like for like: lieswarm from the very guess the baseline gets, on the same grid.
-    same_start, same_times = measure_lieswarm(problem, intervals, repeats, guess=guess, coarse_intervals=0)
+    if same_guess:
+        same_start, same_times = measure_lieswarm(problem, intervals, repeats, guess=guess, coarse_intervals=0)
+    else:
+        same_start, same_times = ours, [float("nan")]
     baseline = measure_baseline(problem, intervals, guess, baseline_repeats, max_wall)
     baseline_times = [item["total_s"] for item in baseline]
     ratio = statistics.median(baseline_times) / statistics.median(our_times)
@@ -77,7 +80,7 @@ def run_case(name, problem, intervals, repeats, baseline_repeats, max_wall):
             "iterations": ours.iterations,
             "min_separation": ours.smallest_separation,
         },
-        "lieswarm_same_guess": {
+        "lieswarm_same_guess": None if not same_guess else {
             "median_s": statistics.median(same_times),
             "cost": same_start.cost,
             "status": same_start.status.value,
@@ -92,13 +95,15 @@ def run_case(name, problem, intervals, repeats, baseline_repeats, max_wall):
             "iterations": baseline[0]["iterations"],
         },
         "ratio_baseline_over_lieswarm": ratio,
-        "same_guess_relative_cost_difference": abs(same_start.cost - baseline[0]["cost"]) / abs(baseline[0]["cost"]),
+        "same_guess_relative_cost_difference": (abs(same_start.cost - baseline[0]["cost"]) / abs(baseline[0]["cost"])
+                                                if same_guess else None),
         "lieswarm_cost_minus_baseline": ours.cost - baseline[0]["cost"],
     }
     print(
         f"{name:>16}  lieswarm {record['lieswarm']['median_s']:8.3f} s (J={ours.cost:.10g}, {ours.status.value})  "
         f"baseline {record['baseline']['median_s']:8.3f} s (J={baseline[0]['cost']:.10g}, {baseline[0]['status']})  "
-        f"ratio {ratio:6.1f}x  same-guess |ΔJ|/J {record['same_guess_relative_cost_difference']:.1e}",
+        f"ratio {ratio:6.1f}x  same-guess |ΔJ|/J "
+        f"{record['same_guess_relative_cost_difference'] if same_guess else float('nan'):.1e}",
         flush=True,
     )
     return record
@@ -109,6 +114,8 @@ def main() -> None:
     parser.add_argument("--cases", nargs="*", default=["three", "10"], help="'three' and/or circle-swap sizes")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--max-wall", type=float, default=900.0, help="baseline IPOPT wall-time cap (s)")
+    parser.add_argument("--no-same-guess", action="store_true",
+                        help="skip lieswarm's like-for-like solve from the baseline's guess (slow at N = 50)")
     arguments = parser.parse_args()
     records = []
     for case in arguments.cases:
@@ -117,7 +124,8 @@ def main() -> None:
         else:
             count = int(case)
             repeats = arguments.repeats if count <= 10 else 1
-            records.append(run_case(f"circle swap N={count}", circle_swap(count), 100, repeats, 1 if count > 10 else repeats, arguments.max_wall))
+            records.append(run_case(f"circle swap N={count}", circle_swap(count), 100, repeats, 1 if count > 10 else repeats,
+                                    arguments.max_wall, same_guess=not arguments.no_same_guess))
     out = Path(__file__).resolve().parent / "_out"
     out.mkdir(exist_ok=True)
     machine = {"python": platform.python_version(), "machine": platform.machine(), "processor": platform.processor()}

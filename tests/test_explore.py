@@ -37,7 +37,9 @@ def test_explore_8_finds_three_distinct_windings_sorted_by_cost(explored):
     _, first, _ = explored
     assert len(first.optima) >= 3
     costs = [optimum.cost for optimum in first.optima]
-    assert costs == sorted(costs)
+    # Sorted by cost; mirror images tie to rounding and keep their guesses' order.
+    assert all(later >= earlier * (1 - SAME_COST) for earlier, later in zip(costs, costs[1:]))
+    assert costs[-1] > costs[0] * (1 + 100 * SAME_COST)
     assert len({optimum.classes for optimum in first.optima}) == len(first.optima)
 
 

@@ -12,7 +12,9 @@ The guesses (:func:`exploration_guesses`), in order:
 1. one detour guess per pass-left/pass-right assignment of the *conflicting* pairs (those whose
    geodesics meet): every assignment when there are few, else all-left, all-right and seeded
    random ones;
-2. the roundabout: the whole team turning around its centre, both ways;
+2. the plain solve's own guess (the cheapest of the detours and roundabouts) when it starts in
+   a class not covered yet, then the roundabout: the whole team turning around its centre,
+   both ways;
 3. prioritized plans (theory §7) in two orders, when at least 8 guesses are asked for;
 4. seeded random perturbations: random planning orders and sides, and random lateral bumps of
    the base paths before they are cleared.
@@ -96,10 +98,15 @@ class Exploration:
         return self.optima[0] if self.optima else None
 
     def table(self) -> str:
-        lines = [f"{'rank':>4}  {'cost':>16}  {'status':<14} windings (turns per pair)   guess"]
+        # K tells refined optima from those left on the coarse grid (their costs carry the
+        # coarse grid's discretisation error, so they only rank among themselves).
+        lines = [f"{'rank':>4}  {'cost':>16}  {'K':>4}  {'status':<14} windings (turns per pair)   guess"]
         for rank, optimum in enumerate(self.optima, 1):
             windings = " ".join(f"{value:+.2f}" for value in optimum.windings.values())
-            lines.append(f"{rank:>4}  {optimum.cost:16.10g}  {optimum.solution.status.value:<14} {windings:<27} {optimum.guess}")
+            lines.append(
+                f"{rank:>4}  {optimum.cost:16.10g}  {optimum.solution.intervals:>4}  "
+                f"{optimum.solution.status.value:<14} {windings:<27} {optimum.guess}"
+            )
         return "\n".join(lines)
 
 
@@ -197,10 +204,11 @@ def _closeness(problem: FormationProblem, configurations, pairs) -> list:
 def exploration_guesses(problem: FormationProblem, times: np.ndarray, count: int, seed: int = SEED) -> list[Guess]:
     """``count`` deterministic initial guesses (module docstring).
 
-    First one detour guess per pass-left/pass-right assignment of the conflicting pairs (all
-    of them when there are few), then the two roundabouts, then prioritized plans and seeded
-    random perturbations. Guesses that the exploration finds outside the barriers' domain
-    are skipped there.
+    First one detour guess per pass-left/pass-right assignment of the conflicting pairs (all of
+    them when there are few) that lands in a class not covered yet, then the plain solve's guess
+    (:func:`lieswarm.solvers.direct.default_guess`) when its class is new, then the two
+    roundabouts, then prioritized plans and seeded random perturbations. Guesses that the exploration finds
+    outside the barriers' domain are skipped there.
     """
     rng = np.random.default_rng(seed)
     everyone = list(range(problem.size))
@@ -210,29 +218,36 @@ def exploration_guesses(problem: FormationProblem, times: np.ndarray, count: int
     budget = count if len(pairs) >= 2 and 2 ** len(pairs) >= count else (max(count - 2, 1) if count >= 4 else count)
     orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
     for pattern in side_patterns(pairs, budget, rng):
+        if len(guesses) >= budget:
+            break
         label = "".join("L" if side > 0 else "R" for side in pattern.values())
-        first = None
         # A pattern may be unreachable in one planning order (an earlier agent already blocks
-        # it): try other orders until the guess lands in a class not covered yet.
+        # it): try other orders until the guess lands in a class not covered yet; a pattern
+        # that only reproduces covered classes is skipped.
         for order in orders[:2]:
             guess = detour_guess(problem, times, order=order, pair_sides=pattern)
             guess.description = f"detour sides {label}"
-            first = first or guess
             key = signature_of(problem, guess.configurations)
             if key not in seen:
                 seen.add(key)
-                first = guess
+                guesses.append(guess)
                 break
-        guesses.append(first)
-    if not guesses:
-        guess = detour_guess(problem, times, order=everyone[::-1])
-        guess.description = "detour"
-        guesses.append(guess)
+    # The plain solve's own guess, where its class is not covered yet (a side assignment can
+    # be unreachable by the detours, and then only this guess starts in the class).
+    plain = direct.default_guess(problem, times)
+    plain.description = f"default: {plain.description}"
+    key = signature_of(problem, plain.configurations)
+    if key not in seen and len(guesses) < count:
+        seen.add(key)
+        guesses.append(plain)
     for direction in (+1, -1):
         if len(guesses) < count:
             guess = roundabout_guess(problem, times, direction, 0.7)
             guess.description = f"roundabout {'+' if direction > 0 else '-'}"
-            guesses.append(guess)
+            key = signature_of(problem, guess.configurations)
+            if key not in seen or len(pairs) < 2:
+                seen.add(key)
+                guesses.append(guess)
     if count >= 8:
         from lieswarm.solvers import prioritized
 
@@ -333,12 +348,17 @@ def explore(
         everyone = list(range(problem.size))
         orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
         visited = set(by_class)
-        improved = True
-        while tried < count and improved and by_class:
-            improved = False
-            best = min(by_class.values(), key=lambda item: item.cost)
-            sides = solution_sides(problem, best.solution.configurations, pairs)
-            for pair in _closeness(problem, best.solution.configurations, pairs):
+        expanded: set[tuple[int, ...]] = set()
+        # Best first: flip the pairs of the cheapest optimum not expanded yet, closest pairs
+        # first; an improvement restarts from the new cheapest, a stall moves on to the next.
+        while tried < count:
+            pending = [item for item in sorted(by_class.values(), key=_rank) if item.classes not in expanded]
+            if not pending:
+                break
+            base = pending[0]
+            expanded.add(base.classes)
+            sides = solution_sides(problem, base.solution.configurations, pairs)
+            for pair in _closeness(problem, base.solution.configurations, pairs):
                 if tried >= count:
                     break
                 pattern = dict(sides)
@@ -355,8 +375,7 @@ def explore(
                     continue
                 candidate.description = f"flip {problem.agents[pair[0]].name}-{problem.agents[pair[1]].name}"
                 solution = attempt(candidate)
-                if solution is not None and solution.cost < best.cost * (1 - 1e-9):
-                    improved = True
+                if solution is not None and solution.cost < base.cost * (1 - 1e-9):
                     break
     explored = time.perf_counter() - started
     refined: dict[tuple[int, ...], Optimum] = {}
