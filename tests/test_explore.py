@@ -103,3 +103,19 @@ def test_cli_explore_writes_alternatives_and_prints_a_table(tmp_path, capsys):
     assert main(["solve", str(scenario), "--method", "direct", "--intervals", "40", "--explore", "0",
                  "--out", str(tmp_path / "plain"), "--quiet"]) == 0
     assert not (tmp_path / "plain" / "alternatives.json").exists()
+
+
+def test_the_default_lists_unrefined_optima_apart_and_says_why():
+    # The example is mirror-symmetric: mirror images tie on the coarse grid and are not refined.
+    problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
+    solution = pipeline.solve(problem, method="direct", intervals=60)
+    optima = solution.exploration.optima
+    unrefined = [optimum for optimum in optima if optimum.solution.intervals != 60]
+    assert unrefined, "expected mirror images left on the coarse grid"
+    assert all(optimum.note for optimum in unrefined)
+    assert not any(optimum.note for optimum in optima if optimum.solution.intervals == 60)
+    # Refined ones first, then the coarse ones under their own heading.
+    first_unrefined = optima.index(unrefined[0])
+    assert all(optimum.solution.intervals != 60 for optimum in optima[first_unrefined:])
+    assert "not refined" in solution.exploration.table()
+    assert solution.cost == min(optimum.cost for optimum in optima[:first_unrefined])

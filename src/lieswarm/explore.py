@@ -67,6 +67,8 @@ class Optimum:
     guess: str
     #: Position of the guess that found it: it breaks exact cost ties (mirror images).
     found: int = 0
+    #: Why it was not refined, when it was not.
+    note: str = ""
 
     @property
     def cost(self) -> float:
@@ -80,6 +82,7 @@ class Optimum:
             "status": self.solution.status.value,
             "intervals": self.solution.intervals,
             "guess": self.guess,
+            **({"note": self.note} if self.note else {}),
         }
 
 
@@ -101,11 +104,18 @@ class Exploration:
         # K tells refined optima from those left on the coarse grid (their costs carry the
         # coarse grid's discretisation error, so they only rank among themselves).
         lines = [f"{'rank':>4}  {'cost':>16}  {'K':>4}  {'status':<14} windings (turns per pair)   guess"]
+        refined_intervals = self.optima[0].solution.intervals if self.optima else None
         for rank, optimum in enumerate(self.optima, 1):
+            if optimum.solution.intervals != refined_intervals and rank > 1:
+                if refined_intervals is not None:
+                    lines.append(f"  not refined: costs on the coarse grid (K={optimum.solution.intervals}), "
+                                 "comparable only among themselves")
+                refined_intervals = None
             windings = " ".join(f"{value:+.2f}" for value in optimum.windings.values())
             lines.append(
                 f"{rank:>4}  {optimum.cost:16.10g}  {optimum.solution.intervals:>4}  "
                 f"{optimum.solution.status.value:<14} {windings:<27} {optimum.guess}"
+                + (f"  [{optimum.note}]" if optimum.note else "")
             )
         return "\n".join(lines)
 
@@ -201,14 +211,16 @@ def _closeness(problem: FormationProblem, configurations, pairs) -> list:
     return [pair for _, pair in sorted(distances)]
 
 
-def exploration_guesses(problem: FormationProblem, times: np.ndarray, count: int, seed: int = SEED) -> list[Guess]:
+def exploration_guesses(
+    problem: FormationProblem, times: np.ndarray, count: int, seed: int = SEED, fill: bool = True
+) -> list[Guess]:
     """``count`` deterministic initial guesses (module docstring).
 
     First one detour guess per pass-left/pass-right assignment of the conflicting pairs (all of
     them when there are few) that lands in a class not covered yet, then the plain solve's guess
     (:func:`lieswarm.solvers.direct.default_guess`) when its class is new, then the two
-    roundabouts, then prioritized plans and seeded random perturbations. Guesses that the exploration finds
-    outside the barriers' domain are skipped there.
+    roundabouts, then (with ``fill``) prioritized plans and seeded random perturbations up to
+    ``count``. Guesses that the exploration finds outside the barriers' domain are skipped there.
     """
     rng = np.random.default_rng(seed)
     everyone = list(range(problem.size))
@@ -248,6 +260,8 @@ def exploration_guesses(problem: FormationProblem, times: np.ndarray, count: int
             if key not in seen or len(pairs) < 2:
                 seen.add(key)
                 guesses.append(guess)
+    if not fill:
+        return guesses[:count]
     if count >= 8:
         from lieswarm.solvers import prioritized
 
@@ -282,6 +296,7 @@ def explore(
     callback: ProgressCallback | None = None,
     refine_within: float | None = None,
     local_search: bool = True,
+    fill: bool = True,
 ) -> Exploration:
     """Solve from ``count`` guesses on a coarse grid, keep one optimum per winding class, refine.
 
@@ -314,7 +329,7 @@ def explore(
     # pairs from passing through each other between knots.
     coarse = coarse_intervals or min(intervals, max(12, min(intervals // 8, 30), direct.tunnelling_grid(problem)))
     times = np.linspace(0.0, problem.horizon, coarse + 1)
-    guesses = exploration_guesses(problem, times, count)
+    guesses = exploration_guesses(problem, times, count, fill=fill)
     by_class: dict[tuple[int, ...], Optimum] = {}
     converged = 0
     tried = 0
@@ -387,6 +402,10 @@ def explore(
         for item in candidates:
             tie = any(abs(item.cost - other.cost) <= 1e-9 * abs(other.cost) for other in kept)
             # Exact ties are mirror images of a symmetric scenario: one refinement serves.
+            if tie:
+                item.note = "same coarse cost as a refined optimum (a mirror image)"
+            elif item.cost > limit:
+                item.note = f"coarse cost more than {refine_within:.0%} above the cheapest"
             (kept if item.cost <= limit and not tie else unrefined).append(item)
         candidates = kept
     for optimum in candidates:
