@@ -18,13 +18,13 @@ Custom pair potentials may use this module too: ``xp = namespace_of(p_i, p_j)``,
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import casadi
 import numpy as np
 import scipy.linalg
-import sympy
 
 __all__ = [
     "CasadiNamespace",
@@ -44,9 +44,18 @@ def is_casadi(value: Any) -> bool:
     return isinstance(value, _CASADI_TYPES)
 
 
+def _sympy():
+    """SymPy, imported on first use (it takes a third of a second; numeric work never needs it)."""
+    import sympy
+
+    return sympy
+
+
 def is_sympy(value: Any) -> bool:
     """True when ``value`` is a SymPy expression or matrix."""
-    return isinstance(value, (sympy.Basic, sympy.MatrixBase))
+    # Nothing can be a SymPy object before SymPy is imported.
+    sympy = sys.modules.get("sympy")
+    return sympy is not None and isinstance(value, (sympy.Basic, sympy.MatrixBase))
 
 
 class Namespace:
@@ -292,38 +301,38 @@ class SympyNamespace(Namespace):
     name = "sympy"
 
     def sin(self, x):
-        return sympy.sin(x)
+        return _sympy().sin(x)
 
     def cos(self, x):
-        return sympy.cos(x)
+        return _sympy().cos(x)
 
     def sqrt(self, x):
-        return sympy.sqrt(x)
+        return _sympy().sqrt(x)
 
     def atan2(self, y, x):
-        return sympy.atan2(y, x)
+        return _sympy().atan2(y, x)
 
     def where(self, condition, if_true, if_false):
-        return sympy.Piecewise((if_true, condition), (if_false, True))
+        return _sympy().Piecewise((if_true, condition), (if_false, True))
 
     def logical_and(self, a, b):
-        return sympy.And(a, b)
+        return _sympy().And(a, b)
 
     def series_branch(self, square, exact, series, threshold):
         # Symbolic expressions have no cancellation error: keep the exact formula.
         return exact(square)
 
     def vector(self, entries):
-        return sympy.Matrix([_exact(entry) for entry in entries])
+        return _sympy().Matrix([_exact(entry) for entry in entries])
 
     def matrix(self, rows):
-        return sympy.Matrix([[_exact(entry) for entry in row] for row in rows])
+        return _sympy().Matrix([[_exact(entry) for entry in row] for row in rows])
 
     def constant(self, array):
         array = np.asarray(array, dtype=float)
         if array.ndim == 1:
             array = array.reshape(-1, 1)
-        return sympy.Matrix(array.tolist()).applyfunc(sympy.nsimplify)
+        return _sympy().Matrix(array.tolist()).applyfunc(_sympy().nsimplify)
 
     def matmul(self, a, b):
         return a * b
@@ -344,7 +353,7 @@ class SympyNamespace(Namespace):
 def _exact(value):
     """Plain floats in symbolic matrices become exact rationals (0.5 -> 1/2)."""
     if isinstance(value, (float, np.floating)):
-        return sympy.nsimplify(float(value), rational=True)
+        return _sympy().nsimplify(float(value), rational=True)
     return value
 
 

@@ -253,41 +253,44 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
         cross_shifts = range(-reach_cross, reach_cross + 1)
         along_shifts = range(-reach_along, reach_along + 1)
         back_cross = np.zeros((count, along_offsets, cross_offsets), dtype=np.int16)
-        back_along = np.zeros((count, along_offsets, cross_offsets), dtype=np.int16)
+        back_along = np.zeros((count, cross_offsets, along_offsets), dtype=np.int16)
+        cross_pass = _MinPlus(cross_offsets, cross_shifts, cross_step, scale)
+        along_pass = _MinPlus(along_offsets, along_shifts, along_step, scale)
         for k in range(1, count):
-            partial = np.full_like(cost, np.inf)
-            partial_choice = np.zeros(cost.shape, dtype=np.int16)
-            for j in cross_shifts:
-                moved = np.full_like(cost, np.inf)
-                # moved[r, s] = cost[r, s - j]: arriving at s from s - j.
-                target = slice(max(j, 0), cross_offsets + min(j, 0))
-                source = slice(max(-j, 0), cross_offsets + min(-j, 0))
-                moved[:, target] = cost[:, source] + (j * cross_step) ** 2 / scale
-                better = moved < partial
-                partial = np.where(better, moved, partial)
-                partial_choice = np.where(better, j, partial_choice)
-            best = np.full_like(cost, np.inf)
-            choice = np.zeros(cost.shape, dtype=np.int16)
-            for i in along_shifts:
-                moved = np.full_like(cost, np.inf)
-                target = slice(max(i, 0), along_offsets + min(i, 0))
-                source = slice(max(-i, 0), along_offsets + min(-i, 0))
-                moved[target, :] = partial[source, :] + (i * along_step) ** 2 / scale
-                better = moved < best
-                best = np.where(better, moved, best)
-                choice = np.where(better, i, choice)
-            back_along[k] = choice
-            back_cross[k] = partial_choice
-            cost = np.where(feasible[k], best + size, np.inf)
+            partial, back_cross[k] = cross_pass(cost)
+            best, back_along[k] = along_pass(partial.T)
+            cost = np.where(feasible[k], best.T + size, np.inf)
         if np.isfinite(cost[centre]):
             chosen_r, chosen_s = np.zeros(count, dtype=int), np.zeros(count, dtype=int)
             chosen_r[-1], chosen_s[-1] = centre
             for k in range(count - 1, 0, -1):
-                i = int(back_along[k, chosen_r[k], chosen_s[k]])
+                i = int(back_along[k, chosen_s[k], chosen_r[k]])
                 j = int(back_cross[k, chosen_r[k] - i, chosen_s[k]])
                 chosen_r[k - 1], chosen_s[k - 1] = chosen_r[k] - i, chosen_s[k] - j
             return positions + along[chosen_r][:, None] * tangents + cross[chosen_s][:, None] * normals
     return positions
+
+
+class _MinPlus:
+    """One min-plus pass of the detour dynamic program along the last axis.
+
+    ``best[..., s] = min_j cost[..., s - j] + (j step)² / scale`` over the allowed shifts
+    ``j`` (the increasing ``shifts``), with the minimising ``j`` (the smallest among ties).
+    The gather indices are built once per grid, so a pass is one fancy index and a
+    reduction instead of a Python loop over the shifts.
+    """
+
+    def __init__(self, size: int, shifts: range, step: float, scale: float):
+        shifts = np.asarray(list(shifts))
+        sources = np.arange(size)[:, None] - shifts[None, :]
+        valid = (sources >= 0) & (sources < size)
+        self.sources = np.clip(sources, 0, size - 1)
+        self.weights = np.where(valid, (shifts[None, :] * step) ** 2 / scale, np.inf)
+        self.shifts = shifts.astype(np.int16)
+
+    def __call__(self, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        candidates = cost[..., self.sources] + self.weights
+        return candidates.min(axis=-1), self.shifts[candidates.argmin(axis=-1)]
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -321,15 +324,16 @@ def lift_positions(group: MatrixLieGroup, path: np.ndarray, new_positions: np.nd
     old_velocity = _velocities(old_positions, times)
     new_velocity = _velocities(new_positions, times)
     size = group.matrix_size
-    for k in range(len(path)):
-        lifted[k][: size - 1, size - 1] = new_positions[k]
-        if np.linalg.norm(old_velocity[k]) < 1e-9 or np.linalg.norm(new_velocity[k]) < 1e-9:
-            continue
-        if isinstance(group, SE2):
-            turn = np.arctan2(new_velocity[k][1], new_velocity[k][0]) - np.arctan2(old_velocity[k][1], old_velocity[k][0])
-            rotation = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
-            lifted[k][:2, :2] = rotation @ path[k][:2, :2]
-        elif isinstance(group, SE3):
+    lifted[:, : size - 1, size - 1] = new_positions
+    # Where either path stands still the attitude is kept.
+    moving = (np.linalg.norm(old_velocity, axis=1) >= 1e-9) & (np.linalg.norm(new_velocity, axis=1) >= 1e-9)
+    if isinstance(group, SE2):
+        turn = (np.arctan2(new_velocity[:, 1], new_velocity[:, 0]) - np.arctan2(old_velocity[:, 1], old_velocity[:, 0]))[moving]
+        cosine, sine = np.cos(turn), np.sin(turn)
+        rotation = np.stack([np.stack([cosine, -sine], axis=-1), np.stack([sine, cosine], axis=-1)], axis=-2)
+        lifted[moving, :2, :2] = rotation @ path[moving, :2, :2]
+    elif isinstance(group, SE3):
+        for k in np.flatnonzero(moving):
             lifted[k][:3, :3] = _rotation_between(old_velocity[k], new_velocity[k]) @ path[k][:3, :3]
     lifted[0], lifted[-1] = path[0], path[-1]
     return lifted

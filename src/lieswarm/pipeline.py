@@ -41,6 +41,10 @@ def solve(
     if method not in METHODS:
         raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     problem.check()
+    # Import the solver modules before the clock starts: the timings cover building and solving.
+    from lieswarm import explore as _explore  # noqa: F401
+    from lieswarm.solvers import direct as _direct, indirect as _indirect, prioritized as _prioritized  # noqa: F401
+
     started = time.perf_counter()
     options: dict[str, Any] = {"intervals": intervals, "solver": solver, "callback": callback, "throw": throw}
     if tolerance is not None:
