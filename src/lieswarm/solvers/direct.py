@@ -229,7 +229,15 @@ class DirectTranscription:
         self._first_rows = nx * (2 if self.start_as_constraint else 1)
         self._row_block = nx + nb
 
-        stage, terminal = self._stage_functions(problem)
+        # The stage functions and their derivatives do not depend on K (h is a parameter):
+        # the transcriptions of one structure on several grids (mesh sequencing, 2K) share them.
+        self._stage_key = (problem.structure_key(), self.free, self.constrained, self.global_parameter_count)
+        if self._stage_key not in _STAGES:
+            _STAGES[self._stage_key] = {"functions": self._stage_functions(problem)}
+            while len(_STAGES) > _CACHE_SIZE:
+                _STAGES.popitem(last=False)
+        _STAGES.move_to_end(self._stage_key)
+        stage, terminal, self.force_function = _STAGES[self._stage_key]["functions"]
         self.stage_function = stage
         self.residual_size = int(terminal.size1_out(2))
         self.variable_count = K * nz + nx
@@ -357,7 +365,7 @@ class DirectTranscription:
                 ]
             )
             forces.append(casadi.mtimes(rows, casadi.gradient(total, coordinates)))
-        self.force_function = casadi.Function("knot_forces", [x, p, fixed_state], [casadi.vertcat(*forces)])
+        force_function = casadi.Function("knot_forces", [x, p, fixed_state], [casadi.vertcat(*forces)])
         stage = casadi.Function(
             "stage",
             [z, weight, p, fixed_state],
@@ -377,11 +385,18 @@ class DirectTranscription:
             ["x", "p", "fixed"],
             ["cost", "margin", "residual"],
         )
-        return stage, terminal
+        return stage, terminal, force_function
 
     def _structured_derivatives(self, stage: casadi.Function, terminal: casadi.Function) -> dict:
         """``grad_f``, ``jac_g`` and ``hess_lag`` for IPOPT, assembled from per-stage pieces."""
-        K, nx, nz, nb, nr = self.intervals, self.nx, self.nz, self.nb, self.residual_size
+        cached = _STAGES[self._stage_key]
+        if "derivatives" not in cached:
+            cached["derivatives"] = self._stage_derivatives(stage, terminal)
+        return self._assembled_derivatives(stage, terminal, *cached["derivatives"])
+
+    def _stage_derivatives(self, stage: casadi.Function, terminal: casadi.Function) -> tuple:
+        """Per-stage gradient, Jacobian and Lagrangian-Hessian functions (independent of K)."""
+        nx, nz, nb, nr = self.nx, self.nz, self.nb, self.residual_size
         z = casadi.SX.sym("z", nz)
         xK = casadi.SX.sym("x", nx)
         weight = casadi.SX.sym("weight")
@@ -414,7 +429,13 @@ class DirectTranscription:
             [xK, p, fixed, lam_f, lam_margin, lam_residual],
             [casadi.triu(casadi.hessian(terminal_lagrangian, xK)[0])],
         )
+        return stage_grad, stage_jac, stage_hess, terminal_grad, terminal_jac, terminal_hess
 
+    def _assembled_derivatives(
+        self, stage, terminal, stage_grad, stage_jac, stage_hess, terminal_grad, terminal_jac, terminal_hess
+    ) -> dict:
+        """The stage pieces mapped over the K knots and assembled into IPOPT's sparse derivatives."""
+        K, nx, nz, nb = self.intervals, self.nx, self.nz, self.nb
         w = casadi.MX.sym("w", self.variable_count)
         pm = casadi.MX.sym("p", self.parameter_count)
         lam_f_mx = casadi.MX.sym("lam_f")
@@ -614,6 +635,8 @@ def _ccs(rows: np.ndarray, columns: np.ndarray, row_count: int, column_count: in
 
 _CACHE: OrderedDict[_Key, DirectTranscription] = OrderedDict()
 _CACHE_SIZE = 8
+#: Stage functions and their derivatives per structure, shared by the transcriptions of all grids.
+_STAGES: OrderedDict[tuple, dict] = OrderedDict()
 
 
 def transcription_for(
@@ -673,8 +696,9 @@ def transcription_for(
 
 
 def clear_cache() -> None:
-    """Forget every built solver (for benchmarks that time cold builds)."""
+    """Forget every built solver and stage function (for benchmarks that time cold builds)."""
     _CACHE.clear()
+    _STAGES.clear()
 
 
 # --- initial guesses and warm starts -----------------------------------------------------------------
