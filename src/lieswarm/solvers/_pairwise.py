@@ -99,7 +99,9 @@ class PairwiseTranscription:
         self.selection = None if selection is None else frozenset(selection)
         self.row_selection = None if row_selection is None else frozenset(row_selection)
 
-        stage, terminal, self.force_function = self._stage_functions(problem)
+        # K-independent (h is a parameter): shared by the transcriptions of every grid.
+        stage_key = ("pairwise", problem.structure_key(), self.free, self.global_parameter_count)
+        stage, terminal, self.force_function = direct.shared_stages(stage_key, lambda: self._stage_functions(problem))["functions"]
         self.residual_size = int(terminal.size1_out(1))
         self._entries = self._pair_entries(problem)
         self.variable_count = K * nz + nx
@@ -356,9 +358,9 @@ class PairwiseTranscription:
                 row += 1
             if chosen:
                 if kind["rows"]:
-                    nus = casadi.vertcat(
-                        *[lam_g[row_of[id(entries[n])]] if id(entries[n]) in row_of else casadi.MX(0) for n in chosen]
-                    )
+                    # One gather: entries without a φ row read the zero appended after lam_g.
+                    padded = casadi.vertcat(lam_g, casadi.MX.zeros(1))
+                    nus = padded[[row_of.get(id(entries[n]), self.constraint_count) for n in chosen]]
                 else:
                     nus = casadi.MX.zeros(len(chosen))
                 sub = lambda matrix: matrix[:, chosen]  # noqa: E731
@@ -369,16 +371,15 @@ class PairwiseTranscription:
                 )
                 pattern = functions["hessian"].sparsity_out(0)
                 local_rows, local_columns = (np.array(part, dtype=int) for part in pattern.get_triplet())
-                per_block = pattern.nnz()
                 block = block.nz[:]  # the mapped blocks' nonzeros, block after block
-                for position, n in enumerate(chosen):
-                    indices = entries[n]["variables"]
-                    global_rows, global_columns = indices[local_rows], indices[local_columns]
-                    keep = global_rows <= global_columns
-                    hessian_rows.append(global_rows[keep])
-                    hessian_columns.append(global_columns[keep])
-                    offset = position * per_block
-                    hessian_pieces.append((block, offset + np.nonzero(keep)[0]))
+                # Global indices of every block's entries, (blocks, per_block); keep the upper
+                # triangle. Row-major flattening keeps block after block, as in ``block``.
+                chosen_variables = V[:, chosen]
+                global_rows, global_columns = chosen_variables[local_rows, :].T, chosen_variables[local_columns, :].T
+                keep = global_rows <= global_columns
+                hessian_rows.append(global_rows[keep])
+                hessian_columns.append(global_columns[keep])
+                hessian_pieces.append((block, np.flatnonzero(keep.ravel())))
             if kind["rows"]:
                 rows_entries = kind["rows"]
                 index = [entry["position"] for entry in rows_entries]

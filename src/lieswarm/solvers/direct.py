@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import casadi
@@ -232,12 +232,7 @@ class DirectTranscription:
         # The stage functions and their derivatives do not depend on K (h is a parameter):
         # the transcriptions of one structure on several grids (mesh sequencing, 2K) share them.
         self._stage_key = (problem.structure_key(), self.free, self.constrained, self.global_parameter_count)
-        if self._stage_key not in _STAGES:
-            _STAGES[self._stage_key] = {"functions": self._stage_functions(problem)}
-            while len(_STAGES) > _CACHE_SIZE:
-                _STAGES.popitem(last=False)
-        _STAGES.move_to_end(self._stage_key)
-        stage, terminal, self.force_function = _STAGES[self._stage_key]["functions"]
+        stage, terminal, self.force_function = shared_stages(self._stage_key, lambda: self._stage_functions(problem))["functions"]
         self.stage_function = stage
         self.residual_size = int(terminal.size1_out(2))
         self.variable_count = K * nz + nx
@@ -637,6 +632,17 @@ _CACHE: OrderedDict[_Key, DirectTranscription] = OrderedDict()
 _CACHE_SIZE = 8
 #: Stage functions and their derivatives per structure, shared by the transcriptions of all grids.
 _STAGES: OrderedDict[tuple, dict] = OrderedDict()
+
+
+def shared_stages(key: tuple, build: Callable[[], tuple]) -> dict:
+    """The cached entry of one structure's stage functions (``build()`` on first use); the
+    entry is a dict, so that derived pieces (stage derivatives) can be cached in it too."""
+    if key not in _STAGES:
+        _STAGES[key] = {"functions": build()}
+        while len(_STAGES) > _CACHE_SIZE:
+            _STAGES.popitem(last=False)
+    _STAGES.move_to_end(key)
+    return _STAGES[key]
 
 
 def transcription_for(
