@@ -119,3 +119,14 @@ def test_the_default_lists_unrefined_optima_apart_and_says_why():
     assert all(optimum.solution.intervals != 60 for optimum in optima[first_unrefined:])
     assert "not refined" in solution.exploration.table()
     assert solution.cost == min(optimum.cost for optimum in optima[:first_unrefined])
+
+
+@pytest.mark.parametrize("scenario", ["three_unicycles.toml", "three_agent_crossing.toml"])
+def test_the_default_is_never_worse_than_a_single_solve(scenario):
+    # The built-in exploration starts from the plain solve's own guess (explore.py).
+    problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / scenario).problem
+    default = pipeline.solve(problem, method="direct", intervals=60)
+    single = pipeline.solve(problem, method="direct", intervals=60, explore=0)
+    assert default.converged and single.converged
+    assert default.cost <= single.cost * (1 + SAME_COST)
+    assert default.exploration.tried <= 9  # 8 side assignments and the plain guess

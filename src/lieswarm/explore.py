@@ -125,7 +125,8 @@ def default_exploration(problem: FormationProblem) -> int:
 
     Every side assignment of up to three conflicting pairs (8 guesses at most, the two
     roundabouts added when there are fewer than two conflicts) for teams of up to 12; two
-    guesses up to 25 agents; none beyond (one solve). One agent, or no interaction, has a
+    guesses up to 25 agents; none beyond (one solve). The built-in exploration also solves
+    from the plain solve's own guess when no guess did. One agent, or no interaction, has a
     single class.
     """
     if problem.size <= 1 or not problem.barrier_interactions:
@@ -211,16 +212,24 @@ def _closeness(problem: FormationProblem, configurations, pairs) -> list:
     return [pair for _, pair in sorted(distances)]
 
 
+def plain_guess(problem: FormationProblem, times: np.ndarray) -> Guess:
+    """The guess a single solve starts from (:func:`lieswarm.solvers.direct.default_guess`)."""
+    guess = direct.default_guess(problem, times)
+    guess.description = f"default: {guess.description}"
+    return guess
+
+
 def exploration_guesses(
-    problem: FormationProblem, times: np.ndarray, count: int, seed: int = SEED, fill: bool = True
+    problem: FormationProblem, times: np.ndarray, count: int, seed: int = SEED, builtin: bool = False
 ) -> list[Guess]:
     """``count`` deterministic initial guesses (module docstring).
 
     First one detour guess per pass-left/pass-right assignment of the conflicting pairs (all of
     them when there are few) that lands in a class not covered yet, then the plain solve's guess
     (:func:`lieswarm.solvers.direct.default_guess`) when its class is new, then the two
-    roundabouts, then (with ``fill``) prioritized plans and seeded random perturbations up to
-    ``count``. Guesses that the exploration finds outside the barriers' domain are skipped there.
+    roundabouts, then prioritized plans and seeded random perturbations up to ``count``. With
+    ``builtin`` (the built-in default exploration) nothing fills the budget beyond the side
+    assignments, the plain solve's guess and the roundabouts. Guesses that the exploration finds outside the barriers' domain are skipped there.
     """
     rng = np.random.default_rng(seed)
     everyone = list(range(problem.size))
@@ -246,8 +255,7 @@ def exploration_guesses(
                 break
     # The plain solve's own guess, where its class is not covered yet (a side assignment can
     # be unreachable by the detours, and then only this guess starts in the class).
-    plain = direct.default_guess(problem, times)
-    plain.description = f"default: {plain.description}"
+    plain = plain_guess(problem, times)
     key = signature_of(problem, plain.configurations)
     if key not in seen and len(guesses) < count:
         seen.add(key)
@@ -260,7 +268,7 @@ def exploration_guesses(
             if key not in seen or len(pairs) < 2:
                 seen.add(key)
                 guesses.append(guess)
-    if not fill:
+    if builtin:
         return guesses[:count]
     if count >= 8:
         from lieswarm.solvers import prioritized
@@ -296,7 +304,7 @@ def explore(
     callback: ProgressCallback | None = None,
     refine_within: float | None = None,
     local_search: bool = True,
-    fill: bool = True,
+    builtin: bool = False,
 ) -> Exploration:
     """Solve from ``count`` guesses on a coarse grid, keep one optimum per winding class, refine.
 
@@ -329,14 +337,16 @@ def explore(
     # pairs from passing through each other between knots.
     coarse = coarse_intervals or min(intervals, max(12, min(intervals // 8, 30), direct.tunnelling_grid(problem)))
     times = np.linspace(0.0, problem.horizon, coarse + 1)
-    guesses = exploration_guesses(problem, times, count, fill=fill)
+    guesses = exploration_guesses(problem, times, count, builtin=builtin)
     by_class: dict[tuple[int, ...], Optimum] = {}
     converged = 0
     tried = 0
+    attempted: list[str] = []
 
     def attempt(guess):
         nonlocal converged, tried
         tried += 1
+        attempted.append(guess.description)
         margins = guess_margins(problem, guess.configurations)[:, 1:-1]
         if margins.size and margins.min() <= 0:
             return None
@@ -392,6 +402,9 @@ def explore(
                 solution = attempt(candidate)
                 if solution is not None and solution.cost < base.cost * (1 - 1e-9):
                     break
+    if builtin and not any(description.startswith("default: ") for description in attempted):
+        # The built-in default never ends above a single solve: it also starts where one does.
+        attempt(plain_guess(problem, times))
     explored = time.perf_counter() - started
     refined: dict[tuple[int, ...], Optimum] = {}
     candidates = sorted(by_class.values(), key=_rank)

@@ -61,11 +61,11 @@ def solve(
     if count and count > 1 and method != "prioritized":
         from lieswarm.explore import explore as run_exploration
 
-        # The built-in exploration stops at the distinct side assignments, the plain solve's
-        # guess and the roundabouts; an explicit count is filled up with further guesses.
+        # The built-in exploration starts from the plain solve's guess and stops at the distinct
+        # side assignments and roundabouts; an explicit count is filled up with further guesses.
         exploration = run_exploration(
             problem, count=count, intervals=intervals, solver=solver, callback=callback, refine_within=refine_within,
-            fill=explore is not None,
+            builtin=explore is None,
             **({"tolerance": tolerance} if tolerance is not None else {}),
         )
         if exploration.best is not None:
