@@ -124,10 +124,11 @@ def default_exploration(problem: FormationProblem) -> int:
     """How many guesses plain ``solve`` explores, while that is cheap.
 
     Every side assignment of up to three conflicting pairs (8 guesses at most, the two
-    roundabouts added when there are fewer than two conflicts) for teams of up to 12; two
-    guesses up to 25 agents; none beyond (one solve). The built-in exploration also solves
-    from the plain solve's own guess when no guess did. One agent, or no interaction, has a
-    single class.
+    roundabouts added when there are fewer than two conflicts) for teams of up to 12; none
+    beyond (one solve, from the cheapest of the detour and roundabout guesses: at 25 agents
+    two more guesses cost five times the solve, 94 s against 17 s, for the same answer). The
+    built-in exploration also solves from the plain solve's own guess when no guess did. One
+    agent, or no interaction, has a single class.
     """
     if problem.size <= 1 or not problem.barrier_interactions:
         return 0
@@ -137,8 +138,6 @@ def default_exploration(problem: FormationProblem) -> int:
         # All side assignments of up to three conflicting pairs (the all-same-side ones are the
         # roundabouts); with fewer conflicts, the two roundabouts as well.
         return 2 ** min(conflicts, 3) + (2 if conflicts < 2 else 0)
-    if problem.size <= 25:
-        return 2
     return 0
 
 
