@@ -16,26 +16,17 @@ import argparse
 import json
 import statistics
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from scenarios import three_unicycles  # noqa: E402
+from scenarios import repeat_timed, three_unicycles  # noqa: E402
 
 from lieswarm import pipeline  # noqa: E402
-from lieswarm.solvers import direct  # noqa: E402
 
 
 def timed(problem, repeats, cold, **options):
-    times, solution = [], None
-    for _ in range(repeats):
-        if cold:
-            direct.clear_cache()
-        started = time.perf_counter()
-        solution = pipeline.solve(problem, intervals=200, **options)
-        times.append(time.perf_counter() - started)
-    return solution, times
+    return repeat_timed(lambda: pipeline.solve(problem, intervals=200, **options), repeats, cold)
 
 
 def main() -> None:

@@ -27,20 +27,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from opti_baseline import solve_opti  # noqa: E402
-from scenarios import circle_swap, three_unicycles  # noqa: E402
+from scenarios import circle_swap, repeat_timed, three_unicycles  # noqa: E402
 
 from lieswarm.solvers import direct  # noqa: E402
 from lieswarm.solvers._common import poses_of  # noqa: E402
 
 
 def measure_lieswarm(problem, intervals, repeats, **options):
-    times, solution = [], None
-    for _ in range(repeats):
-        direct.clear_cache()
-        started = time.perf_counter()
-        solution = direct.solve(problem, intervals=intervals, **options)
-        times.append(time.perf_counter() - started)
-    return solution, times
+    return repeat_timed(lambda: direct.solve(problem, intervals=intervals, **options), repeats)
 
 
 def measure_baseline(problem, intervals, guess, repeats, max_wall):

@@ -21,26 +21,18 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import scipy.integrate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from scenarios import circle_swap, three_unicycles  # noqa: E402
+from scenarios import circle_swap, repeat_timed, three_unicycles  # noqa: E402
 
 from lieswarm.conditions import EulerPoincare  # noqa: E402
-from lieswarm.solvers import direct, indirect  # noqa: E402
+from lieswarm.solvers import indirect  # noqa: E402
 
 
 def pipeline_times(problem, intervals, repeats, cold):
-    times, solution = [], None
-    for _ in range(repeats):
-        if cold:
-            direct.clear_cache()
-        started = time.perf_counter()
-        solution = indirect.solve(problem, intervals=intervals)
-        times.append(time.perf_counter() - started)
-    return solution, times
+    return repeat_timed(lambda: indirect.solve(problem, intervals=intervals), repeats, cold)
 
 
 def bvp_stage(problem, warm, use_jacobians: bool):

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+
 import numpy as np
 
 from lieswarm import Agent, Formation, FormationProblem
@@ -29,3 +32,18 @@ def three_unicycles() -> FormationProblem:
     from pathlib import Path
 
     return load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
+
+
+def repeat_timed(solve: Callable[[], object], repeats: int, cold: bool = True) -> tuple[object, list[float]]:
+    """The last result of ``solve()`` and its wall times over ``repeats`` calls; ``cold`` clears
+    lieswarm's solver cache before each call, so that building is timed too."""
+    from lieswarm.solvers import direct
+
+    times, result = [], None
+    for _ in range(repeats):
+        if cold:
+            direct.clear_cache()
+        started = time.perf_counter()
+        result = solve()
+        times.append(time.perf_counter() - started)
+    return result, times

@@ -254,11 +254,12 @@ def exploration_guesses(
                 break
     # The plain solve's own guess, where its class is not covered yet (a side assignment can
     # be unreachable by the detours, and then only this guess starts in the class).
-    plain = plain_guess(problem, times)
-    key = signature_of(problem, plain.configurations)
-    if key not in seen and len(guesses) < count:
-        seen.add(key)
-        guesses.append(plain)
+    if len(guesses) < count:
+        plain = plain_guess(problem, times)
+        key = signature_of(problem, plain.configurations)
+        if key not in seen:
+            seen.add(key)
+            guesses.append(plain)
     for direction in (+1, -1):
         if len(guesses) < count:
             guess = roundabout_guess(problem, times, direction, 0.7)

@@ -487,13 +487,10 @@ class PairwiseTranscription:
         return DirectTranscription.parameters(self, problem, fixed_configurations)
 
     def bounds(self, problem):
+        from lieswarm.solvers import direct
+
         nx, K = self.nx, self.intervals
-        lbx = np.full(self.variable_count, -np.inf)
-        ubx = np.full(self.variable_count, np.inf)
-        layout = self.bind(problem).layout
-        start = layout.stack_states([agent.start for agent in layout.agents])
-        lbx[:nx] = start
-        ubx[:nx] = start
+        lbx, ubx = direct.variable_bounds(self, problem)
         lbg = np.zeros(self.constraint_count)
         ubg = np.zeros(self.constraint_count)
         ubg[K * nx + self.residual_size :] = np.inf

@@ -551,13 +551,7 @@ class DirectTranscription:
 
     def bounds(self, problem: FormationProblem):
         nx, nb, K = self.nx, self.nb, self.intervals
-        lbx = np.full(self.variable_count, -np.inf)
-        ubx = np.full(self.variable_count, np.inf)
-        if not self.start_as_constraint:
-            layout = self.bind(problem).layout
-            start = layout.stack_states([agent.start for agent in layout.agents])
-            lbx[:nx] = start
-            ubx[:nx] = start
+        lbx, ubx = variable_bounds(self, problem, fix_start=not self.start_as_constraint)
         lbg = np.zeros(self.constraint_count)
         ubg = np.zeros(self.constraint_count)
         if nb:
@@ -615,6 +609,18 @@ class _Bound:
         self.all_barriers = all_barriers
         self.nb = transcription.nb
         self.tolerance = transcription.tolerance
+
+
+def variable_bounds(transcription, problem: FormationProblem, fix_start: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Free decision variables, except the first knot's states fixed to the starts."""
+    lbx = np.full(transcription.variable_count, -np.inf)
+    ubx = np.full(transcription.variable_count, np.inf)
+    if fix_start:
+        layout = transcription.bind(problem).layout
+        start = layout.stack_states([agent.start for agent in layout.agents])
+        lbx[: transcription.nx] = start
+        ubx[: transcription.nx] = start
+    return lbx, ubx
 
 
 def _ccs(rows: np.ndarray, columns: np.ndarray, row_count: int, column_count: int):
