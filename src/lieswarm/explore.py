@@ -55,6 +55,13 @@ SEED = 20261214
 #: the coarse grid's O(h²) cost error is alike across classes, and it is what keeps the
 #: default cheap (the tests check that it reaches the optimum a broad search finds).
 DEFAULT_REFINE_WITHIN = 0.02
+#: With ``refine_within``, the margin also shrinks to REFINE_SAFETY times the cheapest class's
+#: own coarse-to-fine cost shift (its measured discretisation error; classes may differ from it
+#: by a few times), but never below REFINE_FLOOR. On the three-unicycle example the shift is
+#: 2e-4, so a class 1.9 % above on the coarse grid is not refined: it could only overtake with a
+#: shift 90 times larger.
+REFINE_SAFETY = 10.0
+REFINE_FLOOR = 0.005
 
 
 @dataclass
@@ -219,7 +226,12 @@ def plain_guess(problem: FormationProblem, times: np.ndarray) -> Guess:
 
 
 def exploration_guesses(
-    problem: FormationProblem, times: np.ndarray, count: int, seed: int = SEED, builtin: bool = False
+    problem: FormationProblem,
+    times: np.ndarray,
+    count: int,
+    seed: int = SEED,
+    builtin: bool = False,
+    plain: Guess | None = None,
 ) -> list[Guess]:
     """``count`` deterministic initial guesses (module docstring).
 
@@ -229,6 +241,7 @@ def exploration_guesses(
     roundabouts, then prioritized plans and seeded random perturbations up to ``count``. With
     ``builtin`` (the built-in default exploration) nothing fills the budget beyond the side
     assignments, the plain solve's guess and the roundabouts. Guesses that the exploration finds outside the barriers' domain are skipped there.
+    ``plain`` is the plain solve's guess on ``times`` when the caller has it already.
     """
     rng = np.random.default_rng(seed)
     everyone = list(range(problem.size))
@@ -255,7 +268,7 @@ def exploration_guesses(
     # The plain solve's own guess, where its class is not covered yet (a side assignment can
     # be unreachable by the detours, and then only this guess starts in the class).
     if len(guesses) < count:
-        plain = plain_guess(problem, times)
+        plain = plain if plain is not None else plain_guess(problem, times)
         key = signature_of(problem, plain.configurations)
         if key not in seen:
             seen.add(key)
@@ -322,7 +335,9 @@ def explore(
 
     refine_within
         Refine only the classes whose coarse cost is within this fraction of the cheapest
-        (the built-in default exploration uses 0.02); ``None`` refines every distinct optimum.
+        (the built-in default exploration uses 0.02), or within :data:`REFINE_SAFETY` times the
+        cheapest class's coarse-to-fine cost shift when that is smaller (but at least
+        :data:`REFINE_FLOOR`); ``None`` refines every distinct optimum.
 
     Returns
     -------
@@ -337,7 +352,8 @@ def explore(
     # pairs from passing through each other between knots.
     coarse = coarse_intervals or min(intervals, max(12, min(intervals // 8, 30), direct.tunnelling_grid(problem)))
     times = np.linspace(0.0, problem.horizon, coarse + 1)
-    guesses = exploration_guesses(problem, times, count, builtin=builtin)
+    plain = plain_guess(problem, times) if builtin else None
+    guesses = exploration_guesses(problem, times, count, builtin=builtin, plain=plain)
     by_class: dict[tuple[int, ...], Optimum] = {}
     converged = 0
     tried = 0
@@ -404,24 +420,24 @@ def explore(
                     break
     if builtin and not any(description.startswith("default: ") for description in attempted):
         # The built-in default never ends above a single solve: it also starts where one does.
-        attempt(plain_guess(problem, times))
+        attempt(plain)
     explored = time.perf_counter() - started
     refined: dict[tuple[int, ...], Optimum] = {}
-    candidates = sorted(by_class.values(), key=_rank)
     unrefined: list[Optimum] = []
-    if refine_within is not None and candidates:
-        limit = candidates[0].cost * (1.0 + refine_within)
-        kept = []
-        for item in candidates:
-            tie = any(abs(item.cost - other.cost) <= 1e-9 * abs(other.cost) for other in kept)
+    kept: list[Optimum] = []
+    margin = refine_within
+    for optimum in sorted(by_class.values(), key=_rank):
+        if refine_within is not None and kept:
             # Exact ties are mirror images of a symmetric scenario: one refinement serves.
-            if tie:
-                item.note = "same coarse cost as a refined optimum (a mirror image)"
-            elif item.cost > limit:
-                item.note = f"coarse cost more than {refine_within:.0%} above the cheapest"
-            (kept if item.cost <= limit and not tie else unrefined).append(item)
-        candidates = kept
-    for optimum in candidates:
+            if any(abs(optimum.cost - other.cost) <= 1e-9 * abs(other.cost) for other in kept):
+                optimum.note = "same coarse cost as a refined optimum (a mirror image)"
+                unrefined.append(optimum)
+                continue
+            if optimum.cost > kept[0].cost * (1.0 + margin):
+                optimum.note = f"coarse cost more than {margin:.1%} above the cheapest"
+                unrefined.append(optimum)
+                continue
+        kept.append(optimum)
         if intervals != coarse:
             solution = direct.solve_subset(
                 problem, intervals=intervals, warm_start=optimum.solution, solver=solver, tolerance=tolerance,
@@ -429,6 +445,9 @@ def explore(
             )
             if not solution.converged:
                 continue
+            if refine_within is not None and len(kept) == 1:
+                shift = abs(solution.cost - optimum.cost) / max(abs(solution.cost), 1e-300)
+                margin = min(refine_within, max(REFINE_FLOOR, REFINE_SAFETY * shift))
         else:
             solution = optimum.solution
         solution.stats["guess"] = optimum.guess

@@ -26,6 +26,7 @@ class Status(enum.Enum):
     LEFT_BARRIER_DOMAIN = "left_barrier_domain"
     BVP_MESH_LIMIT = "bvp_mesh_limit"
     BVP_SINGULAR = "bvp_singular"
+    BVP_OUT_OF_MEMORY = "bvp_out_of_memory"
     NOT_CERTIFIED = "not_certified"
     INTERRUPTED = "interrupted"
 
@@ -75,6 +76,11 @@ _MESSAGES = {
     Status.BVP_SINGULAR: (
         "the boundary-value solver met a singular Jacobian: the direct solution may sit near a "
         "degenerate extremal; try more intervals or another initial guess"
+    ),
+    Status.BVP_OUT_OF_MEMORY: (
+        "the boundary-value solver ran out of memory factorising its collocation Jacobian (too many "
+        "mesh nodes for this many states): lower max_nodes, or warm-start it from a direct solve "
+        "with more intervals"
     ),
     Status.NOT_CERTIFIED: (
         "the indirect solve finished but a certificate check failed (see certificate.failures): "

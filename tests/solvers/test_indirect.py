@@ -209,6 +209,21 @@ def test_an_iterate_leaving_the_barrier_domain_is_reported():
     assert "barrier" in solution.message
 
 
+def test_running_out_of_memory_in_the_bvp_is_reported(monkeypatch):
+    # A large team at a tight tolerance can exhaust memory in scipy's sparse LU of the global
+    # collocation Jacobian: that must end as a status with a fix, not as a traceback.
+    problem = three_unicycles()
+    warm = direct.solve(problem, intervals=40)
+
+    def exhausted(*arguments, **options):
+        raise MemoryError
+
+    monkeypatch.setattr(indirect.scipy.integrate, "solve_bvp", exhausted)
+    solution, _ = indirect.refine(problem, warm)
+    assert solution.status is Status.BVP_OUT_OF_MEMORY and not solution.converged
+    assert "max_nodes" in solution.message
+
+
 def test_latex_equations_render_with_mathtext():
     import matplotlib
 

@@ -31,8 +31,9 @@ from lieswarm.solvers._common import ProgressCallback, boundary_residual_of, fin
 
 __all__ = ["CERTIFICATE_TOLERANCES", "refine", "solve"]
 
-#: What ``certified`` requires. ``bvp_residual``: solve_bvp is run at BVP_TOLERANCE (1e-7), so its
-#: largest relative residual is at most ~1e-7; 1e-6 leaves room for the mesh's last refinement.
+#: What ``certified`` requires. ``bvp_residual``: solve_bvp is run at BVP_TOLERANCE (4e-7), so its
+#: largest relative residual is below 4e-7; 1e-6 leaves 2.5x room (a warm start or a custom
+#: tolerance may end nearer it).
 #: ``boundary_residual``: the collocation system satisfies the conditions to ~1e-12; 1e-8 is well
 #: above roundoff. ``hamiltonian_drift``: H was seen constant to 4e-11 (theory §6); a drift above
 #: 1e-6 means the trajectory is not an extremal to solver accuracy. ``direct_indirect_gap``:
@@ -47,10 +48,12 @@ CERTIFICATE_TOLERANCES = {
     "min_margin": 0.0,
 }
 
-# solve_bvp's relative residual tolerance and the boundary-condition tolerance. At 1e-7 the
-# three-unicycle example has Hamiltonian drift 1.2e-9 and a cost within 3e-11 (relative) of the
-# solve at 1e-9, with a third of the mesh nodes (481 against 2315): measured, see RESULTS.md.
-BVP_TOLERANCE = 1e-7
+# solve_bvp's relative residual tolerance and the boundary-condition tolerance. At 4e-7 the
+# three-unicycle example's cost is within 3e-11 (relative) of the solve at 1e-8 and its
+# Hamiltonian drift at most 4.8e-9 (both classes, and the prioritized mode); the N = 10 circle
+# swap's cost is within 1.1e-10 of the solve at 1e-8 (the issue asks for 1e-9), on 1057 nodes
+# against 1660 at 1e-7 (5.5 s against 9.5 s): measured, see benchmarks/RESULTS.md.
+BVP_TOLERANCE = 4e-7
 BC_TOLERANCE = 1e-11
 
 
@@ -91,6 +94,7 @@ def refine(
     fixed: Callable[[np.ndarray], np.ndarray] | None = None,
     tolerance: float = BVP_TOLERANCE,
     max_nodes: int = 200000,
+    conditions: EulerPoincare | None = None,
 ) -> tuple[Solution, object]:
     """Solve the boundary-value problem from the direct solution ``warm``.
 
@@ -99,6 +103,9 @@ def refine(
     free
         Agents solved (default: all); with ``fixed``, a function ``t (m,) -> (n_fixed, m)``
         giving the other agents' coordinates, for the prioritized mode.
+    conditions
+        The :class:`EulerPoincare` conditions of ``problem`` and ``free``, when the caller has
+        built them already (they are built otherwise).
 
     Returns
     -------
@@ -106,7 +113,7 @@ def refine(
         The solution on the BVP's final mesh; its status says whether the BVP converged.
     """
     started = time.perf_counter()
-    conditions = EulerPoincare(problem, free)
+    conditions = conditions or EulerPoincare(problem, free)
     if conditions.n_fixed and fixed is None:
         raise ValueError("fixed: expected the trajectories of the agents that are not free")
 
@@ -149,8 +156,11 @@ def refine(
             status = Status.NUMERICAL_ERROR
     except _LeftDomain:
         status = Status.LEFT_BARRIER_DOMAIN
+    except MemoryError:
+        # scipy's sparse LU of the global collocation Jacobian grows with nodes x states².
+        status = Status.BVP_OUT_OF_MEMORY
     elapsed = time.perf_counter() - started
-    if result is None or status is Status.LEFT_BARRIER_DOMAIN:
+    if result is None or status in (Status.LEFT_BARRIER_DOMAIN, Status.BVP_OUT_OF_MEMORY):
         failed = _copy_with_status(warm, status)
         failed.timings = dict(warm.timings, bvp_s=elapsed)
         return failed, result
@@ -344,7 +354,8 @@ def _refine_and_certify(
 ) -> Solution:
     from dataclasses import replace
 
-    solution, result = refine(problem, fine, free=free, fixed=fixed, max_nodes=max_nodes)
+    conditions = EulerPoincare(problem, free)
+    solution, result = refine(problem, fine, free=free, fixed=fixed, max_nodes=max_nodes, conditions=conditions)
     stages = {"direct": coarse, "direct_2K": fine}
     if not solution.converged or result is None:
         fallback = replace(
@@ -359,7 +370,6 @@ def _refine_and_certify(
         )
         fallback.timings = dict(fine.timings, total_s=time.perf_counter() - started)
         return fallback
-    conditions = EulerPoincare(problem, free)
 
     def fixed_at(t):
         if fixed is None:
