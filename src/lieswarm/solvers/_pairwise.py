@@ -105,8 +105,7 @@ class PairwiseTranscription:
         self.residual_size = int(terminal.size1_out(1))
         self._entries = self._pair_entries(problem)
         self.variable_count = K * nz + nx
-        margin_rows = [entry for kind in self._entries for entry in kind["rows"]]
-        self.margin_row_count = len(margin_rows)
+        self.margin_row_count = int(sum(kind["rows"].size for kind in self._entries))
         self.constraint_count = K * nx + self.residual_size + self.margin_row_count
 
         w = casadi.MX.sym("w", self.variable_count)
@@ -186,27 +185,42 @@ class PairwiseTranscription:
         force_function = casadi.Function("knot_forces", [x, p, fixed_state], [casadi.vertcat(*forces)])
         return stage, terminal, force_function
 
-    def _variable_index(self, agent_index: int, k: int) -> np.ndarray:
-        """Indices in ``w`` of an agent's coordinates at knot ``k``."""
-        position = self.free.index(agent_index)
-        part = self.layout.state_slices[position]
-        base = k * self.nz if k < self.intervals else self.intervals * self.nz
-        return np.arange(base + part.start, base + part.stop)
+    def _variable_indices(self, agent_index: int) -> np.ndarray:
+        """Indices in ``w`` of an agent's coordinates at every knot, ``(K+1, size)``."""
+        part = self.layout.state_slices[self.free.index(agent_index)]
+        knots = np.arange(self.intervals + 1)
+        return knots[:, None] * self.nz + np.arange(part.start, part.stop)[None, :]
 
-    def _fixed_index(self, agent_index: int, k: int) -> np.ndarray:
-        """Indices in ``p`` of a fixed agent's coordinates at knot ``k``."""
-        position = self.fixed.index(agent_index)
-        part = self.fixed_layout.state_slices[position]
-        base = self.global_parameter_count + k * self.n_fixed
-        return np.arange(base + part.start, base + part.stop)
+    def _fixed_indices(self, agent_index: int) -> np.ndarray:
+        """Indices in ``p`` of a fixed agent's coordinates at every knot, ``(K+1, size)``."""
+        part = self.fixed_layout.state_slices[self.fixed.index(agent_index)]
+        knots = np.arange(self.intervals + 1)
+        return self.global_parameter_count + knots[:, None] * self.n_fixed + np.arange(part.start, part.stop)[None, :]
 
     def _pair_entries(self, problem):
-        """Group the (interaction, knot) entries by kind (same formula and free pattern)."""
+        """Group the (interaction, knot) entries by kind (same formula and free pattern).
+
+        Each kind holds its entries as arrays, interaction after interaction and knot after
+        knot: ``variables`` ``(count, width)`` (indices in ``w``), ``others`` (indices in ``p``
+        of fixed agents' coordinates), ``parameters``, ``weight``, ``hessian`` (whether the
+        entry's block is in the Hessian), ``knot``, ``barrier`` and ``floor`` (-1 without a
+        barrier), and ``rows``: the positions of the entries that get a φ row.
+        """
         K = self.intervals
+        knots = np.arange(K + 1)
+        weights = np.where((knots == 0) | (knots == K), 0.5, 1.0)
         kinds: dict[tuple, dict] = {}
         parameter_offset = 1 + self.nx
         floor_offset = 1 + self.nx + self.n_potential_parameters
         barrier_number = {id(item): number for number, item in enumerate(self.all_barriers)}
+
+        def knots_in(selection, number):
+            if selection is None:
+                return np.ones(K + 1, dtype=bool)
+            chosen = np.zeros(K + 1, dtype=bool)
+            chosen[[k for k in range(K + 1) if (number, k) in selection]] = True
+            return chosen
+
         for number, item in enumerate(self.interactions):
             count = len(item.potential.parameter_fields)
             parameters = np.arange(parameter_offset, parameter_offset + count)
@@ -215,34 +229,35 @@ class PairwiseTranscription:
             groups = (problem.agents[item.first].group, problem.agents[item.second].group)
             key = (item.potential.structure_key(), free_first, free_second, groups[0].name, hash(groups[0]), groups[1].name, hash(groups[1]))
             if key not in kinds:
-                kinds[key] = {"item": item, "groups": groups, "free": (free_first, free_second), "entries": [], "rows": []}
-            kind = kinds[key]
+                kinds[key] = {"item": item, "groups": groups, "free": (free_first, free_second), "parts": []}
+            variables, others = [], []
+            for agent_index, is_free in ((item.first, free_first), (item.second, free_second)):
+                if is_free:
+                    variables.append(self._variable_indices(agent_index))
+                else:
+                    others.append(self._fixed_indices(agent_index))
             barrier = barrier_number.get(id(item))
-            for k in range(K + 1):
-                variables, others = [], []
-                for agent_index, is_free in ((item.first, free_first), (item.second, free_second)):
-                    (variables if is_free else others).append(
-                        self._variable_index(agent_index, k) if is_free else self._fixed_index(agent_index, k)
-                    )
-                weight = 0.5 if k in (0, K) else 1.0
-                selected = self.selection is None or (number, k) in self.selection
-                constrained = self.row_selection is None or (number, k) in self.row_selection
-                entry = {
-                    "position": len(kind["entries"]),
-                    "variables": np.concatenate(variables),
-                    "others": np.concatenate(others) if others else np.zeros(0, dtype=int),
-                    "parameters": parameters,
-                    "weight": weight,
-                    "hessian": selected,
-                    "knot": k,
-                    "barrier": barrier,
-                    "floor": floor_offset + barrier if barrier is not None else None,
-                }
-                kind["entries"].append(entry)
+            rows = knots_in(self.row_selection, number) & (knots >= 1) if barrier is not None else np.zeros(K + 1, dtype=bool)
+            kinds[key]["parts"].append({
+                "variables": np.concatenate(variables, axis=1),
+                "others": np.concatenate(others, axis=1) if others else np.zeros((K + 1, 0), dtype=int),
+                "parameters": np.tile(parameters, (K + 1, 1)),
+                "weight": weights,
+                "hessian": knots_in(self.selection, number),
+                "knot": knots,
+                "barrier": np.full(K + 1, -1 if barrier is None else barrier),
+                "floor": np.full(K + 1, -1 if barrier is None else floor_offset + barrier),
                 # φ ≥ ε rows at the free knots 1..K, for the selected entries.
-                if barrier is not None and constrained and k >= 1:
-                    kind["rows"].append(entry)
-        return list(kinds.values())
+                "row": rows,
+            })
+        result = []
+        for kind in kinds.values():
+            parts = kind.pop("parts")
+            for name in parts[0]:
+                kind[name] = np.concatenate([part[name] for part in parts], axis=0)
+            kind["rows"] = np.flatnonzero(kind.pop("row"))
+            result.append(kind)
+        return result
 
     def _pair_functions(self, kind):
         item, (group_i, group_j) = kind["item"], kind["groups"]
@@ -332,42 +347,39 @@ class PairwiseTranscription:
         jac_pieces, jac_rows, jac_columns = [], [], []
         margins = []
         row = K * nx + nr
-        margin_multiplier_index = []
         for kind in self._entries:
             functions, width = self._pair_functions(kind)
-            entries = kind["entries"]
-            count = len(entries)
-            V = np.array([entry["variables"] for entry in entries]).T  # (width, count)
-            O = np.array([entry["others"] for entry in entries]).T if entries[0]["others"].size else None
-            P = np.array([entry["parameters"] for entry in entries]).T if entries[0]["parameters"].size else None
+            count = kind["weight"].size
+            V = kind["variables"].T  # (width, count)
+            O = kind["others"].T if kind["others"].shape[1] else None
+            P = kind["parameters"].T if kind["parameters"].shape[1] else None
             gather = lambda matrix, rows: casadi.reshape(source[matrix.ravel(order="F").tolist()], rows, count)  # noqa: E731
             variables = gather(V, width)
             others = gather(O + variable_count, O.shape[0]) if O is not None else casadi.MX(0, count)
             parameters = gather(P + variable_count, P.shape[0]) if P is not None else casadi.MX(0, count)
-            weights = casadi.DM([entry["weight"] for entry in entries]).T
+            weights = casadi.DM(kind["weight"][None, :])
             value, gradient = functions["cost"].map(count, "serial")(variables, others, parameters, weights, h)
             costs.append(casadi.sum2(value))
             gradient_pieces.append(casadi.vec(gradient))
             gradient_rows.append(V.ravel(order="F"))
             # Hessian blocks of the selected entries (multiplier ν of their φ row, 0 if none).
-            chosen = [number for number, entry in enumerate(entries) if entry["hessian"]]
-            row_of = {}
-            for entry in kind["rows"]:
-                row_of[id(entry)] = row
-                margin_multiplier_index.append(row)
-                row += 1
-            if chosen:
-                if kind["rows"]:
-                    # One gather: entries without a φ row read the zero appended after lam_g.
+            chosen = np.flatnonzero(kind["hessian"])
+            rows_entries = kind["rows"]
+            # Entries without a φ row read the zero appended after lam_g.
+            row_number = np.full(count, self.constraint_count)
+            row_number[rows_entries] = row + np.arange(rows_entries.size)
+            row += rows_entries.size
+            if chosen.size:
+                if rows_entries.size:
                     padded = casadi.vertcat(lam_g, casadi.MX.zeros(1))
-                    nus = padded[[row_of.get(id(entries[n]), self.constraint_count) for n in chosen]]
+                    nus = padded[row_number[chosen].tolist()]
                 else:
-                    nus = casadi.MX.zeros(len(chosen))
-                sub = lambda matrix: matrix[:, chosen]  # noqa: E731
-                block = functions["hessian"].map(len(chosen), "serial")(
-                    sub(variables), sub(others) if O is not None else casadi.MX(0, len(chosen)),
-                    sub(parameters) if P is not None else casadi.MX(0, len(chosen)),
-                    casadi.DM([entries[n]["weight"] for n in chosen]).T, h, lam_f, nus.T,
+                    nus = casadi.MX.zeros(chosen.size)
+                sub = lambda matrix: matrix[:, chosen.tolist()]  # noqa: E731
+                block = functions["hessian"].map(chosen.size, "serial")(
+                    sub(variables), sub(others) if O is not None else casadi.MX(0, chosen.size),
+                    sub(parameters) if P is not None else casadi.MX(0, chosen.size),
+                    casadi.DM(kind["weight"][chosen][None, :]), h, lam_f, nus.T,
                 )
                 pattern = functions["hessian"].sparsity_out(0)
                 local_rows, local_columns = (np.array(part, dtype=int) for part in pattern.get_triplet())
@@ -380,20 +392,17 @@ class PairwiseTranscription:
                 hessian_rows.append(global_rows[keep])
                 hessian_columns.append(global_columns[keep])
                 hessian_pieces.append((block, np.flatnonzero(keep.ravel())))
-            if kind["rows"]:
-                rows_entries = kind["rows"]
-                index = [entry["position"] for entry in rows_entries]
-                floors = source[[variable_count + entry["floor"] for entry in rows_entries]]
+            if rows_entries.size:
+                index = rows_entries.tolist()
+                floors = source[(variable_count + kind["floor"][rows_entries]).tolist()]
                 margin, margin_gradient = functions["margin"].map(len(index), "serial")(
                     variables[:, index], others[:, index] if O is not None else casadi.MX(0, len(index)),
                     parameters[:, index] if P is not None else casadi.MX(0, len(index)),
-                    casadi.DM([entry["weight"] for entry in rows_entries]).T, h, floors.T,
+                    casadi.DM(kind["weight"][rows_entries][None, :]), h, floors.T,
                 )
                 margins.append(casadi.vec(margin))
-                base_row = row - len(rows_entries)
-                for position, entry in enumerate(rows_entries):
-                    jac_rows.append(np.full(width, base_row + position))
-                    jac_columns.append(entry["variables"])
+                jac_rows.append(np.repeat(row_number[rows_entries], width))
+                jac_columns.append(V[:, rows_entries].T.ravel())
                 jac_pieces.append(casadi.vec(margin_gradient.T))
 
         f = sum(costs[1:], costs[0])
@@ -511,8 +520,8 @@ class PairwiseTranscription:
         row = self.intervals * self.nx + self.residual_size
         result = []
         for kind in self._entries:
-            for entry in kind["rows"]:
-                result.append((row, entry["barrier"], entry["knot"]))
+            for position in kind["rows"]:
+                result.append((row, int(kind["barrier"][position]), int(kind["knot"][position])))
                 row += 1
         return result
 
