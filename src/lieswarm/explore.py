@@ -19,6 +19,11 @@ The guesses (:func:`exploration_guesses`), in order:
 4. seeded random perturbations: random planning orders and sides, and random lateral bumps of
    the base paths before they are cleared.
 
+With more than three conflicting pairs and a budget of six or more, half of the budget seeds
+from that list and the rest is a best-first local search over classes: from the cheapest optimum
+not expanded yet, one conflicting pair's side is flipped at a time (closest pairs first); a
+cheaper optimum restarts the search from it, a pass that finds none moves on to the next.
+
 Everything is seeded, so a run gives the same table every time.
 """
 
