@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.backend import NUMPY
 from lieswarm.groups import SE2, SE3, SO3, CustomGroup
 from lieswarm.groups.so3 import skew
@@ -61,3 +62,13 @@ def sample_tangent(group, seed: int, scale: float) -> np.ndarray:
 
 def sample_element(group, seed: int, scale: float = 1.0) -> np.ndarray:
     return group.exp(sample_tangent(group, seed, scale))
+
+
+def near_miss(offset: float = 0.2) -> FormationProblem:
+    """Two unicycles driving head-on along parallel lines 2·offset apart (d = 1): their straight
+    lines collide, and on a coarse grid they can pass closer than d between knots."""
+    agents = [
+        Agent("a", SE2(), np.array([-3.0, offset, 0.0]), np.array([3.0, offset, 0.0])),
+        Agent("b", SE2(), np.array([3.0, -offset, np.pi]), np.array([-3.0, -offset, np.pi])),
+    ]
+    return FormationProblem(agents, 6.0, Formation.complete(["a", "b"], safety_distance=1.0))

@@ -5,9 +5,11 @@ from __future__ import annotations
 import casadi
 import numpy as np
 import pytest
+from helpers import near_miss
 from scenarios import circle_swap, free_unicycle, three_unicycles
 
 from lieswarm.groups import SE2
+from lieswarm.guess import guess_margins
 from lieswarm.solution import Solution, SolveError, Status
 from lieswarm.solvers import direct
 
@@ -97,6 +99,23 @@ def test_warm_start_on_a_different_grid(example_chain):
     coarse = solutions[0]
     fine = direct.solve(problem, intervals=150, warm_start=coarse)
     assert fine.converged and fine.iterations <= 10
+
+
+def test_mesh_sequencing_repairs_passes_closer_than_d_between_coarse_knots():
+    # On 7 intervals the head-on pair moves 1.7 d relative to each other per interval: its coarse
+    # optimum keeps d at the knots but not between them, so the warm start on K = 40 collides
+    # until the pair is pushed apart; the fine solve then reaches the optimum of a solve
+    # without mesh sequencing.
+    problem = near_miss()
+    coarse = direct.solve(problem, intervals=7, coarse_intervals=0)
+    times = np.linspace(0.0, problem.horizon, 41)
+    resampled = direct.resample_configurations(problem.agents, coarse, times)
+    assert guess_margins(problem, resampled)[:, 1:-1].min() < 0
+    fine = direct.solve_subset(problem, intervals=40, warm_start=coarse)
+    assert fine.converged and "pushed apart" in fine.stats["guess"]
+    plain = direct.solve(problem, intervals=40, coarse_intervals=0)
+    assert fine.cost == pytest.approx(plain.cost, rel=COST_TOLERANCE)
+    assert min(entry["distance"] for entry in fine.min_separation.values()) > 1.0
 
 
 def test_costate_from_multipliers_matches_the_momentum(example_chain):

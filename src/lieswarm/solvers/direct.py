@@ -26,7 +26,7 @@ import casadi
 import numpy as np
 
 from lieswarm.groups._batch import batch
-from lieswarm.guess import Guess, detour_guess, guess_margins, roundabout_guess
+from lieswarm.guess import Guess, detour_guess, guess_margins, roundabout_guess, separate_paths
 from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers._common import (
@@ -886,11 +886,13 @@ def solve(
         Extra options for IPOPT or FATROP, e.g. ``{"print_level": 5}``.
     coarse_intervals
         Solve first on this coarser grid and warm-start the requested one from it (mesh
-        sequencing). Default: ``K // 4``, or finer when a pair would move more than its safety
-        distance relative to each other per interval (the barrier acts at the knots only: a
-        coarser grid could let pairs pass through each other between knots, see
-        :func:`tunnelling_grid`), and none when that is not coarser than about ``2K/3``; ``0``
-        turns it off. A failed coarse solve falls back to solving on ``K`` directly.
+        sequencing). Default: ``K // 4``, or finer when a pair would move more than
+        :data:`COARSE_RELATIVE_MOTION` safety distances relative to each other per interval
+        (the barrier acts at the knots only: a coarser grid could let pairs pass through each
+        other between knots, see :func:`tunnelling_grid`), and none when that is not coarser
+        than about ``2K/3``; ``0`` turns it off. Pairs that the coarse solution lets pass
+        closer than ``d`` between its knots are pushed apart on ``K`` before the fine solve
+        starts. A failed coarse solve falls back to solving on ``K`` directly.
 
     Returns
     -------
@@ -1094,6 +1096,15 @@ def _solve_once(
 
     everyone = _merge(problem, free, configurations, transcription.fixed, fixed_configurations)
     margins = _margins(problem, bound.all_barriers, everyone)
+    if warm_start is not None and margins.size and margins[:, 1:-1].size and float(margins[:, 1:-1].min()) <= 0:
+        # A coarser solution can pass closer than d between its knots, where its barrier is
+        # not evaluated: push those pairs apart on this grid, keeping their sides.
+        repaired = separate_paths(problem, everyone, times, movable=free)
+        if repaired is not None:
+            configurations = [repaired[index] for index in free]
+            everyone = _merge(problem, free, configurations, transcription.fixed, fixed_configurations)
+            margins = _margins(problem, bound.all_barriers, everyone)
+            description += ", pairs pushed apart between its knots"
     if margins.size and margins[:, 1:-1].size and float(margins[:, 1:-1].min()) <= 0:
         solution = _assemble(
             problem, bound, times, configurations, controls,
@@ -1177,13 +1188,14 @@ def _solve_once(
     return solution, (transcription.build_time if built else 0.0)
 
 
-def tunnelling_grid(problem: FormationProblem) -> int:
-    """The fewest intervals for which no pair moves more than its safety distance relative to
-    each other per interval along the geodesics.
+def tunnelling_grid(problem: FormationProblem, per_interval: float = 1.0) -> int:
+    """The fewest intervals for which no pair moves more than ``per_interval`` safety distances
+    relative to each other per interval along the geodesics.
 
     The barrier acts at the knots only; to swap sides between two knots a pair would have to
-    move at least 2d relative to each other in one interval, so a grid this fine cannot let
-    agents pass through each other.
+    move at least 2d relative to each other in one interval, so a grid this fine (``per_interval
+    < 2``, with room for motion faster than the geodesics') cannot let agents pass through each
+    other.
     """
     times = np.linspace(0.0, problem.horizon, 65)
     positions = positions_of_geodesics(problem, times)
@@ -1194,13 +1206,23 @@ def tunnelling_grid(problem: FormationProblem) -> int:
             continue
         relative = np.linalg.norm(np.diff(second - first, axis=0), axis=1).sum()
         distance = float(getattr(item.potential, "safety_distance", 1.0))
-        needed = max(needed, int(np.ceil(relative / distance)))
+        needed = max(needed, int(np.ceil(relative / (per_interval * distance))))
     return needed
+
+
+#: Mesh sequencing's coarse grid lets a pair move up to this many safety distances relative to
+#: each other per interval (along the geodesics): below the 2 d that passing through each other
+#: between two knots takes, with a third to spare for faster motion. Between its knots a pair may
+#: still pass closer than d; the warm start on the fine grid pushes such pairs apart
+#: (:func:`lieswarm.guess.separate_paths`). At 1 d (the previous choice) the 25-agent circle
+#: swap took 74 coarse iterations on 60 intervals against 35 on 40, and the 30-agent one had no
+#: coarse grid at all (benchmarks/RESULTS.md).
+COARSE_RELATIVE_MOTION = 1.5
 
 
 def _coarse_grid(problem: FormationProblem, intervals: int) -> int:
     """The coarse grid of mesh sequencing (see :func:`solve`), 0 for none."""
-    coarse = max(intervals // 4, tunnelling_grid(problem), 10)
+    coarse = max(intervals // 4, tunnelling_grid(problem, COARSE_RELATIVE_MOTION), 10)
     return coarse if coarse <= (2 * intervals) // 3 else 0
 
 

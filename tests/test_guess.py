@@ -1,0 +1,53 @@
+"""Initial guesses: the repair of warm starts that pass too close between coarse knots."""
+
+from __future__ import annotations
+
+import numpy as np
+from helpers import near_miss
+
+from lieswarm import Agent, Formation, FormationProblem
+from lieswarm.groups import SE2
+from lieswarm.guess import geodesic_guess, guess_margins, positions_of, separate_paths
+
+
+def test_pairs_closer_than_the_safety_distance_are_pushed_apart_on_their_own_side():
+    problem = near_miss()
+    times = np.linspace(0.0, problem.horizon, 41)
+    paths = geodesic_guess(problem, times).configurations
+    assert guess_margins(problem, paths)[:, 1:-1].min() < 0  # the straight lines collide
+    repaired = separate_paths(problem, paths, times)
+    assert repaired is not None
+    before, after = positions_of(problem, paths), positions_of(problem, repaired)
+    gaps = np.linalg.norm(after[1] - after[0], axis=1)
+    assert gaps[1:-1].min() >= 1.0
+    for old, new in zip(before, after, strict=True):
+        np.testing.assert_array_equal(new[[0, -1]], old[[0, -1]])  # start and goal stay
+    middle = len(times) // 2
+    # a stays above b: the pair keeps the side it passed on.
+    assert after[0][middle, 1] > after[1][middle, 1]
+    # Configurations stay on the group: rotation blocks orthonormal.
+    for path in repaired:
+        rotations = path[:, :2, :2]
+        np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(2), rotations.shape), atol=1e-12)
+
+
+def test_only_movable_agents_move():
+    problem = near_miss()
+    times = np.linspace(0.0, problem.horizon, 41)
+    paths = geodesic_guess(problem, times).configurations
+    repaired = separate_paths(problem, paths, times, movable=[0])
+    assert repaired is not None
+    np.testing.assert_array_equal(repaired[1], paths[1])
+    gaps = np.linalg.norm(np.diff(np.stack(positions_of(problem, repaired)), axis=0)[0], axis=1)
+    assert gaps[1:-1].min() >= 1.0
+
+
+def test_coincident_paths_cannot_be_separated():
+    # No relative direction to push along: the repair says it failed instead of guessing.
+    agents = [
+        Agent("a", SE2(), np.array([-3.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0])),
+        Agent("b", SE2(), np.array([-3.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0])),
+    ]
+    problem = FormationProblem(agents, 6.0, Formation.complete(["a", "b"], safety_distance=1.0))
+    times = np.linspace(0.0, problem.horizon, 21)
+    assert separate_paths(problem, geodesic_guess(problem, times).configurations, times) is None
