@@ -111,8 +111,9 @@ def test_mesh_sequencing_repairs_passes_closer_than_d_between_coarse_knots():
     times = np.linspace(0.0, problem.horizon, 41)
     resampled = direct.resample_configurations(problem.agents, coarse, times)
     assert guess_margins(problem, resampled)[:, 1:-1].min() < 0
-    fine = direct.solve_subset(problem, intervals=40, warm_start=coarse)
-    assert fine.converged and "pushed apart" in fine.stats["guess"]
+    fine = direct.solve(problem, intervals=40, coarse_intervals=7)
+    assert fine.converged and fine.stats["coarse"]["intervals"] == 7
+    assert "pushed apart" in fine.stats["coarse"]["warm_start"]
     plain = direct.solve(problem, intervals=40, coarse_intervals=0)
     assert fine.cost == pytest.approx(plain.cost, rel=COST_TOLERANCE)
     assert min(entry["distance"] for entry in fine.min_separation.values()) > 1.0

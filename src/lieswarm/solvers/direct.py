@@ -916,7 +916,10 @@ def solve(
                 max_iterations=max_iterations, callback=callback, throw=throw, derivatives=derivatives,
                 pair_rows=pair_rows, solver_options=solver_options,
             )
-            fine.stats["coarse"] = {"intervals": coarse_intervals, "iterations": coarse.iterations, "guess": coarse.stats.get("guess")}
+            fine.stats["coarse"] = {
+                "intervals": coarse_intervals, "iterations": coarse.iterations, "guess": coarse.stats.get("guess"),
+                "warm_start": fine.stats.get("guess"),
+            }
             fine.stats["guess"] = coarse.stats.get("guess")
             fine.iterations += coarse.iterations
             fine.timings["build_s"] = fine.timings.get("build_s", 0.0) + coarse.timings.get("build_s", 0.0)
