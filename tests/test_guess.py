@@ -6,7 +6,7 @@ import numpy as np
 from helpers import near_miss
 
 from lieswarm import Agent, Formation, FormationProblem
-from lieswarm.groups import SE2
+from lieswarm.groups import SE2, SE3
 from lieswarm.guess import geodesic_guess, guess_margins, positions_of, separate_paths
 
 
@@ -51,3 +51,24 @@ def test_coincident_paths_cannot_be_separated():
     problem = FormationProblem(agents, 6.0, Formation.complete(["a", "b"], safety_distance=1.0))
     times = np.linspace(0.0, problem.horizon, 21)
     assert separate_paths(problem, geodesic_guess(problem, times).configurations, times) is None
+
+
+def test_se3_pairs_are_pushed_apart_and_stay_rigid_motions():
+    # Two rigid bodies flying head-on along parallel lines 0.4 apart: the same repair in 3-D.
+    start_a, goal_a = np.eye(4), np.eye(4)
+    start_a[:3, 3], goal_a[:3, 3] = [-3.0, 0.2, 0.0], [3.0, 0.2, 0.0]
+    turn = np.diag([-1.0, -1.0, 1.0, 1.0])
+    start_b, goal_b = turn.copy(), turn.copy()
+    start_b[:3, 3], goal_b[:3, 3] = [3.0, -0.2, 0.0], [-3.0, -0.2, 0.0]
+    agents = [Agent("a", SE3(), start_a, goal_a), Agent("b", SE3(), start_b, goal_b)]
+    problem = FormationProblem(agents, 6.0, Formation.complete(["a", "b"], safety_distance=1.0))
+    times = np.linspace(0.0, problem.horizon, 31)
+    paths = geodesic_guess(problem, times).configurations
+    repaired = separate_paths(problem, paths, times)
+    assert repaired is not None
+    after = positions_of(problem, repaired)
+    assert np.linalg.norm(after[1] - after[0], axis=1)[1:-1].min() >= 1.0
+    for path in repaired:
+        rotations = path[:, :3, :3]
+        np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(3), rotations.shape), atol=1e-12)
+        np.testing.assert_allclose(np.linalg.det(rotations), 1.0, atol=1e-12)

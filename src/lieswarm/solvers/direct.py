@@ -865,7 +865,9 @@ def solve(
         domain). Ignored when ``warm_start`` is given.
     warm_start
         A previous :class:`Solution` (any grid): its configurations, controls, costates and
-        barrier multipliers start the solve.
+        barrier multipliers start the solve. Pairs that it lets pass closer than their safety
+        distance between its knots are pushed apart on this grid first
+        (:func:`lieswarm.guess.separate_paths`).
     solver
         ``"ipopt"`` (default) or ``"fatrop"``.
     tolerance, max_iterations
