@@ -46,6 +46,17 @@ def test_solve_indirect_prints_the_certificate_verdict(tmp_path, capsys):
     assert certificate["certified"] is True
 
 
+@pytest.mark.parametrize("name", ["three_pointers_so3", "four_drones_se3"])
+def test_so3_and_se3_examples_solve_certified_from_the_command_line(tmp_path, capsys, name):
+    # The examples a new user of 3-D groups starts from: the file's own solver settings.
+    out = tmp_path / name
+    code = main(["solve", str(EXAMPLE.parent / f"{name}.toml"), "--out", str(out), "--quiet"])
+    printed = capsys.readouterr().out
+    assert code == 0 and "certified" in printed and "not certified" not in printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["certificate"]["certified"] is True and summary["converged"] is True
+
+
 def test_command_line_options_override_the_file(tmp_path):
     out = tmp_path / "run"
     assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "30", "--out", str(out), "--quiet"]) == 0

@@ -78,7 +78,11 @@ def _force_expressions(problem: FormationProblem, index: int):
         margin_symbol = None
         margin_expression = None
         if potential.is_barrier:
-            margin_expression = sympy.expand(symbolic.margin(configurations[item.first], configurations[item.second], *groups))
+            # Rational coefficients: pointing axes enter as floats (e₁ = [1.0, 0, 0]), and a float
+            # margin would neither match the forces' rational denominators nor print cleanly.
+            margin_expression = sympy.nsimplify(
+                sympy.expand(symbolic.margin(configurations[item.first], configurations[item.second], *groups)), rational=True
+            )
             names = f"{problem.agents[item.first].name},{problem.agents[item.second].name}"
             margin_symbol = sympy.Symbol(f"φ_{names}")
             margins[margin_symbol] = margin_expression
@@ -101,7 +105,9 @@ def _simplify(expression, margin=None, symbol=None):
         factors = sympy.factor_list(sympy.expand(denominator))
         rebuilt = factors[0]
         for base, exponent in factors[1]:
-            rebuilt *= (symbol if sympy.expand(base - margin) == 0 else base) ** exponent
+            # A factor may be the margin up to a constant (factor_list makes it primitive).
+            ratio = sympy.cancel(base / margin)
+            rebuilt *= (ratio * symbol if ratio.is_number else base) ** exponent
         denominator = rebuilt
     numerator = sympy.factor(sympy.simplify(sympy.expand_trig(numerator)))
     return numerator / denominator
