@@ -64,7 +64,12 @@ def _force_expressions(problem: FormationProblem, index: int):
     """
     agent = problem.agents[index]
     poses = {k: _pose_symbols(problem.agents[k], problem.agents[k].name) for k in range(problem.size)}
-    configurations = {k: problem.agents[k].group.from_pose(poses[k]) for k in range(problem.size)}
+    # Pose maps are written with float constants (SO(3)'s 1 - 2(y² + z²)): make them rational
+    # here, on small entries, rather than on the expanded forces.
+    configurations = {
+        k: sympy.Matrix(problem.agents[k].group.from_pose(poses[k])).applyfunc(lambda entry: sympy.nsimplify(entry, rational=True))
+        for k in range(problem.size)
+    }
     epsilon = sympy.Symbol("epsilon")
     unit = sympy.eye(agent.group.matrix_size)
     terms: list[list] = [[] for _ in range(agent.group.dimension)]
@@ -99,16 +104,22 @@ def _simplify(expression, margin=None, symbol=None):
     """Simplify one interaction's force; powers of the margin become powers of ``φ``."""
     if expression == 0:
         return sympy.Integer(0)
-    expression = sympy.nsimplify(sympy.together(sympy.expand(expression)), rational=True)
-    numerator, denominator = sympy.fraction(expression)
-    if margin is not None:
-        factors = sympy.factor_list(sympy.expand(denominator))
-        rebuilt = factors[0]
-        for base, exponent in factors[1]:
-            # A factor may be the margin up to a constant (factor_list makes it primitive).
+    # Combine before expanding: a potential's derivative is already one fraction (for a
+    # barrier, -σ φ' / (2 φ²)); expanding it first makes together() work on a huge sum.
+    numerator, denominator = sympy.fraction(sympy.together(expression))
+    numerator = sympy.nsimplify(sympy.expand(numerator), rational=True)
+    rebuilt = sympy.Integer(1)
+    # The denominator comes out as a product of powers: match each base with the margin (up to
+    # a constant factor) without expanding the product, which would take factoring it back.
+    for factor in sympy.Mul.make_args(denominator):
+        base, exponent = factor.as_base_exp()
+        base = sympy.nsimplify(sympy.expand(base), rational=True)
+        if margin is not None and not base.is_number:
             ratio = sympy.cancel(base / margin)
-            rebuilt *= (ratio * symbol if ratio.is_number else base) ** exponent
-        denominator = rebuilt
+            if ratio.is_number:
+                base = ratio * symbol
+        rebuilt *= base**exponent
+    numerator, denominator = sympy.fraction(sympy.cancel(numerator / rebuilt)) if margin is None else (numerator, rebuilt)
     numerator = sympy.factor(sympy.simplify(sympy.expand_trig(numerator)))
     return numerator / denominator
 

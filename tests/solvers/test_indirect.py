@@ -241,3 +241,15 @@ def test_general_form_is_printed_where_the_splitting_fails():
     problem = FormationProblem([agent], 1.0, Formation.empty(["body"]))
     text = equations.render_text(problem)
     assert "splitting does not hold" in text and "μ̇" in text
+
+
+def test_so3_pointing_forces_are_written_with_their_barrier_in_rationals():
+    # SO(3)'s pose map carries float constants; the printed forces must still reduce to powers
+    # of φ (the pointing barrier), with no float artefacts such as "8.0".
+    starts = [[1.0, 0.0, 0.0, 0.0], [np.cos(0.6), 0.0, 0.0, np.sin(0.6)]]
+    agents = [Agent(f"p{k}", SO3(), np.array(start), np.array(start)) for k, start in enumerate(starts)]
+    problem = FormationProblem(agents, 1.0, Formation.complete(["p0", "p1"], safety_distance=0.5))
+    text = equations.render_text(problem)
+    force_lines = [line for line in text.splitlines() if line.strip().startswith("where F")]
+    assert force_lines and all("/φ_p0,p1²" in line for line in force_lines)
+    assert "." not in text.replace("...", "")
