@@ -31,6 +31,11 @@ def _rational(value: float):
     return sympy.nsimplify(float(value), rational=True, tolerance=1e-12)
 
 
+def _exact(expression):
+    """``expression`` expanded, with its float constants made rational."""
+    return sympy.nsimplify(sympy.expand(expression), rational=True)
+
+
 @dataclass
 class AgentEquations:
     """One agent's equations: ``lhs[k] = rhs[k] + forces[k]`` (``forces[k]`` may be 0)."""
@@ -67,7 +72,7 @@ def _force_expressions(problem: FormationProblem, index: int):
     # Pose maps are written with float constants (SO(3)'s 1 - 2(y² + z²)): make them rational
     # here, on small entries, rather than on the expanded forces.
     configurations = {
-        k: sympy.Matrix(problem.agents[k].group.from_pose(poses[k])).applyfunc(lambda entry: sympy.nsimplify(entry, rational=True))
+        k: sympy.Matrix(problem.agents[k].group.from_pose(poses[k])).applyfunc(_exact)
         for k in range(problem.size)
     }
     epsilon = sympy.Symbol("epsilon")
@@ -83,11 +88,8 @@ def _force_expressions(problem: FormationProblem, index: int):
         margin_symbol = None
         margin_expression = None
         if potential.is_barrier:
-            # Rational coefficients: pointing axes enter as floats (e₁ = [1.0, 0, 0]), and a float
-            # margin would neither match the forces' rational denominators nor print cleanly.
-            margin_expression = sympy.nsimplify(
-                sympy.expand(symbolic.margin(configurations[item.first], configurations[item.second], *groups)), rational=True
-            )
+            # Rational, so that it matches the forces' rational denominators and prints cleanly.
+            margin_expression = _exact(symbolic.margin(configurations[item.first], configurations[item.second], *groups))
             names = f"{problem.agents[item.first].name},{problem.agents[item.second].name}"
             margin_symbol = sympy.Symbol(f"φ_{names}")
             margins[margin_symbol] = margin_expression
@@ -107,19 +109,22 @@ def _simplify(expression, margin=None, symbol=None):
     # Combine before expanding: a potential's derivative is already one fraction (for a
     # barrier, -σ φ' / (2 φ²)); expanding it first makes together() work on a huge sum.
     numerator, denominator = sympy.fraction(sympy.together(expression))
-    numerator = sympy.nsimplify(sympy.expand(numerator), rational=True)
+    numerator = _exact(numerator)
     rebuilt = sympy.Integer(1)
     # The denominator comes out as a product of powers: match each base with the margin (up to
     # a constant factor) without expanding the product, which would take factoring it back.
     for factor in sympy.Mul.make_args(denominator):
         base, exponent = factor.as_base_exp()
-        base = sympy.nsimplify(sympy.expand(base), rational=True)
+        base = _exact(base)
         if margin is not None and not base.is_number:
             ratio = sympy.cancel(base / margin)
             if ratio.is_number:
                 base = ratio * symbol
         rebuilt *= base**exponent
-    numerator, denominator = sympy.fraction(sympy.cancel(numerator / rebuilt)) if margin is None else (numerator, rebuilt)
+    denominator = rebuilt
+    if margin is None:
+        # No barrier symbol to keep: let common factors cancel.
+        numerator, denominator = sympy.fraction(sympy.cancel(numerator / denominator))
     numerator = sympy.factor(sympy.simplify(sympy.expand_trig(numerator)))
     return numerator / denominator
 

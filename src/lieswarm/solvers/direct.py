@@ -1101,7 +1101,7 @@ def _solve_once(
 
     everyone = _merge(problem, free, configurations, transcription.fixed, fixed_configurations)
     margins = _margins(problem, bound.all_barriers, everyone)
-    if warm_start is not None and margins.size and margins[:, 1:-1].size and float(margins[:, 1:-1].min()) <= 0:
+    if warm_start is not None and _collides(margins):
         # A coarser solution can pass closer than d between its knots, where its barrier is
         # not evaluated: push those pairs apart on this grid, keeping their sides.
         repaired = separate_paths(problem, everyone, times, movable=free)
@@ -1110,7 +1110,7 @@ def _solve_once(
             everyone = _merge(problem, free, configurations, transcription.fixed, fixed_configurations)
             margins = _margins(problem, bound.all_barriers, everyone)
             description += ", pairs pushed apart between its knots"
-    if margins.size and margins[:, 1:-1].size and float(margins[:, 1:-1].min()) <= 0:
+    if _collides(margins):
         solution = _assemble(
             problem, bound, times, configurations, controls,
             [np.zeros((intervals, agent.group.dimension)) for agent in agents], None, float("nan"),
@@ -1265,6 +1265,12 @@ def _merge(problem, free, free_configurations, fixed, fixed_configurations) -> l
     for index, path in zip(fixed, fixed_configurations, strict=True):
         merged[index] = path
     return merged
+
+
+def _collides(margins: np.ndarray) -> bool:
+    """Whether some pair is inside its safety distance (φ <= 0) at an inner knot."""
+    inner = margins[:, 1:-1]
+    return bool(inner.size) and float(inner.min()) <= 0
 
 
 def _margins(problem, barriers, configurations) -> np.ndarray:
