@@ -2,9 +2,11 @@
 
 1. The example, ``method="indirect"`` (direct at K and 2K, boundary-value problem, certificate),
    timed cold (solver cache cleared) and warm, medians over repeats.
-2. The indirect stage alone: ``solve_bvp`` with lieswarm's exact CasADi Jacobians against
-   ``solve_bvp`` with its default finite-difference Jacobians, on the same warm start (the direct
-   solution at 2K) and the same tolerance; median times and the ratio.
+2. The indirect stage alone (``indirect.refine``: exact CasADi Jacobians and a mesh predicted
+   from the first collocation round) against plain ``solve_bvp`` with its default
+   finite-difference Jacobians and its own mesh refinement, on the same warm start (the direct
+   solution at 2K) and the same tolerance; median times and the ratio. Beside it, the same stage
+   with finite differences: the share of the Jacobians alone.
 3. The N = 10 circle swap: certified or not, and the time.
 
 Usage::
@@ -35,8 +37,8 @@ def pipeline_times(problem, intervals, repeats, cold):
     return repeat_timed(lambda: indirect.solve(problem, intervals=intervals), repeats, cold)
 
 
-def bvp_stage(problem, warm, use_jacobians: bool):
-    """solve_bvp from the same warm start, with or without the exact Jacobians."""
+def plain_bvp(problem, warm):
+    """The baseline: solve_bvp with its default finite differences and its own mesh refinement."""
     conditions = EulerPoincare(problem)
     y0 = conditions.stack(warm.configurations, indirect._initial_costates(warm),
                           indirect._running_cost(problem, conditions, warm, None))
@@ -47,18 +49,18 @@ def bvp_stage(problem, warm, use_jacobians: bool):
     def bc(ya, yb):
         return conditions.boundary(ya, yb, problem)[0]
 
-    def fun_jac(t, y):
-        return conditions.jacobian(y)
-
-    def bc_jac(ya, yb):
-        _, a, b = conditions.boundary(ya, yb, problem)
-        return a, b
-
-    options = {"tol": indirect.BVP_TOLERANCE, "max_nodes": 200000, "bc_tol": indirect.BC_TOLERANCE}
-    if use_jacobians:
-        options.update(fun_jac=fun_jac, bc_jac=bc_jac)
     started = time.perf_counter()
-    result = scipy.integrate.solve_bvp(fun, bc, warm.times, y0, **options)
+    result = scipy.integrate.solve_bvp(fun, bc, warm.times, y0, tol=indirect.BVP_TOLERANCE, max_nodes=200000,
+                                       bc_tol=indirect.BC_TOLERANCE)
+    return time.perf_counter() - started, result
+
+
+def lieswarm_stage(problem, warm, exact_jacobians=True):
+    """lieswarm's indirect stage: warm start, collocation, predicted mesh (conditions built before, as for
+    the baseline; the warm start's costates and running cost are timed here, not in the baseline)."""
+    conditions = EulerPoincare(problem)
+    started = time.perf_counter()
+    _, result = indirect.refine(problem, warm, conditions=conditions, exact_jacobians=exact_jacobians)
     return time.perf_counter() - started, result
 
 
@@ -90,27 +92,38 @@ def main() -> None:
     record["bvp_stage"] = {}
     for label, case, result in (("example", problem, solution), ("circle_swap_10", swap, swap_solution)):
         fine = result.stages["direct_2K"]
-        exact, finite = [], []
+        exact, finite, same_mesh = [], [], []
         for _ in range(arguments.repeats if label == "example" else max(1, arguments.repeats // 2)):
-            seconds, exact_result = bvp_stage(case, fine, True)
+            seconds, exact_result = lieswarm_stage(case, fine)
             exact.append(seconds)
-            seconds, finite_result = bvp_stage(case, fine, False)
+            seconds, finite_result = plain_bvp(case, fine)
             finite.append(seconds)
+            seconds, same_mesh_result = lieswarm_stage(case, fine, exact_jacobians=False)
+            same_mesh.append(seconds)
         ratio = statistics.median(finite) / statistics.median(exact)
+        jacobian_ratio = statistics.median(same_mesh) / statistics.median(exact)
         record["bvp_stage"][label] = {
             "state_dimension": int(exact_result.y.shape[0]),
-            "exact_jacobians_median_s": statistics.median(exact),
-            "finite_differences_median_s": statistics.median(finite),
+            "lieswarm_stage_median_s": statistics.median(exact),
+            "plain_solve_bvp_finite_differences_median_s": statistics.median(finite),
             "ratio": ratio,
+            "lieswarm_stage_finite_differences_median_s": statistics.median(same_mesh),
+            "jacobians_alone_ratio": jacobian_ratio,
             "exact_status": int(exact_result.status),
             "finite_status": int(finite_result.status),
             "exact_nodes": int(len(exact_result.x)),
             "finite_nodes": int(len(finite_result.x)),
+            "exact_rounds": int(exact_result.niter),
+            "finite_rounds": int(finite_result.niter),
             "cost_difference": float(abs(exact_result.y[-1, -1] - finite_result.y[-1, -1])),
+            "jacobians_alone_cost_difference": float(abs(exact_result.y[-1, -1] - same_mesh_result.y[-1, -1])),
         }
-        print(f"BVP stage ({label}, n = {exact_result.y.shape[0]}): exact Jacobians {statistics.median(exact):.3f} s, "
-              f"finite differences {statistics.median(finite):.3f} s, ratio {ratio:.1f}x "
-              f"(status {exact_result.status}/{finite_result.status})", flush=True)
+        print(f"BVP stage ({label}, n = {exact_result.y.shape[0]}): lieswarm {statistics.median(exact):.3f} s "
+              f"({len(exact_result.x)} nodes, {exact_result.niter} rounds), plain solve_bvp with finite differences "
+              f"{statistics.median(finite):.3f} s ({len(finite_result.x)} nodes, {finite_result.niter} rounds): "
+              f"ratio {ratio:.1f}x; Jacobians alone (lieswarm's stage with finite differences "
+              f"{statistics.median(same_mesh):.3f} s): {jacobian_ratio:.1f}x "
+              f"(status {exact_result.status}/{finite_result.status}/{same_mesh_result.status})", flush=True)
     record["circle_swap_10"] = {
         "certified": swap_solution.certified,
         "status": swap_solution.status.value,

@@ -253,3 +253,40 @@ def test_so3_pointing_forces_are_written_with_their_barrier_in_rationals():
     force_lines = [line for line in text.splitlines() if line.strip().startswith("where F")]
     assert force_lines and all("/φ_p0,p1²" in line for line in force_lines)
     assert "." not in text.replace("...", "")
+
+
+def test_predicted_mesh_keeps_the_nodes_and_splits_only_intervals_over_tolerance():
+    mesh = np.array([0.0, 1.0, 3.0, 4.0, 4.5])
+    tolerance = 1e-6
+    residuals = np.array([1e-7, 8e-5, 2e-6, tolerance])
+    predicted = indirect.predicted_mesh(mesh, residuals, tolerance)
+    assert np.all(np.diff(predicted) > 0) and set(mesh) <= set(predicted)
+    parts = np.histogram(predicted[:-1], bins=mesh)[0]
+    # ceil((r / (0.5 tol))^(1/3)) even parts, at least two for an interval over the tolerance.
+    assert parts.tolist() == [1, 6, 2, 1]
+    for left, right, count in zip(mesh[:-1], mesh[1:], parts, strict=True):
+        inside = predicted[(predicted >= left) & (predicted <= right)]
+        np.testing.assert_allclose(np.diff(inside), (right - left) / count)
+
+
+def test_mesh_prediction_reaches_the_tolerance_in_one_more_round_with_the_same_solution():
+    # From a coarse direct solution (K = 40) the first collocation round is far from the
+    # tolerance (about 1e-4): the predicted mesh must finish in one more round (two in all)
+    # where solve_bvp's own refinement takes more, and land on the same extremal: the cost
+    # agrees to 1e-9 relative (both are solved to the BVP tolerance 4e-7).
+    problem = three_unicycles()
+    warm = direct.solve(problem, intervals=40)
+    solution, result = indirect.refine(problem, warm)
+    assert solution.converged and result.niter == 2
+    assert solution.stats["predicted_mesh_nodes"] > len(warm.times)
+    conditions = EulerPoincare(problem)
+    y0 = conditions.stack(warm.configurations, indirect._initial_costates(warm),
+                          indirect._running_cost(problem, conditions, warm, None))
+    plain = scipy.integrate.solve_bvp(
+        lambda t, y: conditions.evaluate(y)[0], lambda ya, yb: conditions.boundary(ya, yb, problem)[0],
+        warm.times, y0, fun_jac=lambda t, y: conditions.jacobian(y),
+        bc_jac=lambda ya, yb: conditions.boundary(ya, yb, problem)[1:], tol=indirect.BVP_TOLERANCE,
+        bc_tol=indirect.BC_TOLERANCE,
+    )
+    assert plain.status == 0 and plain.niter > 2
+    assert solution.cost == pytest.approx(plain.y[-1, -1], rel=1e-9)

@@ -57,6 +57,31 @@ BVP_TOLERANCE = 4e-7
 BC_TOLERANCE = 1e-11
 
 
+# Mesh prediction. solve_bvp's residual is the defect of a C¹ cubic, O(h³) in the interval
+# length, so an interval whose relative residual is r > tol is split into
+# ceil((r / (MESH_SAFETY tol))^(1/3)) equal parts; the safety factor 0.5 leaves room for the
+# pre-asymptotic decay seen on coarse grids (measured: at N = 10 one round on 1049 predicted
+# nodes instead of four rounds to 1057 nodes; with 1.0 a second round was needed).
+MESH_ORDER = 3
+MESH_SAFETY = 0.5
+
+
+def predicted_mesh(mesh: np.ndarray, residuals: np.ndarray, tolerance: float) -> np.ndarray:
+    """Nodes ``(m',)`` that should bring every interval of ``mesh`` ``(m,)`` under ``tolerance``.
+
+    ``residuals`` ``(m - 1,)`` are solve_bvp's relative rms residuals per interval; intervals
+    already under the tolerance are kept whole, the others are split evenly.
+    """
+    residuals = np.asarray(residuals, dtype=float)
+    parts = np.ones(residuals.shape, dtype=int)
+    over = residuals > tolerance
+    parts[over] = np.maximum(2, np.ceil((residuals[over] / (MESH_SAFETY * tolerance)) ** (1.0 / MESH_ORDER)))
+    starts = np.repeat(mesh[:-1], parts)
+    fractions = np.arange(parts.sum()) - np.repeat(np.cumsum(parts) - parts, parts)
+    inserted = starts + np.repeat(np.diff(mesh) / parts, parts) * fractions
+    return np.concatenate([inserted, mesh[-1:]])
+
+
 class _LeftDomain(RuntimeError):
     """An iterate of the collocation left the barriers' domain (φ ≤ 0 somewhere)."""
 
@@ -95,6 +120,7 @@ def refine(
     tolerance: float = BVP_TOLERANCE,
     max_nodes: int = 200000,
     conditions: EulerPoincare | None = None,
+    exact_jacobians: bool = True,
 ) -> tuple[Solution, object]:
     """Solve the boundary-value problem from the direct solution ``warm``.
 
@@ -106,6 +132,9 @@ def refine(
     conditions
         The :class:`EulerPoincare` conditions of ``problem`` and ``free``, when the caller has
         built them already (they are built otherwise).
+    exact_jacobians
+        Give solve_bvp the exact CasADi Jacobians (default); False leaves it its own finite
+        differences, for comparison.
 
     Returns
     -------
@@ -141,13 +170,29 @@ def refine(
         _, d_ya, d_yb = conditions.boundary(ya, yb, problem)
         return d_ya, d_yb
 
+    jacobians = {"fun_jac": fun_jac, "bc_jac": bc_jac} if exact_jacobians else {}
+
+    def collocate(mesh, guess, node_limit):
+        return scipy.integrate.solve_bvp(
+            fun, bc, mesh, guess, tol=tolerance, max_nodes=node_limit, bc_tol=BC_TOLERANCE, **jacobians
+        )
+
     status = Status.CONVERGED
     result = None
+    predicted_nodes = 0
     try:
-        result = scipy.integrate.solve_bvp(
-            fun, bc, warm.times, y0, fun_jac=fun_jac, bc_jac=bc_jac, tol=tolerance,
-            max_nodes=max_nodes, bc_tol=BC_TOLERANCE,
-        )
+        # One collocation round on the direct grid; then, rather than letting solve_bvp add
+        # at most two nodes per interval and round, a mesh predicted from its residuals.
+        result = collocate(warm.times, y0, min(len(warm.times), max_nodes))
+        first_rounds = int(result.niter)
+        if result.status == 1:
+            mesh = predicted_mesh(result.x, result.rms_residuals, tolerance)
+            if len(mesh) <= max_nodes:
+                predicted_nodes = len(mesh)
+                result = collocate(mesh, result.sol(mesh), max_nodes)
+            else:
+                result = collocate(result.x, result.y, max_nodes)
+            result.niter = int(result.niter) + first_rounds
         if result.status == 1:
             status = Status.BVP_MESH_LIMIT
         elif result.status == 2:
@@ -165,6 +210,7 @@ def refine(
         failed.timings = dict(warm.timings, bvp_s=elapsed)
         return failed, result
     solution = _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed)
+    solution.stats["predicted_mesh_nodes"] = predicted_nodes
     solution.interpolant = result.sol
     return solution, result
 
