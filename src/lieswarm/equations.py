@@ -11,6 +11,8 @@ form; otherwise in the general form ``μ̇ = ad*_u μ + F`` with ``u = M⁻¹ μ
 
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,6 +52,7 @@ class AgentEquations:
     force_definitions: dict = field(default_factory=dict)  # symbol -> expression
     margin_definitions: dict = field(default_factory=dict)  # φ symbol -> expression
     latex_names: dict = field(default_factory=dict)  # symbol -> LaTeX
+    symbol_notes: list = field(default_factory=list)  # what the configuration symbols stand for
 
     def equations(self) -> list[sympy.Eq]:
         return [sympy.Eq(lhs, rhs + force) for lhs, rhs, force in zip(self.lhs, self.rhs, self.forces, strict=True)]
@@ -60,6 +63,28 @@ def _pose_symbols(agent, tag: str):
     return sympy.Matrix([sympy.Symbol(f"{labels.get(label, label)}_{tag}", real=True) for label in agent.group.pose_labels])
 
 
+def _configuration(agent, tag: str):
+    """Agent ``tag``'s configuration as a symbolic matrix.
+
+    SE(2) keeps its pose (x, y, θ). A rotation given by a quaternion is written with the entries
+    of its matrix instead, ``rij_tag`` = (R_tag)_ij: the forces are then short polynomials in
+    the body axes (the columns of R) rather than quartics in quaternion components.
+    """
+    pose = _pose_symbols(agent, tag)
+    # Pose maps are written with float constants (SO(3)'s 1 - 2(y² + z²)): make them rational
+    # here, on small entries, rather than on the expanded forces.
+    matrix = sympy.Matrix(agent.group.from_pose(pose)).applyfunc(_exact)
+    quaternion = {symbol for symbol, label in zip(pose, agent.group.pose_labels, strict=True) if label.startswith("q")}
+    if not quaternion:
+        return matrix
+    for row in range(matrix.rows):
+        for column in range(matrix.cols):
+            symbols = matrix[row, column].free_symbols
+            if symbols and symbols <= quaternion:
+                matrix[row, column] = sympy.Symbol(f"r{row + 1}{column + 1}_{tag}", real=True)
+    return matrix
+
+
 def _force_expressions(problem: FormationProblem, index: int):
     """``(F_i)_a`` for every basis direction ``a`` of agent ``index``, one term per interaction.
 
@@ -68,13 +93,7 @@ def _force_expressions(problem: FormationProblem, index: int):
     ``margins`` maps those symbols to their expressions.
     """
     agent = problem.agents[index]
-    poses = {k: _pose_symbols(problem.agents[k], problem.agents[k].name) for k in range(problem.size)}
-    # Pose maps are written with float constants (SO(3)'s 1 - 2(y² + z²)): make them rational
-    # here, on small entries, rather than on the expanded forces.
-    configurations = {
-        k: sympy.Matrix(problem.agents[k].group.from_pose(poses[k])).applyfunc(_exact)
-        for k in range(problem.size)
-    }
+    configurations = {k: _configuration(problem.agents[k], problem.agents[k].name) for k in range(problem.size)}
     epsilon = sympy.Symbol("epsilon")
     unit = sympy.eye(agent.group.matrix_size)
     terms: list[list] = [[] for _ in range(agent.group.dimension)]
@@ -176,14 +195,26 @@ def derive(problem: FormationProblem, index: int) -> AgentEquations:
     for symbol in margin_definitions:
         first, second = symbol.name.removeprefix("φ_").split(",")
         latex[symbol] = f"\\varphi_{{\\mathrm{{{first}}},\\mathrm{{{second}}}}}"
+    owners = set()
     for name in {str(s) for expression in list(definitions.values()) + list(margin_definitions.values()) for s in expression.free_symbols}:
         if name.startswith(("theta_", "x_", "y_", "z_", "q")) and "_" in name:
             label, owner = name.split("_", 1)
             base = {"theta": "\\theta"}.get(label, label)
             latex[sympy.Symbol(name, real=True)] = f"{base}_{{\\mathrm{{{owner}}}}}"
+        elif re.fullmatch(r"r[1-3][1-3]_.+", name):
+            label, owner = name.split("_", 1)
+            latex[sympy.Symbol(name, real=True)] = f"r^{{\\mathrm{{{owner}}}}}_{{{label[1:]}}}"
+            owners.add(owner)
+    symbol_notes = [
+        f"rij_{owner} = (R_{owner})_ij, the rotation matrix of agent {owner} (its columns are the body axes in world axes)"
+        for owner in sorted(owners)
+    ]
 
     xi = [u_symbols.get(a, 0) for a in range(dimension)]
-    result = AgentEquations(name=agent.name, group=group.name, form="", note="", latex_names=latex, force_definitions=definitions)
+    result = AgentEquations(
+        name=agent.name, group=group.name, form="", note="", latex_names=latex, force_definitions=definitions,
+        symbol_notes=symbol_notes,
+    )
     result.margin_definitions = margin_definitions
     if agent.splitting.holds:
         result.form = "splitting"
@@ -310,6 +341,13 @@ def _plain(expression) -> str:
     return text.replace("**", "^").replace("*", "").replace("-", "−")
 
 
+def _margin_form(expression):
+    """A margin factored where it factors; expanded where factoring only pulls out a constant."""
+    factored = sympy.factor(expression)
+    _, rest = factored.as_coeff_Mul()
+    return sympy.expand(expression) if rest.is_Add else factored
+
+
 def render_text(problem: FormationProblem) -> str:
     """Every agent's equations, in the notation of theory §5 (Unicode)."""
     lines = []
@@ -326,7 +364,9 @@ def render_text(problem: FormationProblem) -> str:
         for symbol, expression in equations.force_definitions.items():
             lines.append(f"  where {symbol} = {_plain(expression)}")
         for symbol, expression in equations.margin_definitions.items():
-            lines.append(f"        {symbol} = {_plain(sympy.factor(expression))}")
+            lines.append(f"        {symbol} = {_plain(_margin_form(expression))}")
+        for note in equations.symbol_notes:
+            lines.append(f"  with {note}")
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"
 
@@ -343,7 +383,7 @@ def _latex_rows(equations: AgentEquations) -> list[tuple[str, str]]:
     for symbol, expression in equations.force_definitions.items():
         rows.append((_latex(symbol, names), _latex(expression, names)))
     for symbol, expression in equations.margin_definitions.items():
-        rows.append((_latex(symbol, names), _latex(sympy.factor(expression), names)))
+        rows.append((_latex(symbol, names), _latex(_margin_form(expression), names)))
     return rows
 
 
@@ -353,7 +393,8 @@ def render_latex(problem: FormationProblem) -> str:
     for index in range(problem.size):
         equations = derive(problem, index)
         body = " \\\\\n".join(f"{left} &= {right}" for left, right in _latex_rows(equations))
-        blocks.append(f"% agent {equations.name} ({equations.form} form)\n\\begin{{aligned}}\n{body}\n\\end{{aligned}}")
+        notes = "".join(f"\n% with {note}" for note in equations.symbol_notes)
+        blocks.append(f"% agent {equations.name} ({equations.form} form){notes}\n\\begin{{aligned}}\n{body}\n\\end{{aligned}}")
     return "\n\n".join(blocks) + "\n"
 
 

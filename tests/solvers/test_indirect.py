@@ -231,7 +231,13 @@ def test_latex_equations_render_with_mathtext():
     from matplotlib.mathtext import MathTextParser
 
     parser = MathTextParser("path")
-    for problem in (three_unicycles(), free_unicycle([1.0, 0.0, 0.0])):
+    pointing = [Agent(f"p{k}", SO3(), SO3().exp(np.array([0.0, 0.0, 0.6 * k])), np.eye(3)) for k in range(2)]
+    bodies = [Agent(f"s{k}", SE3(), SE3().exp(np.array([0.0, 0.0, 0.6 * k, 2.0 * k, 0.0, 0.0])), np.eye(4)) for k in range(2)]
+    three_dimensional = [
+        FormationProblem(agents, 1.0, Formation.complete([a.name for a in agents], safety_distance=0.5))
+        for agents in (pointing, bodies)
+    ]
+    for problem in (three_unicycles(), free_unicycle([1.0, 0.0, 0.0]), *three_dimensional):
         for equation in equations.latex_equations(problem):
             parser.parse(f"${equation}$")
 
@@ -253,6 +259,42 @@ def test_so3_pointing_forces_are_written_with_their_barrier_in_rationals():
     force_lines = [line for line in text.splitlines() if line.strip().startswith("where F")]
     assert force_lines and all("/φ_p0,p1²" in line for line in force_lines)
     assert "." not in text.replace("...", "")
+    # Written with the rotation matrices' entries, not quaternion components.
+    assert "r11_p0" in text and "qw_" not in text and "with rij_p0 = (R_p0)_ij" in text
+
+
+@pytest.mark.parametrize("group", [SO3(), SE3()], ids=["SO3", "SE3"])
+def test_printed_forces_of_3d_agents_match_central_differences_on_the_group(group):
+    # The symbolic F (in rotation-matrix entries and positions) evaluated at random
+    # configurations equals the left-trivialised derivative of the potential.
+    rng = np.random.default_rng(4)
+    tangent = [rng.normal(scale=0.8, size=group.dimension) for _ in range(3)]
+    matrices = [group.exp(vector) for vector in tangent]
+    agents = [Agent(f"b{k}", group, matrices[k], matrices[k]) for k in range(3)]
+    distance = 0.3 if group.name == "SO3" else 0.2
+    problem = FormationProblem(agents, 1.0, Formation.complete([a.name for a in agents], safety_distance=distance))
+    values = {}
+    for agent, matrix in zip(agents, matrices, strict=True):
+        for row in range(3):
+            for column in range(3):
+                values[sympy.Symbol(f"r{row + 1}{column + 1}_{agent.name}", real=True)] = matrix[row, column]
+        if group.name == "SE3":
+            for row, label in enumerate("xyz"):
+                values[sympy.Symbol(f"{label}_{agent.name}", real=True)] = matrix[row, 3]
+    derived = equations.derive(problem, 0)
+    margins = {symbol: expression.subs(values) for symbol, expression in derived.margin_definitions.items()}
+    epsilon = 1e-6
+    for a in range(group.dimension):
+        symbol = sympy.Symbol(f"F{str(a + 1).translate(equations._SUBSCRIPTS)}")
+        printed = float(derived.force_definitions[symbol].subs(margins).subs(values)) if symbol in derived.force_definitions else 0.0
+        step = np.zeros(group.dimension)
+        step[a] = epsilon
+        plus, minus = list(matrices), list(matrices)
+        plus[0] = matrices[0] @ group.exp(step)
+        minus[0] = matrices[0] @ group.exp(-step)
+        central = (problem.potential_energy(plus) - problem.potential_energy(minus)) / (2 * epsilon)
+        # Central differences: O(ε²) ~ 1e-12 plus roundoff 1e-16/ε ~ 1e-10 (values of order 1-10).
+        assert printed == pytest.approx(central, abs=1e-7)
 
 
 def test_predicted_mesh_keeps_the_nodes_and_splits_only_intervals_over_tolerance():
