@@ -129,3 +129,76 @@ def test_module_entry_point_runs_check():
     )
     assert result.returncode == 0
     assert "valid" in result.stdout and "splitting" in result.stdout
+
+
+@pytest.mark.parametrize("target", ["file", "under_file"])
+def test_an_output_directory_that_cannot_be_made_exits_2_before_solving(tmp_path, capsys, target):
+    blocker = tmp_path / "taken"
+    blocker.write_text("not a directory")
+    out = blocker if target == "file" else blocker / "run"
+    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--out", str(out), "--quiet"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and error[0].startswith("--out: ") and "is a file" in error[0]
+    assert blocker.read_text() == "not a directory" and list(tmp_path.iterdir()) == [blocker]
+
+
+def test_a_scenario_name_cannot_leave_the_results_directory(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    scenario = tmp_path / "escape.toml"
+    text = EXAMPLE.read_text()
+    assert 'name = "three-unicycles"' in text
+    scenario.write_text(text.replace('name = "three-unicycles"', 'name = "../../escaped"', 1))
+    assert main(["solve", str(scenario), "--method", "direct", "--quiet"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "name: expected a name without '/'" in error[0]
+    assert list(tmp_path.iterdir()) == [scenario]
+
+
+def test_agent_names_whose_pair_labels_collide_are_rejected(tmp_path, capsys):
+    # Pairs (x-y, z) and (x, y-z) would both be written "x-y-z" in summary.json.
+    scenario = tmp_path / "dashes.toml"
+    agents = "".join(
+        f'[[agent]]\nname = "{name}"\nstart = [{x}, 0.0, 0.0]\ngoal = [{x}, 3.0, 0.0]\n'
+        for name, x in (("x-y", 0.0), ("z", 2.0), ("x", 4.0), ("y-z", 6.0))
+    )
+    edges = '[[edge]]\nagents = ["x-y", "z"]\n[[edge]]\nagents = ["x", "y-z"]\n'
+    scenario.write_text('group = "SE2"\nhorizon = 4.0\n[formation]\ngraph = "edges"\n' + agents + edges)
+    assert main(["check", str(scenario)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "'x-y-z'" in error[0] and "rename an agent" in error[0]
+
+
+def test_indirect_summary_reports_the_requested_grid_and_a_null_certificate_on_failure(tmp_path, capsys):
+    # Two knot intervals are too coarse for the boundary-value problem of this crossing: the
+    # direct solution is kept, not certified, and the summary says so.
+    scenario = tmp_path / "crossing.toml"
+    scenario.write_text(
+        'group = "SE2"\nhorizon = 2.0\n'
+        '[[agent]]\nname = "a"\nstart = [-2.0, 0.1, 0.0]\ngoal = [2.0, 0.1, 0.0]\n'
+        '[[agent]]\nname = "b"\nstart = [2.0, -0.1, 3.141592653589793]\ngoal = [-2.0, -0.1, 3.141592653589793]\n'
+    )
+    out = tmp_path / "run"
+    code = main(["solve", str(scenario), "--method", "indirect", "--intervals", "2", "--explore", "0", "--out", str(out), "--quiet"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 1 and summary["status"] == "left_barrier_domain" and summary["certificate"] is None
+    assert summary["intervals"] == 2 and summary["requested_method"] == "indirect" and summary["method"] == "direct"
+    assert "not certified: left_barrier_domain" in capsys.readouterr().out
+    # On a grid that suffices, the continuous solution's own mesh is reported beside K.
+    assert main(["solve", str(scenario), "--method", "indirect", "--intervals", "40", "--explore", "0", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["intervals"] == 40 and summary["solution_intervals"] > 40 and summary["certificate"]["certified"]
+
+
+def test_outputs_of_a_failed_prioritized_plan_hold_the_agents_it_planned(tmp_path):
+    # A prioritized plan that fails at an agent returns that agent's last iterate only: the
+    # outputs must still be written (exit 1), for the agents the result holds.
+    from lieswarm import load_scenario, pipeline
+    from lieswarm.solvers import direct
+    from lieswarm.solvers.prioritized import restricted_problem
+
+    problem = load_scenario(EXAMPLE).problem
+    partial = direct.solve(restricted_problem(problem, [2]), intervals=20)
+    summary = pipeline.write_outputs(partial, tmp_path / "run", "partial", problem=problem)
+    assert summary["agents_in_solution"] == ["a3"] and summary["windings"] == {}
+    rows = (tmp_path / "run" / "trajectory.csv").read_text().splitlines()
+    assert len(rows) == 1 + 21 and all(",a3," in row for row in rows[1:])

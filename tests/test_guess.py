@@ -72,3 +72,37 @@ def test_se3_pairs_are_pushed_apart_and_stay_rigid_motions():
         rotations = path[:, :3, :3]
         np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(3), rotations.shape), atol=1e-12)
         np.testing.assert_allclose(np.linalg.det(rotations), 1.0, atol=1e-12)
+
+
+def _sideways_agent(group):
+    if group.name == "SE2":
+        return Agent("side", group, np.array([0.0, 0.0, 0.0]), np.array([0.0, 2.0, 0.0]))
+    start = np.eye(4)
+    goal = np.eye(4)
+    goal[:3, 3] = [0.0, 2.0, 0.0]
+    return Agent("side", group, start, goal)
+
+
+def test_a_sideways_step_gets_a_path_in_the_actuated_directions():
+    # The geodesic of a sideways step is a pure lateral translation: its controls projected on
+    # the unicycle's actuated directions vanish. The drive path turns, drives, turns back: every
+    # step between knots lies in the actuated subspace (turn rate, forward speed).
+    for group in (SE2(), SE3()):
+        agent = _sideways_agent(group)
+        problem = FormationProblem([agent], 5.0, Formation.empty(["side"]))
+        times = np.linspace(0.0, 5.0, 41)
+        path = geodesic_guess(problem, times).configurations[0]
+        np.testing.assert_array_equal(path[[0, -1]], np.stack([agent.start, agent.goal]))
+        unactuated = [a for a in range(group.dimension) if a not in agent.actuated]
+        steps = np.array([group.log(group.between(path[k], path[k + 1])) for k in range(len(times) - 1)])
+        assert np.abs(steps[:, unactuated]).max() < 1e-12
+        assert np.abs(steps[:, list(agent.actuated)]).max() > 0.1
+
+
+def test_geodesics_that_the_agent_can_drive_are_kept():
+    agent = Agent("ahead", SE2(), np.array([0.0, 0.0, 0.0]), np.array([4.0, 0.5, 0.2]))
+    problem = FormationProblem([agent], 5.0, Formation.empty(["ahead"]))
+    times = np.linspace(0.0, 5.0, 11)
+    twist = SE2().log(SE2().between(agent.start, agent.goal))
+    path = geodesic_guess(problem, times).configurations[0]
+    np.testing.assert_allclose(SE2().log(SE2().between(path[0], path[1])), twist / 10, atol=1e-12)

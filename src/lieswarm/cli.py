@@ -127,11 +127,10 @@ def summarize(scenario: Scenario) -> str:
         lines.append(f"    {item.name}: start [{start}] -> goal [{goal}], sigma {item.sigma:g}")
     lines.append(f"  interacting pairs ({len(problem.interactions)}, graph {scenario.graph}):")
     for interaction in problem.interactions:
-        first, second = problem.agents[interaction.first], problem.agents[interaction.second]
         start_distance = problem.separation([a.start for a in problem.agents], interaction.first, interaction.second)
         goal_distance = problem.separation([a.goal for a in problem.agents], interaction.first, interaction.second)
         lines.append(
-            f"    {first.name}-{second.name}: {interaction.potential.describe()}, "
+            f"    {problem.pair_label(interaction.first, interaction.second)}: {interaction.potential.describe()}, "
             f"separation {start_distance:.4g} at start, {goal_distance:.4g} at goal"
         )
     splitting = agent.splitting
@@ -197,6 +196,24 @@ def _force_progress() -> bool:
     return os.environ.get("LIESWARM_PROGRESS") == "1"
 
 
+def _unwritable(directory) -> str | None:
+    """Why the outputs could not be written into ``directory`` (checked before solving), or None."""
+    import os
+
+    if directory.exists():
+        if not directory.is_dir():
+            return f"expected a directory for the outputs, {str(directory)!r} is a file"
+        return None if os.access(directory, os.W_OK) else f"cannot write into {str(directory)!r} (permission denied)"
+    parent = directory.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"cannot create {str(directory)!r}: {str(parent)!r} is a file"
+    if not os.access(parent, os.W_OK | os.X_OK):
+        return f"cannot create {str(directory)!r}: {str(parent)!r} is not writable"
+    return None
+
+
 def _command_solve(arguments) -> int:
     from pathlib import Path
 
@@ -210,6 +227,10 @@ def _command_solve(arguments) -> int:
     tolerance = arguments.tolerance or settings.tolerance
     explore = arguments.explore if arguments.explore is not None else settings.explore
     out = Path(arguments.out) if arguments.out else Path("results") / scenario.name
+    problem = _unwritable(out)
+    if problem:
+        sys.stderr.write(f"{'--out' if arguments.out else 'name'}: {problem}\n")
+        return EXIT_INVALID
     with _Progress(not arguments.quiet) as progress:
         solution = pipeline.solve(
             scenario.problem,
@@ -221,7 +242,18 @@ def _command_solve(arguments) -> int:
             explore=explore,
             callback=progress if progress.enabled else None,
         )
-    summary = pipeline.write_outputs(solution, out, scenario.name, problem=scenario.problem)
+    # The grid asked for; a continuous (indirect) solution's own mesh is reported beside it.
+    extra = {"intervals": intervals, "requested_method": method}
+    if solution.method != "direct" or method != "direct":
+        extra["solution_intervals"] = solution.intervals
+    if method != "direct" and solution.certificate is None:
+        extra["certificate"] = None  # the indirect stage failed: nothing to certify
+    try:
+        summary = pipeline.write_outputs(solution, out, scenario.name, extra=extra, problem=scenario.problem)
+    except OSError as error:
+        # What the check before solving cannot see (a read-only or virtual file system).
+        sys.stderr.write(f"{'--out' if arguments.out else 'name'}: cannot write the outputs into {str(out)!r}: {error.strerror or error}\n")
+        return EXIT_INVALID
     if arguments.plot:
         from lieswarm import plotting
 
@@ -239,6 +271,8 @@ def _command_solve(arguments) -> int:
     )
     if verdict:
         print(verdict)
+    elif method != "direct":
+        print(f"not certified: {solution.status.value} (no continuous solution to check)")
     if solution.exploration is not None:
         exploration = solution.exploration
         print(

@@ -419,7 +419,7 @@ def explore(
                         break
                 if candidate is None:
                     continue
-                candidate.description = f"flip {problem.agents[pair[0]].name}-{problem.agents[pair[1]].name}"
+                candidate.description = f"flip {problem.pair_label(*pair)}"
                 solution = attempt(candidate)
                 if solution is not None and solution.cost < base.cost * (1 - 1e-9):
                     break

@@ -49,9 +49,86 @@ def geodesic_path(group: MatrixLieGroup, start: np.ndarray, goal: np.ndarray, fr
     return path
 
 
+def _forward_axis(agent) -> np.ndarray | None:
+    """The body axis of an SE(2)/SE(3) agent that drives along one actuated translation and
+    turns with every rotation actuated; None for any other agent."""
+    group = agent.group
+    if not isinstance(group, (SE2, SE3)):
+        return None
+    size = group.matrix_size
+    rotations = [a for a in range(group.dimension) if np.any(group.basis[a][: size - 1, : size - 1])]
+    translations = [a for a in agent.actuated if a not in rotations]
+    if len(translations) != 1 or not set(rotations) <= set(agent.actuated):
+        return None
+    return np.asarray(group.basis[translations[0]][: size - 1, size - 1], dtype=float)
+
+
+def _plane_rotation(angle: float) -> np.ndarray:
+    return np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+
+
+def _rotation_angle(rotation: np.ndarray) -> float:
+    if rotation.shape == (2, 2):
+        return abs(float(np.arctan2(rotation[1, 0], rotation[0, 0])))
+    return float(np.arccos(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0)))
+
+
+def drive_path(agent, fractions: np.ndarray) -> np.ndarray | None:
+    """Turn towards the goal, drive straight, turn to the goal's attitude ``(M, N, N)``; or None.
+
+    The base path of an agent that drives along one body axis (a unicycle; an SE(3) body with
+    thrust along x) when its geodesic moves mostly along directions it cannot actuate: for a
+    sideways step the geodesic is a pure lateral translation, whose controls projected on the
+    actuated directions are zero, a symmetric point of the transcription (turn left or right?)
+    where the solver stalls as locally infeasible. Each leg of this path is actuated: a rotation
+    in place, a translation along the driving axis (forwards or backwards, whichever turns
+    less), a rotation in place; a quarter, a half and a quarter of the horizon.
+    """
+    axis = _forward_axis(agent)
+    group = agent.group
+    if axis is None:
+        return None
+    twist = np.asarray(group.log(group.between(agent.start, agent.goal)), dtype=float)
+    actuated = list(agent.actuated)
+    unactuated = [a for a in range(group.dimension) if a not in actuated]
+    size = group.matrix_size
+    travel = agent.goal[: size - 1, size - 1] - agent.start[: size - 1, size - 1]
+    if np.linalg.norm(travel) < 1e-9 or np.linalg.norm(twist[unactuated]) <= np.linalg.norm(twist[actuated]):
+        return None
+    start_rotation, goal_rotation = agent.start[: size - 1, : size - 1], agent.goal[: size - 1, : size - 1]
+    best, best_turn = None, np.inf
+    for direction in (travel, -travel):
+        heading = start_rotation @ axis
+        if size == 3:
+            turn = np.arctan2(direction[1], direction[0]) - np.arctan2(heading[1], heading[0])
+            rotation = _plane_rotation(float(turn)) @ start_rotation
+        else:
+            rotation = _rotation_between(heading, direction) @ start_rotation
+        total = _rotation_angle(start_rotation.T @ rotation) + _rotation_angle(rotation.T @ goal_rotation)
+        if total < best_turn - 1e-12:
+            best, best_turn = rotation, total
+    waypoints = [agent.start, agent.start.copy(), agent.goal.copy(), agent.goal]
+    waypoints[1][: size - 1, : size - 1] = best
+    waypoints[2][: size - 1, : size - 1] = best
+    breaks = np.array([0.0, 0.25, 0.75, 1.0])
+    leg = np.clip(np.searchsorted(breaks, fractions, side="right") - 1, 0, 2)
+    path = np.empty((len(fractions), size, size))
+    for index in range(3):
+        chosen = leg == index
+        local = (fractions[chosen] - breaks[index]) / (breaks[index + 1] - breaks[index])
+        path[chosen] = geodesic_path(group, waypoints[index], waypoints[index + 1], np.clip(local, 0.0, 1.0))
+    path[0], path[-1] = agent.start, agent.goal
+    return path
+
+
 def geodesic_guess(problem: FormationProblem, times: np.ndarray) -> Guess:
+    """Each agent's geodesic; for an agent that drives along one axis and whose geodesic is
+    mostly a motion it cannot actuate (a sideways step), :func:`drive_path` instead."""
     fractions = (times - times[0]) / (times[-1] - times[0])
-    configurations = [geodesic_path(agent.group, agent.start, agent.goal, fractions) for agent in problem.agents]
+    configurations = []
+    for agent in problem.agents:
+        path = drive_path(agent, fractions)
+        configurations.append(path if path is not None else geodesic_path(agent.group, agent.start, agent.goal, fractions))
     return Guess(configurations, "geodesic")
 
 

@@ -122,6 +122,12 @@ def write_outputs(
     summary["solve_time_s"] = float(solution.timings.get("wall_s", solution.timings.get("total_s", float("nan"))))
     summary["nlp_solver"] = solution.stats.get("nlp_solver")
     exploration = getattr(solution, "exploration", None)
+    if problem is not None and list(solution.agent_names) != list(problem.names):
+        # A failed prioritized plan holds the agents planned up to the failure only.
+        from lieswarm.solvers.prioritized import restricted_problem
+
+        summary["agents_in_solution"] = list(solution.agent_names)
+        problem = restricted_problem(problem, [problem.names.index(name) for name in solution.agent_names])
     if problem is not None:
         from lieswarm.windings import pair_windings, winding_classes
 

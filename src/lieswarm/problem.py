@@ -121,6 +121,10 @@ class FormationProblem:
         interactions = tuple(item for item in self.interactions if item.first in free or item.second in free)
         return interactions, tuple(item for item in interactions if item.potential.is_barrier)
 
+    def pair_label(self, first: int, second: int) -> str:
+        """The label ``"name_i-name_j"`` of a pair in the outputs (summary.json, tables)."""
+        return f"{self.agents[first].name}-{self.agents[second].name}"
+
     @property
     def pairs(self) -> list[tuple[int, int]]:
         """Distinct interacting pairs ``(i, j)``, ``i < j``."""
@@ -213,6 +217,21 @@ class FormationProblem:
                             f"names unknown agent {name!r}; agents are {self.names}",
                         )
                     )
+        labels: dict[str, tuple[int, int]] = {}
+        for pair in self.pairs:
+            label = self.pair_label(*pair)
+            if label in labels:
+                other = labels[label]
+                issues.append(
+                    ValidationIssue(
+                        f"agent[{pair[1]}].name",
+                        f"expected names whose pair labels differ: the pairs ({self.agents[other[0]].name}, "
+                        f"{self.agents[other[1]].name}) and ({self.agents[pair[0]].name}, {self.agents[pair[1]].name}) "
+                        f"are both written {label!r} in the outputs; rename an agent",
+                    )
+                )
+            else:
+                labels[label] = pair
         for item in self.interactions:
             label = f"formation.edge({self.agents[item.first].name}, {self.agents[item.second].name})"
             for problem in item.potential.check():

@@ -8,6 +8,7 @@ field (``agent[2].start``; array indices count from 0) and what was expected.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -283,6 +284,12 @@ def parse_scenario(
                 continue
             entry[key] = values
         poses.append(entry)
+
+    separators = sorted({"/", os.sep, os.altsep} - {None})
+    if table.name is not None and (any(separator in table.name for separator in separators) or table.name in (".", "..")):
+        # The name is the default output directory, results/<name>/: it must stay inside it.
+        shown = " or ".join(repr(separator) for separator in separators)
+        errors.append(f"name: expected a name without {shown} that is not '.' or '..', got {table.name!r}")
 
     names: dict[str, int] = {}
     for index, agent in enumerate(table.agent):

@@ -67,7 +67,7 @@ def _relatives(problem: FormationProblem, configurations: Sequence[np.ndarray]):
     for first, second in problem.pairs:
         if problem.agents[first].group.position_dimension == 0:
             continue
-        label = f"{problem.agents[first].name}-{problem.agents[second].name}"
+        label = problem.pair_label(first, second)
         yield label, _planar(problem, first, second, configurations)
 
 

@@ -332,3 +332,48 @@ def test_mesh_prediction_reaches_the_tolerance_in_one_more_round_with_the_same_s
     )
     assert plain.status == 0 and plain.niter > 2
     assert solution.cost == pytest.approx(plain.y[-1, -1], rel=1e-9)
+
+
+def test_a_sideways_step_of_a_driving_agent_converges_and_is_certified():
+    # Guessed by the geodesic (a pure lateral translation) the NLP stalled as "locally
+    # infeasible". The SE(3) body driving along x must reach the unicycle's planar optimum
+    # (the trace metric weighs the turn rate about z by 2 and the forward speed by 1 in both).
+    planar = FormationProblem(
+        [Agent("side", SE2(), np.array([0.0, 0.0, 0.0]), np.array([0.0, 2.0, 0.0]))], 5.0, Formation.empty(["side"])
+    )
+    goal = np.eye(4)
+    goal[:3, 3] = [0.0, 2.0, 0.0]
+    spatial = FormationProblem([Agent("side", SE3(), np.eye(4), goal)], 5.0, Formation.empty(["side"]))
+    unicycle, body = indirect.solve(planar, intervals=100), indirect.solve(spatial, intervals=100)
+    assert unicycle.certified and body.certified, (unicycle.message, body.message)
+    assert unicycle.cost > 0.0
+    # Both certified to the BVP tolerance: the costs agree far below it (1e-8 relative).
+    assert body.cost == pytest.approx(unicycle.cost, rel=1e-8)
+
+
+def test_agents_at_rest_with_no_neighbours_get_the_exact_extremal():
+    # A unicycle whose start is its goal and that interacts with no one rests: g ≡ g(0), μ ≡ 0,
+    # J = 0. The collocation Jacobian is singular there (status bvp_singular before); the
+    # agent is now kept out of the boundary-value problem and put back exactly, alone, in a
+    # team whose other agents do interact, and as the first agent of a prioritized plan.
+    still = Agent("still", SE2(), np.array([0.0, 5.0, 1.0]), np.array([0.0, 5.0, 1.0]))
+    alone = FormationProblem([still], 4.0, Formation.empty(["still"]))
+    solution = indirect.solve(alone, intervals=50)
+    assert solution.certified and solution.cost == 0.0
+    assert solution.stats["resting_agents"] == ["still"]
+    movers = [
+        Agent("a", SE2(), np.array([-3.0, 0.2, 0.0]), np.array([3.0, 0.2, 0.0])),
+        Agent("b", SE2(), np.array([3.0, -0.2, np.pi]), np.array([-3.0, -0.2, np.pi])),
+    ]
+    team = FormationProblem(movers + [still], 6.0, Formation.from_edges(["a", "b", "still"], [("a", "b")]))
+    together = indirect.solve(team, intervals=60)
+    pair_only = indirect.solve(FormationProblem(movers, 6.0, Formation.complete(["a", "b"])), intervals=60)
+    assert together.certified, together.message
+    assert together.cost == pytest.approx(pair_only.cost, rel=1e-9)
+    assert together.energies["still"] == 0.0 and together.stats["resting_agents"] == ["still"]
+    # Rebuilt from its coordinates (g = I + Σ q_p A_p): exact up to one rounding.
+    np.testing.assert_allclose(together.configurations[2], np.broadcast_to(still.start, together.configurations[2].shape), atol=1e-15)
+    times = np.linspace(0.0, 6.0, 7)
+    np.testing.assert_allclose(together.interpolant(times)[:, 3], together.interpolant(3.0))  # callable like sol
+    planned = prioritized.solve(FormationProblem(movers + [still], 6.0, Formation.complete(["a", "b", "still"])), intervals=60)
+    assert planned.certified, planned.message

@@ -45,7 +45,7 @@ def separation_report(
             continue
         distance = np.linalg.norm(positions[first] - positions[second], axis=1)
         k = int(np.argmin(distance))
-        label = f"{problem.agents[first].name}-{problem.agents[second].name}"
+        label = problem.pair_label(first, second)
         report[label] = {"distance": float(distance[k]), "time": float(times[k])}
     return report
 

@@ -154,6 +154,30 @@ def refine(
     fixed_warm = fixed_at(warm.times)
     y0 = conditions.stack(warm.configurations, _initial_costates(warm), _running_cost(problem, conditions, warm, fixed_warm))
 
+    resting = _resting_positions(problem, conditions)
+    if resting:
+        result, status, predicted_nodes = _collocate_around_resting(
+            problem, conditions, resting, y0, warm.times, fixed_at, tolerance, max_nodes, exact_jacobians
+        )
+    else:
+        result, status, predicted_nodes = _collocate(
+            problem, conditions, y0, warm.times, fixed_at, tolerance, max_nodes, exact_jacobians
+        )
+    elapsed = time.perf_counter() - started
+    if result is None or status in (Status.LEFT_BARRIER_DOMAIN, Status.BVP_OUT_OF_MEMORY):
+        failed = _copy_with_status(warm, status)
+        failed.timings = dict(warm.timings, bvp_s=elapsed)
+        return failed, result
+    solution = _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed)
+    solution.stats["predicted_mesh_nodes"] = predicted_nodes
+    solution.stats["resting_agents"] = [problem.agents[conditions.free[position]].name for position in resting]
+    solution.interpolant = result.sol
+    return solution, result
+
+
+def _collocate(problem, conditions, y0, mesh, fixed_at, tolerance, max_nodes, exact_jacobians):
+    """solve_bvp on ``conditions`` from ``y0`` on ``mesh``: ``(result or None, status, predicted nodes)``."""
+
     def fun(t, y):
         derivative, margins = conditions.evaluate(y, fixed_at(t))
         if margins.size and (not np.all(np.isfinite(margins)) or margins.min() <= 0):
@@ -172,9 +196,9 @@ def refine(
 
     jacobians = {"fun_jac": fun_jac, "bc_jac": bc_jac} if exact_jacobians else {}
 
-    def collocate(mesh, guess, node_limit):
+    def collocate(nodes, guess, node_limit):
         return scipy.integrate.solve_bvp(
-            fun, bc, mesh, guess, tol=tolerance, max_nodes=node_limit, bc_tol=BC_TOLERANCE, **jacobians
+            fun, bc, nodes, guess, tol=tolerance, max_nodes=node_limit, bc_tol=BC_TOLERANCE, **jacobians
         )
 
     status = Status.CONVERGED
@@ -183,13 +207,13 @@ def refine(
     try:
         # One collocation round on the direct grid; then, rather than letting solve_bvp add
         # at most two nodes per interval and round, a mesh predicted from its residuals.
-        result = collocate(warm.times, y0, min(len(warm.times), max_nodes))
+        result = collocate(mesh, y0, min(len(mesh), max_nodes))
         first_rounds = int(result.niter)
         if result.status == 1:
-            mesh = predicted_mesh(result.x, result.rms_residuals, tolerance)
-            if len(mesh) <= max_nodes:
-                predicted_nodes = len(mesh)
-                result = collocate(mesh, result.sol(mesh), max_nodes)
+            predicted = predicted_mesh(result.x, result.rms_residuals, tolerance)
+            if len(predicted) <= max_nodes:
+                predicted_nodes = len(predicted)
+                result = collocate(predicted, result.sol(predicted), max_nodes)
             else:
                 result = collocate(result.x, result.y, max_nodes)
             result.niter = int(result.niter) + first_rounds
@@ -204,15 +228,101 @@ def refine(
     except MemoryError:
         # scipy's sparse LU of the global collocation Jacobian grows with nodes x states².
         status = Status.BVP_OUT_OF_MEMORY
-    elapsed = time.perf_counter() - started
-    if result is None or status in (Status.LEFT_BARRIER_DOMAIN, Status.BVP_OUT_OF_MEMORY):
-        failed = _copy_with_status(warm, status)
-        failed.timings = dict(warm.timings, bvp_s=elapsed)
-        return failed, result
-    solution = _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed)
-    solution.stats["predicted_mesh_nodes"] = predicted_nodes
-    solution.interpolant = result.sol
-    return solution, result
+    return result, status, predicted_nodes
+
+
+def _resting_positions(problem: FormationProblem, conditions: EulerPoincare) -> list[int]:
+    """Positions (in ``conditions.free``) of agents that start at their goal and interact with no one.
+
+    Their extremal is exactly g ≡ g(0), μ ≡ 0 with zero cost; the collocation Jacobian is singular
+    there for an underactuated agent (the linearisation of a unicycle at rest is not
+    controllable: no first-order motion reaches a sideways offset), so they are kept out of the
+    boundary-value problem and put back with that exact solution.
+    """
+    interacting = {index for item in conditions.interactions for index in (item.first, item.second)}
+    resting = []
+    for position, index in enumerate(conditions.free):
+        agent = problem.agents[index]
+        if index in interacting:
+            continue
+        offset = agent.group.log(agent.group.inverse(agent.start) @ agent.goal)
+        # Start and goal are the same pose up to rounding (1e-12 rad or length units).
+        if np.max(np.abs(offset)) <= 1e-12:
+            resting.append(position)
+    return resting
+
+
+class _Embedded:
+    """A continuous solution of the moving agents with the resting agents' constant rows put back
+    (callable like solve_bvp's ``sol``, with its ``derivative()``)."""
+
+    def __init__(self, inner, rows: np.ndarray, constant: np.ndarray):
+        self.inner, self.rows, self.constant = inner, rows, constant
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        times = np.atleast_1d(t)
+        y = np.repeat(self.constant[:, None], times.size, axis=1)
+        if self.inner is not None:
+            y[self.rows] = np.asarray(self.inner(times)).reshape(len(self.rows), times.size)
+        return y if t.ndim else y[:, 0]
+
+    def derivative(self):
+        inner = self.inner.derivative() if self.inner is not None else None
+        return _Embedded(inner, self.rows, np.zeros_like(self.constant))
+
+
+class _WithResting:
+    """A solve_bvp result of the moving agents (or none), with the resting agents put back."""
+
+    def __init__(self, inner, rows: np.ndarray, constant: np.ndarray, mesh: np.ndarray):
+        self.x = np.asarray(mesh, dtype=float)
+        self.sol = _Embedded(inner.sol if inner is not None else None, rows, constant)
+        self.y = self.sol(self.x)
+        if inner is not None:
+            self.y[rows] = inner.y
+        self.status = inner.status if inner is not None else 0
+        self.message = inner.message if inner is not None else "every agent rests: the exact extremal"
+        self.niter = int(inner.niter) if inner is not None else 0
+        self.rms_residuals = inner.rms_residuals if inner is not None else np.zeros(len(self.x) - 1)
+
+
+def _collocate_around_resting(problem, conditions, resting, y0, mesh, fixed_at, tolerance, max_nodes, exact_jacobians):
+    """:func:`_collocate` on the agents that move, the resting ones held at their exact solution."""
+    starts = conditions.layout.stack_states([problem.agents[index].start for index in conditions.free])
+    constant = np.zeros(conditions.size)
+    coordinates = {}
+    for position in resting:
+        coordinates[conditions.free[position]] = starts[conditions.layout.state_slices[position]]
+        constant[conditions.state_slices[position]] = coordinates[conditions.free[position]]
+    moving = [position for position in range(len(conditions.free)) if position not in resting]
+    if not moving:
+        return _WithResting(None, np.zeros(0, dtype=int), constant, np.asarray(mesh, dtype=float)), Status.CONVERGED, 0
+    inner = EulerPoincare(problem, [conditions.free[position] for position in moving])
+    rows = np.zeros(inner.size, dtype=int)
+    for inner_position, position in enumerate(moving):
+        rows[inner.state_slices[inner_position]] = np.arange(conditions.size)[conditions.state_slices[position]]
+        rows[inner.costate_slices[inner_position]] = np.arange(conditions.size)[conditions.costate_slices[position]]
+    rows[inner.cost_index] = conditions.cost_index
+
+    def inner_fixed_at(t):
+        count = np.atleast_1d(t).size
+        outer = fixed_at(t)
+        pieces = []
+        for index in inner.fixed:
+            if index in coordinates:
+                pieces.append(np.repeat(coordinates[index][:, None], count, axis=1))
+            else:
+                position = conditions.fixed.index(index)
+                pieces.append(outer[conditions.fixed_layout.state_slices[position]])
+        return np.vstack(pieces)
+
+    result, status, predicted_nodes = _collocate(
+        problem, inner, y0[rows], mesh, inner_fixed_at, tolerance, max_nodes, exact_jacobians
+    )
+    if result is None:
+        return None, status, predicted_nodes
+    return _WithResting(result, rows, constant, result.x), status, predicted_nodes
 
 
 def _copy_with_status(solution: Solution, status: Status) -> Solution:

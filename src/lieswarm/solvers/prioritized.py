@@ -214,7 +214,7 @@ def solve(
             )
         if not coarse.converged or not fine.converged:
             failed = coarse if not coarse.converged else fine
-            failed.message = f"planning agent {name!r} failed: {failed.message}"
+            failed.message = f"planning agent {name!r} failed: {failed.message} (the result holds this agent's last iterate only)"
             return finish(failed, throw)
         agent_solution = indirect._refine_and_certify(
             sub, coarse, fine, started, free=[position], fixed=fixed if others else None,
@@ -222,7 +222,7 @@ def solve(
         )
         stages[f"agent:{name}"] = agent_solution
         if agent_solution.interpolant is None:
-            agent_solution.message = f"agent {name!r}: {agent_solution.message}"
+            agent_solution.message = f"agent {name!r}: {agent_solution.message} (the result holds this agent's plan only)"
             return finish(agent_solution, throw)
         refined[index] = agent_solution
         planned.append(index)
