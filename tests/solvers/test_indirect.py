@@ -297,18 +297,25 @@ def test_printed_forces_of_3d_agents_match_central_differences_on_the_group(grou
         assert printed == pytest.approx(central, abs=1e-7)
 
 
-def test_predicted_mesh_keeps_the_nodes_and_splits_only_intervals_over_tolerance():
-    mesh = np.array([0.0, 1.0, 3.0, 4.0, 4.5])
+def test_predicted_mesh_equidistributes_the_predicted_residual():
+    # Residuals of order h³: a new interval of length h' inside an old one of length h and
+    # residual r is predicted at r (h'/h)³. The nodes must put every new interval at the same
+    # predicted residual, MESH_SAFETY · tol, refining where r is above it and coarsening where
+    # it is far below (here the first 20 intervals merge).
+    mesh = np.linspace(0.0, 3.0, 31)
     tolerance = 1e-6
-    residuals = np.array([1e-7, 8e-5, 2e-6, tolerance])
+    residuals = np.concatenate([np.full(20, 1e-10), np.full(10, 2e-4)])
     predicted = indirect.predicted_mesh(mesh, residuals, tolerance)
-    assert np.all(np.diff(predicted) > 0) and set(mesh) <= set(predicted)
-    parts = np.histogram(predicted[:-1], bins=mesh)[0]
-    # ceil((r / (0.5 tol))^(1/3)) even parts, at least two for an interval over the tolerance.
-    assert parts.tolist() == [1, 6, 2, 1]
-    for left, right, count in zip(mesh[:-1], mesh[1:], parts, strict=True):
-        inside = predicted[(predicted >= left) & (predicted <= right)]
-        np.testing.assert_allclose(np.diff(inside), (right - left) / count)
+    assert predicted[0] == 0.0 and predicted[-1] == 3.0 and np.all(np.diff(predicted) > 0)
+    target = indirect.MESH_SAFETY * tolerance
+    inside = predicted[(predicted > 2.0) & (predicted < 3.0)]
+    steps = np.diff(inside)
+    predicted_residual = 2e-4 * (steps / 0.1) ** 3
+    # Equal steps of the density's integral, rounded up to a whole number of intervals (103):
+    # at most the target, and within that rounding (3 %) of it.
+    assert np.all(predicted_residual <= target * (1 + 1e-9)) and np.all(predicted_residual >= 0.97 * target)
+    # The quiet part: density (1e-10 / 2e-7)^(1/3) = 0.079 per old interval, 1.6 in all.
+    assert np.count_nonzero(predicted < 2.0) <= 3
 
 
 def test_mesh_prediction_reaches_the_tolerance_in_one_more_round_with_the_same_solution():

@@ -57,29 +57,34 @@ BVP_TOLERANCE = 4e-7
 BC_TOLERANCE = 1e-11
 
 
-# Mesh prediction. solve_bvp's residual is the defect of a C¹ cubic, O(h³) in the interval
-# length, so an interval whose relative residual is r > tol is split into
-# ceil((r / (MESH_SAFETY tol))^(1/3)) equal parts; the safety factor 0.5 leaves room for the
-# pre-asymptotic decay seen on coarse grids (measured: at N = 10 one round on 1049 predicted
-# nodes instead of four rounds to 1057 nodes; with 1.0 a second round was needed).
+# Mesh prediction. The first collocation round runs on about FIRST_ROUND_NODES of the direct
+# grid's knots; its residuals then give the mesh for the tolerance. solve_bvp's residual is the
+# defect of a C¹ cubic, O(h³) in the interval length h, so an interval with relative residual r
+# wants (r / (MESH_SAFETY tol))^(1/3) intervals in its place (fewer than one where r is far
+# below the tolerance: the mesh is coarsened there). The nodes equidistribute that density. The
+# safety factor 0.2 keeps the cost within 1e-10 (relative) of a 1e-9 solve and the Hamiltonian
+# drift below 1e-9 on the example and at N = 10 (0.5 gave 3e-10 and 3e-9 on the example;
+# measured, see benchmarks/RESULTS.md).
+FIRST_ROUND_NODES = 100
 MESH_ORDER = 3
-MESH_SAFETY = 0.5
+MESH_SAFETY = 0.2
 
 
 def predicted_mesh(mesh: np.ndarray, residuals: np.ndarray, tolerance: float) -> np.ndarray:
-    """Nodes ``(m',)`` that should bring every interval of ``mesh`` ``(m,)`` under ``tolerance``.
+    """Nodes ``(m',)`` that should bring every interval under ``tolerance``, equidistributed.
 
-    ``residuals`` ``(m - 1,)`` are solve_bvp's relative rms residuals per interval; intervals
-    already under the tolerance are kept whole, the others are split evenly.
+    ``mesh`` ``(m,)`` and ``residuals`` ``(m - 1,)``, solve_bvp's relative rms residual per
+    interval. Interval ``i`` gets the density ``(r_i / (MESH_SAFETY tolerance))^(1/3)`` (new
+    intervals per old one); the new nodes sit at equal steps of its integral, so that each new
+    interval is predicted at ``MESH_SAFETY tolerance``. Never fewer than 10 intervals.
     """
     residuals = np.asarray(residuals, dtype=float)
-    parts = np.ones(residuals.shape, dtype=int)
-    over = residuals > tolerance
-    parts[over] = np.maximum(2, np.ceil((residuals[over] / (MESH_SAFETY * tolerance)) ** (1.0 / MESH_ORDER)))
-    starts = np.repeat(mesh[:-1], parts)
-    fractions = np.arange(parts.sum()) - np.repeat(np.cumsum(parts) - parts, parts)
-    inserted = starts + np.repeat(np.diff(mesh) / parts, parts) * fractions
-    return np.concatenate([inserted, mesh[-1:]])
+    density = (np.maximum(residuals, 0.0) / (MESH_SAFETY * tolerance)) ** (1.0 / MESH_ORDER)
+    cumulative = np.concatenate([[0.0], np.cumsum(density)])
+    count = max(int(np.ceil(cumulative[-1])), 10)
+    nodes = np.interp(np.linspace(0.0, cumulative[-1], count + 1), cumulative, mesh)
+    nodes[0], nodes[-1] = mesh[0], mesh[-1]
+    return nodes
 
 
 class _LeftDomain(RuntimeError):
@@ -205,9 +210,15 @@ def _collocate(problem, conditions, y0, mesh, fixed_at, tolerance, max_nodes, ex
     result = None
     predicted_nodes = 0
     try:
-        # One collocation round on the direct grid; then, rather than letting solve_bvp add
-        # at most two nodes per interval and round, a mesh predicted from its residuals.
-        result = collocate(mesh, y0, min(len(mesh), max_nodes))
+        # One collocation round on a subset of the direct grid; then, rather than letting
+        # solve_bvp add at most two nodes per interval and round (and never remove one), a mesh
+        # predicted from its residuals. Should the subset be too coarse for the collocation to
+        # converge, the round is run again on the whole direct grid.
+        stride = max(1, (len(mesh) - 1) // FIRST_ROUND_NODES)
+        subset = np.unique(np.concatenate([np.arange(0, len(mesh), stride), [len(mesh) - 1]]))
+        result = collocate(mesh[subset], y0[:, subset], min(len(subset), max_nodes))
+        if result.status not in (0, 1) and stride > 1:
+            result = collocate(mesh, y0, min(len(mesh), max_nodes))
         first_rounds = int(result.niter)
         if result.status == 1:
             predicted = predicted_mesh(result.x, result.rms_residuals, tolerance)
