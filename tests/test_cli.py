@@ -169,8 +169,8 @@ def test_agent_names_whose_pair_labels_collide_are_rejected(tmp_path, capsys):
 
 
 def test_indirect_summary_reports_the_requested_grid_and_a_null_certificate_on_failure(tmp_path, capsys):
-    # Two knot intervals are too coarse for the boundary-value problem of this crossing: the
-    # direct solution is kept, not certified, and the summary says so.
+    # Two knot intervals are too coarse for this crossing: the agents pass through each other
+    # between the knots. The direct stage says so, nothing is certified, and the summary says so.
     scenario = tmp_path / "crossing.toml"
     scenario.write_text(
         'group = "SE2"\nhorizon = 2.0\n'
@@ -180,9 +180,9 @@ def test_indirect_summary_reports_the_requested_grid_and_a_null_certificate_on_f
     out = tmp_path / "run"
     code = main(["solve", str(scenario), "--method", "indirect", "--intervals", "2", "--explore", "0", "--out", str(out), "--quiet"])
     summary = json.loads((out / "summary.json").read_text())
-    assert code == 1 and summary["status"] == "left_barrier_domain" and summary["certificate"] is None
+    assert code == 1 and summary["status"] == "collides_between_knots" and summary["certificate"] is None
     assert summary["intervals"] == 2 and summary["requested_method"] == "indirect" and summary["method"] == "direct"
-    assert "not certified: left_barrier_domain" in capsys.readouterr().out
+    assert "not certified: collides_between_knots" in capsys.readouterr().out
     # On a grid that suffices, the continuous solution's own mesh is reported beside K.
     assert main(["solve", str(scenario), "--method", "indirect", "--intervals", "40", "--explore", "0", "--out", str(out), "--quiet"]) == 0
     summary = json.loads((out / "summary.json").read_text())

@@ -373,7 +373,7 @@ def explore(
             return None
         solution = direct.solve_subset(
             problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance, callback=callback,
-            stage=f"explore K={coarse}",
+            stage=f"explore K={coarse}", between_knots=intervals == coarse,
         )
         if not solution.converged:
             return None

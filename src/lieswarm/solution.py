@@ -23,6 +23,7 @@ class Status(enum.Enum):
     RESTORATION_FAILED = "restoration_failed"
     NUMERICAL_ERROR = "numerical_error"
     GUESS_COLLIDES = "guess_collides"
+    COLLIDES_BETWEEN_KNOTS = "collides_between_knots"
     LEFT_BARRIER_DOMAIN = "left_barrier_domain"
     BVP_MESH_LIMIT = "bvp_mesh_limit"
     BVP_SINGULAR = "bvp_singular"
@@ -64,6 +65,11 @@ _MESSAGES = {
     Status.GUESS_COLLIDES: (
         "no initial guess inside the barrier's domain was found: some pair is closer than its safety "
         "distance at every attempt; lengthen the horizon, reduce the safety distance or pass a guess"
+    ),
+    Status.COLLIDES_BETWEEN_KNOTS: (
+        "the NLP converged, but the motion brings a pair inside its safety distance between two knots, "
+        "where the barrier is not evaluated: use more intervals, or weigh the cheapest control more in "
+        "the metric (a cheap control lets an agent jump past another within one interval)"
     ),
     Status.LEFT_BARRIER_DOMAIN: (
         "an iterate of the boundary-value solver left the barrier's domain (a pair came closer than "

@@ -8,6 +8,7 @@ import pytest
 from helpers import near_miss
 from scenarios import circle_swap, free_unicycle, three_unicycles
 
+from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2
 from lieswarm.guess import guess_margins
 from lieswarm.solution import Solution, SolveError, Status
@@ -273,3 +274,19 @@ def test_inequality_rows_only_near_give_the_same_optimum():
     assert near.converged and near.stats["pair_rows"].startswith("near")
     assert near.cost == pytest.approx(everywhere.cost, rel=COST_TOLERANCE)
     assert near.smallest_separation > 1.0
+
+
+def test_a_pair_that_jumps_through_itself_between_knots_is_not_converged():
+    # Turning costs 1e3 and driving 1e-3: the NLP's optimum sends the two head-on agents past
+    # each other within one interval (their knots stay 1.3-2 apart, their motion passes 0.3
+    # apart). The knots-only barrier cannot see it; the check along g_k exp(s h u_k) must.
+    weights = (1e3, 1e-3)
+    agents = [
+        Agent("a", SE2(), np.array([0.0, 0.0, 0.0]), np.array([4.0, 0.0, 0.0]), metric=weights),
+        Agent("b", SE2(), np.array([4.0, 0.3, np.pi]), np.array([0.0, 0.3, np.pi]), metric=weights),
+    ]
+    problem = FormationProblem(agents, 5.0, Formation.complete(["a", "b"], safety_distance=1.0))
+    solution = direct.solve(problem, intervals=60)
+    assert solution.status is Status.COLLIDES_BETWEEN_KNOTS and not solution.converged
+    assert solution.smallest_separation > 1.0  # what the knots alone show
+    assert "pair a-b comes 0.3 apart" in solution.message and "more intervals" in solution.message

@@ -910,7 +910,7 @@ def solve(
             problem, intervals=coarse_intervals, guess=None if guess is None else _resample_guess(problem, guess, coarse_intervals),
             solver=solver, tolerance=tolerance, max_iterations=max_iterations, callback=callback,
             derivatives=derivatives, pair_rows=pair_rows, solver_options=solver_options,
-            stage=f"direct K={coarse_intervals}",
+            stage=f"direct K={coarse_intervals}", between_knots=False,
         )
         if coarse.converged:
             fine = solve_subset(
@@ -971,6 +971,7 @@ def solve_subset(
     pair_rows: str = "auto",
     solver_options: dict | None = None,
     stage: str = "direct",
+    between_knots: bool = True,
 ) -> Solution:
     """The direct solve of the agents ``free``, the others following ``fixed_configurations``.
 
@@ -985,6 +986,10 @@ def solve_subset(
     re-solve with its rows); ``"auto"`` is ``"all"`` up to ``ALL_ROWS_AGENTS`` free agents.
     Cost, gradient and Hessian are exact either way. ``derivatives="auto"`` takes the
     stage-structured derivatives with all rows and the mapped-pair ones with ``"near"``.
+
+    ``between_knots``: a converged solution whose motion brings a pair inside its safety
+    distance between two knots ends as ``collides_between_knots`` (off for intermediate
+    coarse solves, whose warm starts are repaired instead).
     """
     if not isinstance(intervals, (int, np.integer)) or intervals < 2:
         raise ValueError(f"intervals: expected an integer >= 2, got {intervals!r}")
@@ -1058,7 +1063,53 @@ def solve_subset(
         "all" if selection is None else f"near: {len(selection)} of {_entry_count(problem, free, intervals)} pair-knots"
     )
     solution.stats["pair_row_rounds"] = rounds + 1
+    if between_knots and solution.converged:
+        _check_between_knots(problem, solution, free, fixed, fixed_configurations)
     return finish(solution, throw)
+
+
+#: Samples per interval, besides the knots, for the check between knots.
+BETWEEN_KNOTS_SAMPLES = 8
+
+
+def _check_between_knots(problem, solution, free, fixed, fixed_configurations) -> None:
+    """Fail ``solution`` (in place) if a pair comes inside its safety distance between two knots.
+
+    The barrier and φ ≥ ε hold at the knots only. Along the motion itself, g_k exp(s h u_k) for
+    0 < s < 1 (the given agents: geodesics between their knots), a pair can still pass through
+    itself within one interval when a control is cheap enough for an agent to jump past another
+    in one step. That is a collision of the motion, however good the knots look.
+    """
+    barriers = problem.interactions_with(free)[1]
+    if not barriers:
+        return
+    times = solution.times
+    h = times[1] - times[0]
+    fractions = np.arange(1, BETWEEN_KNOTS_SAMPLES) / BETWEEN_KNOTS_SAMPLES
+    count = len(times) - 1
+    sampled: list = [None] * problem.size
+    for position, index in enumerate(free):
+        agent = problem.agents[index]
+        twists = h * solution.controls[position] @ agent.actuation_matrix.T  # (K, n)
+        steps = batch(agent.group).exp(np.repeat(twists, len(fractions), axis=0) * np.tile(fractions, count)[:, None])
+        sampled[index] = np.einsum("kij,kjl->kil", np.repeat(solution.configurations[position][:-1], len(fractions), axis=0), steps)
+    for index, path in zip(fixed, fixed_configurations, strict=True):
+        sampled[index] = batch(problem.agents[index].group).interpolate(
+            np.repeat(path[:-1], len(fractions), axis=0), np.repeat(path[1:], len(fractions), axis=0), np.tile(fractions, count)
+        )
+    margins = _margins(problem, barriers, sampled)
+    if not margins.size or float(margins.min()) > 0:
+        return
+    row, column = np.unravel_index(int(np.argmin(margins)), margins.shape)
+    item = barriers[row]
+    moment = float(np.repeat(times[:-1], len(fractions))[column] + np.tile(fractions, count)[column] * h)
+    distance = problem.separation([path[column] for path in sampled], item.first, item.second)
+    safety = float(getattr(item.potential, "safety_distance", 0.0))
+    solution.status = Status.COLLIDES_BETWEEN_KNOTS
+    solution.message = (
+        f"{Status.COLLIDES_BETWEEN_KNOTS.message} (pair {problem.pair_label(item.first, item.second)} comes "
+        f"{distance:.3g} apart at t = {moment:.4g}, inside its safety distance {safety:g})"
+    )
 
 
 def _entry_count(problem, free, intervals) -> int:
