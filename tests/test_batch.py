@@ -25,3 +25,27 @@ def test_solve_many_matches_solving_one_at_a_time():
         alone = direct.solve(problem, intervals=30)
         assert result.cost == pytest.approx(alone.cost, rel=1e-9)
     assert seen[-1] == (3, 3)
+
+
+def test_solve_many_rejects_invalid_input_before_any_worker_starts():
+    from lieswarm import Agent, FormationProblem
+    from lieswarm.groups import SE2
+
+    too_close = FormationProblem(
+        [Agent("a", SE2(), [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]), Agent("b", SE2(), [0.5, 0.0, 0.0], [3.0, 0.0, 0.0])], 2.0
+    )
+    with pytest.raises(ValueError, match=r"problems\[1\]: agent\[1\]\.start: 'a' and 'b' are 0\.5 apart"):
+        solve_many([three_unicycles(), too_close], workers=1, method="direct", intervals=20)
+    with pytest.raises(ValueError, match=r"problems\[0\]: method: expected one of"):
+        solve_many([three_unicycles()], workers=1, method="bogus")
+
+
+def test_solve_many_keeps_the_status_of_a_solve_that_raised_with_throw():
+    # throw=True makes the worker raise SolveError: the result is that solution, with its own
+    # status (the unreachable sideways goal of a forward-only agent), not a generic error.
+    from lieswarm.solution import Status
+
+    stuck = free_unicycle([0.0, 1.0, 0.0], 1.0)
+    stuck = type(stuck)([type(stuck.agents[0])("solo", stuck.agents[0].group, stuck.agents[0].start, stuck.agents[0].goal, actuated=(1,))], 1.0)
+    [result] = solve_many([stuck], workers=1, method="direct", intervals=20, explore=0, throw=True)
+    assert not result.converged and result.status not in (Status.WORKER_ERROR, Status.NUMERICAL_ERROR)

@@ -42,6 +42,7 @@ def test_agent_defaults_and_metrics():
         ({"metric": [1.0, -1.0]}, "metric: expected positive"),
         ({"metric": "frobenius"}, "metric: expected 'trace'"),
         ({"sigma": 0.0}, "sigma: expected a positive"),
+        ({"actuated": [0, 1.7]}, "actuated: expected integer basis indices"),
     ],
 )
 def test_agent_rejects_bad_fields(kwargs, message):
@@ -152,3 +153,26 @@ def test_transformed_problem_moves_every_boundary():
     moved = problem.transformed(element)
     np.testing.assert_allclose(moved.agents[1].goal, element @ agents[1].goal)
     assert moved.structure_key() == problem.structure_key()
+
+
+@pytest.mark.parametrize("pose", [[0.0, 0.0, 0.0, 0.0], [5.0, 0.0, 0.0, 0.0]], ids=["zero", "norm-5"])
+def test_agent_rejects_a_quaternion_that_is_not_a_unit(pose):
+    # Not silently normalised into the identity: the scenario files reject it too.
+    with pytest.raises(ValueError, match="start: expected a unit quaternion"):
+        Agent("r", SO3(), np.array(pose), np.array([1.0, 0.0, 0.0, 0.0]))
+
+
+@pytest.mark.parametrize(
+    ("build", "message"),
+    [
+        (lambda a: FormationProblem([a, a], 1.0), r"agents\[1\]\.name: expected a unique name, 'a' is also agents\[0\]"),
+        (lambda a: FormationProblem([a], "abc"), "horizon: expected a positive number"),
+        (lambda a: FormationProblem([1, 2], 1.0), r"agents\[0\]: expected an Agent"),
+        (lambda a: FormationProblem([a], 1.0, formation="complete"), "formation: expected a Formation"),
+    ],
+    ids=["duplicate-names", "horizon-text", "not-agents", "formation-text"],
+)
+def test_problem_construction_names_the_offending_argument(build, message):
+    agent = Agent("a", SE2(), np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    with pytest.raises(ValueError, match=message):
+        build(agent)

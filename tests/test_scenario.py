@@ -139,7 +139,7 @@ method = "prioritized"
 intervals = 64
 solver = "fatrop"
 priority = ["a3", "a1", "a4", "a2"]
-explore = 3
+explore = 0
 tolerance = 1e-8
 """
 
@@ -198,7 +198,7 @@ def test_se2_every_field_lands_where_it_should(tmp_path):
         intervals=64,
         solver="fatrop",
         priority=("a3", "a1", "a4", "a2"),
-        explore=3,
+        explore=0,
         tolerance=1e-8,
     )
     assert_round_trip(scenario, tmp_path)
@@ -717,3 +717,10 @@ def test_subprocess_check_reports_one_line_per_error(tmp_path):
     lines = result.stderr.splitlines()
     assert result.stderr.endswith("\n") and len(lines) == 3, result.stderr
     assert [line.removeprefix(f"{path}: ").split(":")[0] for line in lines] == ["horizon", "agent[2].speed", "solver.intervals"]
+
+
+def test_exploring_with_the_prioritized_method_is_an_error(tmp_path):
+    text = SE2_FULL.replace("@GRAPH@", "complete").replace("explore = 0", "explore = 3")
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(write(tmp_path, text))
+    assert any(line.startswith("solver.explore: expected 0 or no value with method = \"prioritized\"") for line in caught.value.errors)

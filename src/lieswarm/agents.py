@@ -23,6 +23,9 @@ def _as_configuration(group: MatrixLieGroup, value, field_name: str) -> np.ndarr
     if array.shape == (size, size):
         return array.copy()
     if array.shape == (group.pose_size,):
+        reason = group.validate_pose(array)
+        if reason:
+            raise ValueError(f"{field_name}: {reason}")
         return np.asarray(group.from_pose(array), dtype=float)
     raise ValueError(
         f"{field_name}: expected a {group.name} pose of {group.pose_size} numbers "
@@ -70,6 +73,8 @@ class Agent:
         object.__setattr__(self, "start", _as_configuration(self.group, self.start, "start"))
         object.__setattr__(self, "goal", _as_configuration(self.group, self.goal, "goal"))
         actuated = self.group.default_actuated if self.actuated is None else self.actuated
+        if any(isinstance(index, bool) or not float(index).is_integer() for index in actuated):
+            raise ValueError(f"actuated: expected integer basis indices, got {list(actuated)}")
         actuated = tuple(int(index) for index in actuated)
         dimension = self.group.dimension
         if not actuated:

@@ -17,13 +17,11 @@ def animate(solution: Solution, path: str | Path, *, frames: int = 80, fps: int 
     Each agent is drawn as a disc of radius d/2 (so that two discs touch at the safety
     distance) with a heading arrow for SE(2); its path so far trails behind it.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    from lieswarm.plotting import _colours, _positions, _safety_radius
+    from lieswarm.plotting import _colours, _positions, _pyplot, _safety_radius
+
+    plt = _pyplot()  # Agg unless a non-interactive backend is already chosen
 
     path = Path(path)
     count = len(solution.agent_names)

@@ -55,6 +55,15 @@ def solve_many(
     """
     from dask.distributed import Client, LocalCluster, as_completed
 
+    from lieswarm.pipeline import check_options
+
+    # Invalid input is an error here, before any worker starts, not a failed result later.
+    for position, problem in enumerate(problems):
+        try:
+            problem.check()
+            check_options(problem, **options)
+        except ValueError as error:
+            raise ValueError(f"problems[{position}]: {error}") from error
     own = client is None
     cluster = None
     if own:
@@ -87,9 +96,11 @@ def solve_many(
 def _failed(problem: FormationProblem, error: Exception) -> Solution:
     import numpy as np
 
-    from lieswarm.solution import Status
+    from lieswarm.solution import SolveError, Status
 
-    status = Status.NUMERICAL_ERROR
+    if isinstance(error, SolveError):  # throw=True: the solution with its own status
+        return error.solution
+    status = Status.WORKER_ERROR
     return Solution(
         method="batch",
         agent_names=problem.names,
@@ -106,7 +117,7 @@ def _failed(problem: FormationProblem, error: Exception) -> Solution:
         potential=float("nan"),
         min_separation={},
         status=status,
-        message=f"{status.message} (the worker raised {type(error).__name__}: {error})",
+        message=f"the worker raised {type(error).__name__}: {error} ({status.message})",
         iterations=0,
         timings={},
         intervals=0,

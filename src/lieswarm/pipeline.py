@@ -14,7 +14,7 @@ from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution
 from lieswarm.solvers._common import ProgressCallback
 
-__all__ = ["METHODS", "solve", "write_outputs"]
+__all__ = ["METHODS", "check_options", "solve", "write_outputs"]
 
 METHODS = ("direct", "indirect", "prioritized")
 
@@ -38,8 +38,7 @@ def solve(
     refined and certified. ``priority`` lists agent names in planning order (default: the
     last agent first). The solution's ``timings["total_s"]`` covers building and solving.
     """
-    if method not in METHODS:
-        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    check_options(problem, method=method, explore=explore, priority=priority)
     problem.check()
     # Import the solver modules before the clock starts: the timings cover building and solving.
     from lieswarm import explore as _explore  # noqa: F401
@@ -95,6 +94,27 @@ def solve(
     solution.timings["wall_s"] = time.perf_counter() - started
     solution.exploration = exploration
     return solution
+
+
+def check_options(problem: FormationProblem, *, method: str = "indirect", explore=None, priority=None, **_) -> None:
+    """Raise ``ValueError`` naming the option when ``method``, ``explore`` or ``priority`` is invalid."""
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if explore is not None:
+        if isinstance(explore, bool) or not isinstance(explore, (int, np.integer)) or explore < 0:
+            raise ValueError(f"explore: expected an integer >= 0 (0: no exploration), got {explore!r}")
+        if method == "prioritized" and explore > 0:
+            raise ValueError(
+                "explore: the prioritized method plans the agents one at a time and does not explore; "
+                "use method='direct' or 'indirect' to explore, or explore=0"
+            )
+    if priority is not None:
+        names = list(problem.names)
+        unknown = [name for name in priority if name not in names]
+        if unknown:
+            raise ValueError(f"priority: names unknown agent {unknown[0]!r}; agents are {names}")
+        if sorted(priority) != sorted(names):
+            raise ValueError(f"priority: expected every agent exactly once, got {list(priority)}")
 
 
 def _strict(value):

@@ -154,7 +154,8 @@ def plot_diagnostics(solution: Solution, path: str | Path | None = None):
     hamiltonian = solution.stats.get("hamiltonian")
     if hamiltonian is not None:
         values = np.asarray(hamiltonian)
-        axes[0].plot(solution.times[: len(values)], values - values[0])
+        times = np.asarray(solution.stats.get("hamiltonian_times", np.linspace(solution.times[0], solution.times[-1], len(values))))
+        axes[0].plot(times, values - values[0])
         axes[0].set_ylabel("H(t) - H(0)")
     else:
         axes[0].text(0.5, 0.5, "no Hamiltonian recorded (direct solve)", ha="center", transform=axes[0].transAxes)

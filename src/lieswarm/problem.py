@@ -70,8 +70,22 @@ class FormationProblem:
 
     def __init__(self, agents: Sequence[Agent], horizon: float, formation: Formation | None = None):
         self.agents: tuple[Agent, ...] = tuple(agents)
-        self.horizon = float(horizon)
+        for index, agent in enumerate(self.agents):
+            if not isinstance(agent, Agent):
+                raise ValueError(f"agents[{index}]: expected an Agent, got {type(agent).__name__}")
+        try:
+            self.horizon = float(horizon)
+        except (TypeError, ValueError):
+            raise ValueError(f"horizon: expected a positive number T, got {horizon!r}") from None
+        if formation is not None and not isinstance(formation, Formation):
+            raise ValueError(f"formation: expected a Formation (e.g. Formation.complete(names)), got {formation!r}")
         names = [agent.name for agent in self.agents]
+        duplicates = sorted({name for name in names if names.count(name) > 1})
+        if duplicates and formation is None:
+            # The default complete graph cannot even be built on repeated names.
+            first = names.index(duplicates[0])
+            again = names.index(duplicates[0], first + 1)
+            raise ValueError(f"agents[{again}].name: expected a unique name, {duplicates[0]!r} is also agents[{first}]")
         self.formation = formation if formation is not None else Formation.complete(names)
         self._index = {agent.name: index for index, agent in enumerate(self.agents)}
 

@@ -30,6 +30,7 @@ class Status(enum.Enum):
     BVP_OUT_OF_MEMORY = "bvp_out_of_memory"
     NOT_CERTIFIED = "not_certified"
     INTERRUPTED = "interrupted"
+    WORKER_ERROR = "worker_error"
 
     @property
     def message(self) -> str:
@@ -42,6 +43,10 @@ class Status(enum.Enum):
 
 _MESSAGES = {
     Status.CONVERGED: "converged",
+    Status.WORKER_ERROR: (
+        "the solve raised an exception in its worker, quoted above: it is a bug or a resource "
+        "limit (memory) rather than a property of the problem; rerun that problem alone to see it"
+    ),
     Status.ACCEPTABLE: (
         "stopped at IPOPT's acceptable tolerance, not the requested one: the result is approximate; "
         "try more intervals, a warm start from a coarser solve (warm_start=...), or a looser tolerance"
@@ -55,8 +60,8 @@ _MESSAGES = {
         "directions, that the safety distances leave room to pass, and try another initial guess"
     ),
     Status.RESTORATION_FAILED: (
-        "IPOPT's feasibility restoration failed: the guess is probably poor; try another guess "
-        "(guess='prioritized' or explore), more intervals, or a smaller safety distance"
+        "IPOPT's feasibility restoration failed: the guess is probably poor; try other guesses "
+        "(explore=N, or guess=... from lieswarm.guess), more intervals, or a smaller safety distance"
     ),
     Status.NUMERICAL_ERROR: (
         "the solver stopped on a numerical error (NaN/inf or a failed step): check the scenario "
@@ -273,6 +278,10 @@ class Solution:
 
     @classmethod
     def load(cls, path) -> Solution:
+        """The solution written by :meth:`save` (which, like ``numpy.savez``, adds ``.npz``)."""
+        path = Path(path)
+        if not path.exists() and path.suffix != ".npz" and path.with_name(path.name + ".npz").exists():
+            path = path.with_name(path.name + ".npz")
         with np.load(path, allow_pickle=False) as data:
             metadata = json.loads(str(data["metadata"]))
             count = len(metadata["agent_names"])

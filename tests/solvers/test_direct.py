@@ -290,3 +290,40 @@ def test_a_pair_that_jumps_through_itself_between_knots_is_not_converged():
     assert solution.status is Status.COLLIDES_BETWEEN_KNOTS and not solution.converged
     assert solution.smallest_separation > 1.0  # what the knots alone show
     assert "pair a-b comes 0.3 apart" in solution.message and "more intervals" in solution.message
+
+
+def test_an_error_in_the_progress_callback_reaches_the_caller(capfd):
+    # A bug in user code must not become "interrupted by the user", nor be printed by CasADi.
+    def callback(info):
+        if info.iteration == 2:
+            raise TypeError("bug in the callback")
+
+    with pytest.raises(TypeError, match="bug in the callback"):
+        direct.solve(three_unicycles(), intervals=20, callback=callback)
+    captured = capfd.readouterr()
+    assert captured.out == "" and captured.err == ""
+    # The cached solver is left usable: the next solve runs normally.
+    assert direct.solve(three_unicycles(), intervals=20).converged
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"max_iterations": -1}, "max_iterations: expected an integer >= 0"),
+        ({"guess": "prioritized"}, "guess: expected a lieswarm.guess.Guess"),
+        ({"solver_options": {"bogus_option": 1}}, "solver_options: ipopt rejected"),
+    ],
+    ids=["max-iterations", "guess-text", "solver-option"],
+)
+def test_bad_solver_arguments_name_themselves(options, message):
+    with pytest.raises(ValueError, match=message):
+        direct.solve(free_unicycle([2.0, 0.0, 0.0]), intervals=10, **options)
+
+
+def test_a_warm_start_from_another_group_is_rejected():
+    from lieswarm.groups import SO3
+
+    planar = direct.solve(free_unicycle([2.0, 0.0, 0.0]), intervals=10)
+    turning = FormationProblem([Agent("solo", SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, 1.0])))], 2.0, Formation.empty(["solo"]))
+    with pytest.raises(ValueError, match=r"warm_start: expected a solution on groups \['SO3'\]"):
+        direct.solve(turning, intervals=10, warm_start=planar)

@@ -384,3 +384,13 @@ def test_agents_at_rest_with_no_neighbours_get_the_exact_extremal():
     np.testing.assert_allclose(together.interpolant(times)[:, 3], together.interpolant(3.0))  # callable like sol
     planned = prioritized.solve(FormationProblem(movers + [still], 6.0, Formation.complete(["a", "b", "still"])), intervals=60)
     assert planned.certified, planned.message
+
+
+def test_a_planning_order_can_be_given_by_names():
+    problem = three_unicycles()
+    by_index = prioritized.solve_direct(problem, order=[0, 2, 1], intervals=30)
+    by_name = prioritized.solve_direct(problem, order=["a1", "a3", "a2"], intervals=30)
+    assert by_name.stats["order"] == by_index.stats["order"] == ["a1", "a3", "a2"]
+    assert by_name.cost == by_index.cost
+    with pytest.raises(ValueError, match="order: names unknown agent 'zz'"):
+        prioritized.solve_direct(problem, order=["a1", "zz", "a2"], intervals=30)

@@ -113,6 +113,7 @@ class _Progress(casadi.Callback):
         self.stage = "direct"
         self.bounds: tuple[np.ndarray, np.ndarray] | None = None
         self.iteration = 0
+        self.error: Exception | None = None
         self.construct("lieswarm_progress", {})
 
     def get_n_in(self):
@@ -146,14 +147,15 @@ class _Progress(casadi.Callback):
             g = np.asarray(values["g"]).ravel()
             lower, upper = self.bounds
             violation = np.maximum(np.maximum(lower - g, g - upper), 0.0)
-            self.target(
-                IterationInfo(
-                    self.stage,
-                    self.iteration,
-                    float(values["f"]),
-                    float(violation.max()) if violation.size else 0.0,
-                )
-            )
+            info = IterationInfo(self.stage, self.iteration, float(values["f"]), float(violation.max()) if violation.size else 0.0)
+            try:
+                self.target(info)
+            except Exception as error:
+                # An error in the user's callback: stop IPOPT (a nonzero return) and re-raise
+                # it from the solve, instead of letting CasADi print and swallow it.
+                self.error = error
+                self.iteration += 1
+                return [1]
         self.iteration += 1
         return [0]
 
@@ -272,7 +274,14 @@ class DirectTranscription:
             options["equality"] = equality + [False] * nb + [True] * self.residual_size
             options["fatrop"] = {"print_level": 0, "tol": tolerance, "max_iter": max_iterations}
             options["fatrop"].update(solver_options or {})
-        self.nlp = casadi.nlpsol("lieswarm_direct", solver, {"x": w, "p": p, "f": f, "g": g}, options)
+        try:
+            self.nlp = casadi.nlpsol("lieswarm_direct", solver, {"x": w, "p": p, "f": f, "g": g}, options)
+        except RuntimeError as error:
+            if not solver_options:
+                raise
+            # IPOPT/FATROP check their options when the solver is created: name the argument.
+            reason = next((line.strip() for line in str(error).splitlines() if "option" in line.lower()), str(error).splitlines()[0])
+            raise ValueError(f"solver_options: {solver} rejected {solver_options!r}: {reason}") from None
         self.build_time = time.perf_counter() - started
 
     # --- layout helpers -------------------------------------------------------------------------
@@ -999,12 +1008,21 @@ def solve_subset(
         raise ValueError(f"tolerance: expected a positive number, got {tolerance!r}")
     if pair_rows not in ("auto", "all", "near"):
         raise ValueError(f"pair_rows: expected 'auto', 'all' or 'near', got {pair_rows!r}")
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 0:
+        raise ValueError(f"max_iterations: expected an integer >= 0, got {max_iterations!r}")
+    if guess is not None and not isinstance(guess, Guess):
+        raise ValueError(
+            f"guess: expected a lieswarm.guess.Guess (e.g. detour_guess(problem, times)), got {type(guess).__name__}"
+        )
     free = tuple(range(problem.size)) if free is None else tuple(free)
     free_names = [problem.agents[index].name for index in free]
     if warm_start is not None and warm_start.agent_names != free_names:
         raise ValueError(
             f"warm_start: expected a solution for agents {free_names}, got one for {warm_start.agent_names}"
         )
+    free_groups = [problem.agents[index].group.name for index in free]
+    if warm_start is not None and list(warm_start.group_names) != free_groups:
+        raise ValueError(f"warm_start: expected a solution on groups {free_groups}, got one on {list(warm_start.group_names)}")
     if pair_rows == "auto":
         pair_rows = "all" if len(free) <= ALL_ROWS_AGENTS or solver != "ipopt" else "near"
     if derivatives == "auto":
@@ -1201,6 +1219,9 @@ def _solve_once(
         )
     finally:
         progress.target = None
+    if progress.error is not None:
+        error, progress.error = progress.error, None
+        raise error
     solve_time = time.perf_counter() - solve_started
     stats = transcription.nlp.stats()
     return_status = stats.get("return_status", "unknown")

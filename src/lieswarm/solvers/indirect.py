@@ -376,6 +376,8 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
             everyone[conditions.fixed[position]] = matrices
     pairs = sorted({(item.first, item.second) for item in conditions.interactions})
     hamiltonian, _, _ = conditions.hamiltonian(y_dense, fixed_dense)
+    # About 400 samples of H for the diagnostics, the last instant included.
+    samples = np.unique(np.concatenate([np.arange(0, len(dense), max(len(dense) // 400, 1)), [len(dense) - 1]]))
     return Solution(
         method="indirect",
         agent_names=[agent.name for agent in agents],
@@ -402,7 +404,8 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
             "bvp_message": str(result.message),
             "mesh_nodes": int(len(mesh)),
             "bvp_max_rms_residual": float(np.max(result.rms_residuals)) if len(result.rms_residuals) else 0.0,
-            "hamiltonian": hamiltonian[:: max(len(hamiltonian) // 400, 1)].tolist(),
+            "hamiltonian": hamiltonian[samples].tolist(),
+            "hamiltonian_times": dense[samples].tolist(),
             "safety_distance": max(
                 (float(getattr(item.potential, "safety_distance", 0.0)) for item in conditions.barriers), default=0.0
             ),

@@ -48,6 +48,25 @@ def default_order(problem: FormationProblem) -> list[int]:
     return list(range(problem.size - 1, -1, -1))
 
 
+def _order(problem: FormationProblem, order) -> list[int]:
+    """The planning order as agent indices, from indices or names (default: the last agent first)."""
+    if order is None:
+        return default_order(problem)
+    indices = []
+    for entry in order:
+        if isinstance(entry, str):
+            if entry not in problem.names:
+                raise ValueError(f"order: names unknown agent {entry!r}; agents are {problem.names}")
+            indices.append(problem.index(entry))
+        elif isinstance(entry, (int, np.integer)) and not isinstance(entry, bool):
+            indices.append(int(entry))
+        else:
+            raise ValueError(f"order: expected agent indices or names, got {list(order)}")
+    if sorted(indices) != list(range(problem.size)):
+        raise ValueError(f"order: expected a permutation of 0..{problem.size - 1} (or of the names), got {list(order)}")
+    return indices
+
+
 def plan(
     problem: FormationProblem,
     *,
@@ -63,9 +82,7 @@ def plan(
     list is in planning order. Planning stops at the first agent whose solve fails (its
     failed solution is the last entry).
     """
-    order = default_order(problem) if order is None else [int(index) for index in order]
-    if sorted(order) != list(range(problem.size)):
-        raise ValueError(f"order: expected a permutation of 0..{problem.size - 1}, got {order}")
+    order = _order(problem, order)
     planned: list[int] = []
     plans: list[Solution] = []
     for index in order:
@@ -176,9 +193,7 @@ def solve(
 
     problem.check()
     started = time.perf_counter()
-    order = default_order(problem) if order is None else [int(index) for index in order]
-    if sorted(order) != list(range(problem.size)):
-        raise ValueError(f"order: expected a permutation of 0..{problem.size - 1}, got {order}")
+    order = _order(problem, order)
     planned: list[int] = []
     refined: dict[int, Solution] = {}
     stages: dict[str, Solution] = {}
