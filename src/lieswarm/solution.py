@@ -68,8 +68,9 @@ _MESSAGES = {
         "scales (distances, horizon, sigma) and try more intervals"
     ),
     Status.GUESS_COLLIDES: (
-        "no initial guess inside the barrier's domain was found: some pair is closer than its safety "
-        "distance at every attempt; lengthen the horizon, reduce the safety distance or pass a guess"
+        "the initial guess (given, or the nearest of those built) puts some pair closer than its "
+        "safety distance at a knot, where the barrier is undefined: pass a guess that keeps every "
+        "pair apart, lengthen the horizon or reduce the safety distance"
     ),
     Status.COLLIDES_BETWEEN_KNOTS: (
         "the NLP converged, but the motion brings a pair inside its safety distance between two knots, "
