@@ -213,11 +213,18 @@ def _collocate(problem, conditions, y0, mesh, fixed_at, tolerance, max_nodes, ex
         # One collocation round on a subset of the direct grid; then, rather than letting
         # solve_bvp add at most two nodes per interval and round (and never remove one), a mesh
         # predicted from its residuals. Should the subset be too coarse for the collocation to
-        # converge, the round is run again on the whole direct grid.
+        # converge (or an iterate leaves the barriers' domain there), the round is run again on
+        # the whole direct grid.
         stride = max(1, (len(mesh) - 1) // FIRST_ROUND_NODES)
-        subset = np.unique(np.concatenate([np.arange(0, len(mesh), stride), [len(mesh) - 1]]))
-        result = collocate(mesh[subset], y0[:, subset], min(len(subset), max_nodes))
-        if result.status not in (0, 1) and stride > 1:
+        if stride > 1:
+            subset = np.unique(np.concatenate([np.arange(0, len(mesh), stride), [len(mesh) - 1]]))
+            try:
+                result = collocate(mesh[subset], y0[:, subset], min(len(subset), max_nodes))
+            except _LeftDomain:
+                result = None
+            if result is not None and result.status not in (0, 1):
+                result = None
+        if result is None:
             result = collocate(mesh, y0, min(len(mesh), max_nodes))
         first_rounds = int(result.niter)
         if result.status == 1:
