@@ -15,5 +15,8 @@ from lieswarm.problem import ProblemError as ProblemError
 from lieswarm.scenario import Scenario as Scenario
 from lieswarm.scenario import ScenarioError as ScenarioError
 from lieswarm.scenario import load_scenario as load_scenario
+from lieswarm.solution import Solution as Solution
+from lieswarm.solution import SolveError as SolveError
+from lieswarm.solution import Status as Status
 
 __version__ = "0.1.0"

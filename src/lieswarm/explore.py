@@ -93,6 +93,8 @@ class Optimum:
             "classes": list(self.classes),
             "status": self.solution.status.value,
             "intervals": self.solution.intervals,
+            # Not refined: its cost is on the coarse grid, comparable only with other coarse costs.
+            "refined": not self.note,
             "guess": self.guess,
             **({"note": self.note} if self.note else {}),
         }

@@ -83,7 +83,11 @@ def solve(
     elif method == "indirect":
         from lieswarm.solvers import indirect
 
-        solution = indirect.solve(problem, warm_start=warm, **options)
+        if warm is not None and warm.method == "direct" and warm.converged and warm.intervals == intervals:
+            # The exploration's best is the direct solve of this problem on this grid: reuse it.
+            solution = indirect.solve(problem, direct_stage=warm, **options)
+        else:
+            solution = indirect.solve(problem, warm_start=warm, **options)
     else:
         from lieswarm.solvers import prioritized
 

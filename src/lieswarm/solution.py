@@ -280,9 +280,10 @@ class Solution:
     @classmethod
     def load(cls, path) -> Solution:
         """The solution written by :meth:`save` (which, like ``numpy.savez``, adds ``.npz``)."""
-        path = Path(path)
-        if not path.exists() and path.suffix != ".npz" and path.with_name(path.name + ".npz").exists():
-            path = path.with_name(path.name + ".npz")
+        if isinstance(path, (str, Path)):
+            path = Path(path)
+            if not path.exists() and path.suffix != ".npz" and path.with_name(path.name + ".npz").exists():
+                path = path.with_name(path.name + ".npz")
         with np.load(path, allow_pickle=False) as data:
             metadata = json.loads(str(data["metadata"]))
             count = len(metadata["agent_names"])

@@ -68,6 +68,9 @@ def test_prioritized_mode_is_certified_and_never_beats_the_cooperative_optimum(e
         assert stage.certified
         assert stage.certificate.hamiltonian_drift <= HAMILTONIAN_TOLERANCE
     assert solution.cost >= cooperative.cost
+    # The combined motion's reported separation is sampled at least as finely as the agents'
+    # certificates sample theirs: it may not claim more room than they found.
+    assert solution.smallest_separation <= solution.certificate.min_separation
     # The first agent planned (the last in the file) is free: it drives its straight line.
     first = solution.stages["agent:a3"]
     assert first.cost == pytest.approx(0.5 * 6.0**2 / 10.0, rel=1e-9)
@@ -394,3 +397,44 @@ def test_a_planning_order_can_be_given_by_names():
     assert by_name.cost == by_index.cost
     with pytest.raises(ValueError, match="order: names unknown agent 'zz'"):
         prioritized.solve_direct(problem, order=["a1", "zz", "a2"], intervals=30)
+
+
+def test_a_certified_solution_round_trips_with_its_stages_and_certificate(tmp_path, example):
+    # The CLI's default output: an indirect solution with its direct stages inside.
+    import lieswarm
+
+    _, solution = example
+    solution.save(tmp_path / "certified")  # numpy adds .npz; load finds it under the same name
+    loaded = lieswarm.Solution.load(tmp_path / "certified")
+    assert loaded.certified and loaded.cost == solution.cost
+    assert loaded.certificate.to_dict() == solution.certificate.to_dict()
+    assert set(loaded.stages) == set(solution.stages) == {"direct", "direct_2K"}
+    for name, stage in solution.stages.items():
+        assert loaded.stages[name].cost == stage.cost
+        np.testing.assert_array_equal(loaded.stages[name].configurations[0], stage.configurations[0])
+
+
+def test_a_warm_start_from_another_problem_on_the_same_grid_is_solved_again():
+    # Continuation (here in T): one problem's solution starts another's solve on the same K.
+    # It must not be taken as the new problem's own direct stage (the Richardson gap would mix
+    # the two problems).
+    base = three_unicycles()
+    heavier = base.with_horizon(base.horizon * 1.05)
+    warm = direct.solve(base, intervals=40)
+    continued = indirect.solve(heavier, intervals=40, warm_start=warm)
+    assert continued.certified, continued.certificate.failures
+    assert continued.stages["direct"].cost != warm.cost
+    with pytest.raises(ValueError, match="direct_stage: expected a converged direct solution"):
+        indirect.solve(heavier, intervals=80, direct_stage=warm)
+
+
+def test_the_certificate_refuses_direct_stages_that_did_not_converge():
+    problem = three_unicycles()
+    coarse = direct.solve(problem, intervals=40, max_iterations=3, coarse_intervals=0)
+    assert coarse.status is Status.ITERATION_LIMIT
+    fine = direct.solve(problem, intervals=80)
+    conditions = EulerPoincare(problem)
+    solution, result = indirect.refine(problem, fine, conditions=conditions)
+    certificate = indirect.certify(problem, conditions, result, solution, coarse, fine)
+    assert not certificate.certified
+    assert any("direct stage at K did not converge" in failure for failure in certificate.failures)

@@ -355,7 +355,12 @@ def _copy_with_status(solution: Solution, status: Status) -> Solution:
 
 def _dense_times(result, factor: int = 4) -> np.ndarray:
     """The BVP mesh with ``factor - 1`` extra points in every interval."""
-    mesh = result.x
+    return refined_mesh(result.x, factor)
+
+
+def refined_mesh(mesh: np.ndarray, factor: int = 4) -> np.ndarray:
+    """``mesh`` with ``factor - 1`` evenly spaced extra points in every interval."""
+    mesh = np.asarray(mesh, dtype=float)
     fractions = np.linspace(0.0, 1.0, factor, endpoint=False)
     inner = (mesh[:-1, None] + np.diff(mesh)[:, None] * fractions[None, :]).ravel()
     return np.concatenate([inner, mesh[-1:]])
@@ -440,6 +445,8 @@ def certify(
     constant: ``dH/dt = -∂V/∂t``. The drift is then that of ``H(t) + ∫₀ᵗ ∂V/∂τ dτ``, the
     integral by cumulative Simpson's rule on the dense sample.
     """
+    if conditions.problem is not problem:
+        raise ValueError("conditions: expected the EulerPoincare conditions of this problem, got another problem's")
     fixed_at = fixed_at or (lambda t: None)
     dense = _dense_times(result, 4)
     y_dense = result.sol(dense)
@@ -470,6 +477,15 @@ def certify(
             failures.append(f"{name} {value:.2e} > {limit:.0e}")
     if not (min_margin > CERTIFICATE_TOLERANCES["min_margin"]):
         failures.append(f"min_margin {min_margin:.3e} <= 0: a pair comes closer than its safety distance")
+    # The evidence is only as good as its inputs: the Richardson stages must be converged direct
+    # solves, on K and 2K, and the collocation must have met its tolerance.
+    for label, stage, count in (("direct stage at K", coarse, coarse.intervals), ("direct stage at 2K", fine, 2 * coarse.intervals)):
+        if not stage.converged:
+            failures.append(f"{label} did not converge ({stage.status.value})")
+        elif stage.intervals != count:
+            failures.append(f"{label} is on {stage.intervals} intervals, not {count}")
+    if int(getattr(result, "status", 0)) != 0:
+        failures.append(f"the boundary-value solver did not converge (status {int(result.status)})")
     return Certificate(
         bvp_residual=figures["bvp_residual"],
         boundary_residual=figures["boundary_residual"],
@@ -496,8 +512,13 @@ def solve(
     warm_start: Solution | None = None,
     guess=None,
     max_nodes: int = 200000,
+    direct_stage: Solution | None = None,
 ) -> Solution:
     """Direct solve, indirect refinement and certificate (the module docstring's pipeline).
+
+    ``warm_start`` (any solution, any grid) starts the direct solve at ``K``. ``direct_stage``
+    *is* that solve: a converged direct solution of this very problem on ``K`` intervals (as an
+    exploration returns), used as it is.
 
     Returns the certified indirect solution (``method="indirect"``), or, when the indirect
     stage fails, the direct solution at ``2K`` with ``certificate=None`` (or a failing one), a
@@ -506,14 +527,19 @@ def solve(
     """
     problem.check()
     started = time.perf_counter()
-    if (
-        warm_start is not None
-        and warm_start.method == "direct"
-        and warm_start.intervals == intervals
-        and warm_start.converged
-        and warm_start.agent_names == problem.names
-    ):
-        coarse = warm_start  # already the direct solution on this grid (e.g. from an exploration)
+    if direct_stage is not None:
+        if not (
+            direct_stage.method == "direct"
+            and direct_stage.intervals == intervals
+            and direct_stage.converged
+            and direct_stage.agent_names == problem.names
+        ):
+            raise ValueError(
+                f"direct_stage: expected a converged direct solution for agents {problem.names} on "
+                f"{intervals} intervals, got {direct_stage.method} ({direct_stage.status.value}) on "
+                f"{direct_stage.intervals} for {direct_stage.agent_names}; pass it as warm_start instead"
+            )
+        coarse = direct_stage
     else:
         coarse = direct.solve(
             problem, intervals=intervals, solver=solver, tolerance=tolerance, callback=callback,

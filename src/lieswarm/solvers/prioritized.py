@@ -249,8 +249,14 @@ def solve(
 def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
     from lieswarm.solution import Certificate
 
+    from lieswarm.solvers.indirect import refined_mesh
+
     times = np.linspace(0.0, problem.horizon, 2 * intervals + 1)
-    dense = np.linspace(0.0, problem.horizon, 16 * intervals + 1)
+    # Every agent's collocation mesh refined as its certificate samples it, so that the
+    # combined minimum separation is never above the certificates' (and a uniform grid).
+    dense = np.unique(np.concatenate(
+        [np.linspace(0.0, problem.horizon, 16 * intervals + 1)] + [refined_mesh(stage.times, 4) for stage in stages.values()]
+    ))
     configurations, controls, costates, energies = [], [], [], {}
     dense_configurations = []
     for index, agent in enumerate(problem.agents):
