@@ -195,4 +195,6 @@ class Agent:
 
     def structure_key(self) -> tuple:
         """What a built solver depends on, apart from boundary values and weights."""
-        return (self.group.name, hash(self.group), self.actuated, self._metric_matrix.tobytes())
+        # The group object (compared with ==), not its hash: custom groups that differ in their
+        # position map hash alike.
+        return (self.group, self.actuated, self._metric_matrix.tobytes())

@@ -66,7 +66,9 @@ class PairPotential(abc.ABC):
             for item in dataclasses.fields(self)
             if item.name not in self.parameter_fields
         }
-        return (type(self).__qualname__, tuple(sorted((k, repr(v)) for k, v in fixed.items())))
+        # The class itself, not its name: two classes called alike (a potential redefined in a
+        # notebook) are different formulas and must not share a built solver.
+        return (type(self), tuple(sorted((k, repr(v)) for k, v in fixed.items())))
 
     def check(self) -> list[str]:
         """Problems with the parameter values, as ``"field: expected ..."`` lines."""

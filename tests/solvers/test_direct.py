@@ -327,3 +327,68 @@ def test_a_warm_start_from_another_group_is_rejected():
     turning = FormationProblem([Agent("solo", SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, 1.0])))], 2.0, Formation.empty(["solo"]))
     with pytest.raises(ValueError, match=r"warm_start: expected a solution on groups \['SO3'\]"):
         direct.solve(turning, intervals=10, warm_start=planar)
+
+
+def _named_alike(power):
+    from dataclasses import dataclass
+
+    from lieswarm import PairPotential
+    from lieswarm.backend import namespace_of
+
+    @dataclass(frozen=True)
+    class Spring(PairPotential):
+        rest_length: float
+        stiffness: float = 1.0
+        parameter_fields = ("rest_length", "stiffness")
+
+        def value(self, g_i, g_j, group_i, group_j):
+            xp = namespace_of(g_i, g_j)
+            delta = group_i.position(g_i) - group_j.position(g_j)
+            return 0.5 * self.stiffness * (xp.sum_squares(delta) - self.rest_length**2) ** power
+
+    return Spring
+
+
+def test_potentials_named_alike_do_not_share_a_built_solver():
+    # A potential class redefined (a notebook cell run again with another formula) has the same
+    # name and fields: the cached solver of the first must not serve the second.
+    from lieswarm import CollisionBarrier
+
+    def problem(spring):
+        agents = [Agent("a", SE2(), np.array([0.0, 0.0, 0.0]), np.array([5.0, 0.0, 0.0])),
+                  Agent("b", SE2(), np.array([0.0, 2.0, 0.0]), np.array([5.0, 3.0, 0.0]))]
+        edges = [("a", "b", (CollisionBarrier(1.0), spring(1.5, 0.5)))]
+        return FormationProblem(agents, 5.0, Formation.from_edges(["a", "b"], edges))
+
+    quadratic, quartic = problem(_named_alike(2)), problem(_named_alike(4))
+    first = direct.solve(quadratic, intervals=40)
+    second = direct.solve(quartic, intervals=40)
+    direct.clear_cache()
+    alone = direct.solve(quartic, intervals=40)
+    assert first.converged and second.converged
+    assert second.cost == pytest.approx(alone.cost, rel=1e-12) and abs(second.cost - first.cost) > 1.0
+
+
+def test_custom_groups_that_differ_in_their_position_map_are_different():
+    from lieswarm import CustomGroup
+
+    basis = SE2().basis
+    by_translation = CustomGroup(basis, name="planar", position=lambda g: g[:2, 2], position_dimension=2)
+    by_heading_point = CustomGroup(basis, name="planar", position=lambda g: g[:2, 2] + 0.5 * g[:2, 0], position_dimension=2)
+    assert by_translation != by_heading_point
+    assert by_translation == CustomGroup(basis, name="planar", position=by_translation._position, position_dimension=2)
+
+
+def test_a_colliding_guess_is_pushed_apart_before_the_solve():
+    # The two straight lines of the near miss pass closer than d: given as the guess, the pair
+    # is pushed apart on its own side first (it used to end as guess_collides).
+    from lieswarm.guess import geodesic_guess
+
+    problem = near_miss()
+    times = np.linspace(0.0, problem.horizon, 41)
+    guess = geodesic_guess(problem, times)
+    assert guess_margins(problem, guess.configurations)[:, 1:-1].min() < 0
+    solution = direct.solve(problem, intervals=40, guess=guess, coarse_intervals=0)
+    assert solution.converged, solution.message
+    assert "pairs pushed apart" in solution.stats["guess"]
+    assert solution.smallest_separation > 1.0

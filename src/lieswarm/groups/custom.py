@@ -121,6 +121,9 @@ class CustomGroup(MatrixLieGroup):
             and other.name == self.name
             and other._basis.shape == self._basis.shape
             and np.array_equal(other._basis, self._basis)
+            # The position map enters the barriers: groups that differ in it are different.
+            and other._position is self._position
+            and other.position_dimension == self.position_dimension
         )
 
     def __hash__(self) -> int:

@@ -227,7 +227,7 @@ class PairwiseTranscription:
             parameter_offset += count
             free_first, free_second = item.first in self.free, item.second in self.free
             groups = (problem.agents[item.first].group, problem.agents[item.second].group)
-            key = (item.potential.structure_key(), free_first, free_second, groups[0].name, hash(groups[0]), groups[1].name, hash(groups[1]))
+            key = (item.potential.structure_key(), free_first, free_second, groups[0], groups[1])
             if key not in kinds:
                 kinds[key] = {"item": item, "groups": groups, "free": (free_first, free_second), "parts": []}
             variables, others = [], []

@@ -1170,9 +1170,10 @@ def _solve_once(
 
     everyone = _merge(problem, free, configurations, transcription.fixed, fixed_configurations)
     margins = _margins(problem, bound.all_barriers, everyone)
-    if warm_start is not None and _collides(margins):
+    if _collides(margins):
         # A coarser solution can pass closer than d between its knots, where its barrier is
-        # not evaluated: push those pairs apart on this grid, keeping their sides.
+        # not evaluated, and a guess on a fine grid can meet where its planner's clearance
+        # did not look: push those pairs apart on this grid, keeping their sides.
         repaired = separate_paths(problem, everyone, times, movable=free)
         if repaired is not None:
             configurations = [repaired[index] for index in free]
