@@ -106,3 +106,26 @@ def test_geodesics_that_the_agent_can_drive_are_kept():
     twist = SE2().log(SE2().between(agent.start, agent.goal))
     path = geodesic_guess(problem, times).configurations[0]
     np.testing.assert_allclose(SE2().log(SE2().between(path[0], path[1])), twist / 10, atol=1e-12)
+
+
+def test_pointing_directions_on_so3_are_pushed_apart_on_the_sphere():
+    # Two instruments sweep their pointing directions past each other 0.1 rad apart: the
+    # pushes must be measured on the unit sphere (a push along the chord then renormalised
+    # would undo itself), and the result must stay on SO(3).
+    from lieswarm.groups import SO3
+
+    group = SO3()
+    tilt = group.exp(np.array([0.0, 0.1, 0.0]))
+    agents = [
+        Agent("a", group, np.eye(3), group.exp(np.array([0.0, 0.0, 1.7]))),
+        Agent("b", group, group.exp(np.array([0.0, 0.0, 1.7])) @ tilt, tilt),
+    ]
+    problem = FormationProblem(agents, 4.0, Formation.complete(["a", "b"], safety_distance=0.6))
+    times = np.linspace(0.0, 4.0, 41)
+    paths = geodesic_guess(problem, times).configurations
+    assert guess_margins(problem, paths)[:, 1:-1].min() < 0
+    repaired = separate_paths(problem, paths, times)
+    assert repaired is not None and guess_margins(problem, repaired)[:, 1:-1].min() > 0
+    for old, new in zip(paths, repaired, strict=True):
+        np.testing.assert_array_equal(new[[0, -1]], old[[0, -1]])
+        np.testing.assert_allclose(new @ new.transpose(0, 2, 1), np.broadcast_to(np.eye(3), new.shape), atol=1e-12)

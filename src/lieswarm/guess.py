@@ -189,6 +189,7 @@ def separate_paths(
         shares = [float(first in movable), float(second in movable)]
         if sum(shares) > 0:
             pairs.append((first, second, float(distance), [share / sum(shares) for share in shares]))
+    on_sphere = [isinstance(agent.group, SO3) for agent in problem.agents]
     for _ in range(sweeps):
         moved = False
         for first, second, distance, (share_first, share_second) in pairs:
@@ -203,6 +204,10 @@ def separate_paths(
                 positions[first][knots[inside]] -= share_first * step
                 positions[second][knots[inside]] += share_second * step
                 moved = True
+            for index in (first, second):
+                if on_sphere[index]:
+                    # Pointing directions stay unit vectors: measure the next gaps on the sphere.
+                    positions[index] /= np.linalg.norm(positions[index], axis=1, keepdims=True)
         if not moved:
             break
     else:
