@@ -274,20 +274,36 @@ class _Printer(StrPrinter):
         coefficient, factors = expression.as_coeff_mul()
         numerator = [f for f in factors if not (f.is_Pow and f.exp.is_negative)]
         denominator = [f.base ** (-f.exp) for f in factors if f.is_Pow and f.exp.is_negative]
-        text = "".join(self._factor(f) for f in sorted(numerator, key=self._key))
+        text = self._juxtapose(sorted(numerator, key=self._key))
         sign = ""
         if coefficient == -1:
             sign = "-"
         elif coefficient != 1:
-            text = self._print(coefficient) + text
+            # 3/2·x, not 3/2x (which reads as 3/(2x)).
+            joint = "·" if text and coefficient.is_Rational and not coefficient.is_Integer else ""
+            text = self._print(coefficient) + joint + text
         if denominator:
-            below = "".join(self._factor(f) for f in sorted(denominator, key=self._key))
+            below = self._juxtapose(sorted(denominator, key=self._key))
             text = f"{text or '1'}/{below if len(denominator) == 1 and not denominator[0].is_Add else '(' + below + ')'}"
         return sign + text
 
     @staticmethod
     def _key(factor):
         return _index_key(factor.base if factor.is_Pow else factor)
+
+    def _juxtapose(self, factors) -> str:
+        """Factors side by side; a middle dot between two configuration symbols (x_a·y_b,
+        r11_a·x_a), whose names would otherwise run together."""
+        def named(factor):
+            base = factor.base if factor.is_Pow else factor
+            return base.is_Symbol and "_" in base.name
+
+        text = ""
+        for index, factor in enumerate(factors):
+            if index and named(factor) and named(factors[index - 1]):
+                text += "·"
+            text += self._factor(factor)
+        return text
 
     def _print_Pow(self, expression):
         if expression.exp.is_Integer and expression.exp > 0:

@@ -264,6 +264,11 @@ def test_so3_pointing_forces_are_written_with_their_barrier_in_rationals():
     assert "." not in text.replace("...", "")
     # Written with the rotation matrices' entries, not quaternion components.
     assert "r11_p0" in text and "qw_" not in text and "with rij_p0 = (R_p0)_ij" in text
+    # Products of configuration symbols are written r11_p0·r13_p0, never run together.
+    import re
+
+    assert "·r" in text and not re.search(r"_p[01]r", text)
+    assert "u¹ = 1/2·μ₁" in text  # a fraction times a symbol, unambiguous
 
 
 @pytest.mark.parametrize("group", [SO3(), SE3()], ids=["SO3", "SE3"])
