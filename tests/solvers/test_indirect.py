@@ -443,3 +443,13 @@ def test_the_certificate_refuses_direct_stages_that_did_not_converge():
     certificate = indirect.certify(problem, conditions, result, solution, coarse, fine)
     assert not certificate.certified
     assert any("direct stage at K did not converge" in failure for failure in certificate.failures)
+
+
+def test_a_richardson_gap_out_of_the_asymptotic_regime_moves_to_finer_grids():
+    # At K = 10 the direct costs of K and 2K are not yet asymptotic (gap 1.8e-4 against 1e-5)
+    # while the continuous solution is right: the pair (K, 2K) moves to (2K, 4K) and certifies.
+    solution = indirect.solve(three_unicycles(), intervals=10)
+    assert solution.certified, solution.certificate.failures
+    assert solution.stats["richardson_intervals"] == [20, 40]
+    assert solution.stages["direct"].intervals == 20 and solution.stages["direct_2K"].intervals == 40
+    assert solution.certificate.direct_indirect_gap <= indirect.CERTIFICATE_TOLERANCES["direct_indirect_gap"]

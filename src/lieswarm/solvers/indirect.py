@@ -553,12 +553,27 @@ def solve(
         fine.message = f"the direct solve at 2K = {2 * intervals} failed: {fine.message}"
         fine.stages = {"direct": coarse}
         return finish(fine, throw)
-    return finish(_refine_and_certify(problem, coarse, fine, started, max_nodes=max_nodes), throw)
+    def finer(previous):
+        return direct.solve(
+            problem, intervals=2 * previous.intervals, solver=solver, tolerance=tolerance, warm_start=previous, callback=callback
+        )
+
+    return finish(_refine_and_certify(problem, coarse, fine, started, max_nodes=max_nodes, finer=finer), throw)
+
+
+#: When the only failing check is the Richardson gap, the direct pair (K, 2K) is replaced by
+#: (2K, 4K), then (4K, 8K), warm-started: stiff barriers (agents that start or pass just outside
+#: their safety distance) keep K = 200 and 400 out of the asymptotic regime while the continuous
+#: solution is already right (a crossing through a gap of parked agents: gap 9.9e-5 at K = 200,
+#: certified with the same J at K = 800).
+RICHARDSON_ESCALATIONS = 2
 
 
 def _refine_and_certify(
-    problem, coarse, fine, started, free=None, fixed=None, fixed_rate=None, max_nodes: int = 200000
+    problem, coarse, fine, started, free=None, fixed=None, fixed_rate=None, max_nodes: int = 200000, finer=None
 ) -> Solution:
+    """The BVP from ``fine`` and its certificate. ``finer(solution) -> Solution`` solves the
+    direct problem on twice the solution's grid, for :data:`RICHARDSON_ESCALATIONS`."""
     from dataclasses import replace
 
     conditions = EulerPoincare(problem, free)
@@ -587,6 +602,24 @@ def _refine_and_certify(
         return np.asarray(fixed_rate(np.atleast_1d(t)), dtype=float).reshape(conditions.n_fixed, -1)
 
     certificate = certify(problem, conditions, result, solution, coarse, fine, fixed_at, fixed_rate_at if fixed_rate else None)
+    escalations = 0
+    refined_s = 0.0
+    while (
+        finer is not None
+        and not certificate.certified
+        and escalations < RICHARDSON_ESCALATIONS
+        and all(failure.startswith("direct_indirect_gap") for failure in certificate.failures)
+    ):
+        escalated = time.perf_counter()
+        finest = finer(fine)
+        refined_s += time.perf_counter() - escalated
+        if not finest.converged:
+            break
+        coarse, fine = fine, finest
+        certificate = certify(problem, conditions, result, solution, coarse, fine, fixed_at, fixed_rate_at if fixed_rate else None)
+        escalations += 1
+    stages = {"direct": coarse, "direct_2K": fine}
+    solution.stats["richardson_intervals"] = [coarse.intervals, fine.intervals]
     solution.certificate = certificate
     solution.stages = stages
     if not certificate.certified:
@@ -597,6 +630,7 @@ def _refine_and_certify(
         "direct_s": coarse.timings.get("total_s", 0.0),
         "direct_2K_s": fine.timings.get("total_s", 0.0),
         "bvp_s": solution.timings.get("bvp_s", 0.0),
+        **({"richardson_escalation_s": refined_s} if escalations else {}),
         "total_s": time.perf_counter() - started,
     }
     solution.stats["nlp_solver"] = coarse.stats.get("nlp_solver")
