@@ -202,3 +202,10 @@ def test_outputs_of_a_failed_prioritized_plan_hold_the_agents_it_planned(tmp_pat
     assert summary["agents_in_solution"] == ["a3"] and summary["windings"] == {}
     rows = (tmp_path / "run" / "trajectory.csv").read_text().splitlines()
     assert len(rows) == 1 + 21 and all(",a3," in row for row in rows[1:])
+
+
+def test_exploring_a_prioritized_solve_from_the_command_line_exits_2(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["solve", str(EXAMPLE), "--method", "prioritized", "--explore", "2", "--out", str(out)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and error[0].startswith("explore: the prioritized method") and not out.exists()

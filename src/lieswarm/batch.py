@@ -59,6 +59,8 @@ def solve_many(
 
     # Invalid input is an error here, before any worker starts, not a failed result later.
     for position, problem in enumerate(problems):
+        if not isinstance(problem, FormationProblem):
+            raise ValueError(f"problems[{position}]: expected a FormationProblem, got {type(problem).__name__}")
         try:
             problem.check()
             check_options(problem, **options)

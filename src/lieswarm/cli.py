@@ -226,6 +226,15 @@ def _command_solve(arguments) -> int:
     solver = arguments.solver or settings.solver
     tolerance = arguments.tolerance or settings.tolerance
     explore = arguments.explore if arguments.explore is not None else settings.explore
+    try:
+        pipeline.check_options(
+            scenario.problem, method=method, explore=explore, intervals=intervals, solver=solver, tolerance=tolerance,
+            priority=list(settings.priority) if settings.priority else None,
+        )
+    except ValueError as error:
+        # e.g. --explore with a scenario whose method is prioritized.
+        sys.stderr.write(f"{error}\n")
+        return EXIT_INVALID
     out = Path(arguments.out) if arguments.out else Path("results") / scenario.name
     problem = _unwritable(out)
     if problem:
@@ -284,6 +293,10 @@ def _command_solve(arguments) -> int:
     if not solution.converged:
         print(f"  {solution.message}")
     written = "summary.json, trajectory.csv, solution.npz" + (", alternatives.json" if solution.exploration else "")
+    if arguments.plot:
+        written += ", trajectories.png, controls.png, separations.png"
+    if arguments.animate:
+        written += ", animation.gif"
     print(f"  wrote {out}/{written}")
     return EXIT_OK if solution.converged and (solution.certificate is None or solution.certified) else EXIT_FAILED
 

@@ -38,7 +38,7 @@ def solve(
     refined and certified. ``priority`` lists agent names in planning order (default: the
     last agent first). The solution's ``timings["total_s"]`` covers building and solving.
     """
-    check_options(problem, method=method, explore=explore, priority=priority)
+    check_options(problem, method=method, explore=explore, priority=priority, intervals=intervals, solver=solver, tolerance=tolerance)
     problem.check()
     # Import the solver modules before the clock starts: the timings cover building and solving.
     from lieswarm import explore as _explore  # noqa: F401
@@ -100,10 +100,19 @@ def solve(
     return solution
 
 
-def check_options(problem: FormationProblem, *, method: str = "indirect", explore=None, priority=None, **_) -> None:
-    """Raise ``ValueError`` naming the option when ``method``, ``explore`` or ``priority`` is invalid."""
+def check_options(
+    problem: FormationProblem, *, method: str = "indirect", explore=None, priority=None, intervals=200,
+    solver="ipopt", tolerance=None, **_,
+) -> None:
+    """Raise ``ValueError`` naming the option when one of :func:`solve`'s options is invalid."""
     if method not in METHODS:
         raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 2:
+        raise ValueError(f"intervals: expected an integer >= 2, got {intervals!r}")
+    if solver not in ("ipopt", "fatrop"):
+        raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
+    if tolerance is not None and not (isinstance(tolerance, (int, float)) and 0 < tolerance < 1):
+        raise ValueError(f"tolerance: expected a number in (0, 1), got {tolerance!r}")
     if explore is not None:
         if isinstance(explore, bool) or not isinstance(explore, (int, np.integer)) or explore < 0:
             raise ValueError(f"explore: expected an integer >= 0 (0: no exploration), got {explore!r}")
