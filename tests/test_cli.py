@@ -209,3 +209,16 @@ def test_exploring_a_prioritized_solve_from_the_command_line_exits_2(tmp_path, c
     assert main(["solve", str(EXAMPLE), "--method", "prioritized", "--explore", "2", "--out", str(out)]) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and error[0].startswith("explore: the prioritized method") and not out.exists()
+
+
+def test_headings_that_look_like_degrees_are_warned_about(tmp_path, capsys):
+    scenario = tmp_path / "degrees.toml"
+    scenario.write_text(
+        'group = "SE2"\nhorizon = 5.0\n'
+        '[[agent]]\nname = "a"\nstart = [0.0, 0.0, 90.0]\ngoal = [3.0, 0.0, 90.0]\n'
+    )
+    assert main(["check", str(scenario)]) == 0
+    out = capsys.readouterr().out
+    assert "warning: agent[0].start: heading 90 rad is more than a full turn" in out and "1.5708 rad" in out
+    assert main(["check", str(EXAMPLE)]) == 0
+    assert "warning" not in capsys.readouterr().out

@@ -130,3 +130,31 @@ def test_the_default_is_never_worse_than_a_single_solve(scenario):
     assert default.converged and single.converged
     assert default.cost <= single.cost * (1 + SAME_COST)
     assert default.exploration.tried <= 9  # 8 side assignments and the plain guess
+
+
+def test_a_class_whose_refinement_fails_gives_way_to_the_next(monkeypatch):
+    # The cheapest coarse class cannot be refined on K (here: made to fail): the answer must be
+    # the next class, refined, and the failed one listed with the reason, not the failure.
+    from lieswarm import explore as exploring
+    from lieswarm.solution import Status
+
+    problem = load_scenario(CROSSING).problem
+    honest = explore(problem, count=6, intervals=40)
+    cheapest = honest.best.classes
+    original = exploring.direct.solve_subset
+
+    def failing_first_class(problem_, **options):
+        solution = original(problem_, **options)
+        if options.get("intervals") == 40 and options.get("warm_start") is not None:
+            from lieswarm.windings import signature
+
+            if signature(problem_, solution) == cheapest:
+                solution.status = Status.COLLIDES_BETWEEN_KNOTS
+        return solution
+
+    monkeypatch.setattr(exploring.direct, "solve_subset", failing_first_class)
+    result = explore(problem, count=6, intervals=40)
+    assert result.best is not None and result.best.solution.converged and result.best.classes != cheapest
+    assert result.best.solution.intervals == 40
+    failed = [item for item in result.optima if item.classes == cheapest]
+    assert failed and "refinement on K=40 failed (collides_between_knots)" in failed[0].note

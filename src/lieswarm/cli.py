@@ -10,6 +10,8 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+import numpy as np
+
 from lieswarm.problem import ProblemError
 from lieswarm.scenario import Scenario, ScenarioError, load_scenario
 
@@ -107,6 +109,24 @@ def _report_invalid(error: ScenarioError) -> int:
     return EXIT_INVALID
 
 
+def _pose_warnings(scenario: Scenario) -> list[str]:
+    """Poses that are valid but look like a common slip: SE(2) headings in degrees. (A scalar-last
+    quaternion cannot be told from a legitimate one: [0, 0, 0, 1] is a half turn about z.)"""
+    warnings = []
+    labels = scenario.problem.agents[0].group.pose_labels
+    for index, (start, goal) in enumerate(scenario.agent_poses):
+        for key, pose in (("start", start), ("goal", goal)):
+            values = np.asarray(pose, dtype=float)
+            if "theta" in labels:
+                heading = float(values[labels.index("theta")])
+                if abs(heading) > 2 * np.pi:
+                    warnings.append(
+                        f"agent[{index}].{key}: heading {heading:g} rad is more than a full turn; headings are in "
+                        f"radians (if {heading:g} was meant in degrees, it is {np.radians(heading):.6g} rad)"
+                    )
+    return warnings
+
+
 def summarize(scenario: Scenario) -> str:
     """The text ``lieswarm check`` prints."""
     problem = scenario.problem
@@ -141,6 +161,7 @@ def summarize(scenario: Scenario) -> str:
         lines.append("    the general Euler-Poincaré form μ' = ad*_u μ + F is used instead")
     if not agent.bracket_generating:
         lines.append("  warning: the actuated directions do not generate the algebra; some goals are unreachable")
+    lines.extend(f"  warning: {text}" for text in _pose_warnings(scenario))
     settings = scenario.solver
     lines.append(f"  solver: method {settings.method}, intervals {settings.intervals}, NLP solver {settings.solver}")
     return "\n".join(lines)
@@ -220,6 +241,8 @@ def _command_solve(arguments) -> int:
     from lieswarm import pipeline
 
     scenario = _load(arguments)
+    for text in _pose_warnings(scenario):
+        sys.stderr.write(f"warning: {text}\n")
     settings = scenario.solver
     method = arguments.method or settings.method
     intervals = arguments.intervals or settings.intervals

@@ -451,6 +451,11 @@ def explore(
                 callback=callback,
             )
             if not solution.converged:
+                # A class that cannot be refined is not the cheapest answer: the next class
+                # takes its place (and is compared with the margin and mirror images instead).
+                kept.pop()
+                optimum.note = f"its refinement on K={intervals} failed ({solution.status.value})"
+                unrefined.append(optimum)
                 continue
             if refine_within is not None and len(kept) == 1:
                 shift = abs(solution.cost - optimum.cost) / max(abs(solution.cost), 1e-300)
