@@ -29,6 +29,18 @@ _SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
 _DOT = "\u0307"
 
 
+#: Agent names go into \mathrm{...}: LaTeX's special characters are escaped there.
+_LATEX_ESCAPES = {
+    "\\": r"\backslash{}", "_": r"\_", "&": r"\text{\&}", "%": r"\%", "#": r"\#", "$": r"\$",
+    "{": r"\{", "}": r"\}", "^": r"\hat{}", "~": r"\sim{}", " ": r"\ ",
+}
+
+
+def _latex_text(name: str) -> str:
+    """``name`` safe inside ``\\mathrm{}`` (LaTeX and matplotlib's mathtext)."""
+    return "".join(_LATEX_ESCAPES.get(character, character) for character in name)
+
+
 def _rational(value: float):
     return sympy.nsimplify(float(value), rational=True, tolerance=1e-12)
 
@@ -194,16 +206,16 @@ def derive(problem: FormationProblem, index: int) -> AgentEquations:
             definitions[symbol] = sympy.Add(*nonzero, evaluate=False) if len(nonzero) > 1 else nonzero[0]
     for symbol in margin_definitions:
         first, second = symbol.name.removeprefix("φ_").split(",")
-        latex[symbol] = f"\\varphi_{{\\mathrm{{{first}}},\\mathrm{{{second}}}}}"
+        latex[symbol] = f"\\varphi_{{\\mathrm{{{_latex_text(first)}}},\\mathrm{{{_latex_text(second)}}}}}"
     owners = set()
     for name in {str(s) for expression in list(definitions.values()) + list(margin_definitions.values()) for s in expression.free_symbols}:
         if name.startswith(("theta_", "x_", "y_", "z_", "q")) and "_" in name:
             label, owner = name.split("_", 1)
             base = {"theta": "\\theta"}.get(label, label)
-            latex[sympy.Symbol(name, real=True)] = f"{base}_{{\\mathrm{{{owner}}}}}"
+            latex[sympy.Symbol(name, real=True)] = f"{base}_{{\\mathrm{{{_latex_text(owner)}}}}}"
         elif re.fullmatch(r"r[1-3][1-3]_.+", name):
             label, owner = name.split("_", 1)
-            latex[sympy.Symbol(name, real=True)] = f"r^{{\\mathrm{{{owner}}}}}_{{{label[1:]}}}"
+            latex[sympy.Symbol(name, real=True)] = f"r^{{\\mathrm{{{_latex_text(owner)}}}}}_{{{label[1:]}}}"
             owners.add(owner)
     symbol_notes = [
         f"rij_{owner} = (R_{owner})_ij, the rotation matrix of agent {owner} (its columns are the body axes in world axes)"

@@ -453,3 +453,31 @@ def test_a_richardson_gap_out_of_the_asymptotic_regime_moves_to_finer_grids():
     assert solution.stats["richardson_intervals"] == [20, 40]
     assert solution.stages["direct"].intervals == 20 and solution.stages["direct_2K"].intervals == 40
     assert solution.certificate.direct_indirect_gap <= indirect.CERTIFICATE_TOLERANCES["direct_indirect_gap"]
+
+
+def test_latex_escapes_agent_names():
+    # Names are free text: LaTeX's special characters must not leak into the formulas.
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.mathtext import MathTextParser
+
+    names = ["car_1", "b&c", "x^2 #1", "50%{ok}"]
+    agents = [Agent(name, SE2(), np.array([3.0 * k, 0.0, 0.0]), np.array([3.0 * k, 2.0, 0.0])) for k, name in enumerate(names)]
+    problem = FormationProblem(agents, 2.0, Formation.complete(names))
+    parser = MathTextParser("path")
+    rendered = equations.latex_equations(problem)
+    assert any(r"\mathrm{car\_1}" in line for line in rendered)
+    for line in rendered:
+        assert "#" not in line.replace(r"\#", "") and "%" not in line.replace(r"\%", "")
+        parser.parse(f"${line}$")
+
+
+def test_prioritized_agents_move_their_richardson_pair_to_finer_grids_too():
+    # At K = 10 the later agents' direct costs, which see the planned agents at their knots,
+    # are pre-asymptotic: each agent's pair moves to finer grids as needed, and all certify.
+    solution = prioritized.solve(three_unicycles(), intervals=10)
+    assert solution.certified, solution.certificate.failures
+    grids = [stage.stats["richardson_intervals"] for stage in solution.stages.values()]
+    assert [10, 20] in grids and any(pair[0] > 10 for pair in grids)
+    assert solution.stats["nlp_solver"] == "ipopt"

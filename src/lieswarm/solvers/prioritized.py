@@ -231,9 +231,17 @@ def solve(
             failed = coarse if not coarse.converged else fine
             failed.message = f"planning agent {name!r} failed: {failed.message} (the result holds this agent's last iterate only)"
             return finish(failed, throw)
+        def finer(previous, sub=sub, position=position, knots=knots, name=name):
+            # The Richardson pair on twice the grid, the planned agents sampled at its knots.
+            count = 2 * previous.intervals
+            return direct.solve_subset(
+                sub, free=[position], fixed_configurations=knots(count), intervals=count, solver=solver,
+                tolerance=tolerance, warm_start=previous, callback=callback, stage=f"prioritized:{name}",
+            )
+
         agent_solution = indirect._refine_and_certify(
             sub, coarse, fine, started, free=[position], fixed=fixed if others else None,
-            fixed_rate=fixed_rate if others else None,
+            fixed_rate=fixed_rate if others else None, finer=finer,
         )
         stages[f"agent:{name}"] = agent_solution
         if agent_solution.interpolant is None:
@@ -312,6 +320,7 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
         certificate=worst,
         stats={
             "order": [problem.agents[index].name for index in order],
+            "nlp_solver": next(iter(stages.values())).stats.get("nlp_solver") if stages else None,
             "agent_costs": {name: stage.cost for name, stage in stages.items()},
             "safety_distance": max(
                 (float(getattr(item.potential, "safety_distance", 0.0)) for item in problem.barrier_interactions), default=0.0
