@@ -72,3 +72,25 @@ def near_miss(offset: float = 0.2) -> FormationProblem:
         Agent("b", SE2(), np.array([3.0, -offset, np.pi]), np.array([-3.0, -offset, np.pi])),
     ]
     return FormationProblem(agents, 6.0, Formation.complete(["a", "b"], safety_distance=1.0))
+
+
+def spring_class(power: int = 2):
+    """A fresh ``Spring`` potential class, ½ k (|p_i - p_j|² - L²)^power (the docs' example for
+    power 2). Each call makes a new class of the same name, as a notebook cell run again would."""
+    from dataclasses import dataclass
+
+    from lieswarm import PairPotential
+    from lieswarm.backend import namespace_of
+
+    @dataclass(frozen=True)
+    class Spring(PairPotential):
+        rest_length: float
+        stiffness: float = 1.0
+        parameter_fields = ("rest_length", "stiffness")
+
+        def value(self, g_i, g_j, group_i, group_j):
+            xp = namespace_of(g_i, g_j)
+            delta = group_i.position(g_i) - group_j.position(g_j)
+            return 0.5 * self.stiffness * (xp.sum_squares(delta) - self.rest_length**2) ** power
+
+    return Spring

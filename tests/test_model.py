@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import casadi
 import networkx as nx
 import numpy as np
 import pytest
 import sympy
+from helpers import spring_class
 
-from lieswarm import Agent, CollisionBarrier, Formation, FormationProblem, PairPotential, ProblemError
-from lieswarm.backend import namespace_of
+from lieswarm import Agent, CollisionBarrier, Formation, FormationProblem, ProblemError
 from lieswarm.groups import SE2, SE3, SO3
 
 
@@ -104,16 +102,7 @@ def test_validate_reports_infeasible_boundaries():
     assert "closer than the safety distance 1" in issues[0].message
 
 
-@dataclass(frozen=True)
-class Spring(PairPotential):
-    rest_length: float
-    stiffness: float = 1.0
-    parameter_fields = ("rest_length", "stiffness")
-
-    def value(self, g_i, g_j, group_i, group_j):
-        xp = namespace_of(g_i, g_j)
-        delta = group_i.position(g_i) - group_j.position(g_j)
-        return 0.5 * self.stiffness * (xp.sum_squares(delta) - self.rest_length**2) ** 2
+Spring = spring_class()
 
 
 @pytest.mark.parametrize("potential", [CollisionBarrier(1.0, 2.0), Spring(1.5, 3.0)])

@@ -12,7 +12,7 @@ import numpy as np
 
 from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution
-from lieswarm.solvers._common import ProgressCallback
+from lieswarm.solvers._common import ProgressCallback, check_grid_and_solver
 
 __all__ = ["METHODS", "check_options", "solve", "write_outputs"]
 
@@ -93,7 +93,7 @@ def solve(
 
         order = None
         if priority is not None:
-            order = [problem.index(name) for name in priority]
+            order = list(priority)
         solution = prioritized.solve(problem, order=order, **options)
     solution.timings["wall_s"] = time.perf_counter() - started
     solution.exploration = exploration
@@ -107,12 +107,7 @@ def check_options(
     """Raise ``ValueError`` naming the option when one of :func:`solve`'s options is invalid."""
     if method not in METHODS:
         raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 2:
-        raise ValueError(f"intervals: expected an integer >= 2, got {intervals!r}")
-    if solver not in ("ipopt", "fatrop"):
-        raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
-    if tolerance is not None and not (isinstance(tolerance, (int, float)) and 0 < tolerance < 1):
-        raise ValueError(f"tolerance: expected a number in (0, 1), got {tolerance!r}")
+    check_grid_and_solver(intervals, solver, tolerance)
     if explore is not None:
         if isinstance(explore, bool) or not isinstance(explore, (int, np.integer)) or explore < 0:
             raise ValueError(f"explore: expected an integer >= 0 (0: no exploration), got {explore!r}")
@@ -122,12 +117,9 @@ def check_options(
                 "use method='direct' or 'indirect' to explore, or explore=0"
             )
     if priority is not None:
-        names = list(problem.names)
-        unknown = [name for name in priority if name not in names]
-        if unknown:
-            raise ValueError(f"priority: names unknown agent {unknown[0]!r}; agents are {names}")
-        if sorted(priority) != sorted(names):
-            raise ValueError(f"priority: expected every agent exactly once, got {list(priority)}")
+        from lieswarm.solvers.prioritized import planning_order
+
+        planning_order(problem, priority, field="priority")
 
 
 def _strict(value):

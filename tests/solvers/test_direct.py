@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi
 import numpy as np
 import pytest
-from helpers import near_miss
+from helpers import near_miss, spring_class
 from scenarios import circle_swap, free_unicycle, three_unicycles
 
 from lieswarm import Agent, Formation, FormationProblem
@@ -329,26 +329,6 @@ def test_a_warm_start_from_another_group_is_rejected():
         direct.solve(turning, intervals=10, warm_start=planar)
 
 
-def _named_alike(power):
-    from dataclasses import dataclass
-
-    from lieswarm import PairPotential
-    from lieswarm.backend import namespace_of
-
-    @dataclass(frozen=True)
-    class Spring(PairPotential):
-        rest_length: float
-        stiffness: float = 1.0
-        parameter_fields = ("rest_length", "stiffness")
-
-        def value(self, g_i, g_j, group_i, group_j):
-            xp = namespace_of(g_i, g_j)
-            delta = group_i.position(g_i) - group_j.position(g_j)
-            return 0.5 * self.stiffness * (xp.sum_squares(delta) - self.rest_length**2) ** power
-
-    return Spring
-
-
 def test_potentials_named_alike_do_not_share_a_built_solver():
     # A potential class redefined (a notebook cell run again with another formula) has the same
     # name and fields: the cached solver of the first must not serve the second.
@@ -360,7 +340,7 @@ def test_potentials_named_alike_do_not_share_a_built_solver():
         edges = [("a", "b", (CollisionBarrier(1.0), spring(1.5, 0.5)))]
         return FormationProblem(agents, 5.0, Formation.from_edges(["a", "b"], edges))
 
-    quadratic, quartic = problem(_named_alike(2)), problem(_named_alike(4))
+    quadratic, quartic = problem(spring_class(2)), problem(spring_class(4))
     first = direct.solve(quadratic, intervals=40)
     second = direct.solve(quartic, intervals=40)
     direct.clear_cache()

@@ -28,6 +28,17 @@ class IterationInfo:
 ProgressCallback = Callable[[IterationInfo], None]
 
 
+def check_grid_and_solver(intervals, solver: str, tolerance) -> None:
+    """Raise ``ValueError`` naming ``intervals``, ``solver`` or ``tolerance`` when invalid
+    (``tolerance=None``: the solver's default)."""
+    if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 2:
+        raise ValueError(f"intervals: expected an integer >= 2, got {intervals!r}")
+    if solver not in ("ipopt", "fatrop"):
+        raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
+    if tolerance is not None and not (isinstance(tolerance, (int, float, np.floating)) and tolerance > 0):
+        raise ValueError(f"tolerance: expected a positive number, got {tolerance!r}")
+
+
 def separation_report(
     problem: FormationProblem,
     times: np.ndarray,

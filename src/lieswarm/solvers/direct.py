@@ -34,6 +34,7 @@ from lieswarm.solvers._common import (
     ProgressCallback,
     StateLayout,
     boundary_residual_of,
+    check_grid_and_solver,
     finish,
     poses_of,
     separation_report,
@@ -1000,12 +1001,7 @@ def solve_subset(
     distance between two knots ends as ``collides_between_knots`` (off for intermediate
     coarse solves, whose warm starts are repaired instead).
     """
-    if not isinstance(intervals, (int, np.integer)) or intervals < 2:
-        raise ValueError(f"intervals: expected an integer >= 2, got {intervals!r}")
-    if solver not in ("ipopt", "fatrop"):
-        raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
-    if not tolerance > 0:
-        raise ValueError(f"tolerance: expected a positive number, got {tolerance!r}")
+    check_grid_and_solver(intervals, solver, tolerance)
     if pair_rows not in ("auto", "all", "near"):
         raise ValueError(f"pair_rows: expected 'auto', 'all' or 'near', got {pair_rows!r}")
     if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 0:

@@ -48,22 +48,23 @@ def default_order(problem: FormationProblem) -> list[int]:
     return list(range(problem.size - 1, -1, -1))
 
 
-def _order(problem: FormationProblem, order) -> list[int]:
-    """The planning order as agent indices, from indices or names (default: the last agent first)."""
+def planning_order(problem: FormationProblem, order, field: str = "order") -> list[int]:
+    """The planning order as agent indices, from indices or names (default: the last agent
+    first); ``ValueError`` naming ``field`` when it is not a permutation of the agents."""
     if order is None:
         return default_order(problem)
     indices = []
     for entry in order:
         if isinstance(entry, str):
             if entry not in problem.names:
-                raise ValueError(f"order: names unknown agent {entry!r}; agents are {problem.names}")
+                raise ValueError(f"{field}: names unknown agent {entry!r}; agents are {problem.names}")
             indices.append(problem.index(entry))
         elif isinstance(entry, (int, np.integer)) and not isinstance(entry, bool):
             indices.append(int(entry))
         else:
-            raise ValueError(f"order: expected agent indices or names, got {list(order)}")
+            raise ValueError(f"{field}: expected agent indices or names, got {list(order)}")
     if sorted(indices) != list(range(problem.size)):
-        raise ValueError(f"order: expected a permutation of 0..{problem.size - 1} (or of the names), got {list(order)}")
+        raise ValueError(f"{field}: expected every agent exactly once (indices 0..{problem.size - 1} or names), got {list(order)}")
     return indices
 
 
@@ -82,7 +83,7 @@ def plan(
     list is in planning order. Planning stops at the first agent whose solve fails (its
     failed solution is the last entry).
     """
-    order = _order(problem, order)
+    order = planning_order(problem, order)
     planned: list[int] = []
     plans: list[Solution] = []
     for index in order:
@@ -193,7 +194,7 @@ def solve(
 
     problem.check()
     started = time.perf_counter()
-    order = _order(problem, order)
+    order = planning_order(problem, order)
     planned: list[int] = []
     refined: dict[int, Solution] = {}
     stages: dict[str, Solution] = {}
