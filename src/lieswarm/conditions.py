@@ -147,6 +147,12 @@ class EulerPoincare:
             "ep_hamiltonian", [y, fixed], [kinetic - potential, kinetic, potential], ["y", "fixed"], ["H", "kinetic", "V"]
         )
         self.controls_function = casadi.Function("ep_controls", [y], [casadi.vertcat(*controls)], ["y"], ["u"])
+        # u = M⁻¹ μ|𝔯 is linear in y: its matrix, taken once from the same expression, turns
+        # every later evaluation into one matrix product.
+        controls_jacobian = casadi.jacobian(casadi.vertcat(*controls), y)
+        self._controls_matrix = (
+            None if casadi.depends_on(controls_jacobian, y) else np.array(casadi.DM(casadi.evalf(controls_jacobian)))
+        )
         self.forces_function = casadi.Function("ep_forces", [y, fixed], [casadi.vertcat(*forces)], ["y", "fixed"], ["F"])
         # ∂V/∂t through the given agents' motion: H = sum C - V then obeys dH/dt = -∂V/∂t.
         fixed_rate = casadi.SX.sym("fixed_rate", self.n_fixed)
@@ -222,7 +228,10 @@ class EulerPoincare:
 
     def controls(self, y: np.ndarray) -> list[np.ndarray]:
         """Per free agent, controls ``(m_points, m_i)``."""
-        stacked = np.asarray(self._mapped("controls", self.controls_function, y.shape[1])(y))
+        if self._controls_matrix is not None:
+            stacked = self._controls_matrix @ y
+        else:
+            stacked = np.asarray(self._mapped("controls", self.controls_function, y.shape[1])(y))
         result, offset = [], 0
         for agent in self.layout.agents:
             result.append(stacked[offset : offset + agent.control_dimension].T)

@@ -68,8 +68,10 @@ BC_TOLERANCE = 1e-11
 # below the tolerance: the mesh is coarsened there). The nodes equidistribute that density. The
 # safety factor 0.2 keeps the cost within 1e-10 (relative) of a 1e-9 solve and the Hamiltonian
 # drift below 1e-9 on the example and at N = 10 (0.5 gave 3e-10 and 3e-9 on the example;
-# measured, see benchmarks/RESULTS.md).
-FIRST_ROUND_NODES = 100
+# measured, see benchmarks/RESULTS.md). 50 first-round nodes: on 37 problems (the optima
+# benchmark's 30 crossings, the N = 6 and 10 swaps, every example) rounds on 50 and even on 25
+# knots all converged and predicted the same meshes (within 1-2 %) as rounds on 100.
+FIRST_ROUND_NODES = 50
 MESH_ORDER = 3
 MESH_SAFETY = 0.2
 
@@ -391,9 +393,10 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
         for position, matrices in enumerate(conditions.fixed_layout_matrices(fixed_dense)):
             everyone[conditions.fixed[position]] = matrices
     pairs = sorted({(item.first, item.second) for item in conditions.interactions})
-    hamiltonian, _, _ = conditions.hamiltonian(y_dense, fixed_dense)
-    # About 400 samples of H for the diagnostics, the last instant included.
+    # About 400 samples of H for the diagnostics, the last instant included (the certificate
+    # evaluates its drift on the whole dense sample itself).
     samples = np.unique(np.concatenate([np.arange(0, len(dense), max(len(dense) // 400, 1)), [len(dense) - 1]]))
+    hamiltonian, _, _ = conditions.hamiltonian(y_dense[:, samples], None if fixed_dense is None else fixed_dense[:, samples])
     return Solution(
         method="indirect",
         agent_names=[agent.name for agent in agents],
@@ -420,7 +423,7 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
             "bvp_message": str(result.message),
             "mesh_nodes": int(len(mesh)),
             "bvp_max_rms_residual": float(np.max(result.rms_residuals)) if len(result.rms_residuals) else 0.0,
-            "hamiltonian": hamiltonian[samples].tolist(),
+            "hamiltonian": hamiltonian.tolist(),
             "hamiltonian_times": dense[samples].tolist(),
             "safety_distance": max(
                 (float(getattr(item.potential, "safety_distance", 0.0)) for item in conditions.barriers), default=0.0
