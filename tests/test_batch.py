@@ -38,7 +38,7 @@ def test_solve_many_rejects_invalid_input_before_any_worker_starts():
         solve_many([three_unicycles(), too_close], workers=1, method="direct", intervals=20)
     with pytest.raises(ValueError, match=r"problems\[0\]: method: expected one of"):
         solve_many([three_unicycles()], workers=1, method="bogus")
-    with pytest.raises(ValueError, match=r"problems\[0\]: intervals: expected an integer >= 2"):
+    with pytest.raises(ValueError, match=r"problems\[0\]: intervals: expected an integer from 2"):
         solve_many([three_unicycles()], workers=1, method="direct", intervals=1)
     with pytest.raises(ValueError, match=r"problems\[1\]: expected a FormationProblem, got str"):
         solve_many([three_unicycles(), "not a problem"], workers=1)

@@ -102,6 +102,13 @@ def test_validate_reports_infeasible_boundaries():
     assert "closer than the safety distance 1" in issues[0].message
 
 
+def test_a_safety_distance_whose_square_overflows_is_an_issue_not_an_overflow():
+    agents = [unicycle("a", [0, 0, 0], [4, 0, 0]), unicycle("b", [0, 1e201, 0], [4, 1e201, 0])]
+    problem = FormationProblem(agents, 5.0, Formation.complete(["a", "b"], safety_distance=1e200))
+    issues = problem.validate()
+    assert len(issues) == 1 and "safety_distance: expected a number below 1e+150" in issues[0].message
+
+
 Spring = spring_class()
 
 

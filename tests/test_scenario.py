@@ -588,6 +588,7 @@ MALFORMED = [
     ("solver-nlp-solver", se2(("intervals = 200", 'intervals = 200\nsolver = "snopt"')), "solver.solver", ["'ipopt' or 'fatrop'"], 1),
     ("solver-intervals-too-few", se2(("intervals = 200", "intervals = 1")), "solver.intervals", [">= 2", "got 1"], 1),
     ("solver-intervals-float", se2(("intervals = 200", "intervals = 20.5")), "solver.intervals", ["expected an integer", "20.5"], 1),
+    ("solver-intervals-too-many", se2(("intervals = 200", "intervals = 1000000000")), "solver.intervals", ["<= 100000", "1000000000"], 1),
     ("solver-explore-negative", se2(("intervals = 200", "intervals = 200\nexplore = -1")), "solver.explore", [">= 0"], 1),
     ("solver-tolerance-one", se2(("intervals = 200", "intervals = 200\ntolerance = 1.0")), "solver.tolerance", ["< 1"], 1),
     ("solver-priority-not-permutation", se2(("intervals = 200", 'intervals = 200\npriority = ["a3", "a2", "a2"]')),

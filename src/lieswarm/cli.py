@@ -297,9 +297,13 @@ def _command_solve(arguments) -> int:
     verdict = ""
     if solution.certificate is not None:
         verdict = solution.certificate.verdict()
+    separation = f"min separation {solution.smallest_separation:.6g}"
+    along = summary.get("min_separation_along_motion")
+    if along is not None and along < solution.smallest_separation:
+        separation += f" at the knots, {along:.6g} between them"
     print(
         f"{scenario.name}: {method}, K={intervals}: {solution.status.value}; J = {solution.cost:.12g}; "
-        f"min separation {solution.smallest_separation:.6g}; {summary['solve_time_s']:.3f} s"
+        f"{separation}; {summary['solve_time_s']:.3f} s"
     )
     if verdict:
         print(verdict)

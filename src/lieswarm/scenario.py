@@ -23,6 +23,7 @@ from lieswarm.formation import Formation
 from lieswarm.groups import group_by_name
 from lieswarm.potentials import CollisionBarrier
 from lieswarm.problem import FormationProblem
+from lieswarm.solvers._common import MAX_INTERVALS
 
 __all__ = [
     "Scenario",
@@ -74,7 +75,7 @@ class _EdgeTable(_Table):
 
 class _SolverTable(_Table):
     method: Literal["direct", "indirect", "prioritized"] = "indirect"
-    intervals: Annotated[int, Field(ge=2)] = 200
+    intervals: Annotated[int, Field(ge=2, le=MAX_INTERVALS)] = 200
     solver: Literal["ipopt", "fatrop"] = "ipopt"
     priority: list[str] | None = None
     explore: Annotated[int, Field(ge=0)] | None = None
@@ -197,6 +198,8 @@ def _pydantic_message(error: dict) -> str:
         return f"expected a number >= {context.get('ge')}, got {_describe(given)}"
     if kind == "less_than":
         return f"expected a number < {context.get('lt')}, got {_describe(given)}"
+    if kind == "less_than_equal":
+        return f"expected a number <= {context.get('le')}, got {_describe(given)}"
     if kind == "too_short":
         count = context.get("min_length")
         found = len(given) if isinstance(given, (list, tuple, str)) else 0

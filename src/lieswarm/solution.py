@@ -134,15 +134,26 @@ class Certificate:
     def certified(self) -> bool:
         return not self.failures
 
+    #: Figures that are +inf when no pair has a barrier: null in JSON, like summary.json's
+    #: top-level ``min_separation``.
+    _UNBOUNDED = ("min_separation", "min_margin")
+
     def to_dict(self, strict: bool = True) -> dict[str, Any]:
         data = {item.name: getattr(self, item.name) for item in fields(self)}
         data["certified"] = self.certified
+        for name in self._UNBOUNDED:
+            if data[name] == float("inf"):
+                data[name] = None
         return _jsonable(data, strict)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Certificate:
         names = {item.name for item in fields(cls)}
-        return cls(**{key: _float_or_value(value) for key, value in data.items() if key in names})
+        values = {key: _float_or_value(value) for key, value in data.items() if key in names}
+        for name in cls._UNBOUNDED:
+            if name in values and values[name] is None:
+                values[name] = float("inf")
+        return cls(**values)
 
     def verdict(self) -> str:
         if self.certified:
@@ -342,6 +353,11 @@ class Solution:
             "iterations": self.iterations,
             "timings": self.timings,
         }
+        along = self.stats.get("min_separation_along_motion")
+        if along:
+            # Direct solutions: the knots' figures above, and the motion between them (sampled).
+            data["min_separation_along_motion"] = min(entry["distance"] for entry in along.values())
+            data["pair_min_separation_along_motion"] = along
         if self.certificate is not None:
             data["certificate"] = self.certificate.to_dict()
         return _jsonable(data)

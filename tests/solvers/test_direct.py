@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import casadi
 import numpy as np
 import pytest
@@ -289,7 +291,36 @@ def test_a_pair_that_jumps_through_itself_between_knots_is_not_converged():
     solution = direct.solve(problem, intervals=60)
     assert solution.status is Status.COLLIDES_BETWEEN_KNOTS and not solution.converged
     assert solution.smallest_separation > 1.0  # what the knots alone show
-    assert "pair a-b comes 0.3 apart" in solution.message and "more intervals" in solution.message
+    assert re.search(r"pair a-b comes 0\.3\d* apart", solution.message) and "more intervals" in solution.message
+
+
+def test_the_motion_between_knots_reports_its_own_minimum_separation():
+    # Two head-on unicycles 0.3 apart laterally with a weak barrier, on a coarse grid: the
+    # closest approach falls between two knots. The figure along g_k exp(s h u_k) must be
+    # below the knots' one and match a dense evaluation of the same arcs (8 samples per
+    # interval resolve the minimum of a smooth distance to O((h/8)²) of the pass's curvature).
+    agents = [
+        Agent("a", SE2(), np.array([-3.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0])),
+        Agent("b", SE2(), np.array([3.0, 0.3, np.pi]), np.array([-3.0, 0.3, np.pi])),
+    ]
+    problem = FormationProblem(agents, 10.0, Formation.complete(["a", "b"], safety_distance=1.0, sigma=1e-2))
+    solution = direct.solve(problem, intervals=20)
+    assert solution.converged
+    summary = solution.summary()
+    along = summary["min_separation_along_motion"]
+    h = solution.times[1] - solution.times[0]
+    fractions = np.linspace(0.0, 1.0, 201)
+    paths = []
+    for position, agent in enumerate(problem.agents):
+        twists = h * solution.controls[position] @ agent.actuation_matrix.T
+        paths.append(np.array([
+            (solution.configurations[position][k] @ np.asarray(agent.group.exp(s * twists[k]), dtype=float))[:2, 2]
+            for k in range(solution.intervals) for s in fractions
+        ]))
+    dense = float(np.min(np.linalg.norm(paths[0] - paths[1], axis=1)))
+    assert along < summary["min_separation"] - 1e-3
+    assert dense - 1e-12 <= along <= dense + 2e-3
+    assert summary["pair_min_separation_along_motion"]["a-b"]["distance"] == along
 
 
 def test_an_error_in_the_progress_callback_reaches_the_caller(capfd):

@@ -27,12 +27,16 @@ class IterationInfo:
 
 ProgressCallback = Callable[[IterationInfo], None]
 
+#: The finest grid accepted. The direct cost converges at O(h²) (theory §6): K = 1e5 is already
+#: about 1e-8 of the example's K = 200 error; finer grids only exhaust memory.
+MAX_INTERVALS = 100_000
+
 
 def check_grid_and_solver(intervals, solver: str, tolerance) -> None:
     """Raise ``ValueError`` naming ``intervals``, ``solver`` or ``tolerance`` when invalid
     (``tolerance=None``: the solver's default)."""
-    if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 2:
-        raise ValueError(f"intervals: expected an integer >= 2, got {intervals!r}")
+    if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or not 2 <= intervals <= MAX_INTERVALS:
+        raise ValueError(f"intervals: expected an integer from 2 to {MAX_INTERVALS}, got {intervals!r}")
     if solver not in ("ipopt", "fatrop"):
         raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
     if tolerance is not None and not (isinstance(tolerance, (int, float, np.floating)) and tolerance > 0):

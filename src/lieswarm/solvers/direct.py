@@ -1111,18 +1111,26 @@ def _check_between_knots(problem, solution, free, fixed, fixed_configurations) -
         sampled[index] = batch(problem.agents[index].group).interpolate(
             np.repeat(path[:-1], len(fractions), axis=0), np.repeat(path[1:], len(fractions), axis=0), np.tile(fractions, count)
         )
+    moments = np.repeat(times[:-1], len(fractions)) + np.tile(fractions, count) * h
+    # The knots' report (summary.json's min_separation, as issue 3 defines it) and the motion's
+    # own minimum over knots and these samples, which can be smaller.
+    along = dict(solution.min_separation)
+    for label, entry in separation_report(problem, moments, sampled, sorted({(item.first, item.second) for item in barriers})).items():
+        if label not in along or entry["distance"] < along[label]["distance"]:
+            along[label] = entry
+    solution.stats["min_separation_along_motion"] = along
     margins = _margins(problem, barriers, sampled)
     if not margins.size or float(margins.min()) > 0:
         return
     row, column = np.unravel_index(int(np.argmin(margins)), margins.shape)
     item = barriers[row]
-    moment = float(np.repeat(times[:-1], len(fractions))[column] + np.tile(fractions, count)[column] * h)
+    moment = float(moments[column])
     distance = problem.separation([path[column] for path in sampled], item.first, item.second)
     safety = float(getattr(item.potential, "safety_distance", 0.0))
     solution.status = Status.COLLIDES_BETWEEN_KNOTS
     solution.message = (
         f"{Status.COLLIDES_BETWEEN_KNOTS.message} (pair {problem.pair_label(item.first, item.second)} comes "
-        f"{distance:.3g} apart at t = {moment:.4g}, inside its safety distance {safety:g})"
+        f"{distance:.6g} apart at t = {moment:.4g}, inside its safety distance {safety:g})"
     )
 
 
