@@ -158,3 +158,33 @@ def test_a_class_whose_refinement_fails_gives_way_to_the_next(monkeypatch):
     assert result.best.solution.intervals == 40
     failed = [item for item in result.optima if item.classes == cheapest]
     assert failed and "refinement on K=40 failed (collides_between_knots)" in failed[0].note
+
+
+def test_the_default_answer_of_pointing_agents_is_mirror_symmetric():
+    # The SO(3) example and its mirror image (y -> -y: quaternions (w, x, y, z) -> (w, -x, y, -z))
+    # have the same optima. The default exploration must reach the same cost on both: it did
+    # not while pass-left/pass-right detours were planar only (every 3-D side assignment gave
+    # the same guess, and the mirror landed 1.4 % higher).
+    original = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_pointers_so3.toml").problem
+    flip = np.array([1.0, -1.0, 1.0, -1.0])
+    mirrored = original.with_agents([
+        Agent(agent.name, SO3(), flip * agent.start_pose, flip * agent.goal_pose, sigma=agent.sigma)
+        for agent in original.agents
+    ])
+    costs = [pipeline.solve(problem, method="direct", intervals=60).cost for problem in (original, mirrored)]
+    assert abs(costs[0] - costs[1]) <= SAME_COST * costs[0]
+
+
+def test_guesses_that_meet_another_agent_are_replaced_not_counted():
+    # A symmetric five-agent swap (all geodesics meet at the centre): --explore 12 used to seed
+    # with side assignments whose detours met another agent, skip them all, and report
+    # "6 guesses, 0 converged". Every counted guess is now a solve.
+    agents = []
+    for index in range(5):
+        angle = 2 * np.pi * index / 5
+        start, goal = 3.0 * np.array([np.cos(angle), np.sin(angle)]), -3.0 * np.array([np.cos(angle), np.sin(angle)])
+        agents.append(Agent(f"r{index}", SE2(), np.array([*start, angle + np.pi]), np.array([*goal, angle + np.pi])))
+    problem = FormationProblem(agents, 10.0, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+    exploration = explore(problem, count=12, intervals=40)
+    assert exploration.tried >= 6 and exploration.converged == exploration.tried
+    assert len(exploration.optima) >= 3

@@ -129,3 +129,53 @@ def test_pointing_directions_on_so3_are_pushed_apart_on_the_sphere():
     for old, new in zip(paths, repaired, strict=True):
         np.testing.assert_array_equal(new[[0, -1]], old[[0, -1]])
         np.testing.assert_allclose(new @ new.transpose(0, 2, 1), np.broadcast_to(np.eye(3), new.shape), atol=1e-12)
+
+
+def _swap_on_circle(group, count: int, radius: float):
+    """``count`` agents equally spaced on a circle, each going to the antipode (all meet at the centre)."""
+    from lieswarm.groups import SE3
+
+    agents = []
+    for index in range(count):
+        angle = 2 * np.pi * index / count
+        start, goal = radius * np.array([np.cos(angle), np.sin(angle)]), -radius * np.array([np.cos(angle), np.sin(angle)])
+        if group == "SE3":
+            heading = np.array([np.cos((angle + np.pi) / 2), 0.0, 0.0, np.sin((angle + np.pi) / 2)])
+            agents.append(Agent(f"a{index}", SE3(), np.concatenate([start, [0.0], heading]), np.concatenate([goal, [0.0], heading])))
+        else:
+            agents.append(Agent(f"a{index}", SE2(), np.array([*start, angle + np.pi]), np.array([*goal, angle + np.pi])))
+    return FormationProblem(agents, 10.0, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+
+
+def test_detours_that_lack_knots_on_a_coarse_grid_are_planned_on_a_finer_one():
+    # Five agents crossing the centre together: on 12 intervals the last agent planned cannot
+    # weave past the others with moves of half a safety distance per knot, and used to keep
+    # its geodesic (coincident with the first agent at the centre). Planned on a finer grid
+    # and taken at the 13 knots, every pass-left/pass-right pattern gives a guess inside the
+    # barriers' domain.
+    from lieswarm.explore import conflicting_pairs, side_patterns
+    from lieswarm.guess import detour_guess
+
+    problem = _swap_on_circle("SE2", 5, 3.0)
+    times = np.linspace(0.0, problem.horizon, 13)
+    patterns = side_patterns(conflicting_pairs(problem, times), 8, np.random.default_rng(0))
+    for pattern in patterns:
+        guess = detour_guess(problem, times, pair_sides=pattern)
+        assert guess_margins(problem, guess.configurations)[:, 1:-1].min() > 0
+        assert len(guess.configurations[0]) == len(times)
+
+
+def test_pass_left_and_pass_right_give_the_two_winding_classes_in_3d():
+    # SE(3) bodies crossing in the x-y plane: the requested side of the pair (measured in its
+    # winding plane, lieswarm.windings.winding_plane) decides the class, as in 2-D.
+    from lieswarm.guess import detour_guess
+    from lieswarm.windings import signature_of
+
+    problem = _swap_on_circle("SE3", 2, 3.0)
+    times = np.linspace(0.0, problem.horizon, 31)
+    classes = set()
+    for side in (+1, -1):
+        guess = detour_guess(problem, times, pair_sides={(0, 1): side})
+        assert guess_margins(problem, guess.configurations)[:, 1:-1].min() > 0
+        classes.add(signature_of(problem, guess.configurations))
+    assert len(classes) == 2

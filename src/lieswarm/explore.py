@@ -55,6 +55,8 @@ __all__ = ["Exploration", "Optimum", "default_exploration", "explore", "explorat
 
 #: Seed of the random guesses (the table is the same on every run).
 SEED = 20261214
+#: Random guesses drawn per place left in the budget before giving up (some meet an agent).
+RANDOM_TRIES = 4
 
 #: The built-in exploration refines only classes whose coarse cost is within 2% of the best:
 #: the coarse grid's O(h²) cost error is alike across classes, and it is what keeps the
@@ -255,6 +257,12 @@ def exploration_guesses(
     pairs = conflicting_pairs(problem, times)
     guesses: list[Guess] = []
     seen: set[tuple[int, ...]] = set()
+
+    def inside(guess: Guess) -> bool:
+        # A guess that meets another agent (e.g. a detour that found no way around agents
+        # crossing one point together) cannot start a solve: the next guess takes its place.
+        return _inside(problem, guess)
+
     budget = count if len(pairs) >= 2 and 2 ** len(pairs) >= count else (max(count - 2, 1) if count >= 4 else count)
     orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
     for pattern in side_patterns(pairs, budget, rng):
@@ -267,6 +275,8 @@ def exploration_guesses(
         for order in orders[:2]:
             guess = detour_guess(problem, times, order=order, pair_sides=pattern)
             guess.description = f"detour sides {label}"
+            if not inside(guess):
+                continue
             key = signature_of(problem, guess.configurations)
             if key not in seen:
                 seen.add(key)
@@ -277,7 +287,7 @@ def exploration_guesses(
     if len(guesses) < count:
         plain = plain if plain is not None else plain_guess(problem, times)
         key = signature_of(problem, plain.configurations)
-        if key not in seen:
+        if key not in seen and inside(plain):
             seen.add(key)
             guesses.append(plain)
     for direction in (+1, -1):
@@ -285,7 +295,7 @@ def exploration_guesses(
             guess = roundabout_guess(problem, times, direction, 0.7)
             guess.description = f"roundabout {'+' if direction > 0 else '-'}"
             key = signature_of(problem, guess.configurations)
-            if key not in seen or len(pairs) < 2:
+            if (key not in seen or len(pairs) < 2) and inside(guess):
                 seen.add(key)
                 guesses.append(guess)
     if builtin:
@@ -302,10 +312,19 @@ def exploration_guesses(
                 names = ",".join(problem.agents[index].name for index in used)
                 guesses.append(Guess(combined.configurations, f"prioritized(order={names})"))
     number = 1
-    while len(guesses) < count:
-        guesses.append(_random_guess(problem, times, rng, number))
+    # Random guesses fill the rest; a few tries per place, since some may meet another agent.
+    while len(guesses) < count and number <= RANDOM_TRIES * count:
+        guess = _random_guess(problem, times, rng, number)
+        if inside(guess):
+            guesses.append(guess)
         number += 1
     return guesses[:count]
+
+
+def _inside(problem: FormationProblem, guess: Guess) -> bool:
+    """Whether every pair stays inside its barrier's domain between start and goal."""
+    margins = guess_margins(problem, guess.configurations)[:, 1:-1]
+    return not margins.size or float(margins.min()) > 0
 
 
 def _rank(optimum: Optimum) -> tuple:
@@ -368,11 +387,11 @@ def explore(
 
     def attempt(guess):
         nonlocal converged, tried
+        if not _inside(problem, guess):
+            # Not a solve: a guess that meets another agent is skipped, uncounted.
+            return None
         tried += 1
         attempted.append(guess.description)
-        margins = guess_margins(problem, guess.configurations)[:, 1:-1]
-        if margins.size and margins.min() <= 0:
-            return None
         solution = direct.solve_subset(
             problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance, callback=callback,
             stage=f"explore K={coarse}", between_knots=intervals == coarse,

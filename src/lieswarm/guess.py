@@ -22,6 +22,7 @@ import numpy as np
 from lieswarm.groups import SE2, SE3, SO3, MatrixLieGroup
 from lieswarm.groups._batch import batch
 from lieswarm.problem import FormationProblem
+from lieswarm.windings import winding_plane
 
 __all__ = ["Guess", "conflicting_pairs", "detour_guess", "geodesic_guess", "guess_margins", "roundabout_guess", "separate_paths"]
 
@@ -316,12 +317,13 @@ def _clear_agent(
     replace when two agents with nearly parallel paths swap sides. Ties go to
     ``default_side``. Returns the new positions, or the old ones when nothing is feasible.
 
-    An entry of ``others`` may carry a third element, a side ``±1`` (planar paths): while the
-    other path is near, the relative path ``Δ = p_other − p`` must pass the origin on that
-    side (the sign of ``Δv × Δ``, with ``Δv`` the relative velocity of the base paths at
-    their closest approach). The two signs are the pair's two winding classes: this is how
-    guesses of every pass-left/pass-right combination are made. Sides that cannot all be met
-    are dropped.
+    An entry of ``others`` may carry a third element, a side ``±1``, and a fourth, the pair's
+    winding plane ``(2, dim)`` (:func:`lieswarm.windings.winding_plane`; default the plane of
+    planar paths): while the other path is near, the relative path ``Δ = p_other − p``
+    projected on that plane must pass the origin on that side (the sign of ``Δv × Δ``, with
+    ``Δv`` the relative velocity of the base paths at their closest approach). The two signs
+    are the pair's two winding classes: this is how guesses of every pass-left/pass-right
+    combination are made, in 3-D as in 2-D. Sides that cannot all be met are dropped.
     """
     if not others:
         return positions
@@ -373,12 +375,15 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
                 + rest[:, None, None]
             )
             feasible &= gaps >= (_required_clearance(times, distance) ** 2)[:, None, None]
-            if side and positions.shape[1] == 2:
+            if side:
                 # The class of the pair is the side of the origin that the relative path
-                # Δ(t) = p_other - p passes: the sign of Δv × Δ near the closest approach.
+                # Δ(t) = p_other - p passes in the pair's winding plane (lieswarm.windings:
+                # the plane itself in 2-D, x-y for SE(3), normal to the mean pointing for
+                # SO(3)): the sign of Δv × Δ there, near the closest approach.
+                plane = entry[3] if len(entry) > 3 else np.eye(positions.shape[1])[:2]
                 distance_k = np.linalg.norm(relative, axis=1)
                 closest = int(np.clip(np.argmin(distance_k), 1, count - 2))
-                drift = (relative[closest + 1] - relative[closest - 1]) / (times[closest + 1] - times[closest - 1])
+                drift = plane @ (relative[closest + 1] - relative[closest - 1]) / (times[closest + 1] - times[closest - 1])
                 if np.linalg.norm(drift) > 1e-6:
                     near = distance_k < 2.0 * CLEARANCE * distance
                     near[0] = near[-1] = False
@@ -387,9 +392,9 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
                         return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
 
                     value = (
-                        cross2(drift, relative)[:, None, None]
-                        - along[None, :, None] * cross2(drift, tangents)[:, None, None]
-                        - cross[None, None, :] * cross2(drift, normals)[:, None, None]
+                        cross2(drift, relative @ plane.T)[:, None, None]
+                        - along[None, :, None] * cross2(drift, tangents @ plane.T)[:, None, None]
+                        - cross[None, None, :] * cross2(drift, normals @ plane.T)[:, None, None]
                     )
                     feasible &= ~(near[:, None, None] & (side * value < 0))
         centre = (along_offsets // 2, cross_offsets // 2)
@@ -521,7 +526,61 @@ def detour_guess(
     pair_sides
         ``{(i, j): ±1}`` for pairs ``i < j``: when the later-planned agent of the pair is
         planned, it must pass the other on that side (see :func:`_clear_agent`).
+
+    On grids coarser than :data:`PLANNING_INTERVALS`, where a detour that meets another
+    agent may only lack knots (moves between knots are limited to half a safety distance),
+    the detours are planned again on a grid refined to at least that many intervals and
+    taken at the given knots.
     """
+    guess = _planned_detours(problem, times, order, sides, base, fixed, pair_sides)
+    intervals = len(times) - 1
+    if 0 < intervals < PLANNING_INTERVALS and not _inside_domain(problem, guess.configurations):
+        factor = -(-PLANNING_INTERVALS // intervals)
+        fine_times = _refined_times(times, factor)
+        fine = _planned_detours(
+            problem, fine_times, order, sides,
+            None if base is None else Guess(_refined_paths(problem, base.configurations, factor), base.description),
+            None if not fixed else dict(zip(fixed, _refined_paths(problem, [fixed[i] for i in fixed], factor, list(fixed)), strict=True)),
+            pair_sides,
+        )
+        taken = [path[::factor] for path in fine.configurations]
+        if _inside_domain(problem, taken):
+            return Guess(taken, guess.description)
+    return guess
+
+
+#: Detours that meet another agent on a coarser grid are planned again on one this fine.
+PLANNING_INTERVALS = 40
+
+
+def _inside_domain(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> bool:
+    margins = guess_margins(problem, configurations)[:, 1:-1]
+    return not margins.size or float(margins.min()) > 0
+
+
+def _refined_times(times: np.ndarray, factor: int) -> np.ndarray:
+    fractions = np.arange(factor) / factor
+    inner = (times[:-1, None] + np.diff(times)[:, None] * fractions[None, :]).ravel()
+    return np.concatenate([inner, times[-1:]])
+
+
+def _refined_paths(problem: FormationProblem, paths, factor: int, indices: Sequence[int] | None = None) -> list[np.ndarray]:
+    """Paths ``(M, N, N)`` with ``factor - 1`` group-geodesic points inserted in every interval."""
+    indices = range(len(paths)) if indices is None else indices
+    result = []
+    fractions = np.arange(factor) / factor
+    for index, path in zip(indices, paths, strict=True):
+        path = np.asarray(path)
+        count = len(path) - 1
+        inner = batch(problem.agents[index].group).interpolate(
+            np.repeat(path[:-1], factor, axis=0), np.repeat(path[1:], factor, axis=0), np.tile(fractions, count)
+        )
+        result.append(np.concatenate([inner, path[-1:]]))
+    return result
+
+
+def _planned_detours(problem, times, order, sides, base, fixed, pair_sides) -> Guess:
+    """:func:`detour_guess` on the grid ``times`` as given."""
     pair_sides = dict(pair_sides or {})
     base = base or geodesic_guess(problem, times)
     fixed = dict(fixed or {})
@@ -542,8 +601,14 @@ def detour_guess(
         if positions[index] is None:
             placed.append(index)
             continue
+        group = problem.agents[index].group
         others = [
-            (planned[other], distances[tuple(sorted((index, other)))], pair_sides.get(tuple(sorted((index, other))), 0))
+            (
+                planned[other],
+                distances[tuple(sorted((index, other)))],
+                pair_sides.get(tuple(sorted((index, other))), 0),
+                winding_plane(group, problem.agents[other].group, positions[index], planned[other]),
+            )
             for other in placed
             if tuple(sorted((index, other))) in distances and planned[other] is not None
         ]

@@ -19,22 +19,23 @@ import numpy as np
 from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution
 
-__all__ = ["pair_windings", "signature", "signature_of", "winding_classes"]
+__all__ = ["pair_windings", "signature", "signature_of", "winding_classes", "winding_plane"]
 
 # Boundary relative vectors at (numerically) opposite directions: w₀ is then taken as +½, so
 # that "pass left" (w = +½) and "pass right" (w = −½) land in classes 0 and −1.
 _HALF_TURN_TOLERANCE = 1e-9
 
 
-def _planar(problem: FormationProblem, first: int, second: int, configurations: Sequence[np.ndarray]) -> np.ndarray:
-    """The relative vector ``p_j − p_i`` in the plane used for the winding, ``(M, 2)``."""
-    group_i = problem.agents[first].group
-    group_j = problem.agents[second].group
-    p_i = group_i.positions(configurations[first])
-    p_j = group_j.positions(configurations[second])
-    relative = p_j - p_i
-    if relative.shape[1] == 2:
-        return relative
+def winding_plane(group_i, group_j, p_i: np.ndarray, p_j: np.ndarray) -> np.ndarray:
+    """The ``(2, dim)`` projection onto the plane in which the pair's winding is measured.
+
+    The identity for planar positions; for two SO(3) pointing agents an orthonormal frame of
+    the plane normal to their mean pointing direction over ``p_i``, ``p_j`` ``(M, 3)``; the
+    x-y plane otherwise (SE(3)).
+    """
+    dimension = p_i.shape[1]
+    if dimension == 2:
+        return np.eye(2)
     if group_i.name == "SO3" and group_j.name == "SO3":
         axis = np.mean(p_i + p_j, axis=0)
         if np.linalg.norm(axis) < 1e-9:
@@ -45,8 +46,17 @@ def _planar(problem: FormationProblem, first: int, second: int, configurations: 
         e1 = np.cross(axis, helper)
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(axis, e1)
-        return np.stack([relative @ e1, relative @ e2], axis=1)
-    return relative[:, :2]
+        return np.stack([e1, e2])
+    return np.eye(dimension)[:2]
+
+
+def _planar(problem: FormationProblem, first: int, second: int, configurations: Sequence[np.ndarray]) -> np.ndarray:
+    """The relative vector ``p_j − p_i`` in the plane used for the winding, ``(M, 2)``."""
+    group_i = problem.agents[first].group
+    group_j = problem.agents[second].group
+    p_i = group_i.positions(configurations[first])
+    p_j = group_j.positions(configurations[second])
+    return (p_j - p_i) @ winding_plane(group_i, group_j, p_i, p_j).T
 
 
 def _turns(relative: np.ndarray) -> float:
