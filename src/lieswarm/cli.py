@@ -160,7 +160,18 @@ def summarize(scenario: Scenario) -> str:
         lines.append("  splitting: does not hold (" + "; ".join(splitting.failures) + ")")
         lines.append("    the general Euler-Poincaré form μ' = ad*_u μ + F is used instead")
     if not agent.bracket_generating:
-        lines.append("  warning: the actuated directions do not generate the algebra; some goals are unreachable")
+        dimension = agent.reachable_directions.shape[0]
+        unreachable = [item.name for item in problem.agents if not item.goal_reachable()]
+        if unreachable:
+            lines.append(
+                f"  warning: the actuated directions generate only {dimension} of {group.dimension} directions; "
+                f"the goals of {', '.join(unreachable)} are not reachable from their starts"
+            )
+        else:
+            lines.append(
+                f"  note: the actuated directions generate {dimension} of {group.dimension} directions; every goal "
+                "lies in the subgroup they reach"
+            )
     lines.extend(f"  warning: {text}" for text in _pose_warnings(scenario))
     settings = scenario.solver
     lines.append(f"  solver: method {settings.method}, intervals {settings.intervals}, NLP solver {settings.solver}")

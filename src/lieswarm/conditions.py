@@ -170,10 +170,22 @@ class EulerPoincare:
             group = self.problem.agents[index].group
             residual.append(ya[self.state_slices[position]] - start[self.layout.state_slices[position]])
         for position, index in enumerate(self.free):
-            group = self.problem.agents[index].group
+            agent = self.problem.agents[index]
+            group = agent.group
             g_end = self.layout.matrix(position, self._as_layout_state(position, yb[self.state_slices[position]]))
             g_goal = self.layout.matrix(position, goal)
-            residual.append(group.log(group.between(g_goal, g_end)))
+            error = group.log(group.between(g_goal, g_end))
+            if agent.bracket_generating:
+                residual.append(error)
+            else:
+                # The motion stays in g(0)·exp(𝔥), 𝔥 the algebra the actuated directions
+                # generate: the goal error has r = dim 𝔥 independent rows, B log(...) = 0. The
+                # costate's part off 𝔥, C μ, drives nothing (⟨μ, [u, η]⟩ for u, η ∈ 𝔥 only
+                # involves μ on 𝔥), so its other n - r rows fix that gauge: C μ(0) = 0.
+                inside = agent.reachable_directions
+                outside = np.linalg.svd(inside, full_matrices=True)[2][inside.shape[0]:]
+                residual.append(casadi.mtimes(casadi.DM(inside), error))
+                residual.append(casadi.mtimes(casadi.DM(outside), ya[self.costate_slices[position]]))
         residual.append(ya[self.cost_index])
         residual = casadi.vertcat(*residual)
         self.bc_function = casadi.Function(

@@ -481,3 +481,34 @@ def test_prioritized_agents_move_their_richardson_pair_to_finer_grids_too():
     grids = [stage.stats["richardson_intervals"] for stage in solution.stages.values()]
     assert [10, 20] in grids and any(pair[0] > 10 for pair in grids)
     assert solution.stats["nlp_solver"] == "ipopt"
+
+
+@pytest.mark.parametrize(
+    ("group", "actuated", "start_a", "goal_a", "start_b", "goal_b"),
+    [
+        (SE3(), [3, 4, 5], [-3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+         [3.0, 0.3, 0.2, 1.0, 0.0, 0.0, 0.0], [-3.0, 0.3, 0.2, 1.0, 0.0, 0.0, 0.0]),
+        (SE2(), [1, 2], [-3.0, 0.0, 0.4], [3.0, 0.0, 0.4], [3.0, 0.3, -1.0], [-3.0, 0.3, -1.0]),
+    ],
+    ids=["se3-point-masses", "se2-holonomic"],
+)
+def test_agents_whose_controls_cannot_turn_them_are_certified(group, actuated, start_a, goal_a, start_b, goal_b):
+    # Translation-only actuation: the attitude never changes, so three (one) of the goal rows
+    # are met by every motion and the costate's rotation part drives nothing. The BVP keeps the
+    # goal rows in the generated algebra and fixes that gauge (C μ(0) = 0); it used to be
+    # singular on every such problem.
+    agents = [
+        Agent("a", group, np.array(start_a), np.array(goal_a), actuated=actuated),
+        Agent("b", group, np.array(start_b), np.array(goal_b), actuated=actuated),
+    ]
+    assert not agents[0].bracket_generating and all(agent.goal_reachable() for agent in agents)
+    problem = FormationProblem(agents, 5.0, Formation.complete(["a", "b"], safety_distance=1.0))
+    solution = indirect.solve(problem, intervals=60)
+    assert solution.certified, solution.certificate.failures if solution.certificate else solution.message
+    # Point masses: the free straight-line energy ½ L²/T per agent is a lower bound.
+    assert solution.cost > 2 * 0.5 * 6.0**2 / 5.0
+
+
+def test_a_goal_off_the_generated_subgroup_is_unreachable():
+    agent = Agent("t", SE3(), np.array([0, 0, 0, 1, 0, 0, 0.0]), np.array([1, 2, 3, 0, 1, 0, 0.0]), actuated=[3, 4, 5])
+    assert agent.reachable_directions.shape == (3, 6) and not agent.goal_reachable()
