@@ -129,6 +129,9 @@ class Certificate:
     min_margin: float
     tolerances: dict[str, float]
     failures: list[str] = field(default_factory=list)
+    #: The direct grids ``[K, 2K]`` of ``direct_cost`` and the Richardson extrapolation (finer
+    #: than the requested K when the gap alone failed there and the pair moved on).
+    direct_intervals: list[int] | None = None
 
     @property
     def certified(self) -> bool:

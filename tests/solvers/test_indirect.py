@@ -37,6 +37,7 @@ def test_example_is_certified(example):
     _, solution = example
     assert solution.converged and solution.certified, solution.message
     certificate = solution.certificate
+    assert certificate.direct_intervals == [200, 400]
     assert certificate.hamiltonian_drift <= HAMILTONIAN_TOLERANCE
     assert certificate.boundary_residual <= 1e-8
     assert certificate.min_separation > 1.0

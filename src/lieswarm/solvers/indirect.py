@@ -501,6 +501,7 @@ def certify(
         min_margin=min_margin,
         tolerances=dict(CERTIFICATE_TOLERANCES),
         failures=failures,
+        direct_intervals=[int(coarse.intervals), int(fine.intervals)],
     )
 
 
