@@ -188,3 +188,17 @@ def test_guesses_that_meet_another_agent_are_replaced_not_counted():
     exploration = explore(problem, count=12, intervals=40)
     assert exploration.tried >= 6 and exploration.converged == exploration.tried
     assert len(exploration.optima) >= 3
+
+
+def test_the_winding_of_bodies_stacked_above_each_other_is_undefined():
+    # Same x and y at start and goal: the x-y projection of their relative vector vanishes,
+    # so it has no direction to turn (it used to come out as +0.25 in one place and 0 in another).
+    from lieswarm.groups import SE3
+
+    lo = Agent("lo", SE3(), np.array([0, 0, 0, 1, 0, 0, 0.0]), np.array([0, 0, 3, 1, 0, 0, 0.0]), actuated=[0, 1, 2, 3, 4, 5])
+    hi = Agent("hi", SE3(), np.array([0, 0, 3, 1, 0, 0, 0.0]), np.array([0, 0, 0, 1, 0, 0, 0.0]), actuated=[0, 1, 2, 3, 4, 5])
+    problem = FormationProblem([lo, hi], 6.0, Formation.complete(["lo", "hi"], safety_distance=1.0))
+    solution = direct.solve(problem, intervals=30)
+    assert solution.converged
+    assert np.isnan(pair_windings(problem, solution)["lo-hi"])
+    assert winding_classes(problem, solution) == {"lo-hi": 0}

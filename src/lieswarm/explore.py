@@ -91,7 +91,7 @@ class Optimum:
     def to_dict(self) -> dict:
         return {
             "cost": self.solution.cost,
-            "windings": self.windings,
+            "windings": {label: None if np.isnan(value) else value for label, value in self.windings.items()},
             "classes": list(self.classes),
             "status": self.solution.status.value,
             "intervals": self.solution.intervals,
@@ -127,7 +127,7 @@ class Exploration:
                     lines.append(f"  not refined: costs on the coarse grid (K={optimum.solution.intervals}), "
                                  "comparable only among themselves")
                 refined_intervals = None
-            windings = " ".join(f"{value:+.2f}" for value in optimum.windings.values())
+            windings = " ".join("  n/a" if np.isnan(value) else f"{value:+.2f}" for value in optimum.windings.values())
             lines.append(
                 f"{rank:>4}  {optimum.cost:16.10g}  {optimum.solution.intervals:>4}  "
                 f"{optimum.solution.status.value:<14} {windings:<27} {optimum.guess}"

@@ -156,7 +156,8 @@ def write_outputs(
     if problem is not None:
         from lieswarm.windings import pair_windings, winding_classes
 
-        summary["windings"] = pair_windings(problem, solution)
+        # Undefined windings (NaN) are null.
+        summary["windings"] = {label: None if np.isnan(value) else value for label, value in pair_windings(problem, solution).items()}
         summary["winding_classes"] = winding_classes(problem, solution)
     if exploration is not None:
         summary["exploration"] = {

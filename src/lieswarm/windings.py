@@ -72,25 +72,41 @@ def _boundary_turn(relative: np.ndarray) -> float:
     return float(angle)
 
 
+#: A projected relative vector shorter than this fraction of the pair's distance has no
+#: direction to speak of (e.g. SE(3) bodies stacked above each other): the winding is undefined.
+_DEGENERATE_PROJECTION = 1e-6
+
+
 def _relatives(problem: FormationProblem, configurations: Sequence[np.ndarray]):
-    """``("a-b", relative vector (M, 2))`` for every interacting pair with positions."""
+    """``("a-b", relative vector (M, 2) or None)`` for every interacting pair with positions;
+    None where the projection on the winding plane degenerates somewhere."""
     for first, second in problem.pairs:
         if problem.agents[first].group.position_dimension == 0:
             continue
         label = problem.pair_label(first, second)
-        yield label, _planar(problem, first, second, configurations)
+        relative = _planar(problem, first, second, configurations)
+        group_i, group_j = problem.agents[first].group, problem.agents[second].group
+        distance = np.linalg.norm(group_j.positions(configurations[second]) - group_i.positions(configurations[first]), axis=1)
+        if np.any(np.linalg.norm(relative, axis=1) <= _DEGENERATE_PROJECTION * distance):
+            relative = None
+        yield label, relative
 
 
 def _classes(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> dict[str, int]:
+    # An undefined winding has a single class, 0.
     return {
-        label: int(round(_turns(relative) - _boundary_turn(relative)))
+        label: 0 if relative is None else int(round(_turns(relative) - _boundary_turn(relative)))
         for label, relative in _relatives(problem, configurations)
     }
 
 
 def pair_windings(problem: FormationProblem, solution: Solution) -> dict[str, float]:
-    """The winding (turns) of every interacting pair, keyed ``"a-b"``."""
-    return {label: _turns(relative) for label, relative in _relatives(problem, _full_configurations(problem, solution))}
+    """The winding (turns) of every interacting pair, keyed ``"a-b"``; NaN where it is undefined
+    (the pair's relative vector vanishes on its winding plane somewhere)."""
+    return {
+        label: float("nan") if relative is None else _turns(relative)
+        for label, relative in _relatives(problem, _full_configurations(problem, solution))
+    }
 
 
 def winding_classes(problem: FormationProblem, solution: Solution) -> dict[str, int]:
