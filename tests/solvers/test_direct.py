@@ -403,3 +403,35 @@ def test_a_colliding_guess_is_pushed_apart_before_the_solve():
     assert solution.converged, solution.message
     assert "pairs pushed apart" in solution.stats["guess"]
     assert solution.smallest_separation > 1.0
+
+
+def _with_parked(problem, where):
+    agents = list(problem.agents) + [Agent("parked", SE2(), np.array(where), np.array(where))]
+    return FormationProblem(agents, problem.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+
+
+@pytest.mark.parametrize("heading", [0.0, 0.3, 2.356])
+def test_a_parked_agent_far_away_is_held_at_rest_and_changes_nothing(heading):
+    # A unicycle at rest 1400 d away: its barrier adds under 1e-5 to J, but a sideways force
+    # on an agent at rest leaves its multipliers free, and IPOPT used to drift for 150-650
+    # iterations into another optimum (J = 27.4 or 56 instead of 10.46), depending only on its
+    # heading. It is held at rest (its forces could gain < IDLE_GAIN) and changes nothing.
+    base = three_unicycles()
+    problem = _with_parked(base, [1000.0, 1000.0, heading])
+    alone = direct.solve(base, intervals=60)
+    solution = direct.solve(problem, intervals=60)
+    assert solution.converged and solution.stats["idle_agents"] == ["parked"]
+    assert solution.energies["parked"] == 0.0
+    assert abs(solution.cost - alone.cost) < 1e-5 * alone.cost
+    assert solution.iterations <= 3 * alone.iterations
+
+
+def test_idle_agents_are_those_at_rest_with_weak_forces():
+    base = three_unicycles()
+    problem = _with_parked(base, [1000.0, 1000.0, 0.3])
+    times = np.linspace(0.0, problem.horizon, 31)
+    guess = direct.default_guess(problem, times)
+    assert direct.idle_agents(problem, range(problem.size), guess.configurations, [], times) == [3]
+    near = _with_parked(base, [0.0, 2.0, 0.3])  # parked by the team's path: strong forces
+    guess = direct.default_guess(near, times)
+    assert direct.idle_agents(near, range(near.size), guess.configurations, [], times) == []

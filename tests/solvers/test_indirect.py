@@ -513,3 +513,34 @@ def test_agents_whose_controls_cannot_turn_them_are_certified(group, actuated, s
 def test_a_goal_off_the_generated_subgroup_is_unreachable():
     agent = Agent("t", SE3(), np.array([0, 0, 0, 1, 0, 0, 0.0]), np.array([1, 2, 3, 0, 1, 0, 0.0]), actuated=[3, 4, 5])
     assert agent.reachable_directions.shape == (3, 6) and not agent.goal_reachable()
+
+
+def test_a_parked_agent_far_away_is_held_at_rest_in_the_certificate_too():
+    # The collocation of a unicycle at rest under a sideways force is nearly singular (its
+    # mesh grew until scipy's LU ran out of memory): the idle agent is held at rest as a given
+    # motion of the others, and the weak interactions among held agents are integrated into J.
+    base = three_unicycles()
+    agents = list(base.agents) + [Agent("parked", SE2(), np.array([1000.0, 1000.0, 0.3]), np.array([1000.0, 1000.0, 0.3]))]
+    problem = FormationProblem(agents, base.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+    solution = indirect.solve(problem, intervals=60)
+    alone = indirect.solve(base, intervals=60)
+    assert solution.certified, solution.certificate.failures
+    assert solution.stats["resting_agents"] == ["parked"]
+    assert abs(solution.cost - alone.cost) < 1e-5 * alone.cost
+
+
+def test_the_cost_of_interactions_among_held_agents_is_in_j():
+    # Two agents parked far from a moving one and 250 d from each other: both idle, and their
+    # pair's potential, constant in time, is part of J (T·V = 3.2e-5 here, 2.8e-5 of J: a J
+    # without it would fail the certificate's direct/indirect gap of 1e-5), though neither takes
+    # part in the boundary-value problem.
+    mover = Agent("m", SE2(), np.array([0.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0]))
+    first = Agent("p", SE2(), np.array([500.0, 0.0, 0.0]), np.array([500.0, 0.0, 0.0]))
+    second = Agent("q", SE2(), np.array([500.0, 250.0, 1.0]), np.array([500.0, 250.0, 1.0]))
+    problem = FormationProblem([mover, first, second], 4.0, Formation.complete(["m", "p", "q"], safety_distance=1.0))
+    solution = indirect.solve(problem, intervals=40)
+    assert sorted(solution.stats["resting_agents"]) == ["p", "q"]
+    assert solution.certified, solution.certificate.failures
+    held = 4.0 * 1.0 / (2 * (250.0**2 - 1.0))
+    assert held < solution.potential < 2 * held
+    assert abs(solution.energies["m"] - 0.5 * 9.0 / 4.0) < 1e-6

@@ -1000,16 +1000,247 @@ def solve_subset(
     ``between_knots``: a converged solution whose motion brings a pair inside its safety
     distance between two knots ends as ``collides_between_knots`` (off for intermediate
     coarse solves, whose warm starts are repaired instead).
+
+    Idle agents (start = goal, and every force on them along the starting trajectory so weak
+    that following it would gain less than :data:`IDLE_GAIN`, see :func:`idle_agents`) are
+    held at rest: an underactuated agent at rest is a degenerate point of the NLP (a unicycle
+    has no first-order motion sideways, so a sideways force leaves its multipliers free), and
+    IPOPT could drift there for hundreds of iterations into another optimum. They enter the
+    solve as given motions and are put back with zero controls (``stats["idle_agents"]``); the
+    forces are checked again along the solution, and the agents are solved with the others
+    when they have grown.
     """
+    check_grid_and_solver(intervals, solver, tolerance)
+    if guess is not None and not isinstance(guess, Guess):
+        raise ValueError(
+            f"guess: expected a lieswarm.guess.Guess (e.g. detour_guess(problem, times)), got {type(guess).__name__}"
+        )
+    free = tuple(range(problem.size)) if free is None else tuple(free)
+    options = dict(
+        intervals=intervals, solver=solver, tolerance=tolerance, max_iterations=max_iterations, callback=callback,
+        throw=throw, derivatives=derivatives, pair_rows=pair_rows, solver_options=solver_options, stage=stage,
+        between_knots=between_knots,
+    )
+    fixed = [index for index in range(problem.size) if index not in free]
+    if len(fixed_configurations) != len(fixed):
+        raise ValueError(f"fixed_configurations: expected {len(fixed)} paths (the agents not in free), got {len(fixed_configurations)}")
+    times = np.linspace(0.0, problem.horizon, int(intervals) + 1)
+    if warm_start is not None:
+        if warm_start.agent_names != [problem.agents[index].name for index in free]:
+            reference = None  # _solve_moving names the mismatch
+        else:
+            reference = resample_configurations([problem.agents[index] for index in free], warm_start, times)
+    elif guess is not None:
+        reference = list(guess.configurations)
+    else:
+        full = default_guess(problem, times, list(free), fixed_configurations)
+        guess = Guess([full.configurations[index] for index in free], full.description)
+        reference = list(guess.configurations)
+    if reference is not None and any(np.shape(path)[0] != len(times) for path in [*reference, *fixed_configurations]):
+        reference = None  # _solve_moving names the mismatch
+    idle = idle_agents(problem, free, reference, fixed_configurations, times) if reference is not None else []
+    if pair_rows == "auto" and reference is not None and _has_distant_pair(problem, free, reference, fixed_configurations):
+        # Rows φ ≥ ε of a pair that stays far apart carry slacks of order its distance² (4e6
+        # at 2000 d): IPOPT's steps and barrier updates then turn erratic. Rows only where
+        # pairs come near (re-solved should one come closer without a row), as for big teams.
+        options["pair_rows"] = "near"
+    if not idle:
+        return _solve_moving(problem, free=free, fixed_configurations=fixed_configurations, guess=guess, warm_start=warm_start, **options)
+    moving = tuple(index for index in free if index not in idle)
+    rest = {index: np.repeat(problem.agents[index].start[None], len(times), axis=0) for index in idle}
+    held = sorted(fixed + idle)
+    given = dict(zip(fixed, fixed_configurations, strict=True)) | rest
+    started = time.perf_counter()
+    if moving:
+        positions = [free.index(index) for index in moving]
+        sub_guess = None if guess is None else Guess([guess.configurations[position] for position in positions], guess.description)
+        sub_warm = None if warm_start is None else _restricted(warm_start, positions)
+        part = _solve_moving(
+            problem, free=moving, fixed_configurations=[given[index] for index in held], guess=sub_guess,
+            warm_start=sub_warm, **options,
+        )
+    else:
+        part = None
+    solution = _with_idle(problem, part, free, idle, given, times, stage, started)
+    if solution.converged and moving:
+        everyone = [given.get(index) for index in range(problem.size)]
+        for index, path in zip(free, solution.configurations, strict=True):
+            everyone[index] = path
+        if idle_agents(problem, free, [everyone[index] for index in free], fixed_configurations, times) != idle:
+            # The others' motion brought stronger forces: solve every agent, from this answer.
+            again = _solve_moving(problem, free=free, fixed_configurations=fixed_configurations, warm_start=solution, **options)
+            again.iterations += solution.iterations
+            return again
+    return finish(solution, throw)
+
+
+#: A pair whose distance stays above this many safety distances in the starting trajectory
+#: makes :func:`solve_subset` give inequality rows only to the pair-knots that come near.
+DISTANT_FACTOR = 20.0
+
+
+def _has_distant_pair(problem, free, free_configurations, fixed_configurations) -> bool:
+    fixed = [index for index in range(problem.size) if index not in free]
+    everyone = _merge(problem, tuple(free), list(free_configurations), tuple(fixed), list(fixed_configurations))
+    barriers = problem.interactions_with(free)[1]
+    if not barriers:
+        return False
+    margins = _margins(problem, barriers, everyone)
+    distances = np.array([float(getattr(item.potential, "safety_distance", 0.0)) for item in barriers])
+    # φ = |Δp|² - d² > (DISTANT_FACTOR² - 1) d² at every knot.
+    return bool(np.any(margins.min(axis=1) > (DISTANT_FACTOR**2 - 1) * distances**2))
+
+
+#: An agent at rest is held there when following the forces on it could gain at most this
+#: much cost: |F|² T³ / λ_min(M) (the gain of the best response δ ~ |F| T²/M to a force |F|
+#: held over the horizon), in the cost's units. 1e-12 stays below the NLP tolerance (1e-10)
+#: on any cost of order one or more.
+IDLE_GAIN = 1e-12
+
+
+def idle_agents(
+    problem: FormationProblem,
+    free: Sequence[int],
+    free_configurations: Sequence[np.ndarray],
+    fixed_configurations: Sequence[np.ndarray],
+    times: np.ndarray,
+) -> list[int]:
+    """The agents of ``free`` at rest (start = goal) whose forces along these motions are weak
+    enough to hold them there (:data:`IDLE_GAIN`), in agent order.
+
+    Forces are the left-trivialised differentials of the potential, by central differences
+    along every basis direction of the agent's algebra at every knot.
+    """
+    fixed = [index for index in range(problem.size) if index not in free]
+    everyone = _merge(problem, tuple(free), list(free_configurations), tuple(fixed), list(fixed_configurations))
+    horizon = float(times[-1] - times[0])
+    result = []
+    for position, index in enumerate(free):
+        agent = problem.agents[index]
+        if not np.allclose(agent.start, agent.goal, rtol=0.0, atol=1e-12):
+            continue
+        involved = [row for row, item in enumerate(problem.evaluator.interactions) if index in (item.first, item.second)]
+        if not involved:
+            result.append(index)
+            continue
+        path = np.repeat(agent.start[None], len(times), axis=0)
+        step = 1e-6 * max(1.0, float(np.abs(path[0]).max()))
+        largest = 0.0
+        for direction in np.eye(agent.group.dimension):
+            values = []
+            for sign in (1.0, -1.0):
+                moved = list(everyone)
+                moved[index] = np.einsum("kij,jl->kil", path, np.asarray(batch(agent.group).exp((sign * step * direction)[None])[0]))
+                values.append(problem.evaluator(moved)[0][involved].sum(axis=0))
+            largest = max(largest, float(np.max(np.abs(values[0] - values[1]))) / (2 * step))
+        weakest = float(np.min(np.linalg.eigvalsh(agent.metric_matrix)))
+        if largest**2 * horizon**3 / weakest <= IDLE_GAIN:
+            result.append(index)
+    return result
+
+
+def _restricted(solution: Solution, positions: Sequence[int]) -> Solution:
+    """``solution`` for the agents at ``positions`` only (a warm start for fewer agents)."""
+    from dataclasses import replace
+
+    def pick(items):
+        return [items[position] for position in positions]
+
+    names = pick(solution.agent_names)
+    return replace(
+        solution, agent_names=names, group_names=pick(solution.group_names), configurations=pick(solution.configurations),
+        poses=pick(solution.poses), controls=pick(solution.controls), costates=pick(solution.costates),
+        energies={name: solution.energies[name] for name in names}, barrier_multipliers=None, stages={},
+    )
+
+
+def _with_idle(problem, part, free, idle, given, times, stage, started) -> Solution:
+    """The solution of ``free`` from the solve of its moving agents ``part`` (or none) and the
+    idle agents held at rest (``given`` holds their paths and the other fixed agents')."""
+    K = len(times) - 1
+    h = times[1] - times[0]
+    by_index = {} if part is None else dict(zip([index for index in free if index not in idle], range(len(free)), strict=False))
+    configurations, controls, costates, energies = [], [], [], {}
+    for index in free:
+        agent = problem.agents[index]
+        if index in idle:
+            configurations.append(given[index])
+            controls.append(np.zeros((K, agent.control_dimension)))
+            costates.append(np.zeros((K, agent.group.dimension)))
+            energies[agent.name] = 0.0
+        else:
+            position = by_index[index]
+            configurations.append(part.configurations[position])
+            controls.append(part.controls[position])
+            costates.append(part.costates[position])
+            energies[agent.name] = part.energies[agent.name]
+    everyone = [given.get(index) for index in range(problem.size)]
+    for index, path in zip(free, configurations, strict=True):
+        everyone[index] = path
+    interactions, _ = problem.interactions_with(free)
+    values, _ = problem.evaluator(everyone)
+    wanted = {id(item) for item in interactions}
+    rows = [row for row, item in enumerate(problem.evaluator.interactions) if id(item) in wanted]
+    potentials = values[rows].sum(axis=0) if rows else np.zeros(len(times))
+    potential = float(h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
+    status = Status.CONVERGED if part is None else part.status
+    agents = [problem.agents[index] for index in free]
+    pairs = sorted({(item.first, item.second) for item in interactions})
+    stats = {} if part is None else dict(part.stats)
+    stats["idle_agents"] = [problem.agents[index].name for index in idle]
+    timings = {"build_s": 0.0, "solve_s": 0.0} if part is None else dict(part.timings)
+    timings["total_s"] = time.perf_counter() - started
+    return Solution(
+        method=stage,
+        agent_names=[agent.name for agent in agents],
+        group_names=[agent.group.name for agent in agents],
+        times=times,
+        configurations=configurations,
+        poses=poses_of(agents, configurations),
+        control_times=times[:-1] + 0.5 * h,
+        controls=controls,
+        costate_times=times[1:],
+        costates=costates,
+        cost=float(sum(energies.values()) + potential),
+        energies=energies,
+        potential=potential,
+        min_separation=separation_report(problem, times, everyone, pairs),
+        status=status,
+        message=status.message if part is None else part.message,
+        iterations=0 if part is None else part.iterations,
+        timings=timings,
+        intervals=K,
+        boundary_residual=0.0 if part is None else part.boundary_residual,
+        barrier_multipliers=None,
+        stats=stats,
+    )
+
+
+def _solve_moving(
+    problem: FormationProblem,
+    *,
+    free: Sequence[int] | None = None,
+    fixed_configurations: Sequence[np.ndarray] = (),
+    intervals: int = 200,
+    guess: Guess | None = None,
+    warm_start: Solution | None = None,
+    solver: str = "ipopt",
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_iterations: int = 1000,
+    callback: ProgressCallback | None = None,
+    throw: bool = False,
+    derivatives: str = "auto",
+    pair_rows: str = "auto",
+    solver_options: dict | None = None,
+    stage: str = "direct",
+    between_knots: bool = True,
+) -> Solution:
+    """:func:`solve_subset` with every agent of ``free`` in the NLP."""
     check_grid_and_solver(intervals, solver, tolerance)
     if pair_rows not in ("auto", "all", "near"):
         raise ValueError(f"pair_rows: expected 'auto', 'all' or 'near', got {pair_rows!r}")
     if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 0:
         raise ValueError(f"max_iterations: expected an integer >= 0, got {max_iterations!r}")
-    if guess is not None and not isinstance(guess, Guess):
-        raise ValueError(
-            f"guess: expected a lieswarm.guess.Guess (e.g. detour_guess(problem, times)), got {type(guess).__name__}"
-        )
     free = tuple(range(problem.size)) if free is None else tuple(free)
     free_names = [problem.agents[index].name for index in free]
     if warm_start is not None and warm_start.agent_names != free_names:

@@ -165,7 +165,8 @@ def refine(
     fixed_warm = fixed_at(warm.times)
     y0 = conditions.stack(warm.configurations, _initial_costates(warm), _running_cost(problem, conditions, warm, fixed_warm))
 
-    resting = _resting_positions(problem, conditions)
+    fixed_matrices = conditions.fixed_layout_matrices(fixed_warm) if conditions.fixed else []
+    resting = _resting_positions(problem, conditions, warm, fixed_matrices)
     if resting:
         result, status, predicted_nodes = _collocate_around_resting(
             problem, conditions, resting, y0, warm.times, fixed_at, tolerance, max_nodes, exact_jacobians
@@ -255,33 +256,33 @@ def _collocate(problem, conditions, y0, mesh, fixed_at, tolerance, max_nodes, ex
     return result, status, predicted_nodes
 
 
-def _resting_positions(problem: FormationProblem, conditions: EulerPoincare) -> list[int]:
-    """Positions (in ``conditions.free``) of agents that start at their goal and interact with no one.
+def _resting_positions(problem: FormationProblem, conditions: EulerPoincare, warm: Solution, fixed_matrices) -> list[int]:
+    """Positions (in ``conditions.free``) of the idle agents along ``warm``: at rest (start =
+    goal), with forces too weak to follow (:func:`lieswarm.solvers.direct.idle_agents`; no
+    interaction at all is the exact case).
 
-    Their extremal is exactly g ≡ g(0), μ ≡ 0 with zero cost; the collocation Jacobian is singular
-    there for an underactuated agent (the linearisation of a unicycle at rest is not
-    controllable: no first-order motion reaches a sideways offset), so they are kept out of the
-    boundary-value problem and put back with that exact solution.
+    Their extremal is g ≡ g(0), μ ≡ 0 with zero energy (exactly without forces; within
+    ``IDLE_GAIN`` of the cost otherwise). The collocation Jacobian is singular there for an
+    underactuated agent (the linearisation of a unicycle at rest is not controllable: no
+    first-order motion reaches a sideways offset), so they are kept out of the boundary-value
+    problem, held at rest as given motions of the others, and put back.
     """
-    interacting = {index for item in conditions.interactions for index in (item.first, item.second)}
-    resting = []
-    for position, index in enumerate(conditions.free):
-        agent = problem.agents[index]
-        if index in interacting:
-            continue
-        offset = agent.group.log(agent.group.inverse(agent.start) @ agent.goal)
-        # Start and goal are the same pose up to rounding (1e-12 rad or length units).
-        if np.max(np.abs(offset)) <= 1e-12:
-            resting.append(position)
-    return resting
+    free = list(conditions.free)
+    if len(warm.configurations) != len(free):
+        return []
+    idle = direct.idle_agents(problem, free, warm.configurations, fixed_matrices, warm.times)
+    return [free.index(index) for index in idle]
 
 
 class _Embedded:
     """A continuous solution of the moving agents with the resting agents' constant rows put back
     (callable like solve_bvp's ``sol``, with its ``derivative()``)."""
 
-    def __init__(self, inner, rows: np.ndarray, constant: np.ndarray):
+    def __init__(self, inner, rows: np.ndarray, constant: np.ndarray, extra_cost=None, cost_index: int = -1):
         self.inner, self.rows, self.constant = inner, rows, constant
+        # The cost of the interactions that no moving agent takes part in (``t -> ∫₀ᵗ V``,
+        # or its rate for the derivative), added to the cost row.
+        self.extra_cost, self.cost_index = extra_cost, cost_index
 
     def __call__(self, t):
         t = np.asarray(t, dtype=float)
@@ -289,22 +290,27 @@ class _Embedded:
         y = np.repeat(self.constant[:, None], times.size, axis=1)
         if self.inner is not None:
             y[self.rows] = np.asarray(self.inner(times)).reshape(len(self.rows), times.size)
+        if self.extra_cost is not None:
+            y[self.cost_index] += self.extra_cost(times)
         return y if t.ndim else y[:, 0]
 
     def derivative(self):
         inner = self.inner.derivative() if self.inner is not None else None
-        return _Embedded(inner, self.rows, np.zeros_like(self.constant))
+        rate = None if self.extra_cost is None else self.extra_cost.derivative()
+        return _Embedded(inner, self.rows, np.zeros_like(self.constant), rate, self.cost_index)
 
 
 class _WithResting:
     """A solve_bvp result of the moving agents (or none), with the resting agents put back."""
 
-    def __init__(self, inner, rows: np.ndarray, constant: np.ndarray, mesh: np.ndarray):
+    def __init__(self, inner, rows: np.ndarray, constant: np.ndarray, mesh: np.ndarray, extra_cost=None, cost_index: int = -1):
         self.x = np.asarray(mesh, dtype=float)
-        self.sol = _Embedded(inner.sol if inner is not None else None, rows, constant)
+        self.sol = _Embedded(inner.sol if inner is not None else None, rows, constant, extra_cost, cost_index)
         self.y = self.sol(self.x)
         if inner is not None:
             self.y[rows] = inner.y
+            if extra_cost is not None:
+                self.y[cost_index] += extra_cost(self.x)
         self.status = inner.status if inner is not None else 0
         self.message = inner.message if inner is not None else "every agent rests: the exact extremal"
         self.niter = int(inner.niter) if inner is not None else 0
@@ -320,8 +326,12 @@ def _collocate_around_resting(problem, conditions, resting, y0, mesh, fixed_at, 
         coordinates[conditions.free[position]] = starts[conditions.layout.state_slices[position]]
         constant[conditions.state_slices[position]] = coordinates[conditions.free[position]]
     moving = [position for position in range(len(conditions.free)) if position not in resting]
+    extra_cost = _uncovered_cost(problem, conditions, moving, mesh, fixed_at)
     if not moving:
-        return _WithResting(None, np.zeros(0, dtype=int), constant, np.asarray(mesh, dtype=float)), Status.CONVERGED, 0
+        return (
+            _WithResting(None, np.zeros(0, dtype=int), constant, np.asarray(mesh, dtype=float), extra_cost, conditions.cost_index),
+            Status.CONVERGED, 0,
+        )
     inner = EulerPoincare(problem, [conditions.free[position] for position in moving])
     rows = np.zeros(inner.size, dtype=int)
     for inner_position, position in enumerate(moving):
@@ -346,7 +356,36 @@ def _collocate_around_resting(problem, conditions, resting, y0, mesh, fixed_at, 
     )
     if result is None:
         return None, status, predicted_nodes
-    return _WithResting(result, rows, constant, result.x), status, predicted_nodes
+    return _WithResting(result, rows, constant, result.x, extra_cost, conditions.cost_index), status, predicted_nodes
+
+
+#: Samples of the potential of interactions among held agents for its running integral.
+UNCOVERED_SAMPLES = 2001
+
+
+def _uncovered_cost(problem, conditions, moving, mesh, fixed_at):
+    """``t -> ∫₀ᵗ V`` of the interactions of ``conditions`` that no moving agent takes part in
+    (between held idle agents, or with the given agents), as a piecewise-cubic integral of a
+    dense sample; None when there are none. Such interactions are weak by construction."""
+    moving_indices = {conditions.free[position] for position in moving}
+    own = {id(item) for item in conditions.interactions}
+    rows = [
+        row for row, item in enumerate(problem.evaluator.interactions)
+        if id(item) in own and not ({item.first, item.second} & moving_indices)
+    ]
+    if not rows:
+        return None
+    times = np.linspace(float(mesh[0]), float(mesh[-1]), UNCOVERED_SAMPLES)
+    everyone: list = [None] * problem.size
+    if conditions.fixed:
+        for position, matrices in enumerate(conditions.fixed_layout_matrices(fixed_at(times))):
+            everyone[conditions.fixed[position]] = matrices
+    for index in range(problem.size):
+        if everyone[index] is None:
+            # Held idle agents rest at their start (the moving ones take no part in these rows).
+            everyone[index] = np.repeat(problem.agents[index].start[None], len(times), axis=0)
+    values = problem.evaluator(everyone)[0][rows].sum(axis=0)
+    return scipy.interpolate.CubicSpline(times, values).antiderivative()
 
 
 def _copy_with_status(solution: Solution, status: Status) -> Solution:
