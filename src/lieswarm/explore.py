@@ -249,7 +249,8 @@ def exploration_guesses(
     (:func:`lieswarm.solvers.direct.default_guess`) when its class is new, then the two
     roundabouts, then prioritized plans and seeded random perturbations up to ``count``. With
     ``builtin`` (the built-in default exploration) nothing fills the budget beyond the side
-    assignments, the plain solve's guess and the roundabouts. Guesses that the exploration finds outside the barriers' domain are skipped there.
+    assignments, the plain solve's guess and the roundabouts. Only guesses inside the barriers'
+    domain are listed (one that meets another agent gives its place to the next).
     ``plain`` is the plain solve's guess on ``times`` when the caller has it already.
     """
     rng = np.random.default_rng(seed)
