@@ -202,3 +202,17 @@ def test_the_winding_of_bodies_stacked_above_each_other_is_undefined():
     assert solution.converged
     assert np.isnan(pair_windings(problem, solution)["lo-hi"])
     assert winding_classes(problem, solution) == {"lo-hi": 0}
+
+
+def test_the_winding_of_a_pass_right_overhead_is_undefined():
+    # Head-on along x, 0.5 apart in z: one body flies over the other with y = 0 throughout, so
+    # the x-y offset crosses zero (between samples, where the samples see 0.005 against a 0.5
+    # distance). Rounding decided its sign and the class before; now it is undefined everywhere.
+    from lieswarm.groups import SE3
+
+    a = Agent("a", SE3(), np.array([-4, 0, 0, 1, 0, 0, 0.0]), np.array([4, 0, 0, 1, 0, 0, 0.0]))
+    b = Agent("b", SE3(), np.array([4, 0, 0.5, 0, 0, 0, 1.0]), np.array([-4, 0, 0.5, 0, 0, 0, 1.0]))
+    problem = FormationProblem([a, b], 6.0, Formation.complete(["a", "b"], safety_distance=1.0))
+    solution = direct.solve(problem, intervals=40)
+    assert solution.converged
+    assert np.isnan(pair_windings(problem, solution)["a-b"])

@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError,
 from lieswarm.agents import Agent
 from lieswarm.formation import Formation
 from lieswarm.groups import group_by_name
-from lieswarm.potentials import CollisionBarrier
+from lieswarm.potentials import MAX_SAFETY_DISTANCE, CollisionBarrier
 from lieswarm.problem import FormationProblem
 from lieswarm.solvers._common import MAX_INTERVALS
 
@@ -35,6 +35,8 @@ __all__ = [
 ]
 
 Positive = Annotated[FiniteFloat, Field(gt=0)]
+#: Safety distances: positive, and small enough that d² is a finite double.
+Distance = Annotated[FiniteFloat, Field(gt=0, le=MAX_SAFETY_DISTANCE)]
 METHODS = ("direct", "indirect", "prioritized")
 NLP_SOLVERS = ("ipopt", "fatrop")
 
@@ -56,7 +58,7 @@ class _Table(BaseModel):
 
 class _FormationTable(_Table):
     graph: Literal["complete", "edges"] = "complete"
-    safety_distance: Positive = 1.0
+    safety_distance: Distance = 1.0
     sigma: Positive = 1.0
 
 
@@ -69,7 +71,7 @@ class _AgentTable(_Table):
 
 class _EdgeTable(_Table):
     agents: list[str]
-    safety_distance: Positive | None = None
+    safety_distance: Distance | None = None
     sigma: Positive | None = None
 
 

@@ -73,8 +73,11 @@ def _boundary_turn(relative: np.ndarray) -> float:
 
 
 #: A projected relative vector shorter than this fraction of the pair's distance has no
-#: direction to speak of (e.g. SE(3) bodies stacked above each other): the winding is undefined.
-_DEGENERATE_PROJECTION = 1e-6
+#: direction to speak of (SE(3) bodies stacked above each other, or one passing right over the
+#: other): the winding is undefined. Samples only see the projection at their own times: a pass
+#: whose x-y offset crosses zero between two of them shows as a small offset (0.005 against a
+#: 0.5 distance in a head-on overpass), so the bar is 5 %, not rounding.
+_DEGENERATE_PROJECTION = 0.05
 
 
 def _relatives(problem: FormationProblem, configurations: Sequence[np.ndarray]):

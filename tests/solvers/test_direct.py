@@ -435,3 +435,19 @@ def test_idle_agents_are_those_at_rest_with_weak_forces():
     near = _with_parked(base, [0.0, 2.0, 0.3])  # parked by the team's path: strong forces
     guess = direct.default_guess(near, times)
     assert direct.idle_agents(near, range(near.size), guess.configurations, [], times) == []
+
+
+def test_a_goal_outside_the_reachable_subgroup_fails_at_once_naming_the_agent():
+    # A point-mass body (translations only) asked to turn: IPOPT used to search 95-150 s and end
+    # with advice about iterations or guesses. The reachable subgroup says it at once.
+    from lieswarm.groups import SE3
+
+    agents = [
+        Agent("mover", SE3(), np.array([0, 0, 0, 1, 0, 0, 0.0]), np.array([3, 0, 0, 0, 0, 0, 1.0]), actuated=[3, 4, 5]),
+        Agent("other", SE3(), np.array([0, 3, 0, 1, 0, 0, 0.0]), np.array([3, 3, 0, 1, 0, 0, 0.0]), actuated=[3, 4, 5]),
+    ]
+    problem = FormationProblem(agents, 4.0, Formation.complete(["mover", "other"], safety_distance=1.0))
+    solution = direct.solve(problem, intervals=30)
+    assert solution.status is Status.INFEASIBLE and not solution.converged
+    assert solution.message.startswith("mover's goal is not reachable") and "other" not in solution.message
+    assert solution.iterations == 0

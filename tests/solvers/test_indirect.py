@@ -544,3 +544,11 @@ def test_the_cost_of_interactions_among_held_agents_is_in_j():
     held = 4.0 * 1.0 / (2 * (250.0**2 - 1.0))
     assert held < solution.potential < 2 * held
     assert abs(solution.energies["m"] - 0.5 * 9.0 / 4.0) < 1e-6
+
+
+def test_the_prioritized_cost_is_the_sum_of_the_certified_plans(example_prioritized):
+    # Each pair's potential is in exactly one plan (the later agent's), so J is the sum of the
+    # plans' certified costs. The combined quadrature used to carry near-duplicate nodes of the
+    # merged meshes (1e-17 apart) and missed that sum by 5e-8 to 4e-7 (relative).
+    _, solution = example_prioritized
+    assert abs(solution.cost - solution.certificate.indirect_cost) <= 1e-9 * solution.cost

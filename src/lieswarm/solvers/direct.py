@@ -1036,6 +1036,23 @@ def solve_subset(
         full = default_guess(problem, times, list(free), fixed_configurations)
         guess = Guess([full.configurations[index] for index in free], full.description)
         reference = list(guess.configurations)
+    unreachable = [problem.agents[index] for index in free if not problem.agents[index].goal_reachable()]
+    if unreachable:
+        # No motion of these agents can meet their goals (their controls generate a subgroup
+        # that does not contain g_start⁻¹ g_goal): say so at once instead of letting IPOPT
+        # search for minutes. The guess is returned, evaluated, as the failed solution.
+        solution = _solve_moving(
+            problem, free=free, fixed_configurations=fixed_configurations, guess=guess, warm_start=warm_start,
+            **dict(options, max_iterations=0, throw=False),
+        )
+        solution.status = Status.INFEASIBLE
+        solution.message = "; ".join(
+            f"{agent.name}'s goal is not reachable: its actuated directions generate "
+            f"{agent.reachable_directions.shape[0]} of {agent.group.dimension} directions, and log(g_start⁻¹ g_goal) "
+            "leaves them (e.g. a body that cannot turn asked to turn)"
+            for agent in unreachable
+        ) + "; change the goal or the actuated directions"
+        return finish(solution, throw)
     if reference is not None and any(np.shape(path)[0] != len(times) for path in [*reference, *fixed_configurations]):
         reference = None  # _solve_moving names the mismatch
     idle = idle_agents(problem, free, reference, fixed_configurations, times) if reference is not None else []
@@ -1092,10 +1109,15 @@ def _has_distant_pair(problem, free, free_configurations, fixed_configurations) 
 
 
 #: An agent at rest is held there when following the forces on it could gain at most this
-#: much cost: |F|² T³ / λ_min(M) (the gain of the best response δ ~ |F| T²/M to a force |F|
-#: held over the horizon), in the cost's units. 1e-12 stays below the NLP tolerance (1e-10)
-#: on any cost of order one or more.
-IDLE_GAIN = 1e-12
+#: much cost: |F|² T³ / λ_min(M), in the cost's units. The best response to a steady force F
+#: along a direction the agent can drive, x(t) = F t (T - t) / 2M, gains F² T³ / 24M (sideways
+#: a unicycle has no first-order response at all), so the bound is 24 times safe: 1e-9 keeps the
+#: cost within 4e-11 of the optimum, inside the 1e-9 (relative) asked of the indirect cost for
+#: any J above 0.04. Smaller bounds left a band of weak forces (a unicycle parked 200-320 d from
+#: three others, 1e-11 to 1e-10 of gain) where the agent, not held, made IPOPT end as
+#: acceptable or failed depending only on its heading; from about 150 d down the forces are
+#: strong enough for a well-posed solve.
+IDLE_GAIN = 1e-9
 
 
 def idle_agents(
@@ -1188,6 +1210,13 @@ def _with_idle(problem, part, free, idle, given, times, stage, started) -> Solut
     pairs = sorted({(item.first, item.second) for item in interactions})
     stats = {} if part is None else dict(part.stats)
     stats["idle_agents"] = [problem.agents[index].name for index in idle]
+    report = separation_report(problem, times, everyone, pairs)
+    if part is None or "min_separation_along_motion" in stats:
+        # Pairs without a moving agent rest between knots too: their knot figures are the motion's.
+        along = dict(stats.get("min_separation_along_motion", {}))
+        for label, entry in report.items():
+            along.setdefault(label, entry)
+        stats["min_separation_along_motion"] = along
     timings = {"build_s": 0.0, "solve_s": 0.0} if part is None else dict(part.timings)
     timings["total_s"] = time.perf_counter() - started
     return Solution(
@@ -1204,7 +1233,7 @@ def _with_idle(problem, part, free, idle, given, times, stage, started) -> Solut
         cost=float(sum(energies.values()) + potential),
         energies=energies,
         potential=potential,
-        min_separation=separation_report(problem, times, everyone, pairs),
+        min_separation=report,
         status=status,
         message=status.message if part is None else part.message,
         iterations=0 if part is None else part.iterations,

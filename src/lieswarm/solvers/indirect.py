@@ -508,7 +508,9 @@ def certify(
     gap = abs(extrapolated - indirect_solution.cost) / max(abs(indirect_solution.cost), 1e-300)
     figures = {
         "bvp_residual": float(np.max(result.rms_residuals)) if len(result.rms_residuals) else 0.0,
-        "boundary_residual": float(np.max(np.abs(residual))),
+        # The boundary rows (for agents that cannot reach every direction, only the reachable
+        # ones: theory.md) and the whole log(g_goal⁻¹ g(T)), log(g_start⁻¹ g(0)) on the group.
+        "boundary_residual": float(max(np.max(np.abs(residual)), indirect_solution.boundary_residual)),
         "hamiltonian_drift": drift,
         "direct_indirect_gap": float(gap),
     }

@@ -266,6 +266,10 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
     dense = np.unique(np.concatenate(
         [np.linspace(0.0, problem.horizon, 16 * intervals + 1)] + [refined_mesh(stage.times, 4) for stage in stages.values()]
     ))
+    # The meshes share nodes up to rounding (1e-17 apart): such near-duplicates would make
+    # Simpson's rule on the merged grid err by up to 1e-6 (relative). Keep one of each.
+    dense = dense[np.concatenate([[True], np.diff(dense) > 1e-9 * problem.horizon])]
+    dense[-1] = problem.horizon
     configurations, controls, costates, energies = [], [], [], {}
     dense_configurations = []
     for index, agent in enumerate(problem.agents):
