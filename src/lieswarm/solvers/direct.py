@@ -1137,7 +1137,7 @@ def idle_agents(
     everyone = _merge(problem, tuple(free), list(free_configurations), tuple(fixed), list(fixed_configurations))
     horizon = float(times[-1] - times[0])
     result = []
-    for position, index in enumerate(free):
+    for index in free:
         agent = problem.agents[index]
         if not np.allclose(agent.start, agent.goal, rtol=0.0, atol=1e-12):
             continue
@@ -1200,11 +1200,7 @@ def _with_idle(problem, part, free, idle, given, times, stage, started) -> Solut
     for index, path in zip(free, configurations, strict=True):
         everyone[index] = path
     interactions, _ = problem.interactions_with(free)
-    values, _ = problem.evaluator(everyone)
-    wanted = {id(item) for item in interactions}
-    rows = [row for row, item in enumerate(problem.evaluator.interactions) if id(item) in wanted]
-    potentials = values[rows].sum(axis=0) if rows else np.zeros(len(times))
-    potential = float(h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
+    potential = _trapezoid_potential(problem, interactions, everyone, times)
     status = Status.CONVERGED if part is None else part.status
     agents = [problem.agents[index] for index in free]
     pairs = sorted({(item.first, item.second) for item in interactions})
@@ -1264,8 +1260,7 @@ def _solve_moving(
     stage: str = "direct",
     between_knots: bool = True,
 ) -> Solution:
-    """:func:`solve_subset` with every agent of ``free`` in the NLP."""
-    check_grid_and_solver(intervals, solver, tolerance)
+    """:func:`solve_subset` with every agent of ``free`` in the NLP (its arguments checked there)."""
     if pair_rows not in ("auto", "all", "near"):
         raise ValueError(f"pair_rows: expected 'auto', 'all' or 'near', got {pair_rows!r}")
     if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 0:
@@ -1628,11 +1623,7 @@ def _assemble(
     energies = {
         agent.name: float(h * agent.energies(control).sum()) for agent, control in zip(agents, controls, strict=True)
     }
-    values, _ = problem.evaluator(everyone)
-    wanted = {id(item) for item in bound.interactions}
-    rows = [row for row, item in enumerate(problem.evaluator.interactions) if id(item) in wanted]
-    potentials = values[rows].sum(axis=0) if rows else np.zeros(len(times))
-    potential = float(h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
+    potential = _trapezoid_potential(problem, bound.interactions, everyone, times)
     residual = max(
         boundary_residual_of(agents, configurations), _dynamics_gap(agents, configurations, controls, h)
     )
@@ -1682,6 +1673,16 @@ def _assemble(
         barrier_multipliers=knots_multipliers,
         stats=stats,
     )
+
+
+def _trapezoid_potential(problem, interactions, everyone, times) -> float:
+    """The trapezoid rule on the knots of the potential of ``interactions`` (the NLP's own)."""
+    values, _ = problem.evaluator(everyone)
+    wanted = {id(item) for item in interactions}
+    rows = [row for row, item in enumerate(problem.evaluator.interactions) if id(item) in wanted]
+    potentials = values[rows].sum(axis=0) if rows else np.zeros(len(times))
+    h = times[1] - times[0]
+    return float(h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
 
 
 def _dynamics_gap(agents, configurations, controls, h) -> float:
