@@ -202,6 +202,22 @@ def test_fatrop_reaches_the_same_cost():
     assert with_fatrop.cost == pytest.approx(with_ipopt.cost, rel=1e-7)
 
 
+def test_fatrop_works_with_pairs_far_apart():
+    # Pairs more than DISTANT_FACTOR d apart switch IPOPT solves to rows only near; that switch
+    # must leave FATROP solves alone (it raised "derivatives: 'pairwise' works with the ipopt
+    # solver only", an option the user never set).
+    far = 2 * direct.DISTANT_FACTOR
+    agents = [
+        Agent("a", SE2(), np.array([0.0, 0.0, 0.0]), np.array([2.0, 0.0, 0.0])),
+        Agent("b", SE2(), np.array([far, 0.0, 0.0]), np.array([far + 2.0, 0.0, 0.0])),
+    ]
+    problem = FormationProblem(agents, 4.0, Formation.complete(["a", "b"], safety_distance=1.0))
+    with_ipopt = direct.solve(problem, intervals=20, coarse_intervals=0)
+    with_fatrop = direct.solve(problem, intervals=20, solver="fatrop", coarse_intervals=0)
+    assert with_fatrop.converged and with_ipopt.converged
+    assert with_fatrop.cost == pytest.approx(with_ipopt.cost, rel=1e-7)
+
+
 def test_solution_round_trips_through_npz(tmp_path, example_chain):
     _, solutions = example_chain
     solution = solutions[1]

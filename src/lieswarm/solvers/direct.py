@@ -1056,7 +1056,7 @@ def solve_subset(
     if reference is not None and any(np.shape(path)[0] != len(times) for path in [*reference, *fixed_configurations]):
         reference = None  # _solve_moving names the mismatch
     idle = idle_agents(problem, free, reference, fixed_configurations, times) if reference is not None else []
-    if pair_rows == "auto" and reference is not None and _has_distant_pair(problem, free, reference, fixed_configurations):
+    if pair_rows == "auto" and solver == "ipopt" and reference is not None and _has_distant_pair(problem, free, reference, fixed_configurations):
         # Rows φ ≥ ε of a pair that stays far apart carry slacks of order its distance² (4e6
         # at 2000 d): IPOPT's steps and barrier updates then turn erratic. Rows only where
         # pairs come near (re-solved should one come closer without a row), as for big teams.
