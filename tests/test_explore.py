@@ -216,3 +216,19 @@ def test_the_winding_of_a_pass_right_overhead_is_undefined():
     solution = direct.solve(problem, intervals=40)
     assert solution.converged
     assert np.isnan(pair_windings(problem, solution)["a-b"])
+
+
+def test_exploration_solves_are_capped_but_the_plain_guess_keeps_the_full_budget(monkeypatch):
+    # A guess that needs hundreds of iterations is given up (EXPLORE_MAX_ITERATIONS); made
+    # tiny here, every side-assignment solve fails, and the built-in exploration still returns
+    # the single solve's answer from the plain guess, which is not capped.
+    from lieswarm import explore as exploring
+
+    problem = crossing()
+    single = pipeline.solve(problem, method="direct", intervals=40, explore=0)
+    monkeypatch.setattr(exploring, "EXPLORE_MAX_ITERATIONS", 1)
+    default = pipeline.solve(problem, method="direct", intervals=40)
+    assert default.exploration.tried >= 2 and default.exploration.converged == 1
+    assert default.converged and default.cost == pytest.approx(single.cost, rel=SAME_COST)
+    explicit = explore(problem, count=4, intervals=40)
+    assert explicit.converged <= 1  # only a plain-guess solve, if it is among the four

@@ -69,6 +69,13 @@ DEFAULT_REFINE_WITHIN = 0.02
 #: shift 90 times larger.
 REFINE_SAFETY = 10.0
 REFINE_FLOOR = 0.005
+#: IPOPT iterations allowed to one coarse exploration solve. In the optima benchmark's broad
+#: searches (32 scenarios x 64 guesses) every converged coarse solve but one took at most 67
+#: iterations, and every best class was found by a solve of at most 38. A solve that needs
+#: hundreds crawls along a weakly held class (barrier parameter at its floor, line-search cuts
+#: to 1/2^12 of huge steps: 564 and 1000+ iterations, 10 s and 26 s of one 3-agent
+#: exploration in a large arena) and is given up as a failed guess.
+EXPLORE_MAX_ITERATIONS = 200
 
 
 @dataclass
@@ -241,6 +248,7 @@ def exploration_guesses(
     seed: int = SEED,
     builtin: bool = False,
     plain: Guess | None = None,
+    memo: dict | None = None,
 ) -> list[Guess]:
     """``count`` deterministic initial guesses (module docstring).
 
@@ -251,7 +259,8 @@ def exploration_guesses(
     ``builtin`` (the built-in default exploration) nothing fills the budget beyond the side
     assignments, the plain solve's guess and the roundabouts. Only guesses inside the barriers'
     domain are listed (one that meets another agent gives its place to the next).
-    ``plain`` is the plain solve's guess on ``times`` when the caller has it already.
+    ``plain`` is the plain solve's guess on ``times`` when the caller has it already;
+    ``memo`` is passed to :func:`~lieswarm.guess.detour_guess` (reused plans, same guesses).
     """
     rng = np.random.default_rng(seed)
     everyone = list(range(problem.size))
@@ -274,7 +283,7 @@ def exploration_guesses(
         # it): try other orders until the guess lands in a class not covered yet; a pattern
         # that only reproduces covered classes is skipped.
         for order in orders[:2]:
-            guess = detour_guess(problem, times, order=order, pair_sides=pattern)
+            guess = detour_guess(problem, times, order=order, pair_sides=pattern, memo=memo)
             guess.description = f"detour sides {label}"
             if not inside(guess):
                 continue
@@ -380,7 +389,8 @@ def explore(
     coarse = coarse_intervals or min(intervals, max(12, min(intervals // 8, 30), direct.tunnelling_grid(problem)))
     times = np.linspace(0.0, problem.horizon, coarse + 1)
     plain = plain_guess(problem, times) if builtin else None
-    guesses = exploration_guesses(problem, times, count, builtin=builtin, plain=plain)
+    memo: dict = {}
+    guesses = exploration_guesses(problem, times, count, builtin=builtin, plain=plain, memo=memo)
     by_class: dict[tuple[int, ...], Optimum] = {}
     converged = 0
     tried = 0
@@ -396,6 +406,9 @@ def explore(
         solution = direct.solve_subset(
             problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance, callback=callback,
             stage=f"explore K={coarse}", between_knots=intervals == coarse,
+            # The plain solve's own guess keeps the solver's full budget: exploring never
+            # ends above a single solve.
+            **({} if guess.description.startswith("default: ") else {"max_iterations": EXPLORE_MAX_ITERATIONS}),
         )
         if not solution.converged:
             return None
@@ -416,6 +429,10 @@ def explore(
         everyone = list(range(problem.size))
         orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
         visited = set(by_class)
+        # Detour guesses are deterministic in (order, sides): a pattern met again from another
+        # base gives the same guess, already visited, so it is not planned again (the planning
+        # costs as much as a coarse solve: 60 solves of a 5-agent search planned 1905 guesses).
+        planned: set[tuple] = set()
         expanded: set[tuple[int, ...]] = set()
         # Best first: flip the pairs of the cheapest optimum not expanded yet, closest pairs
         # first; an improvement restarts from the new cheapest, a stall moves on to the next.
@@ -433,7 +450,11 @@ def explore(
                 pattern[pair] = -pattern[pair]
                 candidate = None
                 for order in orders[:3]:
-                    guess = detour_guess(problem, times, order=order, pair_sides=pattern)
+                    plan_key = (tuple(order), tuple(sorted(pattern.items())))
+                    if plan_key in planned:
+                        continue
+                    planned.add(plan_key)
+                    guess = detour_guess(problem, times, order=order, pair_sides=pattern, memo=memo)
                     key = signature_of(problem, guess.configurations)
                     if key not in visited:
                         candidate = guess

@@ -507,6 +507,7 @@ def detour_guess(
     base: Guess | None = None,
     fixed: dict[int, np.ndarray] | None = None,
     pair_sides: dict[tuple[int, int], int] | None = None,
+    memo: dict | None = None,
 ) -> Guess:
     """Geodesics with lateral detours, planned one agent at a time.
 
@@ -526,13 +527,19 @@ def detour_guess(
     pair_sides
         ``{(i, j): ±1}`` for pairs ``i < j``: when the later-planned agent of the pair is
         planned, it must pass the other on that side (see :func:`_clear_agent`).
+    memo
+        A dict kept by the caller across calls for one problem (and ``base`` and ``fixed``
+        left at their defaults): an agent's detour depends only on the agents planned before
+        it, their sides and the pair sides among them, so a call that shares that prefix
+        with an earlier one reuses its plans. The guesses are the same as without it.
 
     On grids coarser than :data:`PLANNING_INTERVALS`, where a detour that meets another
     agent may only lack knots (moves between knots are limited to half a safety distance),
     the detours are planned again on a grid refined to at least that many intervals and
     taken at the given knots.
     """
-    guess = _planned_detours(problem, times, order, sides, base, fixed, pair_sides)
+    memo = memo if base is None and not fixed else None
+    guess = _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo)
     intervals = len(times) - 1
     if 0 < intervals < PLANNING_INTERVALS and not _inside_domain(problem, guess.configurations):
         factor = -(-PLANNING_INTERVALS // intervals)
@@ -541,7 +548,7 @@ def detour_guess(
             problem, fine_times, order, sides,
             None if base is None else Guess(_refined_paths(problem, base.configurations, factor), base.description),
             None if not fixed else dict(zip(fixed, _refined_paths(problem, [fixed[i] for i in fixed], factor, list(fixed)), strict=True)),
-            pair_sides,
+            pair_sides, memo,
         )
         taken = [path[::factor] for path in fine.configurations]
         if _inside_domain(problem, taken):
@@ -579,8 +586,8 @@ def _refined_paths(problem: FormationProblem, paths, factor: int, indices: Seque
     return result
 
 
-def _planned_detours(problem, times, order, sides, base, fixed, pair_sides) -> Guess:
-    """:func:`detour_guess` on the grid ``times`` as given."""
+def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo=None) -> Guess:
+    """:func:`detour_guess` on the grid ``times`` as given (``memo``: see there)."""
     pair_sides = dict(pair_sides or {})
     base = base or geodesic_guess(problem, times)
     fixed = dict(fixed or {})
@@ -597,10 +604,23 @@ def _planned_detours(problem, times, order, sides, base, fixed, pair_sides) -> G
         distances[key] = max(distances.get(key, 0.0), distance)
     placed: list[int] = list(fixed)
     planned = list(positions)
-    for index in order:
+    for position, index in enumerate(order):
         if positions[index] is None:
             placed.append(index)
             continue
+        key = None
+        if memo is not None:
+            prefix = tuple(order[: position + 1])
+            members = set(prefix)
+            key = (
+                len(times), float(times[-1]), prefix, tuple(sides[member] for member in prefix),
+                tuple(sorted((pair, side) for pair, side in pair_sides.items() if pair[0] in members and pair[1] in members)),
+            )
+            if key in memo:
+                # None: the agent kept its base path (identity marks it below).
+                planned[index] = positions[index] if memo[key] is None else memo[key]
+                placed.append(index)
+                continue
         group = problem.agents[index].group
         others = [
             (
@@ -615,6 +635,8 @@ def _planned_detours(problem, times, order, sides, base, fixed, pair_sides) -> G
         if others:
             on_sphere = isinstance(problem.agents[index].group, SO3)
             planned[index] = _clear_agent(positions[index], others, times, sides[index], on_sphere=on_sphere)
+        if key is not None:
+            memo[key] = None if planned[index] is positions[index] else planned[index]
         placed.append(index)
     configurations = [
         path if planned[index] is None or planned[index] is positions[index]
