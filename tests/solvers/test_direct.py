@@ -218,6 +218,13 @@ def test_fatrop_works_with_pairs_far_apart():
     assert with_fatrop.cost == pytest.approx(with_ipopt.cost, rel=1e-7)
 
 
+def test_fatrop_at_its_iteration_limit_says_so():
+    # FATROP returns the same code for its iteration limit and a failed line search; the
+    # status must be the limit's (its advice: more iterations), not a numerical error.
+    solution = direct.solve(three_unicycles(), intervals=30, solver="fatrop", coarse_intervals=0, max_iterations=3)
+    assert solution.status is Status.ITERATION_LIMIT and not solution.converged
+
+
 def test_solution_round_trips_through_npz(tmp_path, example_chain):
     _, solutions = example_chain
     solution = solutions[1]

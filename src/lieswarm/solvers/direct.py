@@ -1486,8 +1486,17 @@ def _solve_once(
     stats = transcription.nlp.stats()
     return_status = stats.get("return_status", "unknown")
     status = _IPOPT_STATUS.get(return_status, Status.NUMERICAL_ERROR)
+    fatrop_stalled = False
     if solver == "fatrop":
-        status = Status.CONVERGED if stats.get("success", False) else Status.NUMERICAL_ERROR
+        # FATROP reports 0 (converged) or 1 for both its iteration limit and a line search that
+        # found no acceptable step (it has no restoration phase): the count tells them apart.
+        limit = int((solver_options or {}).get("max_iter", max_iterations))
+        if stats.get("success", False):
+            status = Status.CONVERGED
+        elif int(stats.get("iter_count", 0)) >= limit:
+            status = Status.ITERATION_LIMIT
+        else:
+            status, fatrop_stalled = Status.NUMERICAL_ERROR, True
 
     states, stacked_controls = transcription.unpack(np.asarray(result["x"]).ravel())
     gap_multipliers, barrier_multipliers = transcription.split_multipliers(np.asarray(result["lam_g"]).ravel())
@@ -1522,6 +1531,12 @@ def _solve_once(
         fixed_configurations,
         stage,
     )
+    if fatrop_stalled:
+        solution.message = (
+            f"FATROP's line search found no acceptable step after {solution.iterations} iterations, and FATROP "
+            "has no restoration phase; near an optimum this is usually its stopping tolerance: try "
+            "tolerance=1e-8 (--tolerance 1e-8), or solver='ipopt'"
+        )
     return solution, (transcription.build_time if built else 0.0)
 
 
