@@ -208,7 +208,16 @@ def test_exploring_a_prioritized_solve_from_the_command_line_exits_2(tmp_path, c
     out = tmp_path / "run"
     assert main(["solve", str(EXAMPLE), "--method", "prioritized", "--explore", "2", "--out", str(out)]) == 2
     error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and error[0].startswith("explore: the prioritized method") and not out.exists()
+    assert len(error) == 1 and error[0].startswith("--explore: the prioritized method") and not out.exists()
+
+
+def test_an_explore_from_the_file_with_a_prioritized_method_names_the_files_field(tmp_path, capsys):
+    scenario = tmp_path / "explores.toml"
+    scenario.write_text(EXAMPLE.read_text().replace('method = "indirect"', 'method = "indirect"\nexplore = 4'))
+    out = tmp_path / "run"
+    assert main(["solve", str(scenario), "--method", "prioritized", "--out", str(out)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and error[0].startswith(f"{scenario}: solver.explore: the prioritized method") and not out.exists()
 
 
 def test_headings_that_look_like_degrees_are_warned_about(tmp_path, capsys):

@@ -59,3 +59,24 @@ def test_diagnostics_of_an_indirect_solution_plot_the_hamiltonian_over_the_horiz
     assert np.max(np.abs(drift)) <= solution.certificate.hamiltonian_drift * max(1.0, abs(solution.stats["hamiltonian"][0])) * 1.000001
     assert (tmp_path / "diagnostics.png").stat().st_size > 0
     matplotlib.pyplot.close(figure)
+
+
+def test_separations_draw_each_pairs_own_safety_distance(tmp_path):
+    # One line at the largest d would make a pair with a smaller d look like a violation.
+    from lieswarm import load_scenario
+
+    scenario = tmp_path / "mixed.toml"
+    scenario.write_text(
+        'name = "mixed"\ngroup = "SE2"\nhorizon = 6.0\n[formation]\ngraph = "edges"\nsafety_distance = 0.6\n'
+        '[[agent]]\nname = "a"\nstart = [-3.0, 0.0, 0.0]\ngoal = [3.0, 0.0, 0.0]\n'
+        '[[agent]]\nname = "b"\nstart = [3.0, 0.3, 3.141592653589793]\ngoal = [-3.0, 0.3, 3.141592653589793]\n'
+        '[[agent]]\nname = "c"\nstart = [0.0, 3.0, -1.5707963267948966]\ngoal = [0.0, -3.0, -1.5707963267948966]\n'
+        '[[edge]]\nagents = ["a", "b"]\nsafety_distance = 1.2\n[[edge]]\nagents = ["b", "c"]\n'
+    )
+    solution = direct.solve(load_scenario(scenario).problem, intervals=30)
+    assert solution.converged, solution.message
+    assert solution.stats["pair_safety_distances"] == {"a-b": 1.2, "b-c": 0.6}
+    figure = plotting.plot_separations(solution)
+    dashed = sorted({float(line.get_ydata()[0]) for line in figure.axes[0].get_lines() if line.get_linestyle() == "--" and len(line.get_ydata())})
+    assert dashed == [0.6, 1.2]
+    matplotlib.pyplot.close(figure)

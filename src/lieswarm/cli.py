@@ -174,7 +174,11 @@ def summarize(scenario: Scenario) -> str:
             )
     lines.extend(f"  warning: {text}" for text in _pose_warnings(scenario))
     settings = scenario.solver
-    lines.append(f"  solver: method {settings.method}, intervals {settings.intervals}, NLP solver {settings.solver}")
+    extras = "".join(
+        f", {label} {value}" for label, value in (("tolerance", settings.tolerance), ("explore", settings.explore), ("priority", settings.priority))
+        if value is not None
+    )
+    lines.append(f"  solver: method {settings.method}, intervals {settings.intervals}, NLP solver {settings.solver}{extras}")
     return "\n".join(lines)
 
 
@@ -266,8 +270,16 @@ def _command_solve(arguments) -> int:
             priority=list(settings.priority) if settings.priority else None,
         )
     except ValueError as error:
-        # e.g. --explore with a scenario whose method is prioritized.
-        sys.stderr.write(f"{error}\n")
+        # e.g. --explore with a scenario whose method is prioritized: name the field where the
+        # value came from, the command line or the file's [solver] table.
+        text = str(error)
+        field, _, reason = text.partition(": ")
+        if field in ("explore", "intervals", "solver", "tolerance", "method", "priority") and reason:
+            if getattr(arguments, field, None) is not None:
+                text = f"--{field}: {reason}"
+            else:
+                text = f"{arguments.scenario}: solver.{field}: {reason}"
+        sys.stderr.write(f"{text}\n")
         return EXIT_INVALID
     out = Path(arguments.out) if arguments.out else Path("results") / scenario.name
     problem = _unwritable(out)

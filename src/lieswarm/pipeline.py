@@ -114,7 +114,7 @@ def check_options(
         if method == "prioritized" and explore > 0:
             raise ValueError(
                 "explore: the prioritized method plans the agents one at a time and does not explore; "
-                "use method='direct' or 'indirect' to explore, or explore=0"
+                "explore with the direct or indirect method, or set explore to 0"
             )
     if priority is not None:
         from lieswarm.solvers.prioritized import planning_order

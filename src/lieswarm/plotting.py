@@ -129,21 +129,34 @@ def plot_controls(solution: Solution, path: str | Path | None = None):
 
 
 def plot_separations(solution: Solution, path: str | Path | None = None, safety_distance: float | None = None):
-    """Distance of every interacting pair against time, with the safety distance."""
+    """Distance of every interacting pair against time, with the safety distance.
+
+    Pairs whose safety distances differ (``solution.stats["pair_safety_distances"]``) get their
+    own dashed line, in the pair's colour; ``safety_distance`` draws one line for all.
+    """
     plt = _pyplot()
     figure, ax = plt.subplots(figsize=(7, 3.5))
     index = {name: k for k, name in enumerate(solution.agent_names)}
+    pair_distances = dict(solution.stats.get("pair_safety_distances") or {})
+    own_lines = safety_distance is None and len({pair_distances.get(label) for label in solution.min_separation}) > 1
     for label in solution.min_separation:
         first, second = (index[name] for name in label.split("-", 1))
         distance = np.linalg.norm(_positions(solution, first) - _positions(solution, second), axis=1)
-        ax.plot(solution.times, distance, lw=1.0, label=label if len(solution.min_separation) <= 10 else None)
+        (line,) = ax.plot(solution.times, distance, lw=1.0, label=label if len(solution.min_separation) <= 10 else None)
+        if own_lines and pair_distances.get(label):
+            ax.axhline(pair_distances[label], color=line.get_color(), ls="--", lw=1)
     d = safety_distance or _safety_radius(solution)
-    if d:
+    if own_lines:
+        ax.plot([], [], color="k", ls="--", lw=1, label="each pair's safety distance")
+    elif d:
         ax.axhline(d, color="k", ls="--", lw=1, label="safety distance")
     ax.set_xlabel("t")
     ax.set_ylabel("|p_i - p_j|")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    if not solution.min_separation:
+        ax.text(0.5, 0.5, "no interacting pairs", transform=ax.transAxes, ha="center", va="center")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     return _save(figure, path)
 
 

@@ -12,7 +12,7 @@ from lieswarm.groups._batch import batch
 from lieswarm.layout import StateLayout as StateLayout
 from lieswarm.solution import Solution, SolveError, Status
 
-__all__ = ["IterationInfo", "finish", "separation_report"]
+__all__ = ["IterationInfo", "finish", "safety_stats", "separation_report"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,16 @@ def separation_report(
         label = problem.pair_label(first, second)
         report[label] = {"distance": float(distance[k]), "time": float(times[k])}
     return report
+
+
+def safety_stats(problem: FormationProblem, barriers) -> dict:
+    """``safety_distance`` (the largest d of ``barriers``) and ``pair_safety_distances``
+    (``{pair label: d}``, the largest of each pair's barriers) for a solution's stats."""
+    pairs: dict[str, float] = {}
+    for item in barriers:
+        label = problem.pair_label(item.first, item.second)
+        pairs[label] = max(pairs.get(label, 0.0), float(getattr(item.potential, "safety_distance", 0.0)))
+    return {"safety_distance": max(pairs.values(), default=0.0), "pair_safety_distances": pairs}
 
 
 def boundary_residual_of(agents, configurations: Sequence[np.ndarray]) -> float:

@@ -37,6 +37,7 @@ from lieswarm.solvers._common import (
     check_grid_and_solver,
     finish,
     poses_of,
+    safety_stats,
     separation_report,
 )
 
@@ -1661,9 +1662,7 @@ def _assemble(
         knots_multipliers = np.vstack([np.zeros((1, barrier_multipliers.shape[1])), barrier_multipliers]).T
     pairs = sorted({(item.first, item.second) for item in bound.interactions})
     stats = dict(stats)
-    stats["safety_distance"] = max(
-        (float(getattr(item.potential, "safety_distance", 0.0)) for item in bound.all_barriers), default=0.0
-    )
+    stats.update(safety_stats(problem, bound.all_barriers))
     return Solution(
         method=stage,
         agent_names=[agent.name for agent in agents],

@@ -31,7 +31,7 @@ from lieswarm.conditions import EulerPoincare
 from lieswarm.problem import FormationProblem
 from lieswarm.solution import Certificate, Solution, Status
 from lieswarm.solvers import direct
-from lieswarm.solvers._common import ProgressCallback, boundary_residual_of, finish, poses_of, separation_report
+from lieswarm.solvers._common import ProgressCallback, boundary_residual_of, finish, poses_of, safety_stats, separation_report
 
 __all__ = ["CERTIFICATE_TOLERANCES", "refine", "solve"]
 
@@ -464,9 +464,7 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
             "bvp_max_rms_residual": float(np.max(result.rms_residuals)) if len(result.rms_residuals) else 0.0,
             "hamiltonian": hamiltonian.tolist(),
             "hamiltonian_times": dense[samples].tolist(),
-            "safety_distance": max(
-                (float(getattr(item.potential, "safety_distance", 0.0)) for item in conditions.barriers), default=0.0
-            ),
+            **safety_stats(problem, conditions.barriers),
         },
     )
 

@@ -21,7 +21,7 @@ from lieswarm.formation import Formation
 from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
-from lieswarm.solvers._common import ProgressCallback, finish, poses_of, separation_report
+from lieswarm.solvers._common import ProgressCallback, finish, poses_of, safety_stats, separation_report
 
 __all__ = ["plan", "restricted_problem", "solve"]
 
@@ -155,7 +155,7 @@ def combine(problem: FormationProblem, plans: Sequence[Solution], order: Sequenc
         boundary_residual=float(max(plan.boundary_residual for plan in plans)),
         stats={
             "order": [problem.agents[index].name for index in order],
-            "safety_distance": first.stats.get("safety_distance", 0.0),
+            **safety_stats(problem, problem.barrier_interactions),
         },
     )
 
@@ -327,9 +327,7 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
             "order": [problem.agents[index].name for index in order],
             "nlp_solver": next(iter(stages.values())).stats.get("nlp_solver") if stages else None,
             "agent_costs": {name: stage.cost for name, stage in stages.items()},
-            "safety_distance": max(
-                (float(getattr(item.potential, "safety_distance", 0.0)) for item in problem.barrier_interactions), default=0.0
-            ),
+            **safety_stats(problem, problem.barrier_interactions),
         },
         stages=stages,
     )
