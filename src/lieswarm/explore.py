@@ -230,7 +230,10 @@ def _closeness(problem: FormationProblem, configurations, pairs) -> list:
     for first, second in pairs:
         p_i = problem.agents[first].group.positions(configurations[first])
         p_j = problem.agents[second].group.positions(configurations[second])
-        distances.append((float(np.min(np.linalg.norm(p_j - p_i, axis=1))), (first, second)))
+        # To 6 digits, ties in pair order: the mirror images of a symmetric team have the same
+        # distances up to the NLP tolerance, and the order must not depend on which solver
+        # (or rounding) produced them.
+        distances.append((float(f"{np.min(np.linalg.norm(p_j - p_i, axis=1)):.6g}"), (first, second)))
     return [pair for _, pair in sorted(distances)]
 
 
@@ -337,9 +340,18 @@ def _inside(problem: FormationProblem, guess: Guess) -> bool:
     return not margins.size or float(margins.min()) > 0
 
 
-def _rank(optimum: Optimum) -> tuple:
-    """Sort by cost; costs equal to 1e-9 (relative) keep the order their guesses came in."""
-    return (float(f"{optimum.cost:.9g}"), optimum.found)
+def _ranked(optima) -> list[Optimum]:
+    """Sorted by cost; costs within 1e-9 (relative) of the first of their run are ties, kept in
+    the order their guesses came in (mirror images of a symmetric team: which one comes first
+    must not depend on the last digits, e.g. on which NLP solver produced them)."""
+    by_cost = sorted(optima, key=lambda optimum: optimum.cost)
+    result, run = [], []
+    for optimum in by_cost:
+        if run and abs(optimum.cost - run[0].cost) > 1e-9 * max(abs(run[0].cost), 1e-300):
+            result += sorted(run, key=lambda item: item.found)
+            run = []
+        run.append(optimum)
+    return result + sorted(run, key=lambda item: item.found)
 
 
 def explore(
@@ -437,7 +449,7 @@ def explore(
         # Best first: flip the pairs of the cheapest optimum not expanded yet, closest pairs
         # first; an improvement restarts from the new cheapest, a stall moves on to the next.
         while tried < count:
-            pending = [item for item in sorted(by_class.values(), key=_rank) if item.classes not in expanded]
+            pending = [item for item in _ranked(by_class.values()) if item.classes not in expanded]
             if not pending:
                 break
             base = pending[0]
@@ -474,7 +486,7 @@ def explore(
     unrefined: list[Optimum] = []
     kept: list[Optimum] = []
     margin = refine_within
-    for optimum in sorted(by_class.values(), key=_rank):
+    for optimum in _ranked(by_class.values()):
         if refine_within is not None and kept:
             # Exact ties are mirror images of a symmetric scenario: one refinement serves.
             if any(abs(optimum.cost - other.cost) <= 1e-9 * abs(other.cost) for other in kept):
@@ -507,7 +519,7 @@ def explore(
         key = signature(problem, solution)
         if key not in refined or solution.cost < refined[key].solution.cost:
             refined[key] = Optimum(solution, pair_windings(problem, solution), key, optimum.guess, optimum.found)
-    optima = sorted(refined.values(), key=_rank)
+    optima = _ranked(refined.values())
     optima += [item for item in unrefined if item.classes not in refined]
     return Exploration(
         optima=optima,
