@@ -232,3 +232,14 @@ def test_exploration_solves_are_capped_but_the_plain_guess_keeps_the_full_budget
     assert default.converged and default.cost == pytest.approx(single.cost, rel=SAME_COST)
     explicit = explore(problem, count=4, intervals=40)
     assert explicit.converged <= 1  # only a plain-guess solve, if it is among the four
+
+
+def test_a_grid_under_12_intervals_is_explored_on_12():
+    # On 10 intervals the detours could not hold their sides (the side assignments collapsed
+    # into two classes and the default missed the cheaper one): the exploration runs on 12.
+    problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
+    default = pipeline.solve(problem, method="direct", intervals=10)
+    broad = explore(problem, count=16, intervals=10)
+    assert default.exploration.coarse_intervals == 12 and default.intervals == 10 and default.converged
+    assert default.cost <= broad.best.cost * (1 + SAME_COST)
+    assert len({optimum.classes for optimum in default.exploration.optima}) >= 4

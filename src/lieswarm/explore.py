@@ -377,9 +377,9 @@ def explore(
         The grid the distinct optima are refined on (warm-started from the coarse solves).
     coarse_intervals
         The exploration grid (default ``max(12, min(K // 8, 30))``, or finer where pairs would
-        otherwise move more than half a safety distance relative to each other per interval):
-        it only has to tell the classes apart, since every distinct optimum is then refined on
-        ``intervals``.
+        otherwise move more than half a safety distance relative to each other per interval,
+        but not finer than ``intervals``; 12 when ``intervals`` is below 12): it only has to
+        tell the classes apart, since every distinct optimum is then solved on ``intervals``.
 
     refine_within
         Refine only the classes whose coarse cost is within this fraction of the cheapest
@@ -398,7 +398,12 @@ def explore(
     started = time.perf_counter()
     # The coarse grid only has to tell the classes apart, but no finer than needed to keep
     # pairs from passing through each other between knots.
-    coarse = coarse_intervals or min(intervals, max(12, min(intervals // 8, 30), direct.tunnelling_grid(problem)))
+    # Grids under 12 intervals are too coarse for the detours to hold their sides (moves between
+    # knots are limited to half a safety distance: at K = 10 the three-unicycle example's side
+    # assignments collapsed into 2 classes, against 6 at 12): explore on 12, then solve on K.
+    coarse = coarse_intervals or (
+        min(intervals, max(12, min(intervals // 8, 30), direct.tunnelling_grid(problem))) if intervals >= 12 else 12
+    )
     times = np.linspace(0.0, problem.horizon, coarse + 1)
     plain = plain_guess(problem, times) if builtin else None
     memo: dict = {}
