@@ -332,17 +332,23 @@ def _command_solve(arguments) -> int:
         print(verdict)
     elif method != "direct":
         print(f"not certified: {solution.status.value} (no continuous solution to check)")
-    if solution.exploration is not None:
-        exploration = solution.exploration
+    groups = solution.stats.get("groups")
+    if groups:
         print(
-            f"  explored {exploration.tried} guesses on K={exploration.coarse_intervals}: "
-            f"{exploration.converged} converged, {len(exploration.optima)} distinct optima"
+            f"  solved as {len(groups)} independent groups (no interaction between them): "
+            + ", ".join(f"{'+'.join(entry['agents'])} (J = {entry['cost']:.10g}, {entry['status']})" for entry in groups)
+        )
+    explorations = pipeline.explorations_of(solution)
+    for label, exploration in explorations:
+        print(
+            f"  {'' if label is None else f'group {label}: '}explored {exploration.tried} guesses on "
+            f"K={exploration.coarse_intervals}: {exploration.converged} converged, {len(exploration.optima)} distinct optima"
         )
         for line in exploration.table().splitlines()[: 1 + 10]:
             print("  " + line)
     if not solution.converged:
         print(f"  {solution.message}")
-    written = "summary.json, trajectory.csv, solution.npz" + (", alternatives.json" if solution.exploration else "")
+    written = "summary.json, trajectory.csv, solution.npz" + (", alternatives.json" if explorations else "")
     if arguments.plot:
         written += ", trajectories.png, controls.png, separations.png"
     if arguments.animate:

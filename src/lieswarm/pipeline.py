@@ -14,7 +14,7 @@ from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution
 from lieswarm.solvers._common import ProgressCallback, check_grid_and_solver
 
-__all__ = ["METHODS", "check_options", "solve", "write_outputs"]
+__all__ = ["METHODS", "check_options", "explorations_of", "merge_independent", "solve", "write_outputs"]
 
 METHODS = ("direct", "indirect", "prioritized")
 
@@ -40,6 +40,14 @@ def solve(
     """
     check_options(problem, method=method, explore=explore, priority=priority, intervals=intervals, solver=solver, tolerance=tolerance)
     problem.check()
+    groups = problem.independent_groups()
+    if method != "prioritized" and sum(len(group) > 1 for group in groups) > 1:
+        # Groups that do not interact are independent problems: J is the sum of theirs, and
+        # each explores its own classes (a joint NLP only couples their conditioning).
+        return _solve_apart(
+            problem, groups, method=method, intervals=intervals, solver=solver, tolerance=tolerance, explore=explore,
+            callback=callback, throw=throw,
+        )
     # Import the solver modules before the clock starts: the timings cover building and solving.
     from lieswarm import explore as _explore  # noqa: F401
     from lieswarm.solvers import direct as _direct, indirect as _indirect, prioritized as _prioritized  # noqa: F401
@@ -100,6 +108,103 @@ def solve(
     return solution
 
 
+def _solve_apart(problem: FormationProblem, groups, *, throw: bool, **options) -> Solution:
+    """:func:`solve` of each independent group (``problem.independent_groups()``), merged."""
+    from lieswarm.solvers._common import finish
+    from lieswarm.solvers.prioritized import restricted_problem
+
+    started = time.perf_counter()
+    parts = [solve(restricted_problem(problem, group), throw=False, **options) for group in groups]
+    solution = merge_independent(problem, groups, parts, requested_method=options["method"])
+    solution.timings["wall_s"] = time.perf_counter() - started
+    return finish(solution, throw)
+
+
+def merge_independent(problem: FormationProblem, groups, parts, requested_method: str) -> Solution:
+    """One solution of ``problem`` from the solutions ``parts`` of its independent ``groups``.
+
+    Costs, energies and potentials add up; each pair's minimum separation is its group's. The
+    motion is given on the union of the parts' time grids (the same grid when the parts share
+    one), the other parts' configurations interpolated along group geodesics and their controls
+    and costates linearly. The status is the first failing part's (its message names the
+    group); the certificate holds the worst figure of each kind (``certified`` needs every
+    part's). ``stats["groups"]`` summarises the parts, ``stages`` holds them.
+    """
+    from lieswarm.solvers._common import combined_certificate, poses_of, safety_stats
+    from lieswarm.solvers.direct import _interpolate_configurations, _interpolate_rows
+
+    shared = all(np.array_equal(part.times, parts[0].times) for part in parts)
+    if shared:
+        times, control_times, costate_times = parts[0].times, parts[0].control_times, parts[0].costate_times
+    else:
+        merged = np.unique(np.concatenate([part.times for part in parts]))
+        times = merged[np.concatenate([[True], np.diff(merged) > 1e-9 * problem.horizon])]
+        times[-1] = problem.horizon
+        control_times = costate_times = times
+    configurations: list = [None] * problem.size
+    controls: list = [None] * problem.size
+    costates: list = [None] * problem.size
+    for group, part in zip(groups, parts, strict=True):
+        for position, index in enumerate(group):
+            group_of = problem.agents[index].group
+            if shared:
+                configurations[index] = part.configurations[position]
+                controls[index] = part.controls[position]
+                costates[index] = part.costates[position]
+            else:
+                configurations[index] = _interpolate_configurations(group_of, part.times, part.configurations[position], times)
+                controls[index] = _interpolate_rows(part.control_times, part.controls[position], times)
+                costates[index] = _interpolate_rows(part.costate_times, part.costates[position], times)
+    labels = ["+".join(problem.agents[i].name for i in group) for group in groups]
+    labelled = dict(zip(labels, parts, strict=True))
+    failing = next(((label, part) for label, part in labelled.items() if not part.converged), None)
+    status = failing[1].status if failing else parts[0].status
+    message = f"group {failing[0]}: {failing[1].message}" if failing else parts[0].message
+    methods = {part.method for part in parts}
+    certificate = combined_certificate(labelled) if requested_method != "direct" else None
+    if certificate is not None and any(part.certificate is None for part in parts):
+        certificate.failures.append("a group has no certificate (its indirect stage failed)")
+    stats = {
+        "groups": [
+            {
+                "agents": [problem.agents[i].name for i in group], "cost": part.cost, "status": part.status.value,
+                "method": part.method,
+            }
+            for group, part in zip(groups, parts, strict=True)
+        ],
+        "nlp_solver": parts[0].stats.get("nlp_solver"),
+        **safety_stats(problem, problem.barrier_interactions),
+    }
+    along = [part.stats.get("min_separation_along_motion") for part in parts]
+    if all(entry is not None for entry in along):
+        stats["min_separation_along_motion"] = {label: entry for part in along for label, entry in part.items()}
+    return Solution(
+        method=methods.pop() if len(methods) == 1 else "direct",
+        agent_names=problem.names,
+        group_names=[agent.group.name for agent in problem.agents],
+        times=times,
+        configurations=configurations,
+        poses=poses_of(problem.agents, configurations),
+        control_times=control_times,
+        controls=controls,
+        costate_times=costate_times,
+        costates=costates,
+        cost=float(sum(part.cost for part in parts)),
+        energies={name: value for part in parts for name, value in part.energies.items()},
+        potential=float(sum(part.potential for part in parts)),
+        min_separation={label: entry for part in parts for label, entry in part.min_separation.items()},
+        status=status,
+        message=message,
+        iterations=int(sum(part.iterations for part in parts)),
+        timings={"total_s": float(sum(part.timings.get("total_s", 0.0) for part in parts))},
+        intervals=len(times) - 1,
+        boundary_residual=float(max(part.boundary_residual for part in parts)),
+        certificate=certificate,
+        stats=stats,
+        stages={f"group:{label}": part for label, part in labelled.items()},
+    )
+
+
 def check_options(
     problem: FormationProblem, *, method: str = "indirect", explore=None, priority=None, intervals=200,
     solver="ipopt", tolerance=None, **_,
@@ -146,7 +251,6 @@ def write_outputs(
     summary.update(solution.summary())
     summary["solve_time_s"] = float(solution.timings.get("wall_s", solution.timings.get("total_s", float("nan"))))
     summary["nlp_solver"] = solution.stats.get("nlp_solver")
-    exploration = getattr(solution, "exploration", None)
     if problem is not None and list(solution.agent_names) != list(problem.names):
         # A failed prioritized plan holds the agents planned up to the failure only.
         from lieswarm.solvers.prioritized import restricted_problem
@@ -159,22 +263,46 @@ def write_outputs(
         # Undefined windings (NaN) are null.
         summary["windings"] = {label: None if np.isnan(value) else value for label, value in pair_windings(problem, solution).items()}
         summary["winding_classes"] = winding_classes(problem, solution)
-    if exploration is not None:
-        summary["exploration"] = {
+    explorations = explorations_of(solution)
+    if "groups" in solution.stats:
+        summary["groups"] = [dict(entry) for entry in solution.stats["groups"]]
+    alternatives = []
+    for label, exploration in explorations:
+        report = {
             "guesses": exploration.tried,
             "converged": exploration.converged,
             "distinct_optima": len(exploration.optima),
             "coarse_intervals": exploration.coarse_intervals,
             "time_s": exploration.timings.get("total_s"),
         }
+        if label is None:
+            summary["exploration"] = report
+        else:
+            next(entry for entry in summary["groups"] if "+".join(entry["agents"]) == label)["exploration"] = report
         chosen = exploration.best
-        alternatives = [optimum.to_dict() for optimum in exploration.optima if optimum is not chosen]
+        alternatives += [
+            {**({"group": label} if label is not None else {}), **optimum.to_dict()}
+            for optimum in exploration.optima if optimum is not chosen
+        ]
+    if explorations:
         (directory / "alternatives.json").write_text(json.dumps(_strict(alternatives), indent=2, allow_nan=False) + "\n")
     summary.update(extra or {})
     (directory / "summary.json").write_text(json.dumps(_strict(summary), indent=2, allow_nan=False) + "\n")
     write_trajectory_csv(solution, directory / "trajectory.csv")
     solution.save(directory / "solution.npz")
     return summary
+
+
+def explorations_of(solution: Solution) -> list[tuple[str | None, Any]]:
+    """The explorations behind a solution: ``[(None, exploration)]``, or for a team solved as
+    independent groups one ``(group label, exploration)`` per group that explored."""
+    if getattr(solution, "exploration", None) is not None:
+        return [(None, solution.exploration)]
+    return [
+        (name.removeprefix("group:"), stage.exploration)
+        for name, stage in solution.stages.items()
+        if name.startswith("group:") and getattr(stage, "exploration", None) is not None
+    ]
 
 
 def write_trajectory_csv(solution: Solution, path: Path) -> None:

@@ -144,6 +144,23 @@ class FormationProblem:
         """Distinct interacting pairs ``(i, j)``, ``i < j``."""
         return sorted({(item.first, item.second) for item in self.interactions})
 
+    def independent_groups(self) -> list[list[int]]:
+        """Agent indices in groups that do not interact with each other, in problem order.
+
+        Each connected group of the interaction graph with at least two agents is a group; the
+        agents without any interaction form one more. Their costs add up and their optima are
+        independent, so they can be solved apart.
+        """
+        import networkx
+
+        graph = networkx.Graph()
+        graph.add_nodes_from(range(self.size))
+        graph.add_edges_from((item.first, item.second) for item in self.interactions)
+        connected = sorted(sorted(group) for group in networkx.connected_components(graph))
+        groups = [group for group in connected if len(group) > 1]
+        alone = sorted(group[0] for group in connected if len(group) == 1)
+        return groups + ([alone] if alone else [])
+
     @property
     def barrier_interactions(self) -> tuple[Interaction, ...]:
         return tuple(item for item in self.interactions if item.potential.is_barrier)

@@ -10,9 +10,9 @@ import numpy as np
 from lieswarm.problem import FormationProblem
 from lieswarm.groups._batch import batch
 from lieswarm.layout import StateLayout as StateLayout
-from lieswarm.solution import Solution, SolveError, Status
+from lieswarm.solution import Certificate, Solution, SolveError, Status
 
-__all__ = ["IterationInfo", "finish", "safety_stats", "separation_report"]
+__all__ = ["IterationInfo", "combined_certificate", "finish", "safety_stats", "separation_report"]
 
 
 @dataclass(frozen=True)
@@ -73,6 +73,32 @@ def safety_stats(problem: FormationProblem, barriers) -> dict:
         label = problem.pair_label(item.first, item.second)
         pairs[label] = max(pairs.get(label, 0.0), float(getattr(item.potential, "safety_distance", 0.0)))
     return {"safety_distance": max(pairs.values(), default=0.0), "pair_safety_distances": pairs}
+
+
+def combined_certificate(parts: dict[str, Solution]) -> Certificate | None:
+    """One certificate for solutions of independent parts (agents planned one at a time, or
+    groups that do not interact): the worst figure of each kind, the costs summed, every part's
+    failures named by its key (a part without a certificate fails it). None without any."""
+    certificates = [part.certificate for part in parts.values() if part.certificate is not None]
+    if not certificates:
+        return None
+    return Certificate(
+        bvp_residual=max(c.bvp_residual for c in certificates),
+        boundary_residual=max(c.boundary_residual for c in certificates),
+        hamiltonian_drift=max(c.hamiltonian_drift for c in certificates),
+        direct_cost=float(sum(c.direct_cost for c in certificates)),
+        direct_cost_extrapolated=float(sum(c.direct_cost_extrapolated for c in certificates)),
+        indirect_cost=float(sum(c.indirect_cost for c in certificates)),
+        direct_indirect_gap=max(c.direct_indirect_gap for c in certificates),
+        min_separation=min(c.min_separation for c in certificates),
+        min_margin=min(c.min_margin for c in certificates),
+        tolerances=dict(certificates[0].tolerances),
+        failures=[
+            f"{name}: {failure}"
+            for name, part in parts.items()
+            for failure in (part.certificate.failures if part.certificate else ["no certificate"])
+        ],
+    )
 
 
 def boundary_residual_of(agents, configurations: Sequence[np.ndarray]) -> float:

@@ -21,7 +21,7 @@ from lieswarm.formation import Formation
 from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
-from lieswarm.solvers._common import ProgressCallback, finish, poses_of, safety_stats, separation_report
+from lieswarm.solvers._common import ProgressCallback, combined_certificate, finish, poses_of, safety_stats, separation_report
 
 __all__ = ["plan", "restricted_problem", "solve"]
 
@@ -256,8 +256,6 @@ def solve(
 
 
 def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
-    from lieswarm.solution import Certificate
-
     from lieswarm.solvers.indirect import refined_mesh
 
     times = np.linspace(0.0, problem.horizon, 2 * intervals + 1)
@@ -286,20 +284,7 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
         energies[agent.name] = float(scipy.integrate.simpson(agent.energies(u_dense), x=dense))
     values, _ = problem.evaluator(dense_configurations)
     potential = float(scipy.integrate.simpson(values.sum(axis=0), x=dense)) if values.size else 0.0
-    certificates = [stage.certificate for stage in stages.values() if stage.certificate is not None]
-    worst = Certificate(
-        bvp_residual=max(c.bvp_residual for c in certificates),
-        boundary_residual=max(c.boundary_residual for c in certificates),
-        hamiltonian_drift=max(c.hamiltonian_drift for c in certificates),
-        direct_cost=float(sum(c.direct_cost for c in certificates)),
-        direct_cost_extrapolated=float(sum(c.direct_cost_extrapolated for c in certificates)),
-        indirect_cost=float(sum(c.indirect_cost for c in certificates)),
-        direct_indirect_gap=max(c.direct_indirect_gap for c in certificates),
-        min_separation=min(c.min_separation for c in certificates),
-        min_margin=min(c.min_margin for c in certificates),
-        tolerances=dict(certificates[0].tolerances),
-        failures=[f"{name}: {failure}" for name, stage in stages.items() for failure in (stage.certificate.failures if stage.certificate else ["no certificate"])],
-    )
+    worst = combined_certificate(stages)
     status = Status.CONVERGED if worst.certified else Status.NOT_CERTIFIED
     return Solution(
         method="prioritized",

@@ -1,0 +1,94 @@
+"""The pipeline: teams whose interaction graph falls apart are solved group by group."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lieswarm import Agent, Formation, FormationProblem, Solution, pipeline
+from lieswarm.cli import main
+from lieswarm.groups import SE2
+from lieswarm.solvers.prioritized import restricted_problem
+
+# Independent groups add up exactly: each group's J is computed by the same code as alone.
+SAME = 1e-12
+
+
+def _two_crossings_and_a_loner() -> FormationProblem:
+    """Two head-on pairs far apart, each pair interacting only within itself, and a lone agent."""
+    turn = np.pi
+    agents = [
+        Agent("a", SE2(), np.array([-3.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0])),
+        Agent("b", SE2(), np.array([3.0, 0.2, turn]), np.array([-3.0, 0.2, turn])),
+        Agent("c", SE2(), np.array([-3.0, 5.0, 0.0]), np.array([3.0, 5.0, 0.0])),
+        Agent("d", SE2(), np.array([3.0, 5.3, turn]), np.array([-3.0, 5.3, turn])),
+        Agent("e", SE2(), np.array([0.0, -4.0, 0.0]), np.array([2.0, -4.0, 0.0])),
+    ]
+    formation = Formation.from_edges(["a", "b", "c", "d", "e"], [("a", "b"), ("c", "d")], safety_distance=1.0)
+    return FormationProblem(agents, 8.0, formation)
+
+
+def test_independent_groups_are_the_connected_interaction_groups_and_the_loners():
+    problem = _two_crossings_and_a_loner()
+    assert problem.independent_groups() == [[0, 1], [2, 3], [4]]
+
+
+@pytest.mark.parametrize("method", ["direct", "indirect"])
+def test_a_team_in_independent_groups_is_solved_group_by_group(method, tmp_path):
+    problem = _two_crossings_and_a_loner()
+    solution = pipeline.solve(problem, method=method, intervals=60)
+    alone = [pipeline.solve(restricted_problem(problem, group), method=method, intervals=60) for group in problem.independent_groups()]
+    assert solution.converged and all(part.converged for part in alone)
+    assert solution.cost == pytest.approx(sum(part.cost for part in alone), rel=SAME)
+    assert [entry["agents"] for entry in solution.stats["groups"]] == [["a", "b"], ["c", "d"], ["e"]]
+    assert set(solution.min_separation) == {"a-b", "c-d"} and solution.smallest_separation > 1.0
+    assert solution.certified == (method == "indirect")
+    # The merged motion is each group's own at its knots (to the 1e-9 T merging of near-equal nodes
+    # and the re-solve's last digits).
+    part = alone[1]
+    on_part_knots = [np.argmin(np.abs(solution.times - t)) for t in part.times]
+    np.testing.assert_allclose(solution.poses[2][on_part_knots, :2], part.poses[0][:, :2], atol=1e-9)
+    solution.save(tmp_path / "merged.npz")
+    back = Solution.load(tmp_path / "merged.npz")
+    assert back.cost == solution.cost and list(back.stages) == ["group:a+b", "group:c+d", "group:e"]
+
+
+def test_a_parked_pair_apart_from_the_team_no_longer_stalls_the_team():
+    # Two unicycles parked side by side, pushing each other sideways, in a group of their own:
+    # solved with the team, the joint NLP ended at the iteration limit after 91 s.
+    from lieswarm import load_scenario
+
+    base = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
+    agents = list(base.agents) + [
+        Agent("p1", SE2(), np.array([20.0, 0.0, 0.0]), np.array([20.0, 0.0, 0.0])),
+        Agent("p2", SE2(), np.array([20.0, 1.5, 0.0]), np.array([20.0, 1.5, 0.0])),
+    ]
+    edges = [("a1", "a2"), ("a1", "a3"), ("a2", "a3"), ("p1", "p2")]
+    problem = FormationProblem(agents, base.horizon, Formation.from_edges([a.name for a in agents], edges, safety_distance=1.0))
+    solution = pipeline.solve(problem, method="indirect", intervals=60)
+    assert solution.certified, solution.message
+    assert solution.smallest_separation > 1.0
+
+
+def test_the_command_line_lists_the_groups_and_their_alternatives(tmp_path, capsys):
+    scenario = tmp_path / "groups.toml"
+    scenario.write_text(
+        'name = "groups"\ngroup = "SE2"\nhorizon = 8.0\n[formation]\ngraph = "edges"\nsafety_distance = 1.0\n'
+        '[[agent]]\nname = "a"\nstart = [-3.0, 0.0, 0.0]\ngoal = [3.0, 0.0, 0.0]\n'
+        '[[agent]]\nname = "b"\nstart = [3.0, 0.2, 3.141592653589793]\ngoal = [-3.0, 0.2, 3.141592653589793]\n'
+        '[[agent]]\nname = "c"\nstart = [-3.0, 5.0, 0.0]\ngoal = [3.0, 5.0, 0.0]\n'
+        '[[agent]]\nname = "d"\nstart = [3.0, 5.3, 3.141592653589793]\ngoal = [-3.0, 5.3, 3.141592653589793]\n'
+        '[[edge]]\nagents = ["a", "b"]\n[[edge]]\nagents = ["c", "d"]\n[solver]\nintervals = 60\n'
+    )
+    out = tmp_path / "run"
+    assert main(["solve", str(scenario), "--method", "direct", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "solved as 2 independent groups" in printed and "group a+b: explored" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert [entry["agents"] for entry in summary["groups"]] == [["a", "b"], ["c", "d"]]
+    assert all(entry["exploration"]["guesses"] >= 2 for entry in summary["groups"])
+    alternatives = json.loads((out / "alternatives.json").read_text())
+    assert alternatives and {entry["group"] for entry in alternatives} <= {"a+b", "c+d"}
