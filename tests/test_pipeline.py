@@ -92,3 +92,5 @@ def test_the_command_line_lists_the_groups_and_their_alternatives(tmp_path, caps
     assert all(entry["exploration"]["guesses"] >= 2 for entry in summary["groups"])
     alternatives = json.loads((out / "alternatives.json").read_text())
     assert alternatives and {entry["group"] for entry in alternatives} <= {"a+b", "c+d"}
+    assert main(["check", str(scenario)]) == 0
+    assert "independent groups (solved apart, then merged): a+b; c+d" in capsys.readouterr().out

@@ -172,6 +172,12 @@ def summarize(scenario: Scenario) -> str:
                 f"  note: the actuated directions generate {dimension} of {group.dimension} directions; every goal "
                 "lies in the subgroup they reach"
             )
+    groups = problem.independent_groups()
+    if sum(len(members) > 1 for members in groups) > 1:
+        lines.append(
+            "  independent groups (solved apart, then merged): "
+            + "; ".join("+".join(problem.agents[index].name for index in members) for members in groups)
+        )
     lines.extend(f"  warning: {text}" for text in _pose_warnings(scenario))
     settings = scenario.solver
     extras = "".join(
