@@ -172,3 +172,15 @@ def test_problem_construction_names_the_offending_argument(build, message):
     agent = Agent("a", SE2(), np.zeros(3), np.array([1.0, 0.0, 0.0]))
     with pytest.raises(ValueError, match=message):
         build(agent)
+
+
+def test_a_barrier_between_a_pointing_agent_and_a_body_is_rejected():
+    # SO(3)'s position is a unit pointing vector, SE(3)'s a point in space: both are 3-vectors,
+    # but a distance between them means nothing.
+    from lieswarm.groups import SE3, SO3
+
+    pointing = Agent("att", SO3(), np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.7071067811865476, 0.0, 0.0, 0.7071067811865476]))
+    body = Agent("body", SE3(), np.array([3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), np.array([-3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+    problem = FormationProblem([pointing, body], 5.0, Formation.complete(["att", "body"], safety_distance=0.5))
+    issues = problem.validate()
+    assert len(issues) == 1 and issues[0].field == "formation.edge(att, body)" and "positions of one kind" in issues[0].message

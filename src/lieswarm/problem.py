@@ -278,6 +278,15 @@ class FormationProblem:
                         f"{group_i.position_dimension}, {group_j.name} gives {group_j.position_dimension}",
                     )
                 )
+            elif item.potential.is_barrier and group_i.position_kind != group_j.position_kind:
+                issues.append(
+                    ValidationIssue(
+                        label,
+                        f"a barrier needs positions of one kind; {group_i.name} gives a {group_i.position_kind} "
+                        f"(pointing agents compare unit vectors), {group_j.name} gives a {group_j.position_kind}: "
+                        "leave this pair out of the formation graph",
+                    )
+                )
         if not issues:
             issues.extend(self._boundary_feasibility())
         return issues

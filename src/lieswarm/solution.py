@@ -90,9 +90,10 @@ _MESSAGES = {
         "degenerate extremal; try more intervals or another initial guess"
     ),
     Status.BVP_OUT_OF_MEMORY: (
-        "the boundary-value solver ran out of memory factorising its collocation Jacobian (too many "
-        "mesh nodes for this many states): lower max_nodes, or warm-start it from a direct solve "
-        "with more intervals"
+        "the boundary-value solver ran out of memory factorising its collocation Jacobian (its "
+        "blocks grow with the square of the number of states: teams of about 25 agents and more): "
+        "for teams this large use the direct method (--method direct), whose solution is kept here, "
+        "or split the team into groups that do not interact"
     ),
     Status.NOT_CERTIFIED: (
         "the indirect solve finished but a certificate check failed (see certificate.failures): "

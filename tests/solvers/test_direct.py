@@ -428,6 +428,28 @@ def test_a_colliding_guess_is_pushed_apart_before_the_solve():
     assert solution.smallest_separation > 1.0
 
 
+def test_a_motion_through_a_parked_agent_does_not_hold_it_at_rest():
+    # Where the motion meets the parked agent its barrier is outside its domain (or at +inf,
+    # where the finite differences of the forces were NaN and max() silently dropped them, with
+    # a RuntimeWarning): the forces have no bound, and the agent must not be held.
+    import warnings
+
+    from lieswarm.guess import geodesic_guess
+
+    agents = [
+        Agent("mover", SE2(), np.array([-3.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0])),
+        Agent("parked", SE2(), np.array([0.0, 0.0, 0.0]), np.array([0.0, 0.0, 0.0])),
+    ]
+    problem = FormationProblem(agents, 4.0, Formation.complete(["mover", "parked"], safety_distance=1.0))
+    times = np.linspace(0.0, 4.0, 21)
+    paths = geodesic_guess(problem, times).configurations
+    margins = guess_margins(problem, paths)
+    assert margins.min() < 0  # the geodesic runs through the parked agent
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert direct.idle_agents(problem, [0, 1], paths, [], times) == []
+
+
 def _with_parked(problem, where):
     agents = list(problem.agents) + [Agent("parked", SE2(), np.array(where), np.array(where))]
     return FormationProblem(agents, problem.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0))

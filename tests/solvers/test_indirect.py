@@ -225,7 +225,12 @@ def test_running_out_of_memory_in_the_bvp_is_reported(monkeypatch):
     monkeypatch.setattr(indirect.scipy.integrate, "solve_bvp", exhausted)
     solution, _ = indirect.refine(problem, warm)
     assert solution.status is Status.BVP_OUT_OF_MEMORY and not solution.converged
-    assert "max_nodes" in solution.message
+    assert "--method direct" in solution.message
+    # Through the whole pipeline: the direct solution is kept, and the time the failed stage
+    # took is accounted for.
+    kept = indirect.solve(problem, intervals=40)
+    assert kept.status is Status.BVP_OUT_OF_MEMORY and kept.certificate is None and kept.method == "direct"
+    assert {"direct_s", "direct_2K_s", "bvp_s", "total_s"} <= set(kept.timings)
 
 
 def test_latex_equations_render_with_mathtext():

@@ -34,6 +34,9 @@ class MatrixLieGroup(abc.ABC):
     default_actuated: tuple[int, ...] = ()
     #: Dimension of :meth:`position`, the point the collision barrier acts on.
     position_dimension: int = 0
+    #: What :meth:`position` is: ``"point"`` (a place in space) or ``"direction"`` (a unit
+    #: pointing vector, SO(3)); a barrier only compares positions of one kind.
+    position_kind: str = "point"
 
     # --- what each group supplies --------------------------------------------------------
     @property

@@ -137,6 +137,7 @@ class SO3(MatrixLieGroup):
     pose_labels = ("qw", "qx", "qy", "qz")
     default_actuated = (0, 1, 2)
     position_dimension = 3
+    position_kind = "direction"
 
     _BASIS = np.array([skew(NUMPY, axis) for axis in np.eye(3)])
 

@@ -1147,6 +1147,13 @@ def idle_agents(
             result.append(index)
             continue
         path = np.repeat(agent.start[None], len(times), axis=0)
+        at_rest = list(everyone)
+        at_rest[index] = path
+        evaluator = problem.evaluator
+        margins = evaluator(at_rest)[1]
+        met = [row for row, item in enumerate(evaluator.barriers) if index in (item.first, item.second)]
+        if met and not float(margins[met].min()) > 0:
+            continue  # the motion meets the parked agent: no bound on its forces, not idle
         step = 1e-6 * max(1.0, float(np.abs(path[0]).max()))
         largest = 0.0
         for direction in np.eye(agent.group.dimension):
@@ -1155,6 +1162,9 @@ def idle_agents(
                 moved = list(everyone)
                 moved[index] = np.einsum("kij,jl->kil", path, np.asarray(batch(agent.group).exp((sign * step * direction)[None])[0]))
                 values.append(problem.evaluator(moved)[0][involved].sum(axis=0))
+            if not (np.all(np.isfinite(values[0])) and np.all(np.isfinite(values[1]))):
+                largest = np.inf  # a barrier at its edge (φ → 0): no bound on the forces
+                break
             largest = max(largest, float(np.max(np.abs(values[0] - values[1]))) / (2 * step))
         weakest = float(np.min(np.linalg.eigvalsh(agent.metric_matrix)))
         if largest**2 * horizon**3 / weakest <= IDLE_GAIN:

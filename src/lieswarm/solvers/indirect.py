@@ -633,7 +633,10 @@ def _refine_and_certify(
             certificate=None,
             stages=stages,
         )
-        fallback.timings = dict(fine.timings, total_s=time.perf_counter() - started)
+        fallback.timings = dict(
+            fine.timings, direct_s=coarse.timings.get("total_s", 0.0), direct_2K_s=fine.timings.get("total_s", 0.0),
+            bvp_s=solution.timings.get("bvp_s", 0.0), total_s=time.perf_counter() - started,
+        )
         return fallback
 
     def fixed_at(t):
