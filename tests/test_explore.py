@@ -243,3 +243,24 @@ def test_a_grid_under_12_intervals_is_explored_on_12():
     assert default.exploration.coarse_intervals == 12 and default.intervals == 10 and default.converged
     assert default.cost <= broad.best.cost * (1 + SAME_COST)
     assert len({optimum.classes for optimum in default.exploration.optima}) >= 4
+
+
+def test_asking_for_more_guesses_never_ends_above_the_default():
+    # An explicit count above the built-in exploration's replays it first: six unicycles
+    # swapping across a circle of radius 4 ended 2.3 % above the default with 12 and 16 guesses
+    # (on the 25-interval grid that exploring K = 200 uses).
+    from lieswarm.explore import default_exploration
+
+    agents = []
+    for index in range(6):
+        angle = 2 * np.pi * index / 6 + 0.1
+        start = np.array([4 * np.cos(angle), 4 * np.sin(angle), angle + np.pi])
+        goal = np.array([-4 * np.cos(angle), -4 * np.sin(angle), angle + np.pi])
+        agents.append(Agent(f"a{index}", SE2(), start, goal))
+    problem = FormationProblem(agents, 10.0, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+    budget = default_exploration(problem)
+    default = explore(problem, count=budget, intervals=25, builtin=True)
+    for count in (budget + 4, 2 * budget):
+        more = explore(problem, count=count, intervals=25)
+        assert more.best.cost <= default.best.cost * (1 + SAME_COST)
+        assert more.tried >= default.tried

@@ -436,24 +436,20 @@ def explore(
         return solution
 
     pairs = conflicting_pairs(problem, times)
-    # With many conflicting pairs the side assignments are too many to enumerate: half of the
-    # budget seeds, the rest is a local search over classes (flip one pair's side at a time).
-    searching = local_search and len(pairs) > 3 and count >= 6
-    seeds = guesses[: max(3, count // 2)] if searching else guesses
-    for guess in seeds:
-        attempt(guess)
-    if searching:
-        everyone = list(range(problem.size))
-        orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
-        visited = set(by_class)
-        # Detour guesses are deterministic in (order, sides): a pattern met again from another
-        # base gives the same guess, already visited, so it is not planned again (the planning
-        # costs as much as a coarse solve: 60 solves of a 5-agent search planned 1905 guesses).
-        planned: set[tuple] = set()
-        expanded: set[tuple[int, ...]] = set()
+    everyone = list(range(problem.size))
+    orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
+    visited: set[tuple[int, ...]] = set()
+    # Detour guesses are deterministic in (order, sides): a pattern met again from another
+    # base gives the same guess, already visited, so it is not planned again (the planning
+    # costs as much as a coarse solve: 60 solves of a 5-agent search planned 1905 guesses).
+    planned: set[tuple] = set()
+    expanded: set[tuple[int, ...]] = set()
+
+    def search(limit):
         # Best first: flip the pairs of the cheapest optimum not expanded yet, closest pairs
         # first; an improvement restarts from the new cheapest, a stall moves on to the next.
-        while tried < count:
+        visited.update(by_class)
+        while tried < limit:
             pending = [item for item in _ranked(by_class.values()) if item.classes not in expanded]
             if not pending:
                 break
@@ -461,7 +457,7 @@ def explore(
             expanded.add(base.classes)
             sides = solution_sides(problem, base.solution.configurations, pairs)
             for pair in _closeness(problem, base.solution.configurations, pairs):
-                if tried >= count:
+                if tried >= limit:
                     break
                 pattern = dict(sides)
                 pattern[pair] = -pattern[pair]
@@ -483,9 +479,34 @@ def explore(
                 solution = attempt(candidate)
                 if solution is not None and solution.cost < base.cost * (1 - 1e-9):
                     break
-    if builtin and not any(description.startswith("default: ") for description in attempted):
-        # The built-in default never ends above a single solve: it also starts where one does.
-        attempt(plain)
+
+    def phase(listed, limit):
+        # With many conflicting pairs the side assignments are too many to enumerate: half of
+        # the budget seeds, the rest is a local search over classes (flip one pair's side at a
+        # time).
+        searching = local_search and len(pairs) > 3 and limit >= 6
+        for guess in listed[: max(3, limit // 2)] if searching else listed:
+            if tried >= limit:
+                break
+            attempt(guess)
+        if searching:
+            search(limit)
+
+    prefix = 0 if builtin else default_exploration(problem)
+    if builtin or 2 <= prefix < count:
+        # An explicit count above the built-in exploration's replays it first (its guesses, its
+        # local search, the plain solve's guess), so that asking for more guesses never ends
+        # above the default; the rest of the budget then goes on as usual.
+        plain = plain if plain is not None else plain_guess(problem, times)
+        first = guesses if builtin else exploration_guesses(problem, times, prefix, builtin=True, plain=plain, memo=memo)
+        phase(first, count if builtin else prefix)
+        if not any(description.startswith("default: ") for description in attempted):
+            # The built-in default never ends above a single solve: it also starts where one does.
+            attempt(plain)
+        if not builtin:
+            phase([guess for guess in guesses if guess.description not in attempted], count)
+    else:
+        phase(guesses, count)
     explored = time.perf_counter() - started
     refined: dict[tuple[int, ...], Optimum] = {}
     unrefined: list[Optimum] = []
