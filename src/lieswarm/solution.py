@@ -168,7 +168,7 @@ class Certificate:
         return "not certified: " + "; ".join(self.failures)
 
 
-@dataclass
+@dataclass(eq=False)
 class Solution:
     """The result of a solve.
 
@@ -227,6 +227,18 @@ class Solution:
     interpolant: Any = field(default=None, repr=False, compare=False)
     #: The :class:`~lieswarm.explore.Exploration` that chose this optimum, if any (not saved).
     exploration: Any = field(default=None, repr=False, compare=False)
+
+    def __eq__(self, other: object) -> bool:
+        """Field by field, arrays by value (``load(save(s)) == s``); the interpolant and the
+        exploration, which are not saved, are not compared."""
+        if not isinstance(other, Solution):
+            return NotImplemented
+        return all(
+            _same(getattr(self, item.name), getattr(other, item.name))
+            for item in fields(self) if item.compare
+        )
+
+    __hash__ = None  # mutable, compared by value
 
     @property
     def converged(self) -> bool:
@@ -365,6 +377,21 @@ class Solution:
         if self.certificate is not None:
             data["certificate"] = self.certificate.to_dict()
         return _jsonable(data)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equality of nested fields: arrays by value, sequences and dicts element by element,
+    NaN equal to NaN (a saved and reloaded solution compares equal to the original)."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        a, b = np.asarray(a), np.asarray(b)
+        return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=a.dtype.kind in "fc" and b.dtype.kind in "fc"))
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[key], b[key]) for key in a)
+    if isinstance(a, float) and isinstance(b, float) and np.isnan(a) and np.isnan(b):
+        return True
+    return bool(a == b)
 
 
 def _jsonable(value: Any, strict: bool = True) -> Any:

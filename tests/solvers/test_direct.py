@@ -239,6 +239,13 @@ def test_solution_round_trips_through_npz(tmp_path, example_chain):
     np.testing.assert_array_equal(loaded.times, solution.times)
     np.testing.assert_array_equal(loaded.barrier_multipliers, solution.barrier_multipliers)
     assert loaded.stats == solution.stats
+    # As a whole, by value (it raised numpy's ambiguous-truth error), and a changed field shows.
+    assert loaded == solution and Solution.load(path) == loaded
+    from dataclasses import replace
+
+    moved = [path.copy() for path in solution.configurations]
+    moved[0][3, 0, 2] += 1e-12
+    assert replace(solution, configurations=moved) != solution
 
 
 def test_progress_callback_sees_every_iteration():

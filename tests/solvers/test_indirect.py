@@ -420,6 +420,7 @@ def test_a_certified_solution_round_trips_with_its_stages_and_certificate(tmp_pa
     assert loaded.certified and loaded.cost == solution.cost
     assert loaded.certificate.to_dict() == solution.certificate.to_dict()
     assert set(loaded.stages) == set(solution.stages) == {"direct", "direct_2K"}
+    assert loaded == solution  # every saved field, stages included, by value
     for name, stage in solution.stages.items():
         assert loaded.stages[name].cost == stage.cost
         np.testing.assert_array_equal(loaded.stages[name].configurations[0], stage.configurations[0])
