@@ -405,7 +405,9 @@ def explore(
         min(intervals, max(12, min(intervals // 8, 30), direct.tunnelling_grid(problem))) if intervals >= 12 else 12
     )
     times = np.linspace(0.0, problem.horizon, coarse + 1)
-    plain = plain_guess(problem, times) if builtin else None
+    prefix = 0 if builtin else default_exploration(problem)
+    replay = builtin or 2 <= prefix < count
+    plain = plain_guess(problem, times) if replay else None
     memo: dict = {}
     guesses = exploration_guesses(problem, times, count, builtin=builtin, plain=plain, memo=memo)
     by_class: dict[tuple[int, ...], Optimum] = {}
@@ -492,12 +494,10 @@ def explore(
         if searching:
             search(limit)
 
-    prefix = 0 if builtin else default_exploration(problem)
-    if builtin or 2 <= prefix < count:
+    if replay:
         # An explicit count above the built-in exploration's replays it first (its guesses, its
         # local search, the plain solve's guess), so that asking for more guesses never ends
         # above the default; the rest of the budget then goes on as usual.
-        plain = plain if plain is not None else plain_guess(problem, times)
         first = guesses if builtin else exploration_guesses(problem, times, prefix, builtin=True, plain=plain, memo=memo)
         phase(first, count if builtin else prefix)
         if not any(description.startswith("default: ") for description in attempted):

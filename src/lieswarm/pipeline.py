@@ -130,16 +130,14 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
     group); the certificate holds the worst figure of each kind (``certified`` needs every
     part's). ``stats["groups"]`` summarises the parts, ``stages`` holds them.
     """
-    from lieswarm.solvers._common import combined_certificate, poses_of, safety_stats
+    from lieswarm.solvers._common import combined_certificate, merged_times, poses_of, safety_stats
     from lieswarm.solvers.direct import _interpolate_configurations, _interpolate_rows
 
     shared = all(np.array_equal(part.times, parts[0].times) for part in parts)
     if shared:
         times, control_times, costate_times = parts[0].times, parts[0].control_times, parts[0].costate_times
     else:
-        merged = np.unique(np.concatenate([part.times for part in parts]))
-        times = merged[np.concatenate([[True], np.diff(merged) > 1e-9 * problem.horizon])]
-        times[-1] = problem.horizon
+        times = merged_times([part.times for part in parts], problem.horizon)
         control_times = costate_times = times
     configurations: list = [None] * problem.size
     controls: list = [None] * problem.size

@@ -12,7 +12,7 @@ from lieswarm.groups._batch import batch
 from lieswarm.layout import StateLayout as StateLayout
 from lieswarm.solution import Certificate, Solution, SolveError, Status
 
-__all__ = ["IterationInfo", "combined_certificate", "finish", "safety_stats", "separation_report"]
+__all__ = ["IterationInfo", "combined_certificate", "finish", "merged_times", "safety_stats", "separation_report"]
 
 
 @dataclass(frozen=True)
@@ -73,6 +73,18 @@ def safety_stats(problem: FormationProblem, barriers) -> dict:
         label = problem.pair_label(item.first, item.second)
         pairs[label] = max(pairs.get(label, 0.0), float(getattr(item.potential, "safety_distance", 0.0)))
     return {"safety_distance": max(pairs.values(), default=0.0), "pair_safety_distances": pairs}
+
+
+def merged_times(grids: Sequence[np.ndarray], horizon: float) -> np.ndarray:
+    """The union of time grids on ``[0, horizon]``, one node of each near-duplicate kept.
+
+    Meshes share nodes up to rounding (1e-17 apart): such near-duplicates would make Simpson's
+    rule on the merged grid err by up to 1e-6 (relative), so nodes closer than 1e-9 T merge.
+    """
+    merged = np.unique(np.concatenate(list(grids)))
+    merged = merged[np.concatenate([[True], np.diff(merged) > 1e-9 * horizon])]
+    merged[-1] = horizon
+    return merged
 
 
 def combined_certificate(parts: dict[str, Solution]) -> Certificate | None:

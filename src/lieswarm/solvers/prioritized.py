@@ -21,7 +21,15 @@ from lieswarm.formation import Formation
 from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
-from lieswarm.solvers._common import ProgressCallback, combined_certificate, finish, poses_of, safety_stats, separation_report
+from lieswarm.solvers._common import (
+    ProgressCallback,
+    combined_certificate,
+    finish,
+    merged_times,
+    poses_of,
+    safety_stats,
+    separation_report,
+)
 
 __all__ = ["plan", "restricted_problem", "solve"]
 
@@ -261,13 +269,10 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
     times = np.linspace(0.0, problem.horizon, 2 * intervals + 1)
     # Every agent's collocation mesh refined as its certificate samples it, so that the
     # combined minimum separation is never above the certificates' (and a uniform grid).
-    dense = np.unique(np.concatenate(
-        [np.linspace(0.0, problem.horizon, 16 * intervals + 1)] + [refined_mesh(stage.times, 4) for stage in stages.values()]
-    ))
-    # The meshes share nodes up to rounding (1e-17 apart): such near-duplicates would make
-    # Simpson's rule on the merged grid err by up to 1e-6 (relative). Keep one of each.
-    dense = dense[np.concatenate([[True], np.diff(dense) > 1e-9 * problem.horizon])]
-    dense[-1] = problem.horizon
+    dense = merged_times(
+        [np.linspace(0.0, problem.horizon, 16 * intervals + 1)] + [refined_mesh(stage.times, 4) for stage in stages.values()],
+        problem.horizon,
+    )
     configurations, controls, costates, energies = [], [], [], {}
     dense_configurations = []
     for index, agent in enumerate(problem.agents):
