@@ -53,3 +53,17 @@ def test_solve_many_keeps_the_status_of_a_solve_that_raised_with_throw():
     stuck = type(stuck)([type(stuck.agents[0])("solo", stuck.agents[0].group, stuck.agents[0].start, stuck.agents[0].goal, actuated=(1,))], 1.0)
     [result] = solve_many([stuck], workers=1, method="direct", intervals=20, explore=0, throw=True)
     assert not result.converged and result.status not in (Status.WORKER_ERROR, Status.NUMERICAL_ERROR)
+
+
+def test_solve_many_shows_a_progress_bar_when_asked(capsys):
+    from dask.distributed import Client
+
+    # A threaded in-process cluster is enough here: the bar is drawn by the caller's process.
+    with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as client:
+        results = solve_many([free_unicycle([2.0, 1.0, 0.0], 2.0)], client=client, method="direct", intervals=20,
+                             explore=0, progress=True)
+    assert results[0].converged
+    # Not a terminal: rich prints the bar's final state once, when it stops.
+    assert "1/1" in capsys.readouterr().err
+    with pytest.raises(ValueError, match=r"progress: expected True, False, None or a callable"):
+        solve_many([free_unicycle([2.0, 1.0, 0.0], 2.0)], client=client, progress="yes")

@@ -231,3 +231,15 @@ def test_headings_that_look_like_degrees_are_warned_about(tmp_path, capsys):
     assert "warning: agent[0].start: heading 90 rad is more than a full turn" in out and "1.5708 rad" in out
     assert main(["check", str(EXAMPLE)]) == 0
     assert "warning" not in capsys.readouterr().out
+
+
+def test_progress_display_forced_where_stderr_is_not_a_terminal(tmp_path, capsys, monkeypatch):
+    # Under pytest stderr is not a terminal: without LIESWARM_PROGRESS nothing is drawn, with
+    # it the live table (stage, iteration, objective, infeasibility) is.
+    out = tmp_path / "plain"
+    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--explore", "0", "--out", str(out)]) == 0
+    assert "infeasibility" not in capsys.readouterr().err
+    monkeypatch.setenv("LIESWARM_PROGRESS", "1")
+    out = tmp_path / "forced"
+    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--explore", "0", "--out", str(out)]) == 0
+    assert "infeasibility" in capsys.readouterr().err

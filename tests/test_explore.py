@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from lieswarm import Agent, Formation, FormationProblem, load_scenario, pipeline
 from lieswarm.cli import main
@@ -264,3 +266,89 @@ def test_asking_for_more_guesses_never_ends_above_the_default():
         more = explore(problem, count=count, intervals=25)
         assert more.best.cost <= default.best.cost * (1 + SAME_COST)
         assert more.tried >= default.tried
+
+
+def five_agent_crossing() -> FormationProblem:
+    """Five unicycles crossing a disc of radius 5 from uneven angles, with unequal σ (the optima
+    benchmark's first random scenario, rounded): ten conflicting pairs, 1024 side assignments."""
+    rows = [
+        ([5.143, 0.009, -3.047], [-5.113, 0.137, -3.015], 1.613),
+        ([0.727, 4.894, -2.368], [-1.542, -4.96, -2.754], 1.038),
+        ([-1.541, 4.129, -1.271], [1.633, -4.415, -2.026], 2.793),
+        ([0.748, -4.647, 1.54], [-1.68, 4.395, 1.297], 1.002),
+        ([3.081, -3.394, 2.278], [-2.793, 3.034, 2.311], 1.774),
+    ]
+    agents = [Agent(f"r{index}", SE2(), start, goal, sigma=sigma) for index, (start, goal, sigma) in enumerate(rows)]
+    return FormationProblem(agents, 11.083, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+
+
+def test_the_default_finds_the_cheapest_class_of_a_five_agent_crossing():
+    # Too many side assignments to enumerate: the default seeds from the pairs' natural sides
+    # and the cheapest flips from them. With all-left, all-right and random assignments as seeds
+    # it ended 4.5 % above what 32 guesses find (38.515 against 36.839; 16 guesses did not find
+    # it either).
+    problem = five_agent_crossing()
+    default = pipeline.solve(problem, method="direct", intervals=30)
+    broad = explore(problem, count=32, intervals=30)
+    assert default.converged
+    assert default.cost == pytest.approx(broad.best.cost, rel=SAME_COST)
+
+
+def test_natural_sides_are_the_geodesics_own_and_head_on_pairs_pass_left():
+    from lieswarm.explore import natural_sides, solution_sides
+    from lieswarm.guess import CLEARANCE, conflicting_pairs, geodesic_guess
+
+    problem = five_agent_crossing()
+    pairs = conflicting_pairs(problem, np.linspace(0.0, problem.horizon, 13))
+    sides, penalties = natural_sides(problem, pairs)
+    times = np.linspace(0.0, problem.horizon, 201)
+    assert sides == solution_sides(problem, geodesic_guess(problem, times).configurations, pairs)
+    clearance = CLEARANCE * 1.0
+    for pair in pairs:
+        # Flipping costs (D + m)² - (D - m)² = 4 D m while the geodesics pass within D = 1.5 d.
+        p_i, p_j = (problem.agents[index].group.positions(geodesic_guess(problem, times).configurations[index]) for index in pair)
+        miss = float(np.min(np.linalg.norm(p_j - p_i, axis=1)))
+        expected = 4 * clearance * miss if miss < clearance else (clearance + miss) ** 2
+        assert penalties[pair] == pytest.approx(expected, rel=1e-12)
+    # A head-on swap: no side is natural (side +1, price 0; side_patterns draws its sides).
+    swap = FormationProblem(
+        [Agent("a", SE2(), [-3.0, 0.0, 0.0], [3.0, 0.0, 0.0]), Agent("b", SE2(), [3.0, 0.0, np.pi], [-3.0, 0.0, np.pi])],
+        6.0, Formation.complete(["a", "b"], safety_distance=1.0),
+    )
+    assert natural_sides(swap, [(0, 1)]) == ({(0, 1): 1}, {(0, 1): 0.0})
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0.0, 10.0, allow_nan=False), min_size=1, max_size=7), st.integers(1, 140))
+def test_cheapest_flips_are_the_cheapest_sets_in_order(values, count):
+    from itertools import combinations
+
+    from lieswarm.explore import _cheapest_flips
+
+    penalties = {(index, index + 1): value for index, value in enumerate(values)}
+    flips = _cheapest_flips(penalties, count)
+    totals = [sum(penalties[pair] for pair in chosen) for chosen in flips]
+    every = sorted(sum(chosen) for size in range(len(values) + 1) for chosen in combinations(values, size))
+    assert len(flips) == min(count, 2 ** len(values))
+    assert len(set(map(frozenset, flips))) == len(flips)
+    assert flips[0] == ()
+    # The enumeration is exact: the k-th set found has the k-th smallest total of all 2^n sets.
+    assert totals == pytest.approx(every[: len(flips)], abs=1e-9)
+
+
+def test_ranked_patterns_flip_priced_pairs_and_draw_head_on_sides():
+    from lieswarm.explore import side_patterns
+
+    pairs = [(0, 1), (0, 2), (1, 2), (1, 3), (2, 3)]
+    sides = {(0, 1): 1, (0, 2): -1, (1, 2): 1, (1, 3): 1, (2, 3): -1}
+    penalties = {(0, 1): 0.5, (0, 2): 2.0, (1, 2): 0.0, (1, 3): 0.0, (2, 3): 0.0}
+    patterns = side_patterns(pairs, 8, np.random.default_rng(3), natural=(sides, penalties))
+    assert patterns == side_patterns(pairs, 8, np.random.default_rng(3), natural=(sides, penalties))
+    assert len(patterns) == 8 and len({tuple(p.values()) for p in patterns}) == 8
+    ranked = patterns[:4]
+    # Priced pairs: the natural sides, then the cheapest flips (0-1 alone, then 0-2 alone, ...).
+    assert [(p[(0, 1)], p[(0, 2)]) for p in ranked[:3]] == [(1, -1), (-1, -1), (1, 1)]
+    # Head-on pairs: seeded draws, not one fixed side.
+    assert len({(p[(1, 2)], p[(1, 3)], p[(2, 3)]) for p in ranked}) > 1
+    # Then all-left and all-right (unless drawn already), then random ones.
+    assert [1] * 5 in [list(p.values()) for p in patterns[:6]] and [-1] * 5 in [list(p.values()) for p in patterns[:6]]

@@ -31,7 +31,7 @@ def solve_many(
     *,
     client=None,
     workers: int | None = None,
-    progress: Callable[[int, int], None] | None = None,
+    progress: bool | Callable[[int, int], None] | None = None,
     **options,
 ) -> list[Solution]:
     """Solve every problem with :func:`lieswarm.pipeline.solve` on a Dask cluster.
@@ -44,7 +44,8 @@ def solve_many(
         A ``dask.distributed.Client``; default: a local cluster of ``workers`` processes with one
         thread each (default: the number of cores), closed afterwards.
     progress
-        Called with ``(done, total)`` as results arrive.
+        ``True`` shows a progress bar (rich, on stderr) as results arrive; a callable is called
+        with ``(done, total)`` instead. Default: quiet.
     **options
         Passed to :func:`lieswarm.pipeline.solve` (``method``, ``intervals``, ``explore`` ...).
 
@@ -66,8 +67,20 @@ def solve_many(
             check_options(problem, **options)
         except ValueError as error:
             raise ValueError(f"problems[{position}]: {error}") from error
+    if progress is not None and progress is not False and progress is not True and not callable(progress):
+        raise ValueError(f"progress: expected True, False, None or a callable (done, total), got {progress!r}")
     own = client is None
     cluster = None
+    bar = None
+    if progress is True:
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        bar = Progress(TextColumn("solving"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                       console=Console(stderr=True))
+        task = bar.add_task("solves", total=len(problems))
+        bar.start()
+        progress = lambda done, total: bar.update(task, completed=done)  # noqa: E731
     if own:
         import os
 
@@ -86,10 +99,12 @@ def solve_many(
             except Exception as error:  # a crash in one solve must not lose the others
                 results[position] = _failed(problems[position], error)
             done += 1
-            if progress is not None:
+            if callable(progress):
                 progress(done, len(futures))
         return results
     finally:
+        if bar is not None:
+            bar.stop()
         if own:
             client.close()
             cluster.close()

@@ -207,7 +207,10 @@ class _Progress:
             from rich.console import Console
             from rich.live import Live
 
-            self._live = Live(self._render(), console=Console(stderr=True), refresh_per_second=8, transient=True)
+            # Forced (LIESWARM_PROGRESS=1) where stderr is not a terminal, e.g. an IDE's console or
+            # a log: rich then draws the display as a terminal would.
+            console = Console(stderr=True, force_terminal=True if _force_progress() else None)
+            self._live = Live(self._render(), console=console, refresh_per_second=8, transient=True)
             self._live.__enter__()
         return self
 

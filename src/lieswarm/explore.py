@@ -10,8 +10,10 @@ sorted by cost. The cheapest is then the answer (certified by the indirect metho
 The guesses (:func:`exploration_guesses`), in order:
 
 1. one detour guess per pass-left/pass-right assignment of the *conflicting* pairs (those whose
-   geodesics meet): every assignment when there are few, else all-left, all-right and seeded
-   random ones;
+   geodesics meet): every assignment when there are few; else, for half of the budget, the
+   pairs' natural sides (those their geodesics pass on) and the assignments that flip the
+   cheapest sets of pairs from them (:func:`natural_sides`), then all-left, all-right and
+   seeded random ones;
 2. the plain solve's own guess (the cheapest of the detours and roundabouts) when it starts in
    a class not covered yet, then the roundabout: the whole team turning around its centre,
    both ways;
@@ -29,6 +31,7 @@ Everything is seeded, so a run gives the same table every time.
 
 from __future__ import annotations
 
+import heapq
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lieswarm.guess import (
+    CLEARANCE,
     Guess,
     conflicting_pairs,
     detour_guess,
@@ -49,7 +53,7 @@ from lieswarm.problem import FormationProblem
 from lieswarm.solution import Solution
 from lieswarm.solvers import direct
 from lieswarm.solvers._common import ProgressCallback
-from lieswarm.windings import pair_windings, signature, signature_of
+from lieswarm.windings import pair_windings, signature, signature_of, winding_plane
 
 __all__ = ["Exploration", "Optimum", "default_exploration", "explore", "exploration_guesses"]
 
@@ -70,7 +74,7 @@ DEFAULT_REFINE_WITHIN = 0.02
 REFINE_SAFETY = 10.0
 REFINE_FLOOR = 0.005
 #: IPOPT iterations allowed to one coarse exploration solve. In the optima benchmark's broad
-#: searches (32 scenarios x 64 guesses) every converged coarse solve but one took at most 67
+#: searches (32 scenarios x 64 guesses) every converged coarse solve but one took at most 150
 #: iterations, and every best class was found by a solve of at most 38. A solve that needs
 #: hundreds crawls along a weakly held class (barrier parameter at its floor, line-search cuts
 #: to 1/2^12 of huge steps: 564 and 1000+ iterations, 10 s and 26 s of one 3-agent
@@ -190,33 +194,114 @@ def _random_guess(problem: FormationProblem, times: np.ndarray, rng: np.random.G
     return guess
 
 
-def side_patterns(pairs: list[tuple[int, int]], count: int, rng: np.random.Generator) -> list[dict]:
-    """Up to ``count`` pass-left/pass-right assignments over ``pairs``: all of them when there
-    are few enough, else all-left, all-right and seeded random ones."""
+def natural_sides(problem: FormationProblem, pairs: list[tuple[int, int]]) -> tuple[dict, dict]:
+    """The side each pair passes on along the geodesics, and what passing on the other costs.
+
+    Returns ``(sides, penalties)``: ``sides[pair]`` is the side (±1, as in
+    :func:`solution_sides`) on which the pair's unobstructed motions pass each other, and
+    ``penalties[pair]`` the extra squared relative displacement that passing on the other
+    side needs. With ``m`` the geodesics' closest distance and ``D`` the clearance the detours
+    keep (:data:`lieswarm.guess.CLEARANCE` safety distances), the natural side needs the
+    relative path moved by ``max(0, D - m)`` and the other by ``D + m``; a detour's energy
+    grows with the square of its displacement. A head-on pair (``m`` below 1e-6 D: no side
+    is natural, e.g. a symmetric swap) is given side +1 and penalty 0; :func:`side_patterns`
+    draws its side at random (seeded) instead.
+    """
+    times = np.linspace(0.0, problem.horizon, 201)
+    configurations = geodesic_guess(problem, times).configurations
+    sides = solution_sides(problem, configurations, pairs)
+    positions = positions_of(problem, configurations)
+    distances: dict[tuple[int, int], float] = {}
+    for item in problem.barrier_interactions:
+        distance = float(getattr(item.potential, "safety_distance", 1.0))
+        distances[(item.first, item.second)] = max(distances.get((item.first, item.second), 0.0), distance)
+    penalties = {}
+    for pair in pairs:
+        miss = float(np.min(np.linalg.norm(positions[pair[1]] - positions[pair[0]], axis=1)))
+        clearance = CLEARANCE * distances.get(pair, 1.0)
+        penalties[pair] = (clearance + miss) ** 2 - max(0.0, clearance - miss) ** 2
+        if miss < 1e-6 * clearance:
+            sides[pair], penalties[pair] = 1, 0.0
+    return sides, penalties
+
+
+def _cheapest_flips(penalties: dict, count: int) -> list[tuple]:
+    """The ``count`` sets of pairs with the smallest total penalty, cheapest first (the empty
+    set first; equal totals in pair order): a best-first enumeration of subsets."""
+    ordered = sorted(penalties, key=lambda pair: penalties[pair])
+    values = [penalties[pair] for pair in ordered]
+    # Each subset (indices into `ordered`, increasing) has two successors: its last index moved
+    # one on, or the next index appended. Every subset is reached exactly once, by totals that
+    # never decrease.
+    heap = [(0.0, ())]
+    result = []
+    while heap and len(result) < count:
+        total, chosen = heapq.heappop(heap)
+        result.append(tuple(ordered[index] for index in chosen))
+        last = chosen[-1] if chosen else -1
+        if last + 1 < len(ordered):
+            heapq.heappush(heap, (total + values[last + 1], chosen + (last + 1,)))
+            if chosen:
+                heapq.heappush(heap, (total - values[last] + values[last + 1], chosen[:-1] + (last + 1,)))
+    return result
+
+
+def side_patterns(
+    pairs: list[tuple[int, int]], count: int, rng: np.random.Generator, natural: tuple[dict, dict] | None = None
+) -> list[dict]:
+    """Up to ``count`` pass-left/pass-right assignments over ``pairs``.
+
+    All of them when there are few enough. Else, with ``natural`` (:func:`natural_sides`),
+    first the natural sides and the assignments that flip the cheapest sets of pairs from them,
+    for half of ``count`` (head-on pairs, which have no natural side, take seeded random sides
+    in each of these); then all-left, all-right and seeded random ones. Without ``natural``,
+    all-left, all-right and random ones.
+    """
     if not pairs:
         return []
     total = 2 ** len(pairs)
     if total <= count:
         patterns = [[1 if (number >> bit) & 1 == 0 else -1 for bit in range(len(pairs))] for number in range(total)]
     else:
-        patterns = [[1] * len(pairs), [-1] * len(pairs)]
+        patterns = []
+        if natural is not None:
+            sides, penalties = natural
+            # Head-on pairs have no natural side: each pattern draws theirs (seeded), and only
+            # the other pairs are flipped by price.
+            head_on = [pair for pair in pairs if penalties[pair] <= 0.0]
+            priced = {pair: penalties[pair] for pair in pairs if penalties[pair] > 0.0}
+            half = -(-count // 2)
+            flips = _cheapest_flips(priced, half)
+            flips += [()] * (half - len(flips) if head_on else 0)
+            for flipped in flips:
+                coins = dict(zip(head_on, rng.choice([-1, 1], size=len(head_on)).tolist(), strict=True))
+                pattern = [coins[pair] if pair in coins else -sides[pair] if pair in flipped else sides[pair]
+                           for pair in pairs]
+                if pattern not in patterns:
+                    patterns.append(pattern)
         seen = {tuple(pattern) for pattern in patterns}
+        for pattern in ([1] * len(pairs), [-1] * len(pairs)):
+            if tuple(pattern) not in seen:
+                seen.add(tuple(pattern))
+                patterns.append(pattern)
         while len(patterns) < count and len(seen) < total:
             pattern = list(rng.choice([-1, 1], size=len(pairs)))
             if tuple(pattern) not in seen:
                 seen.add(tuple(pattern))
                 patterns.append(pattern)
-    return [dict(zip(pairs, pattern, strict=True)) for pattern in patterns]
+    return [dict(zip(pairs, pattern, strict=True)) for pattern in patterns[:count]]
 
 
 def solution_sides(problem: FormationProblem, configurations, pairs) -> dict:
     """The side (±1) each conflicting pair passes on in a solution: the sign of Δv × Δ at the
-    pair's closest approach, the quantity the detour guesses are steered by."""
+    pair's closest approach, in the pair's winding plane (:func:`lieswarm.windings.winding_plane`),
+    the quantity the detour guesses are steered by."""
     sides = {}
     for first, second in pairs:
-        p_i = problem.agents[first].group.positions(configurations[first])
-        p_j = problem.agents[second].group.positions(configurations[second])
-        relative = (p_j - p_i)[:, :2]
+        group_i, group_j = problem.agents[first].group, problem.agents[second].group
+        p_i = group_i.positions(configurations[first])
+        p_j = group_j.positions(configurations[second])
+        relative = (p_j - p_i) @ winding_plane(group_i, group_j, p_i, p_j).T
         k = int(np.clip(np.argmin(np.linalg.norm(relative, axis=1)), 1, len(relative) - 2))
         drift = relative[k + 1] - relative[k - 1]
         cross = drift[0] * relative[k][1] - drift[1] * relative[k][0]
@@ -278,7 +363,8 @@ def exploration_guesses(
 
     budget = count if len(pairs) >= 2 and 2 ** len(pairs) >= count else (max(count - 2, 1) if count >= 4 else count)
     orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
-    for pattern in side_patterns(pairs, budget, rng):
+    natural = natural_sides(problem, pairs) if pairs and 2 ** len(pairs) > budget else None
+    for pattern in side_patterns(pairs, budget, rng, natural=natural):
         if len(guesses) >= budget:
             break
         label = "".join("L" if side > 0 else "R" for side in pattern.values())
@@ -377,7 +463,7 @@ def explore(
         The grid the distinct optima are refined on (warm-started from the coarse solves).
     coarse_intervals
         The exploration grid (default ``max(12, min(K // 8, 30))``, or finer where pairs would
-        otherwise move more than half a safety distance relative to each other per interval,
+        otherwise move more than one safety distance relative to each other per interval,
         but not finer than ``intervals``; 12 when ``intervals`` is below 12): it only has to
         tell the classes apart, since every distinct optimum is then solved on ``intervals``.
 
