@@ -227,7 +227,7 @@ def natural_sides(problem: FormationProblem, pairs: list[tuple[int, int]]) -> tu
 
 def _cheapest_flips(penalties: dict, count: int) -> list[tuple]:
     """The ``count`` sets of pairs with the smallest total penalty, cheapest first (the empty
-    set first; equal totals in pair order): a best-first enumeration of subsets."""
+    set first; equal totals in the order of the sorted penalties): a best-first enumeration."""
     ordered = sorted(penalties, key=lambda pair: penalties[pair])
     values = [penalties[pair] for pair in ordered]
     # Each subset (indices into `ordered`, increasing) has two successors: its last index moved
