@@ -352,3 +352,26 @@ def test_ranked_patterns_flip_priced_pairs_and_draw_head_on_sides():
     assert len({(p[(1, 2)], p[(1, 3)], p[(2, 3)]) for p in ranked}) > 1
     # Then all-left and all-right (unless drawn already), then random ones.
     assert [1] * 5 in [list(p.values()) for p in patterns[:6]] and [-1] * 5 in [list(p.values()) for p in patterns[:6]]
+
+
+def test_the_default_tries_the_single_solves_own_start():
+    # Five unicycles swapping across a circle of radius 3.5: the single solve builds its guess
+    # on its mesh-sequencing grid (15 intervals for K = 60), where the cheapest candidate is
+    # another than on the exploration grid (14); the class it reaches was never tried, and the
+    # default ended 2.7 % above it (25.919 against 25.248). The default now starts from that
+    # very guess, taken onto the exploration grid.
+    from lieswarm.explore import single_solve_guess
+
+    agents = []
+    for index in range(5):
+        angle = 2 * np.pi * index / 5
+        start = 3.5 * np.array([np.cos(angle), np.sin(angle)])
+        agents.append(Agent(f"s{index}", SE2(), [*start, angle + np.pi], [*-start, angle + np.pi]))
+    problem = FormationProblem(agents, 10.0, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+    start = direct.starting_grid(problem, 60)
+    guess = single_solve_guess(problem, 60, np.linspace(0.0, 10.0, 15))
+    assert guess.description == "default: " + direct.default_guess(problem, np.linspace(0.0, 10.0, start + 1)).description
+    default = pipeline.solve(problem, method="direct", intervals=60)
+    single = pipeline.solve(problem, method="direct", intervals=60, explore=0)
+    assert default.converged and single.converged
+    assert default.cost <= single.cost * (1 + SAME_COST)

@@ -323,10 +323,28 @@ def _closeness(problem: FormationProblem, configurations, pairs) -> list:
 
 
 def plain_guess(problem: FormationProblem, times: np.ndarray) -> Guess:
-    """The guess a single solve starts from (:func:`lieswarm.solvers.direct.default_guess`)."""
+    """The guess a single solve would start from on ``times``
+    (:func:`lieswarm.solvers.direct.default_guess`)."""
     guess = direct.default_guess(problem, times)
     guess.description = f"default: {guess.description}"
     return guess
+
+
+def single_solve_guess(problem: FormationProblem, intervals: int, times: np.ndarray, solver: str = "ipopt") -> Guess:
+    """The very guess a single solve on ``intervals`` starts from, taken onto ``times``.
+
+    A single solve builds its guess on the grid it starts on (its mesh sequencing's coarse
+    grid, :func:`lieswarm.solvers.direct.starting_grid`); built on another grid, the cheapest
+    candidate can be another one (a mirror image, the other planning order), and the class the
+    single solve reaches was then never tried. Falls back to the guess built on ``times``
+    when the resampled one leaves the barriers' domain between the starting grid's knots.
+    """
+    start = direct.starting_grid(problem, intervals, solver)
+    if start == len(times) - 1:
+        return plain_guess(problem, times)
+    guess = plain_guess(problem, np.linspace(0.0, problem.horizon, start + 1))
+    resampled = direct.resample_guess(problem, guess, len(times) - 1)
+    return resampled if _inside(problem, resampled) else plain_guess(problem, times)
 
 
 def exploration_guesses(
@@ -493,7 +511,7 @@ def explore(
     times = np.linspace(0.0, problem.horizon, coarse + 1)
     prefix = 0 if builtin else default_exploration(problem)
     replay = builtin or 2 <= prefix < count
-    plain = plain_guess(problem, times) if replay else None
+    plain = single_solve_guess(problem, intervals, times, solver)
     memo: dict = {}
     guesses = exploration_guesses(problem, times, count, builtin=builtin, plain=plain, memo=memo)
     by_class: dict[tuple[int, ...], Optimum] = {}

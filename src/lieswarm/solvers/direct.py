@@ -915,10 +915,10 @@ def solve(
     problem.check()
     if coarse_intervals is None:
         coarse_intervals = _coarse_grid(problem, intervals) if intervals >= 40 and warm_start is None else 0
-    if coarse_intervals and warm_start is None and solver == "ipopt" and 2 <= coarse_intervals < intervals:
+    if _sequenced(coarse_intervals, intervals, solver, warm_start):
         started = time.perf_counter()
         coarse = solve_subset(
-            problem, intervals=coarse_intervals, guess=None if guess is None else _resample_guess(problem, guess, coarse_intervals),
+            problem, intervals=coarse_intervals, guess=None if guess is None else resample_guess(problem, guess, coarse_intervals),
             solver=solver, tolerance=tolerance, max_iterations=max_iterations, callback=callback,
             derivatives=derivatives, pair_rows=pair_rows, solver_options=solver_options,
             stage=f"direct K={coarse_intervals}", between_knots=False,
@@ -1589,6 +1589,17 @@ def _coarse_grid(problem: FormationProblem, intervals: int) -> int:
     return coarse if coarse <= (2 * intervals) // 3 else 0
 
 
+def _sequenced(coarse_intervals: int, intervals: int, solver: str, warm_start) -> bool:
+    return bool(coarse_intervals) and warm_start is None and solver == "ipopt" and 2 <= coarse_intervals < intervals
+
+
+def starting_grid(problem: FormationProblem, intervals: int, solver: str = "ipopt") -> int:
+    """The grid a cold :func:`solve` on ``intervals`` starts on: its mesh sequencing's coarse
+    grid, or ``intervals`` itself. Its default guess is built on that grid."""
+    coarse = _coarse_grid(problem, intervals) if intervals >= 40 else 0
+    return coarse if _sequenced(coarse, intervals, solver, None) else intervals
+
+
 def positions_of_geodesics(problem: FormationProblem, times: np.ndarray):
     from lieswarm.guess import geodesic_guess, positions_of
 
@@ -1605,7 +1616,8 @@ def _knot_forces(transcription, problem, states: np.ndarray, fixed_configuration
     return np.asarray(mapped(states.T, global_parameters, fixed)).T
 
 
-def _resample_guess(problem: FormationProblem, guess: Guess, intervals: int) -> Guess:
+def resample_guess(problem: FormationProblem, guess: Guess, intervals: int) -> Guess:
+    """``guess`` taken onto ``intervals`` equal intervals (interpolated on each group)."""
     times_old = np.linspace(0.0, problem.horizon, guess.configurations[0].shape[0])
     times_new = np.linspace(0.0, problem.horizon, intervals + 1)
     configurations = [
