@@ -236,6 +236,7 @@ def test_headings_that_look_like_degrees_are_warned_about(tmp_path, capsys):
 def test_progress_display_forced_where_stderr_is_not_a_terminal(tmp_path, capsys, monkeypatch):
     # Under pytest stderr is not a terminal: without LIESWARM_PROGRESS nothing is drawn, with
     # it the live table (stage, iteration, objective, infeasibility) is.
+    monkeypatch.delenv("LIESWARM_PROGRESS", raising=False)
     out = tmp_path / "plain"
     assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--explore", "0", "--out", str(out)]) == 0
     assert "infeasibility" not in capsys.readouterr().err

@@ -131,7 +131,7 @@ def test_the_default_is_never_worse_than_a_single_solve(scenario):
     single = pipeline.solve(problem, method="direct", intervals=60, explore=0)
     assert default.converged and single.converged
     assert default.cost <= single.cost * (1 + SAME_COST)
-    assert default.exploration.tried <= 9  # 8 side assignments and the plain guess
+    assert default.exploration.tried <= 10  # 8 side assignments, the plain guess and the single solve's start
 
 
 def test_a_class_whose_refinement_fails_gives_way_to_the_next(monkeypatch):
@@ -294,28 +294,31 @@ def test_the_default_finds_the_cheapest_class_of_a_five_agent_crossing():
     assert default.cost == pytest.approx(broad.best.cost, rel=SAME_COST)
 
 
-def test_natural_sides_are_the_geodesics_own_and_head_on_pairs_pass_left():
-    from lieswarm.explore import natural_sides, solution_sides
-    from lieswarm.guess import CLEARANCE, conflicting_pairs, geodesic_guess
+def test_natural_sides_from_the_geometry_of_the_pass():
+    from lieswarm.explore import natural_sides
+    from lieswarm.guess import CLEARANCE
 
-    problem = five_agent_crossing()
-    pairs = conflicting_pairs(problem, np.linspace(0.0, problem.horizon, 13))
-    sides, penalties = natural_sides(problem, pairs)
-    times = np.linspace(0.0, problem.horizon, 201)
-    assert sides == solution_sides(problem, geodesic_guess(problem, times).configurations, pairs)
+    def pair(offset, shift=0.0, angle=0.0):
+        # a drives along a line through the origin, b the other way on a parallel line
+        # `offset` to a's left, both at constant speed; rotated by `angle`.
+        rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+        a0, a1 = rotation @ [-3.0, 0.0], rotation @ [3.0, 0.0]
+        b0, b1 = rotation @ [3.0 + shift, offset], rotation @ [-3.0 + shift, offset]
+        agents = [Agent("a", SE2(), [*a0, angle], [*a1, angle]), Agent("b", SE2(), [*b0, angle + np.pi], [*b1, angle + np.pi])]
+        return FormationProblem(agents, 6.0, Formation.complete(["a", "b"], safety_distance=1.0))
+
     clearance = CLEARANCE * 1.0
-    for pair in pairs:
-        # Flipping costs (D + m)² - (D - m)² = 4 D m while the geodesics pass within D = 1.5 d.
-        p_i, p_j = (problem.agents[index].group.positions(geodesic_guess(problem, times).configurations[index]) for index in pair)
-        miss = float(np.min(np.linalg.norm(p_j - p_i, axis=1)))
-        expected = 4 * clearance * miss if miss < clearance else (clearance + miss) ** 2
-        assert penalties[pair] == pytest.approx(expected, rel=1e-12)
-    # A head-on swap: no side is natural (side +1, price 0; side_patterns draws its sides).
-    swap = FormationProblem(
-        [Agent("a", SE2(), [-3.0, 0.0, 0.0], [3.0, 0.0, 0.0]), Agent("b", SE2(), [3.0, 0.0, np.pi], [-3.0, 0.0, np.pi])],
-        6.0, Formation.complete(["a", "b"], safety_distance=1.0),
-    )
-    assert natural_sides(swap, [(0, 1)]) == ({(0, 1): 1}, {(0, 1): 0.0})
+    # b passes on a's left: Δ = p_b - p_a points left while Δv points back, Δv × Δ < 0.
+    left = natural_sides(pair(0.4), [(0, 1)])
+    right = natural_sides(pair(-0.4), [(0, 1)])
+    assert left[0][(0, 1)] == -right[0][(0, 1)]
+    # Flipping costs (D + m)² - (D - m)² = 4 D m while the lines pass within D = 1.5 d.
+    assert left[1][(0, 1)] == pytest.approx(4 * clearance * 0.4, rel=1e-5)
+    assert right[1][(0, 1)] == pytest.approx(4 * clearance * 0.4, rel=1e-5)
+    # Head-on (no side is natural: side +1, price 0, and side_patterns draws its sides), also
+    # when the two meet between the 201 samples the sides are read on, at any angle.
+    for shift, angle in ((0.0, 0.0), (0.0137, 0.0), (0.05, 0.7), (0.011, 2.3)):
+        assert natural_sides(pair(0.0, shift, angle), [(0, 1)]) == ({(0, 1): 1}, {(0, 1): 0.0})
 
 
 @settings(max_examples=60, deadline=None)

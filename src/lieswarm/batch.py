@@ -79,7 +79,6 @@ def solve_many(
         bar = Progress(TextColumn("solving"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                        console=Console(stderr=True))
         task = bar.add_task("solves", total=len(problems))
-        bar.start()
         progress = lambda done, total: bar.update(task, completed=done)  # noqa: E731
     if own:
         import os
@@ -88,6 +87,8 @@ def solve_many(
         cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None)
         client = Client(cluster)
     try:
+        if bar is not None:
+            bar.start()  # inside the try: stopped however the solves end
         futures = [client.submit(_solve_one, problem, options, pure=False) for problem in problems]
         index = {future.key: position for position, future in enumerate(futures)}
         results: list[Solution | None] = [None] * len(futures)

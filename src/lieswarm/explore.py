@@ -216,13 +216,27 @@ def natural_sides(problem: FormationProblem, pairs: list[tuple[int, int]]) -> tu
         distance = float(getattr(item.potential, "safety_distance", 1.0))
         distances[(item.first, item.second)] = max(distances.get((item.first, item.second), 0.0), distance)
     penalties = {}
-    for pair in pairs:
-        miss = float(np.min(np.linalg.norm(positions[pair[1]] - positions[pair[0]], axis=1)))
-        clearance = CLEARANCE * distances.get(pair, 1.0)
-        penalties[pair] = (clearance + miss) ** 2 - max(0.0, clearance - miss) ** 2
+    for first, second in pairs:
+        group_i, group_j = problem.agents[first].group, problem.agents[second].group
+        plane = winding_plane(group_i, group_j, positions[first], positions[second])
+        # The side lives in the pair's winding plane, so the miss is measured there too, and
+        # between the samples (two agents on one line may meet between two of them).
+        miss = _closest_to_origin((positions[second] - positions[first]) @ plane.T)
+        clearance = CLEARANCE * distances.get((first, second), 1.0)
+        # Rounded to 6 digits, as in _closeness: mirror-image pairs must rank in pair order,
+        # not by their last digits.
+        penalties[(first, second)] = float(f"{(clearance + miss) ** 2 - max(0.0, clearance - miss) ** 2:.6g}")
         if miss < 1e-6 * clearance:
-            sides[pair], penalties[pair] = 1, 0.0
+            sides[(first, second)], penalties[(first, second)] = 1, 0.0
     return sides, penalties
+
+
+def _closest_to_origin(path: np.ndarray) -> float:
+    """The smallest distance from the origin to the polyline ``path`` ``(M, 2)``."""
+    start, step = path[:-1], np.diff(path, axis=0)
+    lengths = np.einsum("kd,kd->k", step, step)
+    fraction = np.clip(-np.einsum("kd,kd->k", start, step) / np.where(lengths > 0, lengths, 1.0), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(start + fraction[:, None] * step, axis=1)))
 
 
 def _cheapest_flips(penalties: dict, count: int) -> list[tuple]:
@@ -330,21 +344,25 @@ def plain_guess(problem: FormationProblem, times: np.ndarray) -> Guess:
     return guess
 
 
-def single_solve_guess(problem: FormationProblem, intervals: int, times: np.ndarray, solver: str = "ipopt") -> Guess:
+def single_solve_guess(
+    problem: FormationProblem, intervals: int, times: np.ndarray, solver: str = "ipopt", built: Guess | None = None
+) -> Guess:
     """The very guess a single solve on ``intervals`` starts from, taken onto ``times``.
 
     A single solve builds its guess on the grid it starts on (its mesh sequencing's coarse
     grid, :func:`lieswarm.solvers.direct.starting_grid`); built on another grid, the cheapest
     candidate can be another one (a mirror image, the other planning order), and the class the
-    single solve reaches was then never tried. Falls back to the guess built on ``times``
-    when the resampled one leaves the barriers' domain between the starting grid's knots.
+    single solve reaches was then never tried. ``built`` is :func:`plain_guess` on ``times``
+    when the caller has it: it is returned when ``times`` is that grid, and when the resampled
+    guess leaves the barriers' domain.
     """
+    built = built if built is not None else plain_guess(problem, times)
     start = direct.starting_grid(problem, intervals, solver)
     if start == len(times) - 1:
-        return plain_guess(problem, times)
+        return built
     guess = plain_guess(problem, np.linspace(0.0, problem.horizon, start + 1))
     resampled = direct.resample_guess(problem, guess, len(times) - 1)
-    return resampled if _inside(problem, resampled) else plain_guess(problem, times)
+    return resampled if _inside(problem, resampled) else built
 
 
 def exploration_guesses(
@@ -511,7 +529,9 @@ def explore(
     times = np.linspace(0.0, problem.horizon, coarse + 1)
     prefix = 0 if builtin else default_exploration(problem)
     replay = builtin or 2 <= prefix < count
-    plain = single_solve_guess(problem, intervals, times, solver)
+    plain = plain_guess(problem, times)
+    # The single solve's own start, when it is another guess than the plain one on this grid.
+    single_start = single_solve_guess(problem, intervals, times, solver, built=plain)
     memo: dict = {}
     guesses = exploration_guesses(problem, times, count, builtin=builtin, plain=plain, memo=memo)
     by_class: dict[tuple[int, ...], Optimum] = {}
@@ -604,9 +624,11 @@ def explore(
         # above the default; the rest of the budget then goes on as usual.
         first = guesses if builtin else exploration_guesses(problem, times, prefix, builtin=True, plain=plain, memo=memo)
         phase(first, count if builtin else prefix)
-        if not any(description.startswith("default: ") for description in attempted):
-            # The built-in default never ends above a single solve: it also starts where one does.
-            attempt(plain)
+        # The built-in default never ends above a single solve: it also starts where one does
+        # (and from the plain guess on this grid, another candidate of the same list).
+        for guess in (plain, single_start):
+            if guess.description not in attempted:
+                attempt(guess)
         if not builtin:
             phase([guess for guess in guesses if guess.description not in attempted], count)
     else:
