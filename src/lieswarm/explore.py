@@ -373,6 +373,7 @@ def exploration_guesses(
     builtin: bool = False,
     plain: Guess | None = None,
     memo: dict | None = None,
+    solved: int | None = None,
 ) -> list[Guess]:
     """``count`` deterministic initial guesses (module docstring).
 
@@ -385,6 +386,8 @@ def exploration_guesses(
     domain are listed (one that meets another agent gives its place to the next).
     ``plain`` is the plain solve's guess on ``times`` when the caller has it already;
     ``memo`` is passed to :func:`~lieswarm.guess.detour_guess` (reused plans, same guesses).
+    ``solved``: only that many of the guesses will be solved (the rest of the budget goes to a
+    local search), so no more side assignments are planned (each costs a dynamic program).
     """
     rng = np.random.default_rng(seed)
     everyone = list(range(problem.size))
@@ -401,7 +404,7 @@ def exploration_guesses(
     orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
     natural = natural_sides(problem, pairs) if pairs and 2 ** len(pairs) > budget else None
     for pattern in side_patterns(pairs, budget, rng, natural=natural):
-        if len(guesses) >= budget:
+        if len(guesses) >= (budget if solved is None else min(budget, solved)):
             break
         label = "".join("L" if side > 0 else "R" for side in pattern.values())
         # A pattern may be unreachable in one planning order (an earlier agent already blocks
@@ -533,7 +536,15 @@ def explore(
     # The single solve's own start, when it is another guess than the plain one on this grid.
     single_start = single_solve_guess(problem, intervals, times, solver, built=plain)
     memo: dict = {}
-    guesses = exploration_guesses(problem, times, count, builtin=builtin, plain=plain, memo=memo)
+    pairs = conflicting_pairs(problem, times)
+
+    def seeds(limit):
+        # With many conflicting pairs the side assignments are too many to enumerate: half of
+        # the budget seeds, the rest is a local search over classes (see phase); None: all.
+        return max(3, limit // 2) if local_search and len(pairs) > 3 and limit >= 6 else None
+
+    guesses = exploration_guesses(problem, times, count, builtin=builtin, plain=plain, memo=memo,
+                                  solved=seeds(count) if builtin else None)
     by_class: dict[tuple[int, ...], Optimum] = {}
     converged = 0
     tried = 0
@@ -561,7 +572,6 @@ def explore(
             by_class[key] = Optimum(solution, pair_windings(problem, solution), key, guess.description, tried)
         return solution
 
-    pairs = conflicting_pairs(problem, times)
     everyone = list(range(problem.size))
     orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
     visited: set[tuple[int, ...]] = set()
@@ -607,22 +617,22 @@ def explore(
                     break
 
     def phase(listed, limit):
-        # With many conflicting pairs the side assignments are too many to enumerate: half of
-        # the budget seeds, the rest is a local search over classes (flip one pair's side at a
-        # time).
-        searching = local_search and len(pairs) > 3 and limit >= 6
-        for guess in listed[: max(3, limit // 2)] if searching else listed:
+        # The seeds, then (with many conflicting pairs) a local search over classes that flips
+        # one pair's side at a time.
+        solved = seeds(limit)
+        for guess in listed if solved is None else listed[:solved]:
             if tried >= limit:
                 break
             attempt(guess)
-        if searching:
+        if solved is not None:
             search(limit)
 
     if replay:
         # An explicit count above the built-in exploration's replays it first (its guesses, its
         # local search, the plain solve's guess), so that asking for more guesses never ends
         # above the default; the rest of the budget then goes on as usual.
-        first = guesses if builtin else exploration_guesses(problem, times, prefix, builtin=True, plain=plain, memo=memo)
+        first = guesses if builtin else exploration_guesses(problem, times, prefix, builtin=True, plain=plain, memo=memo,
+                                                             solved=seeds(prefix))
         phase(first, count if builtin else prefix)
         # The built-in default never ends above a single solve: it also starts where one does
         # (and from the plain guess on this grid, another candidate of the same list).
