@@ -46,6 +46,7 @@ from lieswarm.guess import (
     geodesic_guess,
     guess_margins,
     lift_positions,
+    pair_safety_distances,
     positions_of,
     roundabout_guess,
 )
@@ -211,10 +212,7 @@ def natural_sides(problem: FormationProblem, pairs: list[tuple[int, int]]) -> tu
     configurations = geodesic_guess(problem, times).configurations
     sides = solution_sides(problem, configurations, pairs)
     positions = positions_of(problem, configurations)
-    distances: dict[tuple[int, int], float] = {}
-    for item in problem.barrier_interactions:
-        distance = float(getattr(item.potential, "safety_distance", 1.0))
-        distances[(item.first, item.second)] = max(distances.get((item.first, item.second), 0.0), distance)
+    distances = pair_safety_distances(problem)
     penalties = {}
     for first, second in pairs:
         group_i, group_j = problem.agents[first].group, problem.agents[second].group
@@ -222,7 +220,7 @@ def natural_sides(problem: FormationProblem, pairs: list[tuple[int, int]]) -> tu
         # The side lives in the pair's winding plane, so the miss is measured there too, and
         # between the samples (two agents on one line may meet between two of them).
         miss = _closest_to_origin((positions[second] - positions[first]) @ plane.T)
-        clearance = CLEARANCE * distances.get((first, second), 1.0)
+        clearance = CLEARANCE * (distances.get((first, second)) or 1.0)
         # Rounded to 6 digits, as in _closeness: mirror-image pairs must rank in pair order,
         # not by their last digits.
         penalties[(first, second)] = float(f"{(clearance + miss) ** 2 - max(0.0, clearance - miss) ** 2:.6g}")

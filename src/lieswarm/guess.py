@@ -586,6 +586,17 @@ def _refined_paths(problem: FormationProblem, paths, factor: int, indices: Seque
     return result
 
 
+def pair_safety_distances(problem: FormationProblem) -> dict[tuple[int, int], float]:
+    """The largest safety distance of each pair ``(i, j)`` with a barrier (0 for a barrier
+    without one)."""
+    distances: dict[tuple[int, int], float] = {}
+    for item in problem.barrier_interactions:
+        distance = float(getattr(item.potential, "safety_distance", 0.0))
+        key = (item.first, item.second)
+        distances[key] = max(distances.get(key, 0.0), distance)
+    return distances
+
+
 def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo=None) -> Guess:
     """:func:`detour_guess` on the grid ``times`` as given (``memo``: see there)."""
     pair_sides = dict(pair_sides or {})
@@ -597,11 +608,7 @@ def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo
     order = [index for index in order if index not in fixed]
     sides = list(sides) if sides is not None else [1] * count
     positions = positions_of(problem, base.configurations)
-    distances: dict[tuple[int, int], float] = {}
-    for item in problem.barrier_interactions:
-        distance = float(getattr(item.potential, "safety_distance", 0.0))
-        key = (item.first, item.second)
-        distances[key] = max(distances.get(key, 0.0), distance)
+    distances = pair_safety_distances(problem)
     placed: list[int] = list(fixed)
     planned = list(positions)
     for position, index in enumerate(order):
