@@ -1,7 +1,8 @@
 """How often the default and ``--explore 8`` reach the cheapest optimum (issue 5).
 
 30 random scenarios (2 to 5 SE(2) agents, seeded) plus the circle swaps with N = 6 and 10. For
-each, the best cost of a broad search (``explore(count=64)``), then the cost of the default
+each, the best cost of two broad searches (``explore(count=64)``, with and without its local
+search over classes), then the cost of the default
 ``solve`` (its small built-in exploration), of ``explore(count=8)`` and of a single solve
 (``explore=0``), with their times. A method "reaches" the best when its cost is within 1e-6
 (relative) of it.
@@ -75,8 +76,15 @@ def main() -> None:
     K = arguments.intervals
     rows = []
     for name, problem in cases:
+        # The reference: the cheaper of two broad searches, one with the local search over
+        # classes and one that solves every guess of its list (side assignments in price order,
+        # then all-left, all-right and random ones, prioritized plans, random perturbations). A
+        # single broad search is a weaker reference than it looks: on random 18 and the N = 6
+        # circle swap one of the two missed the other's best in some versions of the code.
         broad, broad_s = timed(lambda: explore(problem, count=arguments.broad, intervals=K))
-        best = broad.best.cost if broad.best else float("nan")
+        diverse, diverse_s = timed(lambda: explore(problem, count=arguments.broad, intervals=K, local_search=False))
+        costs = [search.best.cost for search in (broad, diverse) if search.best is not None]
+        best = min(costs) if costs else float("nan")
         default, default_s = timed(lambda: pipeline.solve(problem, method="direct", intervals=K))
         eight, eight_s = timed(lambda: pipeline.solve(problem, method="direct", intervals=K, explore=8))
         single, single_s = timed(lambda: pipeline.solve(problem, method="direct", intervals=K, explore=0))
@@ -85,8 +93,11 @@ def main() -> None:
             return bool(solution.converged and solution.cost <= best * (1 + TOLERANCE))
 
         row = {
-            "case": name, "agents": problem.size, "best": best, "distinct_optima": len(broad.optima),
-            "broad_s": broad_s,
+            "case": name, "agents": problem.size, "best": best,
+            "distinct_optima": len({optimum.classes for search in (broad, diverse) for optimum in search.optima}),
+            "broad_s": broad_s, "diverse_s": diverse_s,
+            "broad_best": broad.best.cost if broad.best else None,
+            "diverse_best": diverse.best.cost if diverse.best else None,
             "default": {"cost": default.cost, "reaches": reaches(default), "time_s": default_s},
             "explore8": {"cost": eight.cost, "reaches": reaches(eight), "time_s": eight_s},
             "single": {"cost": single.cost, "reaches": reaches(single), "time_s": single_s},

@@ -294,6 +294,77 @@ def test_the_default_finds_the_cheapest_class_of_a_five_agent_crossing():
     assert default.cost == pytest.approx(broad.best.cost, rel=SAME_COST)
 
 
+def four_agent_crossing() -> FormationProblem:
+    """The optima benchmark's random 24, rounded: three of its pairs nearly head-on."""
+    rows = [
+        ([3.579, 1.266, -2.964], [-2.719, -2.63, -2.565], 1.272),
+        ([-0.378, 3.17, -1.681], [-0.089, -3.397, -1.827], 2.508),
+        ([-2.652, 1.359, -0.532], [2.303, -1.363, -0.224], 1.352),
+        ([0.682, -3.215, 1.502], [-0.532, 2.691, 1.201], 2.489),
+    ]
+    agents = [Agent(f"r{index}", SE2(), start, goal, sigma=sigma) for index, (start, goal, sigma) in enumerate(rows)]
+    return FormationProblem(agents, 9.967, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+
+
+def test_a_seed_passes_its_flipped_pairs_on_their_requested_sides():
+    # The cheapest class of the four-agent crossing flips pairs 1-2 and 2-3 from their natural
+    # sides. Planned last agent first or first agent first, the detours drop the 1-2 side (the
+    # agent planned before already blocks it) and land in another class; a rotation of the
+    # order holds it.
+    from lieswarm.explore import conflicting_pairs, natural_sides, planning_orders, sided_guess, solution_sides
+    from lieswarm.guess import detour_guess
+
+    problem = four_agent_crossing()
+    times = np.linspace(0.0, problem.horizon, 14)
+    pairs = conflicting_pairs(problem, times)
+    sides, _ = natural_sides(problem, pairs)
+    flipped = [(1, 2), (2, 3)]
+    pattern = {pair: -side if pair in flipped else side for pair, side in sides.items()}
+    for order in planning_orders(problem.size)[:2]:
+        plain = detour_guess(problem, times, order=order, pair_sides=pattern)
+        assert solution_sides(problem, plain.configurations, flipped) != {pair: pattern[pair] for pair in flipped}
+    guess = sided_guess(problem, times, pattern, pairs, set(), required=flipped)
+    assert solution_sides(problem, guess.configurations, flipped) == {pair: pattern[pair] for pair in flipped}
+    # Without required pairs the first guess in a new class serves (the old behaviour).
+    first = sided_guess(problem, times, pattern, pairs, set())
+    np.testing.assert_array_equal(first.configurations[0], detour_guess(problem, times, order=[3, 2, 1, 0],
+                                                                        pair_sides=pattern).configurations[0])
+
+
+def test_the_default_finds_the_cheapest_class_of_a_four_agent_crossing():
+    # Its cheapest class is the fifth side assignment in price order. The price order used to
+    # stop at half the budget (one of its four assignments reproduced a covered class, and
+    # all-right took its place), and the detours planned in the two usual orders dropped one
+    # of its sides. The default ended 0.27 % above what 32 guesses find (21.2762 against
+    # 21.2193).
+    problem = four_agent_crossing()
+    default = pipeline.solve(problem, method="direct", intervals=30)
+    broad = explore(problem, count=32, intervals=30)
+    assert default.converged
+    assert default.cost == pytest.approx(broad.best.cost, rel=SAME_COST)
+
+
+def test_the_local_search_does_not_expand_the_images_of_an_expanded_optimum():
+    # Four unicycles swapping across a circle: each optimum comes with its rotations and
+    # mirror images (exact cost ties). Expanding an image only gives the images of flips
+    # already solved; without the rule the search expanded three images of the cheapest
+    # class in 16 guesses, with it three distinct optima.
+    agents = []
+    for index in range(4):
+        angle = np.pi * index / 2
+        start = 3.0 * np.array([np.cos(angle), np.sin(angle)])
+        agents.append(Agent(f"s{index}", SE2(), [*start, angle + np.pi], [*-start, angle + np.pi]))
+    problem = FormationProblem(agents, 10.0, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+    found = explore(problem, count=16, intervals=15, coarse_intervals=15, builtin=True)
+    cost = {optimum.classes: optimum.cost for optimum in found.optima}
+    expanded = [cost[classes] for classes in found.expanded]
+    assert len(expanded) >= 2
+    # 1e-9: the tie rule's own threshold (images agree to the NLP's tolerance, ~1e-12 here).
+    assert all(abs(a - b) > 1e-9 * a for index, a in enumerate(expanded) for b in expanded[:index])
+    images = [value for value in cost.values() if abs(value - expanded[0]) <= 1e-9 * value]
+    assert len(images) >= 2
+
+
 def test_natural_sides_from_the_geometry_of_the_pass():
     from lieswarm.explore import natural_sides
     from lieswarm.guess import CLEARANCE

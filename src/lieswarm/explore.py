@@ -10,10 +10,13 @@ sorted by cost. The cheapest is then the answer (certified by the indirect metho
 The guesses (:func:`exploration_guesses`), in order:
 
 1. one detour guess per pass-left/pass-right assignment of the *conflicting* pairs (those whose
-   geodesics meet): every assignment when there are few; else, for half of the budget, the
-   pairs' natural sides (those their geodesics pass on) and the assignments that flip the
-   cheapest sets of pairs from them (:func:`natural_sides`), then all-left, all-right and
-   seeded random ones;
+   geodesics meet): every assignment when there are few; else the pairs' natural sides (those
+   their geodesics pass on) and the assignments that flip the cheapest sets of pairs from them
+   (:func:`natural_sides`) in order of price for half of the budget (counted in guesses, so an
+   assignment that repeats a covered class gives its place to the next one), then all-left,
+   all-right and seeded random ones. A guess must pass the pairs that make its assignment (the flipped ones; all of them when
+   all pass on one side) on their requested sides: other planning orders are tried when it
+   does not, and the roundabout for one-sided assignments (:func:`sided_guess`);
 2. the plain solve's own guess (the cheapest of the detours and roundabouts) when it starts in
    a class not covered yet, then the roundabout: the whole team turning around its centre,
    both ways;
@@ -25,6 +28,8 @@ With more than three conflicting pairs and a budget of six or more, half of the 
 from that list and the rest is a best-first local search over classes: from the cheapest optimum
 not expanded yet, one conflicting pair's side is flipped at a time (closest pairs first); a
 cheaper optimum restarts the search from it, a pass that finds none moves on to the next.
+Optima that tie an expanded one's cost to 1e-9 are taken for its images under a symmetry of
+the team and are not expanded.
 
 Everything is seeded, so a run gives the same table every time.
 """
@@ -32,8 +37,9 @@ Everything is seeded, so a run gives the same table every time.
 from __future__ import annotations
 
 import heapq
+import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -82,6 +88,11 @@ REFINE_FLOOR = 0.005
 #: exploration in a large arena) and is given up as a failed guess.
 EXPLORE_MAX_ITERATIONS = 200
 
+#: Planning orders tried per side assignment (:func:`sided_guess`): the last agent first, the
+#: first agent first and two rotations. On a 4-agent crossing (the optima benchmark's random
+#: 24) the cheapest class's assignment was reachable only in the first rotation.
+PATTERN_ORDERS = 4
+
 
 @dataclass
 class Optimum:
@@ -123,6 +134,8 @@ class Exploration:
     converged: int
     coarse_intervals: int
     timings: dict[str, float] = field(default_factory=dict)
+    #: The classes whose pairs the local search flipped, in the order it expanded them.
+    expanded: list[tuple[int, ...]] = field(default_factory=list)
 
     @property
     def best(self) -> Optimum | None:
@@ -258,6 +271,41 @@ def _cheapest_flips(penalties: dict, count: int) -> list[tuple]:
     return result
 
 
+def ranked_patterns(
+    pairs: list[tuple[int, int]], count: int, rng: np.random.Generator, natural: tuple[dict, dict]
+) -> list[list[int]]:
+    """Up to ``count`` distinct side assignments (±1 per pair, in the order of ``pairs``) in
+    order of price: the natural sides, then those that flip the cheapest sets of pairs from
+    them (:func:`natural_sides`, :func:`_cheapest_flips`). Head-on pairs, which have no natural
+    side, take seeded random sides in each."""
+    sides, penalties = natural
+    head_on = [pair for pair in pairs if penalties[pair] <= 0.0]
+    priced = {pair: penalties[pair] for pair in pairs if penalties[pair] > 0.0}
+    flips = _cheapest_flips(priced, count)
+    flips += [()] * (count - len(flips) if head_on else 0)
+    patterns: list[list[int]] = []
+    for flipped in flips:
+        coins = dict(zip(head_on, rng.choice([-1, 1], size=len(head_on)).tolist(), strict=True))
+        pattern = [coins[pair] if pair in coins else -sides[pair] if pair in flipped else sides[pair] for pair in pairs]
+        if pattern not in patterns:
+            patterns.append(pattern)
+    return patterns
+
+
+def _filler_patterns(size: int, seen: set, rng: np.random.Generator):
+    """All-left, all-right, then seeded random side assignments over ``size`` pairs, skipping
+    (and adding to) ``seen``; stops when all ``2 ** size`` are seen."""
+    for pattern in ([1] * size, [-1] * size):
+        if tuple(pattern) not in seen:
+            seen.add(tuple(pattern))
+            yield pattern
+    while len(seen) < 2**size:
+        pattern = rng.choice([-1, 1], size=size).tolist()
+        if tuple(pattern) not in seen:
+            seen.add(tuple(pattern))
+            yield pattern
+
+
 def side_patterns(
     pairs: list[tuple[int, int]], count: int, rng: np.random.Generator, natural: tuple[dict, dict] | None = None
 ) -> list[dict]:
@@ -265,9 +313,8 @@ def side_patterns(
 
     All of them when there are few enough. Else, with ``natural`` (:func:`natural_sides`),
     first the natural sides and the assignments that flip the cheapest sets of pairs from them,
-    for half of ``count`` (head-on pairs, which have no natural side, take seeded random sides
-    in each of these); then all-left, all-right and seeded random ones. Without ``natural``,
-    all-left, all-right and random ones.
+    for half of ``count`` (:func:`ranked_patterns`); then all-left, all-right and seeded random
+    ones. Without ``natural``, all-left, all-right and random ones.
     """
     if not pairs:
         return []
@@ -275,32 +322,9 @@ def side_patterns(
     if total <= count:
         patterns = [[1 if (number >> bit) & 1 == 0 else -1 for bit in range(len(pairs))] for number in range(total)]
     else:
-        patterns = []
-        if natural is not None:
-            sides, penalties = natural
-            # Head-on pairs have no natural side: each pattern draws theirs (seeded), and only
-            # the other pairs are flipped by price.
-            head_on = [pair for pair in pairs if penalties[pair] <= 0.0]
-            priced = {pair: penalties[pair] for pair in pairs if penalties[pair] > 0.0}
-            half = -(-count // 2)
-            flips = _cheapest_flips(priced, half)
-            flips += [()] * (half - len(flips) if head_on else 0)
-            for flipped in flips:
-                coins = dict(zip(head_on, rng.choice([-1, 1], size=len(head_on)).tolist(), strict=True))
-                pattern = [coins[pair] if pair in coins else -sides[pair] if pair in flipped else sides[pair]
-                           for pair in pairs]
-                if pattern not in patterns:
-                    patterns.append(pattern)
-        seen = {tuple(pattern) for pattern in patterns}
-        for pattern in ([1] * len(pairs), [-1] * len(pairs)):
-            if tuple(pattern) not in seen:
-                seen.add(tuple(pattern))
-                patterns.append(pattern)
-        while len(patterns) < count and len(seen) < total:
-            pattern = list(rng.choice([-1, 1], size=len(pairs)))
-            if tuple(pattern) not in seen:
-                seen.add(tuple(pattern))
-                patterns.append(pattern)
+        patterns = ranked_patterns(pairs, -(-count // 2), rng, natural) if natural is not None else []
+        filler = _filler_patterns(len(pairs), {tuple(pattern) for pattern in patterns}, rng)
+        patterns += list(itertools.islice(filler, max(count - len(patterns), 0)))
     return [dict(zip(pairs, pattern, strict=True)) for pattern in patterns[:count]]
 
 
@@ -399,25 +423,33 @@ def exploration_guesses(
         return _inside(problem, guess)
 
     budget = count if len(pairs) >= 2 and 2 ** len(pairs) >= count else (max(count - 2, 1) if count >= 4 else count)
-    orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
     natural = natural_sides(problem, pairs) if pairs and 2 ** len(pairs) > budget else None
-    for pattern in side_patterns(pairs, budget, rng, natural=natural):
-        if len(guesses) >= (budget if solved is None else min(budget, solved)):
-            break
-        label = "".join("L" if side > 0 else "R" for side in pattern.values())
-        # A pattern may be unreachable in one planning order (an earlier agent already blocks
-        # it): try other orders until the guess lands in a class not covered yet; a pattern
-        # that only reproduces covered classes is skipped.
-        for order in orders[:2]:
-            guess = detour_guess(problem, times, order=order, pair_sides=pattern, memo=memo)
-            guess.description = f"detour sides {label}"
-            if not inside(guess):
-                continue
-            key = signature_of(problem, guess.configurations)
-            if key not in seen:
-                seen.add(key)
+    limit = budget if solved is None else min(budget, solved)
+
+    def take(patterns, until):
+        for values in patterns:
+            if len(guesses) >= until:
+                return
+            pattern = dict(zip(pairs, values, strict=True))
+            label = "".join("L" if side > 0 else "R" for side in values)
+            guess = sided_guess(problem, times, pattern, pairs, seen, required=_required(pattern, natural), memo=memo)
+            if guess is not None:
+                if not guess.description.startswith("roundabout"):
+                    guess.description = f"detour sides {label}"
+                seen.add(signature_of(problem, guess.configurations))
                 guesses.append(guess)
-                break
+
+    if natural is None:
+        take((list(pattern.values()) for pattern in side_patterns(pairs, budget, rng)), limit)
+    else:
+        # Half of the budget from the price order (side_patterns), but counted in guesses: an
+        # assignment whose guess reproduces a covered class gives its place to the next one in
+        # price order, not to all-left or all-right (a 4-agent crossing's cheapest class is the
+        # fifth assignment in price order, and the second only repeated the first's class).
+        ranked = ranked_patterns(pairs, budget, rng, natural)
+        take(ranked, min(limit, -(-budget // 2)))
+        filler = _filler_patterns(len(pairs), {tuple(values) for values in ranked}, rng)
+        take(itertools.islice(filler, budget), limit)
     # The plain solve's own guess, where its class is not covered yet (a side assignment can
     # be unreachable by the detours, and then only this guess starts in the class).
     if len(guesses) < count:
@@ -455,6 +487,78 @@ def exploration_guesses(
             guesses.append(guess)
         number += 1
     return guesses[:count]
+
+
+def _required(pattern: dict, natural: tuple[dict, dict] | None) -> list[tuple[int, int]]:
+    """The pairs a seed's guess must pass as ``pattern`` says (:func:`sided_guess`): every pair
+    when all pass on one side (the team turning one way); else those it flips from their
+    natural sides (head-on pairs have none). None where every assignment is tried anyway
+    (``natural`` is None): the first guess in a new class serves."""
+    if natural is None:
+        return []
+    if len(set(pattern.values())) == 1:
+        return list(pattern)
+    sides, penalties = natural
+    return [pair for pair, side in pattern.items() if penalties[pair] > 0.0 and side != sides[pair]]
+
+
+def planning_orders(size: int) -> list[list[int]]:
+    """The planning orders the detour guesses try, in turn: the last agent first, the first
+    agent first, then the first order's rotations."""
+    everyone = list(range(size))
+    return [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, size)]
+
+
+def sided_guess(
+    problem: FormationProblem,
+    times: np.ndarray,
+    pattern: dict,
+    pairs: list[tuple[int, int]],
+    covered: set,
+    required: Sequence[tuple[int, int]] = (),
+    memo: dict | None = None,
+    planned: set | None = None,
+) -> Guess | None:
+    """A detour guess for the side assignment ``pattern`` in a class not in ``covered``.
+
+    The planning orders of :func:`planning_orders` are tried in turn, up to
+    :data:`PATTERN_ORDERS` of them: a side can be unreachable in one order (an agent planned
+    earlier already blocks it, and the planner drops it). The first guess that passes the
+    ``required`` pairs on their requested sides (:func:`solution_sides`; the pairs that make
+    the assignment what it is, e.g. the flipped ones) is taken; when none does, the first one
+    in a new class, which then starts another class than the assignment's (without ``required``
+    pairs, the first one from the first two orders). Where every pair is
+    required to pass on the same side, the whole team turning one way, the roundabout of that
+    direction is tried as well (detours cannot hold it when agents cross one point together).
+    ``None`` when every guess is outside the barriers' domain or in a covered class.
+    ``planned``: (order, pattern) keys already planned by the caller, skipped (and added to).
+    """
+    fallback = None
+    # Without required pairs (every assignment is tried anyway) the first two orders serve.
+    for order in planning_orders(problem.size)[:PATTERN_ORDERS if required else 2]:
+        if planned is not None:
+            plan_key = (tuple(order), tuple(sorted(pattern.items())))
+            if plan_key in planned:
+                continue
+            planned.add(plan_key)
+        guess = detour_guess(problem, times, order=order, pair_sides=pattern, memo=memo)
+        if not _inside(problem, guess) or signature_of(problem, guess.configurations) in covered:
+            continue
+        sides = solution_sides(problem, guess.configurations, required) if required else {}
+        if all(sides[pair] == pattern[pair] for pair in required):
+            return guess
+        if fallback is None:
+            fallback = guess
+    uniform = {pattern[pair] for pair in required}
+    if len(required) >= 2 and len(required) == len(pairs) and len(uniform) == 1:
+        # Side +1 (left) for every pair is the team turning clockwise (negative windings).
+        direction = -uniform.pop()
+        guess = roundabout_guess(problem, times, direction, 0.7)
+        guess.description = f"roundabout {'+' if direction > 0 else '-'}"
+        if (_inside(problem, guess) and signature_of(problem, guess.configurations) not in covered
+                and solution_sides(problem, guess.configurations, pairs) == pattern):
+            return guess
+    return fallback
 
 
 def _inside(problem: FormationProblem, guess: Guess) -> bool:
@@ -570,14 +674,13 @@ def explore(
             by_class[key] = Optimum(solution, pair_windings(problem, solution), key, guess.description, tried)
         return solution
 
-    everyone = list(range(problem.size))
-    orders = [everyone[::-1], everyone] + [everyone[k:] + everyone[:k] for k in range(1, problem.size)]
     visited: set[tuple[int, ...]] = set()
     # Detour guesses are deterministic in (order, sides): a pattern met again from another
     # base gives the same guess, already visited, so it is not planned again (the planning
     # costs as much as a coarse solve: 60 solves of a 5-agent search planned 1905 guesses).
     planned: set[tuple] = set()
-    expanded: set[tuple[int, ...]] = set()
+    expanded: list[tuple[int, ...]] = []
+    expanded_costs: list[float] = []
 
     def search(limit):
         # Best first: flip the pairs of the cheapest optimum not expanded yet, closest pairs
@@ -585,30 +688,27 @@ def explore(
         visited.update(by_class)
         while tried < limit:
             pending = [item for item in _ranked(by_class.values()) if item.classes not in expanded]
+            # A class that ties an expanded one to 1e-9 is its image under a symmetry of the
+            # team (a rotation or mirror image of a symmetric swap): its flips would give the
+            # images of the flips already solved.
+            pending = [item for item in pending
+                       if not any(abs(item.cost - cost) <= 1e-9 * abs(cost) for cost in expanded_costs)]
             if not pending:
                 break
             base = pending[0]
-            expanded.add(base.classes)
+            expanded.append(base.classes)
+            expanded_costs.append(base.cost)
             sides = solution_sides(problem, base.solution.configurations, pairs)
             for pair in _closeness(problem, base.solution.configurations, pairs):
                 if tried >= limit:
                     break
                 pattern = dict(sides)
                 pattern[pair] = -pattern[pair]
-                candidate = None
-                for order in orders[:3]:
-                    plan_key = (tuple(order), tuple(sorted(pattern.items())))
-                    if plan_key in planned:
-                        continue
-                    planned.add(plan_key)
-                    guess = detour_guess(problem, times, order=order, pair_sides=pattern, memo=memo)
-                    key = signature_of(problem, guess.configurations)
-                    if key not in visited:
-                        candidate = guess
-                        visited.add(key)
-                        break
+                candidate = sided_guess(problem, times, pattern, pairs, visited, required=[pair], memo=memo,
+                                        planned=planned)
                 if candidate is None:
                     continue
+                visited.add(signature_of(problem, candidate.configurations))
                 candidate.description = f"flip {problem.pair_label(*pair)}"
                 solution = attempt(candidate)
                 if solution is not None and solution.cost < base.cost * (1 - 1e-9):
@@ -686,6 +786,7 @@ def explore(
         tried=tried,
         converged=converged,
         coarse_intervals=coarse,
+        expanded=expanded,
         timings={"explore_s": explored, "refine_s": time.perf_counter() - started - explored,
                  "total_s": time.perf_counter() - started},
     )
