@@ -1,15 +1,15 @@
 """How often the default and ``--explore 8`` reach the cheapest optimum (issue 5).
 
 30 random scenarios (2 to 5 SE(2) agents, seeded) plus the circle swaps with N = 6 and 10. For
-each, the best cost of two broad searches (``explore(count=64)``, with and without its local
-search over classes), then the cost of the default
+each, the best cost of three broad searches (``explore(count=64)``, with and without its local
+search over classes, and with it on a 30-interval exploration grid), then the cost of the default
 ``solve`` (its small built-in exploration), of ``explore(count=8)`` and of a single solve
 (``explore=0``), with their times. A method "reaches" the best when its cost is within 1e-6
 (relative) of it.
 
 Usage::
 
-    python benchmarks/optima.py [--intervals 60] [--broad 64]
+    python benchmarks/optima.py [--intervals 60] [--broad 64] [--fine-grid 30]
 """
 
 from __future__ import annotations
@@ -68,6 +68,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--intervals", type=int, default=60)
     parser.add_argument("--broad", type=int, default=64)
+    parser.add_argument("--fine-grid", type=int, default=30)
     parser.add_argument("--scenarios", type=int, default=30)
     arguments = parser.parse_args()
     rng = np.random.default_rng(SEED)
@@ -83,7 +84,13 @@ def main() -> None:
         # circle swap one of the two missed the other's best in some versions of the code.
         broad, broad_s = timed(lambda: explore(problem, count=arguments.broad, intervals=K))
         diverse, diverse_s = timed(lambda: explore(problem, count=arguments.broad, intervals=K, local_search=False))
-        costs = [search.best.cost for search in (broad, diverse) if search.best is not None]
+        # And the first on a finer exploration grid (30 intervals, half of K = 60, against the
+        # 12-24 of the rule): the coarse grid shapes which optimum a guess falls into, and on it
+        # the circle swaps reach optima 2 % (N = 6) and 0.2 % (N = 10) below the other two's.
+        fine, fine_s = timed(lambda: explore(problem, count=arguments.broad, intervals=K,
+                                             coarse_intervals=min(K, arguments.fine_grid)))
+        searches = (broad, diverse, fine)
+        costs = [search.best.cost for search in searches if search.best is not None]
         best = min(costs) if costs else float("nan")
         default, default_s = timed(lambda: pipeline.solve(problem, method="direct", intervals=K))
         eight, eight_s = timed(lambda: pipeline.solve(problem, method="direct", intervals=K, explore=8))
@@ -94,16 +101,17 @@ def main() -> None:
 
         row = {
             "case": name, "agents": problem.size, "best": best,
-            "distinct_optima": len({optimum.classes for search in (broad, diverse) for optimum in search.optima}),
-            "broad_s": broad_s, "diverse_s": diverse_s,
+            "distinct_optima": len({optimum.classes for search in searches for optimum in search.optima}),
+            "broad_s": broad_s, "diverse_s": diverse_s, "fine_s": fine_s,
             "broad_best": broad.best.cost if broad.best else None,
             "diverse_best": diverse.best.cost if diverse.best else None,
+            "fine_best": fine.best.cost if fine.best else None,
             "default": {"cost": default.cost, "reaches": reaches(default), "time_s": default_s},
             "explore8": {"cost": eight.cost, "reaches": reaches(eight), "time_s": eight_s},
             "single": {"cost": single.cost, "reaches": reaches(single), "time_s": single_s},
         }
         rows.append(row)
-        print(f"{name:>18} N={problem.size} optima={len(broad.optima):2d} best={best:.8g}  "
+        print(f"{name:>18} N={problem.size} optima={row['distinct_optima']:3d} best={best:.8g}  "
               f"default {'ok ' if row['default']['reaches'] else 'MISS'} ({default_s:.2f} s)  "
               f"explore8 {'ok ' if row['explore8']['reaches'] else 'MISS'} ({eight_s:.2f} s)  "
               f"single {'ok ' if row['single']['reaches'] else 'miss'} ({single_s:.2f} s)", flush=True)

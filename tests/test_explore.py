@@ -365,6 +365,35 @@ def test_the_local_search_does_not_expand_the_images_of_an_expanded_optimum():
     assert len(images) >= 2
 
 
+def test_an_exploration_solve_that_crawls_is_given_up_at_its_time_limit():
+    # A callback that makes the third coarse solve's iterations 1 s each (a crawling solve:
+    # on a 12-agent crossing one took 1.6 s per iteration against 0.05 s for the others).
+    # Its limit, 200 iterations at twice the pace of the converged solves before it (about
+    # 0.005 s per iteration here) but at least EXPLORE_TIME_FLOOR = 1 s, stops it after one
+    # to three of its 15-25 iterations; the exploration goes on.
+    import time as clock
+
+    from lieswarm import explore as exploration
+
+    problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
+    starts = []
+
+    def slow_third(info):
+        if info.stage.startswith("explore") and info.iteration == 0:
+            starts.append(clock.perf_counter())
+        if len(starts) == 3:
+            clock.sleep(1.0)
+
+    found = explore(problem, count=8, intervals=25, callback=slow_third, local_search=False)
+    assert found.timed_out == 1
+    assert found.converged == found.tried - 1
+    assert len(found.optima) >= 3
+    # The third solve ended within its limit (a few seconds even on a slow machine) and one
+    # slowed iteration past it, not after its 15 or more iterations.
+    assert starts[3] - starts[2] < 8.0
+    assert exploration.EXPLORE_TIME_FLOOR <= starts[3] - starts[2]
+
+
 def test_natural_sides_from_the_geometry_of_the_pass():
     from lieswarm.explore import natural_sides
     from lieswarm.guess import CLEARANCE

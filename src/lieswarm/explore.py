@@ -88,6 +88,20 @@ REFINE_FLOOR = 0.005
 #: exploration in a large arena) and is given up as a failed guess.
 EXPLORE_MAX_ITERATIONS = 200
 
+#: An exploration solve is given up when it has run longer than 200 iterations
+#: (:data:`EXPLORE_MAX_ITERATIONS`) would take at this many times the slowest pace (seconds per
+#: iteration) of the converged coarse solves before it, and at least
+#: :data:`EXPLORE_TIME_FLOOR` seconds. The iteration cap alone does not bound the time: on a
+#: 12-agent crossing one guess ran 200 iterations of 1.6 s each (316 s, the other coarse
+#: solves 0.05 s per iteration) before failing; the default took 335 s instead of 20 s.
+EXPLORE_TIME_PACE = 2.0
+EXPLORE_TIME_FLOOR = 1.0
+
+
+class _OutOfTime(Exception):
+    """Raised from an exploration solve's iteration callback past its time limit."""
+
+
 #: Planning orders tried per side assignment (:func:`sided_guess`): the last agent first, the
 #: first agent first and two rotations. On a 4-agent crossing (the optima benchmark's random
 #: 24) the cheapest class's assignment was reachable only in the first rotation.
@@ -136,6 +150,8 @@ class Exploration:
     timings: dict[str, float] = field(default_factory=dict)
     #: The classes whose pairs the local search flipped, in the order it expanded them.
     expanded: list[tuple[int, ...]] = field(default_factory=list)
+    #: Coarse solves given up at their time limit (:data:`EXPLORE_TIME_PACE`), counted in ``tried``.
+    timed_out: int = 0
 
     @property
     def best(self) -> Optimum | None:
@@ -650,25 +666,45 @@ def explore(
     by_class: dict[tuple[int, ...], Optimum] = {}
     converged = 0
     tried = 0
+    timed_out = 0
     attempted: list[str] = []
 
+    paces: list[float] = []
+
     def attempt(guess):
-        nonlocal converged, tried
+        nonlocal converged, tried, timed_out
         if not _inside(problem, guess):
             # Not a solve: a guess that meets another agent is skipped, uncounted.
             return None
         tried += 1
         attempted.append(guess.description)
-        solution = direct.solve_subset(
-            problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance, callback=callback,
-            stage=f"explore K={coarse}", between_knots=intervals == coarse,
-            # The plain solve's own guess keeps the solver's full budget: exploring never
-            # ends above a single solve.
-            **({} if guess.description.startswith("default: ") else {"max_iterations": EXPLORE_MAX_ITERATIONS}),
-        )
+        # The plain solve's own guess keeps the solver's full budget, in iterations and time:
+        # exploring never ends above a single solve.
+        full = guess.description.startswith("default: ")
+        limit = None if full or not paces else max(
+            EXPLORE_TIME_FLOOR, EXPLORE_TIME_PACE * max(paces) * EXPLORE_MAX_ITERATIONS)
+        started_at = time.perf_counter()
+
+        def guarded(info):
+            if callback is not None:
+                callback(info)
+            if time.perf_counter() - started_at > limit:
+                raise _OutOfTime
+
+        try:
+            solution = direct.solve_subset(
+                problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance,
+                callback=callback if limit is None else guarded,
+                stage=f"explore K={coarse}", between_knots=intervals == coarse,
+                **({} if full else {"max_iterations": EXPLORE_MAX_ITERATIONS}),
+            )
+        except _OutOfTime:
+            timed_out += 1
+            return None
         if not solution.converged:
             return None
         converged += 1
+        paces.append(solution.timings.get("solve_s", 0.0) / max(solution.iterations, 1))
         key = signature(problem, solution)
         if key not in by_class or solution.cost < by_class[key].solution.cost:
             by_class[key] = Optimum(solution, pair_windings(problem, solution), key, guess.description, tried)
@@ -787,6 +823,7 @@ def explore(
         converged=converged,
         coarse_intervals=coarse,
         expanded=expanded,
+        timed_out=timed_out,
         timings={"explore_s": explored, "refine_s": time.perf_counter() - started - explored,
                  "total_s": time.perf_counter() - started},
     )
