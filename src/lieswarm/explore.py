@@ -98,10 +98,6 @@ EXPLORE_TIME_PACE = 2.0
 EXPLORE_TIME_FLOOR = 1.0
 
 
-class _OutOfTime(Exception):
-    """Raised from an exploration solve's iteration callback past its time limit."""
-
-
 #: Planning orders tried per side assignment (:func:`sided_guess`): the last agent first, the
 #: first agent first and two rotations. On a 4-agent crossing (the optima benchmark's random
 #: 24) the cheapest class's assignment was reachable only in the first rotation.
@@ -683,22 +679,14 @@ def explore(
         full = guess.description.startswith("default: ")
         limit = None if full or not paces else max(
             EXPLORE_TIME_FLOOR, EXPLORE_TIME_PACE * max(paces) * EXPLORE_MAX_ITERATIONS)
-        started_at = time.perf_counter()
-
-        def guarded(info):
-            if callback is not None:
-                callback(info)
-            if time.perf_counter() - started_at > limit:
-                raise _OutOfTime
-
         try:
-            solution = direct.solve_subset(
-                problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance,
-                callback=callback if limit is None else guarded,
-                stage=f"explore K={coarse}", between_knots=intervals == coarse,
-                **({} if full else {"max_iterations": EXPLORE_MAX_ITERATIONS}),
-            )
-        except _OutOfTime:
+            with direct.time_limit(limit):
+                solution = direct.solve_subset(
+                    problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance, callback=callback,
+                    stage=f"explore K={coarse}", between_knots=intervals == coarse,
+                    **({} if full else {"max_iterations": EXPLORE_MAX_ITERATIONS}),
+                )
+        except direct.SolveTimeout:
             timed_out += 1
             return None
         if not solution.converged:

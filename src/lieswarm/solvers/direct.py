@@ -17,9 +17,11 @@ goal, horizon, safety distance or σ reuses them.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import casadi
@@ -105,6 +107,26 @@ def ipopt_options(tolerance: float, max_iterations: int, warm: bool, extra: dict
     return options
 
 
+class SolveTimeout(RuntimeError):
+    """Raised out of a solve that ran past the limit of :func:`time_limit`."""
+
+
+#: The wall-clock time (``time.perf_counter``) past which NLP solves stop, or None.
+_DEADLINE: contextvars.ContextVar[float | None] = contextvars.ContextVar("lieswarm_deadline", default=None)
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float | None) -> Iterator[None]:
+    """Solves inside the block stop and raise :class:`SolveTimeout` once ``seconds`` of wall
+    time have passed since it was entered (checked at every IPOPT iteration; ``None``: no
+    limit). The exploration gives up crawling coarse solves this way."""
+    token = _DEADLINE.set(None if seconds is None else time.perf_counter() + seconds)
+    try:
+        yield
+    finally:
+        _DEADLINE.reset(token)
+
+
 class _Progress(casadi.Callback):
     """Forwards IPOPT iterations to whatever callback the current solve set."""
 
@@ -144,6 +166,11 @@ class _Progress(casadi.Callback):
         return casadi.Sparsity.dense(sizes[name], 1)
 
     def eval(self, arguments):
+        deadline = _DEADLINE.get()
+        if deadline is not None and time.perf_counter() > deadline:
+            self.error = SolveTimeout("the solve ran past its time limit")
+            self.iteration += 1
+            return [1]
         if self.target is not None:
             values = dict(zip(casadi.nlpsol_out(), arguments, strict=False))
             g = np.asarray(values["g"]).ravel()
