@@ -88,12 +88,12 @@ REFINE_FLOOR = 0.005
 #: exploration in a large arena) and is given up as a failed guess.
 EXPLORE_MAX_ITERATIONS = 200
 
-#: An exploration solve is given up when it has run longer than 200 iterations
-#: (:data:`EXPLORE_MAX_ITERATIONS`) would take at this many times the slowest pace (seconds per
-#: iteration) of the converged coarse solves before it, and at least
-#: :data:`EXPLORE_TIME_FLOOR` seconds. The iteration cap alone does not bound the time: on a
-#: 12-agent crossing one guess ran 200 iterations of 1.6 s each (316 s, the other coarse
-#: solves 0.05 s per iteration) before failing; the default took 335 s instead of 20 s.
+#: An exploration solve is given up when an NLP solver call of it has run longer than 200
+#: iterations (:data:`EXPLORE_MAX_ITERATIONS`) would take at this many times the slowest pace
+#: (seconds per iteration, building excluded) of the converged coarse solves before it, and at
+#: least :data:`EXPLORE_TIME_FLOOR` seconds. The iteration cap alone does not bound the time: on
+#: a 12-agent crossing one guess ran 200 iterations of 1.6 s each (316 s, the other coarse
+#: solves 0.05 s per iteration) before failing; the default took 335 s instead of about 40 s.
 EXPLORE_TIME_PACE = 2.0
 EXPLORE_TIME_FLOOR = 1.0
 
@@ -438,10 +438,13 @@ def exploration_guesses(
     natural = natural_sides(problem, pairs) if pairs and 2 ** len(pairs) > budget else None
     limit = budget if solved is None else min(budget, solved)
 
+    consumed: set[tuple[int, ...]] = set()
+
     def take(patterns, until):
         for values in patterns:
             if len(guesses) >= until:
                 return
+            consumed.add(tuple(values))
             pattern = dict(zip(pairs, values, strict=True))
             label = "".join("L" if side > 0 else "R" for side in values)
             guess = sided_guess(problem, times, pattern, pairs, seen, required=_required(pattern, natural), memo=memo)
@@ -460,7 +463,7 @@ def exploration_guesses(
         # fifth assignment in price order, and the second only repeated the first's class).
         ranked = ranked_patterns(pairs, budget, rng, natural)
         take(ranked, min(limit, -(-budget // 2)))
-        filler = _filler_patterns(len(pairs), {tuple(values) for values in ranked}, rng)
+        filler = _filler_patterns(len(pairs), set(consumed), rng)
         take(itertools.islice(filler, budget), limit)
     # The plain solve's own guess, where its class is not covered yet (a side assignment can
     # be unreachable by the detours, and then only this guess starts in the class).
@@ -504,7 +507,7 @@ def exploration_guesses(
 def _required(pattern: dict, natural: tuple[dict, dict] | None) -> list[tuple[int, int]]:
     """The pairs a seed's guess must pass as ``pattern`` says (:func:`sided_guess`): every pair
     when all pass on one side (the team turning one way); else those it flips from their
-    natural sides (head-on pairs have none). None where every assignment is tried anyway
+    natural sides (head-on pairs have none). No pairs where every assignment is tried anyway
     (``natural`` is None): the first guess in a new class serves."""
     if natural is None:
         return []
@@ -692,7 +695,10 @@ def explore(
         if not solution.converged:
             return None
         converged += 1
-        paces.append(solution.timings.get("solve_s", 0.0) / max(solution.iterations, 1))
+        # Per iteration, with the work between rounds (near rows, idle agents) but not the
+        # building of the NLP, which the limit does not count either.
+        spent = solution.timings.get("total_s", 0.0) - solution.timings.get("build_s", 0.0)
+        paces.append(max(spent, 0.0) / max(solution.iterations, 1))
         key = signature(problem, solution)
         if key not in by_class or solution.cost < by_class[key].solution.cost:
             by_class[key] = Optimum(solution, pair_windings(problem, solution), key, guess.description, tried)

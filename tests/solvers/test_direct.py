@@ -503,3 +503,18 @@ def test_a_goal_outside_the_reachable_subgroup_fails_at_once_naming_the_agent():
     assert solution.status is Status.INFEASIBLE and not solution.converged
     assert solution.message.startswith("mover's goal is not reachable") and "other" not in solution.message
     assert solution.iterations == 0
+
+
+def test_time_limits_nest_to_the_tighter_one_and_end_with_their_block():
+    from lieswarm.solvers.direct import _TIME_LIMIT, time_limit
+
+    assert _TIME_LIMIT.get() is None
+    with time_limit(5.0):
+        with time_limit(None):
+            assert _TIME_LIMIT.get() == 5.0
+        with time_limit(9.0):
+            assert _TIME_LIMIT.get() == 5.0
+        with time_limit(2.0):
+            assert _TIME_LIMIT.get() == 2.0
+        assert _TIME_LIMIT.get() == 5.0
+    assert _TIME_LIMIT.get() is None

@@ -111,20 +111,23 @@ class SolveTimeout(RuntimeError):
     """Raised out of a solve that ran past the limit of :func:`time_limit`."""
 
 
-#: The wall-clock time (``time.perf_counter``) past which NLP solves stop, or None.
-_DEADLINE: contextvars.ContextVar[float | None] = contextvars.ContextVar("lieswarm_deadline", default=None)
+#: The wall time each NLP solver call may take (seconds), or None (:func:`time_limit`).
+_TIME_LIMIT: contextvars.ContextVar[float | None] = contextvars.ContextVar("lieswarm_time_limit", default=None)
 
 
 @contextlib.contextmanager
 def time_limit(seconds: float | None) -> Iterator[None]:
-    """Solves inside the block stop and raise :class:`SolveTimeout` once ``seconds`` of wall
-    time have passed since it was entered (checked at every IPOPT iteration; ``None``: no
-    limit). The exploration gives up crawling coarse solves this way."""
-    token = _DEADLINE.set(None if seconds is None else time.perf_counter() + seconds)
+    """Each NLP solver call inside the block stops and raises :class:`SolveTimeout` once it
+    has run ``seconds`` of wall time (checked at every IPOPT iteration; building the NLP and
+    the work between rounds do not count). ``None`` adds no limit; nested limits keep the
+    tighter one. The exploration gives up crawling coarse solves this way."""
+    outer = _TIME_LIMIT.get()
+    tighter = outer if seconds is None else seconds if outer is None else min(outer, seconds)
+    token = _TIME_LIMIT.set(tighter)
     try:
         yield
     finally:
-        _DEADLINE.reset(token)
+        _TIME_LIMIT.reset(token)
 
 
 class _Progress(casadi.Callback):
@@ -138,6 +141,8 @@ class _Progress(casadi.Callback):
         self.bounds: tuple[np.ndarray, np.ndarray] | None = None
         self.iteration = 0
         self.error: Exception | None = None
+        #: time.perf_counter() past which the current solver call stops (time_limit), or None.
+        self.deadline: float | None = None
         self.construct("lieswarm_progress", {})
 
     def get_n_in(self):
@@ -166,8 +171,7 @@ class _Progress(casadi.Callback):
         return casadi.Sparsity.dense(sizes[name], 1)
 
     def eval(self, arguments):
-        deadline = _DEADLINE.get()
-        if deadline is not None and time.perf_counter() > deadline:
+        if self.deadline is not None and time.perf_counter() > self.deadline:
             self.error = SolveTimeout("the solve ran past its time limit")
             self.iteration += 1
             return [1]
@@ -1505,6 +1509,8 @@ def _solve_once(
     progress = transcription._progress
     progress.target, progress.bounds, progress.iteration, progress.stage = callback, (lbg, ubg), 0, stage
     solve_started = time.perf_counter()
+    limit = _TIME_LIMIT.get()
+    progress.deadline = None if limit is None else solve_started + limit
     try:
         result = transcription.nlp(
             x0=w0,
@@ -1516,9 +1522,10 @@ def _solve_once(
             lam_g0=lam_g0,
         )
     finally:
-        progress.target = None
-    if progress.error is not None:
+        progress.target, progress.deadline = None, None
+        # Taken in any case: an error left set would be raised by the next solve.
         error, progress.error = progress.error, None
+    if error is not None:
         raise error
     solve_time = time.perf_counter() - solve_started
     stats = transcription.nlp.stats()
