@@ -268,42 +268,50 @@ def test_asking_for_more_guesses_never_ends_above_the_default():
         assert more.tried >= default.tried
 
 
+def _crossing(rows, horizon: float) -> FormationProblem:
+    """Unicycles from ``(start, goal, sigma)`` rows, every pair with d = 1."""
+    agents = [Agent(f"r{index}", SE2(), start, goal, sigma=sigma) for index, (start, goal, sigma) in enumerate(rows)]
+    return FormationProblem(agents, horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+
+
 def five_agent_crossing() -> FormationProblem:
     """Five unicycles crossing a disc of radius 5 from uneven angles, with unequal σ (the optima
     benchmark's first random scenario, rounded): ten conflicting pairs, 1024 side assignments."""
-    rows = [
+    return _crossing([
         ([5.143, 0.009, -3.047], [-5.113, 0.137, -3.015], 1.613),
         ([0.727, 4.894, -2.368], [-1.542, -4.96, -2.754], 1.038),
         ([-1.541, 4.129, -1.271], [1.633, -4.415, -2.026], 2.793),
         ([0.748, -4.647, 1.54], [-1.68, 4.395, 1.297], 1.002),
         ([3.081, -3.394, 2.278], [-2.793, 3.034, 2.311], 1.774),
-    ]
-    agents = [Agent(f"r{index}", SE2(), start, goal, sigma=sigma) for index, (start, goal, sigma) in enumerate(rows)]
-    return FormationProblem(agents, 11.083, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
-
-
-def test_the_default_finds_the_cheapest_class_of_a_five_agent_crossing():
-    # Too many side assignments to enumerate: the default seeds from the pairs' natural sides
-    # and the cheapest flips from them. With all-left, all-right and random assignments as seeds
-    # it ended 4.5 % above what 32 guesses find (38.515 against 36.839; 16 guesses did not find
-    # it either).
-    problem = five_agent_crossing()
-    default = pipeline.solve(problem, method="direct", intervals=30)
-    broad = explore(problem, count=32, intervals=30)
-    assert default.converged
-    assert default.cost == pytest.approx(broad.best.cost, rel=SAME_COST)
+    ], 11.083)
 
 
 def four_agent_crossing() -> FormationProblem:
     """The optima benchmark's random 24, rounded: three of its pairs nearly head-on."""
-    rows = [
+    return _crossing([
         ([3.579, 1.266, -2.964], [-2.719, -2.63, -2.565], 1.272),
         ([-0.378, 3.17, -1.681], [-0.089, -3.397, -1.827], 2.508),
         ([-2.652, 1.359, -0.532], [2.303, -1.363, -0.224], 1.352),
         ([0.682, -3.215, 1.502], [-0.532, 2.691, 1.201], 2.489),
-    ]
-    agents = [Agent(f"r{index}", SE2(), start, goal, sigma=sigma) for index, (start, goal, sigma) in enumerate(rows)]
-    return FormationProblem(agents, 9.967, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+    ], 9.967)
+
+
+@pytest.mark.parametrize("crossing", [five_agent_crossing, four_agent_crossing])
+def test_the_default_finds_the_cheapest_class_of_a_crossing(crossing):
+    # Too many side assignments to enumerate: the default seeds from the pairs' natural sides
+    # and the cheapest flips from them.
+    # Five agents: with all-left, all-right and random assignments as seeds it ended 4.5 %
+    # above what 32 guesses find (38.515 against 36.839; 16 guesses did not find it either).
+    # Four agents: the cheapest class is the fifth side assignment in price order. The price
+    # order used to stop at half the budget (one of its four assignments reproduced a covered
+    # class, and all-right took its place), and the detours planned in the two usual orders
+    # dropped one of its sides: the default ended 0.27 % above what 32 guesses find (21.2762
+    # against 21.2193).
+    problem = crossing()
+    default = pipeline.solve(problem, method="direct", intervals=30)
+    broad = explore(problem, count=32, intervals=30)
+    assert default.converged
+    assert default.cost == pytest.approx(broad.best.cost, rel=SAME_COST)
 
 
 def test_a_seed_passes_its_flipped_pairs_on_their_requested_sides():
@@ -329,19 +337,6 @@ def test_a_seed_passes_its_flipped_pairs_on_their_requested_sides():
     first = sided_guess(problem, times, pattern, pairs, set())
     np.testing.assert_array_equal(first.configurations[0], detour_guess(problem, times, order=[3, 2, 1, 0],
                                                                         pair_sides=pattern).configurations[0])
-
-
-def test_the_default_finds_the_cheapest_class_of_a_four_agent_crossing():
-    # Its cheapest class is the fifth side assignment in price order. The price order used to
-    # stop at half the budget (one of its four assignments reproduced a covered class, and
-    # all-right took its place), and the detours planned in the two usual orders dropped one
-    # of its sides. The default ended 0.27 % above what 32 guesses find (21.2762 against
-    # 21.2193).
-    problem = four_agent_crossing()
-    default = pipeline.solve(problem, method="direct", intervals=30)
-    broad = explore(problem, count=32, intervals=30)
-    assert default.converged
-    assert default.cost == pytest.approx(broad.best.cost, rel=SAME_COST)
 
 
 def test_the_local_search_does_not_expand_the_images_of_an_expanded_optimum():

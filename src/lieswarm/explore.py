@@ -14,9 +14,10 @@ The guesses (:func:`exploration_guesses`), in order:
    their geodesics pass on) and the assignments that flip the cheapest sets of pairs from them
    (:func:`natural_sides`) in order of price for half of the budget (counted in guesses, so an
    assignment that repeats a covered class gives its place to the next one), then all-left,
-   all-right and seeded random ones. A guess must pass the pairs that make its assignment (the flipped ones; all of them when
-   all pass on one side) on their requested sides: other planning orders are tried when it
-   does not, and the roundabout for one-sided assignments (:func:`sided_guess`);
+   all-right and seeded random ones. A guess must pass the pairs that make its assignment (the
+   flipped ones; all of them when all pass on one side) on their requested sides: other
+   planning orders are tried when it does not, and the roundabout for one-sided assignments
+   (:func:`sided_guess`);
 2. the plain solve's own guess (the cheapest of the detours and roundabouts) when it starts in
    a class not covered yet, then the roundabout: the whole team turning around its centre,
    both ways;
@@ -457,7 +458,7 @@ def exploration_guesses(
     if natural is None:
         take((list(pattern.values()) for pattern in side_patterns(pairs, budget, rng)), limit)
     else:
-        # Half of the budget from the price order (side_patterns), but counted in guesses: an
+        # Half of the budget from the price order (ranked_patterns), counted in guesses: an
         # assignment whose guess reproduces a covered class gives its place to the next one in
         # price order, not to all-left or all-right (a 4-agent crossing's cheapest class is the
         # fifth assignment in price order, and the second only repeated the first's class).
