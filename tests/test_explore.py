@@ -162,6 +162,28 @@ def test_a_class_whose_refinement_fails_gives_way_to_the_next(monkeypatch):
     assert failed and "refinement on K=40 failed (collides_between_knots)" in failed[0].note
 
 
+def test_when_no_class_can_be_refined_the_answer_is_not_a_coarse_optimum():
+    # A metric that makes driving nearly free lets head-on agents jump past each other within
+    # one interval: on K = 20 every class's refinement collides between knots (a helper's sweep
+    # found the default returning the coarse K = 16 optimum as converged, its motion passing
+    # 0.30 apart with d = 1). The answer must be the single solve's honest failure instead.
+    from lieswarm.solution import Status
+
+    agents = [
+        Agent("a1", SE2(), np.array([-4.0, 0.0, 0.0]), np.array([4.0, 0.0, 0.0]), metric=[1000.0, 0.001]),
+        Agent("a2", SE2(), np.array([4.0, 0.3, np.pi]), np.array([-4.0, 0.3, np.pi]), metric=[1000.0, 0.001]),
+        Agent("a3", SE2(), np.array([0.2, -4.0, np.pi / 2]), np.array([0.2, 4.0, np.pi / 2]), metric=[1000.0, 0.001]),
+        Agent("a4", SE2(), np.array([-0.2, 4.0, -np.pi / 2]), np.array([-0.2, -4.0, -np.pi / 2]), metric=[1000.0, 0.001]),
+    ]
+    problem = FormationProblem(agents, 8.0, Formation.complete([a.name for a in agents], safety_distance=1.0))
+    solution = pipeline.solve(problem, method="direct", intervals=20)
+    assert solution.exploration is not None and solution.exploration.optima
+    assert all(optimum.note for optimum in solution.exploration.optima)
+    assert solution.exploration.best is None
+    assert not solution.converged and solution.status is Status.COLLIDES_BETWEEN_KNOTS
+    assert solution.intervals == 20
+
+
 def test_the_default_answer_of_pointing_agents_is_mirror_symmetric():
     # The SO(3) example and its mirror image (y -> -y: quaternions (w, x, y, z) -> (w, -x, y, -z))
     # have the same optima. The default exploration must reach the same cost on both: it did

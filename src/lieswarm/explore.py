@@ -152,7 +152,10 @@ class Exploration:
 
     @property
     def best(self) -> Optimum | None:
-        return self.optima[0] if self.optima else None
+        """The cheapest optimum solved on the requested grid, or None. Optima left on the coarse
+        grid (``note`` says why: every refinement failed, a margin, a mirror image) are never the
+        answer: their motion was not checked between the requested grid's knots."""
+        return next((optimum for optimum in self.optima if not optimum.note), None)
 
     def table(self) -> str:
         # K tells refined optima from those left on the coarse grid (their costs carry the
