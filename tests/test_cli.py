@@ -63,6 +63,18 @@ def test_command_line_options_override_the_file(tmp_path):
     assert json.loads((out / "summary.json").read_text())["intervals"] == 30
 
 
+def test_a_second_run_leaves_no_output_of_the_first(tmp_path):
+    # The first run's plots and alternatives would otherwise sit beside the second run's
+    # summary as if they described it (found by a helper's sweep).
+    out = tmp_path / "run"
+    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--out", str(out), "--quiet", "--plot"]) == 0
+    assert (out / "alternatives.json").exists() and (out / "trajectories.png").exists()
+    (out / "notes.txt").write_text("the user's own file")
+    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--out", str(out), "--quiet",
+                 "--explore", "0"]) == 0
+    assert sorted(path.name for path in out.iterdir()) == ["notes.txt", "solution.npz", "summary.json", "trajectory.csv"]
+
+
 def test_default_output_directory_is_results_scenario_name(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--quiet"]) == 0

@@ -94,3 +94,13 @@ def test_the_command_line_lists_the_groups_and_their_alternatives(tmp_path, caps
     assert alternatives and {entry["group"] for entry in alternatives} <= {"a+b", "c+d"}
     assert main(["check", str(scenario)]) == 0
     assert "independent groups (solved apart, then merged): a+b; c+d" in capsys.readouterr().out
+
+
+def test_arguments_of_the_wrong_type_are_named():
+    # Found by a helper's sweep: both raised AttributeError from deep inside the solve.
+    from lieswarm.solvers import direct
+
+    with pytest.raises(ValueError, match="problem: expected a FormationProblem"):
+        pipeline.solve("examples/three_unicycles.toml")
+    with pytest.raises(ValueError, match="warm_start: expected a lieswarm.Solution"):
+        direct.solve(_two_crossings_and_a_loner(), intervals=20, warm_start="run/solution.npz")

@@ -28,6 +28,13 @@ class _OneLineParser(argparse.ArgumentParser):
         sys.exit(EXIT_INVALID)
 
 
+#: Every file ``lieswarm solve`` may write into its output directory; those left from an earlier
+#: run are removed before a new run writes its own.
+OUTPUT_FILES = (
+    "summary.json", "trajectory.csv", "solution.npz", "alternatives.json",
+    "trajectories.png", "controls.png", "separations.png", "animation.gif",
+)
+
 def _add_scenario_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario file (TOML); see docs/scenario-format.md")
     parser.add_argument(
@@ -313,6 +320,10 @@ def _command_solve(arguments) -> int:
     if method != "direct" and solution.certificate is None:
         extra["certificate"] = None  # the indirect stage failed: nothing to certify
     try:
+        # An earlier run's outputs in the same directory (the default one is the same for every
+        # run of a scenario) would sit beside this run's as if they described it.
+        for name in OUTPUT_FILES:
+            (out / name).unlink(missing_ok=True)
         summary = pipeline.write_outputs(solution, out, scenario.name, extra=extra, problem=scenario.problem)
     except OSError as error:
         # What the check before solving cannot see (a read-only or virtual file system).

@@ -208,6 +208,11 @@ def check_options(
     solver="ipopt", tolerance=None, **_,
 ) -> None:
     """Raise ``ValueError`` naming the option when one of :func:`solve`'s options is invalid."""
+    if not isinstance(problem, FormationProblem):
+        raise ValueError(
+            "problem: expected a FormationProblem (from a scenario file: lieswarm.load_scenario(path).problem), "
+            f"got {type(problem).__name__}"
+        )
     if method not in METHODS:
         raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     check_grid_and_solver(intervals, solver, tolerance)

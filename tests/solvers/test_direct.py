@@ -308,6 +308,24 @@ def test_inequality_rows_only_near_give_the_same_optimum():
     assert near.smallest_separation > 1.0
 
 
+def test_a_hessian_of_near_pairs_only_ends_at_a_kkt_point_of_the_full_problem(monkeypatch):
+    # Beyond EXACT_HESSIAN_AGENTS (here lowered to 4) far pair-knots are left out of the
+    # Hessian, not out of the cost or gradient: the converged point must then be a solution of
+    # the full NLP, so the exact-Hessian solve started from it has nothing left to do.
+    monkeypatch.setattr(direct, "EXACT_HESSIAN_AGENTS", 4)
+    problem = circle_swap(6)
+    selected = direct.solve(problem, intervals=40, pair_rows="near", coarse_intervals=0)
+    assert selected.converged and selected.stats["pair_hessian"].startswith("near")
+    kept, total = map(int, re.findall(r"\d+", selected.stats["pair_hessian"])[:2])
+    assert kept < total
+    monkeypatch.setattr(direct, "EXACT_HESSIAN_AGENTS", 1000)
+    exact = direct.solve(problem, intervals=40, pair_rows="near", warm_start=selected)
+    assert exact.converged and exact.stats["pair_hessian"] == "all"
+    # Warm starts of a converged point take at most 3 iterations (issue 3's warm-start test).
+    assert exact.iterations <= 3
+    assert exact.cost == pytest.approx(selected.cost, rel=COST_TOLERANCE)
+
+
 def test_a_pair_that_jumps_through_itself_between_knots_is_not_converged():
     # Turning costs 1e3 and driving 1e-3: the NLP's optimum sends the two head-on agents past
     # each other within one interval (their knots stay 1.3-2 apart, their motion passes 0.3
@@ -353,13 +371,15 @@ def test_the_motion_between_knots_reports_its_own_minimum_separation():
     assert summary["pair_min_separation_along_motion"]["a-b"]["distance"] == along
 
 
-def test_an_error_in_the_progress_callback_reaches_the_caller(capfd):
-    # A bug in user code must not become "interrupted by the user", nor be printed by CasADi.
+@pytest.mark.parametrize("kind", [TypeError, KeyboardInterrupt])
+def test_an_error_in_the_progress_callback_reaches_the_caller(capfd, kind):
+    # A bug in user code must not become "interrupted by the user", nor be printed by CasADi;
+    # nor must a KeyboardInterrupt raised there (a user stopping a long loop of solves).
     def callback(info):
         if info.iteration == 2:
-            raise TypeError("bug in the callback")
+            raise kind("bug in the callback")
 
-    with pytest.raises(TypeError, match="bug in the callback"):
+    with pytest.raises(kind, match="bug in the callback"):
         direct.solve(three_unicycles(), intervals=20, callback=callback)
     captured = capfd.readouterr()
     assert captured.out == "" and captured.err == ""

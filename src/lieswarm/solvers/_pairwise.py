@@ -16,8 +16,16 @@ it can bind, and with a complete formation graph the N(N−1)/2 rows per knot wo
 dominate the KKT system. :func:`lieswarm.solvers.direct.solve_subset` checks after
 convergence that no unconstrained pair came close, and re-solves with its rows if one did.
 
-(Selecting Hessian entries as well, an inexact Newton method, was measured and rejected: on the
-25-agent circle swap it did not converge in 500 iterations where the exact Hessian took 46.)
+Teams of more than :data:`~lieswarm.solvers.direct.EXACT_HESSIAN_AGENTS` agents also select the
+Hessian's entries: the pair-knots within a few safety distances in the starting trajectory or on
+the geodesics (:func:`lieswarm.solvers.direct._hessian_entries`). Cost and gradient keep every
+entry, so a converged point is a KKT point of the full NLP; only the Newton steps on the way
+leave out far pairs' curvature, which is of order σ/r⁴. On the 50-agent circle swap this cut an
+iteration from about 1.8 s to 0.7 s (the far pair blocks coupled every agent with every other at
+every knot, and MUMPS factorised that). Selecting by the starting trajectory alone (the guess
+keeps agents on a ring, the optimum crowds them at the centre) missed the pairs that matter:
+the 25-agent swap then took 66 iterations against 45, and an earlier variant did not converge
+in 500.
 """
 
 from __future__ import annotations

@@ -140,7 +140,7 @@ class _Progress(casadi.Callback):
         self.stage = "direct"
         self.bounds: tuple[np.ndarray, np.ndarray] | None = None
         self.iteration = 0
-        self.error: Exception | None = None
+        self.error: BaseException | None = None
         #: time.perf_counter() past which the current solver call stops (time_limit), or None.
         self.deadline: float | None = None
         self.construct("lieswarm_progress", {})
@@ -183,9 +183,10 @@ class _Progress(casadi.Callback):
             info = IterationInfo(self.stage, self.iteration, float(values["f"]), float(violation.max()) if violation.size else 0.0)
             try:
                 self.target(info)
-            except Exception as error:
+            except BaseException as error:
                 # An error in the user's callback: stop IPOPT (a nonzero return) and re-raise
-                # it from the solve, instead of letting CasADi print and swallow it.
+                # it from the solve, instead of letting CasADi print and swallow it. A
+                # KeyboardInterrupt too: CasADi would report it as the solver's own interruption.
                 self.error = error
                 self.iteration += 1
                 return [1]
@@ -988,12 +989,21 @@ def solve(
 
 #: Up to this many free agents every pair-knot gets its inequality row φ ≥ ε. Beyond, only the
 #: pair-knots within NEAR_FACTOR·d of each other in the starting trajectory do (the barrier keeps
-#: the others in the domain; see :mod:`lieswarm.solvers._pairwise`). The Hessian stays exact.
+#: the others in the domain; see :mod:`lieswarm.solvers._pairwise`).
 ALL_ROWS_AGENTS = 12
 #: Pair-knots within this many safety distances (in the starting trajectory) get rows.
 NEAR_FACTOR = 4.0
 #: After convergence, an unconstrained pair-knot closer than this many d triggers a re-solve.
 NEAR_CHECK_FACTOR = 3.0
+#: Beyond this many free agents the Lagrangian Hessian holds only the pair-knots within
+#: HESSIAN_FACTOR·d of each other in the starting trajectory or on the geodesics
+#: (:func:`_hessian_entries`); cost and gradient stay exact, so a converged solution is a KKT
+#: point of the full NLP, only the Newton steps on the way leave far pairs' terms out. Measured
+#: on the circle swaps (K = 100): N = 50 77 s against 220-309 s, N = 40 51 s against 77 s,
+#: N = 30 the same 48 iterations (15.0 s against 14.2 s), N = 25 50 iterations against 45.
+EXACT_HESSIAN_AGENTS = 30
+#: With 4 and 5 d the 50-agent swap took 150 and 133 iterations, with 8 d 141, with 6 d 96.
+HESSIAN_FACTOR = 6.0
 
 
 def solve_subset(
@@ -1046,6 +1056,11 @@ def solve_subset(
     if guess is not None and not isinstance(guess, Guess):
         raise ValueError(
             f"guess: expected a lieswarm.guess.Guess (e.g. detour_guess(problem, times)), got {type(guess).__name__}"
+        )
+    if warm_start is not None and not isinstance(warm_start, Solution):
+        raise ValueError(
+            f"warm_start: expected a lieswarm.Solution (e.g. an earlier solve's result or Solution.load(path)), "
+            f"got {type(warm_start).__name__}"
         )
     free = tuple(range(problem.size)) if free is None else tuple(free)
     options = dict(
@@ -1339,18 +1354,21 @@ def _solve_moving(
         )
     fixed = tuple(index for index in range(problem.size) if index not in free)
     reference = resample_configurations(layout.agents, warm_start, times) if warm_start is not None else list(guess.configurations)
-    selection = None
+    selection = hessian = None
     if pair_rows == "near":
         from lieswarm.solvers._pairwise import near_entries
 
-        selection = near_entries(problem, free, _merge(problem, free, reference, fixed, fixed_configurations), NEAR_FACTOR)
+        starting = _merge(problem, free, reference, fixed, fixed_configurations)
+        selection = near_entries(problem, free, starting, NEAR_FACTOR)
+        if len(free) > EXACT_HESSIAN_AGENTS:
+            hessian = _hessian_entries(problem, free, times, starting, fixed, fixed_configurations)
     rounds = 0
     total_built = 0.0
     iterations = 0
     while True:
         solution, built_time = _solve_once(
             problem, free, fixed_configurations, intervals, times, guess, warm_start, solver, tolerance,
-            max_iterations, callback, derivatives, solver_options, stage, selection,
+            max_iterations, callback, derivatives, solver_options, stage, selection, hessian,
         )
         total_built += built_time
         iterations += solution.iterations
@@ -1365,6 +1383,8 @@ def _solve_moving(
         # An unconstrained pair came close: give it (and its neighbours in time) rows and
         # re-solve from this solution.
         selection = selection | near_entries(problem, free, everyone, NEAR_FACTOR)
+        if hessian is not None:
+            hessian = hessian | near_entries(problem, free, everyone, HESSIAN_FACTOR)
         warm_start, guess = solution, None
         rounds += 1
     solution.iterations = iterations
@@ -1374,6 +1394,9 @@ def _solve_moving(
         "all" if selection is None else f"near: {len(selection)} of {_entry_count(problem, free, intervals)} pair-knots"
     )
     solution.stats["pair_row_rounds"] = rounds + 1
+    solution.stats["pair_hessian"] = (
+        "all" if hessian is None else f"near: {len(hessian)} of {_entry_count(problem, free, intervals)} pair-knots"
+    )
     if between_knots and solution.converged:
         _check_between_knots(problem, solution, free, fixed, fixed_configurations)
     return finish(solution, throw)
@@ -1435,9 +1458,21 @@ def _entry_count(problem, free, intervals) -> int:
     return sum(1 for item in problem.interactions if item.first in free or item.second in free) * (intervals + 1)
 
 
+def _hessian_entries(problem, free, times, starting, fixed, fixed_configurations) -> frozenset:
+    """The pair-knots whose terms enter the Lagrangian Hessian of a large team: those within
+    :data:`HESSIAN_FACTOR` safety distances of each other in the starting trajectory or on the
+    agents' geodesics (where the optimum's crowd forms when the start keeps agents apart)."""
+    from lieswarm.guess import geodesic_guess
+    from lieswarm.solvers._pairwise import near_entries
+
+    geodesics = geodesic_guess(problem, times).configurations
+    straight = _merge(problem, free, [geodesics[index] for index in free], fixed, fixed_configurations)
+    return near_entries(problem, free, starting, HESSIAN_FACTOR) | near_entries(problem, free, straight, HESSIAN_FACTOR)
+
+
 def _solve_once(
     problem, free, fixed_configurations, intervals, times, guess, warm_start, solver, tolerance,
-    max_iterations, callback, derivatives, solver_options, stage, selection,
+    max_iterations, callback, derivatives, solver_options, stage, selection, hessian=None,
 ) -> tuple[Solution, float]:
     started = time.perf_counter()
     warm = warm_start is not None and solver == "ipopt"
@@ -1452,6 +1487,7 @@ def _solve_once(
         solver_options=solver_options,
         free=free,
         row_selection=selection,
+        selection=hessian,
     )
     bound = transcription.bind(problem)
     layout = bound.layout
