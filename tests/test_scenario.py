@@ -538,6 +538,10 @@ MALFORMED = [
     ("horizon-inf", se2(("horizon = 10.0", "horizon = inf")), "horizon", ["expected a finite number", "inf"], 1),
     ("horizon-string", se2(("horizon = 10.0", 'horizon = "10"')), "horizon", ["expected a number", "'10'"], 1),
     ("horizon-boolean", se2(("horizon = 10.0", "horizon = true")), "horizon", ["expected a number", "True"], 1),
+    # Numbers the solvers' arithmetic cannot carry (a helper's sweep: tracebacks from the guesses).
+    ("horizon-tiny", se2(("horizon = 10.0", "horizon = 1e-300")), "horizon", ["horizon long enough", "T = 1e-300"], 1),
+    ("start-huge", se2(("start = [0.0, 3.0, 0.0]", "start = [-1e300, 3.0, 0.0]")), "agent[1].start",
+     ["coordinates of at most 1e+50", "1e+300", "rescale"], 1),
     ("start-nan", se2(("start = [0.0, 3.0, 0.0]", "start = [0.0, 3.0, nan]")), "agent[1].start[2]", ["finite", "nan"], 1),
     ("start-string", se2(("start = [0.0, 3.0, 0.0]", 'start = [0.0, "3", 0.0]')), "agent[1].start[1]", ["expected a number", "'3'"], 1),
     ("start-not-a-list", se2(("start = [0.0, 3.0, 0.0]", 'start = "origin"')), "agent[1].start", ["expected a list", "'origin'"], 1),

@@ -16,6 +16,12 @@ from lieswarm.potentials import CollisionBarrier, PairPotential
 __all__ = ["FormationProblem", "Interaction", "ProblemError", "ValidationIssue"]
 
 
+#: The largest position coordinate and control scale (displacement / horizon) accepted: the
+#: barrier's derivatives hold fourth powers of distances, so 1e50 keeps every term below 1e200,
+#: far from float overflow (1.8e308).
+LARGEST_SCALE = 1e50
+
+
 @dataclass(frozen=True)
 class ValidationIssue:
     """One problem with a problem description: the offending field and what was expected."""
@@ -288,7 +294,39 @@ class FormationProblem:
                     )
                 )
         if not issues:
+            issues.extend(self._scales())
+        if not issues:
             issues.extend(self._boundary_feasibility())
+        return issues
+
+    def _scales(self) -> list[ValidationIssue]:
+        """Issues for numbers the solvers' arithmetic cannot carry: the barrier's derivatives hold
+        fourth powers of distances and the Hessian squares of the controls, so positions and
+        control scales (displacement / T) beyond :data:`LARGEST_SCALE` overflow to inf."""
+        issues = []
+        fastest = None
+        for index, agent in enumerate(self.agents):
+            for label, configuration in (("start", agent.start), ("goal", agent.goal)):
+                extent = float(np.max(np.abs(configuration)))
+                if not extent <= LARGEST_SCALE:
+                    issues.append(ValidationIssue(
+                        f"agent[{index}].{label}",
+                        f"expected coordinates of at most {LARGEST_SCALE:g} in size, got {extent:.3g}: rescale the units",
+                    ))
+            if issues:
+                continue
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                displacement = float(np.linalg.norm(agent.group.log(np.linalg.inv(agent.start) @ agent.goal)))
+                speed = displacement / self.horizon
+            if not speed <= LARGEST_SCALE and (fastest is None or not speed <= fastest[0]):
+                fastest = (speed, agent.name, displacement)
+        if fastest is not None and not issues:
+            speed, name, displacement = fastest
+            issues.append(ValidationIssue(
+                "horizon",
+                f"expected a horizon long enough for {name!r} to move {displacement:.3g} with controls of "
+                f"at most {LARGEST_SCALE:g}, got T = {self.horizon:.3g} (controls of order {speed:.3g})",
+            ))
         return issues
 
     def _boundary_feasibility(self) -> list[ValidationIssue]:
