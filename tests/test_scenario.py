@@ -463,6 +463,10 @@ def test_quaternion_tolerance_is_1e_6(tmp_path):
 def test_normalizing_rejects_a_zero_quaternion(tmp_path):
     path = write(tmp_path, SE3_FULL.replace("goal = [10.0, -5.0, 2.0, 1.0, 0.0, 0.0, 0.0]", "goal = [10.0, -5.0, 2.0, 0.0, 0.0, 0.0, 0.0]"))
     assert load_errors(path, normalize_quaternions=True) == ["agent[2].goal: expected a nonzero quaternion"]
+    # Without normalising, the message must not suggest it (a zero quaternion has no direction).
+    [message] = load_errors(path)
+    assert message.startswith("agent[2].goal: expected a unit quaternion") and "got zeros" in message
+    assert "normalize" not in message
 
 
 def test_normalizing_leaves_se2_poses_alone(tmp_path):

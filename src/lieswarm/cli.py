@@ -364,7 +364,8 @@ def _command_solve(arguments) -> int:
             f"  {'' if label is None else f'group {label}: '}explored {exploration.tried} guesses on "
             f"K={exploration.coarse_intervals}: {exploration.converged} converged, {len(exploration.optima)} distinct optima"
         )
-        for line in exploration.table().splitlines()[: 1 + 10]:
+        # The table's header alone says nothing when no guess converged.
+        for line in exploration.table().splitlines()[: 1 + 10] if exploration.optima else []:
             print("  " + line)
     if not solution.converged:
         print(f"  {solution.message}")

@@ -49,11 +49,12 @@ _MESSAGES = {
     ),
     Status.ACCEPTABLE: (
         "stopped at IPOPT's acceptable tolerance, not the requested one: the result is approximate; "
-        "try more intervals, a warm start from a coarser solve (warm_start=...), or a looser tolerance"
+        "try more intervals, a looser tolerance (--tolerance), or in Python a warm start from a "
+        "coarser solve (warm_start=...)"
     ),
     Status.ITERATION_LIMIT: (
-        "hit the iteration limit before converging: raise max_iterations, warm-start from a coarser "
-        "solve (fewer intervals), or lengthen the horizon if the agents must crowd"
+        "hit the iteration limit before converging: lengthen the horizon if the agents must crowd, "
+        "or in Python raise max_iterations (direct.solve) or warm-start from a coarser solve (fewer intervals)"
     ),
     Status.INFEASIBLE: (
         "the NLP appears locally infeasible: check that each goal is reachable with the actuated "

@@ -116,6 +116,8 @@ def validate_quaternion(quaternion: np.ndarray) -> str | None:
     if not np.all(np.isfinite(quaternion)):
         return "expected finite numbers"
     norm = float(np.linalg.norm(quaternion))
+    if norm == 0.0:
+        return "expected a unit quaternion [qw, qx, qy, qz], got zeros (no rotation is [1, 0, 0, 0])"
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         return (
             f"expected a unit quaternion [qw, qx, qy, qz] (norm within {QUATERNION_NORM_TOLERANCE:g} of 1), "
