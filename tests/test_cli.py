@@ -73,6 +73,13 @@ def test_a_second_run_leaves_no_output_of_the_first(tmp_path):
     assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--out", str(out), "--quiet",
                  "--explore", "0"]) == 0
     assert sorted(path.name for path in out.iterdir()) == ["notes.txt", "solution.npz", "summary.json", "trajectory.csv"]
+    # A directory no run wrote keeps files that happen to share an output's name.
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "controls.png").write_bytes(b"a user's own figure")
+    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--out", str(mine), "--quiet",
+                 "--explore", "0"]) == 0
+    assert (mine / "controls.png").read_bytes() == b"a user's own figure"
 
 
 def test_default_output_directory_is_results_scenario_name(tmp_path, monkeypatch):

@@ -321,9 +321,12 @@ def _command_solve(arguments) -> int:
         extra["certificate"] = None  # the indirect stage failed: nothing to certify
     try:
         # An earlier run's outputs in the same directory (the default one is the same for every
-        # run of a scenario) would sit beside this run's as if they described it.
-        for name in OUTPUT_FILES:
-            (out / name).unlink(missing_ok=True)
+        # run of a scenario) would sit beside this run's as if they described it. Only in a
+        # directory an earlier run wrote (it holds a summary.json): `--out .` must not delete a
+        # user's own controls.png.
+        if (out / "summary.json").is_file():
+            for name in OUTPUT_FILES:
+                (out / name).unlink(missing_ok=True)
         summary = pipeline.write_outputs(solution, out, scenario.name, extra=extra, problem=scenario.problem)
     except OSError as error:
         # What the check before solving cannot see (a read-only or virtual file system).

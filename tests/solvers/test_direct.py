@@ -326,6 +326,36 @@ def test_a_hessian_of_near_pairs_only_ends_at_a_kkt_point_of_the_full_problem(mo
     assert exact.cost == pytest.approx(selected.cost, rel=COST_TOLERANCE)
 
 
+def test_the_near_pair_hessian_keeps_every_knot_of_a_smooth_pair_potential(monkeypatch):
+    # Only a collision barrier's curvature fades with distance; a spring's does not. Left out
+    # of the Hessian where the agents are far apart (a code review's case: six agents held in
+    # a ring by springs of rest length 10-20), the solve hit 1000 iterations at J = 788.2.
+    from lieswarm.potentials import CollisionBarrier
+
+    spring = spring_class()
+    count = 6
+    agents = []
+    for index in range(count):
+        angle = 2 * np.pi * index / count
+        start = np.array([10 * np.cos(angle), 10 * np.sin(angle), angle + np.pi / 2])
+        turned = angle + np.pi / 2
+        goal = np.array([30 + 10 * np.cos(turned), 10 * np.sin(turned), turned + np.pi / 2])
+        agents.append(Agent(f"a{index}", SE2(), start, goal))
+    names = [agent.name for agent in agents]
+    rest = {1: 10.0, 2: 10.0 * np.sqrt(3.0), 3: 20.0}
+    edges = [
+        (names[i], names[j], [CollisionBarrier(1.0), spring(rest[min(j - i, count - j + i)], 0.01)])
+        for i in range(count) for j in range(i + 1, count)
+    ]
+    problem = FormationProblem(agents, 10.0, Formation.from_edges(names, edges))
+    exact = direct.solve(problem, intervals=30, pair_rows="near", coarse_intervals=0)
+    monkeypatch.setattr(direct, "EXACT_HESSIAN_AGENTS", 4)
+    selected = direct.solve(problem, intervals=30, pair_rows="near", coarse_intervals=0)
+    assert selected.stats["pair_hessian"].startswith("near")
+    assert selected.converged and selected.iterations == exact.iterations
+    assert selected.cost == pytest.approx(exact.cost, rel=COST_TOLERANCE)
+
+
 def test_a_pair_that_jumps_through_itself_between_knots_is_not_converged():
     # Turning costs 1e3 and driving 1e-3: the NLP's optimum sends the two head-on agents past
     # each other within one interval (their knots stay 1.3-2 apart, their motion passes 0.3

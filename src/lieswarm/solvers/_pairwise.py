@@ -9,7 +9,7 @@ small function of the two agents' coordinates is mapped over all ``(pair, knot)`
 * the inequalities ``φ ≥ ε`` are rows for the entries of ``row_selection`` (default: all).
 
 With every entry selected this is the same NLP as the stage-structured transcription. For
-large teams the solve keeps the exact Hessian and puts the inequality rows only on the
+teams of more than 12 agents the solve puts the inequality rows only on the
 pair-knots where two agents come within a few safety distances: the barrier itself (+∞
 outside φ > 0) already keeps every iterate in the domain, the inequality is a safeguard where
 it can bind, and with a complete formation graph the N(N−1)/2 rows per knot would otherwise
@@ -17,8 +17,9 @@ dominate the KKT system. :func:`lieswarm.solvers.direct.solve_subset` checks aft
 convergence that no unconstrained pair came close, and re-solves with its rows if one did.
 
 Teams of more than :data:`~lieswarm.solvers.direct.EXACT_HESSIAN_AGENTS` agents also select the
-Hessian's entries: the pair-knots within a few safety distances in the starting trajectory or on
-the geodesics (:func:`lieswarm.solvers.direct._hessian_entries`). Cost and gradient keep every
+Hessian's entries: the collision barriers' pair-knots within a few safety distances in the
+starting trajectory or on the geodesics, and every knot of other pair potentials
+(:func:`lieswarm.solvers.direct._hessian_entries`). Cost and gradient keep every
 entry, so a converged point is a KKT point of the full NLP; only the Newton steps on the way
 leave out far pairs' curvature, which is of order σ/r⁴. On the 50-agent circle swap this cut an
 iteration from about 1.8 s to 0.7 s (the far pair blocks coupled every agent with every other at

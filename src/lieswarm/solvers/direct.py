@@ -1459,15 +1459,27 @@ def _entry_count(problem, free, intervals) -> int:
 
 
 def _hessian_entries(problem, free, times, starting, fixed, fixed_configurations) -> frozenset:
-    """The pair-knots whose terms enter the Lagrangian Hessian of a large team: those within
-    :data:`HESSIAN_FACTOR` safety distances of each other in the starting trajectory or on the
-    agents' geodesics (where the optimum's crowd forms when the start keeps agents apart)."""
+    """The pair-knots whose terms enter the Lagrangian Hessian of a large team: those of a
+    collision barrier within :data:`HESSIAN_FACTOR` safety distances of each other in the starting
+    trajectory or on the agents' geodesics (where the optimum's crowd forms when the start keeps
+    agents apart), and every knot of any other interaction: only the barrier's curvature is
+    known to fade with distance (as σ/r⁴); a spring's does not."""
     from lieswarm.guess import geodesic_guess
+    from lieswarm.potentials import CollisionBarrier
     from lieswarm.solvers._pairwise import near_entries
 
     geodesics = geodesic_guess(problem, times).configurations
     straight = _merge(problem, free, [geodesics[index] for index in free], fixed, fixed_configurations)
-    return near_entries(problem, free, starting, HESSIAN_FACTOR) | near_entries(problem, free, straight, HESSIAN_FACTOR)
+    interactions, _ = problem.interactions_with(free)
+    everywhere = {
+        (number, knot)
+        for number, item in enumerate(interactions)
+        if not isinstance(item.potential, CollisionBarrier)
+        or not (problem.agents[item.first].group.position_dimension and problem.agents[item.second].group.position_dimension)
+        for knot in range(len(times))
+    }
+    return (near_entries(problem, free, starting, HESSIAN_FACTOR) | near_entries(problem, free, straight, HESSIAN_FACTOR)
+            | frozenset(everywhere))
 
 
 def _solve_once(
