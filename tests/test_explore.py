@@ -184,6 +184,26 @@ def test_when_no_class_can_be_refined_the_answer_is_not_a_coarse_optimum():
     assert solution.intervals == 20
 
 
+def test_an_interrupted_solve_stops_the_exploration(monkeypatch):
+    # Without this the exploration took the interruption for a failed guess and went on.
+    from lieswarm import explore as exploring
+    from lieswarm.solution import Status
+
+    original = exploring.direct.solve_subset
+    calls = []
+
+    def interrupted(problem_, **options):
+        solution = original(problem_, **options)
+        calls.append(1)
+        solution.status = Status.INTERRUPTED
+        return solution
+
+    monkeypatch.setattr(exploring.direct, "solve_subset", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        explore(load_scenario(CROSSING).problem, count=6, intervals=40)
+    assert len(calls) == 1
+
+
 def test_the_default_answer_of_pointing_agents_is_mirror_symmetric():
     # The SO(3) example and its mirror image (y -> -y: quaternions (w, x, y, z) -> (w, -x, y, -z))
     # have the same optima. The default exploration must reach the same cost on both: it did

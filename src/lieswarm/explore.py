@@ -58,7 +58,7 @@ from lieswarm.guess import (
     roundabout_guess,
 )
 from lieswarm.problem import FormationProblem
-from lieswarm.solution import Solution
+from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
 from lieswarm.solvers._common import ProgressCallback
 from lieswarm.windings import pair_windings, signature, signature_of, winding_plane
@@ -696,6 +696,10 @@ def explore(
         except direct.SolveTimeout:
             timed_out += 1
             return None
+        if solution.status is Status.INTERRUPTED:
+            # A user's interrupt that IPOPT reports as a status (User_Requested_Stop) instead of
+            # raising stops this solve only: the exploration must not go on to the next guess.
+            raise KeyboardInterrupt("exploration interrupted by the user")
         if not solution.converged:
             return None
         converged += 1
