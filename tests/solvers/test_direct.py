@@ -356,6 +356,31 @@ def test_the_near_pair_hessian_keeps_every_knot_of_a_smooth_pair_potential(monke
     assert selected.cost == pytest.approx(exact.cost, rel=COST_TOLERANCE)
 
 
+def test_a_team_far_from_the_origin_is_solved_as_near_it():
+    # Translation invariance in UTM-like coordinates (a helper's sweep: moved by (1e6, 1e6) a
+    # certified crossing stopped at IPOPT's acceptable level in another class). The solve runs
+    # in a frame centred on the team; the answer comes back in the world frame.
+    from scenarios import EXAMPLE
+
+    from lieswarm import load_scenario
+
+    problem = load_scenario(EXAMPLE.parent / "three_agent_crossing.toml").problem
+    assert direct.local_frame(problem) is None
+    shift = np.eye(3)
+    shift[:2, 2] = [1e6, 1e6]
+    moved = problem.transformed(shift)
+    assert direct.local_frame(moved) is not None
+    here = direct.solve(problem, intervals=40)
+    there = direct.solve(moved, intervals=40)
+    assert here.converged and there.converged
+    # Coordinates near 1e6 carry about 1e-10 of absolute rounding, so costs agree to 1e-8.
+    assert there.cost == pytest.approx(here.cost, rel=1e-8)
+    for near, far in zip(here.configurations, there.configurations, strict=True):
+        np.testing.assert_allclose(far[:, :2, 2] - 1e6, near[:, :2, 2], atol=1e-6)
+        np.testing.assert_allclose(far[:, :2, :2], near[:, :2, :2], atol=1e-6)
+    assert there.boundary_residual < 1e-8
+
+
 def test_a_pair_that_jumps_through_itself_between_knots_is_not_converged():
     # Turning costs 1e3 and driving 1e-3: the NLP's optimum sends the two head-on agents past
     # each other within one interval (their knots stay 1.3-2 apart, their motion passes 0.3

@@ -1482,6 +1482,30 @@ def _hessian_entries(problem, free, times, starting, fixed, fixed_configurations
             | frozenset(everywhere))
 
 
+#: A team is solved in a frame centred on it when its centroid lies farther from the origin than
+#: this many times its own extent: an IPOPT tolerance of 1e-10 is then below the rounding of
+#: coordinates (a certified 4-unicycle crossing moved by (1e6, 1e6) stopped at the acceptable
+#: level in another class).
+LOCAL_FRAME_RATIO = 10.0
+
+
+def local_frame(problem: FormationProblem) -> np.ndarray | None:
+    """The translation ``(N, N)`` to the team's centroid (of starts and goals), when every agent
+    is on the same affine group (SE(2) or SE(3)) and the centroid lies more than
+    :data:`LOCAL_FRAME_RATIO` times the team's extent (at least 1) from the origin; else None."""
+    names = {agent.group.name for agent in problem.agents}
+    if len(names) != 1 or names.pop() not in ("SE2", "SE3"):
+        return None
+    points = np.array([agent.position(g) for agent in problem.agents for g in (agent.start, agent.goal)])
+    centroid = points.mean(axis=0)
+    extent = max(float(np.max(np.linalg.norm(points - centroid, axis=1))), 1.0)
+    if not np.linalg.norm(centroid) > LOCAL_FRAME_RATIO * extent:
+        return None
+    frame = np.eye(problem.agents[0].group.matrix_size)
+    frame[:-1, -1] = centroid
+    return frame
+
+
 def _solve_once(
     problem, free, fixed_configurations, intervals, times, guess, warm_start, solver, tolerance,
     max_iterations, callback, derivatives, solver_options, stage, selection, hessian=None,
@@ -1538,11 +1562,20 @@ def _solve_once(
         )
         return solution, 0.0
 
-    states = layout.stack_paths(configurations)
+    # The NLP is solved in a frame centred on the team when the team sits far from the origin
+    # (left translations leave costs, controls, costates and multipliers unchanged).
+    frame = local_frame(problem)
+    local_problem, local_fixed, local_paths = problem, list(fixed_configurations), configurations
+    if frame is not None:
+        inverse = np.linalg.inv(frame)
+        local_problem = problem.transformed(inverse)
+        local_fixed = [inverse @ np.asarray(path) for path in fixed_configurations]
+        local_paths = [inverse @ np.asarray(path) for path in configurations]
+    states = layout.stack_paths(local_paths)
     w0 = transcription.pack(states, np.concatenate(controls, axis=1))
     if warm_start is not None:
         costates = [_interpolate_rows(warm_start.costate_times, mu, times[1:]) for mu in warm_start.costates]
-        forces = _knot_forces(transcription, problem, states, fixed_configurations)
+        forces = _knot_forces(transcription, local_problem, states, local_fixed)
         offsets = np.cumsum([0] + [agent.group.dimension for agent in agents])
         costates = [mu - 0.5 * h * forces[1:, offsets[i] : offsets[i + 1]] for i, mu in enumerate(costates)]
         gap_multipliers = _costate_to_multipliers(layout, states[1:], costates)
@@ -1553,7 +1586,7 @@ def _solve_once(
             barrier_multipliers = _interpolate_rows(warm_start.times, old, times[1:]) * scale
         lam_g0 = transcription.join_multipliers(gap_multipliers, barrier_multipliers)
 
-    lbx, ubx, lbg, ubg = transcription.bounds(problem)
+    lbx, ubx, lbg, ubg = transcription.bounds(local_problem)
     progress = transcription._progress
     progress.target, progress.bounds, progress.iteration, progress.stage = callback, (lbg, ubg), 0, stage
     solve_started = time.perf_counter()
@@ -1562,7 +1595,7 @@ def _solve_once(
     try:
         result = transcription.nlp(
             x0=w0,
-            p=transcription.parameters(problem, fixed_configurations),
+            p=transcription.parameters(local_problem, local_fixed),
             lbx=lbx,
             ubx=ubx,
             lbg=lbg,
@@ -1594,6 +1627,8 @@ def _solve_once(
     states, stacked_controls = transcription.unpack(np.asarray(result["x"]).ravel())
     gap_multipliers, barrier_multipliers = transcription.split_multipliers(np.asarray(result["lam_g"]).ravel())
     configurations = layout.unstack_paths(states)
+    if frame is not None:
+        configurations = [frame @ path for path in configurations]
     controls = [stacked_controls[:, layout.control_slices[i]] for i in range(len(agents))]
     solution = _assemble(
         problem,
@@ -1602,7 +1637,7 @@ def _solve_once(
         configurations,
         controls,
         _multipliers_to_costate(
-            layout, states, gap_multipliers, _knot_forces(transcription, problem, states, fixed_configurations), h
+            layout, states, gap_multipliers, _knot_forces(transcription, local_problem, states, local_fixed), h
         ),
         barrier_multipliers,
         float(result["f"]),
