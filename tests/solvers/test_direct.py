@@ -379,6 +379,13 @@ def test_a_team_far_from_the_origin_is_solved_as_near_it():
         np.testing.assert_allclose(far[:, :2, 2] - 1e6, near[:, :2, 2], atol=1e-6)
         np.testing.assert_allclose(far[:, :2, :2], near[:, :2, :2], atol=1e-6)
     assert there.boundary_residual < 1e-8
+    # A user's potential may depend on where the team is (a code review's "beacon" pulling a
+    # pair towards a fixed world point came back 10 away, converged): no local frame then.
+    spring = spring_class()
+    names = [agent.name for agent in moved.agents]
+    edges = [(names[0], names[1], [spring(2.0, 0.1)])]
+    with_spring = FormationProblem(moved.agents, moved.horizon, Formation.from_edges(names, edges))
+    assert direct.local_frame(with_spring) is None
 
 
 def test_a_pair_that_jumps_through_itself_between_knots_is_not_converged():

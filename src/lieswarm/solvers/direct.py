@@ -1491,10 +1491,17 @@ LOCAL_FRAME_RATIO = 10.0
 
 def local_frame(problem: FormationProblem) -> np.ndarray | None:
     """The translation ``(N, N)`` to the team's centroid (of starts and goals), when every agent
-    is on the same affine group (SE(2) or SE(3)) and the centroid lies more than
-    :data:`LOCAL_FRAME_RATIO` times the team's extent (at least 1) from the origin; else None."""
-    names = {agent.group.name for agent in problem.agents}
-    if len(names) != 1 or names.pop() not in ("SE2", "SE3"):
+    is on the same affine group (SE(2) or SE(3)), every interaction is a collision barrier (a
+    function of relative positions only; a user's potential may depend on where the team is),
+    and the centroid lies more than :data:`LOCAL_FRAME_RATIO` times the team's extent (at least
+    1) from the origin; else None."""
+    from lieswarm.groups import SE2, SE3
+    from lieswarm.potentials import CollisionBarrier
+
+    kinds = {type(agent.group) for agent in problem.agents}
+    if len(kinds) != 1 or kinds.pop() not in (SE2, SE3):
+        return None
+    if not all(type(item.potential) is CollisionBarrier for item in problem.interactions):
         return None
     points = np.array([agent.position(g) for agent in problem.agents for g in (agent.start, agent.goal)])
     centroid = points.mean(axis=0)
