@@ -1458,6 +1458,15 @@ def _entry_count(problem, free, intervals) -> int:
     return sum(1 for item in problem.interactions if item.first in free or item.second in free) * (intervals + 1)
 
 
+def _is_collision_barrier(potential) -> bool:
+    """Whether ``potential`` is lieswarm's own collision barrier, whose properties the solver
+    relies on (a function of relative positions, curvature fading as σ/r⁴); a subclass may
+    change either."""
+    from lieswarm.potentials import CollisionBarrier
+
+    return type(potential) is CollisionBarrier
+
+
 def _hessian_entries(problem, free, times, starting, fixed, fixed_configurations) -> frozenset:
     """The pair-knots whose terms enter the Lagrangian Hessian of a large team: those of a
     collision barrier within :data:`HESSIAN_FACTOR` safety distances of each other in the starting
@@ -1465,7 +1474,6 @@ def _hessian_entries(problem, free, times, starting, fixed, fixed_configurations
     agents apart), and every knot of any other interaction: only the barrier's curvature is
     known to fade with distance (as σ/r⁴); a spring's does not."""
     from lieswarm.guess import geodesic_guess
-    from lieswarm.potentials import CollisionBarrier
     from lieswarm.solvers._pairwise import near_entries
 
     geodesics = geodesic_guess(problem, times).configurations
@@ -1474,7 +1482,7 @@ def _hessian_entries(problem, free, times, starting, fixed, fixed_configurations
     everywhere = {
         (number, knot)
         for number, item in enumerate(interactions)
-        if not isinstance(item.potential, CollisionBarrier)
+        if not _is_collision_barrier(item.potential)
         or not (problem.agents[item.first].group.position_dimension and problem.agents[item.second].group.position_dimension)
         for knot in range(len(times))
     }
@@ -1496,12 +1504,11 @@ def local_frame(problem: FormationProblem) -> np.ndarray | None:
     and the centroid lies more than :data:`LOCAL_FRAME_RATIO` times the team's extent (at least
     1) from the origin; else None."""
     from lieswarm.groups import SE2, SE3
-    from lieswarm.potentials import CollisionBarrier
 
     kinds = {type(agent.group) for agent in problem.agents}
     if len(kinds) != 1 or kinds.pop() not in (SE2, SE3):
         return None
-    if not all(type(item.potential) is CollisionBarrier for item in problem.interactions):
+    if not all(_is_collision_barrier(item.potential) for item in problem.interactions):
         return None
     points = np.array([agent.position(g) for agent in problem.agents for g in (agent.start, agent.goal)])
     centroid = points.mean(axis=0)
