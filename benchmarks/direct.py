@@ -117,7 +117,8 @@ def main() -> None:
             records.append(run_case("three unicycles", three_unicycles(), 200, arguments.repeats, arguments.repeats, arguments.max_wall))
         else:
             count = int(case)
-            repeats = arguments.repeats if count <= 10 else 1
+            # Large teams: three repeats of lieswarm (a solve of 5-25 s), one of the baseline (minutes).
+            repeats = arguments.repeats if count <= 10 else min(arguments.repeats, 3)
             records.append(run_case(f"circle swap N={count}", circle_swap(count), 100, repeats, 1 if count > 10 else repeats,
                                     arguments.max_wall, same_guess=not arguments.no_same_guess))
     out = Path(__file__).resolve().parent / "_out"

@@ -7,7 +7,16 @@ from helpers import near_miss
 
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2, SE3
-from lieswarm.guess import geodesic_guess, guess_margins, positions_of, separate_paths
+from lieswarm.guess import (
+    PointMassRelaxation,
+    detour_guess,
+    geodesic_guess,
+    guess_margins,
+    positions_of,
+    relaxed_guess,
+    roundabout_guess,
+    separate_paths,
+)
 
 
 def test_pairs_closer_than_the_safety_distance_are_pushed_apart_on_their_own_side():
@@ -179,3 +188,125 @@ def test_pass_left_and_pass_right_give_the_two_winding_classes_in_3d():
         assert guess_margins(problem, guess.configurations)[:, 1:-1].min() > 0
         classes.add(signature_of(problem, guess.configurations))
     assert len(classes) == 2
+
+
+# --- the point-mass relaxation ------------------------------------------------------------------
+def _swap(count: int) -> FormationProblem:
+    """``count`` agents on a circle of radius max(3, 0.6 count) going to the antipodes."""
+    from solvers.scenarios import circle_swap
+
+    return circle_swap(count)
+
+
+def test_the_relaxation_gradient_matches_central_differences():
+    problem = _swap(6)
+    times = np.linspace(0.0, problem.horizon, 31)
+    relaxation = PointMassRelaxation.of(problem, times, roundabout_guess(problem, times, 1, 0.9))
+    rng = np.random.default_rng(3)
+    x = relaxation.initial + 0.05 * rng.standard_normal(relaxation.initial.size)
+    # Some pair-knots below the floor, so the Taylor continuation is checked too.
+    _, gradient = relaxation.value_and_gradient(x)
+    step = 1e-6
+    for index in rng.choice(x.size, 40, replace=False):
+        shift = np.zeros_like(x)
+        shift[index] = step
+        difference = (relaxation.value_and_gradient(x + shift)[0] - relaxation.value_and_gradient(x - shift)[0]) / (2 * step)
+        # Central differences are accurate to O(step²·V''') plus rounding of about 1e-16·|V|/step.
+        assert abs(difference - gradient[index]) <= 1e-6 * max(1.0, abs(gradient[index]))
+
+
+def test_the_relaxation_below_the_floor_is_the_barriers_taylor_polynomial():
+    problem = near_miss(offset=0.1)
+    times = np.linspace(0.0, problem.horizon, 21)
+    relaxation = PointMassRelaxation.of(problem, times, geodesic_guess(problem, times))
+    # The straight lines pass 0.2 apart: φ = 0.04 - 1 < 0 at the middle knot, where the
+    # continuation must be finite and its slope push the pair apart.
+    value, gradient = relaxation.value_and_gradient(relaxation.initial)
+    assert np.isfinite(value) and np.all(np.isfinite(gradient))
+    positions = relaxation.positions(relaxation.initial - 1e-3 * gradient)
+    middle = len(times) // 2
+    before = relaxation.positions(relaxation.initial)
+    assert np.linalg.norm(positions[1, middle] - positions[0, middle]) > np.linalg.norm(before[1, middle] - before[0, middle])
+
+
+def test_a_crowded_swap_relaxes_into_a_cheaper_guess_inside_the_domain():
+    from lieswarm.solvers.direct import guess_cost
+
+    problem = _swap(16)
+    times = np.linspace(0.0, problem.horizon, 41)
+    base = roundabout_guess(problem, times, 1, 0.7)
+    relaxed = relaxed_guess(problem, times, base)
+    assert relaxed is not None and relaxed.description == "relaxed roundabout(+)"
+    # The roundabout keeps everyone on a wide ring; the optimum is a tight vortex: the relaxed
+    # guess must be far cheaper (measured: 412 against 795), not only a little.
+    assert guess_cost(problem, relaxed.configurations) < 0.7 * guess_cost(problem, base.configurations)
+    assert guess_margins(problem, relaxed.configurations)[:, 1:-1].min() > 0
+    for old, new in zip(base.configurations, relaxed.configurations, strict=True):
+        np.testing.assert_array_equal(new[[0, -1]], old[[0, -1]])
+        rotations = new[:, :2, :2]
+        np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(2), rotations.shape), atol=1e-12)
+    # Headings turn with the new tangents: a unicycle guess that (nearly) rolls without slipping.
+    h = times[1] - times[0]
+    for agent, path in zip(problem.agents, relaxed.configurations, strict=True):
+        twists = np.array([SE2().log(np.linalg.inv(a) @ b) for a, b in zip(path[:-1], path[1:], strict=True)]) / h
+        sideways, forward = np.abs(twists[:, 2]), np.abs(twists[:, 1])
+        assert sideways.max() < 0.2 * forward.max()
+
+
+def test_far_apart_agents_relax_onto_straight_lines():
+    agents = [
+        Agent("a", SE2(), np.array([0.0, 0.0, 0.0]), np.array([6.0, 0.0, 0.0])),
+        Agent("b", SE2(), np.array([0.0, 30.0, 0.0]), np.array([6.0, 30.0, 0.0])),
+    ]
+    problem = FormationProblem(agents, 3.0, Formation.complete(["a", "b"], safety_distance=1.0))
+    times = np.linspace(0.0, problem.horizon, 31)
+    bent = roundabout_guess(problem, times, 1, 0.8)
+    relaxed = relaxed_guess(problem, times, bent)
+    straight = positions_of(problem, geodesic_guess(problem, times).configurations)
+    # The barrier's pull at 30 d is σ/(2φ²)·2|Δp| ~ 1e-6: the minimum is the uniform straight line.
+    for position, line in zip(positions_of(problem, relaxed.configurations), straight, strict=True):
+        np.testing.assert_allclose(position, line, atol=1e-3)
+
+
+def test_the_relaxation_applies_only_to_collision_barriers_on_one_affine_group():
+    from helpers import spring_class
+
+    from lieswarm.groups import SO3
+    from lieswarm.potentials import CollisionBarrier
+
+    times = np.linspace(0.0, 6.0, 21)
+    sprung = near_miss()
+    sprung = FormationProblem(
+        sprung.agents, sprung.horizon, Formation.from_edges(["a", "b"], [("a", "b", [CollisionBarrier(1.0), spring_class()(1.0)])])
+    )
+    assert relaxed_guess(sprung, times, geodesic_guess(sprung, times)) is None
+    mixed = FormationProblem(
+        [near_miss().agents[0], Agent("c", SE3(), np.eye(4), SE3().exp(np.array([0, 0, 0, 1.0, 2.0, 0.0])))],
+        6.0, Formation.complete(["a", "c"], safety_distance=1.0),
+    )
+    assert relaxed_guess(mixed, times, geodesic_guess(mixed, times)) is None
+    pointing = FormationProblem(
+        [Agent("p", SO3(), np.eye(3), SO3().exp(np.array([0, 0, 1.0]))), Agent("q", SO3(), SO3().exp(np.array([0, 1.0, 0])), np.eye(3))],
+        6.0, Formation.complete(["p", "q"], safety_distance=0.2),
+    )
+    assert relaxed_guess(pointing, times, geodesic_guess(pointing, times)) is None
+
+
+def test_rigid_bodies_on_se3_relax_too():
+    from lieswarm.solvers.direct import guess_cost
+
+    def body(name, start, goal):
+        return Agent(name, SE3(), SE3().exp(np.r_[0.0, 0.0, 0.0, start]), SE3().exp(np.r_[0.0, 0.0, 0.0, goal]))
+
+    problem = FormationProblem(
+        [body("a", [-3.0, 0.0, 0.0], [3.0, 0.0, 0.0]), body("b", [3.0, 0.0, 0.1], [-3.0, 0.0, 0.1])],
+        4.0, Formation.complete(["a", "b"], safety_distance=1.0),
+    )
+    times = np.linspace(0.0, problem.horizon, 41)
+    base = detour_guess(problem, times)
+    relaxed = relaxed_guess(problem, times, base)
+    assert relaxed is not None
+    assert guess_cost(problem, relaxed.configurations) < guess_cost(problem, base.configurations)
+    for path in relaxed.configurations:
+        rotations = path[:, :3, :3]
+        np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(3), rotations.shape), atol=1e-10)

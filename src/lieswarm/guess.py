@@ -24,7 +24,7 @@ from lieswarm.groups._batch import batch
 from lieswarm.problem import FormationProblem
 from lieswarm.windings import winding_plane
 
-__all__ = ["Guess", "conflicting_pairs", "detour_guess", "geodesic_guess", "guess_margins", "roundabout_guess", "separate_paths"]
+__all__ = ["Guess", "conflicting_pairs", "detour_guess", "geodesic_guess", "guess_margins", "relaxed_guess", "roundabout_guess", "separate_paths"]
 
 # A pair is "clear" in the guess when its distance is at least this multiple of its
 # safety distance. 1.5 leaves the barrier value moderate (φ = 1.25 d²) at closest approach.
@@ -222,6 +222,15 @@ def separate_paths(
             position = position / np.linalg.norm(position, axis=1, keepdims=True)
         result.append(lift_positions(agent.group, path, position, times))
     return result
+
+
+def controls_from_configurations(agents, configurations: Sequence[np.ndarray], h: float) -> list[np.ndarray]:
+    """Per agent, the actuated part of ``log(g_k^{-1} g_{k+1}) / h`` on each interval."""
+    controls = []
+    for agent, path in zip(agents, configurations, strict=True):
+        twists = batch(agent.group).between_log(path[:-1], path[1:])
+        controls.append(twists[:, list(agent.actuated)] / h)
+    return controls
 
 
 def conflicting_pairs(problem: FormationProblem, times: np.ndarray) -> list[tuple[int, int]]:
@@ -689,3 +698,140 @@ def roundabout_guess(problem: FormationProblem, times: np.ndarray, direction: in
         new = centre + radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
         configurations.append(lift_positions(agent.group, path, new, times))
     return Guess(configurations, f"roundabout({'+' if direction > 0 else '-'})")
+
+
+#: The relaxation stops when L-BFGS's relative decrease of the surrogate falls below this
+#: (scipy's default). The looser the guess, the more IPOPT iterations: the 50-agent circle swap
+#: took 9 iterations from the guess at this tolerance (about 800 surrogate evaluations, 7 s),
+#: 18 and a second round of pair rows at 1e-7, 29 at 1e-6 (330 evaluations).
+RELAXATION_TOLERANCE = 2.2e-9
+#: Below this fraction of d² the barrier is continued by its second-order Taylor polynomial in φ:
+#: finite everywhere, so that L-BFGS's line search may try any step, while its minimum stays far
+#: inside the domain (the relaxed swaps of 10-50 agents keep φ >= 0.36 d²).
+RELAXATION_FLOOR = 0.05
+
+
+def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max_iterations: int = 2000) -> Guess | None:
+    """``base`` with its positions moved to a minimum of the point-mass relaxation of the problem.
+
+    The relaxation drops the kinematics: each agent's inner-knot positions ``p_k`` minimise
+
+    .. math::  \\sum_i m_i \\sum_k \\frac{|p_{i,k+1} - p_{i,k}|^2}{2h} + \\text{the trapezoid rule of the barriers,}
+
+    with ``m_i`` fitted so that the first term equals agent ``i``'s discrete energy along
+    ``base`` (which its headings' turning adds to), by L-BFGS from ``base``'s positions. The new
+    positions are lifted back onto the group, headings along the new tangents
+    (:func:`lift_positions`). A crowded swap's roundabout shrinks into the tight vortex of its
+    optimum: the 50-agent circle swap's guess costs 9431 (the optimum 9418) against 19073 for the
+    roundabout, and the solve takes 13 IPOPT iterations instead of 96.
+
+    Applies when every agent is on SE(2), or every agent on SE(3), and every interaction is lieswarm's collision
+    barrier (then the relaxation's barrier is the problem's own); agents that do not move in
+    ``base`` stay where they are. Returns None when it does not apply, or when the relaxed
+    positions leave the barriers' domain at a knot.
+    """
+    import scipy.optimize
+
+    relaxation = PointMassRelaxation.of(problem, times, base)
+    if relaxation is None:
+        return None
+    result = scipy.optimize.minimize(
+        relaxation.value_and_gradient, relaxation.initial, jac=True, method="L-BFGS-B",
+        options={"maxiter": max_iterations, "maxcor": 20, "ftol": RELAXATION_TOLERANCE},
+    )
+    relaxed = relaxation.positions(result.x)
+    configurations = [
+        lift_positions(agent.group, path, relaxed[index], times) if relaxation.moving[index] else path
+        for index, (agent, path) in enumerate(zip(problem.agents, base.configurations, strict=True))
+    ]
+    margins = guess_margins(problem, configurations)
+    if not np.all(np.isfinite(margins)) or float(margins[:, 1:-1].min(initial=np.inf)) <= 0:
+        return None
+    return Guess(configurations, f"relaxed {base.description}")
+
+
+@dataclass
+class PointMassRelaxation:
+    """The surrogate of :func:`relaxed_guess`, over the moving agents' inner-knot positions.
+
+    Variables ``x``: coordinates first, ``(dim, moving agents, M - 2)`` raveled (so that each
+    coordinate's arrays stay contiguous). :meth:`positions` gives every agent's ``(M, dim)``.
+    """
+
+    start: np.ndarray  # (dim, N, M): base positions
+    moving: np.ndarray  # (N,) bool
+    masses: np.ndarray  # (N,)
+    h: float
+    incidence: object  # (pairs, N) sparse: +1 for the first agent, -1 for the second
+    barrier: object  # one CollisionBarrier whose parameters are columns (pairs, 1)
+
+    @classmethod
+    def of(cls, problem: FormationProblem, times: np.ndarray, base: Guess) -> PointMassRelaxation | None:
+        import scipy.sparse
+
+        from lieswarm.potentials import is_collision_barrier
+
+        kinds = {type(agent.group) for agent in problem.agents}
+        if not problem.interactions or len(kinds) != 1 or kinds.pop() not in (SE2, SE3):
+            return None
+        if not all(is_collision_barrier(item.potential) for item in problem.interactions) or len(times) < 3:
+            return None
+        h = float(times[1] - times[0])
+        positions = np.stack(positions_of(problem, base.configurations))  # (N, M, dim)
+        controls = controls_from_configurations(problem.agents, base.configurations, h)
+        squares = np.square(np.diff(positions, axis=1)).sum(axis=(1, 2)) / (2 * h)
+        energies = np.array([h * agent.energies(control).sum() for agent, control in zip(problem.agents, controls, strict=True)])
+        moving = squares > 1e-12 * max(float(squares.max()), 1e-300)
+        if not moving.any():
+            return None
+        masses = np.where(moving, energies / np.where(moving, squares, 1.0), 0.0)
+        items = problem.interactions
+        rows = np.arange(len(items))
+        incidence = scipy.sparse.csr_matrix(
+            (np.r_[np.ones(len(items)), -np.ones(len(items))],
+             (np.r_[rows, rows], [item.first for item in items] + [item.second for item in items])),
+            shape=(len(items), problem.size),
+        )
+        fields = items[0].potential.parameter_fields
+        barrier = items[0].potential.substitute([np.array([[float(getattr(item.potential, name))] for item in items]) for name in fields])
+        return cls(np.ascontiguousarray(np.moveaxis(positions, 2, 0)), moving, masses, h, incidence, barrier)
+
+    @property
+    def initial(self) -> np.ndarray:
+        return self.start[:, self.moving, 1:-1].ravel()
+
+    def _place(self, x: np.ndarray) -> np.ndarray:
+        current = self.start.copy()
+        dimension, _, count = current.shape
+        current[:, self.moving, 1:-1] = x.reshape(dimension, int(self.moving.sum()), count - 2)
+        return current
+
+    def positions(self, x: np.ndarray) -> np.ndarray:
+        """Every agent's positions ``(N, M, dim)`` at ``x``."""
+        return np.moveaxis(self._place(x), 0, 2)
+
+    def value_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        current = self._place(x)
+        dimension, _, count = current.shape
+        h = self.h
+        steps = np.diff(current[:, self.moving], axis=2)
+        momentum = self.masses[None, self.moving, None] / h * steps
+        total = 0.5 * float((momentum * steps).sum())
+        gradient = np.zeros((dimension, int(self.moving.sum()), count))
+        gradient[:, :, 1:] += momentum
+        gradient[:, :, :-1] -= momentum
+        weights = np.full(count, h)
+        weights[[0, -1]] = 0.5 * h
+        relative = [self.incidence @ current[axis] for axis in range(dimension)]
+        squared_distances = self.barrier.safety_distance**2
+        margin = sum(part * part for part in relative) - squared_distances
+        clipped = np.maximum(margin, RELAXATION_FLOOR * squared_distances)
+        below = margin - clipped
+        # Below the floor, the second-order Taylor polynomial of V in φ about the floor.
+        values, slopes, curvatures = self.barrier.slopes_of_margin(clipped)
+        total += float((weights * (values + below * (slopes + 0.5 * curvatures * below))).sum())
+        coefficient = 2 * weights * (slopes + curvatures * below)
+        transposed = self.incidence[:, np.flatnonzero(self.moving)].T
+        for axis in range(dimension):
+            gradient[axis] += transposed @ (coefficient * relative[axis])
+        return total, gradient[:, :, 1:-1].ravel()

@@ -112,7 +112,16 @@ class CollisionBarrier(PairPotential):
         return xp.sum_squares(delta) - self.safety_distance**2
 
     def value(self, g_i, g_j, group_i, group_j):
-        return self.sigma / (2 * self.margin(g_i, g_j, group_i, group_j))
+        return self.of_margin(self.margin(g_i, g_j, group_i, group_j))
+
+    def of_margin(self, margin):
+        """``V`` as a function of the margin ``φ`` (any backend)."""
+        return self.sigma / (2 * margin)
+
+    def slopes_of_margin(self, margin: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``V``, ``dV/dφ`` and ``d²V/dφ²`` at NumPy margins (the derivatives of :meth:`of_margin`)."""
+        value = self.of_margin(margin)
+        return value, -value / margin, 2 * value / margin**2
 
     def check(self) -> list[str]:
         problems = []
@@ -131,3 +140,10 @@ class CollisionBarrier(PairPotential):
     def describe(self) -> str:
         sigma = "later agent's" if self.sigma is None else f"{float(self.sigma):g}"
         return f"CollisionBarrier(d={float(self.safety_distance):g}, sigma={sigma})"
+
+
+def is_collision_barrier(potential: PairPotential) -> bool:
+    """Whether ``potential`` is lieswarm's own :class:`CollisionBarrier`, whose properties the
+    solvers and guesses rely on (a function of relative positions, ``σ/(2φ)``, curvature fading
+    as σ/r⁴); a subclass may change any of them."""
+    return type(potential) is CollisionBarrier

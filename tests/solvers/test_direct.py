@@ -600,3 +600,20 @@ def test_time_limits_nest_to_the_tighter_one_and_end_with_their_block():
             assert _TIME_LIMIT.get() == 2.0
         assert _TIME_LIMIT.get() == 5.0
     assert _TIME_LIMIT.get() is None
+
+
+def test_teams_beyond_the_relaxation_threshold_start_from_the_relaxed_guess(monkeypatch):
+    problem = circle_swap(direct.RELAXED_AGENTS + 2)
+    times = np.linspace(0.0, problem.horizon, 41)
+    guess = direct.default_guess(problem, times)
+    assert guess.description.startswith("relaxed ")
+    monkeypatch.setattr(direct, "RELAXED_AGENTS", problem.size)
+    plain = direct.default_guess(problem, times)
+    assert not plain.description.startswith("relaxed ")
+    # The relaxation starts from the cheapest plain candidate and is kept only when cheaper.
+    assert guess.description == f"relaxed {plain.description}"
+    assert direct.guess_cost(problem, guess.configurations) < direct.guess_cost(problem, plain.configurations)
+    monkeypatch.undo()
+    solution = direct.solve(problem, intervals=40, coarse_intervals=0)
+    assert solution.converged and solution.stats["guess"] == guess.description
+    assert solution.smallest_separation > 1.0

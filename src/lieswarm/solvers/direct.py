@@ -28,8 +28,17 @@ import casadi
 import numpy as np
 
 from lieswarm.groups._batch import batch
-from lieswarm.guess import Guess, detour_guess, guess_margins, roundabout_guess, separate_paths
+from lieswarm.guess import (
+    Guess,
+    controls_from_configurations,
+    detour_guess,
+    guess_margins,
+    relaxed_guess,
+    roundabout_guess,
+    separate_paths,
+)
 from lieswarm.problem import FormationProblem
+from lieswarm.potentials import is_collision_barrier
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers._common import (
     IterationInfo,
@@ -757,15 +766,6 @@ def clear_cache() -> None:
 
 
 # --- initial guesses and warm starts -----------------------------------------------------------------
-def controls_from_configurations(agents, configurations: Sequence[np.ndarray], h: float) -> list[np.ndarray]:
-    """Per agent, the actuated part of ``log(g_k^{-1} g_{k+1}) / h`` on each interval."""
-    controls = []
-    for agent, path in zip(agents, configurations, strict=True):
-        twists = batch(agent.group).between_log(path[:-1], path[1:])
-        controls.append(twists[:, list(agent.actuated)] / h)
-    return controls
-
-
 def guess_cost(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> float:
     """The discrete objective of a guess: ``sum h C(u_k)`` with the actuated part of
     ``log(g_k^{-1} g_{k+1}) / h``, plus the trapezoid rule of the potentials."""
@@ -776,6 +776,13 @@ def guess_cost(problem: FormationProblem, configurations: Sequence[np.ndarray]) 
     values, _ = problem.evaluator(configurations)
     potentials = values.sum(axis=0) if values.size else np.zeros(count)
     return float(kinetic + h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
+
+
+#: Teams of more than this many agents also try the point-mass relaxation of the cheapest
+#: candidate (:func:`lieswarm.guess.relaxed_guess`). Circle swaps, K = 100: N = 50 13
+#: iterations and J = 9417.91 against 96 and 9418.65 from the roundabout; N = 25 11 iterations
+#: against 45, but a dearer optimum at N = 10 (114.94 against 112.42).
+RELAXED_AGENTS = 12
 
 
 def default_guess(
@@ -807,8 +814,9 @@ def default_guess(
         ]
     best, best_cost = None, np.inf
     nearest, nearest_margin = None, -np.inf
-    for make in candidates:
-        guess = make()
+
+    def consider(guess):
+        nonlocal best, best_cost, nearest, nearest_margin
         margins = guess_margins(problem, guess.configurations)
         smallest = float(margins[:, 1:-1].min()) if margins.size and margins.shape[1] > 2 else np.inf
         if smallest > 0:
@@ -818,6 +826,13 @@ def default_guess(
                 best, best_cost = guess, cost
         elif smallest > nearest_margin:
             nearest, nearest_margin = guess, smallest
+
+    for make in candidates:
+        consider(make())
+    if best is not None and not fixed and len(free) > RELAXED_AGENTS:
+        relaxed = relaxed_guess(problem, times, best)
+        if relaxed is not None:
+            consider(relaxed)
     return best if best is not None else nearest
 
 
@@ -1458,15 +1473,6 @@ def _entry_count(problem, free, intervals) -> int:
     return sum(1 for item in problem.interactions if item.first in free or item.second in free) * (intervals + 1)
 
 
-def _is_collision_barrier(potential) -> bool:
-    """Whether ``potential`` is lieswarm's own collision barrier, whose properties the solver
-    relies on (a function of relative positions, curvature fading as σ/r⁴); a subclass may
-    change either."""
-    from lieswarm.potentials import CollisionBarrier
-
-    return type(potential) is CollisionBarrier
-
-
 def _hessian_entries(problem, free, times, starting, fixed, fixed_configurations) -> frozenset:
     """The pair-knots whose terms enter the Lagrangian Hessian of a large team: those of a
     collision barrier within :data:`HESSIAN_FACTOR` safety distances of each other in the starting
@@ -1482,7 +1488,7 @@ def _hessian_entries(problem, free, times, starting, fixed, fixed_configurations
     everywhere = {
         (number, knot)
         for number, item in enumerate(interactions)
-        if not _is_collision_barrier(item.potential)
+        if not is_collision_barrier(item.potential)
         or not (problem.agents[item.first].group.position_dimension and problem.agents[item.second].group.position_dimension)
         for knot in range(len(times))
     }
@@ -1508,7 +1514,7 @@ def local_frame(problem: FormationProblem) -> np.ndarray | None:
     kinds = {type(agent.group) for agent in problem.agents}
     if len(kinds) != 1 or kinds.pop() not in (SE2, SE3):
         return None
-    if not all(_is_collision_barrier(item.potential) for item in problem.interactions):
+    if not all(is_collision_barrier(item.potential) for item in problem.interactions):
         return None
     points = np.array([agent.position(g) for agent in problem.agents for g in (agent.start, agent.goal)])
     centroid = points.mean(axis=0)
