@@ -723,10 +723,10 @@ def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max
     positions are lifted back onto the group, headings along the new tangents
     (:func:`lift_positions`). A crowded swap's roundabout shrinks into the tight vortex of its
     optimum: the 50-agent circle swap's guess costs 9431 (the optimum 9418) against 19073 for the
-    roundabout, and the solve takes 13 IPOPT iterations instead of 96.
+    roundabout, and the solve takes 9 IPOPT iterations instead of 96.
 
-    Applies when every agent is on SE(2), or every agent on SE(3), and every interaction is lieswarm's collision
-    barrier (then the relaxation's barrier is the problem's own); agents that do not move in
+    Applies when every agent is on SE(2), or every agent on SE(3), and every interaction is
+    lieswarm's collision barrier (then the relaxation's barrier is the problem's own); agents that do not move in
     ``base`` stay where they are. Returns None when it does not apply, or when the relaxed
     positions leave the barriers' domain at a knot.
     """
