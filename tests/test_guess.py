@@ -310,3 +310,25 @@ def test_rigid_bodies_on_se3_relax_too():
     for path in relaxed.configurations:
         rotations = path[:, :3, :3]
         np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(3), rotations.shape), atol=1e-10)
+
+
+def test_an_agent_turning_on_the_spot_stays_put_and_does_not_stall_the_others():
+    # A sweep's case: an agent far from everyone turns 90° while creeping 1e-3 forward. Its
+    # fitted mass (turning energy over a tiny |Δp|²) was 4e6 and L-BFGS stalled for the team.
+    def team(creep):
+        swap = _swap(6)
+        turner = Agent("t", SE2(), np.array([30.0, 30.0, 0.0]), np.array([30.0 + creep, 30.0, np.pi / 2]))
+        agents = [*swap.agents, turner]
+        return FormationProblem(agents, swap.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+
+    times = np.linspace(0.0, 10.0, 41)
+    creeping, still = team(1e-3), team(0.0)
+    base = detour_guess(creeping, times)
+    relaxed = relaxed_guess(creeping, times, base)
+    np.testing.assert_array_equal(relaxed.configurations[-1], base.configurations[-1])
+    reference = relaxed_guess(still, times, detour_guess(still, times))
+    # The others relax as if the turner stood still: the same positions up to where L-BFGS stops
+    # (a relative decrease of 2.2e-9 leaves positions uncertain by about 1e-3 here; a stalled
+    # relaxation left the team 10 % dearer).
+    for mine, theirs in zip(positions_of(creeping, relaxed.configurations)[:-1], positions_of(still, reference.configurations)[:-1], strict=True):
+        np.testing.assert_allclose(mine, theirs, atol=1e-2)

@@ -706,9 +706,14 @@ def roundabout_guess(problem: FormationProblem, times: np.ndarray, direction: in
 #: 18 and a second round of pair rows at 1e-7, 29 at 1e-6 (330 evaluations).
 RELAXATION_TOLERANCE = 2.2e-9
 #: Below this fraction of d² the barrier is continued by its second-order Taylor polynomial in φ:
-#: finite everywhere, so that L-BFGS's line search may try any step, while its minimum stays far
-#: inside the domain (the relaxed swaps of 10-50 agents keep φ >= 0.36 d²).
+#: finite everywhere, so that L-BFGS's line search may try any step. The relaxed circle swaps of
+#: 10-50 agents keep φ >= 0.36 d²; with weak barriers (σ/d² small against the kinetic scale, e.g.
+#: σ = 1e-2) the minimum can lie in the continued region or outside the domain, and then the
+#: domain check and the cost check of :func:`~lieswarm.solvers.direct.default_guess` decide.
 RELAXATION_FLOOR = 0.05
+#: Agents whose path in the base guess is shorter than this fraction of the smallest safety
+#: distance stay where they are.
+RELAXATION_STILL = 0.1
 
 
 def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max_iterations: int = 2000) -> Guess | None:
@@ -726,8 +731,9 @@ def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max
     roundabout, and the solve takes 9 IPOPT iterations instead of 96.
 
     Applies when every agent is on SE(2), or every agent on SE(3), and every interaction is
-    lieswarm's collision barrier (then the relaxation's barrier is the problem's own); agents that do not move in
-    ``base`` stay where they are. Returns None when it does not apply, or when the relaxed
+    lieswarm's collision barrier (then the relaxation's barrier is the problem's own). Agents
+    whose path in ``base`` is shorter than :data:`RELAXATION_STILL` of the smallest safety
+    distance stay where they are. Returns None when it does not apply, or when the relaxed
     positions leave the barriers' domain at a knot.
     """
     import scipy.optimize
@@ -779,13 +785,18 @@ class PointMassRelaxation:
         h = float(times[1] - times[0])
         positions = np.stack(positions_of(problem, base.configurations))  # (N, M, dim)
         controls = controls_from_configurations(problem.agents, base.configurations, h)
-        squares = np.square(np.diff(positions, axis=1)).sum(axis=(1, 2)) / (2 * h)
+        steps = np.diff(positions, axis=1)
+        squares = np.square(steps).sum(axis=(1, 2)) / (2 * h)
         energies = np.array([h * agent.energies(control).sum() for agent, control in zip(problem.agents, controls, strict=True)])
-        moving = squares > 1e-12 * max(float(squares.max()), 1e-300)
+        items = problem.interactions
+        # An agent that hardly moves (it may turn on the spot) stays where it is: its fitted
+        # mass would be its turning energy over a tiny |Δp|² (4e8 for a 90° turn while creeping
+        # 1e-4 forward), which stalls L-BFGS for the whole team.
+        shortest = min(float(item.potential.safety_distance) for item in items)
+        moving = np.linalg.norm(steps, axis=2).sum(axis=1) > RELAXATION_STILL * shortest
         if not moving.any():
             return None
         masses = np.where(moving, energies / np.where(moving, squares, 1.0), 0.0)
-        items = problem.interactions
         rows = np.arange(len(items))
         incidence = scipy.sparse.csr_matrix(
             (np.r_[np.ones(len(items)), -np.ones(len(items))],
