@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from helpers import near_miss
 
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2, SE3
 from lieswarm.guess import (
+    RELAXATION_FLOOR,
     PointMassRelaxation,
+    agent_energies,
     detour_guess,
     geodesic_guess,
     guess_margins,
@@ -198,35 +201,67 @@ def _swap(count: int) -> FormationProblem:
     return circle_swap(count)
 
 
-def test_the_relaxation_gradient_matches_central_differences():
-    problem = _swap(6)
-    times = np.linspace(0.0, problem.horizon, 31)
-    relaxation = PointMassRelaxation.of(problem, times, roundabout_guess(problem, times, 1, 0.9))
+def _head_on_bodies(offset: float) -> FormationProblem:
+    """Two SE(3) bodies driving head-on along parallel lines ``offset`` apart (d = 1)."""
+
+    def body(name, start, goal):
+        return Agent(name, SE3(), SE3().exp(np.r_[0.0, 0.0, 0.0, start]), SE3().exp(np.r_[0.0, 0.0, 0.0, goal]))
+
+    return FormationProblem(
+        [body("a", [-3.0, 0.0, 0.0], [3.0, 0.0, 0.0]), body("b", [3.0, 0.0, offset], [-3.0, 0.0, offset])],
+        4.0, Formation.complete(["a", "b"], safety_distance=1.0),
+    )
+
+
+@pytest.mark.parametrize("case", ["swap", "near miss", "bodies"])
+def test_the_relaxation_gradient_matches_central_differences(case):
     rng = np.random.default_rng(3)
+    if case == "swap":
+        problem = _swap(6)
+        times = np.linspace(0.0, problem.horizon, 31)
+        base = roundabout_guess(problem, times, 1, 0.9)
+    else:
+        # Straight lines 0.2 (0.1) apart: pair-knots far below the floor, where the Taylor
+        # continuation acts.
+        problem = near_miss(offset=0.1) if case == "near miss" else _head_on_bodies(0.1)
+        times = np.linspace(0.0, problem.horizon, 21)
+        base = geodesic_guess(problem, times)
+        assert guess_margins(problem, base.configurations).min() < RELAXATION_FLOOR
+    relaxation = PointMassRelaxation.of(problem, times, base)
     x = relaxation.initial + 0.05 * rng.standard_normal(relaxation.initial.size)
-    # Some pair-knots below the floor, so the Taylor continuation is checked too.
     _, gradient = relaxation.value_and_gradient(x)
     step = 1e-6
-    for index in rng.choice(x.size, 40, replace=False):
+    for index in rng.choice(x.size, min(40, x.size), replace=False):
         shift = np.zeros_like(x)
         shift[index] = step
         difference = (relaxation.value_and_gradient(x + shift)[0] - relaxation.value_and_gradient(x - shift)[0]) / (2 * step)
-        # Central differences are accurate to O(step²·V''') plus rounding of about 1e-16·|V|/step.
+        # Central differences: an O(step^2) truncation and rounding of about 1e-16 |value| / step,
+        # both below 1e-7 here; 1e-6 leaves room.
         assert abs(difference - gradient[index]) <= 1e-6 * max(1.0, abs(gradient[index]))
 
 
 def test_the_relaxation_below_the_floor_is_the_barriers_taylor_polynomial():
     problem = near_miss(offset=0.1)
     times = np.linspace(0.0, problem.horizon, 21)
-    relaxation = PointMassRelaxation.of(problem, times, geodesic_guess(problem, times))
-    # The straight lines pass 0.2 apart: φ = 0.04 - 1 < 0 at the middle knot, where the
-    # continuation must be finite and its slope push the pair apart.
+    base = geodesic_guess(problem, times)
+    relaxation = PointMassRelaxation.of(problem, times, base)
     value, gradient = relaxation.value_and_gradient(relaxation.initial)
     assert np.isfinite(value) and np.all(np.isfinite(gradient))
-    positions = relaxation.positions(relaxation.initial - 1e-3 * gradient)
-    middle = len(times) // 2
-    before = relaxation.positions(relaxation.initial)
-    assert np.linalg.norm(positions[1, middle] - positions[0, middle]) > np.linalg.norm(before[1, middle] - before[0, middle])
+    # At the base positions the fitted kinetic term is the agents' own discrete energy; the
+    # barrier is σ/(2φ) above the floor c = 0.05 d² and its second-order Taylor polynomial about
+    # c below it (the straight lines pass 0.2 apart: φ = 0.04 - 1 at the middle knot).
+    h = times[1] - times[0]
+    sigma = problem.interactions[0].potential.sigma
+    floor = RELAXATION_FLOOR * problem.interactions[0].potential.safety_distance**2
+    phi = guess_margins(problem, base.configurations)[0]
+    below = phi - floor
+    taylor = sigma / (2 * floor) - sigma / (2 * floor**2) * below + 0.5 * (sigma / floor**3) * below**2
+    barrier = np.where(phi >= floor, sigma / (2 * np.maximum(phi, floor)), taylor)
+    weights = np.full(len(times), h)
+    weights[[0, -1]] *= 0.5
+    expected = agent_energies(problem, base.configurations, h).sum() + (weights * barrier).sum()
+    assert phi.min() < floor
+    assert value == pytest.approx(expected, rel=1e-12)
 
 
 def test_a_crowded_swap_relaxes_into_a_cheaper_guess_inside_the_domain():
@@ -245,12 +280,13 @@ def test_a_crowded_swap_relaxes_into_a_cheaper_guess_inside_the_domain():
         np.testing.assert_array_equal(new[[0, -1]], old[[0, -1]])
         rotations = new[:, :2, :2]
         np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(2), rotations.shape), atol=1e-12)
-    # Headings turn with the new tangents: a unicycle guess that (nearly) rolls without slipping.
+    # Attitudes turn with the new tangents, so the guess nearly rolls without slipping: the
+    # sideways motion per agent is at most 1.1 % of its forward motion (the roundabout's own
+    # 0.4 %), against 36 % if the attitudes kept the roundabout's headings; 5 % tells them apart.
     h = times[1] - times[0]
-    for agent, path in zip(problem.agents, relaxed.configurations, strict=True):
+    for path in relaxed.configurations:
         twists = np.array([SE2().log(np.linalg.inv(a) @ b) for a, b in zip(path[:-1], path[1:], strict=True)]) / h
-        sideways, forward = np.abs(twists[:, 2]), np.abs(twists[:, 1])
-        assert sideways.max() < 0.2 * forward.max()
+        assert np.abs(twists[:, 2]).sum() < 0.05 * np.abs(twists[:, 1]).sum()
 
 
 def test_far_apart_agents_relax_onto_straight_lines():
@@ -263,45 +299,61 @@ def test_far_apart_agents_relax_onto_straight_lines():
     bent = roundabout_guess(problem, times, 1, 0.8)
     relaxed = relaxed_guess(problem, times, bent)
     straight = positions_of(problem, geodesic_guess(problem, times).configurations)
-    # The barrier's pull at 30 d is σ/(2φ²)·2|Δp| ~ 1e-6: the minimum is the uniform straight line.
+    # The barrier's pull at 30 d is σ/(2φ²)·2|Δp| ~ 1e-6: the minimum is the uniform straight
+    # line, reached up to where L-BFGS stops (a relative decrease of 2.2e-9: 3e-4 measured).
     for position, line in zip(positions_of(problem, relaxed.configurations), straight, strict=True):
         np.testing.assert_allclose(position, line, atol=1e-3)
 
 
 def test_the_relaxation_applies_only_to_collision_barriers_on_one_affine_group():
+    from dataclasses import dataclass
+
     from helpers import spring_class
 
     from lieswarm.groups import SO3
     from lieswarm.potentials import CollisionBarrier
 
+    @dataclass(frozen=True)
+    class SofterBarrier(CollisionBarrier):
+        """A subclass may change the formula the relaxation relies on."""
+
+        def value(self, g_i, g_j, group_i, group_j):
+            return 0.5 * super().value(g_i, g_j, group_i, group_j)
+
     times = np.linspace(0.0, 6.0, 21)
-    sprung = near_miss()
-    sprung = FormationProblem(
-        sprung.agents, sprung.horizon, Formation.from_edges(["a", "b"], [("a", "b", [CollisionBarrier(1.0), spring_class()(1.0)])])
-    )
-    assert relaxed_guess(sprung, times, geodesic_guess(sprung, times)) is None
+    plain = near_miss()
+    assert PointMassRelaxation.of(plain, times, geodesic_guess(plain, times)) is not None
+
+    def with_edge(potentials):
+        return FormationProblem(plain.agents, plain.horizon, Formation.from_edges(["a", "b"], [("a", "b", potentials)]))
+
     mixed = FormationProblem(
-        [near_miss().agents[0], Agent("c", SE3(), np.eye(4), SE3().exp(np.array([0, 0, 0, 1.0, 2.0, 0.0])))],
+        [plain.agents[0], Agent("c", SE3(), np.eye(4), SE3().exp(np.array([0, 0, 0, 1.0, 2.0, 0.0])))],
         6.0, Formation.complete(["a", "c"], safety_distance=1.0),
     )
-    assert relaxed_guess(mixed, times, geodesic_guess(mixed, times)) is None
     pointing = FormationProblem(
         [Agent("p", SO3(), np.eye(3), SO3().exp(np.array([0, 0, 1.0]))), Agent("q", SO3(), SO3().exp(np.array([0, 1.0, 0])), np.eye(3))],
         6.0, Formation.complete(["p", "q"], safety_distance=0.2),
     )
-    assert relaxed_guess(pointing, times, geodesic_guess(pointing, times)) is None
+    alone = FormationProblem(plain.agents, plain.horizon, Formation.empty(["a", "b"]))
+    for problem in (
+        with_edge([CollisionBarrier(1.0), spring_class()(1.0)]), with_edge([SofterBarrier(1.0)]), mixed, pointing, alone
+    ):
+        assert PointMassRelaxation.of(problem, times, geodesic_guess(problem, times)) is None
+        assert relaxed_guess(problem, times, geodesic_guess(problem, times)) is None
+
+
+def test_the_relaxation_needs_a_uniform_grid():
+    problem = near_miss()
+    times = np.linspace(0.0, 6.0, 21) ** 2 / 6.0
+    with pytest.raises(ValueError, match="times: expected a uniform grid"):
+        relaxed_guess(problem, times, geodesic_guess(problem, times))
 
 
 def test_rigid_bodies_on_se3_relax_too():
     from lieswarm.solvers.direct import guess_cost
 
-    def body(name, start, goal):
-        return Agent(name, SE3(), SE3().exp(np.r_[0.0, 0.0, 0.0, start]), SE3().exp(np.r_[0.0, 0.0, 0.0, goal]))
-
-    problem = FormationProblem(
-        [body("a", [-3.0, 0.0, 0.0], [3.0, 0.0, 0.0]), body("b", [3.0, 0.0, 0.1], [-3.0, 0.0, 0.1])],
-        4.0, Formation.complete(["a", "b"], safety_distance=1.0),
-    )
+    problem = _head_on_bodies(0.1)
     times = np.linspace(0.0, problem.horizon, 41)
     base = detour_guess(problem, times)
     relaxed = relaxed_guess(problem, times, base)

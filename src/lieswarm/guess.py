@@ -18,13 +18,28 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.optimize
+import scipy.sparse
 
 from lieswarm.groups import SE2, SE3, SO3, MatrixLieGroup
 from lieswarm.groups._batch import batch
+from lieswarm.potentials import CollisionBarrier, is_collision_barrier
 from lieswarm.problem import FormationProblem
 from lieswarm.windings import winding_plane
 
-__all__ = ["Guess", "conflicting_pairs", "detour_guess", "geodesic_guess", "guess_margins", "relaxed_guess", "roundabout_guess", "separate_paths"]
+__all__ = [
+    "Guess",
+    "PointMassRelaxation",
+    "agent_energies",
+    "conflicting_pairs",
+    "controls_from_configurations",
+    "detour_guess",
+    "geodesic_guess",
+    "guess_margins",
+    "relaxed_guess",
+    "roundabout_guess",
+    "separate_paths",
+]
 
 # A pair is "clear" in the guess when its distance is at least this multiple of its
 # safety distance. 1.5 leaves the barrier value moderate (φ = 1.25 d²) at closest approach.
@@ -714,9 +729,15 @@ RELAXATION_FLOOR = 0.05
 #: Agents whose path in the base guess is shorter than this fraction of the smallest safety
 #: distance stay where they are.
 RELAXATION_STILL = 0.1
+#: L-BFGS's iteration cap and memory (pairs of correction vectors). The 50-agent swap stops by
+#: the tolerance after 500-800 evaluations. Memory 20 against scipy's 10: 493 against 627
+#: evaluations on the 25-agent swap, 812 against 530 on the 50-agent one, minima 0.01 % apart
+#: (no consistent winner; 40 stopped early on the 25-agent swap, 6 % higher).
+RELAXATION_ITERATIONS = 2000
+RELAXATION_MEMORY = 20
 
 
-def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max_iterations: int = 2000) -> Guess | None:
+def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max_iterations: int = RELAXATION_ITERATIONS) -> Guess | None:
     """``base`` with its positions moved to a minimum of the point-mass relaxation of the problem.
 
     The relaxation drops the kinematics: each agent's inner-knot positions ``p_k`` minimise
@@ -724,26 +745,39 @@ def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max
     .. math::  \\sum_i m_i \\sum_k \\frac{|p_{i,k+1} - p_{i,k}|^2}{2h} + \\text{the trapezoid rule of the barriers,}
 
     with ``m_i`` fitted so that the first term equals agent ``i``'s discrete energy along
-    ``base`` (which its headings' turning adds to), by L-BFGS from ``base``'s positions. The new
-    positions are lifted back onto the group, headings along the new tangents
-    (:func:`lift_positions`). A crowded swap's roundabout shrinks into the tight vortex of its
-    optimum: the 50-agent circle swap's guess costs 9431 (the optimum 9418) against 19073 for the
-    roundabout, and the solve takes 9 IPOPT iterations instead of 96.
+    ``base`` (which its turning adds to), by L-BFGS from ``base``'s positions. The new positions
+    are lifted back onto the group (:func:`lift_positions`: attitudes turn with the tangent,
+    keeping their offset from it in ``base``, and start and goal stay). A crowded swap's
+    roundabout shrinks into the tight vortex of its optimum: the 50-agent circle swap's guess
+    costs about 9430 (the optimum 9418.9) against 19073 for the roundabout, and the solve takes
+    9 IPOPT iterations instead of 96.
 
     Applies when every agent is on SE(2), or every agent on SE(3), and every interaction is
     lieswarm's collision barrier (then the relaxation's barrier is the problem's own). Agents
     whose path in ``base`` is shorter than :data:`RELAXATION_STILL` of the smallest safety
-    distance stay where they are. Returns None when it does not apply, or when the relaxed
-    positions leave the barriers' domain at a knot.
-    """
-    import scipy.optimize
+    distance stay where they are.
 
+    Parameters
+    ----------
+    times
+        ``(M,)``, a uniform grid over ``[0, T]``: the knots of ``base``.
+    base
+        Configurations ``(M, n, n)`` per agent.
+    max_iterations
+        L-BFGS iterations at most.
+
+    Returns
+    -------
+    Guess or None
+        None when the relaxation does not apply, or when the relaxed positions leave the
+        barriers' domain at a knot (the caller keeps ``base``).
+    """
     relaxation = PointMassRelaxation.of(problem, times, base)
     if relaxation is None:
         return None
     result = scipy.optimize.minimize(
         relaxation.value_and_gradient, relaxation.initial, jac=True, method="L-BFGS-B",
-        options={"maxiter": max_iterations, "maxcor": 20, "ftol": RELAXATION_TOLERANCE},
+        options={"maxiter": max_iterations, "maxcor": RELAXATION_MEMORY, "ftol": RELAXATION_TOLERANCE},
     )
     relaxed = relaxation.positions(result.x)
     configurations = [
@@ -754,6 +788,12 @@ def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max
     if not np.all(np.isfinite(margins)) or float(margins[:, 1:-1].min(initial=np.inf)) <= 0:
         return None
     return Guess(configurations, f"relaxed {base.description}")
+
+
+def agent_energies(problem: FormationProblem, configurations: Sequence[np.ndarray], h: float) -> np.ndarray:
+    """``(N,)``: each agent's ``sum h C(u_k)`` with the actuated part of ``log(g_k^{-1} g_{k+1}) / h``."""
+    controls = controls_from_configurations(problem.agents, configurations, h)
+    return np.array([h * agent.energies(control).sum() for agent, control in zip(problem.agents, controls, strict=True)])
 
 
 @dataclass
@@ -768,27 +808,29 @@ class PointMassRelaxation:
     moving: np.ndarray  # (N,) bool
     masses: np.ndarray  # (N,)
     h: float
-    incidence: object  # (pairs, N) sparse: +1 for the first agent, -1 for the second
-    barrier: object  # one CollisionBarrier whose parameters are columns (pairs, 1)
+    incidence: scipy.sparse.csr_matrix  # (pairs, N): +1 for the first agent, -1 for the second
+    barrier: CollisionBarrier  # one barrier whose parameters are columns (pairs, 1)
 
     @classmethod
     def of(cls, problem: FormationProblem, times: np.ndarray, base: Guess) -> PointMassRelaxation | None:
-        import scipy.sparse
-
-        from lieswarm.potentials import is_collision_barrier
-
-        kinds = {type(agent.group) for agent in problem.agents}
-        if not problem.interactions or len(kinds) != 1 or kinds.pop() not in (SE2, SE3):
-            return None
-        if not all(is_collision_barrier(item.potential) for item in problem.interactions) or len(times) < 3:
+        """The relaxation of ``base`` on ``times`` ``(M,)``, or None where it does not apply
+        (see :func:`relaxed_guess`)."""
+        times = np.asarray(times, dtype=float)
+        if times.ndim != 1 or len(times) < 3:
             return None
         h = float(times[1] - times[0])
+        if not np.allclose(np.diff(times), h, rtol=1e-9, atol=0.0):
+            raise ValueError("times: expected a uniform grid (the knots of a transcription)")
+        items = problem.interactions
+        kinds = {type(agent.group) for agent in problem.agents}
+        if not items or len(kinds) != 1 or kinds.pop() not in (SE2, SE3):
+            return None
+        if not all(is_collision_barrier(item.potential) for item in items):
+            return None
         positions = np.stack(positions_of(problem, base.configurations))  # (N, M, dim)
-        controls = controls_from_configurations(problem.agents, base.configurations, h)
         steps = np.diff(positions, axis=1)
         squares = np.square(steps).sum(axis=(1, 2)) / (2 * h)
-        energies = np.array([h * agent.energies(control).sum() for agent, control in zip(problem.agents, controls, strict=True)])
-        items = problem.interactions
+        energies = agent_energies(problem, base.configurations, h)
         # An agent that hardly moves (it may turn on the spot) stays where it is: its fitted
         # mass would be its turning energy over a tiny |Δp|² (4e8 for a 90° turn while creeping
         # 1e-4 forward), which stalls L-BFGS for the whole team.
@@ -809,6 +851,7 @@ class PointMassRelaxation:
 
     @property
     def initial(self) -> np.ndarray:
+        """``x`` of the base guess's positions."""
         return self.start[:, self.moving, 1:-1].ravel()
 
     def _place(self, x: np.ndarray) -> np.ndarray:
@@ -822,6 +865,7 @@ class PointMassRelaxation:
         return np.moveaxis(self._place(x), 0, 2)
 
     def value_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """The surrogate's value and its gradient (shaped like ``x``) at ``x``."""
         current = self._place(x)
         dimension, _, count = current.shape
         h = self.h

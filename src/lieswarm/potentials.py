@@ -30,7 +30,7 @@ import numpy as np
 
 from lieswarm.backend import namespace_of
 
-__all__ = ["CollisionBarrier", "PairPotential"]
+__all__ = ["CollisionBarrier", "PairPotential", "is_collision_barrier"]
 
 
 class PairPotential(abc.ABC):

@@ -30,6 +30,7 @@ import numpy as np
 from lieswarm.groups._batch import batch
 from lieswarm.guess import (
     Guess,
+    agent_energies,
     controls_from_configurations,
     detour_guess,
     guess_margins,
@@ -771,17 +772,17 @@ def guess_cost(problem: FormationProblem, configurations: Sequence[np.ndarray]) 
     ``log(g_k^{-1} g_{k+1}) / h``, plus the trapezoid rule of the potentials."""
     count = configurations[0].shape[0]
     h = problem.horizon / (count - 1)
-    controls = controls_from_configurations(problem.agents, configurations, h)
-    kinetic = sum(h * agent.energies(control).sum() for agent, control in zip(problem.agents, controls, strict=True))
+    kinetic = float(agent_energies(problem, configurations, h).sum())
     values, _ = problem.evaluator(configurations)
     potentials = values.sum(axis=0) if values.size else np.zeros(count)
     return float(kinetic + h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
 
 
-#: Teams of more than this many agents also try the point-mass relaxation of the cheapest
-#: candidate (:func:`lieswarm.guess.relaxed_guess`). Circle swaps, K = 100: N = 50 13
-#: iterations and J = 9417.91 against 96 and 9418.65 from the roundabout; N = 25 11 iterations
-#: against 45, but a dearer optimum at N = 10 (114.94 against 112.42).
+#: Whole teams of more than this many agents also try the point-mass relaxation of the cheapest
+#: candidate (:func:`lieswarm.guess.relaxed_guess`), kept when cheaper. Circle swaps, K = 100:
+#: N = 50 9 iterations and J = 9418.948 against 96 and 9418.654 from the roundabout; N = 25 14
+#: iterations against 45 (1274.603 against 1274.264); but a dearer optimum at N = 10 (114.94
+#: against 112.42), where the built-in exploration chooses the class instead.
 RELAXED_AGENTS = 12
 
 
