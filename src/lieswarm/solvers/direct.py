@@ -797,9 +797,12 @@ def default_guess(
     Candidates: the detour guess planned last agent first; for a whole team also the
     roundabouts (both ways, two radii) and the detour planned first agent first. A lower start
     tends to mean fewer iterations and, for crowded swaps, a cheaper optimum (the 25-agent circle
-    swap: 1277.6 from the roundabout against 1347.9 from the detour). With ``free``, only those
-    agents are planned; the others follow ``fixed_configurations``. When no candidate is inside
-    the domain, the one that comes nearest is returned (and the solve reports the collision).
+    swap: 1277.6 from the roundabout against 1347.9 from the detour). A whole team of more than
+    :data:`RELAXED_AGENTS` agents also tries the cheapest candidate's point-mass relaxation
+    (:func:`lieswarm.guess.relaxed_guess`), kept when it is cheaper still. With ``free``, only
+    those agents are planned; the others follow ``fixed_configurations``. When no candidate is
+    inside the domain, the one that comes nearest is returned (and the solve reports the
+    collision).
     """
     free = list(range(problem.size)) if free is None else list(free)
     fixed = [index for index in range(problem.size) if index not in free]
