@@ -811,6 +811,10 @@ class PointMassRelaxation:
     incidence: scipy.sparse.csr_matrix  # (pairs, N): +1 for the first agent, -1 for the second
     barrier: CollisionBarrier  # one barrier whose parameters are columns (pairs, 1)
 
+    def __post_init__(self):
+        # (moving agents, pairs): carries the pair forces onto the variables.
+        self._gather = self.incidence[:, np.flatnonzero(self.moving)].T.tocsr()
+
     @classmethod
     def of(cls, problem: FormationProblem, times: np.ndarray, base: Guess) -> PointMassRelaxation | None:
         """The relaxation of ``base`` on ``times`` ``(M,)``, or None where it does not apply
@@ -886,7 +890,6 @@ class PointMassRelaxation:
         values, slopes, curvatures = self.barrier.slopes_of_margin(clipped)
         total += float((weights * (values + below * (slopes + 0.5 * curvatures * below))).sum())
         coefficient = 2 * weights * (slopes + curvatures * below)
-        transposed = self.incidence[:, np.flatnonzero(self.moving)].T
         for axis in range(dimension):
-            gradient[axis] += transposed @ (coefficient * relative[axis])
+            gradient[axis] += self._gather @ (coefficient * relative[axis])
         return total, gradient[:, :, 1:-1].ravel()
