@@ -882,9 +882,8 @@ class PointMassRelaxation:
         weights = np.full(count, h)
         weights[[0, -1]] = 0.5 * h
         relative = [self.incidence @ current[axis] for axis in range(dimension)]
-        squared_distances = self.barrier.safety_distance**2
-        margin = sum(part * part for part in relative) - squared_distances
-        clipped = np.maximum(margin, RELAXATION_FLOOR * squared_distances)
+        margin = self.barrier.margin_of_squares(sum(part * part for part in relative))
+        clipped = np.maximum(margin, RELAXATION_FLOOR * self.barrier.safety_distance**2)
         below = margin - clipped
         # Below the floor, the second-order Taylor polynomial of V in φ about the floor.
         values, slopes, curvatures = self.barrier.slopes_of_margin(clipped)

@@ -109,7 +109,11 @@ class CollisionBarrier(PairPotential):
     def margin(self, g_i, g_j, group_i, group_j):
         xp = namespace_of(g_i, g_j)
         delta = group_i.position(g_i) - group_j.position(g_j)
-        return xp.sum_squares(delta) - self.safety_distance**2
+        return self.margin_of_squares(xp.sum_squares(delta))
+
+    def margin_of_squares(self, squared_distance):
+        """``φ`` from ``|p_i - p_j|²`` (any backend)."""
+        return squared_distance - self.safety_distance**2
 
     def value(self, g_i, g_j, group_i, group_j):
         return self.of_margin(self.margin(g_i, g_j, group_i, group_j))
