@@ -304,10 +304,15 @@ def test_asking_for_more_guesses_never_ends_above_the_default():
     problem = FormationProblem(agents, 10.0, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
     budget = default_exploration(problem)
     default = explore(problem, count=budget, intervals=25, builtin=True)
+    assert default.polished
     for count in (budget + 4, 2 * budget):
         more = explore(problem, count=count, intervals=25)
         assert more.best.cost <= default.best.cost * (1 + SAME_COST)
         assert more.tried >= default.tried
+        # The replay includes the default's polish, from the same optima in the same order (when
+        # it polished only after the rest of the budget, a 10-agent circle swap's 64-guess
+        # search ended 0.8 % above the default).
+        assert more.polished[: len(default.polished)] == default.polished
 
 
 def _crossing(rows, horizon: float) -> FormationProblem:
@@ -515,3 +520,47 @@ def test_the_default_tries_the_single_solves_own_start():
     single = pipeline.solve(problem, method="direct", intervals=60, explore=0)
     assert default.converged and single.converged
     assert default.cost <= single.cost * (1 + SAME_COST)
+
+
+def five_agent_crossing_18() -> FormationProblem:
+    """The optima benchmark's random 18, rounded: five unicycles, ten conflicting pairs."""
+    return _crossing([
+        ([3.202, 0.946, -2.878], [-2.92, -1.471, -3.12], 1.14),
+        ([0.846, 3.014, -2.258], [-1.974, -3.127, -2.422], 2.793),
+        ([-1.152, 3.122, -0.833], [1.047, -2.299, -0.492], 2.319),
+        ([-3.005, -1.138, 0.277], [3.457, 0.266, 0.118], 1.21),
+        ([2.307, -1.662, 2.83], [-2.841, 1.928, 2.805], 2.725),
+    ], 9.589)
+
+
+def test_the_polish_finds_a_cheaper_class_than_the_planned_local_search(monkeypatch):
+    # Random 18 of the optima benchmark: the planned flips stall in a class 2.4 % above the
+    # cheapest (32.73 against 31.95 at K = 30); flipping pairs of the optima themselves reaches
+    # it. Without the polish (patience 0) the same exploration ends in the dearer class.
+    from lieswarm import explore as exploration
+
+    problem = five_agent_crossing_18()
+    budget = exploration.default_exploration(problem)
+    polished = explore(problem, count=budget, intervals=30, builtin=True, refine_within=0.02)
+    patience = exploration.POLISH_PATIENCE
+    monkeypatch.setattr(exploration, "POLISH_PATIENCE", 0)
+    planned = explore(problem, count=budget, intervals=30, builtin=True, refine_within=0.02)
+    assert planned.polished == [] and planned.tried <= budget + 2  # + the plain and single-solve starts
+    # 1 %: the two optima are 2.4 % apart; either end is a converged optimum to 1e-10.
+    assert polished.best.cost < planned.best.cost * (1 - 0.01)
+    assert polished.best.guess.startswith("polish: ")
+    assert polished.best.classes not in {optimum.classes for optimum in planned.optima}
+    # The polish stops after POLISH_PATIENCE solves without a cheaper optimum: the cheapest
+    # coarse optimum was found at most that many solves before the end (its refined cost may
+    # rank another class first only by the refinement's own change, well under 1 %).
+    coarse_best = min(optimum.found for optimum in polished.optima if optimum.guess == polished.best.guess)
+    assert polished.tried - coarse_best <= patience
+    assert len(polished.polished) == len(set(polished.polished)) >= 2
+
+
+def test_the_polish_runs_only_where_the_assignments_are_not_enumerated():
+    # Three agents, at most three conflicting pairs: every side assignment is tried, and the
+    # default's price on the examples stays as it was.
+    problem = crossing()
+    found = explore(problem, count=8, intervals=25, builtin=True)
+    assert found.polished == [] and not any(optimum.guess.startswith("polish") for optimum in found.optima)

@@ -13,6 +13,7 @@ from lieswarm.guess import (
     PointMassRelaxation,
     agent_energies,
     detour_guess,
+    flipped_guess,
     geodesic_guess,
     guess_margins,
     positions_of,
@@ -191,6 +192,47 @@ def test_pass_left_and_pass_right_give_the_two_winding_classes_in_3d():
         assert guess_margins(problem, guess.configurations)[:, 1:-1].min() > 0
         classes.add(signature_of(problem, guess.configurations))
     assert len(classes) == 2
+
+
+@pytest.mark.parametrize("case", ["unicycles", "bodies"])
+def test_a_flipped_pair_passes_on_the_other_side_and_back(case):
+    # The polish's move (lieswarm.explore): one pair of a motion passes the other way, the rest
+    # of the motion stays. Flipping twice comes back to the first class.
+    from lieswarm.windings import signature_of
+
+    problem = near_miss(0.2) if case == "unicycles" else _head_on_bodies(0.3)
+    times = np.linspace(0.0, problem.horizon, 31)
+    base = detour_guess(problem, times, pair_sides={(0, 1): 1})
+    once = flipped_guess(problem, times, base, (0, 1), 1.0)
+    twice = flipped_guess(problem, times, once, (0, 1), 1.0)
+    classes = [signature_of(problem, guess.configurations) for guess in (base, once, twice)]
+    assert classes[0] != classes[1] and classes[2] == classes[0]
+    for guess in (once, twice):
+        # A lone pair's flip keeps it apart: half the bump's height is reached where the pair's
+        # motion along its relative velocity has covered 1.5 d.
+        assert guess_margins(problem, guess.configurations)[:, 1:-1].min() > 0
+        for old, new in zip(base.configurations, guess.configurations, strict=True):
+            np.testing.assert_array_equal(new[[0, -1]], old[[0, -1]])
+            if case == "bodies":
+                np.testing.assert_allclose(new[:, :3, :3].swapaxes(1, 2) @ new[:, :3, :3], np.broadcast_to(np.eye(3), (31, 3, 3)), atol=1e-12)
+
+
+def test_a_flip_moves_only_its_pair_and_needs_positions():
+    problem = _swap_on_circle("SE2", 3, 3.0)
+    times = np.linspace(0.0, problem.horizon, 31)
+    base = detour_guess(problem, times)
+    flipped = flipped_guess(problem, times, base, (0, 1), 1.0)
+    np.testing.assert_array_equal(flipped.configurations[2], base.configurations[2])
+    assert not np.array_equal(flipped.configurations[0], base.configurations[0])
+    assert flipped.description.endswith("a0-a1 flipped")
+    from lieswarm.groups import SO3
+
+    pointing = FormationProblem(
+        [Agent(name, SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, angle]))) for name, angle in (("p", 1.0), ("q", -1.0))],
+        2.0, Formation.complete(["p", "q"], safety_distance=0.3),
+    )
+    pointing_times = np.linspace(0.0, 2.0, 11)
+    assert flipped_guess(pointing, pointing_times, geodesic_guess(pointing, pointing_times), (0, 1), 0.3) is None
 
 
 # --- the point-mass relaxation ------------------------------------------------------------------

@@ -30,7 +30,11 @@ from that list and the rest is a best-first local search over classes: from the 
 not expanded yet, one conflicting pair's side is flipped at a time (closest pairs first); a
 cheaper optimum restarts the search from it, a pass that finds none moves on to the next.
 Optima that tie an expanded one's cost to 1e-9 are taken for its images under a symmetry of
-the team and are not expanded.
+the team and are not expanded. A polish follows (same conditions): from the cheapest optimum
+not polished yet, every conflicting pair is flipped on the optimum's own motion
+(:func:`~lieswarm.guess.flipped_guess`, and its point-mass relaxation), and the cheapest new
+classes by guess cost are solved, until :data:`POLISH_PATIENCE` solves in a row bring no
+cheaper optimum. Its solves come on top of ``count``.
 
 Everything is seeded, so a run gives the same table every time.
 """
@@ -50,11 +54,13 @@ from lieswarm.guess import (
     Guess,
     conflicting_pairs,
     detour_guess,
+    flipped_guess,
     geodesic_guess,
     guess_margins,
     lift_positions,
     pair_safety_distances,
     positions_of,
+    relaxed_guess,
     roundabout_guess,
 )
 from lieswarm.problem import FormationProblem
@@ -104,6 +110,23 @@ EXPLORE_TIME_FLOOR = 1.0
 #: 24) the cheapest class's assignment was reachable only in the first rotation.
 PATTERN_ORDERS = 4
 
+#: The polish (after the local search): from the cheapest optimum not polished yet, every
+#: conflicting pair is flipped on the optimum itself (:func:`~lieswarm.guess.flipped_guess`) and
+#: the flipped guess is also relaxed (:func:`~lieswarm.guess.relaxed_guess`); the
+#: POLISH_PER_BASE cheapest new classes by guess cost are solved, then the next optimum. It stops
+#: after POLISH_PATIENCE solves in a row without a cheaper optimum, or POLISH_LIMIT in all. On
+#: the optima benchmark (stop 16) one and two classes per optimum both reached 31 / 32 with a
+#: patience of 8, three reached 30 (random 18's best was the first flip of the third optimum);
+#: the 10-agent circle swap kept improving for 19 solves.
+POLISH_PER_BASE = 2
+POLISH_PATIENCE = 8
+POLISH_LIMIT = 32
+#: L-BFGS iterations for a polishing candidate's relaxation: on the 10-agent circle swap's 45
+#: flips the candidates' ranking by guess cost after 60 iterations has a Spearman correlation
+#: of 0.999 with the ranking after a full relaxation (0.90 after 30), at 0.016 s a flip
+#: against 0.026 s.
+POLISH_RELAXATION_ITERATIONS = 60
+
 
 @dataclass
 class Optimum:
@@ -147,6 +170,8 @@ class Exploration:
     timings: dict[str, float] = field(default_factory=dict)
     #: The classes whose pairs the local search flipped, in the order it expanded them.
     expanded: list[tuple[int, ...]] = field(default_factory=list)
+    #: The optima the polish flipped pairs of (:data:`POLISH_PATIENCE`), in order.
+    polished: list[tuple[int, ...]] = field(default_factory=list)
     #: Coarse solves given up at their time limit (:data:`EXPLORE_TIME_PACE`), counted in ``tried``.
     timed_out: int = 0
 
@@ -586,6 +611,20 @@ def _inside(problem: FormationProblem, guess: Guess) -> bool:
     return not margins.size or float(margins.min()) > 0
 
 
+def _next_base(optima, done: list[tuple[int, ...]], done_costs: list[float]) -> Optimum | None:
+    """The cheapest of ``optima`` not in ``done`` (classes) and not tying the cost of one in it
+    to 1e-9, appended to ``done`` and ``done_costs``; None when there is none. An optimum that
+    ties a done one is its image under a symmetry of the team (a rotation or mirror image of a
+    symmetric swap): its flips would give the images of flips already solved."""
+    for item in _ranked(optima):
+        if item.classes in done or any(abs(item.cost - cost) <= 1e-9 * abs(cost) for cost in done_costs):
+            continue
+        done.append(item.classes)
+        done_costs.append(item.cost)
+        return item
+    return None
+
+
 def _ranked(optima) -> list[Optimum]:
     """Sorted by cost; costs within 1e-9 (relative) of the first of their run are ties, kept in
     the order their guesses came in (mirror images of a symmetric team: which one comes first
@@ -632,6 +671,10 @@ def explore(
         (the built-in default exploration uses 0.02), or within :data:`REFINE_SAFETY` times the
         cheapest class's coarse-to-fine cost shift when that is smaller (but at least
         :data:`REFINE_FLOOR`); ``None`` refines every distinct optimum.
+    local_search
+        With more than three conflicting pairs and ``count >= 6``, half of ``count`` seeds and
+        the rest is the local search over classes, then the polish runs (beyond ``count``);
+        False solves the first ``count`` guesses of the list and nothing else.
 
     Returns
     -------
@@ -725,17 +768,9 @@ def explore(
         # first; an improvement restarts from the new cheapest, a stall moves on to the next.
         visited.update(by_class)
         while tried < limit:
-            pending = [item for item in _ranked(by_class.values()) if item.classes not in expanded]
-            # A class that ties an expanded one to 1e-9 is its image under a symmetry of the
-            # team (a rotation or mirror image of a symmetric swap): its flips would give the
-            # images of the flips already solved.
-            pending = [item for item in pending
-                       if not any(abs(item.cost - cost) <= 1e-9 * abs(cost) for cost in expanded_costs)]
-            if not pending:
+            base = _next_base(by_class.values(), expanded, expanded_costs)
+            if base is None:
                 break
-            base = pending[0]
-            expanded.append(base.classes)
-            expanded_costs.append(base.cost)
             sides = solution_sides(problem, base.solution.configurations, pairs)
             for pair in _closeness(problem, base.solution.configurations, pairs):
                 if tried >= limit:
@@ -752,21 +787,73 @@ def explore(
                 if solution is not None and solution.cost < base.cost * (1 - 1e-9):
                     break
 
-    def phase(listed, limit):
+    polished: list[tuple[int, ...]] = []
+    distances = pair_safety_distances(problem)
+
+    def polish():
+        # Flips of the optima themselves, ranked by the cost of the flipped (or relaxed) guess:
+        # a move the planned flips of the local search cannot make, since those re-plan every
+        # agent from the geodesics.
+        best = min((item.cost for item in by_class.values()), default=np.inf)
+        last_gain = start = tried
+        polished_costs: list[float] = []
+        while tried - last_gain < POLISH_PATIENCE and tried - start < POLISH_LIMIT:
+            base = _next_base(by_class.values(), polished, polished_costs)
+            if base is None:
+                break
+            candidates = []
+            for pair in pairs:
+                flipped = flipped_guess(problem, times, Guess(base.solution.configurations, f"#{base.found}"),
+                                        pair, distances.get(pair, 0.0))
+                if flipped is None:
+                    continue
+                options = [flipped] if _inside(problem, flipped) else []
+                relaxed = relaxed_guess(problem, times, flipped, max_iterations=POLISH_RELAXATION_ITERATIONS)
+                options += [] if relaxed is None else [relaxed]
+                for option in options:
+                    key = signature_of(problem, option.configurations)
+                    if key not in visited:
+                        candidates.append((direct.guess_cost(problem, option.configurations), len(candidates), key, option))
+            taken: set[tuple[int, ...]] = set()
+            for _, _, key, option in sorted(candidates, key=lambda item: item[:2]):
+                if (len(taken) >= POLISH_PER_BASE or tried - last_gain >= POLISH_PATIENCE
+                        or tried - start >= POLISH_LIMIT):
+                    break
+                if key in taken:
+                    continue
+                taken.add(key)
+                visited.add(key)
+                option.description = f"polish: {option.description}"
+                solution = attempt(option)
+                if solution is not None and solution.cost < best * (1 - 1e-9):
+                    best, last_gain = solution.cost, tried
+
+    def phase(listed, limit, extra=0):
         # The seeds, then (with many conflicting pairs) a local search over classes that flips
-        # one pair's side at a time.
+        # one pair's side at a time; ``extra`` solves already made by a polish do not count.
         solved = seeds(limit)
         for guess in listed if solved is None else listed[:solved]:
-            if tried >= limit:
+            if tried >= limit + extra:
                 break
             attempt(guess)
         if solved is not None:
-            search(limit)
+            search(limit + extra)
+
+    def polish_after(limit):
+        # The polish follows a local search, where there is one; its solves, returned, come on
+        # top of the budget.
+        if seeds(limit) is None:
+            return 0
+        before = tried
+        visited.update(by_class)
+        polish()
+        return tried - before
 
     if replay:
         # An explicit count above the built-in exploration's replays it first (its guesses, its
-        # local search, the plain solve's guess), so that asking for more guesses never ends
-        # above the default; the rest of the budget then goes on as usual.
+        # local search, the plain solve's guess, its polish), so that asking for more guesses
+        # never ends above the default; the rest of the budget then goes on as usual, and the
+        # polish again from the optima not polished yet.
         first = guesses if builtin else exploration_guesses(problem, times, prefix, builtin=True, plain=plain, memo=memo,
                                                              solved=seeds(prefix))
         phase(first, count if builtin else prefix)
@@ -775,10 +862,13 @@ def explore(
         for guess in (plain, single_start):
             if guess.description not in attempted:
                 attempt(guess)
+        extra = polish_after(count if builtin else prefix)
         if not builtin:
-            phase([guess for guess in guesses if guess.description not in attempted], count)
+            phase([guess for guess in guesses if guess.description not in attempted], count, extra)
+            polish_after(count)
     else:
         phase(guesses, count)
+        polish_after(count)
     explored = time.perf_counter() - started
     refined: dict[tuple[int, ...], Optimum] = {}
     unrefined: list[Optimum] = []
@@ -825,6 +915,7 @@ def explore(
         converged=converged,
         coarse_intervals=coarse,
         expanded=expanded,
+        polished=polished,
         timed_out=timed_out,
         timings={"explore_s": explored, "refine_s": time.perf_counter() - started - explored,
                  "total_s": time.perf_counter() - started},

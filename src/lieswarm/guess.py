@@ -34,6 +34,7 @@ __all__ = [
     "conflicting_pairs",
     "controls_from_configurations",
     "detour_guess",
+    "flipped_guess",
     "geodesic_guess",
     "guess_margins",
     "relaxed_guess",
@@ -713,6 +714,62 @@ def roundabout_guess(problem: FormationProblem, times: np.ndarray, direction: in
         new = centre + radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
         configurations.append(lift_positions(agent.group, path, new, times))
     return Guess(configurations, f"roundabout({'+' if direction > 0 else '-'})")
+
+
+def flipped_guess(problem: FormationProblem, times: np.ndarray, base: Guess, pair: tuple[int, int], distance: float) -> Guess | None:
+    """``base`` with the agents of ``pair`` moved to pass each other on the other side.
+
+    At the inner knot where the pair comes closest, its relative position ``r = p_j − p_i`` has
+    a lateral offset ``b n`` across the relative velocity ``v`` (``b >= 0``; for a head-on pass,
+    ``b = 0``, ``n`` is the left normal of ``v``). The two agents move by opposite halves of a
+    smooth bump (:func:`_bump`) that carries the offset to ``−max(b, CLEARANCE·distance) n``:
+    the pair now passes on the other side, and the bump is wide enough (its half-height at
+    ``CLEARANCE·distance / |v|`` from the peak) that the pair's relative motion along ``v``
+    clears ``distance`` while the bump rises and falls. Other agents do not move, and nothing
+    guarantees that the guess stays inside the barriers' domain (the caller checks).
+
+    Parameters
+    ----------
+    times
+        ``(M,)`` knots of ``base``.
+    base
+        Configurations ``(M, n, n)`` per agent.
+    pair
+        ``(i, j)``, agent indices.
+    distance
+        The pair's safety distance.
+
+    Returns
+    -------
+    Guess or None
+        None when either agent has no Euclidean position (SO(3) pointing agents) or the pair
+        has fewer than three knots.
+    """
+    first, second = pair
+    groups = [problem.agents[first].group, problem.agents[second].group]
+    if len(times) < 3 or any(group.position_dimension == 0 or isinstance(group, SO3) for group in groups):
+        return None
+    positions = positions_of(problem, base.configurations)
+    relative = positions[second] - positions[first]
+    knot = 1 + int(np.argmin(np.linalg.norm(relative[1:-1], axis=1)))
+    velocity = _velocities(relative, times)[knot]
+    speed = float(np.linalg.norm(velocity))
+    along = _unit(velocity) if speed > 1e-12 else _unit(relative[-1] - relative[0])
+    if not np.any(along):
+        along = np.eye(relative.shape[1])[0]
+    lateral = relative[knot] - (relative[knot] @ along) * along
+    offset = float(np.linalg.norm(lateral))
+    normal = lateral / offset if offset > 1e-9 * max(distance, 1.0) else _perpendicular(along, 1)
+    shift = -(offset + max(offset, CLEARANCE * distance)) * normal
+    reach = CLEARANCE * distance / max(speed, 1e-12)
+    # A Gaussian is at half its height sqrt(ln 2) widths from its peak.
+    width = max(reach / np.sqrt(np.log(2.0)), 2.0 * (times[1] - times[0]))
+    bump = _bump(times, times[knot], width)[:, None] * shift[None, :]
+    configurations = list(base.configurations)
+    for index, sign in ((first, -0.5), (second, 0.5)):
+        configurations[index] = lift_positions(
+            problem.agents[index].group, base.configurations[index], positions[index] + sign * bump, times)
+    return Guess(configurations, f"{base.description}, {problem.pair_label(first, second)} flipped")
 
 
 #: The relaxation stops when L-BFGS's relative decrease of the surrogate falls below this
