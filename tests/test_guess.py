@@ -426,3 +426,25 @@ def test_an_agent_turning_on_the_spot_stays_put_and_does_not_stall_the_others():
     # relaxation left the team 10 % dearer).
     for mine, theirs in zip(positions_of(creeping, relaxed.configurations)[:-1], positions_of(still, reference.configurations)[:-1], strict=True):
         np.testing.assert_allclose(mine, theirs, atol=1e-2)
+
+
+def test_the_relaxation_runs_on_one_blas_thread_and_restores_the_count():
+    # OpenBLAS's threads wait for a core that another process keeps busy: L-BFGS-B on a few
+    # hundred variables ran 30 times slower with two threads than with one on a loaded 2-core
+    # machine (lieswarm._blas). The count is set for the calling thread and restored after.
+    from lieswarm import _blas
+
+    setters = _blas._thread_setters()
+    if not setters:
+        pytest.skip("no OpenBLAS with openblas_set_num_threads_local bundled with scipy or numpy here")
+
+    def current(setter):
+        count = setter(1)
+        setter(count)
+        return count
+
+    before = [current(setter) for setter in setters]
+    with _blas.one_blas_thread() as count:
+        assert count == len(setters)
+        assert [current(setter) for setter in setters] == [1] * len(setters)
+    assert [current(setter) for setter in setters] == before

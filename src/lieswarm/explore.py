@@ -34,7 +34,7 @@ the team and are not expanded. A polish follows (same conditions): from the chea
 not polished yet, every conflicting pair is flipped on the optimum's own motion
 (:func:`~lieswarm.guess.flipped_guess`, and its point-mass relaxation), and the cheapest new
 classes by guess cost are solved, until :data:`POLISH_PATIENCE` solves in a row bring no
-cheaper optimum. Its solves come on top of ``count``.
+cheaper optimum (at most :data:`POLISH_LIMIT` solves). Its solves come on top of ``count``.
 
 Everything is seeded, so a run gives the same table every time.
 """
@@ -170,7 +170,7 @@ class Exploration:
     timings: dict[str, float] = field(default_factory=dict)
     #: The classes whose pairs the local search flipped, in the order it expanded them.
     expanded: list[tuple[int, ...]] = field(default_factory=list)
-    #: The optima the polish flipped pairs of (:data:`POLISH_PATIENCE`), in order.
+    #: The classes of the optima the polish flipped pairs of, in the order it polished them.
     polished: list[tuple[int, ...]] = field(default_factory=list)
     #: Coarse solves given up at their time limit (:data:`EXPLORE_TIME_PACE`), counted in ``tried``.
     timed_out: int = 0
@@ -788,43 +788,62 @@ def explore(
                     break
 
     polished: list[tuple[int, ...]] = []
-    distances = pair_safety_distances(problem)
+    polished_costs: list[float] = []
+    polish_solves = 0
+    # A barrier without a safety distance is flipped at the scale conflicting_pairs assumes for it.
+    distances = {pair: distance or 1.0 for pair, distance in pair_safety_distances(problem).items()}
+
+    def flips(base):
+        # Candidates (guess cost, order, class, guess) of new classes: each conflicting pair
+        # flipped on the base optimum, and that flip relaxed (unless the flip is inside the
+        # domain in a class already visited: the relaxation keeps such a guess's class).
+        candidates = []
+        for pair in pairs:
+            flipped = flipped_guess(problem, times, Guess(base.solution.configurations, f"#{base.found}"),
+                                    pair, distances.get(pair, 1.0))
+            if flipped is None:
+                continue
+            options = []
+            if _inside(problem, flipped):
+                key = signature_of(problem, flipped.configurations)
+                if key in visited:
+                    continue
+                options.append((key, flipped))
+            relaxed = relaxed_guess(problem, times, flipped, max_iterations=POLISH_RELAXATION_ITERATIONS)
+            if relaxed is not None:
+                options.append((signature_of(problem, relaxed.configurations), relaxed))
+            for key, option in options:
+                if key not in visited:
+                    candidates.append((direct.guess_cost(problem, option.configurations), len(candidates), key, option))
+        return sorted(candidates, key=lambda item: item[:2])
 
     def polish():
         # Flips of the optima themselves, ranked by the cost of the flipped (or relaxed) guess:
         # a move the planned flips of the local search cannot make, since those re-plan every
         # agent from the geodesics.
+        nonlocal polish_solves
         best = min((item.cost for item in by_class.values()), default=np.inf)
-        last_gain = start = tried
-        polished_costs: list[float] = []
-        while tried - last_gain < POLISH_PATIENCE and tried - start < POLISH_LIMIT:
+        last_gain = tried
+        for _ in range(POLISH_LIMIT):
+            # Bases whose flips are all visited solve nothing: at most POLISH_LIMIT bases a call.
+            if tried - last_gain >= POLISH_PATIENCE or polish_solves >= POLISH_LIMIT:
+                break
+            visited.update(by_class)
             base = _next_base(by_class.values(), polished, polished_costs)
             if base is None:
                 break
-            candidates = []
-            for pair in pairs:
-                flipped = flipped_guess(problem, times, Guess(base.solution.configurations, f"#{base.found}"),
-                                        pair, distances.get(pair, 0.0))
-                if flipped is None:
-                    continue
-                options = [flipped] if _inside(problem, flipped) else []
-                relaxed = relaxed_guess(problem, times, flipped, max_iterations=POLISH_RELAXATION_ITERATIONS)
-                options += [] if relaxed is None else [relaxed]
-                for option in options:
-                    key = signature_of(problem, option.configurations)
-                    if key not in visited:
-                        candidates.append((direct.guess_cost(problem, option.configurations), len(candidates), key, option))
             taken: set[tuple[int, ...]] = set()
-            for _, _, key, option in sorted(candidates, key=lambda item: item[:2]):
-                if (len(taken) >= POLISH_PER_BASE or tried - last_gain >= POLISH_PATIENCE
-                        or tried - start >= POLISH_LIMIT):
+            for _, _, key, option in flips(base):
+                if len(taken) >= POLISH_PER_BASE or tried - last_gain >= POLISH_PATIENCE or polish_solves >= POLISH_LIMIT:
                     break
                 if key in taken:
                     continue
                 taken.add(key)
                 visited.add(key)
                 option.description = f"polish: {option.description}"
+                before = tried
                 solution = attempt(option)
+                polish_solves += tried - before
                 if solution is not None and solution.cost < best * (1 - 1e-9):
                     best, last_gain = solution.cost, tried
 

@@ -21,6 +21,7 @@ import numpy as np
 import scipy.optimize
 import scipy.sparse
 
+from lieswarm._blas import one_blas_thread
 from lieswarm.groups import SE2, SE3, SO3, MatrixLieGroup
 from lieswarm.groups._batch import batch
 from lieswarm.potentials import CollisionBarrier, is_collision_barrier
@@ -719,14 +720,17 @@ def roundabout_guess(problem: FormationProblem, times: np.ndarray, direction: in
 def flipped_guess(problem: FormationProblem, times: np.ndarray, base: Guess, pair: tuple[int, int], distance: float) -> Guess | None:
     """``base`` with the agents of ``pair`` moved to pass each other on the other side.
 
-    At the inner knot where the pair comes closest, its relative position ``r = p_j − p_i`` has
-    a lateral offset ``b n`` across the relative velocity ``v`` (``b >= 0``; for a head-on pass,
+    In the plane the pair's winding is measured in (:func:`~lieswarm.windings.winding_plane`),
+    at the inner knot where the pair comes closest, its relative position ``r = p_j − p_i`` has a
+    lateral offset ``b n`` across the relative velocity ``v`` (``b >= 0``; for a head-on pass,
     ``b = 0``, ``n`` is the left normal of ``v``). The two agents move by opposite halves of a
-    smooth bump (:func:`_bump`) that carries the offset to ``−max(b, CLEARANCE·distance) n``:
-    the pair now passes on the other side, and the bump is wide enough (its half-height at
-    ``CLEARANCE·distance / |v|`` from the peak) that the pair's relative motion along ``v``
-    clears ``distance`` while the bump rises and falls. Other agents do not move, and nothing
-    guarantees that the guess stays inside the barriers' domain (the caller checks).
+    smooth bump (:func:`_bump`, a Gaussian under an envelope that holds start and goal; scaled
+    down where the envelope would lift it above 1 away from the knot) that carries the offset to
+    ``−max(b, CLEARANCE·distance) n``: the pair now passes on the other side. The Gaussian is at
+    half its height ``CLEARANCE·distance / |v|`` from the peak (at least two intervals), so that
+    the pair's relative motion along ``v`` clears ``distance`` while the bump rises and falls.
+    Other agents do not move, and nothing guarantees that the guess stays inside the barriers'
+    domain (the caller checks).
 
     Parameters
     ----------
@@ -742,29 +746,31 @@ def flipped_guess(problem: FormationProblem, times: np.ndarray, base: Guess, pai
     Returns
     -------
     Guess or None
-        None when either agent has no Euclidean position (SO(3) pointing agents) or the pair
-        has fewer than three knots.
+        None when either agent has no Euclidean position (SO(3) pointing agents), the grid has
+        fewer than three knots, or the pair does not move relative to each other at its closest
+        approach (there is no side to pass on).
     """
     first, second = pair
     groups = [problem.agents[first].group, problem.agents[second].group]
     if len(times) < 3 or any(group.position_dimension == 0 or isinstance(group, SO3) for group in groups):
         return None
     positions = positions_of(problem, base.configurations)
-    relative = positions[second] - positions[first]
+    plane = winding_plane(groups[0], groups[1], positions[first], positions[second])  # (2, dim)
+    relative = (positions[second] - positions[first]) @ plane.T
     knot = 1 + int(np.argmin(np.linalg.norm(relative[1:-1], axis=1)))
     velocity = _velocities(relative, times)[knot]
     speed = float(np.linalg.norm(velocity))
-    along = _unit(velocity) if speed > 1e-12 else _unit(relative[-1] - relative[0])
-    if not np.any(along):
-        along = np.eye(relative.shape[1])[0]
+    if speed <= 1e-9 * max(distance, 1.0) / (times[-1] - times[0]):
+        return None
+    along = velocity / speed
     lateral = relative[knot] - (relative[knot] @ along) * along
     offset = float(np.linalg.norm(lateral))
     normal = lateral / offset if offset > 1e-9 * max(distance, 1.0) else _perpendicular(along, 1)
-    shift = -(offset + max(offset, CLEARANCE * distance)) * normal
-    reach = CLEARANCE * distance / max(speed, 1e-12)
+    shift = -(offset + max(offset, CLEARANCE * distance)) * normal @ plane  # (dim,)
     # A Gaussian is at half its height sqrt(ln 2) widths from its peak.
-    width = max(reach / np.sqrt(np.log(2.0)), 2.0 * (times[1] - times[0]))
-    bump = _bump(times, times[knot], width)[:, None] * shift[None, :]
+    width = max(CLEARANCE * distance / speed / np.sqrt(np.log(2.0)), 2.0 * (times[1] - times[0]))
+    profile = _bump(times, times[knot], width)
+    bump = (profile / max(1.0, float(profile.max())))[:, None] * shift[None, :]
     configurations = list(base.configurations)
     for index, sign in ((first, -0.5), (second, 0.5)):
         configurations[index] = lift_positions(
@@ -832,10 +838,11 @@ def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max
     relaxation = PointMassRelaxation.of(problem, times, base)
     if relaxation is None:
         return None
-    result = scipy.optimize.minimize(
-        relaxation.value_and_gradient, relaxation.initial, jac=True, method="L-BFGS-B",
-        options={"maxiter": max_iterations, "maxcor": RELAXATION_MEMORY, "ftol": RELAXATION_TOLERANCE},
-    )
+    with one_blas_thread():
+        result = scipy.optimize.minimize(
+            relaxation.value_and_gradient, relaxation.initial, jac=True, method="L-BFGS-B",
+            options={"maxiter": max_iterations, "maxcor": RELAXATION_MEMORY, "ftol": RELAXATION_TOLERANCE},
+        )
     relaxed = relaxation.positions(result.x)
     configurations = [
         lift_positions(agent.group, path, relaxed[index], times) if relaxation.moving[index] else path
