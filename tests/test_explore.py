@@ -564,3 +564,23 @@ def test_the_polish_runs_only_where_the_assignments_are_not_enumerated():
     problem = crossing()
     found = explore(problem, count=8, intervals=25, builtin=True)
     assert found.polished == [] and not any(optimum.guess.startswith("polish") for optimum in found.optima)
+
+
+def test_the_single_solves_start_built_on_another_grid_has_its_own_name():
+    # Built on the single solve's starting grid, the plain guess is another guess (on the
+    # 6-agent circle swap another class): when it shared the plain guess's name the exploration
+    # skipped it as already tried, and a 12-agent swap's default ended above a single solve
+    # (180.26 against 176.95).
+    from lieswarm.explore import plain_guess, single_solve_guess
+    from lieswarm.windings import signature_of
+
+    from solvers.scenarios import circle_swap
+
+    problem = circle_swap(6)
+    times = np.linspace(0.0, problem.horizon, 16)
+    plain = plain_guess(problem, times)
+    # K = 30: the exploration explores on 15 intervals, a single solve starts on 30.
+    single = single_solve_guess(problem, 30, times, built=plain)
+    assert direct.starting_grid(problem, 30, "ipopt") == 30
+    assert signature_of(problem, single.configurations) != signature_of(problem, plain.configurations)
+    assert single.description != plain.description and single.description.startswith("default: ")

@@ -448,3 +448,21 @@ def test_the_relaxation_runs_on_one_blas_thread_and_restores_the_count():
         assert count == len(setters)
         assert [current(setter) for setter in setters] == [1] * len(setters)
     assert [current(setter) for setter in setters] == before
+
+
+def test_the_roundabout_of_a_team_with_pointing_agents_turns_only_the_planar_ones():
+    # SE(2) unicycles and SO(3) pointing agents with no barrier between the kinds: the roundabout
+    # used to average 2-D and 3-D positions together and crash (explore() on such a team).
+    from lieswarm.groups import SO3
+
+    unicycles = _swap_on_circle("SE2", 3, 3.0).agents
+    pointers = [Agent(name, SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, angle]))) for name, angle in (("p", 1.0), ("q", -1.0))]
+    names = [agent.name for agent in unicycles]
+    edges = [(names[i], names[j]) for i in range(3) for j in range(i + 1, 3)] + [("p", "q")]
+    problem = FormationProblem([*unicycles, *pointers], 10.0, Formation.from_edges([*names, "p", "q"], edges, safety_distance=0.5))
+    times = np.linspace(0.0, problem.horizon, 21)
+    geodesics = geodesic_guess(problem, times).configurations
+    turned = roundabout_guess(problem, times).configurations
+    for index in (3, 4):
+        np.testing.assert_array_equal(turned[index], geodesics[index])
+    assert all(not np.allclose(turned[index], geodesics[index]) for index in range(3))

@@ -425,7 +425,13 @@ def single_solve_guess(
         return built
     guess = plain_guess(problem, np.linspace(0.0, problem.horizon, start + 1))
     resampled = direct.resample_guess(problem, guess, len(times) - 1)
-    return resampled if _inside(problem, resampled) else built
+    if not _inside(problem, resampled):
+        return built
+    # Its own name: the same candidate built on another grid is another guess (on a 12-agent
+    # circle swap the two shared a name, differed by up to 4.9 in position, lay in different
+    # classes, and the exploration skipped the single solve's start as already tried).
+    resampled.description = f"{guess.description} (built on K={start})"
+    return resampled
 
 
 def exploration_guesses(

@@ -688,14 +688,16 @@ def roundabout_guess(problem: FormationProblem, times: np.ndarray, direction: in
     """
     base = geodesic_guess(problem, times)
     positions = positions_of(problem, base.configurations)
-    points = [p for p in positions if p is not None]
-    if not points or points[0].shape[1] != 2:
+    # Planar agents only: pointing directions or 3-D positions of other agents stay on their
+    # geodesics (a team of SE(2) and SO(3) agents without barriers between the kinds).
+    points = [p for p in positions if p is not None and p.shape[1] == 2]
+    if not points:
         return Guess(base.configurations, "geodesic")
     centre = np.mean([np.vstack([p[0], p[-1]]) for p in points], axis=(0, 1))
     fractions = (times - times[0]) / (times[-1] - times[0])
     configurations = []
     for agent, path, position in zip(problem.agents, base.configurations, positions, strict=True):
-        if position is None:
+        if position is None or position.shape[1] != 2:
             configurations.append(path)
             continue
         start, goal = position[0] - centre, position[-1] - centre
