@@ -272,7 +272,10 @@ def test_exploration_solves_are_capped_but_the_plain_guess_keeps_the_full_budget
     single = pipeline.solve(problem, method="direct", intervals=40, explore=0)
     monkeypatch.setattr(exploring, "EXPLORE_MAX_ITERATIONS", 1)
     default = pipeline.solve(problem, method="direct", intervals=40)
-    assert default.exploration.tried >= 2 and default.exploration.converged == 1
+    # The plain guess and the single solve's own start (built on its starting grid, 40 here
+    # against the exploration's 12) keep the full budget; nothing else converges.
+    assert direct.starting_grid(problem, 40) != default.exploration.coarse_intervals
+    assert default.exploration.tried >= 3 and default.exploration.converged == 2
     assert default.converged and default.cost == pytest.approx(single.cost, rel=SAME_COST)
     explicit = explore(problem, count=4, intervals=40)
     assert explicit.converged <= 1  # only a plain-guess solve, if it is among the four
@@ -515,7 +518,8 @@ def test_the_default_tries_the_single_solves_own_start():
     problem = FormationProblem(agents, 10.0, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
     start = direct.starting_grid(problem, 60)
     guess = single_solve_guess(problem, 60, np.linspace(0.0, 10.0, 15))
-    assert guess.description == "default: " + direct.default_guess(problem, np.linspace(0.0, 10.0, start + 1)).description
+    built = direct.default_guess(problem, np.linspace(0.0, 10.0, start + 1)).description
+    assert guess.description == f"default: {built} (built on K={start})"
     default = pipeline.solve(problem, method="direct", intervals=60)
     single = pipeline.solve(problem, method="direct", intervals=60, explore=0)
     assert default.converged and single.converged
