@@ -801,8 +801,9 @@ def explore(
 
     def flips(base):
         # Candidates (guess cost, order, class, guess) of new classes: each conflicting pair
-        # flipped on the base optimum, and that flip relaxed (unless the flip is inside the
-        # domain in a class already visited: the relaxation keeps such a guess's class).
+        # flipped on the base optimum, and that flip relaxed, unless the flip is inside the
+        # domain in a class already visited (its relaxation almost always stays there: a sweep
+        # saw it move in 1-6 % of such flips, not worth the relaxations of all the others).
         candidates = []
         for pair in pairs:
             flipped = flipped_guess(problem, times, Guess(base.solution.configurations, f"#{base.found}"),
