@@ -432,11 +432,20 @@ def test_the_relaxation_runs_on_one_blas_thread_and_restores_the_count():
     # OpenBLAS's threads wait for a core that another process keeps busy: L-BFGS-B on a few
     # hundred variables ran 30 times slower with two threads than with one on a loaded 2-core
     # machine (lieswarm._blas). The count is set for the calling thread and restored after.
+    import scipy
+
     from lieswarm import _blas
 
     setters = _blas._thread_setters()
-    if not setters:
-        pytest.skip("no OpenBLAS with openblas_set_num_threads_local bundled with scipy or numpy here")
+    blas = scipy.show_config(mode="dicts")["Build Dependencies"]["blas"]
+    version = tuple(int(part) for part in blas["version"].split(".")[:3])
+    if blas["name"] == "scipy-openblas" and version >= (0, 3, 27):
+        # scipy's wheels bundle such an OpenBLAS: it must be found.
+        assert setters
+    else:
+        # Another BLAS, or an OpenBLAS without the thread-local setter: the block runs as is.
+        with _blas.one_blas_thread() as count:
+            assert count == len(setters)
 
     def current(setter):
         count = setter(1)

@@ -56,7 +56,7 @@ from lieswarm.guess import (
     detour_guess,
     flipped_guess,
     geodesic_guess,
-    guess_margins,
+    inside_domain,
     lift_positions,
     pair_safety_distances,
     positions_of,
@@ -425,7 +425,7 @@ def single_solve_guess(
         return built
     guess = plain_guess(problem, np.linspace(0.0, problem.horizon, start + 1))
     resampled = direct.resample_guess(problem, guess, len(times) - 1)
-    if not _inside(problem, resampled):
+    if not inside_domain(problem, resampled.configurations):
         return built
     # Its own name: the same candidate built on another grid is another guess (on a 12-agent
     # circle swap the two shared a name, differed by up to 4.9 in position, lay in different
@@ -467,7 +467,7 @@ def exploration_guesses(
     def inside(guess: Guess) -> bool:
         # A guess that meets another agent (e.g. a detour that found no way around agents
         # crossing one point together) cannot start a solve: the next guess takes its place.
-        return _inside(problem, guess)
+        return inside_domain(problem, guess.configurations)
 
     budget = count if len(pairs) >= 2 and 2 ** len(pairs) >= count else (max(count - 2, 1) if count >= 4 else count)
     natural = natural_sides(problem, pairs) if pairs and 2 ** len(pairs) > budget else None
@@ -592,7 +592,7 @@ def sided_guess(
                 continue
             planned.add(plan_key)
         guess = detour_guess(problem, times, order=order, pair_sides=pattern, memo=memo)
-        if not _inside(problem, guess) or signature_of(problem, guess.configurations) in covered:
+        if not inside_domain(problem, guess.configurations) or signature_of(problem, guess.configurations) in covered:
             continue
         sides = solution_sides(problem, guess.configurations, required) if required else {}
         if all(sides[pair] == pattern[pair] for pair in required):
@@ -605,16 +605,10 @@ def sided_guess(
         direction = -uniform.pop()
         guess = roundabout_guess(problem, times, direction, 0.7)
         guess.description = f"roundabout {'+' if direction > 0 else '-'}"
-        if (_inside(problem, guess) and signature_of(problem, guess.configurations) not in covered
+        if (inside_domain(problem, guess.configurations) and signature_of(problem, guess.configurations) not in covered
                 and solution_sides(problem, guess.configurations, pairs) == pattern):
             return guess
     return fallback
-
-
-def _inside(problem: FormationProblem, guess: Guess) -> bool:
-    """Whether every pair stays inside its barrier's domain between start and goal."""
-    margins = guess_margins(problem, guess.configurations)[:, 1:-1]
-    return not margins.size or float(margins.min()) > 0
 
 
 def _next_base(optima, done: list[tuple[int, ...]], done_costs: list[float]) -> Optimum | None:
@@ -725,7 +719,7 @@ def explore(
 
     def attempt(guess):
         nonlocal converged, tried, timed_out
-        if not _inside(problem, guess):
+        if not inside_domain(problem, guess.configurations):
             # Not a solve: a guess that meets another agent is skipped, uncounted.
             return None
         tried += 1
@@ -811,7 +805,7 @@ def explore(
             if flipped is None:
                 continue
             options = []
-            if _inside(problem, flipped):
+            if inside_domain(problem, flipped.configurations):
                 key = signature_of(problem, flipped.configurations)
                 if key in visited:
                     continue

@@ -38,6 +38,7 @@ __all__ = [
     "flipped_guess",
     "geodesic_guess",
     "guess_margins",
+    "inside_domain",
     "relaxed_guess",
     "roundabout_guess",
     "separate_paths",
@@ -567,7 +568,7 @@ def detour_guess(
     memo = memo if base is None and not fixed else None
     guess = _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo)
     intervals = len(times) - 1
-    if 0 < intervals < PLANNING_INTERVALS and not _inside_domain(problem, guess.configurations):
+    if 0 < intervals < PLANNING_INTERVALS and not inside_domain(problem, guess.configurations):
         factor = -(-PLANNING_INTERVALS // intervals)
         fine_times = _refined_times(times, factor)
         fine = _planned_detours(
@@ -577,7 +578,7 @@ def detour_guess(
             pair_sides, memo,
         )
         taken = [path[::factor] for path in fine.configurations]
-        if _inside_domain(problem, taken):
+        if inside_domain(problem, taken):
             return Guess(taken, guess.description)
     return guess
 
@@ -586,7 +587,9 @@ def detour_guess(
 PLANNING_INTERVALS = 40
 
 
-def _inside_domain(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> bool:
+def inside_domain(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> bool:
+    """Whether every pair stays inside its barrier's domain between start and goal (the inner
+    knots of ``(M, n, n)`` configurations per agent)."""
     margins = guess_margins(problem, configurations)[:, 1:-1]
     return not margins.size or float(margins.min()) > 0
 
