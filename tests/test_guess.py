@@ -17,7 +17,9 @@ from lieswarm.guess import (
     geodesic_guess,
     guess_margins,
     positions_of,
+    lift_positions,
     relaxed_guess,
+    rerouted_guess,
     roundabout_guess,
     separate_paths,
 )
@@ -233,6 +235,66 @@ def test_a_flip_moves_only_its_pair_and_needs_positions():
     )
     pointing_times = np.linspace(0.0, 2.0, 11)
     assert flipped_guess(pointing, pointing_times, geodesic_guess(pointing, pointing_times), (0, 1), 0.3) is None
+
+
+def _past_a_parked_pair() -> tuple[FormationProblem, np.ndarray, object]:
+    """Agent a drives past b and c, parked 1.2 apart across its line, on a detour above both."""
+    agents = [
+        Agent("a", SE2(), np.array([-5.0, 0.6, 0.0]), np.array([5.0, 0.6, 0.0])),
+        Agent("b", SE2(), np.zeros(3), np.zeros(3)),
+        Agent("c", SE2(), np.array([0.0, 1.2, 0.0]), np.array([0.0, 1.2, 0.0])),
+    ]
+    problem = FormationProblem(agents, 4.0, Formation.complete(["a", "b", "c"], safety_distance=1.0))
+    times = np.linspace(0.0, 4.0, 41)
+    base = geodesic_guess(problem, times)
+    path = base.configurations[0]
+    lifted = path[:, :2, 2] + np.outer(np.sin(np.pi * times / 4.0) ** 2, [0.0, 2.5])
+    base.configurations[0] = lift_positions(SE2(), path, lifted, times)
+    return problem, times, base
+
+
+def test_a_mirrored_agent_passes_a_whole_group_on_the_other_side():
+    # The polish's agent move (lieswarm.explore): one agent's detour reflected through its
+    # straight path changes its side with both parked agents at once, which one pair flip
+    # cannot do; b and c keep theirs. Mirroring twice gives the base back.
+    from lieswarm.windings import signature_of
+
+    problem, times, base = _past_a_parked_pair()
+    assert guess_margins(problem, base.configurations)[:, 1:-1].min() > 0
+    mirrored = rerouted_guess(problem, times, base, 0, mirror=True)
+    assert guess_margins(problem, mirrored.configurations)[:, 1:-1].min() > 0
+    before, after = signature_of(problem, base.configurations), signature_of(problem, mirrored.configurations)
+    # Pairs in formation order: a-b, a-c, b-c (classes count whole turns against the short way
+    # from start to goal, so passing the other side changes a class by one).
+    assert abs(after[0] - before[0]) == 1 and abs(after[1] - before[1]) == 1 and after[2] == before[2]
+    assert mirrored.description.endswith("a mirrored")
+    for old, new in zip(base.configurations[1:], mirrored.configurations[1:], strict=True):
+        np.testing.assert_array_equal(new, old)
+    np.testing.assert_array_equal(mirrored.configurations[0][[0, -1]], base.configurations[0][[0, -1]])
+    back = rerouted_guess(problem, times, mirrored, 0, mirror=True)
+    # Lifting keeps the attitude's offset from the tangent: positions come back exactly (up to
+    # rounding), attitudes to rounding of the tangent's angle.
+    np.testing.assert_allclose(back.configurations[0], base.configurations[0], atol=1e-12)
+
+
+def test_a_straightened_agent_is_on_its_geodesic_and_parked_agents_are_not_moved():
+    problem, times, base = _past_a_parked_pair()
+    straightened = rerouted_guess(problem, times, base, 0)
+    straight = geodesic_guess(problem, times).configurations[0]
+    np.testing.assert_allclose(positions_of(problem, straightened.configurations)[0], straight[:, :2, 2], atol=1e-12)
+    # It drives through b and c: outside the domain, for the caller to relax.
+    assert guess_margins(problem, straightened.configurations)[:, 1:-1].min() < 0
+    # b is already on its (constant) straight path: neither move applies.
+    assert rerouted_guess(problem, times, base, 1) is None
+    assert rerouted_guess(problem, times, base, 1, mirror=True) is None
+    from lieswarm.groups import SO3
+
+    pointing = FormationProblem(
+        [Agent(name, SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, angle]))) for name, angle in (("p", 1.0), ("q", -1.0))],
+        2.0, Formation.complete(["p", "q"], safety_distance=0.3),
+    )
+    pointing_times = np.linspace(0.0, 2.0, 11)
+    assert rerouted_guess(pointing, pointing_times, geodesic_guess(pointing, pointing_times), 0) is None
 
 
 # --- the point-mass relaxation ------------------------------------------------------------------

@@ -32,8 +32,9 @@ cheaper optimum restarts the search from it, a pass that finds none moves on to 
 Optima that tie an expanded one's cost to 1e-9 are taken for its images under a symmetry of
 the team and are not expanded. A polish follows (same conditions): from the cheapest optimum
 not polished yet, every conflicting pair is flipped on the optimum's own motion
-(:func:`~lieswarm.guess.flipped_guess`, and its point-mass relaxation), and the cheapest new
-classes by guess cost are solved, until :data:`POLISH_PATIENCE` solves in a row bring no
+(:func:`~lieswarm.guess.flipped_guess`) and every agent of those pairs straightened and mirrored
+(:func:`~lieswarm.guess.rerouted_guess`), each move also relaxed (point masses), and the
+cheapest new classes by guess cost are solved, until :data:`POLISH_PATIENCE` solves in a row bring no
 cheaper optimum (at most :data:`POLISH_LIMIT` solves). Its solves come on top of ``count``.
 
 Everything is seeded, so a run gives the same table every time.
@@ -61,6 +62,7 @@ from lieswarm.guess import (
     pair_safety_distances,
     positions_of,
     relaxed_guess,
+    rerouted_guess,
     roundabout_guess,
 )
 from lieswarm.problem import FormationProblem
@@ -111,8 +113,9 @@ EXPLORE_TIME_FLOOR = 1.0
 PATTERN_ORDERS = 4
 
 #: The polish (after the local search): from the cheapest optimum not polished yet, every
-#: conflicting pair is flipped on the optimum itself (:func:`~lieswarm.guess.flipped_guess`) and
-#: the flipped guess is also relaxed (:func:`~lieswarm.guess.relaxed_guess`); the
+#: conflicting pair is flipped on the optimum itself (:func:`~lieswarm.guess.flipped_guess`),
+#: every agent of those pairs straightened and mirrored (:func:`~lieswarm.guess.rerouted_guess`),
+#: and each move's guess is also relaxed (:func:`~lieswarm.guess.relaxed_guess`); the
 #: POLISH_PER_BASE cheapest new classes by guess cost are solved, then the next optimum. It stops
 #: after POLISH_PATIENCE solves in a row without a cheaper optimum, or POLISH_LIMIT in all. On
 #: the optima benchmark (stop 16) one and two classes per optimum both reached 31 / 32 with a
@@ -792,25 +795,29 @@ def explore(
     polish_solves = 0
     # A barrier without a safety distance is flipped at the scale conflicting_pairs assumes for it.
     distances = {pair: distance or 1.0 for pair, distance in pair_safety_distances(problem).items()}
+    conflicting_agents = sorted({index for pair in pairs for index in pair})
 
     def flips(base):
         # Candidates (guess cost, order, class, guess) of new classes: each conflicting pair
-        # flipped on the base optimum, and that flip relaxed, unless the flip is inside the
-        # domain in a class already visited (its relaxation almost always stays there: a sweep
-        # saw it move in 1-6 % of such flips, not worth the relaxations of all the others).
+        # flipped on the base optimum, each agent of those pairs straightened and mirrored, and each
+        # of those moves relaxed, unless the move is inside the domain in a class already
+        # visited (its relaxation almost always stays there: a sweep saw a flip's move in 1-6 %
+        # of such flips, not worth the relaxations of all the others).
+        start = Guess(base.solution.configurations, f"#{base.found}")
+        moves = [flipped_guess(problem, times, start, pair, distances.get(pair, 1.0)) for pair in pairs]
+        moves += [rerouted_guess(problem, times, start, agent, mirror) for agent in conflicting_agents
+                  for mirror in (False, True)]
         candidates = []
-        for pair in pairs:
-            flipped = flipped_guess(problem, times, Guess(base.solution.configurations, f"#{base.found}"),
-                                    pair, distances.get(pair, 1.0))
-            if flipped is None:
+        for move in moves:
+            if move is None:
                 continue
             options = []
-            if inside_domain(problem, flipped.configurations):
-                key = signature_of(problem, flipped.configurations)
+            if inside_domain(problem, move.configurations):
+                key = signature_of(problem, move.configurations)
                 if key in visited:
                     continue
-                options.append((key, flipped))
-            relaxed = relaxed_guess(problem, times, flipped, max_iterations=POLISH_RELAXATION_ITERATIONS)
+                options.append((key, move))
+            relaxed = relaxed_guess(problem, times, move, max_iterations=POLISH_RELAXATION_ITERATIONS)
             if relaxed is not None:
                 options.append((signature_of(problem, relaxed.configurations), relaxed))
             for key, option in options:

@@ -40,6 +40,7 @@ __all__ = [
     "guess_margins",
     "inside_domain",
     "relaxed_guess",
+    "rerouted_guess",
     "roundabout_guess",
     "separate_paths",
 ]
@@ -143,12 +144,14 @@ def drive_path(agent, fractions: np.ndarray) -> np.ndarray | None:
 def geodesic_guess(problem: FormationProblem, times: np.ndarray) -> Guess:
     """Each agent's geodesic; for an agent that drives along one axis and whose geodesic is
     mostly a motion it cannot actuate (a sideways step), :func:`drive_path` instead."""
+    return Guess([_straight_path(agent, times) for agent in problem.agents], "geodesic")
+
+
+def _straight_path(agent, times: np.ndarray) -> np.ndarray:
+    """One agent's path in :func:`geodesic_guess`, ``(M, n, n)``."""
     fractions = (times - times[0]) / (times[-1] - times[0])
-    configurations = []
-    for agent in problem.agents:
-        path = drive_path(agent, fractions)
-        configurations.append(path if path is not None else geodesic_path(agent.group, agent.start, agent.goal, fractions))
-    return Guess(configurations, "geodesic")
+    path = drive_path(agent, fractions)
+    return path if path is not None else geodesic_path(agent.group, agent.start, agent.goal, fractions)
 
 
 def positions_of(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> list[np.ndarray | None]:
@@ -781,6 +784,51 @@ def flipped_guess(problem: FormationProblem, times: np.ndarray, base: Guess, pai
         configurations[index] = lift_positions(
             problem.agents[index].group, base.configurations[index], positions[index] + sign * bump, times)
     return Guess(configurations, f"{base.description}, {problem.pair_label(first, second)} flipped")
+
+
+def rerouted_guess(problem: FormationProblem, times: np.ndarray, base: Guess, agent: int, mirror: bool = False) -> Guess | None:
+    """``base`` with one agent's path straightened, or its detour reflected to the other side.
+
+    With ``q(t)`` the agent's position on its own path in :func:`geodesic_guess` and ``p(t)``
+    its position in ``base``, the new positions are ``q`` (straightened: the agent goes through
+    the others instead of around them) or ``2q − p`` (mirrored: its deviation from ``q``,
+    lateral and in timing, reversed). Either changes the agent's side with every agent its
+    detour passes at once, which no single flip of a pair (:func:`flipped_guess`) does when those
+    agents pass close together: on the 10-agent circle swap the cheapest class known is three
+    pair flips from an optimum whose every single flip returns to it, and the relaxation
+    (:func:`relaxed_guess`) of its straightened agent lands in it. Other agents do not move, and
+    the guess is usually outside the barriers' domain (the caller relaxes it).
+
+    Parameters
+    ----------
+    times
+        ``(M,)`` knots of ``base``.
+    base
+        Configurations ``(M, n, n)`` per agent.
+    agent
+        The agent's index.
+    mirror
+        Reflect the deviation instead of removing it.
+
+    Returns
+    -------
+    Guess or None
+        None when the agent has no Euclidean position (SO(3) pointing agents), or when its path
+        in ``base`` is already its straight one (to 1e-9 of the path's extent).
+    """
+    member = problem.agents[agent]
+    if member.group.position_dimension == 0 or isinstance(member.group, SO3):
+        return None
+    positions = positions_of(problem, base.configurations)[agent]
+    straight = member.group.positions(_straight_path(member, times))
+    deviation = positions - straight
+    extent = max(float(np.ptp(positions, axis=0).max()), float(np.ptp(straight, axis=0).max()), 1.0)
+    if float(np.abs(deviation).max()) <= 1e-9 * extent:
+        return None
+    new_positions = straight - deviation if mirror else straight
+    configurations = list(base.configurations)
+    configurations[agent] = lift_positions(member.group, base.configurations[agent], new_positions, times)
+    return Guess(configurations, f"{base.description}, {member.name} {'mirrored' if mirror else 'straightened'}")
 
 
 #: The relaxation stops when L-BFGS's relative decrease of the surrogate falls below this
