@@ -120,7 +120,9 @@ PATTERN_ORDERS = 4
 #: after POLISH_PATIENCE solves in a row without a cheaper optimum, or POLISH_LIMIT in all. On
 #: the optima benchmark (stop 16) one and two classes per optimum both reached 31 / 32 with a
 #: patience of 8, three reached 30 (random 18's best was the first flip of the third optimum);
-#: the 10-agent circle swap kept improving for 19 solves.
+#: the 10-agent circle swap kept improving for 19 solves. With the agent moves (stop 17) two
+#: classes and a patience of 8 reach 32 / 32; a patience of 16 moved a 12-agent swap's default
+#: from 174.30 to 174.03 (the 32-solve limit bounds both).
 POLISH_PER_BASE = 2
 POLISH_PATIENCE = 8
 POLISH_LIMIT = 32

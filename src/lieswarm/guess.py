@@ -793,10 +793,10 @@ def rerouted_guess(problem: FormationProblem, times: np.ndarray, base: Guess, ag
     its position in ``base``, the new positions are ``q`` (straightened: the agent goes through
     the others instead of around them) or ``2q − p`` (mirrored: its deviation from ``q``,
     lateral and in timing, reversed). Either changes the agent's side with every agent its
-    detour passes at once, which no single flip of a pair (:func:`flipped_guess`) does when those
-    agents pass close together: on the 10-agent circle swap the cheapest class known is three
-    pair flips from an optimum whose every single flip returns to it, and the relaxation
-    (:func:`relaxed_guess`) of its straightened agent lands in it. Other agents do not move, and
+    detour passes at once, where a flip of one pair (:func:`flipped_guess`) may have to pass
+    through dearer classes: on the 10-agent circle swap the cheapest class known is three pair
+    flips of one agent from an optimum whose every single flip returns to it, and the
+    relaxation (:func:`relaxed_guess`) of that agent straightened lands in it. Other agents do not move, and
     the guess is usually outside the barriers' domain (the caller relaxes it).
 
     Parameters
