@@ -96,6 +96,7 @@ def test_default_output_directory_is_results_scenario_name(tmp_path, monkeypatch
         (["--method", "shooting"], "--method: invalid choice"),
         (["--solver", "snopt"], "--solver: invalid choice"),
         (["--tolerance", "2"], "--tolerance: expected a number in (0, 1)"),
+        (["--max-iterations", "0"], "--max-iterations: expected an integer >= 1"),
     ],
 )
 def test_bad_options_exit_2_with_one_line_and_write_nothing(tmp_path, capsys, arguments, fragment):
@@ -106,6 +107,16 @@ def test_bad_options_exit_2_with_one_line_and_write_nothing(tmp_path, capsys, ar
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and fragment in error[0]
     assert not out.exists()
+
+
+def test_max_iterations_reaches_the_solver_and_its_failure_says_how_to_raise_it(tmp_path, capsys):
+    # The example takes tens of IPOPT iterations on 20 intervals: two are not enough.
+    out = tmp_path / "run"
+    arguments = ["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--explore", "0", "--out", str(out), "--quiet"]
+    assert main([*arguments, "--max-iterations", "2"]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "iteration_limit" and "--max-iterations" in summary["message"]
+    assert main([*arguments, "--max-iterations", "500"]) == 0
 
 
 def test_invalid_scenario_exits_2_and_writes_nothing(tmp_path, capsys):

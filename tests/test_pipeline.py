@@ -104,3 +104,30 @@ def test_arguments_of_the_wrong_type_are_named():
         pipeline.solve("examples/three_unicycles.toml")
     with pytest.raises(ValueError, match="warm_start: expected a lieswarm.Solution"):
         direct.solve(_two_crossings_and_a_loner(), intervals=20, warm_start="run/solution.npz")
+
+
+@pytest.mark.parametrize("value", [0, -3, 2.5, True, "100"])
+def test_max_iterations_must_be_a_positive_integer(value):
+    with pytest.raises(ValueError, match=r"max_iterations: expected an integer >= 1, got"):
+        pipeline.solve(_two_crossings_and_a_loner(), method="direct", intervals=20, max_iterations=value)
+
+
+@pytest.mark.parametrize("method", ["direct", "indirect", "prioritized"])
+def test_max_iterations_bounds_every_method_and_its_groups(method):
+    # Each head-on pair takes more than two IPOPT iterations on 20 intervals (the 2K stage and
+    # the prioritized plans too): two must end every method at the iteration limit, in a
+    # team solved group by group as well; without the bound the same solves converge.
+    problem = _two_crossings_and_a_loner()
+    capped = pipeline.solve(problem, method=method, intervals=20, explore=0, max_iterations=2)
+    assert not capped.converged and "iteration limit" in capped.message
+    assert pipeline.solve(problem, method=method, intervals=20, explore=0, max_iterations=1000).converged
+
+
+def test_an_exploration_keeps_the_bound_on_every_coarse_solve():
+    from lieswarm.explore import explore
+
+    problem = _two_crossings_and_a_loner()
+    pair = restricted_problem(problem, [0, 1])
+    bounded = explore(pair, count=4, intervals=20, max_iterations=2)
+    assert bounded.tried >= 2 and bounded.converged == 0 and bounded.best is None
+    assert explore(pair, count=4, intervals=20).converged >= 2

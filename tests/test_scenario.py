@@ -141,6 +141,7 @@ solver = "fatrop"
 priority = ["a3", "a1", "a4", "a2"]
 explore = 0
 tolerance = 1e-8
+max_iterations = 300
 """
 
 SE2_POSES = {
@@ -200,6 +201,7 @@ def test_se2_every_field_lands_where_it_should(tmp_path):
         priority=("a3", "a1", "a4", "a2"),
         explore=0,
         tolerance=1e-8,
+        max_iterations=300,
     )
     assert_round_trip(scenario, tmp_path)
 
@@ -599,6 +601,8 @@ MALFORMED = [
     ("solver-intervals-too-many", se2(("intervals = 200", "intervals = 1000000000")), "solver.intervals", ["<= 100000", "1000000000"], 1),
     ("solver-explore-negative", se2(("intervals = 200", "intervals = 200\nexplore = -1")), "solver.explore", [">= 0"], 1),
     ("solver-tolerance-one", se2(("intervals = 200", "intervals = 200\ntolerance = 1.0")), "solver.tolerance", ["< 1"], 1),
+    ("solver-max-iterations-zero", se2(("intervals = 200", "intervals = 200\nmax_iterations = 0")), "solver.max_iterations",
+     [">= 1", "got 0"], 1),
     ("solver-priority-not-permutation", se2(("intervals = 200", 'intervals = 200\npriority = ["a3", "a2", "a2"]')),
      "solver.priority", ["every agent exactly once", "['a3', 'a2', 'a2']"], 1),
     ("solver-priority-unknown-agent", se2(("intervals = 200", 'intervals = 200\npriority = ["a3", "a2", "a4"]')),

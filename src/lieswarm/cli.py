@@ -66,6 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--solver", choices=["ipopt", "fatrop"], help="NLP solver for the direct method")
     solve.add_argument("--tolerance", type=_positive_float, help="NLP tolerance (default 1e-10)")
     solve.add_argument(
+        "--max-iterations", type=_positive_int(1), metavar="N", help="NLP iterations allowed to each direct solve (default 1000)",
+    )
+    solve.add_argument(
         "--explore", type=_positive_int(0), metavar="N",
         help="solve from N initial guesses and keep the cheapest local optimum (0 turns the default exploration off)",
     )
@@ -188,7 +191,11 @@ def summarize(scenario: Scenario) -> str:
     lines.extend(f"  warning: {text}" for text in _pose_warnings(scenario))
     settings = scenario.solver
     extras = "".join(
-        f", {label} {value}" for label, value in (("tolerance", settings.tolerance), ("explore", settings.explore), ("priority", settings.priority))
+        f", {label} {value}"
+        for label, value in (
+            ("tolerance", settings.tolerance), ("max_iterations", settings.max_iterations), ("explore", settings.explore),
+            ("priority", settings.priority),
+        )
         if value is not None
     )
     lines.append(f"  solver: method {settings.method}, intervals {settings.intervals}, NLP solver {settings.solver}{extras}")
@@ -280,19 +287,20 @@ def _command_solve(arguments) -> int:
     solver = arguments.solver or settings.solver
     tolerance = arguments.tolerance or settings.tolerance
     explore = arguments.explore if arguments.explore is not None else settings.explore
+    max_iterations = arguments.max_iterations or settings.max_iterations
     try:
         pipeline.check_options(
             scenario.problem, method=method, explore=explore, intervals=intervals, solver=solver, tolerance=tolerance,
-            priority=list(settings.priority) if settings.priority else None,
+            priority=list(settings.priority) if settings.priority else None, max_iterations=max_iterations,
         )
     except ValueError as error:
         # e.g. --explore with a scenario whose method is prioritized: name the field where the
         # value came from, the command line or the file's [solver] table.
         text = str(error)
         field, _, reason = text.partition(": ")
-        if field in ("explore", "intervals", "solver", "tolerance", "method", "priority") and reason:
+        if field in ("explore", "intervals", "solver", "tolerance", "method", "priority", "max_iterations") and reason:
             if getattr(arguments, field, None) is not None:
-                text = f"--{field}: {reason}"
+                text = f"--{field.replace('_', '-')}: {reason}"
             else:
                 text = f"{arguments.scenario}: solver.{field}: {reason}"
         sys.stderr.write(f"{text}\n")
@@ -312,6 +320,7 @@ def _command_solve(arguments) -> int:
             priority=list(settings.priority) if settings.priority else None,
             explore=explore,
             callback=progress if progress.enabled else None,
+            max_iterations=max_iterations,
         )
     # The grid asked for; a continuous (indirect) solution's own mesh is reported beside it.
     extra = {"intervals": intervals, "requested_method": method}

@@ -656,6 +656,7 @@ def explore(
     refine_within: float | None = None,
     local_search: bool = True,
     builtin: bool = False,
+    max_iterations: int | None = None,
 ) -> Exploration:
     """Solve from ``count`` guesses on a coarse grid, keep one optimum per winding class, refine.
 
@@ -680,6 +681,10 @@ def explore(
         With more than three conflicting pairs and ``count >= 6``, half of ``count`` seeds and
         the rest is the local search over classes, then the polish runs (beyond ``count``);
         False solves the first ``count`` guesses of the list and nothing else.
+    max_iterations
+        NLP iterations allowed to the plain solve's own guess and to each refinement (default:
+        the direct solver's); the other coarse solves get at most
+        :data:`EXPLORE_MAX_ITERATIONS`, or ``max_iterations`` when that is smaller.
 
     Returns
     -------
@@ -706,6 +711,7 @@ def explore(
     single_start = single_solve_guess(problem, intervals, times, solver, built=plain)
     memo: dict = {}
     pairs = conflicting_pairs(problem, times)
+    full_budget = {} if max_iterations is None else {"max_iterations": max_iterations}
 
     def seeds(limit):
         # With many conflicting pairs the side assignments are too many to enumerate: half of
@@ -739,7 +745,7 @@ def explore(
                 solution = direct.solve_subset(
                     problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance, callback=callback,
                     stage=f"explore K={coarse}", between_knots=intervals == coarse,
-                    **({} if full else {"max_iterations": EXPLORE_MAX_ITERATIONS}),
+                    **(full_budget if full else {"max_iterations": min(EXPLORE_MAX_ITERATIONS, max_iterations or EXPLORE_MAX_ITERATIONS)}),
                 )
         except direct.SolveTimeout:
             timed_out += 1
@@ -918,7 +924,7 @@ def explore(
         if intervals != coarse:
             solution = direct.solve_subset(
                 problem, intervals=intervals, warm_start=optimum.solution, solver=solver, tolerance=tolerance,
-                callback=callback,
+                callback=callback, **full_budget,
             )
             if not solution.converged:
                 # A class that cannot be refined is not the cheapest answer: the next class

@@ -30,15 +30,22 @@ def solve(
     explore: int | None = None,
     callback: ProgressCallback | None = None,
     throw: bool = False,
+    max_iterations: int | None = None,
 ) -> Solution:
     """Solve ``problem`` with ``method`` (``"direct"``, ``"indirect"`` or ``"prioritized"``).
 
     ``indirect`` runs the direct method, refines it with the boundary-value solver and
     certifies the result; ``prioritized`` plans agents one at a time (theory §7), each
     refined and certified. ``priority`` lists agent names in planning order (default: the
-    last agent first). The solution's ``timings["total_s"]`` covers building and solving.
+    last agent first). ``max_iterations`` bounds the NLP iterations of each direct solve (default
+    1000; an exploration's coarse solves keep their own smaller cap, see
+    :func:`lieswarm.explore.explore`). The solution's ``timings["total_s"]`` covers building and
+    solving.
     """
-    check_options(problem, method=method, explore=explore, priority=priority, intervals=intervals, solver=solver, tolerance=tolerance)
+    check_options(
+        problem, method=method, explore=explore, priority=priority, intervals=intervals, solver=solver, tolerance=tolerance,
+        max_iterations=max_iterations,
+    )
     problem.check()
     groups = problem.independent_groups()
     if method != "prioritized" and sum(len(group) > 1 for group in groups) > 1:
@@ -46,7 +53,7 @@ def solve(
         # each explores its own classes (a joint NLP only couples their conditioning).
         return _solve_apart(
             problem, groups, method=method, intervals=intervals, solver=solver, tolerance=tolerance, explore=explore,
-            callback=callback, throw=throw,
+            callback=callback, throw=throw, max_iterations=max_iterations,
         )
     # Import the solver modules before the clock starts: the timings cover building and solving.
     from lieswarm import explore as _explore  # noqa: F401
@@ -56,6 +63,8 @@ def solve(
     options: dict[str, Any] = {"intervals": intervals, "solver": solver, "callback": callback, "throw": throw}
     if tolerance is not None:
         options["tolerance"] = tolerance
+    if max_iterations is not None:
+        options["max_iterations"] = int(max_iterations)
     exploration = None
     count = explore
     refine_within = None
@@ -72,7 +81,7 @@ def solve(
         # side assignments and roundabouts; an explicit count is filled up with further guesses.
         exploration = run_exploration(
             problem, count=count, intervals=intervals, solver=solver, callback=callback, refine_within=refine_within,
-            builtin=explore is None,
+            builtin=explore is None, max_iterations=options.get("max_iterations"),
             **({"tolerance": tolerance} if tolerance is not None else {}),
         )
         if exploration.best is not None:
@@ -205,7 +214,7 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
 
 def check_options(
     problem: FormationProblem, *, method: str = "indirect", explore=None, priority=None, intervals=200,
-    solver="ipopt", tolerance=None, **_,
+    solver="ipopt", tolerance=None, max_iterations=None, **_,
 ) -> None:
     """Raise ``ValueError`` naming the option when one of :func:`solve`'s options is invalid."""
     if not isinstance(problem, FormationProblem):
@@ -216,6 +225,10 @@ def check_options(
     if method not in METHODS:
         raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     check_grid_and_solver(intervals, solver, tolerance)
+    if max_iterations is not None and (
+        isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1
+    ):
+        raise ValueError(f"max_iterations: expected an integer >= 1, got {max_iterations!r}")
     if explore is not None:
         if isinstance(explore, bool) or not isinstance(explore, (int, np.integer)) or explore < 0:
             raise ValueError(f"explore: expected an integer >= 0 (0: no exploration), got {explore!r}")

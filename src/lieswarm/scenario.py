@@ -82,6 +82,7 @@ class _SolverTable(_Table):
     priority: list[str] | None = None
     explore: Annotated[int, Field(ge=0)] | None = None
     tolerance: Annotated[FiniteFloat, Field(gt=0, lt=1)] | None = None
+    max_iterations: Annotated[int, Field(ge=1)] | None = None
 
 
 class _ScenarioFile(_Table):
@@ -121,6 +122,7 @@ class SolverSettings:
     priority: tuple[str, ...] | None = None
     explore: int | None = None
     tolerance: float | None = None
+    max_iterations: int | None = None
 
 
 @dataclass(frozen=True)
@@ -384,6 +386,7 @@ def parse_scenario(
         priority=priority,
         explore=table.solver.explore,
         tolerance=table.solver.tolerance,
+        max_iterations=table.solver.max_iterations,
     )
     return Scenario(
         name=table.name or (Path(source).stem if source else "scenario"),
@@ -506,5 +509,7 @@ def dump_scenario(scenario: Scenario) -> str:
         lines.append(f"explore = {_toml_value(settings.explore)}")
     if settings.tolerance is not None:
         lines.append(f"tolerance = {_toml_value(settings.tolerance)}")
+    if settings.max_iterations is not None:
+        lines.append(f"max_iterations = {_toml_value(settings.max_iterations)}")
     return "\n".join(lines) + "\n"
 

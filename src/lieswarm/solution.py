@@ -53,8 +53,9 @@ _MESSAGES = {
         "coarser solve (warm_start=...)"
     ),
     Status.ITERATION_LIMIT: (
-        "hit the iteration limit before converging: lengthen the horizon if the agents must crowd, "
-        "or in Python raise max_iterations (direct.solve) or warm-start from a coarser solve (fewer intervals)"
+        "hit the iteration limit before converging: raise it (--max-iterations, or max_iterations "
+        "in the [solver] table or in Python), lengthen the horizon if the agents must crowd, or in "
+        "Python warm-start from a coarser solve (fewer intervals)"
     ),
     Status.INFEASIBLE: (
         "the NLP appears locally infeasible: check that each goal is reachable with the actuated "

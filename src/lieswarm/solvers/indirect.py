@@ -556,9 +556,11 @@ def solve(
     guess=None,
     max_nodes: int = 200000,
     direct_stage: Solution | None = None,
+    max_iterations: int = 1000,
 ) -> Solution:
     """Direct solve, indirect refinement and certificate (the module docstring's pipeline).
 
+    ``max_iterations`` bounds each direct solve's NLP iterations (at ``K``, ``2K`` and finer).
     ``warm_start`` (any solution, any grid) starts the direct solve at ``K``. ``direct_stage``
     *is* that solve: a converged direct solution of this very problem on ``K`` intervals (as an
     exploration returns), used as it is.
@@ -586,19 +588,23 @@ def solve(
     else:
         coarse = direct.solve(
             problem, intervals=intervals, solver=solver, tolerance=tolerance, callback=callback,
-            warm_start=warm_start, guess=guess,
+            warm_start=warm_start, guess=guess, max_iterations=max_iterations,
         )
     if not coarse.converged:
         coarse.message = f"the direct stage failed, so the indirect stage was not attempted: {coarse.message}"
         return finish(coarse, throw)
-    fine = direct.solve(problem, intervals=2 * intervals, solver=solver, tolerance=tolerance, warm_start=coarse, callback=callback)
+    fine = direct.solve(
+        problem, intervals=2 * intervals, solver=solver, tolerance=tolerance, warm_start=coarse, callback=callback,
+        max_iterations=max_iterations,
+    )
     if not fine.converged:
         fine.message = f"the direct solve at 2K = {2 * intervals} failed: {fine.message}"
         fine.stages = {"direct": coarse}
         return finish(fine, throw)
     def finer(previous):
         return direct.solve(
-            problem, intervals=2 * previous.intervals, solver=solver, tolerance=tolerance, warm_start=previous, callback=callback
+            problem, intervals=2 * previous.intervals, solver=solver, tolerance=tolerance, warm_start=previous, callback=callback,
+            max_iterations=max_iterations,
         )
 
     return finish(_refine_and_certify(problem, coarse, fine, started, max_nodes=max_nodes, finer=finer), throw)

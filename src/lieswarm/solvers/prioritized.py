@@ -188,6 +188,7 @@ def solve(
     tolerance: float = direct.DEFAULT_TOLERANCE,
     callback: ProgressCallback | None = None,
     throw: bool = False,
+    max_iterations: int = 1000,
 ) -> Solution:
     """The prioritized mode (theory §7), each agent solved directly, refined indirectly, certified.
 
@@ -196,7 +197,8 @@ def solve(
     boundary-value problem sees them at any time. The result is the combined motion with the
     full cost ``J`` of theory §4 (by Simpson's rule on a dense sample of the continuous
     solutions), one certificate per agent in ``stages``, and a combined certificate holding
-    the worst figure of each kind; ``certified`` needs every agent's.
+    the worst figure of each kind; ``certified`` needs every agent's. ``max_iterations`` bounds
+    each direct solve's NLP iterations.
     """
     from lieswarm.solvers import indirect
 
@@ -229,12 +231,13 @@ def solve(
         name = problem.agents[index].name
         coarse = direct.solve_subset(
             sub, free=[position], fixed_configurations=knots(intervals), intervals=intervals, solver=solver,
-            tolerance=tolerance, callback=callback, stage=f"prioritized:{name}",
+            tolerance=tolerance, callback=callback, stage=f"prioritized:{name}", max_iterations=max_iterations,
         )
         if coarse.converged:
             fine = direct.solve_subset(
                 sub, free=[position], fixed_configurations=knots(2 * intervals), intervals=2 * intervals,
                 solver=solver, tolerance=tolerance, warm_start=coarse, callback=callback, stage=f"prioritized:{name}",
+                max_iterations=max_iterations,
             )
         if not coarse.converged or not fine.converged:
             failed = coarse if not coarse.converged else fine
@@ -246,6 +249,7 @@ def solve(
             return direct.solve_subset(
                 sub, free=[position], fixed_configurations=knots(count), intervals=count, solver=solver,
                 tolerance=tolerance, warm_start=previous, callback=callback, stage=f"prioritized:{name}",
+                max_iterations=max_iterations,
             )
 
         agent_solution = indirect._refine_and_certify(
@@ -331,11 +335,13 @@ def solve_direct(
     tolerance: float = direct.DEFAULT_TOLERANCE,
     callback: ProgressCallback | None = None,
     throw: bool = False,
+    max_iterations: int = 1000,
 ) -> Solution:
     """The prioritized plan by the direct method alone (no indirect refinement)."""
     problem.check()
     started = time.perf_counter()
-    plans, order = plan(problem, order=order, intervals=intervals, tolerance=tolerance, callback=callback)
+    plans, order = plan(problem, order=order, intervals=intervals, tolerance=tolerance, callback=callback,
+                        max_iterations=max_iterations)
     if len(plans) < problem.size:
         failed = plans[-1]
         return finish(failed, throw)
