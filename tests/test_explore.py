@@ -98,7 +98,7 @@ def test_cli_explore_writes_alternatives_and_prints_a_table(tmp_path, capsys):
     assert "distinct optima" in printed and "rank" in printed
     summary = json.loads((out / "summary.json").read_text())
     alternatives = json.loads((out / "alternatives.json").read_text())
-    assert summary["exploration"]["guesses"] == 8
+    assert summary["exploration"]["guesses"] == 8 and summary["exploration"]["timed_out"] == 0
     assert len(alternatives) == summary["exploration"]["distinct_optima"] - 1
     assert all(item["cost"] >= summary["cost"] for item in alternatives)
     assert set(summary["windings"]) == {"a-b", "a-c", "b-c"}
@@ -588,3 +588,18 @@ def test_the_single_solves_start_built_on_another_grid_has_its_own_name():
     assert direct.starting_grid(problem, 30, "ipopt") == 30
     assert signature_of(problem, single.configurations) != signature_of(problem, plain.configurations)
     assert single.description != plain.description and single.description.startswith("default: ")
+
+
+def test_solves_given_up_at_their_time_limit_are_counted_and_reported(tmp_path, capsys, monkeypatch):
+    # A limit far below one IPOPT iteration: every coarse solve after the first converged one
+    # (which sets the pace) is given up, except the plain solve's own guess (no limit).
+    from lieswarm import explore as explore_module
+
+    monkeypatch.setattr(explore_module, "EXPLORE_TIME_PACE", 1e-12)
+    monkeypatch.setattr(explore_module, "EXPLORE_TIME_FLOOR", 1e-12)
+    out = tmp_path / "run"
+    assert main(["solve", str(CROSSING), "--method", "direct", "--intervals", "40", "--explore", "8", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    given_up = summary["exploration"]["timed_out"]
+    assert given_up >= 1 and summary["exploration"]["converged"] + given_up <= summary["exploration"]["guesses"]
+    assert f", {given_up} given up at their time limit" in capsys.readouterr().out

@@ -375,6 +375,8 @@ def _command_solve(arguments) -> int:
         print(
             f"  {'' if label is None else f'group {label}: '}explored {exploration.tried} guesses on "
             f"K={exploration.coarse_intervals}: {exploration.converged} converged, {len(exploration.optima)} distinct optima"
+            + (f", {exploration.timed_out} given up at their time limit (which depends on the machine's speed)"
+               if exploration.timed_out else "")
         )
         # The table's header alone says nothing when no guess converged.
         for line in exploration.table().splitlines()[: 1 + 10] if exploration.optima else []:

@@ -37,7 +37,10 @@ not polished yet, every conflicting pair is flipped on the optimum's own motion
 cheapest new classes by guess cost are solved, until :data:`POLISH_PATIENCE` solves in a row bring no
 cheaper optimum (at most :data:`POLISH_LIMIT` solves). Its solves come on top of ``count``.
 
-Everything is seeded, so a run gives the same table every time.
+Everything is seeded, so a run gives the same table every time, with one exception: a coarse
+solve given up at its time limit (:data:`EXPLORE_TIME_PACE`; ``Exploration.timed_out`` counts
+them, and the command line says so) is a failed guess on a loaded machine that a faster one
+might have finished.
 """
 
 from __future__ import annotations

@@ -287,6 +287,7 @@ def write_outputs(
         report = {
             "guesses": exploration.tried,
             "converged": exploration.converged,
+            "timed_out": exploration.timed_out,
             "distinct_optima": len(exploration.optima),
             "coarse_intervals": exploration.coarse_intervals,
             "time_s": exploration.timings.get("total_s"),
