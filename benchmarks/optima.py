@@ -9,7 +9,10 @@ search over classes, and with it on a 30-interval exploration grid), then the co
 
 Usage::
 
-    python benchmarks/optima.py [--intervals 60] [--broad 64] [--fine-grid 30]
+    python benchmarks/optima.py [--intervals 60] [--broad 64] [--fine-grid 30] [--seed 7] [--scenarios 30]
+
+``--seed`` draws another set of random scenarios (the figures in RESULTS.md are for seed 7
+unless they say otherwise).
 """
 
 from __future__ import annotations
@@ -70,8 +73,10 @@ def main() -> None:
     parser.add_argument("--broad", type=int, default=64)
     parser.add_argument("--fine-grid", type=int, default=30)
     parser.add_argument("--scenarios", type=int, default=30)
+    parser.add_argument("--seed", type=int, default=SEED)
+    parser.add_argument("--output", default="optima.json", help="file name in benchmarks/_out/")
     arguments = parser.parse_args()
-    rng = np.random.default_rng(SEED)
+    rng = np.random.default_rng(arguments.seed)
     cases = [(f"random {k + 1}", random_scenario(rng, k + 1)) for k in range(arguments.scenarios)]
     cases += [("circle swap N=6", circle_swap(6)), ("circle swap N=10", circle_swap(10))]
     K = arguments.intervals
@@ -117,6 +122,7 @@ def main() -> None:
               f"single {'ok ' if row['single']['reaches'] else 'miss'} ({single_s:.2f} s)", flush=True)
     summary = {
         "cases": len(rows),
+        "seed": arguments.seed,
         "default_fraction": sum(r["default"]["reaches"] for r in rows) / len(rows),
         "explore8_fraction": sum(r["explore8"]["reaches"] for r in rows) / len(rows),
         "single_fraction": sum(r["single"]["reaches"] for r in rows) / len(rows),
@@ -133,7 +139,7 @@ def main() -> None:
     print(json.dumps(summary, indent=2))
     out = Path(__file__).resolve().parent / "_out"
     out.mkdir(exist_ok=True)
-    (out / "optima.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=2, default=float))
+    (out / arguments.output).write_text(json.dumps({"summary": summary, "rows": rows}, indent=2, default=float))
 
 
 if __name__ == "__main__":
