@@ -131,3 +131,35 @@ def test_an_exploration_keeps_the_bound_on_every_coarse_solve():
     bounded = explore(pair, count=4, intervals=20, max_iterations=2)
     assert bounded.tried >= 2 and bounded.converged == 0 and bounded.best is None
     assert explore(pair, count=4, intervals=20).converged >= 2
+
+
+def test_a_smooth_potential_between_a_unicycle_and_a_pointing_agent_has_no_distance():
+    # Found by a helper's sweep: a user's potential coupling an SE(2) agent with an SO(3) one
+    # crashed the separation report and the windings (positions of 2 and 3 coordinates
+    # subtracted). Such a pair has no distance or winding; the others keep theirs.
+    from dataclasses import dataclass
+
+    from lieswarm import PairPotential
+    from lieswarm.groups import SO3
+
+    @dataclass(frozen=True)
+    class Heading(PairPotential):
+        weight: float = 1e-2
+        parameter_fields = ("weight",)
+
+        def value(self, g_i, g_j, group_i, group_j):
+            return self.weight * (g_i[0, 0] - g_j[0, 0]) ** 2
+
+    agents = [
+        Agent("a", SE2(), np.array([-3.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0])),
+        Agent("b", SE2(), np.array([3.0, 0.2, np.pi]), np.array([-3.0, 0.2, np.pi])),
+        Agent("q", SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, 1.0]))),
+    ]
+    formation = Formation.from_edges(["a", "b", "q"], [("a", "b"), ("a", "q", Heading())], safety_distance=1.0)
+    problem = FormationProblem(agents, 6.0, formation)
+    assert problem.pairs == [(0, 1), (0, 2)] and problem.distance_pairs == [(0, 1)]
+    for method in ("direct", "indirect"):
+        solution = pipeline.solve(problem, method=method, intervals=30)
+        assert solution.converged, solution.message
+        assert set(solution.min_separation) == {"a-b"} and solution.min_separation["a-b"]["distance"] >= 1.0
+        assert set(solution.exploration.optima[0].windings) == {"a-b"}

@@ -150,6 +150,22 @@ class FormationProblem:
         """Distinct interacting pairs ``(i, j)``, ``i < j``."""
         return sorted({(item.first, item.second) for item in self.interactions})
 
+    def has_distance(self, first: int, second: int) -> bool:
+        """Whether agents ``first`` and ``second`` both have positions of one kind and dimension,
+        so that their distance (and winding) means something. A smooth potential of the user's
+        may couple other pairs (an SE(2) agent with an SO(3) pointing one): they have none."""
+        group_i, group_j = self.agents[first].group, self.agents[second].group
+        return bool(
+            group_i.position_dimension
+            and group_i.position_dimension == group_j.position_dimension
+            and group_i.position_kind == group_j.position_kind
+        )
+
+    @property
+    def distance_pairs(self) -> list[tuple[int, int]]:
+        """The :attr:`pairs` that :meth:`has_distance`."""
+        return [pair for pair in self.pairs if self.has_distance(*pair)]
+
     def independent_groups(self) -> list[list[int]]:
         """Agent indices in groups that do not interact with each other, in problem order.
 

@@ -83,9 +83,7 @@ _DEGENERATE_PROJECTION = 0.05
 def _relatives(problem: FormationProblem, configurations: Sequence[np.ndarray]):
     """``("a-b", relative vector (M, 2) or None)`` for every interacting pair with positions;
     None where the projection on the winding plane degenerates somewhere."""
-    for first, second in problem.pairs:
-        if problem.agents[first].group.position_dimension == 0:
-            continue
+    for first, second in problem.distance_pairs:
         label = problem.pair_label(first, second)
         relative = _planar(problem, first, second, configurations)
         group_i, group_j = problem.agents[first].group, problem.agents[second].group

@@ -49,14 +49,15 @@ def separation_report(
     configurations: Sequence[np.ndarray | None],
     pairs: Sequence[tuple[int, int]] | None = None,
 ) -> dict[str, dict[str, float]]:
-    """Smallest distance and its time for every interacting pair, over the given samples."""
+    """Smallest distance and its time for every interacting pair with a distance
+    (:meth:`~lieswarm.problem.FormationProblem.has_distance`), over the given samples."""
     report = {}
     positions = [
         agent.group.positions(path) if agent.group.position_dimension and path is not None else None
         for agent, path in zip(problem.agents, configurations, strict=True)
     ]
     for first, second in problem.pairs if pairs is None else pairs:
-        if positions[first] is None or positions[second] is None:
+        if positions[first] is None or positions[second] is None or not problem.has_distance(first, second):
             continue
         distance = np.linalg.norm(positions[first] - positions[second], axis=1)
         k = int(np.argmin(distance))
