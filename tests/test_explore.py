@@ -560,6 +560,9 @@ def test_the_polish_finds_a_cheaper_class_than_the_planned_local_search(monkeypa
     coarse_best = min(optimum.found for optimum in polished.optima if optimum.guess == polished.best.guess)
     assert polished.tried - coarse_best <= patience
     assert len(polished.polished) == len(set(polished.polished)) >= 2
+    # Its agent moves take part: one of the classes found comes from a mirrored or straightened
+    # agent (here r3 mirrored).
+    assert any(" mirrored" in optimum.guess or " straightened" in optimum.guess for optimum in polished.optima)
 
 
 def test_the_polish_runs_only_where_the_assignments_are_not_enumerated():

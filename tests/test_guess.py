@@ -9,6 +9,7 @@ from helpers import near_miss
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2, SE3
 from lieswarm.guess import (
+    Guess,
     RELAXATION_FLOOR,
     PointMassRelaxation,
     agent_energies,
@@ -277,16 +278,66 @@ def test_a_mirrored_agent_passes_a_whole_group_on_the_other_side():
     np.testing.assert_allclose(back.configurations[0], base.configurations[0], atol=1e-12)
 
 
-def test_a_straightened_agent_is_on_its_geodesic_and_parked_agents_are_not_moved():
+def _headings_follow_the_tangent(path: np.ndarray, times: np.ndarray) -> None:
+    rotations = path[:, :2, :2]
+    np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(2), rotations.shape), atol=1e-12)
+    velocity = np.gradient(path[:, :2, 2], times, axis=0)[1:-1]
+    heading = rotations[1:-1, :, 0]  # the body's forward axis
+    # The base's headings are tangent to its path, and lifting keeps that offset (zero).
+    np.testing.assert_allclose(heading, velocity / np.linalg.norm(velocity, axis=1, keepdims=True), atol=1e-9)
+
+
+def test_a_straightened_agent_is_on_its_straight_path_and_parked_agents_are_not_moved():
     problem, times, base = _past_a_parked_pair()
     straightened = rerouted_guess(problem, times, base, 0)
     straight = geodesic_guess(problem, times).configurations[0]
     np.testing.assert_allclose(positions_of(problem, straightened.configurations)[0], straight[:, :2, 2], atol=1e-12)
+    _headings_follow_the_tangent(straightened.configurations[0], times)
+    _headings_follow_the_tangent(rerouted_guess(problem, times, base, 0, mirror=True).configurations[0], times)
     # It drives through b and c: outside the domain, for the caller to relax.
     assert guess_margins(problem, straightened.configurations)[:, 1:-1].min() < 0
-    # b is already on its (constant) straight path: neither move applies.
-    assert rerouted_guess(problem, times, base, 1) is None
-    assert rerouted_guess(problem, times, base, 1, mirror=True) is None
+    # b and c are parked (start = goal): neither move applies, even once c has moved aside.
+    aside = Guess(list(base.configurations), "aside")
+    shifted = aside.configurations[2][:, :2, 2] + np.outer(np.sin(np.pi * times / 4.0) ** 2, [1.0, 0.0])
+    aside.configurations[2] = lift_positions(SE2(), aside.configurations[2], shifted, times)
+    for guess, agent in ((base, 1), (aside, 2)):
+        assert rerouted_guess(problem, times, guess, agent) is None
+        assert rerouted_guess(problem, times, guess, agent, mirror=True) is None
+
+
+def test_a_sideways_step_is_straightened_onto_its_turn_drive_turn_path():
+    # A unicycle whose goal is beside it: its straight path is geodesic_guess's (turn, drive,
+    # turn), not the group geodesic, which slides sideways.
+    agents = [
+        Agent("a", SE2(), np.array([0.0, 0.0, 0.0]), np.array([0.0, 3.0, 0.0])),
+        Agent("b", SE2(), np.array([-2.0, 1.5, 0.0]), np.array([2.0, 1.5, 0.0])),
+    ]
+    problem = FormationProblem(agents, 4.0, Formation.complete(["a", "b"], safety_distance=0.5))
+    times = np.linspace(0.0, 4.0, 41)
+    straight = geodesic_guess(problem, times)
+    detoured = Guess(list(straight.configurations), "detour")
+    moved = straight.configurations[0][:, :2, 2] + np.outer(np.sin(np.pi * times / 4.0) ** 2, [1.5, 0.0])
+    detoured.configurations[0] = lift_positions(SE2(), straight.configurations[0], moved, times)
+    straightened = rerouted_guess(problem, times, detoured, 0)
+    np.testing.assert_allclose(straightened.configurations[0][:, :2, 2], straight.configurations[0][:, :2, 2], atol=1e-12)
+    mirrored = rerouted_guess(problem, times, detoured, 0, mirror=True)
+    np.testing.assert_allclose(mirrored.configurations[0][:, :2, 2],
+                               2 * straight.configurations[0][:, :2, 2] - moved, atol=1e-12)
+
+
+def test_a_mirrored_body_stays_on_se3():
+    problem = _head_on_bodies(0.3)
+    times = np.linspace(0.0, problem.horizon, 31)
+    base = detour_guess(problem, times, pair_sides={(0, 1): 1})
+    straight = geodesic_guess(problem, times).configurations[0][:, :3, 3]
+    mirrored = rerouted_guess(problem, times, base, 0, mirror=True)
+    path = mirrored.configurations[0]
+    np.testing.assert_allclose(path[:, :3, 3], 2 * straight - base.configurations[0][:, :3, 3], atol=1e-12)
+    rotations = path[:, :3, :3]
+    np.testing.assert_allclose(rotations.swapaxes(1, 2) @ rotations, np.broadcast_to(np.eye(3), rotations.shape), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(rotations), 1.0, atol=1e-12)
+    np.testing.assert_array_equal(path[[0, -1]], base.configurations[0][[0, -1]])
+    np.testing.assert_array_equal(mirrored.configurations[1], base.configurations[1])
     from lieswarm.groups import SO3
 
     pointing = FormationProblem(

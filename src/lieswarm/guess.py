@@ -500,8 +500,8 @@ def lift_positions(group: MatrixLieGroup, path: np.ndarray, new_positions: np.nd
     """Configurations near ``path`` whose positions are ``new_positions``.
 
     SE(2)/SE(3): translations move and the attitude turns with the path tangent. SO(3): the
-    minimal rotation carries each pointing direction to its new place. Affine custom groups:
-    translations move. Other groups keep ``path``.
+    minimal rotation carries each pointing direction to its new place. Affine custom groups
+    without a position map of their own: translations move. Other groups keep ``path``.
     """
     old_positions = group.positions(path)
     lifted = path.copy()
@@ -509,7 +509,7 @@ def lift_positions(group: MatrixLieGroup, path: np.ndarray, new_positions: np.nd
         for k in range(len(path)):
             lifted[k] = _rotation_between(old_positions[k], new_positions[k]) @ path[k]
         return lifted
-    if group.position_dimension == 0 or not np.allclose(group.basis[:, -1, :], 0.0):
+    if not group.positions_are_translations:
         return lifted
     old_velocity = _velocities(old_positions, times)
     new_velocity = _velocities(new_positions, times)
@@ -754,13 +754,14 @@ def flipped_guess(problem: FormationProblem, times: np.ndarray, base: Guess, pai
     Returns
     -------
     Guess or None
-        None when either agent has no Euclidean position (SO(3) pointing agents), the grid has
-        fewer than three knots, or the pair does not move relative to each other at its closest
+        None when either agent's positions are not translations a guess can move (SO(3)
+        pointing agents, custom groups with a position map of their own), the grid has fewer
+        than three knots, or the pair does not move relative to each other at its closest
         approach (there is no side to pass on).
     """
     first, second = pair
     groups = [problem.agents[first].group, problem.agents[second].group]
-    if len(times) < 3 or any(group.position_dimension == 0 or isinstance(group, SO3) for group in groups):
+    if len(times) < 3 or not all(group.positions_are_translations for group in groups):
         return None
     positions = positions_of(problem, base.configurations)
     plane = winding_plane(groups[0], groups[1], positions[first], positions[second])  # (2, dim)
@@ -813,17 +814,20 @@ def rerouted_guess(problem: FormationProblem, times: np.ndarray, base: Guess, ag
     Returns
     -------
     Guess or None
-        None when the agent has no Euclidean position (SO(3) pointing agents), or when its path
-        in ``base`` is already its straight one (to 1e-9 of the path's extent).
+        None when the agent's positions are not translations that a guess can move (SO(3)
+        pointing agents, custom groups with their own position map), when it starts and ends
+        at one place (its straight path stands still: the mirror would send it out and back in
+        reverse, and a sweep saw the straightened one only take a better flip's place), or when
+        its path in ``base`` is already its straight one (to 1e-9 of the path's extent).
     """
     member = problem.agents[agent]
-    if member.group.position_dimension == 0 or isinstance(member.group, SO3):
+    if not member.group.positions_are_translations:
         return None
     positions = positions_of(problem, base.configurations)[agent]
     straight = member.group.positions(_straight_path(member, times))
     deviation = positions - straight
     extent = max(float(np.ptp(positions, axis=0).max()), float(np.ptp(straight, axis=0).max()), 1.0)
-    if float(np.abs(deviation).max()) <= 1e-9 * extent:
+    if float(np.linalg.norm(straight[-1] - straight[0])) <= 1e-9 * extent or float(np.abs(deviation).max()) <= 1e-9 * extent:
         return None
     new_positions = straight - deviation if mirror else straight
     configurations = list(base.configurations)

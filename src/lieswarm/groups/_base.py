@@ -38,6 +38,12 @@ class MatrixLieGroup(abc.ABC):
     #: pointing vector, SO(3)); a barrier only compares positions of one kind.
     position_kind: str = "point"
 
+    @property
+    def positions_are_translations(self) -> bool:
+        """Whether :meth:`position` is the translation column of an affine group's matrices (a
+        guess may then move an agent by writing new positions there)."""
+        return False
+
     # --- what each group supplies --------------------------------------------------------
     @property
     @abc.abstractmethod
@@ -194,6 +200,10 @@ class MatrixLieGroup(abc.ABC):
 
 class HomogeneousGroup(MatrixLieGroup):
     """Groups of homogeneous matrices ``[[R, t], [0, 1]]`` (SE(2), SE(3))."""
+
+    @property
+    def positions_are_translations(self) -> bool:
+        return True
 
     def positions(self, configurations: np.ndarray) -> np.ndarray:
         size = self.matrix_size

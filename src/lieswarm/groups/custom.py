@@ -76,6 +76,11 @@ class CustomGroup(MatrixLieGroup):
         return self._basis
 
     @property
+    def positions_are_translations(self) -> bool:
+        # Affine and without a position map of its own (one given may be any function of g).
+        return self._position is None and self.position_dimension > 0
+
+    @property
     def basis_names(self) -> tuple[str, ...]:
         return self._names or tuple(f"E{a + 1}" for a in range(self._basis.shape[0]))
 
