@@ -92,3 +92,14 @@ def test_custom_group_gets_translation_position_when_affine():
     g = SE2().from_pose(np.array([1.0, 2.0, 0.3]))
     np.testing.assert_allclose(se2_by_matrices.position(g), [1.0, 2.0])
     np.testing.assert_allclose(se2_by_matrices.exp(np.array([0.3, 1.0, -0.5])), SE2().exp(np.array([0.3, 1.0, -0.5])), atol=1e-12)
+
+
+def test_guesses_move_positions_only_where_they_are_translations():
+    # lieswarm.guess writes moved positions into the translation column: only where that column
+    # is the position (not SO(3)'s pointing direction, nor a custom group's own position map).
+    lever = CustomGroup(SE2().basis, name="lever", position=lambda g: g[:2, 2] + 0.5 * g[:2, 0], position_dimension=2)
+    rotations = CustomGroup(SO3().basis, name="rotations")
+    assert SE2().positions_are_translations and SE3().positions_are_translations
+    assert CustomGroup(SE2().basis, name="se2-matrices").positions_are_translations
+    assert not SO3().positions_are_translations and not lever.positions_are_translations
+    assert not rotations.positions_are_translations
