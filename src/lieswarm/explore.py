@@ -48,7 +48,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -715,6 +715,7 @@ def explore(
     memo: dict = {}
     pairs = conflicting_pairs(problem, times)
     full_budget = {} if max_iterations is None else {"max_iterations": max_iterations}
+    coarse_cap = min(EXPLORE_MAX_ITERATIONS, max_iterations or EXPLORE_MAX_ITERATIONS)
 
     def seeds(limit):
         # With many conflicting pairs the side assignments are too many to enumerate: half of
@@ -748,7 +749,7 @@ def explore(
                 solution = direct.solve_subset(
                     problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance, callback=callback,
                     stage=f"explore K={coarse}", between_knots=intervals == coarse,
-                    **(full_budget if full else {"max_iterations": min(EXPLORE_MAX_ITERATIONS, max_iterations or EXPLORE_MAX_ITERATIONS)}),
+                    **(full_budget if full else {"max_iterations": coarse_cap}),
                 )
         except direct.SolveTimeout:
             timed_out += 1
@@ -810,10 +811,10 @@ def explore(
 
     def flips(base):
         # Candidates (guess cost, order, class, guess) of new classes: each conflicting pair
-        # flipped on the base optimum, each agent of those pairs straightened and mirrored, and each
-        # of those moves relaxed, unless the move is inside the domain in a class already
-        # visited (its relaxation almost always stays there: a sweep saw a flip's move in 1-6 %
-        # of such flips, not worth the relaxations of all the others).
+        # flipped on the base optimum, each agent of those pairs straightened and mirrored,
+        # and each of those moves relaxed, unless the move is inside the domain in a class
+        # already visited (its relaxation almost always stays there: a sweep saw a flip's
+        # relaxation leave it in 1-6 % of such flips, not worth the relaxations of the others).
         start = Guess(base.solution.configurations, f"#{base.found}")
         moves = [flipped_guess(problem, times, start, pair, distances.get(pair, 1.0)) for pair in pairs]
         moves += [rerouted_guess(problem, times, start, agent, mirror) for agent in conflicting_agents

@@ -797,8 +797,8 @@ def rerouted_guess(problem: FormationProblem, times: np.ndarray, base: Guess, ag
     detour passes at once, where a flip of one pair (:func:`flipped_guess`) may have to pass
     through dearer classes: on the 10-agent circle swap the cheapest class known is three pair
     flips of one agent from an optimum whose every single flip returns to it, and the
-    relaxation (:func:`relaxed_guess`) of that agent straightened lands in it. Other agents do not move, and
-    the guess is usually outside the barriers' domain (the caller relaxes it).
+    relaxation (:func:`relaxed_guess`) of that agent straightened lands in it. Other agents do
+    not move, and the guess is usually outside the barriers' domain (the caller relaxes it).
 
     Parameters
     ----------
