@@ -20,9 +20,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from scenarios import repeat_timed, three_unicycles  # noqa: E402
-
-from lieswarm import pipeline  # noqa: E402
+from lieswarm import pipeline
+from scenarios import repeat_timed, three_unicycles
 
 
 def timed(problem, repeats, cold, **options):
@@ -50,8 +49,11 @@ def main() -> None:
                 "guesses": default.exploration.tried if default.exploration else 0,
             }
             item = record[label]
-            print(f"{label:>15}: default {item['default_median_s']:.3f} s (J={default.cost:.10g}), "
-                  f"single {item['single_median_s']:.3f} s (J={single.cost:.10g}), ratio {item['ratio']:.2f}", flush=True)
+            print(
+                f"{label:>15}: default {item['default_median_s']:.3f} s (J={default.cost:.10g}), "
+                f"single {item['single_median_s']:.3f} s (J={single.cost:.10g}), ratio {item['ratio']:.2f}",
+                flush=True,
+            )
     out = Path(__file__).resolve().parent / "_out"
     out.mkdir(exist_ok=True)
     (out / "default_price.json").write_text(json.dumps(record, indent=2, default=float))

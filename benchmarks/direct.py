@@ -26,11 +26,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from opti_baseline import solve_opti  # noqa: E402
-from scenarios import circle_swap, repeat_timed, three_unicycles  # noqa: E402
-
-from lieswarm.solvers import direct  # noqa: E402
-from lieswarm.solvers._common import poses_of  # noqa: E402
+from lieswarm.solvers import direct
+from lieswarm.solvers.common import poses_of
+from opti_baseline import solve_opti
+from scenarios import circle_swap, repeat_timed, three_unicycles
 
 
 def measure_lieswarm(problem, intervals, repeats, **options):
@@ -44,8 +43,14 @@ def measure_baseline(problem, intervals, guess, repeats, max_wall):
     results = []
     for _ in range(repeats):
         results.append(
-            solve_opti(problem, intervals, poses, controls, goal_headings=list(poses[:, -1, 2]),
-                       ipopt_options={"max_wall_time": max_wall})
+            solve_opti(
+                problem,
+                intervals,
+                poses,
+                controls,
+                goal_headings=list(poses[:, -1, 2]),
+                ipopt_options={"max_wall_time": max_wall},
+            )
         )
     return results
 
@@ -74,7 +79,9 @@ def run_case(name, problem, intervals, repeats, baseline_repeats, max_wall, same
             "iterations": ours.iterations,
             "min_separation": ours.smallest_separation,
         },
-        "lieswarm_same_guess": None if not same_guess else {
+        "lieswarm_same_guess": None
+        if not same_guess
+        else {
             "median_s": statistics.median(same_times),
             "cost": same_start.cost,
             "status": same_start.status.value,
@@ -89,8 +96,9 @@ def run_case(name, problem, intervals, repeats, baseline_repeats, max_wall, same
             "iterations": baseline[0]["iterations"],
         },
         "ratio_baseline_over_lieswarm": ratio,
-        "same_guess_relative_cost_difference": (abs(same_start.cost - baseline[0]["cost"]) / abs(baseline[0]["cost"])
-                                                if same_guess else None),
+        "same_guess_relative_cost_difference": (
+            abs(same_start.cost - baseline[0]["cost"]) / abs(baseline[0]["cost"]) if same_guess else None
+        ),
         "lieswarm_cost_minus_baseline": ours.cost - baseline[0]["cost"],
     }
     print(
@@ -108,19 +116,35 @@ def main() -> None:
     parser.add_argument("--cases", nargs="*", default=["three", "10"], help="'three' and/or circle-swap sizes")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--max-wall", type=float, default=900.0, help="baseline IPOPT wall-time cap (s)")
-    parser.add_argument("--no-same-guess", action="store_true",
-                        help="skip lieswarm's like-for-like solve from the baseline's guess (slow at N = 50)")
+    parser.add_argument(
+        "--no-same-guess",
+        action="store_true",
+        help="skip lieswarm's like-for-like solve from the baseline's guess (slow at N = 50)",
+    )
     arguments = parser.parse_args()
     records = []
     for case in arguments.cases:
         if case == "three":
-            records.append(run_case("three unicycles", three_unicycles(), 200, arguments.repeats, arguments.repeats, arguments.max_wall))
+            records.append(
+                run_case(
+                    "three unicycles", three_unicycles(), 200, arguments.repeats, arguments.repeats, arguments.max_wall
+                )
+            )
         else:
             count = int(case)
             # Large teams: three repeats of lieswarm (a solve of 5-25 s), one of the baseline (minutes).
             repeats = arguments.repeats if count <= 10 else min(arguments.repeats, 3)
-            records.append(run_case(f"circle swap N={count}", circle_swap(count), 100, repeats, 1 if count > 10 else repeats,
-                                    arguments.max_wall, same_guess=not arguments.no_same_guess))
+            records.append(
+                run_case(
+                    f"circle swap N={count}",
+                    circle_swap(count),
+                    100,
+                    repeats,
+                    1 if count > 10 else repeats,
+                    arguments.max_wall,
+                    same_guess=not arguments.no_same_guess,
+                )
+            )
     out = Path(__file__).resolve().parent / "_out"
     out.mkdir(exist_ok=True)
     machine = {"python": platform.python_version(), "machine": platform.machine(), "processor": platform.processor()}

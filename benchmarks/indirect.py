@@ -27,10 +27,9 @@ import scipy.integrate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from scenarios import circle_swap, repeat_timed, three_unicycles  # noqa: E402
-
-from lieswarm.conditions import EulerPoincare  # noqa: E402
-from lieswarm.solvers import indirect  # noqa: E402
+from lieswarm.solvers import indirect
+from lieswarm.solvers.euler_poincare import EulerPoincare
+from scenarios import circle_swap, repeat_timed, three_unicycles
 
 
 def pipeline_times(problem, intervals, repeats, cold):
@@ -40,8 +39,9 @@ def pipeline_times(problem, intervals, repeats, cold):
 def plain_bvp(problem, warm):
     """The baseline: solve_bvp with its default finite differences and its own mesh refinement."""
     conditions = EulerPoincare(problem)
-    y0 = conditions.stack(warm.configurations, indirect._initial_costates(warm),
-                          indirect._running_cost(problem, conditions, warm, None))
+    y0 = conditions.stack(
+        warm.configurations, indirect._initial_costates(warm), indirect._running_cost(problem, conditions, warm, None)
+    )
 
     def fun(t, y):
         return conditions.evaluate(y)[0]
@@ -50,8 +50,9 @@ def plain_bvp(problem, warm):
         return conditions.boundary(ya, yb, problem)[0]
 
     started = time.perf_counter()
-    result = scipy.integrate.solve_bvp(fun, bc, warm.times, y0, tol=indirect.BVP_TOLERANCE, max_nodes=200000,
-                                       bc_tol=indirect.BC_TOLERANCE)
+    result = scipy.integrate.solve_bvp(
+        fun, bc, warm.times, y0, tol=indirect.BVP_TOLERANCE, max_nodes=200000, bc_tol=indirect.BC_TOLERANCE
+    )
     return time.perf_counter() - started, result
 
 
@@ -81,8 +82,11 @@ def main() -> None:
         "times_cold_s": cold,
         "certificate": solution.certificate.to_dict() if solution.certificate else None,
     }
-    print(f"example, indirect: certified={solution.certified}, J={solution.cost:.12g}, "
-          f"median {statistics.median(cold):.3f} s (cold cache), {statistics.median(warm):.3f} s (warm)", flush=True)
+    print(
+        f"example, indirect: certified={solution.certified}, J={solution.cost:.12g}, "
+        f"median {statistics.median(cold):.3f} s (cold cache), {statistics.median(warm):.3f} s (warm)",
+        flush=True,
+    )
 
     swap = circle_swap(10)
     started = time.perf_counter()
@@ -111,19 +115,22 @@ def main() -> None:
             "jacobians_alone_ratio": jacobian_ratio,
             "exact_status": int(exact_result.status),
             "finite_status": int(finite_result.status),
-            "exact_nodes": int(len(exact_result.x)),
-            "finite_nodes": int(len(finite_result.x)),
+            "exact_nodes": len(exact_result.x),
+            "finite_nodes": len(finite_result.x),
             "exact_rounds": int(exact_result.niter),
             "finite_rounds": int(finite_result.niter),
             "cost_difference": float(abs(exact_result.y[-1, -1] - finite_result.y[-1, -1])),
             "jacobians_alone_cost_difference": float(abs(exact_result.y[-1, -1] - same_mesh_result.y[-1, -1])),
         }
-        print(f"BVP stage ({label}, n = {exact_result.y.shape[0]}): lieswarm {statistics.median(exact):.3f} s "
-              f"({len(exact_result.x)} nodes, {exact_result.niter} rounds), plain solve_bvp with finite differences "
-              f"{statistics.median(finite):.3f} s ({len(finite_result.x)} nodes, {finite_result.niter} rounds): "
-              f"ratio {ratio:.1f}x; Jacobians alone (lieswarm's stage with finite differences "
-              f"{statistics.median(same_mesh):.3f} s): {jacobian_ratio:.1f}x "
-              f"(status {exact_result.status}/{finite_result.status}/{same_mesh_result.status})", flush=True)
+        print(
+            f"BVP stage ({label}, n = {exact_result.y.shape[0]}): lieswarm {statistics.median(exact):.3f} s "
+            f"({len(exact_result.x)} nodes, {exact_result.niter} rounds), plain solve_bvp with finite differences "
+            f"{statistics.median(finite):.3f} s ({len(finite_result.x)} nodes, {finite_result.niter} rounds): "
+            f"ratio {ratio:.1f}x; Jacobians alone (lieswarm's stage with finite differences "
+            f"{statistics.median(same_mesh):.3f} s): {jacobian_ratio:.1f}x "
+            f"(status {exact_result.status}/{finite_result.status}/{same_mesh_result.status})",
+            flush=True,
+        )
     record["circle_swap_10"] = {
         "certified": swap_solution.certified,
         "status": swap_solution.status.value,
@@ -131,8 +138,10 @@ def main() -> None:
         "time_s": elapsed,
         "certificate": swap_solution.certificate.to_dict() if swap_solution.certificate else None,
     }
-    print(f"circle swap N=10, indirect: certified={swap_solution.certified}, J={swap_solution.cost:.10g}, {elapsed:.2f} s",
-          flush=True)
+    print(
+        f"circle swap N=10, indirect: certified={swap_solution.certified}, J={swap_solution.cost:.10g}, {elapsed:.2f} s",
+        flush=True,
+    )
 
     out = Path(__file__).resolve().parent / "_out"
     out.mkdir(exist_ok=True)

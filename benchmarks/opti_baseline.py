@@ -47,7 +47,7 @@ from collections.abc import Sequence
 import casadi
 import numpy as np
 
-from lieswarm.potentials import CollisionBarrier
+from lieswarm.model.potentials import CollisionBarrier
 
 __all__ = ["DEFAULT_IPOPT_OPTIONS", "solve_opti"]
 
@@ -258,7 +258,7 @@ def _agreement_check(intervals: int = 40) -> None:
 
     from lieswarm import load_scenario
     from lieswarm.solvers import direct
-    from lieswarm.solvers._common import poses_of
+    from lieswarm.solvers.common import poses_of
 
     path = Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml"
     problem = load_scenario(path).problem

@@ -28,11 +28,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from scenarios import circle_swap  # noqa: E402
-
-from lieswarm import Agent, Formation, FormationProblem, pipeline  # noqa: E402
-from lieswarm.explore import explore  # noqa: E402
-from lieswarm.groups import SE2  # noqa: E402
+from lieswarm import Agent, Formation, FormationProblem, pipeline
+from lieswarm.explore.core import explore
+from lieswarm.groups import SE2
+from scenarios import circle_swap
 
 SEED = 7
 TOLERANCE = 1e-6
@@ -49,14 +48,24 @@ def random_scenario(rng: np.random.Generator, number: int) -> FormationProblem:
             start = radius * np.array([np.cos(angle), np.sin(angle)]) + rng.normal(scale=0.3, size=2)
             goal = -radius * np.array([np.cos(angle), np.sin(angle)]) + rng.normal(scale=0.6, size=2)
             heading = np.arctan2(*(goal - start)[::-1]) + rng.normal(scale=0.3)
-            agents.append(Agent(f"r{number}_{index}", SE2(), np.array([*start, heading]),
-                                np.array([*goal, heading + rng.normal(scale=0.3)]), sigma=float(rng.uniform(0.5, 3.0))))
-        problem = FormationProblem(agents, float(rng.uniform(6.0, 12.0)),
-                                   Formation.complete([a.name for a in agents], safety_distance=1.0))
+            agents.append(
+                Agent(
+                    f"r{number}_{index}",
+                    SE2(),
+                    np.array([*start, heading]),
+                    np.array([*goal, heading + rng.normal(scale=0.3)]),
+                    sigma=float(rng.uniform(0.5, 3.0)),
+                )
+            )
+        problem = FormationProblem(
+            agents, float(rng.uniform(6.0, 12.0)), Formation.complete([a.name for a in agents], safety_distance=1.0)
+        )
         if not problem.validate():
             starts = np.array([a.start_pose[:2] for a in agents])
             goals = np.array([a.goal_pose[:2] for a in agents])
-            gaps = [np.linalg.norm(p[i] - p[j]) for p in (starts, goals) for i in range(count) for j in range(i + 1, count)]
+            gaps = [
+                np.linalg.norm(p[i] - p[j]) for p in (starts, goals) for i in range(count) for j in range(i + 1, count)
+            ]
             if min(gaps) > 1.5:
                 return problem
 
@@ -92,8 +101,9 @@ def main() -> None:
         # And the first on a finer exploration grid (30 intervals, half of K = 60, against the
         # 12-24 of the rule): the coarse grid shapes which optimum a guess falls into, and on it
         # the circle swaps reach optima 2 % (N = 6) and 0.2 % (N = 10) below the other two's.
-        fine, fine_s = timed(lambda: explore(problem, count=arguments.broad, intervals=K,
-                                             coarse_intervals=min(K, arguments.fine_grid)))
+        fine, fine_s = timed(
+            lambda: explore(problem, count=arguments.broad, intervals=K, coarse_intervals=min(K, arguments.fine_grid))
+        )
         searches = (broad, diverse, fine)
         costs = [search.best.cost for search in searches if search.best is not None]
         best = min(costs) if costs else float("nan")
@@ -105,9 +115,13 @@ def main() -> None:
             return bool(solution.converged and solution.cost <= best * (1 + TOLERANCE))
 
         row = {
-            "case": name, "agents": problem.size, "best": best,
+            "case": name,
+            "agents": problem.size,
+            "best": best,
             "distinct_optima": len({optimum.classes for search in searches for optimum in search.optima}),
-            "broad_s": broad_s, "diverse_s": diverse_s, "fine_s": fine_s,
+            "broad_s": broad_s,
+            "diverse_s": diverse_s,
+            "fine_s": fine_s,
             "broad_best": broad.best.cost if broad.best else None,
             "diverse_best": diverse.best.cost if diverse.best else None,
             "fine_best": fine.best.cost if fine.best else None,
@@ -116,10 +130,13 @@ def main() -> None:
             "single": {"cost": single.cost, "reaches": reaches(single), "time_s": single_s},
         }
         rows.append(row)
-        print(f"{name:>18} N={problem.size} optima={row['distinct_optima']:3d} best={best:.8g}  "
-              f"default {'ok ' if row['default']['reaches'] else 'MISS'} ({default_s:.2f} s)  "
-              f"explore8 {'ok ' if row['explore8']['reaches'] else 'MISS'} ({eight_s:.2f} s)  "
-              f"single {'ok ' if row['single']['reaches'] else 'miss'} ({single_s:.2f} s)", flush=True)
+        print(
+            f"{name:>18} N={problem.size} optima={row['distinct_optima']:3d} best={best:.8g}  "
+            f"default {'ok ' if row['default']['reaches'] else 'MISS'} ({default_s:.2f} s)  "
+            f"explore8 {'ok ' if row['explore8']['reaches'] else 'MISS'} ({eight_s:.2f} s)  "
+            f"single {'ok ' if row['single']['reaches'] else 'miss'} ({single_s:.2f} s)",
+            flush=True,
+        )
     summary = {
         "cases": len(rows),
         "seed": arguments.seed,

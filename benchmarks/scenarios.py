@@ -9,10 +9,12 @@ import numpy as np
 
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2
-from lieswarm.scenario import load_scenario
+from lieswarm.io.scenario import load_scenario
 
 
-def circle_swap(count: int, horizon: float = 10.0, safety_distance: float = 1.0, sigma: float = 1.0) -> FormationProblem:
+def circle_swap(
+    count: int, horizon: float = 10.0, safety_distance: float = 1.0, sigma: float = 1.0
+) -> FormationProblem:
     """``count`` unicycles equally spaced on a circle of radius max(3, 0.6 count), facing the
     centre, each going to the antipodal point with the same heading (issue 3's benchmark)."""
     radius = max(3.0, 0.6 * count)

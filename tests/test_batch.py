@@ -9,16 +9,22 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "solvers"))
 
-from scenarios import free_unicycle, three_unicycles  # noqa: E402
-
-from lieswarm.batch import solve_many  # noqa: E402
-from lieswarm.solvers import direct  # noqa: E402
+from lieswarm.parallel import solve_many
+from lieswarm.solvers import direct
+from scenarios import free_unicycle, three_unicycles
 
 
 def test_solve_many_matches_solving_one_at_a_time():
     problems = [three_unicycles(), free_unicycle([2.0, 1.0, 0.0], 2.0), three_unicycles().with_horizon(12.0)]
     seen = []
-    results = solve_many(problems, workers=2, method="direct", intervals=30, explore=0, progress=lambda done, total: seen.append((done, total)))
+    results = solve_many(
+        problems,
+        workers=2,
+        method="direct",
+        intervals=30,
+        explore=0,
+        progress=lambda done, total: seen.append((done, total)),
+    )
     assert [result.agent_names for result in results] == [problem.names for problem in problems]
     for problem, result in zip(problems, results, strict=True):
         assert result.converged
@@ -50,7 +56,14 @@ def test_solve_many_keeps_the_status_of_a_solve_that_raised_with_throw():
     from lieswarm.solution import Status
 
     stuck = free_unicycle([0.0, 1.0, 0.0], 1.0)
-    stuck = type(stuck)([type(stuck.agents[0])("solo", stuck.agents[0].group, stuck.agents[0].start, stuck.agents[0].goal, actuated=(1,))], 1.0)
+    stuck = type(stuck)(
+        [
+            type(stuck.agents[0])(
+                "solo", stuck.agents[0].group, stuck.agents[0].start, stuck.agents[0].goal, actuated=(1,)
+            )
+        ],
+        1.0,
+    )
     [result] = solve_many([stuck], workers=1, method="direct", intervals=20, explore=0, throw=True)
     assert not result.converged and result.status not in (Status.WORKER_ERROR, Status.NUMERICAL_ERROR)
 
@@ -60,8 +73,14 @@ def test_solve_many_shows_a_progress_bar_when_asked(capsys):
 
     # A threaded in-process cluster is enough here: the bar is drawn by the caller's process.
     with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as client:
-        results = solve_many([free_unicycle([2.0, 1.0, 0.0], 2.0)], client=client, method="direct", intervals=20,
-                             explore=0, progress=True)
+        results = solve_many(
+            [free_unicycle([2.0, 1.0, 0.0], 2.0)],
+            client=client,
+            method="direct",
+            intervals=20,
+            explore=0,
+            progress=True,
+        )
     assert results[0].converged
     # Not a terminal: rich prints the bar's final state once, when it stops.
     assert "1/1" in capsys.readouterr().err

@@ -13,8 +13,18 @@ from lieswarm.cli import main
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml"
 SUMMARY_KEYS = {
-    "scenario", "method", "intervals", "status", "converged", "cost", "energy", "potential",
-    "min_separation", "boundary_residual", "iterations", "solve_time_s",
+    "scenario",
+    "method",
+    "intervals",
+    "status",
+    "converged",
+    "cost",
+    "energy",
+    "potential",
+    "min_separation",
+    "boundary_residual",
+    "iterations",
+    "solve_time_s",
 }
 
 
@@ -23,7 +33,7 @@ def test_solve_direct_writes_the_three_outputs(tmp_path, capsys):
     code = main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "60", "--out", str(out), "--quiet"])
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert SUMMARY_KEYS <= set(summary)
+    assert set(summary) >= SUMMARY_KEYS
     assert summary["method"] == "direct" and summary["intervals"] == 60 and summary["converged"] is True
     assert set(summary["energy"]) == {"a1", "a2", "a3"}
     assert summary["min_separation"] > 1.0
@@ -40,8 +50,16 @@ def test_solve_indirect_prints_the_certificate_verdict(tmp_path, capsys):
     assert code == 0
     assert "certified" in printed and "not certified" not in printed
     certificate = json.loads((out / "summary.json").read_text())["certificate"]
-    for key in ("bvp_residual", "boundary_residual", "hamiltonian_drift", "direct_cost",
-                "direct_cost_extrapolated", "direct_indirect_gap", "min_separation", "certified"):
+    for key in (
+        "bvp_residual",
+        "boundary_residual",
+        "hamiltonian_drift",
+        "direct_cost",
+        "direct_cost_extrapolated",
+        "direct_indirect_gap",
+        "min_separation",
+        "certified",
+    ):
         assert key in certificate
     assert certificate["certified"] is True
 
@@ -67,18 +85,58 @@ def test_a_second_run_leaves_no_output_of_the_first(tmp_path):
     # The first run's plots and alternatives would otherwise sit beside the second run's
     # summary as if they described it (found by a helper's sweep).
     out = tmp_path / "run"
-    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--out", str(out), "--quiet", "--plot"]) == 0
+    assert (
+        main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--out", str(out), "--quiet", "--plot"])
+        == 0
+    )
     assert (out / "alternatives.json").exists() and (out / "trajectories.png").exists()
     (out / "notes.txt").write_text("the user's own file")
-    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--out", str(out), "--quiet",
-                 "--explore", "0"]) == 0
-    assert sorted(path.name for path in out.iterdir()) == ["notes.txt", "solution.npz", "summary.json", "trajectory.csv"]
+    assert (
+        main(
+            [
+                "solve",
+                str(EXAMPLE),
+                "--method",
+                "direct",
+                "--intervals",
+                "20",
+                "--out",
+                str(out),
+                "--quiet",
+                "--explore",
+                "0",
+            ]
+        )
+        == 0
+    )
+    assert sorted(path.name for path in out.iterdir()) == [
+        "notes.txt",
+        "solution.npz",
+        "summary.json",
+        "trajectory.csv",
+    ]
     # A directory no run wrote keeps files that happen to share an output's name.
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "controls.png").write_bytes(b"a user's own figure")
-    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--out", str(mine), "--quiet",
-                 "--explore", "0"]) == 0
+    assert (
+        main(
+            [
+                "solve",
+                str(EXAMPLE),
+                "--method",
+                "direct",
+                "--intervals",
+                "20",
+                "--out",
+                str(mine),
+                "--quiet",
+                "--explore",
+                "0",
+            ]
+        )
+        == 0
+    )
     assert (mine / "controls.png").read_bytes() == b"a user's own figure"
 
 
@@ -112,7 +170,19 @@ def test_bad_options_exit_2_with_one_line_and_write_nothing(tmp_path, capsys, ar
 def test_max_iterations_reaches_the_solver_and_its_failure_says_how_to_raise_it(tmp_path, capsys):
     # The example takes tens of IPOPT iterations on 20 intervals: two are not enough.
     out = tmp_path / "run"
-    arguments = ["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--explore", "0", "--out", str(out), "--quiet"]
+    arguments = [
+        "solve",
+        str(EXAMPLE),
+        "--method",
+        "direct",
+        "--intervals",
+        "20",
+        "--explore",
+        "0",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     assert main([*arguments, "--max-iterations", "2"]) == 1
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "iteration_limit" and "--max-iterations" in summary["message"]
@@ -145,10 +215,12 @@ def test_a_failed_solve_exits_1_and_still_writes_its_outputs(tmp_path, capsys):
 
 def test_equations_command_prints_the_free_unicycle_exactly(tmp_path, capsys):
     scenario = tmp_path / "solo.toml"
-    scenario.write_text('group = "SE2"\nhorizon = 1.0\n[[agent]]\nname = "a"\nstart = [0.0, 0.0, 0.0]\ngoal = [1.0, 0.0, 0.0]\n')
+    scenario.write_text(
+        'group = "SE2"\nhorizon = 1.0\n[[agent]]\nname = "a"\nstart = [0.0, 0.0, 0.0]\ngoal = [1.0, 0.0, 0.0]\n'
+    )
     assert main(["equations", str(scenario)]) == 0
     lines = [line.strip() for line in capsys.readouterr().out.splitlines()]
-    assert ["2u̇¹ = −u²λ", "u̇² = u¹λ", "λ̇ = −u¹u²"] == lines[2:5]
+    assert lines[2:5] == ["2u̇¹ = −u²λ", "u̇² = u¹λ", "λ̇ = −u¹u²"]
     assert main(["equations", str(scenario), "--latex"]) == 0
     assert "\\dot{u}^{1}" in capsys.readouterr().out
 
@@ -208,13 +280,44 @@ def test_indirect_summary_reports_the_requested_grid_and_a_null_certificate_on_f
         '[[agent]]\nname = "b"\nstart = [2.0, -0.1, 3.141592653589793]\ngoal = [-2.0, -0.1, 3.141592653589793]\n'
     )
     out = tmp_path / "run"
-    code = main(["solve", str(scenario), "--method", "indirect", "--intervals", "2", "--explore", "0", "--out", str(out), "--quiet"])
+    code = main(
+        [
+            "solve",
+            str(scenario),
+            "--method",
+            "indirect",
+            "--intervals",
+            "2",
+            "--explore",
+            "0",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert code == 1 and summary["status"] == "collides_between_knots" and summary["certificate"] is None
     assert summary["intervals"] == 2 and summary["requested_method"] == "indirect" and summary["method"] == "direct"
     assert "not certified: collides_between_knots" in capsys.readouterr().out
     # On a grid that suffices, the continuous solution's own mesh is reported beside K.
-    assert main(["solve", str(scenario), "--method", "indirect", "--intervals", "40", "--explore", "0", "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "solve",
+                str(scenario),
+                "--method",
+                "indirect",
+                "--intervals",
+                "40",
+                "--explore",
+                "0",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["intervals"] == 40 and summary["solution_intervals"] > 40 and summary["certificate"]["certified"]
 
@@ -247,14 +350,17 @@ def test_an_explore_from_the_file_with_a_prioritized_method_names_the_files_fiel
     out = tmp_path / "run"
     assert main(["solve", str(scenario), "--method", "prioritized", "--out", str(out)]) == 2
     error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and error[0].startswith(f"{scenario}: solver.explore: the prioritized method") and not out.exists()
+    assert (
+        len(error) == 1
+        and error[0].startswith(f"{scenario}: solver.explore: the prioritized method")
+        and not out.exists()
+    )
 
 
 def test_headings_that_look_like_degrees_are_warned_about(tmp_path, capsys):
     scenario = tmp_path / "degrees.toml"
     scenario.write_text(
-        'group = "SE2"\nhorizon = 5.0\n'
-        '[[agent]]\nname = "a"\nstart = [0.0, 0.0, 90.0]\ngoal = [3.0, 0.0, 90.0]\n'
+        'group = "SE2"\nhorizon = 5.0\n[[agent]]\nname = "a"\nstart = [0.0, 0.0, 90.0]\ngoal = [3.0, 0.0, 90.0]\n'
     )
     assert main(["check", str(scenario)]) == 0
     out = capsys.readouterr().out
@@ -268,9 +374,15 @@ def test_progress_display_forced_where_stderr_is_not_a_terminal(tmp_path, capsys
     # it the live table (stage, iteration, objective, infeasibility) is.
     monkeypatch.delenv("LIESWARM_PROGRESS", raising=False)
     out = tmp_path / "plain"
-    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--explore", "0", "--out", str(out)]) == 0
+    assert (
+        main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--explore", "0", "--out", str(out)])
+        == 0
+    )
     assert "infeasibility" not in capsys.readouterr().err
     monkeypatch.setenv("LIESWARM_PROGRESS", "1")
     out = tmp_path / "forced"
-    assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--explore", "0", "--out", str(out)]) == 0
+    assert (
+        main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--explore", "0", "--out", str(out)])
+        == 0
+    )
     assert "infeasibility" in capsys.readouterr().err

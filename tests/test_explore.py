@@ -12,10 +12,10 @@ from hypothesis import strategies as st
 
 from lieswarm import Agent, Formation, FormationProblem, load_scenario, pipeline
 from lieswarm.cli import main
-from lieswarm.explore import explore
+from lieswarm.explore.core import explore
 from lieswarm.groups import SE2, SO3
+from lieswarm.numerics.windings import pair_windings, winding_classes
 from lieswarm.solvers import direct
-from lieswarm.windings import pair_windings, winding_classes
 
 # The same optimum reached twice agrees to the NLP tolerance (1e-10 on the KKT conditions).
 SAME_COST = 1e-8
@@ -92,7 +92,21 @@ def test_pointing_agents_have_windings_about_their_mean_direction():
 def test_cli_explore_writes_alternatives_and_prints_a_table(tmp_path, capsys):
     scenario = CROSSING
     out = tmp_path / "run"
-    code = main(["solve", str(scenario), "--method", "direct", "--intervals", "40", "--explore", "8", "--out", str(out), "--quiet"])
+    code = main(
+        [
+            "solve",
+            str(scenario),
+            "--method",
+            "direct",
+            "--intervals",
+            "40",
+            "--explore",
+            "8",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert code == 0
     printed = capsys.readouterr().out
     assert "distinct optima" in printed and "rank" in printed
@@ -102,8 +116,24 @@ def test_cli_explore_writes_alternatives_and_prints_a_table(tmp_path, capsys):
     assert len(alternatives) == summary["exploration"]["distinct_optima"] - 1
     assert all(item["cost"] >= summary["cost"] for item in alternatives)
     assert set(summary["windings"]) == {"a-b", "a-c", "b-c"}
-    assert main(["solve", str(scenario), "--method", "direct", "--intervals", "40", "--explore", "0",
-                 "--out", str(tmp_path / "plain"), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "solve",
+                str(scenario),
+                "--method",
+                "direct",
+                "--intervals",
+                "40",
+                "--explore",
+                "0",
+                "--out",
+                str(tmp_path / "plain"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert not (tmp_path / "plain" / "alternatives.json").exists()
 
 
@@ -137,7 +167,7 @@ def test_the_default_is_never_worse_than_a_single_solve(scenario):
 def test_a_class_whose_refinement_fails_gives_way_to_the_next(monkeypatch):
     # The cheapest coarse class cannot be refined on K (here: made to fail): the answer must be
     # the next class, refined, and the failed one listed with the reason, not the failure.
-    from lieswarm import explore as exploring
+    from lieswarm.explore import core as exploring
     from lieswarm.solution import Status
 
     problem = load_scenario(CROSSING).problem
@@ -148,7 +178,7 @@ def test_a_class_whose_refinement_fails_gives_way_to_the_next(monkeypatch):
     def failing_first_class(problem_, **options):
         solution = original(problem_, **options)
         if options.get("intervals") == 40 and options.get("warm_start") is not None:
-            from lieswarm.windings import signature
+            from lieswarm.numerics.windings import signature
 
             if signature(problem_, solution) == cheapest:
                 solution.status = Status.COLLIDES_BETWEEN_KNOTS
@@ -173,7 +203,9 @@ def test_when_no_class_can_be_refined_the_answer_is_not_a_coarse_optimum():
         Agent("a1", SE2(), np.array([-4.0, 0.0, 0.0]), np.array([4.0, 0.0, 0.0]), metric=[1000.0, 0.001]),
         Agent("a2", SE2(), np.array([4.0, 0.3, np.pi]), np.array([-4.0, 0.3, np.pi]), metric=[1000.0, 0.001]),
         Agent("a3", SE2(), np.array([0.2, -4.0, np.pi / 2]), np.array([0.2, 4.0, np.pi / 2]), metric=[1000.0, 0.001]),
-        Agent("a4", SE2(), np.array([-0.2, 4.0, -np.pi / 2]), np.array([-0.2, -4.0, -np.pi / 2]), metric=[1000.0, 0.001]),
+        Agent(
+            "a4", SE2(), np.array([-0.2, 4.0, -np.pi / 2]), np.array([-0.2, -4.0, -np.pi / 2]), metric=[1000.0, 0.001]
+        ),
     ]
     problem = FormationProblem(agents, 8.0, Formation.complete([a.name for a in agents], safety_distance=1.0))
     solution = pipeline.solve(problem, method="direct", intervals=20)
@@ -186,7 +218,7 @@ def test_when_no_class_can_be_refined_the_answer_is_not_a_coarse_optimum():
 
 def test_an_interrupted_solve_stops_the_exploration(monkeypatch):
     # Without this the exploration took the interruption for a failed guess and went on.
-    from lieswarm import explore as exploring
+    from lieswarm.explore import core as exploring
     from lieswarm.solution import Status
 
     original = exploring.direct.solve_subset
@@ -211,10 +243,12 @@ def test_the_default_answer_of_pointing_agents_is_mirror_symmetric():
     # the same guess, and the mirror landed 1.4 % higher).
     original = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_pointers_so3.toml").problem
     flip = np.array([1.0, -1.0, 1.0, -1.0])
-    mirrored = original.with_agents([
-        Agent(agent.name, SO3(), flip * agent.start_pose, flip * agent.goal_pose, sigma=agent.sigma)
-        for agent in original.agents
-    ])
+    mirrored = original.with_agents(
+        [
+            Agent(agent.name, SO3(), flip * agent.start_pose, flip * agent.goal_pose, sigma=agent.sigma)
+            for agent in original.agents
+        ]
+    )
     costs = [pipeline.solve(problem, method="direct", intervals=60).cost for problem in (original, mirrored)]
     assert abs(costs[0] - costs[1]) <= SAME_COST * costs[0]
 
@@ -239,8 +273,12 @@ def test_the_winding_of_bodies_stacked_above_each_other_is_undefined():
     # so it has no direction to turn (it used to come out as +0.25 in one place and 0 in another).
     from lieswarm.groups import SE3
 
-    lo = Agent("lo", SE3(), np.array([0, 0, 0, 1, 0, 0, 0.0]), np.array([0, 0, 3, 1, 0, 0, 0.0]), actuated=[0, 1, 2, 3, 4, 5])
-    hi = Agent("hi", SE3(), np.array([0, 0, 3, 1, 0, 0, 0.0]), np.array([0, 0, 0, 1, 0, 0, 0.0]), actuated=[0, 1, 2, 3, 4, 5])
+    lo = Agent(
+        "lo", SE3(), np.array([0, 0, 0, 1, 0, 0, 0.0]), np.array([0, 0, 3, 1, 0, 0, 0.0]), actuated=[0, 1, 2, 3, 4, 5]
+    )
+    hi = Agent(
+        "hi", SE3(), np.array([0, 0, 3, 1, 0, 0, 0.0]), np.array([0, 0, 0, 1, 0, 0, 0.0]), actuated=[0, 1, 2, 3, 4, 5]
+    )
     problem = FormationProblem([lo, hi], 6.0, Formation.complete(["lo", "hi"], safety_distance=1.0))
     solution = direct.solve(problem, intervals=30)
     assert solution.converged
@@ -266,7 +304,7 @@ def test_exploration_solves_are_capped_but_the_plain_guess_keeps_the_full_budget
     # A guess that needs hundreds of iterations is given up (EXPLORE_MAX_ITERATIONS); made
     # tiny here, every side-assignment solve fails, and the built-in exploration still returns
     # the single solve's answer from the plain guess, which is not capped.
-    from lieswarm import explore as exploring
+    from lieswarm.explore import core as exploring
 
     problem = crossing()
     single = pipeline.solve(problem, method="direct", intervals=40, explore=0)
@@ -296,7 +334,7 @@ def test_asking_for_more_guesses_never_ends_above_the_default():
     # An explicit count above the built-in exploration's replays it first: six unicycles
     # swapping across a circle of radius 4 ended 2.3 % above the default with 12 and 16 guesses
     # (on the 25-interval grid that exploring K = 200 uses).
-    from lieswarm.explore import default_exploration
+    from lieswarm.explore.core import default_exploration
 
     agents = []
     for index in range(6):
@@ -327,23 +365,29 @@ def _crossing(rows, horizon: float) -> FormationProblem:
 def five_agent_crossing() -> FormationProblem:
     """Five unicycles crossing a disc of radius 5 from uneven angles, with unequal σ (the optima
     benchmark's first random scenario, rounded): ten conflicting pairs, 1024 side assignments."""
-    return _crossing([
-        ([5.143, 0.009, -3.047], [-5.113, 0.137, -3.015], 1.613),
-        ([0.727, 4.894, -2.368], [-1.542, -4.96, -2.754], 1.038),
-        ([-1.541, 4.129, -1.271], [1.633, -4.415, -2.026], 2.793),
-        ([0.748, -4.647, 1.54], [-1.68, 4.395, 1.297], 1.002),
-        ([3.081, -3.394, 2.278], [-2.793, 3.034, 2.311], 1.774),
-    ], 11.083)
+    return _crossing(
+        [
+            ([5.143, 0.009, -3.047], [-5.113, 0.137, -3.015], 1.613),
+            ([0.727, 4.894, -2.368], [-1.542, -4.96, -2.754], 1.038),
+            ([-1.541, 4.129, -1.271], [1.633, -4.415, -2.026], 2.793),
+            ([0.748, -4.647, 1.54], [-1.68, 4.395, 1.297], 1.002),
+            ([3.081, -3.394, 2.278], [-2.793, 3.034, 2.311], 1.774),
+        ],
+        11.083,
+    )
 
 
 def four_agent_crossing() -> FormationProblem:
     """The optima benchmark's random 24, rounded: three of its pairs nearly head-on."""
-    return _crossing([
-        ([3.579, 1.266, -2.964], [-2.719, -2.63, -2.565], 1.272),
-        ([-0.378, 3.17, -1.681], [-0.089, -3.397, -1.827], 2.508),
-        ([-2.652, 1.359, -0.532], [2.303, -1.363, -0.224], 1.352),
-        ([0.682, -3.215, 1.502], [-0.532, 2.691, 1.201], 2.489),
-    ], 9.967)
+    return _crossing(
+        [
+            ([3.579, 1.266, -2.964], [-2.719, -2.63, -2.565], 1.272),
+            ([-0.378, 3.17, -1.681], [-0.089, -3.397, -1.827], 2.508),
+            ([-2.652, 1.359, -0.532], [2.303, -1.363, -0.224], 1.352),
+            ([0.682, -3.215, 1.502], [-0.532, 2.691, 1.201], 2.489),
+        ],
+        9.967,
+    )
 
 
 @pytest.mark.parametrize("crossing", [five_agent_crossing, four_agent_crossing])
@@ -369,8 +413,8 @@ def test_a_seed_passes_its_flipped_pairs_on_their_requested_sides():
     # sides. Planned last agent first or first agent first, the detours drop the 1-2 side (the
     # agent planned before already blocks it) and land in another class; a rotation of the
     # order holds it.
-    from lieswarm.explore import conflicting_pairs, natural_sides, planning_orders, sided_guess, solution_sides
-    from lieswarm.guess import detour_guess
+    from lieswarm.explore.core import conflicting_pairs, natural_sides, planning_orders, sided_guess, solution_sides
+    from lieswarm.guesses.core import detour_guess
 
     problem = four_agent_crossing()
     times = np.linspace(0.0, problem.horizon, 14)
@@ -385,8 +429,9 @@ def test_a_seed_passes_its_flipped_pairs_on_their_requested_sides():
     assert solution_sides(problem, guess.configurations, flipped) == {pair: pattern[pair] for pair in flipped}
     # Without required pairs the first guess in a new class serves (the old behaviour).
     first = sided_guess(problem, times, pattern, pairs, set())
-    np.testing.assert_array_equal(first.configurations[0], detour_guess(problem, times, order=[3, 2, 1, 0],
-                                                                        pair_sides=pattern).configurations[0])
+    np.testing.assert_array_equal(
+        first.configurations[0], detour_guess(problem, times, order=[3, 2, 1, 0], pair_sides=pattern).configurations[0]
+    )
 
 
 def test_the_local_search_does_not_expand_the_images_of_an_expanded_optimum():
@@ -418,7 +463,7 @@ def test_an_exploration_solve_that_crawls_is_given_up_at_its_time_limit():
     # to three of its 15-25 iterations; the exploration goes on.
     import time as clock
 
-    from lieswarm import explore as exploration
+    from lieswarm.explore import core as exploration
 
     problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
     starts = []
@@ -436,12 +481,12 @@ def test_an_exploration_solve_that_crawls_is_given_up_at_its_time_limit():
     # The third solve ended within its limit (a few seconds even on a slow machine) and one
     # slowed iteration past it, not after its 15 or more iterations.
     assert starts[3] - starts[2] < 8.0
-    assert exploration.EXPLORE_TIME_FLOOR <= starts[3] - starts[2]
+    assert starts[3] - starts[2] >= exploration.EXPLORE_TIME_FLOOR
 
 
 def test_natural_sides_from_the_geometry_of_the_pass():
-    from lieswarm.explore import natural_sides
-    from lieswarm.guess import CLEARANCE
+    from lieswarm.explore.core import natural_sides
+    from lieswarm.guesses.core import CLEARANCE
 
     def pair(offset, shift=0.0, angle=0.0):
         # a drives along a line through the origin, b the other way on a parallel line
@@ -449,7 +494,10 @@ def test_natural_sides_from_the_geometry_of_the_pass():
         rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
         a0, a1 = rotation @ [-3.0, 0.0], rotation @ [3.0, 0.0]
         b0, b1 = rotation @ [3.0 + shift, offset], rotation @ [-3.0 + shift, offset]
-        agents = [Agent("a", SE2(), [*a0, angle], [*a1, angle]), Agent("b", SE2(), [*b0, angle + np.pi], [*b1, angle + np.pi])]
+        agents = [
+            Agent("a", SE2(), [*a0, angle], [*a1, angle]),
+            Agent("b", SE2(), [*b0, angle + np.pi], [*b1, angle + np.pi]),
+        ]
         return FormationProblem(agents, 6.0, Formation.complete(["a", "b"], safety_distance=1.0))
 
     clearance = CLEARANCE * 1.0
@@ -471,7 +519,7 @@ def test_natural_sides_from_the_geometry_of_the_pass():
 def test_cheapest_flips_are_the_cheapest_sets_in_order(values, count):
     from itertools import combinations
 
-    from lieswarm.explore import _cheapest_flips
+    from lieswarm.explore.core import _cheapest_flips
 
     penalties = {(index, index + 1): value for index, value in enumerate(values)}
     flips = _cheapest_flips(penalties, count)
@@ -485,7 +533,7 @@ def test_cheapest_flips_are_the_cheapest_sets_in_order(values, count):
 
 
 def test_ranked_patterns_flip_priced_pairs_and_draw_head_on_sides():
-    from lieswarm.explore import side_patterns
+    from lieswarm.explore.core import side_patterns
 
     pairs = [(0, 1), (0, 2), (1, 2), (1, 3), (2, 3)]
     sides = {(0, 1): 1, (0, 2): -1, (1, 2): 1, (1, 3): 1, (2, 3): -1}
@@ -508,7 +556,7 @@ def test_the_default_tries_the_single_solves_own_start():
     # another than on the exploration grid (14); the class it reaches was never tried, and the
     # default ended 2.7 % above it (25.919 against 25.248). The default now starts from that
     # very guess, taken onto the exploration grid.
-    from lieswarm.explore import single_solve_guess
+    from lieswarm.explore.core import single_solve_guess
 
     agents = []
     for index in range(5):
@@ -528,20 +576,23 @@ def test_the_default_tries_the_single_solves_own_start():
 
 def five_agent_crossing_18() -> FormationProblem:
     """The optima benchmark's random 18, rounded: five unicycles, ten conflicting pairs."""
-    return _crossing([
-        ([3.202, 0.946, -2.878], [-2.92, -1.471, -3.12], 1.14),
-        ([0.846, 3.014, -2.258], [-1.974, -3.127, -2.422], 2.793),
-        ([-1.152, 3.122, -0.833], [1.047, -2.299, -0.492], 2.319),
-        ([-3.005, -1.138, 0.277], [3.457, 0.266, 0.118], 1.21),
-        ([2.307, -1.662, 2.83], [-2.841, 1.928, 2.805], 2.725),
-    ], 9.589)
+    return _crossing(
+        [
+            ([3.202, 0.946, -2.878], [-2.92, -1.471, -3.12], 1.14),
+            ([0.846, 3.014, -2.258], [-1.974, -3.127, -2.422], 2.793),
+            ([-1.152, 3.122, -0.833], [1.047, -2.299, -0.492], 2.319),
+            ([-3.005, -1.138, 0.277], [3.457, 0.266, 0.118], 1.21),
+            ([2.307, -1.662, 2.83], [-2.841, 1.928, 2.805], 2.725),
+        ],
+        9.589,
+    )
 
 
 def test_the_polish_finds_a_cheaper_class_than_the_planned_local_search(monkeypatch):
     # Random 18 of the optima benchmark: the planned flips stall in a class 2.4 % above the
     # cheapest (32.73 against 31.95 at K = 30); flipping pairs of the optima themselves reaches
     # it. Without the polish (patience 0) the same exploration ends in the dearer class.
-    from lieswarm import explore as exploration
+    from lieswarm.explore import core as exploration
 
     problem = five_agent_crossing_18()
     budget = exploration.default_exploration(problem)
@@ -578,9 +629,8 @@ def test_the_single_solves_start_built_on_another_grid_has_its_own_name():
     # 6-agent circle swap another class): when it shared the plain guess's name the exploration
     # skipped it as already tried, and a 12-agent swap's default ended above a single solve
     # (180.26 against 176.95).
-    from lieswarm.explore import plain_guess, single_solve_guess
-    from lieswarm.windings import signature_of
-
+    from lieswarm.explore.core import plain_guess, single_solve_guess
+    from lieswarm.numerics.windings import signature_of
     from solvers.scenarios import circle_swap
 
     problem = circle_swap(6)
@@ -596,12 +646,29 @@ def test_the_single_solves_start_built_on_another_grid_has_its_own_name():
 def test_solves_given_up_at_their_time_limit_are_counted_and_reported(tmp_path, capsys, monkeypatch):
     # A limit far below one IPOPT iteration: every coarse solve after the first converged one
     # (which sets the pace) is given up, except the plain solve's own guess (no limit).
-    from lieswarm import explore as explore_module
+    from lieswarm.explore import core as explore_module
 
     monkeypatch.setattr(explore_module, "EXPLORE_TIME_PACE", 1e-12)
     monkeypatch.setattr(explore_module, "EXPLORE_TIME_FLOOR", 1e-12)
     out = tmp_path / "run"
-    assert main(["solve", str(CROSSING), "--method", "direct", "--intervals", "40", "--explore", "8", "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "solve",
+                str(CROSSING),
+                "--method",
+                "direct",
+                "--intervals",
+                "40",
+                "--explore",
+                "8",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     given_up = summary["exploration"]["timed_out"]
     assert given_up >= 1 and summary["exploration"]["converged"] + given_up <= summary["exploration"]["guesses"]

@@ -4,21 +4,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import near_miss
 
+from helpers import near_miss
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2, SE3
-from lieswarm.guess import (
-    Guess,
+from lieswarm.guesses.core import (
     RELAXATION_FLOOR,
+    Guess,
     PointMassRelaxation,
     agent_energies,
     detour_guess,
     flipped_guess,
     geodesic_guess,
     guess_margins,
-    positions_of,
     lift_positions,
+    positions_of,
     relaxed_guess,
     rerouted_guess,
     roundabout_guess,
@@ -44,7 +44,9 @@ def test_pairs_closer_than_the_safety_distance_are_pushed_apart_on_their_own_sid
     # Configurations stay on the group: rotation blocks orthonormal.
     for path in repaired:
         rotations = path[:, :2, :2]
-        np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(2), rotations.shape), atol=1e-12)
+        np.testing.assert_allclose(
+            rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(2), rotations.shape), atol=1e-12
+        )
 
 
 def test_only_movable_agents_move():
@@ -86,7 +88,9 @@ def test_se3_pairs_are_pushed_apart_and_stay_rigid_motions():
     assert np.linalg.norm(after[1] - after[0], axis=1)[1:-1].min() >= 1.0
     for path in repaired:
         rotations = path[:, :3, :3]
-        np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(3), rotations.shape), atol=1e-12)
+        np.testing.assert_allclose(
+            rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(3), rotations.shape), atol=1e-12
+        )
         np.testing.assert_allclose(np.linalg.det(rotations), 1.0, atol=1e-12)
 
 
@@ -154,12 +158,21 @@ def _swap_on_circle(group, count: int, radius: float):
     agents = []
     for index in range(count):
         angle = 2 * np.pi * index / count
-        start, goal = radius * np.array([np.cos(angle), np.sin(angle)]), -radius * np.array([np.cos(angle), np.sin(angle)])
+        start, goal = (
+            radius * np.array([np.cos(angle), np.sin(angle)]),
+            -radius * np.array([np.cos(angle), np.sin(angle)]),
+        )
         if group == "SE3":
             heading = np.array([np.cos((angle + np.pi) / 2), 0.0, 0.0, np.sin((angle + np.pi) / 2)])
-            agents.append(Agent(f"a{index}", SE3(), np.concatenate([start, [0.0], heading]), np.concatenate([goal, [0.0], heading])))
+            agents.append(
+                Agent(
+                    f"a{index}", SE3(), np.concatenate([start, [0.0], heading]), np.concatenate([goal, [0.0], heading])
+                )
+            )
         else:
-            agents.append(Agent(f"a{index}", SE2(), np.array([*start, angle + np.pi]), np.array([*goal, angle + np.pi])))
+            agents.append(
+                Agent(f"a{index}", SE2(), np.array([*start, angle + np.pi]), np.array([*goal, angle + np.pi]))
+            )
     return FormationProblem(agents, 10.0, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
 
 
@@ -169,8 +182,8 @@ def test_detours_that_lack_knots_on_a_coarse_grid_are_planned_on_a_finer_one():
     # its geodesic (coincident with the first agent at the centre). Planned on a finer grid
     # and taken at the 13 knots, every pass-left/pass-right pattern gives a guess inside the
     # barriers' domain.
-    from lieswarm.explore import conflicting_pairs, side_patterns
-    from lieswarm.guess import detour_guess
+    from lieswarm.explore.core import conflicting_pairs, side_patterns
+    from lieswarm.guesses.core import detour_guess
 
     problem = _swap_on_circle("SE2", 5, 3.0)
     times = np.linspace(0.0, problem.horizon, 13)
@@ -183,9 +196,9 @@ def test_detours_that_lack_knots_on_a_coarse_grid_are_planned_on_a_finer_one():
 
 def test_pass_left_and_pass_right_give_the_two_winding_classes_in_3d():
     # SE(3) bodies crossing in the x-y plane: the requested side of the pair (measured in its
-    # winding plane, lieswarm.windings.winding_plane) decides the class, as in 2-D.
-    from lieswarm.guess import detour_guess
-    from lieswarm.windings import signature_of
+    # winding plane, lieswarm.numerics.windings.winding_plane) decides the class, as in 2-D.
+    from lieswarm.guesses.core import detour_guess
+    from lieswarm.numerics.windings import signature_of
 
     problem = _swap_on_circle("SE3", 2, 3.0)
     times = np.linspace(0.0, problem.horizon, 31)
@@ -199,9 +212,9 @@ def test_pass_left_and_pass_right_give_the_two_winding_classes_in_3d():
 
 @pytest.mark.parametrize("case", ["unicycles", "bodies"])
 def test_a_flipped_pair_passes_on_the_other_side_and_back(case):
-    # The polish's move (lieswarm.explore): one pair of a motion passes the other way, the rest
+    # The polish's move (lieswarm.explore.core): one pair of a motion passes the other way, the rest
     # of the motion stays. Flipping twice comes back to the first class.
-    from lieswarm.windings import signature_of
+    from lieswarm.numerics.windings import signature_of
 
     problem = near_miss(0.2) if case == "unicycles" else _head_on_bodies(0.3)
     times = np.linspace(0.0, problem.horizon, 31)
@@ -217,7 +230,9 @@ def test_a_flipped_pair_passes_on_the_other_side_and_back(case):
         for old, new in zip(base.configurations, guess.configurations, strict=True):
             np.testing.assert_array_equal(new[[0, -1]], old[[0, -1]])
             if case == "bodies":
-                np.testing.assert_allclose(new[:, :3, :3].swapaxes(1, 2) @ new[:, :3, :3], np.broadcast_to(np.eye(3), (31, 3, 3)), atol=1e-12)
+                np.testing.assert_allclose(
+                    new[:, :3, :3].swapaxes(1, 2) @ new[:, :3, :3], np.broadcast_to(np.eye(3), (31, 3, 3)), atol=1e-12
+                )
 
 
 def test_a_flip_moves_only_its_pair_and_needs_positions():
@@ -231,8 +246,12 @@ def test_a_flip_moves_only_its_pair_and_needs_positions():
     from lieswarm.groups import SO3
 
     pointing = FormationProblem(
-        [Agent(name, SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, angle]))) for name, angle in (("p", 1.0), ("q", -1.0))],
-        2.0, Formation.complete(["p", "q"], safety_distance=0.3),
+        [
+            Agent(name, SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, angle])))
+            for name, angle in (("p", 1.0), ("q", -1.0))
+        ],
+        2.0,
+        Formation.complete(["p", "q"], safety_distance=0.3),
     )
     pointing_times = np.linspace(0.0, 2.0, 11)
     assert flipped_guess(pointing, pointing_times, geodesic_guess(pointing, pointing_times), (0, 1), 0.3) is None
@@ -255,10 +274,10 @@ def _past_a_parked_pair() -> tuple[FormationProblem, np.ndarray, object]:
 
 
 def test_a_mirrored_agent_passes_a_whole_group_on_the_other_side():
-    # The polish's agent move (lieswarm.explore): one agent's detour reflected through its
+    # The polish's agent move (lieswarm.explore.core): one agent's detour reflected through its
     # straight path changes its side with both parked agents at once, which one pair flip
     # cannot do; b and c keep theirs. Mirroring twice gives the base back.
-    from lieswarm.windings import signature_of
+    from lieswarm.numerics.windings import signature_of
 
     problem, times, base = _past_a_parked_pair()
     assert guess_margins(problem, base.configurations)[:, 1:-1].min() > 0
@@ -280,7 +299,9 @@ def test_a_mirrored_agent_passes_a_whole_group_on_the_other_side():
 
 def _headings_follow_the_tangent(path: np.ndarray, times: np.ndarray) -> None:
     rotations = path[:, :2, :2]
-    np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(2), rotations.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(2), rotations.shape), atol=1e-12
+    )
     velocity = np.gradient(path[:, :2, 2], times, axis=0)[1:-1]
     heading = rotations[1:-1, :, 0]  # the body's forward axis
     # The base's headings are tangent to its path, and lifting keeps that offset (zero).
@@ -319,10 +340,13 @@ def test_a_sideways_step_is_straightened_onto_its_turn_drive_turn_path():
     moved = straight.configurations[0][:, :2, 2] + np.outer(np.sin(np.pi * times / 4.0) ** 2, [1.5, 0.0])
     detoured.configurations[0] = lift_positions(SE2(), straight.configurations[0], moved, times)
     straightened = rerouted_guess(problem, times, detoured, 0)
-    np.testing.assert_allclose(straightened.configurations[0][:, :2, 2], straight.configurations[0][:, :2, 2], atol=1e-12)
+    np.testing.assert_allclose(
+        straightened.configurations[0][:, :2, 2], straight.configurations[0][:, :2, 2], atol=1e-12
+    )
     mirrored = rerouted_guess(problem, times, detoured, 0, mirror=True)
-    np.testing.assert_allclose(mirrored.configurations[0][:, :2, 2],
-                               2 * straight.configurations[0][:, :2, 2] - moved, atol=1e-12)
+    np.testing.assert_allclose(
+        mirrored.configurations[0][:, :2, 2], 2 * straight.configurations[0][:, :2, 2] - moved, atol=1e-12
+    )
 
 
 def test_a_mirrored_body_stays_on_se3():
@@ -334,15 +358,21 @@ def test_a_mirrored_body_stays_on_se3():
     path = mirrored.configurations[0]
     np.testing.assert_allclose(path[:, :3, 3], 2 * straight - base.configurations[0][:, :3, 3], atol=1e-12)
     rotations = path[:, :3, :3]
-    np.testing.assert_allclose(rotations.swapaxes(1, 2) @ rotations, np.broadcast_to(np.eye(3), rotations.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        rotations.swapaxes(1, 2) @ rotations, np.broadcast_to(np.eye(3), rotations.shape), atol=1e-12
+    )
     np.testing.assert_allclose(np.linalg.det(rotations), 1.0, atol=1e-12)
     np.testing.assert_array_equal(path[[0, -1]], base.configurations[0][[0, -1]])
     np.testing.assert_array_equal(mirrored.configurations[1], base.configurations[1])
     from lieswarm.groups import SO3
 
     pointing = FormationProblem(
-        [Agent(name, SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, angle]))) for name, angle in (("p", 1.0), ("q", -1.0))],
-        2.0, Formation.complete(["p", "q"], safety_distance=0.3),
+        [
+            Agent(name, SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, angle])))
+            for name, angle in (("p", 1.0), ("q", -1.0))
+        ],
+        2.0,
+        Formation.complete(["p", "q"], safety_distance=0.3),
     )
     pointing_times = np.linspace(0.0, 2.0, 11)
     assert rerouted_guess(pointing, pointing_times, geodesic_guess(pointing, pointing_times), 0) is None
@@ -364,7 +394,8 @@ def _head_on_bodies(offset: float) -> FormationProblem:
 
     return FormationProblem(
         [body("a", [-3.0, 0.0, 0.0], [3.0, 0.0, 0.0]), body("b", [3.0, 0.0, offset], [-3.0, 0.0, offset])],
-        4.0, Formation.complete(["a", "b"], safety_distance=1.0),
+        4.0,
+        Formation.complete(["a", "b"], safety_distance=1.0),
     )
 
 
@@ -389,7 +420,9 @@ def test_the_relaxation_gradient_matches_central_differences(case):
     for index in rng.choice(x.size, min(40, x.size), replace=False):
         shift = np.zeros_like(x)
         shift[index] = step
-        difference = (relaxation.value_and_gradient(x + shift)[0] - relaxation.value_and_gradient(x - shift)[0]) / (2 * step)
+        difference = (relaxation.value_and_gradient(x + shift)[0] - relaxation.value_and_gradient(x - shift)[0]) / (
+            2 * step
+        )
         # Central differences: an O(step^2) truncation and rounding of about 1e-16 |value| / step,
         # both below 1e-7 here; 1e-6 leaves room.
         assert abs(difference - gradient[index]) <= 1e-6 * max(1.0, abs(gradient[index]))
@@ -407,7 +440,7 @@ def test_the_relaxation_below_the_floor_is_the_barriers_taylor_polynomial():
     # c below it (the straight lines pass 0.2 apart: φ = 0.04 - 1 at the middle knot).
     h = times[1] - times[0]
     sigma = problem.interactions[0].potential.sigma
-    floor = RELAXATION_FLOOR * problem.interactions[0].potential.safety_distance**2
+    floor = RELAXATION_FLOOR * problem.interactions[0].potential.safety_distance ** 2
     phi = guess_margins(problem, base.configurations)[0]
     below = phi - floor
     taylor = sigma / (2 * floor) - sigma / (2 * floor**2) * below + 0.5 * (sigma / floor**3) * below**2
@@ -434,7 +467,9 @@ def test_a_crowded_swap_relaxes_into_a_cheaper_guess_inside_the_domain():
     for old, new in zip(base.configurations, relaxed.configurations, strict=True):
         np.testing.assert_array_equal(new[[0, -1]], old[[0, -1]])
         rotations = new[:, :2, :2]
-        np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(2), rotations.shape), atol=1e-12)
+        np.testing.assert_allclose(
+            rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(2), rotations.shape), atol=1e-12
+        )
     # Attitudes turn with the new tangents, so the guess nearly rolls without slipping: the
     # sideways motion per agent is at most 1.1 % of its forward motion (the roundabout's own
     # 0.4 %), against 36 % if the attitudes kept the roundabout's headings; 5 % tells them apart.
@@ -464,9 +499,8 @@ def test_the_relaxation_applies_only_to_collision_barriers_on_one_affine_group()
     from dataclasses import dataclass
 
     from helpers import spring_class
-
     from lieswarm.groups import SO3
-    from lieswarm.potentials import CollisionBarrier
+    from lieswarm.model.potentials import CollisionBarrier
 
     @dataclass(frozen=True)
     class SofterBarrier(CollisionBarrier):
@@ -484,15 +518,24 @@ def test_the_relaxation_applies_only_to_collision_barriers_on_one_affine_group()
 
     mixed = FormationProblem(
         [plain.agents[0], Agent("c", SE3(), np.eye(4), SE3().exp(np.array([0, 0, 0, 1.0, 2.0, 0.0])))],
-        6.0, Formation.complete(["a", "c"], safety_distance=1.0),
+        6.0,
+        Formation.complete(["a", "c"], safety_distance=1.0),
     )
     pointing = FormationProblem(
-        [Agent("p", SO3(), np.eye(3), SO3().exp(np.array([0, 0, 1.0]))), Agent("q", SO3(), SO3().exp(np.array([0, 1.0, 0])), np.eye(3))],
-        6.0, Formation.complete(["p", "q"], safety_distance=0.2),
+        [
+            Agent("p", SO3(), np.eye(3), SO3().exp(np.array([0, 0, 1.0]))),
+            Agent("q", SO3(), SO3().exp(np.array([0, 1.0, 0])), np.eye(3)),
+        ],
+        6.0,
+        Formation.complete(["p", "q"], safety_distance=0.2),
     )
     alone = FormationProblem(plain.agents, plain.horizon, Formation.empty(["a", "b"]))
     for problem in (
-        with_edge([CollisionBarrier(1.0), spring_class()(1.0)]), with_edge([SofterBarrier(1.0)]), mixed, pointing, alone
+        with_edge([CollisionBarrier(1.0), spring_class()(1.0)]),
+        with_edge([SofterBarrier(1.0)]),
+        mixed,
+        pointing,
+        alone,
     ):
         assert PointMassRelaxation.of(problem, times, geodesic_guess(problem, times)) is None
         assert relaxed_guess(problem, times, geodesic_guess(problem, times)) is None
@@ -516,7 +559,9 @@ def test_rigid_bodies_on_se3_relax_too():
     assert guess_cost(problem, relaxed.configurations) < guess_cost(problem, base.configurations)
     for path in relaxed.configurations:
         rotations = path[:, :3, :3]
-        np.testing.assert_allclose(rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(3), rotations.shape), atol=1e-10)
+        np.testing.assert_allclose(
+            rotations @ rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(3), rotations.shape), atol=1e-10
+        )
 
 
 def test_an_agent_turning_on_the_spot_stays_put_and_does_not_stall_the_others():
@@ -526,7 +571,9 @@ def test_an_agent_turning_on_the_spot_stays_put_and_does_not_stall_the_others():
         swap = _swap(6)
         turner = Agent("t", SE2(), np.array([30.0, 30.0, 0.0]), np.array([30.0 + creep, 30.0, np.pi / 2]))
         agents = [*swap.agents, turner]
-        return FormationProblem(agents, swap.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+        return FormationProblem(
+            agents, swap.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0)
+        )
 
     times = np.linspace(0.0, 10.0, 41)
     creeping, still = team(1e-3), team(0.0)
@@ -537,17 +584,21 @@ def test_an_agent_turning_on_the_spot_stays_put_and_does_not_stall_the_others():
     # The others relax as if the turner stood still: the same positions up to where L-BFGS stops
     # (a relative decrease of 2.2e-9 leaves positions uncertain by about 1e-3 here; a stalled
     # relaxation left the team 10 % dearer).
-    for mine, theirs in zip(positions_of(creeping, relaxed.configurations)[:-1], positions_of(still, reference.configurations)[:-1], strict=True):
+    for mine, theirs in zip(
+        positions_of(creeping, relaxed.configurations)[:-1],
+        positions_of(still, reference.configurations)[:-1],
+        strict=True,
+    ):
         np.testing.assert_allclose(mine, theirs, atol=1e-2)
 
 
 def test_the_relaxation_runs_on_one_blas_thread_and_restores_the_count():
     # OpenBLAS's threads wait for a core that another process keeps busy: L-BFGS-B on a few
     # hundred variables ran 30 times slower with two threads than with one on a loaded 2-core
-    # machine (lieswarm._blas). The count is set for the calling thread and restored after.
+    # machine (lieswarm.numerics.blas). The count is set for the calling thread and restored after.
     import scipy
 
-    from lieswarm import _blas
+    from lieswarm.numerics import blas as _blas
 
     setters = _blas._thread_setters()
     blas = scipy.show_config(mode="dicts")["Build Dependencies"]["blas"]
@@ -578,10 +629,15 @@ def test_the_roundabout_of_a_team_with_pointing_agents_turns_only_the_planar_one
     from lieswarm.groups import SO3
 
     unicycles = _swap_on_circle("SE2", 3, 3.0).agents
-    pointers = [Agent(name, SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, angle]))) for name, angle in (("p", 1.0), ("q", -1.0))]
+    pointers = [
+        Agent(name, SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, angle])))
+        for name, angle in (("p", 1.0), ("q", -1.0))
+    ]
     names = [agent.name for agent in unicycles]
     edges = [(names[i], names[j]) for i in range(3) for j in range(i + 1, 3)] + [("p", "q")]
-    problem = FormationProblem([*unicycles, *pointers], 10.0, Formation.from_edges([*names, "p", "q"], edges, safety_distance=0.5))
+    problem = FormationProblem(
+        [*unicycles, *pointers], 10.0, Formation.from_edges([*names, "p", "q"], edges, safety_distance=0.5)
+    )
     times = np.linspace(0.0, problem.horizon, 21)
     geodesics = geodesic_guess(problem, times).configurations
     turned = roundabout_guess(problem, times).configurations

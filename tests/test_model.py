@@ -7,8 +7,8 @@ import networkx as nx
 import numpy as np
 import pytest
 import sympy
-from helpers import spring_class
 
+from helpers import spring_class
 from lieswarm import Agent, CollisionBarrier, Formation, FormationProblem, ProblemError
 from lieswarm.groups import SE2, SE3, SO3
 
@@ -58,9 +58,7 @@ def test_sigma_follows_the_later_agent_unless_the_edge_overrides():
     problem = FormationProblem(agents, 10.0)
     sigmas = {(item.first, item.second): item.potential.sigma for item in problem.interactions}
     assert sigmas == {(0, 1): 2.0, (0, 2): 3.0, (1, 2): 3.0}
-    formation = Formation.from_edges(
-        [a.name for a in agents], [("a2", "a0", CollisionBarrier(1.0, 7.0)), ("a0", "a1")]
-    )
+    formation = Formation.from_edges([a.name for a in agents], [("a2", "a0", CollisionBarrier(1.0, 7.0)), ("a0", "a1")])
     problem = FormationProblem(agents, 10.0, formation)
     sigmas = {(item.first, item.second): item.potential.sigma for item in problem.interactions}
     assert sigmas == {(0, 1): 2.0, (0, 2): 7.0}
@@ -128,7 +126,9 @@ def test_a_potential_is_written_once_for_numpy_casadi_and_sympy(potential):
     # Parameters can be symbols, so a built solver is reused when they change.
     parameters = casadi.SX.sym("p", len(potential.parameter_fields))
     substituted_potential = potential.substitute([parameters[k] for k in range(parameters.numel())])
-    function = casadi.Function("v", [x, y, parameters], [substituted_potential.value(group.from_pose(x), group.from_pose(y), group, group)])
+    function = casadi.Function(
+        "v", [x, y, parameters], [substituted_potential.value(group.from_pose(x), group.from_pose(y), group, group)]
+    )
     assert float(function(pose_i, pose_j, potential.parameters())) == pytest.approx(float(numeric), rel=1e-13)
 
 
@@ -161,7 +161,10 @@ def test_agent_rejects_a_quaternion_that_is_not_a_unit(pose):
 @pytest.mark.parametrize(
     ("build", "message"),
     [
-        (lambda a: FormationProblem([a, a], 1.0), r"agents\[1\]\.name: expected a unique name, 'a' is also agents\[0\]"),
+        (
+            lambda a: FormationProblem([a, a], 1.0),
+            r"agents\[1\]\.name: expected a unique name, 'a' is also agents\[0\]",
+        ),
         (lambda a: FormationProblem([a], "abc"), "horizon: expected a positive number"),
         (lambda a: FormationProblem([1, 2], 1.0), r"agents\[0\]: expected an Agent"),
         (lambda a: FormationProblem([a], 1.0, formation="complete"), "formation: expected a Formation"),
@@ -179,8 +182,16 @@ def test_a_barrier_between_a_pointing_agent_and_a_body_is_rejected():
     # but a distance between them means nothing.
     from lieswarm.groups import SE3, SO3
 
-    pointing = Agent("att", SO3(), np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.7071067811865476, 0.0, 0.0, 0.7071067811865476]))
-    body = Agent("body", SE3(), np.array([3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), np.array([-3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+    pointing = Agent(
+        "att", SO3(), np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.7071067811865476, 0.0, 0.0, 0.7071067811865476])
+    )
+    body = Agent(
+        "body", SE3(), np.array([3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), np.array([-3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    )
     problem = FormationProblem([pointing, body], 5.0, Formation.complete(["att", "body"], safety_distance=0.5))
     issues = problem.validate()
-    assert len(issues) == 1 and issues[0].field == "formation.edge(att, body)" and "positions of one kind" in issues[0].message
+    assert (
+        len(issues) == 1
+        and issues[0].field == "formation.edge(att, body)"
+        and "positions of one kind" in issues[0].message
+    )

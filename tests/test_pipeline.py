@@ -40,7 +40,10 @@ def test_independent_groups_are_the_connected_interaction_groups_and_the_loners(
 def test_a_team_in_independent_groups_is_solved_group_by_group(method, tmp_path):
     problem = _two_crossings_and_a_loner()
     solution = pipeline.solve(problem, method=method, intervals=60)
-    alone = [pipeline.solve(restricted_problem(problem, group), method=method, intervals=60) for group in problem.independent_groups()]
+    alone = [
+        pipeline.solve(restricted_problem(problem, group), method=method, intervals=60)
+        for group in problem.independent_groups()
+    ]
     assert solution.converged and all(part.converged for part in alone)
     assert solution.cost == pytest.approx(sum(part.cost for part in alone), rel=SAME)
     assert [entry["agents"] for entry in solution.stats["groups"]] == [["a", "b"], ["c", "d"], ["e"]]
@@ -67,7 +70,9 @@ def test_a_parked_pair_apart_from_the_team_no_longer_stalls_the_team():
         Agent("p2", SE2(), np.array([20.0, 1.5, 0.0]), np.array([20.0, 1.5, 0.0])),
     ]
     edges = [("a1", "a2"), ("a1", "a3"), ("a2", "a3"), ("p1", "p2")]
-    problem = FormationProblem(agents, base.horizon, Formation.from_edges([a.name for a in agents], edges, safety_distance=1.0))
+    problem = FormationProblem(
+        agents, base.horizon, Formation.from_edges([a.name for a in agents], edges, safety_distance=1.0)
+    )
     solution = pipeline.solve(problem, method="indirect", intervals=60)
     assert solution.certified, solution.message
     assert solution.smallest_separation > 1.0
@@ -124,7 +129,7 @@ def test_max_iterations_bounds_every_method_and_its_groups(method):
 
 
 def test_an_exploration_keeps_the_bound_on_every_coarse_solve():
-    from lieswarm.explore import explore
+    from lieswarm.explore.core import explore
 
     problem = _two_crossings_and_a_loner()
     pair = restricted_problem(problem, [0, 1])

@@ -25,8 +25,14 @@ def _crossing(group):
         goals = [starts[1], starts[0]]
         distance = 0.4
     else:
-        starts = [group.exp(np.array([0.0, 0.0, 0.0, -2.0, 0.2, 0.0])), group.exp(np.array([0.0, 0.0, np.pi, 2.0, 0.2, 0.0]))]
-        goals = [group.exp(np.array([0.0, 0.0, 0.0, 2.0, 0.2, 0.0])), group.exp(np.array([0.0, 0.0, np.pi, -2.0, 0.2, 0.0]))]
+        starts = [
+            group.exp(np.array([0.0, 0.0, 0.0, -2.0, 0.2, 0.0])),
+            group.exp(np.array([0.0, 0.0, np.pi, 2.0, 0.2, 0.0])),
+        ]
+        goals = [
+            group.exp(np.array([0.0, 0.0, 0.0, 2.0, 0.2, 0.0])),
+            group.exp(np.array([0.0, 0.0, np.pi, -2.0, 0.2, 0.0])),
+        ]
         distance = 1.0
     agents = [Agent(f"a{k}", group, starts[k], goals[k]) for k in range(2)]
     return FormationProblem(agents, 4.0, Formation.complete(["a0", "a1"], safety_distance=distance))
@@ -56,7 +62,10 @@ def test_diagnostics_of_an_indirect_solution_plot_the_hamiltonian_over_the_horiz
     times, drift = line.get_xdata(), line.get_ydata()
     assert times[0] == 0.0 and times[-1] == pytest.approx(problem.horizon)
     # The plotted drift is the certificate's (relative, |H(0)| > 1 here up to a factor).
-    assert np.max(np.abs(drift)) <= solution.certificate.hamiltonian_drift * max(1.0, abs(solution.stats["hamiltonian"][0])) * 1.000001
+    assert (
+        np.max(np.abs(drift))
+        <= solution.certificate.hamiltonian_drift * max(1.0, abs(solution.stats["hamiltonian"][0])) * 1.000001
+    )
     assert (tmp_path / "diagnostics.png").stat().st_size > 0
     matplotlib.pyplot.close(figure)
 
@@ -77,6 +86,12 @@ def test_separations_draw_each_pairs_own_safety_distance(tmp_path):
     assert solution.converged, solution.message
     assert solution.stats["pair_safety_distances"] == {"a-b": 1.2, "b-c": 0.6}
     figure = plotting.plot_separations(solution)
-    dashed = sorted({float(line.get_ydata()[0]) for line in figure.axes[0].get_lines() if line.get_linestyle() == "--" and len(line.get_ydata())})
+    dashed = sorted(
+        {
+            float(line.get_ydata()[0])
+            for line in figure.axes[0].get_lines()
+            if line.get_linestyle() == "--" and len(line.get_ydata())
+        }
+    )
     assert dashed == [0.6, 1.2]
     matplotlib.pyplot.close(figure)

@@ -12,7 +12,7 @@ import pytest
 
 from lieswarm import cli
 from lieswarm.groups import group_by_name
-from lieswarm.scenario import Scenario, ScenarioError, SolverSettings, dump_scenario, load_scenario
+from lieswarm.io.scenario import Scenario, ScenarioError, SolverSettings, dump_scenario, load_scenario
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 S = math.sqrt(0.5)  # cos 45° = sin 45°: quaternions of quarter turns
@@ -388,10 +388,13 @@ def test_se3_fields(tmp_path):
     assert_round_trip(scenario, tmp_path)
 
 
-@pytest.mark.parametrize(("group", "actuated", "diagonal"), [
-    ("SO3", (0, 1, 2), [2.0, 2.0, 2.0]),
-    ("SE3", (0, 1, 2, 3), [2.0, 2.0, 2.0, 1.0]),
-])
+@pytest.mark.parametrize(
+    ("group", "actuated", "diagonal"),
+    [
+        ("SO3", (0, 1, 2), [2.0, 2.0, 2.0]),
+        ("SE3", (0, 1, 2, 3), [2.0, 2.0, 2.0, 1.0]),
+    ],
+)
 def test_default_actuated_and_trace_metric(tmp_path, group, actuated, diagonal):
     pose = "[1.0, 0.0, 0.0, 0.0]" if group == "SO3" else "[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]"
     text = f'group = "{group}"\nhorizon = 1.0\n[[agent]]\nname = "x"\nstart = {pose}\ngoal = {pose}\n'
@@ -463,7 +466,12 @@ def test_quaternion_tolerance_is_1e_6(tmp_path):
 
 
 def test_normalizing_rejects_a_zero_quaternion(tmp_path):
-    path = write(tmp_path, SE3_FULL.replace("goal = [10.0, -5.0, 2.0, 1.0, 0.0, 0.0, 0.0]", "goal = [10.0, -5.0, 2.0, 0.0, 0.0, 0.0, 0.0]"))
+    path = write(
+        tmp_path,
+        SE3_FULL.replace(
+            "goal = [10.0, -5.0, 2.0, 1.0, 0.0, 0.0, 0.0]", "goal = [10.0, -5.0, 2.0, 0.0, 0.0, 0.0, 0.0]"
+        ),
+    )
     assert load_errors(path, normalize_quaternions=True) == ["agent[2].goal: expected a nonzero quaternion"]
     # Without normalising, the message must not suggest it (a zero quaternion has no direction).
     [message] = load_errors(path)
@@ -546,74 +554,288 @@ MALFORMED = [
     ("horizon-boolean", se2(("horizon = 10.0", "horizon = true")), "horizon", ["expected a number", "True"], 1),
     # Numbers the solvers' arithmetic cannot carry (a helper's sweep: tracebacks from the guesses).
     ("horizon-tiny", se2(("horizon = 10.0", "horizon = 1e-300")), "horizon", ["horizon long enough", "T = 1e-300"], 1),
-    ("start-huge", se2(("start = [0.0, 3.0, 0.0]", "start = [-1e300, 3.0, 0.0]")), "agent[1].start",
-     ["coordinates of at most 1e+50", "1e+300", "rescale"], 1),
-    ("start-nan", se2(("start = [0.0, 3.0, 0.0]", "start = [0.0, 3.0, nan]")), "agent[1].start[2]", ["finite", "nan"], 1),
-    ("start-string", se2(("start = [0.0, 3.0, 0.0]", 'start = [0.0, "3", 0.0]')), "agent[1].start[1]", ["expected a number", "'3'"], 1),
-    ("start-not-a-list", se2(("start = [0.0, 3.0, 0.0]", 'start = "origin"')), "agent[1].start", ["expected a list", "'origin'"], 1),
-    ("start-length", se2(("start = [0.0, 3.0, 0.0]", "start = [0.0, 3.0]")), "agent[1].start", ["expected 3 numbers", "[x, y, theta]", "got 2"], 1),
-    ("se3-goal-length", edit(SE3_BASE, ("goal = [1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]", "goal = [1.0, 0.0, 0.0, 1.0, 0.0, 0.0]")),
-     "agent[0].goal", ["expected 7 numbers", "[x, y, z, qw, qx, qy, qz]", "got 6"], 1),
-    ("so3-non-unit-quaternion", so3(("goal = [1.0, 0.0, 0.0, 0.0]", "goal = [0.5, 0.5, 0.5, 0.6]")),
-     "agent[1].goal", ["unit quaternion", "1e-06", "norm 1.0535", "--normalize-quaternions"], 1),
+    (
+        "start-huge",
+        se2(("start = [0.0, 3.0, 0.0]", "start = [-1e300, 3.0, 0.0]")),
+        "agent[1].start",
+        ["coordinates of at most 1e+50", "1e+300", "rescale"],
+        1,
+    ),
+    (
+        "start-nan",
+        se2(("start = [0.0, 3.0, 0.0]", "start = [0.0, 3.0, nan]")),
+        "agent[1].start[2]",
+        ["finite", "nan"],
+        1,
+    ),
+    (
+        "start-string",
+        se2(("start = [0.0, 3.0, 0.0]", 'start = [0.0, "3", 0.0]')),
+        "agent[1].start[1]",
+        ["expected a number", "'3'"],
+        1,
+    ),
+    (
+        "start-not-a-list",
+        se2(("start = [0.0, 3.0, 0.0]", 'start = "origin"')),
+        "agent[1].start",
+        ["expected a list", "'origin'"],
+        1,
+    ),
+    (
+        "start-length",
+        se2(("start = [0.0, 3.0, 0.0]", "start = [0.0, 3.0]")),
+        "agent[1].start",
+        ["expected 3 numbers", "[x, y, theta]", "got 2"],
+        1,
+    ),
+    (
+        "se3-goal-length",
+        edit(SE3_BASE, ("goal = [1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]", "goal = [1.0, 0.0, 0.0, 1.0, 0.0, 0.0]")),
+        "agent[0].goal",
+        ["expected 7 numbers", "[x, y, z, qw, qx, qy, qz]", "got 6"],
+        1,
+    ),
+    (
+        "so3-non-unit-quaternion",
+        so3(("goal = [1.0, 0.0, 0.0, 0.0]", "goal = [0.5, 0.5, 0.5, 0.6]")),
+        "agent[1].goal",
+        ["unit quaternion", "1e-06", "norm 1.0535", "--normalize-quaternions"],
+        1,
+    ),
     ("duplicate-name", se2(('name = "a3"', 'name = "a1"')), "agent[2].name", ["unique name", "'a1'", "agent[0]"], 1),
     ("empty-name", se2(('name = "a2"', 'name = ""')), "agent[1].name", ["non-empty string"], 1),
-    ("agent-unknown-key", se2(('name = "a2"', 'name = "a2"\ncolour = "red"')), "agent[1].colour",
-     ["unknown field", "name, start, goal, sigma"], 1),
-    ("agent-sigma-boolean", se2(('name = "a2"', 'name = "a2"\nsigma = false')), "agent[1].sigma", ["expected a number", "False"], 1),
+    (
+        "agent-unknown-key",
+        se2(('name = "a2"', 'name = "a2"\ncolour = "red"')),
+        "agent[1].colour",
+        ["unknown field", "name, start, goal, sigma"],
+        1,
+    ),
+    (
+        "agent-sigma-boolean",
+        se2(('name = "a2"', 'name = "a2"\nsigma = false')),
+        "agent[1].sigma",
+        ["expected a number", "False"],
+        1,
+    ),
     ("agent-sigma-zero", se2(('name = "a2"', 'name = "a2"\nsigma = 0.0')), "agent[1].sigma", ["> 0"], 1),
-    ("edge-unknown-agent", with_edges('agents = ["a1", "a9"]'), "edge[0].agents", ["unknown agent 'a9'", "'a1', 'a2', 'a3'"], 1),
-    ("edge-same-agent-twice", with_edges('agents = ["a2", "a2"]'), "edge[0].agents", ["two different agents", "'a2' twice"], 1),
+    (
+        "edge-unknown-agent",
+        with_edges('agents = ["a1", "a9"]'),
+        "edge[0].agents",
+        ["unknown agent 'a9'", "'a1', 'a2', 'a3'"],
+        1,
+    ),
+    (
+        "edge-same-agent-twice",
+        with_edges('agents = ["a2", "a2"]'),
+        "edge[0].agents",
+        ["two different agents", "'a2' twice"],
+        1,
+    ),
     ("edge-three-agents", with_edges('agents = ["a1", "a2", "a3"]'), "edge[0].agents", ["two agent names", "got 3"], 1),
-    ("edge-listed-twice", with_edges('agents = ["a1", "a2"]', 'agents = ["a2", "a1"]'), "edge[1].agents", ["listed twice"], 1),
+    (
+        "edge-listed-twice",
+        with_edges('agents = ["a1", "a2"]', 'agents = ["a2", "a1"]'),
+        "edge[1].agents",
+        ["listed twice"],
+        1,
+    ),
     ("edge-missing-agents", with_edges("sigma = 2.0"), "edge[0].agents", ["required"], 1),
     ("edge-negative-sigma", with_edges('agents = ["a1", "a2"]\nsigma = -1.0'), "edge[0].sigma", ["> 0", "-1.0"], 1),
-    ("start-closer-than-safety-distance", se2(("start = [0.0, 3.0, 0.0]", "start = [0.0, 0.5, 0.0]")),
-     "agent[1].start", ["'a1' and 'a2'", "0.5 apart at the start", "safety distance 1", "phi = -0.75 <= 0"], 1),
-    ("goal-closer-than-edge-safety-distance",
-     edit(with_edges('agents = ["a1", "a3"]\nsafety_distance = 5.0'), ("goal = [8.0, 6.0, 0.0]", "goal = [8.0, 4.5, 0.0]")),
-     "agent[2].goal", ["'a1' and 'a3'", "4.5 apart at the goal", "safety distance 5", "phi = -4.75"], 1),
-    ("formation-distance-boolean", se2(("safety_distance = 1.0", "safety_distance = true")),
-     "formation.safety_distance", ["expected a number", "True"], 1),
-    ("formation-unknown-graph", se2(('graph = "complete"', 'graph = "ring"')), "formation.graph", ["'complete' or 'edges'", "'ring'"], 1),
-    ("formation-unknown-key", se2(("sigma = 1.0", "sigma = 1.0\nradius = 2.0")), "formation.radius", ["unknown field", "graph, safety_distance, sigma"], 1),
-    ("metric-weight-count", se2(('metric = "trace"', "metric = [1.0, 2.0, 3.0]")), "metric", ["expected 2 weights", "[0, 1]", "got 3"], 1),
-    ("metric-negative-weight", se2(('metric = "trace"', "metric = [1.0, -2.0]")), "metric", ["list of positive weights", "-2.0"], 1),
-    ("metric-unknown-name", se2(('metric = "trace"', 'metric = "frobenius"')), "metric", ['"trace", "identity"', "'frobenius'"], 1),
-    ("actuated-out-of-range", se2(("actuated = [0, 1]", "actuated = [0, 3]")), "actuated", ["indices in 0..2", "SE2", "got [0, 3]"], 1),
+    (
+        "start-closer-than-safety-distance",
+        se2(("start = [0.0, 3.0, 0.0]", "start = [0.0, 0.5, 0.0]")),
+        "agent[1].start",
+        ["'a1' and 'a2'", "0.5 apart at the start", "safety distance 1", "phi = -0.75 <= 0"],
+        1,
+    ),
+    (
+        "goal-closer-than-edge-safety-distance",
+        edit(
+            with_edges('agents = ["a1", "a3"]\nsafety_distance = 5.0'),
+            ("goal = [8.0, 6.0, 0.0]", "goal = [8.0, 4.5, 0.0]"),
+        ),
+        "agent[2].goal",
+        ["'a1' and 'a3'", "4.5 apart at the goal", "safety distance 5", "phi = -4.75"],
+        1,
+    ),
+    (
+        "formation-distance-boolean",
+        se2(("safety_distance = 1.0", "safety_distance = true")),
+        "formation.safety_distance",
+        ["expected a number", "True"],
+        1,
+    ),
+    (
+        "formation-unknown-graph",
+        se2(('graph = "complete"', 'graph = "ring"')),
+        "formation.graph",
+        ["'complete' or 'edges'", "'ring'"],
+        1,
+    ),
+    (
+        "formation-unknown-key",
+        se2(("sigma = 1.0", "sigma = 1.0\nradius = 2.0")),
+        "formation.radius",
+        ["unknown field", "graph, safety_distance, sigma"],
+        1,
+    ),
+    (
+        "metric-weight-count",
+        se2(('metric = "trace"', "metric = [1.0, 2.0, 3.0]")),
+        "metric",
+        ["expected 2 weights", "[0, 1]", "got 3"],
+        1,
+    ),
+    (
+        "metric-negative-weight",
+        se2(('metric = "trace"', "metric = [1.0, -2.0]")),
+        "metric",
+        ["list of positive weights", "-2.0"],
+        1,
+    ),
+    (
+        "metric-unknown-name",
+        se2(('metric = "trace"', 'metric = "frobenius"')),
+        "metric",
+        ['"trace", "identity"', "'frobenius'"],
+        1,
+    ),
+    (
+        "actuated-out-of-range",
+        se2(("actuated = [0, 1]", "actuated = [0, 3]")),
+        "actuated",
+        ["indices in 0..2", "SE2", "got [0, 3]"],
+        1,
+    ),
     ("actuated-negative", se2(("actuated = [0, 1]", "actuated = [-1, 1]")), "actuated[0]", [">= 0", "-1"], 1),
-    ("actuated-repeated", se2(("actuated = [0, 1]", "actuated = [1, 1]"), ('metric = "trace"', 'metric = "identity"')),
-     "actuated", ["distinct", "[1, 1]"], 1),
-    ("actuated-float", se2(("actuated = [0, 1]", "actuated = [0, 1.0]")), "actuated[1]", ["expected an integer", "1.0"], 1),
+    (
+        "actuated-repeated",
+        se2(("actuated = [0, 1]", "actuated = [1, 1]"), ('metric = "trace"', 'metric = "identity"')),
+        "actuated",
+        ["distinct", "[1, 1]"],
+        1,
+    ),
+    (
+        "actuated-float",
+        se2(("actuated = [0, 1]", "actuated = [0, 1.0]")),
+        "actuated[1]",
+        ["expected an integer", "1.0"],
+        1,
+    ),
     ("top-level-typo", se2(("horizon = 10.0", "horizn = 10.0")), "horizn", ["unknown field", "horizon"], 2),
     ("top-level-key-named-int", se2(('name = "base"', 'name = "base"\nint = 3')), "int", ["unknown field"], 1),
     ("invalid-toml", se2(("horizon = 10.0", "horizon = 10.0.0")), "invalid TOML", ["line 3"], 1),
-    ("duplicate-toml-key", se2(('name = "a2"', 'name = "a2"\nname = "b2"')), "invalid TOML", ["line 19", "overwrite"], 1),
+    (
+        "duplicate-toml-key",
+        se2(('name = "a2"', 'name = "a2"\nname = "b2"')),
+        "invalid TOML",
+        ["line 19", "overwrite"],
+        1,
+    ),
     ("zero-agents", "agent = []\n" + BASE.split("[[agent]]")[0], "agent", ["at least 1 entry", "got 0"], 1),
     ("no-agents", BASE.split("[[agent]]")[0], "agent", ["required", "missing"], 1),
-    ("agent-as-single-table", BASE.split("[[agent]]")[0] + '[agent]\nname = "a1"\nstart = [0.0, 0.0, 0.0]\ngoal = [1.0, 0.0, 0.0]\n',
-     "agent", ["expected a list"], 1),
-    ("solver-method", se2(('method = "indirect"', 'method = "shooting"')), "solver.method",
-     ["'direct', 'indirect' or 'prioritized'", "'shooting'"], 1),
-    ("solver-nlp-solver", se2(("intervals = 200", 'intervals = 200\nsolver = "snopt"')), "solver.solver", ["'ipopt' or 'fatrop'"], 1),
+    (
+        "agent-as-single-table",
+        BASE.split("[[agent]]")[0] + '[agent]\nname = "a1"\nstart = [0.0, 0.0, 0.0]\ngoal = [1.0, 0.0, 0.0]\n',
+        "agent",
+        ["expected a list"],
+        1,
+    ),
+    (
+        "solver-method",
+        se2(('method = "indirect"', 'method = "shooting"')),
+        "solver.method",
+        ["'direct', 'indirect' or 'prioritized'", "'shooting'"],
+        1,
+    ),
+    (
+        "solver-nlp-solver",
+        se2(("intervals = 200", 'intervals = 200\nsolver = "snopt"')),
+        "solver.solver",
+        ["'ipopt' or 'fatrop'"],
+        1,
+    ),
     ("solver-intervals-too-few", se2(("intervals = 200", "intervals = 1")), "solver.intervals", [">= 2", "got 1"], 1),
-    ("solver-intervals-float", se2(("intervals = 200", "intervals = 20.5")), "solver.intervals", ["expected an integer", "20.5"], 1),
-    ("solver-intervals-too-many", se2(("intervals = 200", "intervals = 1000000000")), "solver.intervals", ["<= 100000", "1000000000"], 1),
-    ("solver-explore-negative", se2(("intervals = 200", "intervals = 200\nexplore = -1")), "solver.explore", [">= 0"], 1),
-    ("solver-tolerance-one", se2(("intervals = 200", "intervals = 200\ntolerance = 1.0")), "solver.tolerance", ["< 1"], 1),
-    ("solver-max-iterations-zero", se2(("intervals = 200", "intervals = 200\nmax_iterations = 0")), "solver.max_iterations",
-     [">= 1", "got 0"], 1),
-    ("solver-priority-not-permutation", se2(("intervals = 200", 'intervals = 200\npriority = ["a3", "a2", "a2"]')),
-     "solver.priority", ["every agent exactly once", "['a3', 'a2', 'a2']"], 1),
-    ("solver-priority-unknown-agent", se2(("intervals = 200", 'intervals = 200\npriority = ["a3", "a2", "a4"]')),
-     "solver.priority", ["unknown agent 'a4'"], 1),
-    ("solver-unknown-key", se2(('method = "indirect"', 'methd = "indirect"')), "solver.methd", ["unknown field", "method, intervals"], 1),
-    ("so3-safety-distance-2", so3(("safety_distance = 0.5", "safety_distance = 2.0")), "formation.safety_distance",
-     ["chord length < 2", "SO3", "got 2"], 1),
-    ("so3-edge-safety-distance", SO3_BASE + '\n[[edge]]\nagents = ["cam", "dish"]\nsafety_distance = 2.5\n',
-     "edge[0].safety_distance", ["chord length < 2", "got 2.5"], 1),
-    ("so3-same-pointing-at-start", so3((f"start = [{S!r}, 0.0, {S!r}, 0.0]", "start = [0.0, 1.0, 0.0, 0.0]")),
-     "agent[1].start", ["'cam' and 'dish'", "0 apart at the start", "safety distance 0.5"], 1),
+    (
+        "solver-intervals-float",
+        se2(("intervals = 200", "intervals = 20.5")),
+        "solver.intervals",
+        ["expected an integer", "20.5"],
+        1,
+    ),
+    (
+        "solver-intervals-too-many",
+        se2(("intervals = 200", "intervals = 1000000000")),
+        "solver.intervals",
+        ["<= 100000", "1000000000"],
+        1,
+    ),
+    (
+        "solver-explore-negative",
+        se2(("intervals = 200", "intervals = 200\nexplore = -1")),
+        "solver.explore",
+        [">= 0"],
+        1,
+    ),
+    (
+        "solver-tolerance-one",
+        se2(("intervals = 200", "intervals = 200\ntolerance = 1.0")),
+        "solver.tolerance",
+        ["< 1"],
+        1,
+    ),
+    (
+        "solver-max-iterations-zero",
+        se2(("intervals = 200", "intervals = 200\nmax_iterations = 0")),
+        "solver.max_iterations",
+        [">= 1", "got 0"],
+        1,
+    ),
+    (
+        "solver-priority-not-permutation",
+        se2(("intervals = 200", 'intervals = 200\npriority = ["a3", "a2", "a2"]')),
+        "solver.priority",
+        ["every agent exactly once", "['a3', 'a2', 'a2']"],
+        1,
+    ),
+    (
+        "solver-priority-unknown-agent",
+        se2(("intervals = 200", 'intervals = 200\npriority = ["a3", "a2", "a4"]')),
+        "solver.priority",
+        ["unknown agent 'a4'"],
+        1,
+    ),
+    (
+        "solver-unknown-key",
+        se2(('method = "indirect"', 'methd = "indirect"')),
+        "solver.methd",
+        ["unknown field", "method, intervals"],
+        1,
+    ),
+    (
+        "so3-safety-distance-2",
+        so3(("safety_distance = 0.5", "safety_distance = 2.0")),
+        "formation.safety_distance",
+        ["chord length < 2", "SO3", "got 2"],
+        1,
+    ),
+    (
+        "so3-edge-safety-distance",
+        SO3_BASE + '\n[[edge]]\nagents = ["cam", "dish"]\nsafety_distance = 2.5\n',
+        "edge[0].safety_distance",
+        ["chord length < 2", "got 2.5"],
+        1,
+    ),
+    (
+        "so3-same-pointing-at-start",
+        so3((f"start = [{S!r}, 0.0, {S!r}, 0.0]", "start = [0.0, 1.0, 0.0, 0.0]")),
+        "agent[1].start",
+        ["'cam' and 'dish'", "0 apart at the start", "safety distance 0.5"],
+        1,
+    ),
 ]
 
 
@@ -623,7 +845,9 @@ def find_line(errors: list[str], field: str, words: list[str]) -> str:
     return matches[0]
 
 
-@pytest.mark.parametrize(("text", "field", "words", "count"), [case[1:] for case in MALFORMED], ids=[case[0] for case in MALFORMED])
+@pytest.mark.parametrize(
+    ("text", "field", "words", "count"), [case[1:] for case in MALFORMED], ids=[case[0] for case in MALFORMED]
+)
 def test_malformed_file_in_process(tmp_path, text, field, words, count):
     errors = load_errors(write(tmp_path, text))
     find_line(errors, field, words)
@@ -631,7 +855,9 @@ def test_malformed_file_in_process(tmp_path, text, field, words, count):
     assert all("\n" not in line for line in errors)
 
 
-@pytest.mark.parametrize(("text", "field", "words", "count"), [case[1:] for case in MALFORMED], ids=[case[0] for case in MALFORMED])
+@pytest.mark.parametrize(
+    ("text", "field", "words", "count"), [case[1:] for case in MALFORMED], ids=[case[0] for case in MALFORMED]
+)
 def test_malformed_file_through_the_cli(tmp_path, capsys, text, field, words, count):
     path = write(tmp_path, text)
     code, out, err = run_check(capsys, str(path))
@@ -645,7 +871,12 @@ def test_malformed_file_through_the_cli(tmp_path, capsys, text, field, words, co
 
 def test_malformed_cases_are_valid_without_the_defect(tmp_path):
     # The bases themselves load, so each case above fails for its own edit only.
-    for name, text in (("se2", BASE), ("so3", SO3_BASE), ("se3", SE3_BASE), ("edges", with_edges('agents = ["a1", "a3"]'))):
+    for name, text in (
+        ("se2", BASE),
+        ("so3", SO3_BASE),
+        ("se3", SE3_BASE),
+        ("edges", with_edges('agents = ["a1", "a3"]')),
+    ):
         load_scenario(write(tmp_path, text, f"{name}.toml"))
 
 
@@ -719,7 +950,11 @@ def test_valid_file_through_the_cli(tmp_path, capsys):
 
 
 def test_subprocess_check_reports_one_line_per_error(tmp_path):
-    text = se2(("horizon = 10.0", "horizon = inf"), ('name = "a3"', 'name = "a3"\nspeed = 2'), ("intervals = 200", "intervals = 0"))
+    text = se2(
+        ("horizon = 10.0", "horizon = inf"),
+        ('name = "a3"', 'name = "a3"\nspeed = 2'),
+        ("intervals = 200", "intervals = 0"),
+    )
     path = write(tmp_path, text)
     result = subprocess.run(
         [sys.executable, "-m", "lieswarm", "check", str(path)], capture_output=True, text=True, timeout=120
@@ -729,11 +964,18 @@ def test_subprocess_check_reports_one_line_per_error(tmp_path):
     assert "Traceback" not in result.stderr
     lines = result.stderr.splitlines()
     assert result.stderr.endswith("\n") and len(lines) == 3, result.stderr
-    assert [line.removeprefix(f"{path}: ").split(":")[0] for line in lines] == ["horizon", "agent[2].speed", "solver.intervals"]
+    assert [line.removeprefix(f"{path}: ").split(":")[0] for line in lines] == [
+        "horizon",
+        "agent[2].speed",
+        "solver.intervals",
+    ]
 
 
 def test_exploring_with_the_prioritized_method_is_an_error(tmp_path):
     text = SE2_FULL.replace("@GRAPH@", "complete").replace("explore = 0", "explore = 3")
     with pytest.raises(ScenarioError) as caught:
         load_scenario(write(tmp_path, text))
-    assert any(line.startswith("solver.explore: expected 0 or no value with method = \"prioritized\"") for line in caught.value.errors)
+    assert any(
+        line.startswith('solver.explore: expected 0 or no value with method = "prioritized"')
+        for line in caught.value.errors
+    )

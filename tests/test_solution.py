@@ -11,9 +11,16 @@ def test_a_certificate_without_barriers_writes_null_separations_and_reads_them_b
     # No interacting pair: the separations are +inf, written as null (like summary.json's
     # top-level min_separation) rather than the string "inf".
     certificate = Certificate(
-        bvp_residual=1e-8, boundary_residual=1e-12, hamiltonian_drift=1e-10, direct_cost=2.0,
-        direct_cost_extrapolated=2.0, indirect_cost=2.0, direct_indirect_gap=0.0,
-        min_separation=float("inf"), min_margin=float("inf"), tolerances={"bvp_residual": 1e-6},
+        bvp_residual=1e-8,
+        boundary_residual=1e-12,
+        hamiltonian_drift=1e-10,
+        direct_cost=2.0,
+        direct_cost_extrapolated=2.0,
+        indirect_cost=2.0,
+        direct_indirect_gap=0.0,
+        min_separation=float("inf"),
+        min_margin=float("inf"),
+        tolerances={"bvp_residual": 1e-6},
     )
     data = json.loads(json.dumps(certificate.to_dict()))
     assert data["min_separation"] is None and data["min_margin"] is None

@@ -60,8 +60,17 @@ def animate(solution: Solution, path: str | Path, *, frames: int = 80, fps: int 
             if solution.group_names[index] == "SE2":
                 heading = np.interp(t, times, solution.poses[index][:, 2])
                 length = max(radius, 0.2)
-                arrows.append(ax.arrow(here[0], here[1], length * np.cos(heading), length * np.sin(heading),
-                                       head_width=0.3 * length, color=colours[index], length_includes_head=True))
+                arrows.append(
+                    ax.arrow(
+                        here[0],
+                        here[1],
+                        length * np.cos(heading),
+                        length * np.sin(heading),
+                        head_width=0.3 * length,
+                        color=colours[index],
+                        length_includes_head=True,
+                    )
+                )
         title.set_text(f"t = {t:.2f}")
         return [*trails, *discs, *arrows, title]
 

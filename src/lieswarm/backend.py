@@ -201,9 +201,7 @@ class NumpyNamespace(Namespace):
         return np.array([np.asarray(entry, dtype=float).reshape(()) for entry in entries])
 
     def matrix(self, rows):
-        return np.array(
-            [[np.asarray(entry, dtype=float).reshape(()) for entry in row] for row in rows]
-        )
+        return np.array([[np.asarray(entry, dtype=float).reshape(()) for entry in row] for row in rows])
 
     def constant(self, array):
         return np.array(array, dtype=float)

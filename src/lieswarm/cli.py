@@ -12,8 +12,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from lieswarm.problem import ProblemError
-from lieswarm.scenario import Scenario, ScenarioError, load_scenario
+from lieswarm.io.scenario import Scenario, ScenarioError, load_scenario
+from lieswarm.model.problem import ProblemError
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -23,7 +23,7 @@ EXIT_INVALID = 2
 class _OneLineParser(argparse.ArgumentParser):
     """argparse, but a usage error is one line (and exit code 2)."""
 
-    def error(self, message: str):  # noqa: D401 - argparse API
+    def error(self, message: str):
         sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
         sys.exit(EXIT_INVALID)
 
@@ -31,9 +31,16 @@ class _OneLineParser(argparse.ArgumentParser):
 #: Every file ``lieswarm solve`` may write into its output directory; those left from an earlier
 #: run are removed before a new run writes its own.
 OUTPUT_FILES = (
-    "summary.json", "trajectory.csv", "solution.npz", "alternatives.json",
-    "trajectories.png", "controls.png", "separations.png", "animation.gif",
+    "summary.json",
+    "trajectory.csv",
+    "solution.npz",
+    "alternatives.json",
+    "trajectories.png",
+    "controls.png",
+    "separations.png",
+    "animation.gif",
 )
+
 
 def _add_scenario_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario file (TOML); see docs/scenario-format.md")
@@ -66,10 +73,15 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--solver", choices=["ipopt", "fatrop"], help="NLP solver for the direct method")
     solve.add_argument("--tolerance", type=_positive_float, help="NLP tolerance (default 1e-10)")
     solve.add_argument(
-        "--max-iterations", type=_positive_int(1), metavar="N", help="NLP iterations allowed to each direct solve (default 1000)",
+        "--max-iterations",
+        type=_positive_int(1),
+        metavar="N",
+        help="NLP iterations allowed to each direct solve (default 1000)",
     )
     solve.add_argument(
-        "--explore", type=_positive_int(0), metavar="N",
+        "--explore",
+        type=_positive_int(0),
+        metavar="N",
         help="solve from N initial guesses and keep the cheapest local optimum (0 turns the default exploration off)",
     )
     solve.add_argument("--out", metavar="DIR", help="output directory (default results/<scenario name>/)")
@@ -77,9 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--plot", action="store_true", help="also write trajectories/controls/separations PNGs")
     solve.add_argument("--animate", action="store_true", help="also write an animation.gif")
 
-    equations = commands.add_parser(
-        "equations", help="print each agent's reduced equations, derived symbolically"
-    )
+    equations = commands.add_parser("equations", help="print each agent's reduced equations, derived symbolically")
     _add_scenario_argument(equations)
     equations.add_argument("--latex", action="store_true", help="print LaTeX instead of Unicode text")
     return parser
@@ -193,12 +203,16 @@ def summarize(scenario: Scenario) -> str:
     extras = "".join(
         f", {label} {value}"
         for label, value in (
-            ("tolerance", settings.tolerance), ("max_iterations", settings.max_iterations), ("explore", settings.explore),
+            ("tolerance", settings.tolerance),
+            ("max_iterations", settings.max_iterations),
+            ("explore", settings.explore),
             ("priority", settings.priority),
         )
         if value is not None
     )
-    lines.append(f"  solver: method {settings.method}, intervals {settings.intervals}, NLP solver {settings.solver}{extras}")
+    lines.append(
+        f"  solver: method {settings.method}, intervals {settings.intervals}, NLP solver {settings.solver}{extras}"
+    )
     return "\n".join(lines)
 
 
@@ -212,7 +226,7 @@ class _Progress:
     """A live display of solver iterations on stderr (rich)."""
 
     def __init__(self, enabled: bool):
-        self.enabled = enabled and sys.stderr.isatty() or (enabled and _force_progress())
+        self.enabled = (enabled and sys.stderr.isatty()) or (enabled and _force_progress())
         self._live = None
         self._last = None
 
@@ -290,8 +304,14 @@ def _command_solve(arguments) -> int:
     max_iterations = arguments.max_iterations or settings.max_iterations
     try:
         pipeline.check_options(
-            scenario.problem, method=method, explore=explore, intervals=intervals, solver=solver, tolerance=tolerance,
-            priority=list(settings.priority) if settings.priority else None, max_iterations=max_iterations,
+            scenario.problem,
+            method=method,
+            explore=explore,
+            intervals=intervals,
+            solver=solver,
+            tolerance=tolerance,
+            priority=list(settings.priority) if settings.priority else None,
+            max_iterations=max_iterations,
         )
     except ValueError as error:
         # e.g. --explore with a scenario whose method is prioritized: name the field where the
@@ -339,7 +359,9 @@ def _command_solve(arguments) -> int:
         summary = pipeline.write_outputs(solution, out, scenario.name, extra=extra, problem=scenario.problem)
     except OSError as error:
         # What the check before solving cannot see (a read-only or virtual file system).
-        sys.stderr.write(f"{'--out' if arguments.out else 'name'}: cannot write the outputs into {str(out)!r}: {error.strerror or error}\n")
+        sys.stderr.write(
+            f"{'--out' if arguments.out else 'name'}: cannot write the outputs into {str(out)!r}: {error.strerror or error}\n"
+        )
         return EXIT_INVALID
     if arguments.plot:
         from lieswarm import plotting
@@ -368,15 +390,20 @@ def _command_solve(arguments) -> int:
     if groups:
         print(
             f"  solved as {len(groups)} independent groups (no interaction between them): "
-            + ", ".join(f"{'+'.join(entry['agents'])} (J = {entry['cost']:.10g}, {entry['status']})" for entry in groups)
+            + ", ".join(
+                f"{'+'.join(entry['agents'])} (J = {entry['cost']:.10g}, {entry['status']})" for entry in groups
+            )
         )
     explorations = pipeline.explorations_of(solution)
     for label, exploration in explorations:
         print(
             f"  {'' if label is None else f'group {label}: '}explored {exploration.tried} guesses on "
             f"K={exploration.coarse_intervals}: {exploration.converged} converged, {len(exploration.optima)} distinct optima"
-            + (f", {exploration.timed_out} given up at their time limit (which depends on the machine's speed)"
-               if exploration.timed_out else "")
+            + (
+                f", {exploration.timed_out} given up at their time limit (which depends on the machine's speed)"
+                if exploration.timed_out
+                else ""
+            )
         )
         # The table's header alone says nothing when no guess converged.
         for line in exploration.table().splitlines()[: 1 + 10] if exploration.optima else []:
@@ -393,7 +420,7 @@ def _command_solve(arguments) -> int:
 
 
 def _command_equations(arguments) -> int:
-    from lieswarm import equations
+    from lieswarm.numerics import equations
 
     scenario = _load(arguments)
     if arguments.latex:

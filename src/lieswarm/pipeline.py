@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from lieswarm.problem import FormationProblem
+from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution
-from lieswarm.solvers._common import ProgressCallback, check_grid_and_solver
+from lieswarm.solvers.common import ProgressCallback, check_grid_and_solver
 
 __all__ = ["METHODS", "check_options", "explorations_of", "merge_independent", "solve", "write_outputs"]
 
@@ -39,11 +39,17 @@ def solve(
     refined and certified. ``priority`` lists agent names in planning order (default: the
     last agent first). ``max_iterations`` bounds the NLP iterations of each direct solve (default
     1000; an exploration's coarse solves keep their own smaller cap, see
-    :func:`lieswarm.explore.explore`). The solution's ``timings["total_s"]`` covers building and
+    :func:`lieswarm.explore.core.explore`). The solution's ``timings["total_s"]`` covers building and
     solving.
     """
     check_options(
-        problem, method=method, explore=explore, priority=priority, intervals=intervals, solver=solver, tolerance=tolerance,
+        problem,
+        method=method,
+        explore=explore,
+        priority=priority,
+        intervals=intervals,
+        solver=solver,
+        tolerance=tolerance,
         max_iterations=max_iterations,
     )
     problem.check()
@@ -52,12 +58,20 @@ def solve(
         # Groups that do not interact are independent problems: J is the sum of theirs, and
         # each explores its own classes (a joint NLP only couples their conditioning).
         return _solve_apart(
-            problem, groups, method=method, intervals=intervals, solver=solver, tolerance=tolerance, explore=explore,
-            callback=callback, throw=throw, max_iterations=max_iterations,
+            problem,
+            groups,
+            method=method,
+            intervals=intervals,
+            solver=solver,
+            tolerance=tolerance,
+            explore=explore,
+            callback=callback,
+            throw=throw,
+            max_iterations=max_iterations,
         )
     # Import the solver modules before the clock starts: the timings cover building and solving.
-    from lieswarm import explore as _explore  # noqa: F401
-    from lieswarm.solvers import direct as _direct, indirect as _indirect, prioritized as _prioritized  # noqa: F401
+    from lieswarm.explore import core as _explore  # noqa: F401
+    from lieswarm.solvers import direct as _direct  # noqa: F401
 
     started = time.perf_counter()
     options: dict[str, Any] = {"intervals": intervals, "solver": solver, "callback": callback, "throw": throw}
@@ -69,19 +83,25 @@ def solve(
     count = explore
     refine_within = None
     if count is None:
-        from lieswarm.explore import DEFAULT_REFINE_WITHIN, default_exploration
+        from lieswarm.explore.core import DEFAULT_REFINE_WITHIN, default_exploration
 
         count = default_exploration(problem) if method != "prioritized" else 0
         refine_within = DEFAULT_REFINE_WITHIN
     warm = None
     if count and count > 1 and method != "prioritized":
-        from lieswarm.explore import explore as run_exploration
+        from lieswarm.explore.core import explore as run_exploration
 
         # The built-in exploration starts from the plain solve's guess and stops at the distinct
         # side assignments and roundabouts; an explicit count is filled up with further guesses.
         exploration = run_exploration(
-            problem, count=count, intervals=intervals, solver=solver, callback=callback, refine_within=refine_within,
-            builtin=explore is None, max_iterations=options.get("max_iterations"),
+            problem,
+            count=count,
+            intervals=intervals,
+            solver=solver,
+            callback=callback,
+            refine_within=refine_within,
+            builtin=explore is None,
+            max_iterations=options.get("max_iterations"),
             **({"tolerance": tolerance} if tolerance is not None else {}),
         )
         if exploration.best is not None:
@@ -119,7 +139,7 @@ def solve(
 
 def _solve_apart(problem: FormationProblem, groups, *, throw: bool, **options) -> Solution:
     """:func:`solve` of each independent group (``problem.independent_groups()``), merged."""
-    from lieswarm.solvers._common import finish
+    from lieswarm.solvers.common import finish
     from lieswarm.solvers.prioritized import restricted_problem
 
     started = time.perf_counter()
@@ -139,7 +159,7 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
     group); the certificate holds the worst figure of each kind (``certified`` needs every
     part's). ``stats["groups"]`` summarises the parts, ``stages`` holds them.
     """
-    from lieswarm.solvers._common import combined_certificate, merged_times, poses_of, safety_stats
+    from lieswarm.solvers.common import combined_certificate, merged_times, poses_of, safety_stats
     from lieswarm.solvers.direct import _interpolate_configurations, _interpolate_rows
 
     shared = all(np.array_equal(part.times, parts[0].times) for part in parts)
@@ -159,7 +179,9 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
                 controls[index] = part.controls[position]
                 costates[index] = part.costates[position]
             else:
-                configurations[index] = _interpolate_configurations(group_of, part.times, part.configurations[position], times)
+                configurations[index] = _interpolate_configurations(
+                    group_of, part.times, part.configurations[position], times
+                )
                 controls[index] = _interpolate_rows(part.control_times, part.controls[position], times)
                 costates[index] = _interpolate_rows(part.costate_times, part.costates[position], times)
     labels = ["+".join(problem.agents[i].name for i in group) for group in groups]
@@ -174,7 +196,9 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
     stats = {
         "groups": [
             {
-                "agents": [problem.agents[i].name for i in group], "cost": part.cost, "status": part.status.value,
+                "agents": [problem.agents[i].name for i in group],
+                "cost": part.cost,
+                "status": part.status.value,
                 "method": part.method,
             }
             for group, part in zip(groups, parts, strict=True)
@@ -213,8 +237,16 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
 
 
 def check_options(
-    problem: FormationProblem, *, method: str = "indirect", explore=None, priority=None, intervals=200,
-    solver="ipopt", tolerance=None, max_iterations=None, **_,
+    problem: FormationProblem,
+    *,
+    method: str = "indirect",
+    explore=None,
+    priority=None,
+    intervals=200,
+    solver="ipopt",
+    tolerance=None,
+    max_iterations=None,
+    **_,
 ) -> None:
     """Raise ``ValueError`` naming the option when one of :func:`solve`'s options is invalid."""
     if not isinstance(problem, FormationProblem):
@@ -274,10 +306,12 @@ def write_outputs(
         summary["agents_in_solution"] = list(solution.agent_names)
         problem = restricted_problem(problem, [problem.names.index(name) for name in solution.agent_names])
     if problem is not None:
-        from lieswarm.windings import pair_windings, winding_classes
+        from lieswarm.numerics.windings import pair_windings, winding_classes
 
         # Undefined windings (NaN) are null.
-        summary["windings"] = {label: None if np.isnan(value) else value for label, value in pair_windings(problem, solution).items()}
+        summary["windings"] = {
+            label: None if np.isnan(value) else value for label, value in pair_windings(problem, solution).items()
+        }
         summary["winding_classes"] = winding_classes(problem, solution)
     explorations = explorations_of(solution)
     if "groups" in solution.stats:
@@ -299,10 +333,13 @@ def write_outputs(
         chosen = exploration.best
         alternatives += [
             {**({"group": label} if label is not None else {}), **optimum.to_dict()}
-            for optimum in exploration.optima if optimum is not chosen
+            for optimum in exploration.optima
+            if optimum is not chosen
         ]
     if explorations:
-        (directory / "alternatives.json").write_text(json.dumps(_strict(alternatives), indent=2, allow_nan=False) + "\n")
+        (directory / "alternatives.json").write_text(
+            json.dumps(_strict(alternatives), indent=2, allow_nan=False) + "\n"
+        )
     summary.update(extra or {})
     (directory / "summary.json").write_text(json.dumps(_strict(summary), indent=2, allow_nan=False) + "\n")
     write_trajectory_csv(solution, directory / "trajectory.csv")
@@ -349,6 +386,13 @@ def write_trajectory_csv(solution: Solution, path: Path) -> None:
                 else:
                     control = controls[min(k, controls.shape[0] - 1)]
                 writer.writerow(
-                    [f"{t:.12g}", name, *[f"{value:.12g}" for value in poses[k]],
-                     *[f"{value:.12g}" for value in np.pad(control, (0, width - control.size), constant_values=np.nan)]]
+                    [
+                        f"{t:.12g}",
+                        name,
+                        *[f"{value:.12g}" for value in poses[k]],
+                        *[
+                            f"{value:.12g}"
+                            for value in np.pad(control, (0, width - control.size), constant_values=np.nan)
+                        ],
+                    ]
                 )

@@ -88,8 +88,16 @@ def plot_trajectories(
             poses = solution.poses[index]
             step = max(len(poses) // 8, 1)
             for pose in poses[::step]:
-                ax.arrow(pose[0], pose[1], 0.25 * np.cos(pose[2]), 0.25 * np.sin(pose[2]),
-                         head_width=0.08, color=colour, alpha=0.7, length_includes_head=True)
+                ax.arrow(
+                    pose[0],
+                    pose[1],
+                    0.25 * np.cos(pose[2]),
+                    0.25 * np.sin(pose[2]),
+                    head_width=0.08,
+                    color=colour,
+                    alpha=0.7,
+                    length_includes_head=True,
+                )
         for time in snapshots:
             k = int(np.argmin(np.abs(solution.times - time)))
             if radius:
@@ -167,7 +175,9 @@ def plot_diagnostics(solution: Solution, path: str | Path | None = None):
     hamiltonian = solution.stats.get("hamiltonian")
     if hamiltonian is not None:
         values = np.asarray(hamiltonian)
-        times = np.asarray(solution.stats.get("hamiltonian_times", np.linspace(solution.times[0], solution.times[-1], len(values))))
+        times = np.asarray(
+            solution.stats.get("hamiltonian_times", np.linspace(solution.times[0], solution.times[-1], len(values)))
+        )
         axes[0].plot(times, values - values[0])
         axes[0].set_ylabel("H(t) - H(0)")
     else:
@@ -186,8 +196,11 @@ def plot_solution(solution: Solution, directory: str | Path) -> list[Path]:
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, function in (("trajectories.png", plot_trajectories), ("controls.png", plot_controls),
-                           ("separations.png", plot_separations)):
+    for name, function in (
+        ("trajectories.png", plot_trajectories),
+        ("controls.png", plot_controls),
+        ("separations.png", plot_separations),
+    ):
         figure = function(solution, directory / name)
         _pyplot().close(figure)
         written.append(directory / name)

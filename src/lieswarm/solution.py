@@ -63,7 +63,7 @@ _MESSAGES = {
     ),
     Status.RESTORATION_FAILED: (
         "IPOPT's feasibility restoration failed: the guess is probably poor; try other guesses "
-        "(explore=N, or guess=... from lieswarm.guess), more intervals, or a smaller safety distance"
+        "(explore=N, or guess=... from lieswarm.guesses.core), more intervals, or a smaller safety distance"
     ),
     Status.NUMERICAL_ERROR: (
         "the solver stopped on a numerical error (NaN/inf or a failed step): check the scenario "
@@ -227,7 +227,7 @@ class Solution:
     stages: dict[str, Solution] = field(default_factory=dict)
     #: For indirect solutions, ``t -> y(t)`` of the boundary-value state (not saved to .npz).
     interpolant: Any = field(default=None, repr=False, compare=False)
-    #: The :class:`~lieswarm.explore.Exploration` that chose this optimum, if any (not saved).
+    #: The :class:`~lieswarm.explore.core.Exploration` that chose this optimum, if any (not saved).
     exploration: Any = field(default=None, repr=False, compare=False)
 
     def __eq__(self, other: object) -> bool:
@@ -235,10 +235,7 @@ class Solution:
         exploration, which are not saved, are not compared."""
         if not isinstance(other, Solution):
             return NotImplemented
-        return all(
-            _same(getattr(self, item.name), getattr(other, item.name))
-            for item in fields(self) if item.compare
-        )
+        return all(_same(getattr(self, item.name), getattr(other, item.name)) for item in fields(self) if item.compare)
 
     __hash__ = None  # mutable, compared by value
 
@@ -316,10 +313,7 @@ class Solution:
         with np.load(path, allow_pickle=False) as data:
             metadata = json.loads(str(data["metadata"]))
             count = len(metadata["agent_names"])
-            lists = {
-                name: [np.array(data[f"{name}_{index}"]) for index in range(count)]
-                for name in cls._ARRAY_LISTS
-            }
+            lists = {name: [np.array(data[f"{name}_{index}"]) for index in range(count)] for name in cls._ARRAY_LISTS}
             stages = {}
             for stage_name in metadata.get("stages", []):
                 import io
@@ -344,9 +338,7 @@ class Solution:
                 timings=metadata["timings"],
                 intervals=metadata["intervals"],
                 boundary_residual=metadata["boundary_residual"],
-                barrier_multipliers=(
-                    np.array(data["barrier_multipliers"]) if "barrier_multipliers" in data else None
-                ),
+                barrier_multipliers=(np.array(data["barrier_multipliers"]) if "barrier_multipliers" in data else None),
                 certificate=Certificate.from_dict(certificate) if certificate else None,
                 stats=metadata["stats"],
                 stages=stages,
@@ -386,7 +378,9 @@ def _same(a: Any, b: Any) -> bool:
     NaN equal to NaN (a saved and reloaded solution compares equal to the original)."""
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         a, b = np.asarray(a), np.asarray(b)
-        return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=a.dtype.kind in "fc" and b.dtype.kind in "fc"))
+        return a.shape == b.shape and bool(
+            np.array_equal(a, b, equal_nan=a.dtype.kind in "fc" and b.dtype.kind in "fc")
+        )
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
         return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
     if isinstance(a, dict) and isinstance(b, dict):

@@ -6,9 +6,10 @@ import casadi
 import numpy as np
 import pytest
 import scipy.linalg
-from helpers import ALL_GROUPS, EXACT, EXPM, GROUP_IDS, SCALES, rotation_angle, sample_element, sample_tangent
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from helpers import ALL_GROUPS, EXACT, EXPM, GROUP_IDS, SCALES, rotation_angle, sample_element, sample_tangent
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 scales = st.sampled_from(SCALES)

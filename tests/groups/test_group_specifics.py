@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import EXACT
 from hypothesis import given
 from hypothesis import strategies as st
 
+from helpers import EXACT
 from lieswarm.groups import SE2, SE3, SO3, CustomGroup, MatrixLieAlgebra
 
 
@@ -91,11 +91,13 @@ def test_custom_group_gets_translation_position_when_affine():
     assert se2_by_matrices.position_dimension == 2
     g = SE2().from_pose(np.array([1.0, 2.0, 0.3]))
     np.testing.assert_allclose(se2_by_matrices.position(g), [1.0, 2.0])
-    np.testing.assert_allclose(se2_by_matrices.exp(np.array([0.3, 1.0, -0.5])), SE2().exp(np.array([0.3, 1.0, -0.5])), atol=1e-12)
+    np.testing.assert_allclose(
+        se2_by_matrices.exp(np.array([0.3, 1.0, -0.5])), SE2().exp(np.array([0.3, 1.0, -0.5])), atol=1e-12
+    )
 
 
 def test_guesses_move_positions_only_where_they_are_translations():
-    # lieswarm.guess writes moved positions into the translation column: only where that column
+    # lieswarm.guesses.core writes moved positions into the translation column: only where that column
     # is the position (not SO(3)'s pointing direction, nor a custom group's own position map).
     lever = CustomGroup(SE2().basis, name="lever", position=lambda g: g[:2, 2] + 0.5 * g[:2, 0], position_dimension=2)
     rotations = CustomGroup(SO3().basis, name="rotations")

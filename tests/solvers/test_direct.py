@@ -7,14 +7,14 @@ import re
 import casadi
 import numpy as np
 import pytest
-from helpers import near_miss, spring_class
-from scenarios import circle_swap, free_unicycle, three_unicycles
 
+from helpers import near_miss, spring_class
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2
-from lieswarm.guess import guess_margins
+from lieswarm.guesses.core import guess_margins
 from lieswarm.solution import Solution, SolveError, Status
 from lieswarm.solvers import direct
+from scenarios import circle_swap, free_unicycle, three_unicycles
 
 # The NLP is solved to IPOPT tol 1e-10 on the KKT conditions; the optimal cost is then exact to
 # ~1e-10 relative, so invariances of the discrete problem should hold to 1e-8 with margin.
@@ -172,7 +172,9 @@ def test_structured_derivatives_equal_casadi_automatic_ones():
     times = np.linspace(0, problem.horizon, 13)
     guess = direct.default_guess(problem, times)
     states = np.array([structured.layout.stack_states([path[k] for path in guess.configurations]) for k in range(13)])
-    controls = np.concatenate(direct.controls_from_configurations(problem.agents, guess.configurations, 10 / 12), axis=1)
+    controls = np.concatenate(
+        direct.controls_from_configurations(problem.agents, guess.configurations, 10 / 12), axis=1
+    )
     w = structured.pack(states, controls) + rng.normal(scale=1e-2, size=structured.variable_count)
     p = structured.parameters(problem)
     lam = rng.normal(size=structured.constraint_count)
@@ -269,7 +271,7 @@ def test_repeated_solves_are_bit_identical(problem_factory):
 def test_pairwise_transcription_is_the_same_nlp():
     # Pair terms mapped over (pair, knot) entries: same cost, gradient, Jacobian (through Jᵀλ
     # with corresponding multipliers) and Hessian as CasADi's automatic derivatives.
-    from lieswarm.solvers._pairwise import PairwiseTranscription
+    from lieswarm.solvers.pairwise import PairwiseTranscription
 
     problem = circle_swap(3)
     intervals = 12
@@ -279,7 +281,9 @@ def test_pairwise_transcription_is_the_same_nlp():
     times = np.linspace(0, problem.horizon, intervals + 1)
     guess = direct.default_guess(problem, times)
     states = automatic.layout.stack_paths(guess.configurations)
-    controls = np.concatenate(direct.controls_from_configurations(problem.agents, guess.configurations, 10 / 12), axis=1)
+    controls = np.concatenate(
+        direct.controls_from_configurations(problem.agents, guess.configurations, 10 / 12), axis=1
+    )
     w = automatic.pack(states, controls) + rng.normal(scale=1e-3, size=automatic.variable_count)
     p = automatic.parameters(problem)
     f_a, g_a = automatic.nlp.get_function("nlp_grad_f")(w, p)
@@ -289,11 +293,13 @@ def test_pairwise_transcription_is_the_same_nlp():
     gaps, barriers = automatic.split_multipliers(rng.normal(size=automatic.constraint_count))
     lam_a, lam_b = automatic.join_multipliers(gaps, barriers), pairwise.join_multipliers(gaps, barriers)
     residual = rng.normal(size=automatic.residual_size)
-    lam_a[-automatic.residual_size:] = residual
+    lam_a[-automatic.residual_size :] = residual
     lam_b[intervals * pairwise.nx : intervals * pairwise.nx + pairwise.residual_size] = residual
     _, jac_a = automatic.nlp.get_function("nlp_jac_g")(w, p)
     _, jac_b = pairwise.nlp.get_function("nlp_jac_g")(w, p)
-    np.testing.assert_allclose(np.array(casadi.densify(jac_a)).T @ lam_a, np.array(casadi.densify(jac_b)).T @ lam_b, atol=1e-11)
+    np.testing.assert_allclose(
+        np.array(casadi.densify(jac_a)).T @ lam_a, np.array(casadi.densify(jac_b)).T @ lam_b, atol=1e-11
+    )
     hess_a = np.array(casadi.densify(automatic.nlp.get_function("nlp_hess_l")(w, p, 1.3, lam_a)))
     hess_b = np.array(casadi.densify(pairwise.nlp.get_function("nlp_hess_l")(w, p, 1.3, lam_b)))
     np.testing.assert_allclose(hess_a, hess_b, atol=1e-12)
@@ -330,7 +336,7 @@ def test_the_near_pair_hessian_keeps_every_knot_of_a_smooth_pair_potential(monke
     # Only a collision barrier's curvature fades with distance; a spring's does not. Left out
     # of the Hessian where the agents are far apart (a code review's case: six agents held in
     # a ring by springs of rest length 10-20), the solve hit 1000 iterations at J = 788.2.
-    from lieswarm.potentials import CollisionBarrier
+    from lieswarm.model.potentials import CollisionBarrier
 
     spring = spring_class()
     count = 6
@@ -345,7 +351,8 @@ def test_the_near_pair_hessian_keeps_every_knot_of_a_smooth_pair_potential(monke
     rest = {1: 10.0, 2: 10.0 * np.sqrt(3.0), 3: 20.0}
     edges = [
         (names[i], names[j], [CollisionBarrier(1.0), spring(rest[min(j - i, count - j + i)], 0.01)])
-        for i in range(count) for j in range(i + 1, count)
+        for i in range(count)
+        for j in range(i + 1, count)
     ]
     problem = FormationProblem(agents, 10.0, Formation.from_edges(names, edges))
     exact = direct.solve(problem, intervals=30, pair_rows="near", coarse_intervals=0)
@@ -360,9 +367,8 @@ def test_a_team_far_from_the_origin_is_solved_as_near_it():
     # Translation invariance in UTM-like coordinates (a helper's sweep: moved by (1e6, 1e6) a
     # certified crossing stopped at IPOPT's acceptable level in another class). The solve runs
     # in a frame centred on the team; the answer comes back in the world frame.
-    from scenarios import EXAMPLE
-
     from lieswarm import load_scenario
+    from scenarios import EXAMPLE
 
     problem = load_scenario(EXAMPLE.parent / "three_agent_crossing.toml").problem
     assert direct.local_frame(problem) is None
@@ -423,10 +429,17 @@ def test_the_motion_between_knots_reports_its_own_minimum_separation():
     paths = []
     for position, agent in enumerate(problem.agents):
         twists = h * solution.controls[position] @ agent.actuation_matrix.T
-        paths.append(np.array([
-            (solution.configurations[position][k] @ np.asarray(agent.group.exp(s * twists[k]), dtype=float))[:2, 2]
-            for k in range(solution.intervals) for s in fractions
-        ]))
+        paths.append(
+            np.array(
+                [
+                    (solution.configurations[position][k] @ np.asarray(agent.group.exp(s * twists[k]), dtype=float))[
+                        :2, 2
+                    ]
+                    for k in range(solution.intervals)
+                    for s in fractions
+                ]
+            )
+        )
     dense = float(np.min(np.linalg.norm(paths[0] - paths[1], axis=1)))
     assert along < summary["min_separation"] - 1e-3
     assert dense - 1e-12 <= along <= dense + 2e-3
@@ -453,7 +466,7 @@ def test_an_error_in_the_progress_callback_reaches_the_caller(capfd, kind):
     ("options", "message"),
     [
         ({"max_iterations": -1}, "max_iterations: expected an integer >= 0"),
-        ({"guess": "prioritized"}, "guess: expected a lieswarm.guess.Guess"),
+        ({"guess": "prioritized"}, "guess: expected a lieswarm.guesses.core.Guess"),
         ({"solver_options": {"bogus_option": 1}}, "solver_options: ipopt rejected"),
     ],
     ids=["max-iterations", "guess-text", "solver-option"],
@@ -467,7 +480,9 @@ def test_a_warm_start_from_another_group_is_rejected():
     from lieswarm.groups import SO3
 
     planar = direct.solve(free_unicycle([2.0, 0.0, 0.0]), intervals=10)
-    turning = FormationProblem([Agent("solo", SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, 1.0])))], 2.0, Formation.empty(["solo"]))
+    turning = FormationProblem(
+        [Agent("solo", SO3(), np.eye(3), SO3().exp(np.array([0.0, 0.0, 1.0])))], 2.0, Formation.empty(["solo"])
+    )
     with pytest.raises(ValueError, match=r"warm_start: expected a solution on groups \['SO3'\]"):
         direct.solve(turning, intervals=10, warm_start=planar)
 
@@ -478,8 +493,10 @@ def test_potentials_named_alike_do_not_share_a_built_solver():
     from lieswarm import CollisionBarrier
 
     def problem(spring):
-        agents = [Agent("a", SE2(), np.array([0.0, 0.0, 0.0]), np.array([5.0, 0.0, 0.0])),
-                  Agent("b", SE2(), np.array([0.0, 2.0, 0.0]), np.array([5.0, 3.0, 0.0]))]
+        agents = [
+            Agent("a", SE2(), np.array([0.0, 0.0, 0.0]), np.array([5.0, 0.0, 0.0])),
+            Agent("b", SE2(), np.array([0.0, 2.0, 0.0]), np.array([5.0, 3.0, 0.0])),
+        ]
         edges = [("a", "b", (CollisionBarrier(1.0), spring(1.5, 0.5)))]
         return FormationProblem(agents, 5.0, Formation.from_edges(["a", "b"], edges))
 
@@ -497,7 +514,9 @@ def test_custom_groups_that_differ_in_their_position_map_are_different():
 
     basis = SE2().basis
     by_translation = CustomGroup(basis, name="planar", position=lambda g: g[:2, 2], position_dimension=2)
-    by_heading_point = CustomGroup(basis, name="planar", position=lambda g: g[:2, 2] + 0.5 * g[:2, 0], position_dimension=2)
+    by_heading_point = CustomGroup(
+        basis, name="planar", position=lambda g: g[:2, 2] + 0.5 * g[:2, 0], position_dimension=2
+    )
     assert by_translation != by_heading_point
     assert by_translation == CustomGroup(basis, name="planar", position=by_translation._position, position_dimension=2)
 
@@ -505,7 +524,7 @@ def test_custom_groups_that_differ_in_their_position_map_are_different():
 def test_a_colliding_guess_is_pushed_apart_before_the_solve():
     # The two straight lines of the near miss pass closer than d: given as the guess, the pair
     # is pushed apart on its own side first (it used to end as guess_collides).
-    from lieswarm.guess import geodesic_guess
+    from lieswarm.guesses.core import geodesic_guess
 
     problem = near_miss()
     times = np.linspace(0.0, problem.horizon, 41)
@@ -523,7 +542,7 @@ def test_a_motion_through_a_parked_agent_does_not_hold_it_at_rest():
     # a RuntimeWarning): the forces have no bound, and the agent must not be held.
     import warnings
 
-    from lieswarm.guess import geodesic_guess
+    from lieswarm.guesses.core import geodesic_guess
 
     agents = [
         Agent("mover", SE2(), np.array([-3.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0])),
@@ -541,7 +560,9 @@ def test_a_motion_through_a_parked_agent_does_not_hold_it_at_rest():
 
 def _with_parked(problem, where):
     agents = list(problem.agents) + [Agent("parked", SE2(), np.array(where), np.array(where))]
-    return FormationProblem(agents, problem.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+    return FormationProblem(
+        agents, problem.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0)
+    )
 
 
 @pytest.mark.parametrize("heading", [0.0, 0.3, 2.356])

@@ -4,18 +4,18 @@ from __future__ import annotations
 
 import dataclasses
 
-import casadi
 import numpy as np
 import pytest
 import scipy.integrate
 import sympy
-from scenarios import free_unicycle, three_unicycles
 
-from lieswarm import Agent, Formation, FormationProblem, equations
-from lieswarm.conditions import EulerPoincare
+from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2, SE3, SO3
+from lieswarm.numerics import equations
 from lieswarm.solution import Status
 from lieswarm.solvers import direct, indirect, prioritized
+from lieswarm.solvers.euler_poincare import EulerPoincare
+from scenarios import free_unicycle, three_unicycles
 
 # theory §6: H was seen constant to 4e-11 and the issue asks for 1e-8.
 HAMILTONIAN_TOLERANCE = 1e-8
@@ -139,7 +139,9 @@ def test_splitting_form_gives_the_same_trajectories(example):
 
     options = {"rtol": 1e-11, "atol": 1e-12, "method": "DOP853", "t_eval": np.linspace(0, 3.0, 31)}
     a = scipy.integrate.solve_ivp(general_rhs, (0, 3.0), y0, **options)
-    b = scipy.integrate.solve_ivp(splitting_rhs, (0, 3.0), conditions.to_splitting_state(y0[:, None]).ravel(), **options)
+    b = scipy.integrate.solve_ivp(
+        splitting_rhs, (0, 3.0), conditions.to_splitting_state(y0[:, None]).ravel(), **options
+    )
     np.testing.assert_allclose(conditions.to_splitting_state(a.y), b.y, atol=1e-8)
 
 
@@ -241,7 +243,9 @@ def test_latex_equations_render_with_mathtext():
 
     parser = MathTextParser("path")
     pointing = [Agent(f"p{k}", SO3(), SO3().exp(np.array([0.0, 0.0, 0.6 * k])), np.eye(3)) for k in range(2)]
-    bodies = [Agent(f"s{k}", SE3(), SE3().exp(np.array([0.0, 0.0, 0.6 * k, 2.0 * k, 0.0, 0.0])), np.eye(4)) for k in range(2)]
+    bodies = [
+        Agent(f"s{k}", SE3(), SE3().exp(np.array([0.0, 0.0, 0.6 * k, 2.0 * k, 0.0, 0.0])), np.eye(4)) for k in range(2)
+    ]
     three_dimensional = [
         FormationProblem(agents, 1.0, Formation.complete([a.name for a in agents], safety_distance=0.5))
         for agents in (pointing, bodies)
@@ -300,7 +304,11 @@ def test_printed_forces_of_3d_agents_match_central_differences_on_the_group(grou
     epsilon = 1e-6
     for a in range(group.dimension):
         symbol = sympy.Symbol(f"F{str(a + 1).translate(equations._SUBSCRIPTS)}")
-        printed = float(derived.force_definitions[symbol].subs(margins).subs(values)) if symbol in derived.force_definitions else 0.0
+        printed = (
+            float(derived.force_definitions[symbol].subs(margins).subs(values))
+            if symbol in derived.force_definitions
+            else 0.0
+        )
         step = np.zeros(group.dimension)
         step[a] = epsilon
         plus, minus = list(matrices), list(matrices)
@@ -343,12 +351,17 @@ def test_mesh_prediction_reaches_the_tolerance_in_one_more_round_with_the_same_s
     assert solution.converged and result.niter == 2
     assert solution.stats["predicted_mesh_nodes"] > len(warm.times)
     conditions = EulerPoincare(problem)
-    y0 = conditions.stack(warm.configurations, indirect._initial_costates(warm),
-                          indirect._running_cost(problem, conditions, warm, None))
+    y0 = conditions.stack(
+        warm.configurations, indirect._initial_costates(warm), indirect._running_cost(problem, conditions, warm, None)
+    )
     plain = scipy.integrate.solve_bvp(
-        lambda t, y: conditions.evaluate(y)[0], lambda ya, yb: conditions.boundary(ya, yb, problem)[0],
-        warm.times, y0, fun_jac=lambda t, y: conditions.jacobian(y),
-        bc_jac=lambda ya, yb: conditions.boundary(ya, yb, problem)[1:], tol=indirect.BVP_TOLERANCE,
+        lambda t, y: conditions.evaluate(y)[0],
+        lambda ya, yb: conditions.boundary(ya, yb, problem)[0],
+        warm.times,
+        y0,
+        fun_jac=lambda t, y: conditions.jacobian(y),
+        bc_jac=lambda ya, yb: conditions.boundary(ya, yb, problem)[1:],
+        tol=indirect.BVP_TOLERANCE,
         bc_tol=indirect.BC_TOLERANCE,
     )
     assert plain.status == 0 and plain.niter > 2
@@ -393,10 +406,14 @@ def test_agents_at_rest_with_no_neighbours_get_the_exact_extremal():
     assert together.cost == pytest.approx(pair_only.cost, rel=1e-9)
     assert together.energies["still"] == 0.0 and together.stats["resting_agents"] == ["still"]
     # Rebuilt from its coordinates (g = I + Σ q_p A_p): exact up to one rounding.
-    np.testing.assert_allclose(together.configurations[2], np.broadcast_to(still.start, together.configurations[2].shape), atol=1e-15)
+    np.testing.assert_allclose(
+        together.configurations[2], np.broadcast_to(still.start, together.configurations[2].shape), atol=1e-15
+    )
     times = np.linspace(0.0, 6.0, 7)
     np.testing.assert_allclose(together.interpolant(times)[:, 3], together.interpolant(3.0))  # callable like sol
-    planned = prioritized.solve(FormationProblem(movers + [still], 6.0, Formation.complete(["a", "b", "still"])), intervals=60)
+    planned = prioritized.solve(
+        FormationProblem(movers + [still], 6.0, Formation.complete(["a", "b", "still"])), intervals=60
+    )
     assert planned.certified, planned.message
 
 
@@ -470,7 +487,9 @@ def test_latex_escapes_agent_names():
     from matplotlib.mathtext import MathTextParser
 
     names = ["car_1", "b&c", "x^2 #1", "50%{ok}"]
-    agents = [Agent(name, SE2(), np.array([3.0 * k, 0.0, 0.0]), np.array([3.0 * k, 2.0, 0.0])) for k, name in enumerate(names)]
+    agents = [
+        Agent(name, SE2(), np.array([3.0 * k, 0.0, 0.0]), np.array([3.0 * k, 2.0, 0.0])) for k, name in enumerate(names)
+    ]
     problem = FormationProblem(agents, 2.0, Formation.complete(names))
     parser = MathTextParser("path")
     rendered = equations.latex_equations(problem)
@@ -493,8 +512,14 @@ def test_prioritized_agents_move_their_richardson_pair_to_finer_grids_too():
 @pytest.mark.parametrize(
     ("group", "actuated", "start_a", "goal_a", "start_b", "goal_b"),
     [
-        (SE3(), [3, 4, 5], [-3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
-         [3.0, 0.3, 0.2, 1.0, 0.0, 0.0, 0.0], [-3.0, 0.3, 0.2, 1.0, 0.0, 0.0, 0.0]),
+        (
+            SE3(),
+            [3, 4, 5],
+            [-3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            [3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            [3.0, 0.3, 0.2, 1.0, 0.0, 0.0, 0.0],
+            [-3.0, 0.3, 0.2, 1.0, 0.0, 0.0, 0.0],
+        ),
         (SE2(), [1, 2], [-3.0, 0.0, 0.4], [3.0, 0.0, 0.4], [3.0, 0.3, -1.0], [-3.0, 0.3, -1.0]),
     ],
     ids=["se3-point-masses", "se2-holonomic"],
@@ -526,8 +551,12 @@ def test_a_parked_agent_far_away_is_held_at_rest_in_the_certificate_too():
     # mesh grew until scipy's LU ran out of memory): the idle agent is held at rest as a given
     # motion of the others, and the weak interactions among held agents are integrated into J.
     base = three_unicycles()
-    agents = list(base.agents) + [Agent("parked", SE2(), np.array([1000.0, 1000.0, 0.3]), np.array([1000.0, 1000.0, 0.3]))]
-    problem = FormationProblem(agents, base.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
+    agents = list(base.agents) + [
+        Agent("parked", SE2(), np.array([1000.0, 1000.0, 0.3]), np.array([1000.0, 1000.0, 0.3]))
+    ]
+    problem = FormationProblem(
+        agents, base.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0)
+    )
     solution = indirect.solve(problem, intervals=60)
     alone = indirect.solve(base, intervals=60)
     assert solution.certified, solution.certificate.failures

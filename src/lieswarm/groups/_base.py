@@ -175,8 +175,7 @@ class MatrixLieGroup(abc.ABC):
         xp = namespace_of(g)
         g_inverse = self.inverse(g)
         columns = [
-            self.vee(xp.matmul(xp.matmul(g, xp.constant(basis_matrix)), g_inverse))
-            for basis_matrix in self.basis
+            self.vee(xp.matmul(xp.matmul(g, xp.constant(basis_matrix)), g_inverse)) for basis_matrix in self.basis
         ]
         return xp.transpose(xp.matrix([xp.entries(column) for column in columns]))
 
@@ -215,10 +214,7 @@ class HomogeneousGroup(MatrixLieGroup):
         rotation_t = xp.transpose(xp.block(g, slice(0, size - 1), slice(0, size - 1)))
         translation = xp.block(g, slice(0, size - 1), slice(size - 1, size))
         back = -xp.matmul(rotation_t, translation)
-        rows = [
-            [rotation_t[i, j] for j in range(size - 1)] + [back[i, 0]]
-            for i in range(size - 1)
-        ]
+        rows = [[rotation_t[i, j] for j in range(size - 1)] + [back[i, 0]] for i in range(size - 1)]
         rows.append([0.0] * (size - 1) + [1.0])
         return xp.matrix(rows)
 

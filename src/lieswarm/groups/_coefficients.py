@@ -33,9 +33,7 @@ def one_minus_cos_over_angle_squared(xp, s):
         ratio = xp.sin(half) / half
         return 0.5 * ratio * ratio
 
-    return xp.series_branch(
-        s, exact, lambda q: 0.5 - q / 24.0 + q * q / 720.0 - q * q * q / 40320.0, _GUARD
-    )
+    return xp.series_branch(s, exact, lambda q: 0.5 - q / 24.0 + q * q / 720.0 - q * q * q / 40320.0, _GUARD)
 
 
 def angle_minus_sin_over_angle_cubed(xp, s):
@@ -69,9 +67,7 @@ def half_angle_cot(xp, s):
         half = xp.sqrt(q) / 2.0
         return half * xp.cos(half) / xp.sin(half)
 
-    return xp.series_branch(
-        s, exact, lambda q: 1.0 - q / 12.0 - q * q / 720.0 - q * q * q / 30240.0, _GUARD
-    )
+    return xp.series_branch(s, exact, lambda q: 1.0 - q / 12.0 - q * q / 720.0 - q * q * q / 30240.0, _GUARD)
 
 
 def angle_over_sin(xp, sin_squared, cos):

@@ -93,6 +93,7 @@ def rotation_to_quaternion(xp, r):
     c_x = 1.0 + r[0, 0] - r[1, 1] - r[2, 2]
     c_y = 1.0 - r[0, 0] + r[1, 1] - r[2, 2]
     c_z = 1.0 - r[0, 0] - r[1, 1] + r[2, 2]
+
     # The four candidates sum to 4, so the largest is >= 1: its branch is well conditioned.
     # Branches not chosen may have small or negative candidates; feed those a safe 1.
     def half_root(candidate):

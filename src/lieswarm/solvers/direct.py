@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import casadi
 import numpy as np
 
-from lieswarm.groups._batch import batch
-from lieswarm.guess import (
+from lieswarm.groups.batched import batch
+from lieswarm.guesses.core import (
     Guess,
     agent_energies,
     controls_from_configurations,
@@ -38,10 +38,10 @@ from lieswarm.guess import (
     roundabout_guess,
     separate_paths,
 )
-from lieswarm.problem import FormationProblem
-from lieswarm.potentials import is_collision_barrier
+from lieswarm.model.potentials import is_collision_barrier
+from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution, Status
-from lieswarm.solvers._common import (
+from lieswarm.solvers.common import (
     IterationInfo,
     ProgressCallback,
     StateLayout,
@@ -190,7 +190,9 @@ class _Progress(casadi.Callback):
             g = np.asarray(values["g"]).ravel()
             lower, upper = self.bounds
             violation = np.maximum(np.maximum(lower - g, g - upper), 0.0)
-            info = IterationInfo(self.stage, self.iteration, float(values["f"]), float(violation.max()) if violation.size else 0.0)
+            info = IterationInfo(
+                self.stage, self.iteration, float(values["f"]), float(violation.max()) if violation.size else 0.0
+            )
             try:
                 self.target(info)
             except BaseException as error:
@@ -278,7 +280,9 @@ class DirectTranscription:
         # The stage functions and their derivatives do not depend on K (h is a parameter):
         # the transcriptions of one structure on several grids (mesh sequencing, 2K) share them.
         self._stage_key = (problem.structure_key(), self.free, self.constrained, self.global_parameter_count)
-        stage, terminal, self.force_function = shared_stages(self._stage_key, lambda: self._stage_functions(problem))["functions"]
+        stage, terminal, self.force_function = shared_stages(self._stage_key, lambda: self._stage_functions(problem))[
+            "functions"
+        ]
         self.stage_function = stage
         self.residual_size = int(terminal.size1_out(2))
         self.variable_count = K * nz + nx
@@ -324,7 +328,10 @@ class DirectTranscription:
             if not solver_options:
                 raise
             # IPOPT/FATROP check their options when the solver is created: name the argument.
-            reason = next((line.strip() for line in str(error).splitlines() if "option" in line.lower()), str(error).splitlines()[0])
+            reason = next(
+                (line.strip() for line in str(error).splitlines() if "option" in line.lower()),
+                str(error).splitlines()[0],
+            )
             raise ValueError(f"solver_options: {solver} rejected {solver_options!r}: {reason}") from None
         self.build_time = time.perf_counter() - started
 
@@ -471,7 +478,9 @@ class DirectTranscription:
         terminal_jac = casadi.Function(
             "terminal_jac", [xK, p, fixed], [casadi.jacobian(term_margin, xK), casadi.jacobian(term_residual, xK)]
         )
-        terminal_lagrangian = lam_f * term_cost + casadi.dot(lam_margin, term_margin) + casadi.dot(lam_residual, term_residual)
+        terminal_lagrangian = (
+            lam_f * term_cost + casadi.dot(lam_margin, term_margin) + casadi.dot(lam_residual, term_residual)
+        )
         terminal_hess = casadi.Function(
             "terminal_hess",
             [xK, p, fixed, lam_f, lam_margin, lam_residual],
@@ -499,7 +508,10 @@ class DirectTranscription:
         grad_f = casadi.Function(
             "grad_f",
             [w, pm],
-            [casadi.densify(casadi.sum2(costs) + t_cost), casadi.densify(casadi.vertcat(casadi.vec(gradients), t_gradient))],
+            [
+                casadi.densify(casadi.sum2(costs) + t_cost),
+                casadi.densify(casadi.vertcat(casadi.vec(gradients), t_gradient)),
+            ],
             ["x", "p"],
             ["f", "grad_f"],
         )
@@ -529,16 +541,27 @@ class DirectTranscription:
         if nb:
             sparsity_margin = stage_jac.sparsity_out(1)
             count = sparsity_margin.nnz()
-            add(jac_margins.nz[count:], sparsity_margin, [gap_row(k) + nx for k in range(1, K)], [k * nz for k in range(1, K)])
+            add(
+                jac_margins.nz[count:],
+                sparsity_margin,
+                [gap_row(k) + nx for k in range(1, K)],
+                [k * nz for k in range(1, K)],
+            )
         terminal_row = self._first_rows + (K - 1) * self._row_block
         if nb:
             add(t_jac_margin.nz[:], terminal_jac.sparsity_out(0), [terminal_row], [K * nz])
         add(t_jac_residual.nz[:], terminal_jac.sparsity_out(1), [terminal_row + nb], [K * nz])
-        jac_sparsity, order = _ccs(np.concatenate(rows), np.concatenate(columns), self.constraint_count, self.variable_count)
+        jac_sparsity, order = _ccs(
+            np.concatenate(rows), np.concatenate(columns), self.constraint_count, self.variable_count
+        )
         stacked = casadi.vertcat(*pieces)
         jacobian = casadi.MX(jac_sparsity, stacked[order.tolist()])
         jac_g = casadi.Function(
-            "jac_g", [w, pm], [casadi.densify(self._constraints_of(w, pm, stage, terminal)), jacobian], ["x", "p"], ["g", "jac_g"]
+            "jac_g",
+            [w, pm],
+            [casadi.densify(self._constraints_of(w, pm, stage, terminal)), jacobian],
+            ["x", "p"],
+            ["g", "jac_g"],
         )
 
         # Lagrangian Hessian: block diagonal in (x_k, u_k), then x_K.
@@ -548,9 +571,13 @@ class DirectTranscription:
         rows, columns, pieces = [], [], []
         add(hessians.nz[:], stage_hess.sparsity_out(0), [k * nz for k in range(K)], [k * nz for k in range(K)])
         add(t_hessian.nz[:], terminal_hess.sparsity_out(0), [K * nz], [K * nz])
-        hess_sparsity, order = _ccs(np.concatenate(rows), np.concatenate(columns), self.variable_count, self.variable_count)
+        hess_sparsity, order = _ccs(
+            np.concatenate(rows), np.concatenate(columns), self.variable_count, self.variable_count
+        )
         hessian = casadi.MX(hess_sparsity, casadi.vertcat(*pieces)[order.tolist()])
-        hess_lag = casadi.Function("hess_lag", [w, pm, lam_f_mx, lam_g], [hessian], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+        hess_lag = casadi.Function(
+            "hess_lag", [w, pm, lam_f_mx, lam_g], [hessian], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
+        )
         return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag}
 
     def _constraints_of(self, w, p, stage, terminal):
@@ -568,7 +595,9 @@ class DirectTranscription:
     def _multiplier_blocks(self, lam_g):
         """Per-stage multipliers (gap ``nx × K``, margin ``nb × K``) and the terminal ones."""
         K, nx, nb = self.intervals, self.nx, self.nb
-        middle = casadi.reshape(lam_g[self._first_rows : self._first_rows + (K - 1) * self._row_block], self._row_block, K - 1)
+        middle = casadi.reshape(
+            lam_g[self._first_rows : self._first_rows + (K - 1) * self._row_block], self._row_block, K - 1
+        )
         lam_gap = casadi.horzcat(lam_g[:nx], middle[:nx, :])
         lam_margin = casadi.horzcat(casadi.MX.zeros(nb, 1), middle[nx:, :])
         terminal_row = self._first_rows + (K - 1) * self._row_block
@@ -589,9 +618,7 @@ class DirectTranscription:
         layout = bound.layout
         h = problem.horizon / self.intervals
         goal = layout.stack_states([agent.goal for agent in layout.agents])
-        floors = [
-            MARGIN_FLOOR * float(getattr(item.potential, "safety_distance", 1.0)) ** 2 for item in bound.barriers
-        ]
+        floors = [MARGIN_FLOOR * float(getattr(item.potential, "safety_distance", 1.0)) ** 2 for item in bound.barriers]
         start = layout.stack_states([agent.start for agent in layout.agents])
         potential_parameters = [item.potential.parameters() for item in bound.interactions]
         pieces = [[h], goal, *potential_parameters, floors, start]
@@ -721,26 +748,39 @@ def transcription_for(
     """The cached transcription for this structure, building it if needed; and whether it was.
 
     ``derivatives="pairwise"`` builds the mapped-pair transcription of
-    :mod:`lieswarm.solvers._pairwise`, whose Hessian holds the ``selection`` of (pair, knot)
+    :mod:`lieswarm.solvers.pairwise`, whose Hessian holds the ``selection`` of (pair, knot)
     entries (``None``: all, exact).
     """
     free = tuple(range(problem.size)) if free is None else tuple(free)
     options_key = tuple(sorted((solver_options or {}).items()))
     key = _Key(
-        (problem.structure_key(), free, selection, row_selection), intervals, solver, derivatives, tolerance,
-        max_iterations, warm, options_key
+        (problem.structure_key(), free, selection, row_selection),
+        intervals,
+        solver,
+        derivatives,
+        tolerance,
+        max_iterations,
+        warm,
+        options_key,
     )
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key], False
     if derivatives == "pairwise":
-        from lieswarm.solvers._pairwise import PairwiseTranscription
+        from lieswarm.solvers.pairwise import PairwiseTranscription
 
         if solver != "ipopt":
             raise ValueError("derivatives: 'pairwise' works with the ipopt solver only")
         transcription = PairwiseTranscription(
-            problem, intervals, tolerance=tolerance, max_iterations=max_iterations, warm=warm,
-            solver_options=solver_options, free=free, selection=selection, row_selection=row_selection,
+            problem,
+            intervals,
+            tolerance=tolerance,
+            max_iterations=max_iterations,
+            warm=warm,
+            solver_options=solver_options,
+            free=free,
+            selection=selection,
+            row_selection=row_selection,
         )
     else:
         transcription = DirectTranscription(
@@ -779,7 +819,7 @@ def guess_cost(problem: FormationProblem, configurations: Sequence[np.ndarray]) 
 
 
 #: Whole teams of more than this many agents also try the point-mass relaxation of the cheapest
-#: candidate (:func:`lieswarm.guess.relaxed_guess`), kept when cheaper. Circle swaps, K = 100:
+#: candidate (:func:`lieswarm.guesses.core.relaxed_guess`), kept when cheaper. Circle swaps, K = 100:
 #: N = 50 9 iterations and J = 9418.948 against 96 and 9418.654 from the roundabout; N = 25 14
 #: iterations against 45 (1274.603 against 1274.264); but a dearer optimum at N = 10 (114.94
 #: against 112.42), where the built-in exploration chooses the class instead.
@@ -799,7 +839,7 @@ def default_guess(
     tends to mean fewer iterations and, for crowded swaps, a cheaper optimum (the 25-agent circle
     swap: 1277.6 from the roundabout against 1347.9 from the detour). A whole team of more than
     :data:`RELAXED_AGENTS` agents also tries the cheapest candidate's point-mass relaxation
-    (:func:`lieswarm.guess.relaxed_guess`), kept when it is cheaper still. With ``free``, only
+    (:func:`lieswarm.guesses.core.relaxed_guess`), kept when it is cheaper still. With ``free``, only
     those agents are planned; the others follow ``fixed_configurations``. When no candidate is
     inside the domain, the one that comes nearest is returned (and the solve reports the
     collision).
@@ -860,7 +900,9 @@ def _interpolate_rows(times_old, values_old, times_new) -> np.ndarray:
     values_old = np.asarray(values_old)
     if values_old.shape[0] == 1:
         return np.repeat(values_old, len(times_new), axis=0)
-    return np.stack([np.interp(times_new, times_old, values_old[:, column]) for column in range(values_old.shape[1])], axis=1)
+    return np.stack(
+        [np.interp(times_new, times_old, values_old[:, column]) for column in range(values_old.shape[1])], axis=1
+    )
 
 
 def _costate_to_multipliers(layout: StateLayout, states_next: np.ndarray, costates) -> np.ndarray:
@@ -919,7 +961,7 @@ def solve(
     Parameters
     ----------
     problem
-        The problem; :meth:`~lieswarm.problem.FormationProblem.check` is called first.
+        The problem; :meth:`~lieswarm.model.problem.FormationProblem.check` is called first.
     intervals
         ``K >= 2``.
     guess
@@ -929,7 +971,7 @@ def solve(
         A previous :class:`Solution` (any grid): its configurations, controls, costates and
         barrier multipliers start the solve. Pairs that it lets pass closer than their safety
         distance between its knots are pushed apart on this grid first
-        (:func:`lieswarm.guess.separate_paths`).
+        (:func:`lieswarm.guesses.core.separate_paths`).
     solver
         ``"ipopt"`` (default) or ``"fatrop"``.
     tolerance, max_iterations
@@ -969,19 +1011,37 @@ def solve(
     if _sequenced(coarse_intervals, intervals, solver, warm_start):
         started = time.perf_counter()
         coarse = solve_subset(
-            problem, intervals=coarse_intervals, guess=None if guess is None else resample_guess(problem, guess, coarse_intervals),
-            solver=solver, tolerance=tolerance, max_iterations=max_iterations, callback=callback,
-            derivatives=derivatives, pair_rows=pair_rows, solver_options=solver_options,
-            stage=f"direct K={coarse_intervals}", between_knots=False,
+            problem,
+            intervals=coarse_intervals,
+            guess=None if guess is None else resample_guess(problem, guess, coarse_intervals),
+            solver=solver,
+            tolerance=tolerance,
+            max_iterations=max_iterations,
+            callback=callback,
+            derivatives=derivatives,
+            pair_rows=pair_rows,
+            solver_options=solver_options,
+            stage=f"direct K={coarse_intervals}",
+            between_knots=False,
         )
         if coarse.converged:
             fine = solve_subset(
-                problem, intervals=intervals, warm_start=coarse, solver=solver, tolerance=tolerance,
-                max_iterations=max_iterations, callback=callback, throw=throw, derivatives=derivatives,
-                pair_rows=pair_rows, solver_options=solver_options,
+                problem,
+                intervals=intervals,
+                warm_start=coarse,
+                solver=solver,
+                tolerance=tolerance,
+                max_iterations=max_iterations,
+                callback=callback,
+                throw=throw,
+                derivatives=derivatives,
+                pair_rows=pair_rows,
+                solver_options=solver_options,
             )
             fine.stats["coarse"] = {
-                "intervals": coarse_intervals, "iterations": coarse.iterations, "guess": coarse.stats.get("guess"),
+                "intervals": coarse_intervals,
+                "iterations": coarse.iterations,
+                "guess": coarse.stats.get("guess"),
                 "warm_start": fine.stats.get("guess"),
             }
             fine.stats["guess"] = coarse.stats.get("guess")
@@ -1008,7 +1068,7 @@ def solve(
 
 #: Up to this many free agents every pair-knot gets its inequality row φ ≥ ε. Beyond, only the
 #: pair-knots within NEAR_FACTOR·d of each other in the starting trajectory do (the barrier keeps
-#: the others in the domain; see :mod:`lieswarm.solvers._pairwise`).
+#: the others in the domain; see :mod:`lieswarm.solvers.pairwise`).
 ALL_ROWS_AGENTS = 12
 #: Pair-knots within this many safety distances (in the starting trajectory) get rows.
 NEAR_FACTOR = 4.0
@@ -1074,7 +1134,7 @@ def solve_subset(
     check_grid_and_solver(intervals, solver, tolerance)
     if guess is not None and not isinstance(guess, Guess):
         raise ValueError(
-            f"guess: expected a lieswarm.guess.Guess (e.g. detour_guess(problem, times)), got {type(guess).__name__}"
+            f"guess: expected a lieswarm.guesses.core.Guess (e.g. detour_guess(problem, times)), got {type(guess).__name__}"
         )
     if warm_start is not None and not isinstance(warm_start, Solution):
         raise ValueError(
@@ -1083,13 +1143,23 @@ def solve_subset(
         )
     free = tuple(range(problem.size)) if free is None else tuple(free)
     options = dict(
-        intervals=intervals, solver=solver, tolerance=tolerance, max_iterations=max_iterations, callback=callback,
-        throw=throw, derivatives=derivatives, pair_rows=pair_rows, solver_options=solver_options, stage=stage,
+        intervals=intervals,
+        solver=solver,
+        tolerance=tolerance,
+        max_iterations=max_iterations,
+        callback=callback,
+        throw=throw,
+        derivatives=derivatives,
+        pair_rows=pair_rows,
+        solver_options=solver_options,
+        stage=stage,
         between_knots=between_knots,
     )
     fixed = [index for index in range(problem.size) if index not in free]
     if len(fixed_configurations) != len(fixed):
-        raise ValueError(f"fixed_configurations: expected {len(fixed)} paths (the agents not in free), got {len(fixed_configurations)}")
+        raise ValueError(
+            f"fixed_configurations: expected {len(fixed)} paths (the agents not in free), got {len(fixed_configurations)}"
+        )
     times = np.linspace(0.0, problem.horizon, int(intervals) + 1)
     if warm_start is not None:
         if warm_start.agent_names != [problem.agents[index].name for index in free]:
@@ -1108,27 +1178,41 @@ def solve_subset(
         # that does not contain g_start⁻¹ g_goal): say so at once instead of letting IPOPT
         # search for minutes. The guess is returned, evaluated, as the failed solution.
         solution = _solve_moving(
-            problem, free=free, fixed_configurations=fixed_configurations, guess=guess, warm_start=warm_start,
+            problem,
+            free=free,
+            fixed_configurations=fixed_configurations,
+            guess=guess,
+            warm_start=warm_start,
             **dict(options, max_iterations=0, throw=False),
         )
         solution.status = Status.INFEASIBLE
-        solution.message = "; ".join(
-            f"{agent.name}'s goal is not reachable: its actuated directions generate "
-            f"{agent.reachable_directions.shape[0]} of {agent.group.dimension} directions, and log(g_start⁻¹ g_goal) "
-            "leaves them (e.g. a body that cannot turn asked to turn)"
-            for agent in unreachable
-        ) + "; change the goal or the actuated directions"
+        solution.message = (
+            "; ".join(
+                f"{agent.name}'s goal is not reachable: its actuated directions generate "
+                f"{agent.reachable_directions.shape[0]} of {agent.group.dimension} directions, and log(g_start⁻¹ g_goal) "
+                "leaves them (e.g. a body that cannot turn asked to turn)"
+                for agent in unreachable
+            )
+            + "; change the goal or the actuated directions"
+        )
         return finish(solution, throw)
     if reference is not None and any(np.shape(path)[0] != len(times) for path in [*reference, *fixed_configurations]):
         reference = None  # _solve_moving names the mismatch
     idle = idle_agents(problem, free, reference, fixed_configurations, times) if reference is not None else []
-    if pair_rows == "auto" and solver == "ipopt" and reference is not None and _has_distant_pair(problem, free, reference, fixed_configurations):
+    if (
+        pair_rows == "auto"
+        and solver == "ipopt"
+        and reference is not None
+        and _has_distant_pair(problem, free, reference, fixed_configurations)
+    ):
         # Rows φ ≥ ε of a pair that stays far apart carry slacks of order its distance² (4e6
         # at 2000 d): IPOPT's steps and barrier updates then turn erratic. Rows only where
         # pairs come near (re-solved should one come closer without a row), as for big teams.
         options["pair_rows"] = "near"
     if not idle:
-        return _solve_moving(problem, free=free, fixed_configurations=fixed_configurations, guess=guess, warm_start=warm_start, **options)
+        return _solve_moving(
+            problem, free=free, fixed_configurations=fixed_configurations, guess=guess, warm_start=warm_start, **options
+        )
     moving = tuple(index for index in free if index not in idle)
     rest = {index: np.repeat(problem.agents[index].start[None], len(times), axis=0) for index in idle}
     held = sorted(fixed + idle)
@@ -1136,11 +1220,19 @@ def solve_subset(
     started = time.perf_counter()
     if moving:
         positions = [free.index(index) for index in moving]
-        sub_guess = None if guess is None else Guess([guess.configurations[position] for position in positions], guess.description)
+        sub_guess = (
+            None
+            if guess is None
+            else Guess([guess.configurations[position] for position in positions], guess.description)
+        )
         sub_warm = None if warm_start is None else _restricted(warm_start, positions)
         part = _solve_moving(
-            problem, free=moving, fixed_configurations=[given[index] for index in held], guess=sub_guess,
-            warm_start=sub_warm, **options,
+            problem,
+            free=moving,
+            fixed_configurations=[given[index] for index in held],
+            guess=sub_guess,
+            warm_start=sub_warm,
+            **options,
         )
     else:
         part = None
@@ -1151,7 +1243,9 @@ def solve_subset(
             everyone[index] = path
         if idle_agents(problem, free, [everyone[index] for index in free], fixed_configurations, times) != idle:
             # The others' motion brought stronger forces: solve every agent, from this answer.
-            again = _solve_moving(problem, free=free, fixed_configurations=fixed_configurations, warm_start=solution, **options)
+            again = _solve_moving(
+                problem, free=free, fixed_configurations=fixed_configurations, warm_start=solution, **options
+            )
             again.iterations += solution.iterations
             return again
     return finish(solution, throw)
@@ -1207,7 +1301,9 @@ def idle_agents(
         agent = problem.agents[index]
         if not np.allclose(agent.start, agent.goal, rtol=0.0, atol=1e-12):
             continue
-        involved = [row for row, item in enumerate(problem.evaluator.interactions) if index in (item.first, item.second)]
+        involved = [
+            row for row, item in enumerate(problem.evaluator.interactions) if index in (item.first, item.second)
+        ]
         if not involved:
             result.append(index)
             continue
@@ -1225,7 +1321,9 @@ def idle_agents(
             values = []
             for sign in (1.0, -1.0):
                 moved = list(everyone)
-                moved[index] = np.einsum("kij,jl->kil", path, np.asarray(batch(agent.group).exp((sign * step * direction)[None])[0]))
+                moved[index] = np.einsum(
+                    "kij,jl->kil", path, np.asarray(batch(agent.group).exp((sign * step * direction)[None])[0])
+                )
                 values.append(problem.evaluator(moved)[0][involved].sum(axis=0))
             if not (np.all(np.isfinite(values[0])) and np.all(np.isfinite(values[1]))):
                 largest = np.inf  # a barrier at its edge (φ → 0): no bound on the forces
@@ -1246,9 +1344,16 @@ def _restricted(solution: Solution, positions: Sequence[int]) -> Solution:
 
     names = pick(solution.agent_names)
     return replace(
-        solution, agent_names=names, group_names=pick(solution.group_names), configurations=pick(solution.configurations),
-        poses=pick(solution.poses), controls=pick(solution.controls), costates=pick(solution.costates),
-        energies={name: solution.energies[name] for name in names}, barrier_multipliers=None, stages={},
+        solution,
+        agent_names=names,
+        group_names=pick(solution.group_names),
+        configurations=pick(solution.configurations),
+        poses=pick(solution.poses),
+        controls=pick(solution.controls),
+        costates=pick(solution.costates),
+        energies={name: solution.energies[name] for name in names},
+        barrier_multipliers=None,
+        stages={},
     )
 
 
@@ -1257,7 +1362,11 @@ def _with_idle(problem, part, free, idle, given, times, stage, started) -> Solut
     idle agents held at rest (``given`` holds their paths and the other fixed agents')."""
     K = len(times) - 1
     h = times[1] - times[0]
-    by_index = {} if part is None else dict(zip([index for index in free if index not in idle], range(len(free)), strict=False))
+    by_index = (
+        {}
+        if part is None
+        else dict(zip([index for index in free if index not in idle], range(len(free)), strict=False))
+    )
     configurations, controls, costates, energies = [], [], [], {}
     for index in free:
         agent = problem.agents[index]
@@ -1349,7 +1458,9 @@ def _solve_moving(
         )
     free_groups = [problem.agents[index].group.name for index in free]
     if warm_start is not None and list(warm_start.group_names) != free_groups:
-        raise ValueError(f"warm_start: expected a solution on groups {free_groups}, got one on {list(warm_start.group_names)}")
+        raise ValueError(
+            f"warm_start: expected a solution on groups {free_groups}, got one on {list(warm_start.group_names)}"
+        )
     if pair_rows == "auto":
         pair_rows = "all" if len(free) <= ALL_ROWS_AGENTS or solver != "ipopt" else "near"
     if derivatives == "auto":
@@ -1372,10 +1483,14 @@ def _solve_moving(
             f"guess: expected configurations at {intervals + 1} knots, got {guess.configurations[0].shape[0]}"
         )
     fixed = tuple(index for index in range(problem.size) if index not in free)
-    reference = resample_configurations(layout.agents, warm_start, times) if warm_start is not None else list(guess.configurations)
+    reference = (
+        resample_configurations(layout.agents, warm_start, times)
+        if warm_start is not None
+        else list(guess.configurations)
+    )
     selection = hessian = None
     if pair_rows == "near":
-        from lieswarm.solvers._pairwise import near_entries
+        from lieswarm.solvers.pairwise import near_entries
 
         starting = _merge(problem, free, reference, fixed, fixed_configurations)
         selection = near_entries(problem, free, starting, NEAR_FACTOR)
@@ -1386,14 +1501,28 @@ def _solve_moving(
     iterations = 0
     while True:
         solution, built_time = _solve_once(
-            problem, free, fixed_configurations, intervals, times, guess, warm_start, solver, tolerance,
-            max_iterations, callback, derivatives, solver_options, stage, selection, hessian,
+            problem,
+            free,
+            fixed_configurations,
+            intervals,
+            times,
+            guess,
+            warm_start,
+            solver,
+            tolerance,
+            max_iterations,
+            callback,
+            derivatives,
+            solver_options,
+            stage,
+            selection,
+            hessian,
         )
         total_built += built_time
         iterations += solution.iterations
         if selection is None or not solution.converged or rounds >= 2:
             break
-        from lieswarm.solvers._pairwise import near_entries
+        from lieswarm.solvers.pairwise import near_entries
 
         everyone = _merge(problem, free, solution.configurations, fixed, fixed_configurations)
         close = near_entries(problem, free, everyone, NEAR_CHECK_FACTOR)
@@ -1445,16 +1574,22 @@ def _check_between_knots(problem, solution, free, fixed, fixed_configurations) -
         agent = problem.agents[index]
         twists = h * solution.controls[position] @ agent.actuation_matrix.T  # (K, n)
         steps = batch(agent.group).exp(np.repeat(twists, len(fractions), axis=0) * np.tile(fractions, count)[:, None])
-        sampled[index] = np.einsum("kij,kjl->kil", np.repeat(solution.configurations[position][:-1], len(fractions), axis=0), steps)
+        sampled[index] = np.einsum(
+            "kij,kjl->kil", np.repeat(solution.configurations[position][:-1], len(fractions), axis=0), steps
+        )
     for index, path in zip(fixed, fixed_configurations, strict=True):
         sampled[index] = batch(problem.agents[index].group).interpolate(
-            np.repeat(path[:-1], len(fractions), axis=0), np.repeat(path[1:], len(fractions), axis=0), np.tile(fractions, count)
+            np.repeat(path[:-1], len(fractions), axis=0),
+            np.repeat(path[1:], len(fractions), axis=0),
+            np.tile(fractions, count),
         )
     moments = np.repeat(times[:-1], len(fractions)) + np.tile(fractions, count) * h
     # The knots' report (summary.json's min_separation, as issue 3 defines it) and the motion's
     # own minimum over knots and these samples, which can be smaller.
     along = dict(solution.min_separation)
-    for label, entry in separation_report(problem, moments, sampled, sorted({(item.first, item.second) for item in barriers})).items():
+    for label, entry in separation_report(
+        problem, moments, sampled, sorted({(item.first, item.second) for item in barriers})
+    ).items():
         if label not in along or entry["distance"] < along[label]["distance"]:
             along[label] = entry
     solution.stats["min_separation_along_motion"] = along
@@ -1483,8 +1618,8 @@ def _hessian_entries(problem, free, times, starting, fixed, fixed_configurations
     trajectory or on the agents' geodesics (where the optimum's crowd forms when the start keeps
     agents apart), and every knot of any other interaction: only the barrier's curvature is
     known to fade with distance (as σ/r⁴); a spring's does not."""
-    from lieswarm.guess import geodesic_guess
-    from lieswarm.solvers._pairwise import near_entries
+    from lieswarm.guesses.core import geodesic_guess
+    from lieswarm.solvers.pairwise import near_entries
 
     geodesics = geodesic_guess(problem, times).configurations
     straight = _merge(problem, free, [geodesics[index] for index in free], fixed, fixed_configurations)
@@ -1493,11 +1628,16 @@ def _hessian_entries(problem, free, times, starting, fixed, fixed_configurations
         (number, knot)
         for number, item in enumerate(interactions)
         if not is_collision_barrier(item.potential)
-        or not (problem.agents[item.first].group.position_dimension and problem.agents[item.second].group.position_dimension)
+        or not (
+            problem.agents[item.first].group.position_dimension and problem.agents[item.second].group.position_dimension
+        )
         for knot in range(len(times))
     }
-    return (near_entries(problem, free, starting, HESSIAN_FACTOR) | near_entries(problem, free, straight, HESSIAN_FACTOR)
-            | frozenset(everywhere))
+    return (
+        near_entries(problem, free, starting, HESSIAN_FACTOR)
+        | near_entries(problem, free, straight, HESSIAN_FACTOR)
+        | frozenset(everywhere)
+    )
 
 
 #: A team is solved in a frame centred on it when its centroid lies farther from the origin than
@@ -1531,8 +1671,22 @@ def local_frame(problem: FormationProblem) -> np.ndarray | None:
 
 
 def _solve_once(
-    problem, free, fixed_configurations, intervals, times, guess, warm_start, solver, tolerance,
-    max_iterations, callback, derivatives, solver_options, stage, selection, hessian=None,
+    problem,
+    free,
+    fixed_configurations,
+    intervals,
+    times,
+    guess,
+    warm_start,
+    solver,
+    tolerance,
+    max_iterations,
+    callback,
+    derivatives,
+    solver_options,
+    stage,
+    selection,
+    hessian=None,
 ) -> tuple[Solution, float]:
     started = time.perf_counter()
     warm = warm_start is not None and solver == "ipopt"
@@ -1579,10 +1733,20 @@ def _solve_once(
             description += ", pairs pushed apart between its knots"
     if _collides(margins):
         solution = _assemble(
-            problem, bound, times, configurations, controls,
-            [np.zeros((intervals, agent.group.dimension)) for agent in agents], None, float("nan"),
-            Status.GUESS_COLLIDES, 0, {"build_s": 0.0, "solve_s": 0.0, "total_s": 0.0}, {"guess": description},
-            fixed_configurations, stage,
+            problem,
+            bound,
+            times,
+            configurations,
+            controls,
+            [np.zeros((intervals, agent.group.dimension)) for agent in agents],
+            None,
+            float("nan"),
+            Status.GUESS_COLLIDES,
+            0,
+            {"build_s": 0.0, "solve_s": 0.0, "total_s": 0.0},
+            {"guess": description},
+            fixed_configurations,
+            stage,
         )
         return solution, 0.0
 
@@ -1718,7 +1882,7 @@ def tunnelling_grid(problem: FormationProblem, per_interval: float = 1.0) -> int
 #: each other per interval (along the geodesics): below the 2 d that passing through each other
 #: between two knots takes, with a third to spare for faster motion. Between its knots a pair may
 #: still pass closer than d; the warm start on the fine grid pushes such pairs apart
-#: (:func:`lieswarm.guess.separate_paths`). At 1 d (the previous choice) the 25-agent circle
+#: (:func:`lieswarm.guesses.core.separate_paths`). At 1 d (the previous choice) the 25-agent circle
 #: swap took 74 coarse iterations on 60 intervals against 35 on 40, and the 30-agent one had no
 #: coarse grid at all (benchmarks/RESULTS.md).
 COARSE_RELATIVE_MOTION = 1.5
@@ -1742,7 +1906,7 @@ def starting_grid(problem: FormationProblem, intervals: int, solver: str = "ipop
 
 
 def positions_of_geodesics(problem: FormationProblem, times: np.ndarray):
-    from lieswarm.guess import geodesic_guess, positions_of
+    from lieswarm.guesses.core import geodesic_guess, positions_of
 
     return positions_of(problem, geodesic_guess(problem, times).configurations)
 
@@ -1793,8 +1957,20 @@ def _margins(problem, barriers, configurations) -> np.ndarray:
 
 
 def _assemble(
-    problem, bound, times, configurations, controls, costates, barrier_multipliers, cost, status,
-    iterations, timings, stats, fixed_configurations, stage,
+    problem,
+    bound,
+    times,
+    configurations,
+    controls,
+    costates,
+    barrier_multipliers,
+    cost,
+    status,
+    iterations,
+    timings,
+    stats,
+    fixed_configurations,
+    stage,
 ) -> Solution:
     h = times[1] - times[0]
     agents = bound.layout.agents
@@ -1803,9 +1979,7 @@ def _assemble(
         agent.name: float(h * agent.energies(control).sum()) for agent, control in zip(agents, controls, strict=True)
     }
     potential = _trapezoid_potential(problem, bound.interactions, everyone, times)
-    residual = max(
-        boundary_residual_of(agents, configurations), _dynamics_gap(agents, configurations, controls, h)
-    )
+    residual = max(boundary_residual_of(agents, configurations), _dynamics_gap(agents, configurations, controls, h))
     message = status.message
     if status is Status.CONVERGED:
         margins = _margins(problem, bound.all_barriers, everyone)

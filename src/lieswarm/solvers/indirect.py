@@ -4,7 +4,7 @@ The default pipeline for ``method = "indirect"`` is:
 
 1. the direct method at ``K`` intervals, then at ``2K`` warm-started from it (the pair gives
    the Richardson extrapolation ``(4 J(2K) - J(K)) / 3`` of the cost, theory §6);
-2. ``scipy.integrate.solve_bvp`` on the conditions of :mod:`lieswarm.conditions`, with the exact
+2. ``scipy.integrate.solve_bvp`` on the conditions of :mod:`lieswarm.solvers.euler_poincare`, with the exact
    Jacobians of the right-hand side and of the boundary conditions, warm-started from the
    ``2K`` solution: configurations from its knots, costates from its NLP multipliers (theory §8);
 3. the certificate: collocation residual, boundary residual on the group, Hamiltonian drift,
@@ -25,13 +25,20 @@ import scipy.integrate
 
 # solve_bvp imports scipy.interpolate on its first call (about 0.07 s): import it with this
 # module, before any solve's timer starts (solve_time_s excludes imports).
-import scipy.interpolate  # noqa: F401
+import scipy.interpolate
 
-from lieswarm.conditions import EulerPoincare
-from lieswarm.problem import FormationProblem
+from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Certificate, Solution, Status
 from lieswarm.solvers import direct
-from lieswarm.solvers._common import ProgressCallback, boundary_residual_of, finish, poses_of, safety_stats, separation_report
+from lieswarm.solvers.common import (
+    ProgressCallback,
+    boundary_residual_of,
+    finish,
+    poses_of,
+    safety_stats,
+    separation_report,
+)
+from lieswarm.solvers.euler_poincare import EulerPoincare
 
 __all__ = ["CERTIFICATE_TOLERANCES", "refine", "solve"]
 
@@ -110,7 +117,9 @@ def _initial_costates(solution: Solution) -> list[np.ndarray]:
     return result
 
 
-def _running_cost(problem: FormationProblem, conditions: EulerPoincare, solution: Solution, fixed: np.ndarray | None) -> np.ndarray:
+def _running_cost(
+    problem: FormationProblem, conditions: EulerPoincare, solution: Solution, fixed: np.ndarray | None
+) -> np.ndarray:
     """``c(t_k)`` along a direct solution: cumulative energy plus trapezoid potential."""
     times = solution.times
     h = np.diff(times)
@@ -163,7 +172,9 @@ def refine(
         return np.asarray(fixed(np.atleast_1d(t)), dtype=float).reshape(conditions.n_fixed, -1)
 
     fixed_warm = fixed_at(warm.times)
-    y0 = conditions.stack(warm.configurations, _initial_costates(warm), _running_cost(problem, conditions, warm, fixed_warm))
+    y0 = conditions.stack(
+        warm.configurations, _initial_costates(warm), _running_cost(problem, conditions, warm, fixed_warm)
+    )
 
     fixed_matrices = conditions.fixed_layout_matrices(fixed_warm) if conditions.fixed else []
     resting = _resting_positions(problem, conditions, warm, fixed_matrices)
@@ -256,7 +267,9 @@ def _collocate(problem, conditions, y0, mesh, fixed_at, tolerance, max_nodes, ex
     return result, status, predicted_nodes
 
 
-def _resting_positions(problem: FormationProblem, conditions: EulerPoincare, warm: Solution, fixed_matrices) -> list[int]:
+def _resting_positions(
+    problem: FormationProblem, conditions: EulerPoincare, warm: Solution, fixed_matrices
+) -> list[int]:
     """Positions (in ``conditions.free``) of the idle agents along ``warm``: at rest (start =
     goal), with forces too weak to follow (:func:`lieswarm.solvers.direct.idle_agents`; no
     interaction at all is the exact case).
@@ -303,7 +316,9 @@ class _Embedded:
 class _WithResting:
     """A solve_bvp result of the moving agents (or none), with the resting agents put back."""
 
-    def __init__(self, inner, rows: np.ndarray, constant: np.ndarray, mesh: np.ndarray, extra_cost=None, cost_index: int = -1):
+    def __init__(
+        self, inner, rows: np.ndarray, constant: np.ndarray, mesh: np.ndarray, extra_cost=None, cost_index: int = -1
+    ):
         self.x = np.asarray(mesh, dtype=float)
         self.sol = _Embedded(inner.sol if inner is not None else None, rows, constant, extra_cost, cost_index)
         self.y = self.sol(self.x)
@@ -329,8 +344,11 @@ def _collocate_around_resting(problem, conditions, resting, y0, mesh, fixed_at, 
     extra_cost = _uncovered_cost(problem, conditions, moving, mesh, fixed_at)
     if not moving:
         return (
-            _WithResting(None, np.zeros(0, dtype=int), constant, np.asarray(mesh, dtype=float), extra_cost, conditions.cost_index),
-            Status.CONVERGED, 0,
+            _WithResting(
+                None, np.zeros(0, dtype=int), constant, np.asarray(mesh, dtype=float), extra_cost, conditions.cost_index
+            ),
+            Status.CONVERGED,
+            0,
         )
     inner = EulerPoincare(problem, [conditions.free[position] for position in moving])
     rows = np.zeros(inner.size, dtype=int)
@@ -370,7 +388,8 @@ def _uncovered_cost(problem, conditions, moving, mesh, fixed_at):
     moving_indices = {conditions.free[position] for position in moving}
     own = {id(item) for item in conditions.interactions}
     rows = [
-        row for row, item in enumerate(problem.evaluator.interactions)
+        row
+        for row, item in enumerate(problem.evaluator.interactions)
         if id(item) in own and not ({item.first, item.second} & moving_indices)
     ]
     if not rows:
@@ -435,7 +454,9 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
     # About 400 samples of H for the diagnostics, the last instant included (the certificate
     # evaluates its drift on the whole dense sample itself).
     samples = np.unique(np.concatenate([np.arange(0, len(dense), max(len(dense) // 400, 1)), [len(dense) - 1]]))
-    hamiltonian, _, _ = conditions.hamiltonian(y_dense[:, samples], None if fixed_dense is None else fixed_dense[:, samples])
+    hamiltonian, _, _ = conditions.hamiltonian(
+        y_dense[:, samples], None if fixed_dense is None else fixed_dense[:, samples]
+    )
     return Solution(
         method="indirect",
         agent_names=[agent.name for agent in agents],
@@ -460,7 +481,7 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
         stats={
             "bvp_status": int(result.status),
             "bvp_message": str(result.message),
-            "mesh_nodes": int(len(mesh)),
+            "mesh_nodes": len(mesh),
             "bvp_max_rms_residual": float(np.max(result.rms_residuals)) if len(result.rms_residuals) else 0.0,
             "hamiltonian": hamiltonian.tolist(),
             "hamiltonian_times": dense[samples].tolist(),
@@ -498,9 +519,7 @@ def certify(
     drift = float(np.max(np.abs(hamiltonian - hamiltonian[0])) / max(1.0, abs(hamiltonian[0])))
     _, margins = conditions.evaluate(y_dense, fixed_dense)
     min_margin = float(margins.min()) if margins.size else float("inf")
-    separation = min(
-        (entry["distance"] for entry in indirect_solution.min_separation.values()), default=float("inf")
-    )
+    separation = min((entry["distance"] for entry in indirect_solution.min_separation.values()), default=float("inf"))
     residual = conditions.boundary(result.y[:, 0], result.y[:, -1], problem)[0]
     extrapolated = (4.0 * fine.cost - coarse.cost) / 3.0
     gap = abs(extrapolated - indirect_solution.cost) / max(abs(indirect_solution.cost), 1e-300)
@@ -521,7 +540,10 @@ def certify(
         failures.append(f"min_margin {min_margin:.3e} <= 0: a pair comes closer than its safety distance")
     # The evidence is only as good as its inputs: the Richardson stages must be converged direct
     # solves, on K and 2K, and the collocation must have met its tolerance.
-    for label, stage, count in (("direct stage at K", coarse, coarse.intervals), ("direct stage at 2K", fine, 2 * coarse.intervals)):
+    for label, stage, count in (
+        ("direct stage at K", coarse, coarse.intervals),
+        ("direct stage at 2K", fine, 2 * coarse.intervals),
+    ):
         if not stage.converged:
             failures.append(f"{label} did not converge ({stage.status.value})")
         elif stage.intervals != count:
@@ -587,23 +609,40 @@ def solve(
         coarse = direct_stage
     else:
         coarse = direct.solve(
-            problem, intervals=intervals, solver=solver, tolerance=tolerance, callback=callback,
-            warm_start=warm_start, guess=guess, max_iterations=max_iterations,
+            problem,
+            intervals=intervals,
+            solver=solver,
+            tolerance=tolerance,
+            callback=callback,
+            warm_start=warm_start,
+            guess=guess,
+            max_iterations=max_iterations,
         )
     if not coarse.converged:
         coarse.message = f"the direct stage failed, so the indirect stage was not attempted: {coarse.message}"
         return finish(coarse, throw)
     fine = direct.solve(
-        problem, intervals=2 * intervals, solver=solver, tolerance=tolerance, warm_start=coarse, callback=callback,
+        problem,
+        intervals=2 * intervals,
+        solver=solver,
+        tolerance=tolerance,
+        warm_start=coarse,
+        callback=callback,
         max_iterations=max_iterations,
     )
     if not fine.converged:
         fine.message = f"the direct solve at 2K = {2 * intervals} failed: {fine.message}"
         fine.stages = {"direct": coarse}
         return finish(fine, throw)
+
     def finer(previous):
         return direct.solve(
-            problem, intervals=2 * previous.intervals, solver=solver, tolerance=tolerance, warm_start=previous, callback=callback,
+            problem,
+            intervals=2 * previous.intervals,
+            solver=solver,
+            tolerance=tolerance,
+            warm_start=previous,
+            callback=callback,
             max_iterations=max_iterations,
         )
 
@@ -640,8 +679,11 @@ def _refine_and_certify(
             stages=stages,
         )
         fallback.timings = dict(
-            fine.timings, direct_s=coarse.timings.get("total_s", 0.0), direct_2K_s=fine.timings.get("total_s", 0.0),
-            bvp_s=solution.timings.get("bvp_s", 0.0), total_s=time.perf_counter() - started,
+            fine.timings,
+            direct_s=coarse.timings.get("total_s", 0.0),
+            direct_2K_s=fine.timings.get("total_s", 0.0),
+            bvp_s=solution.timings.get("bvp_s", 0.0),
+            total_s=time.perf_counter() - started,
         )
         return fallback
 
@@ -653,7 +695,9 @@ def _refine_and_certify(
     def fixed_rate_at(t):
         return np.asarray(fixed_rate(np.atleast_1d(t)), dtype=float).reshape(conditions.n_fixed, -1)
 
-    certificate = certify(problem, conditions, result, solution, coarse, fine, fixed_at, fixed_rate_at if fixed_rate else None)
+    certificate = certify(
+        problem, conditions, result, solution, coarse, fine, fixed_at, fixed_rate_at if fixed_rate else None
+    )
     escalations = 0
     refined_s = 0.0
     while (
@@ -668,7 +712,9 @@ def _refine_and_certify(
         if not finest.converged:
             break
         coarse, fine = fine, finest
-        certificate = certify(problem, conditions, result, solution, coarse, fine, fixed_at, fixed_rate_at if fixed_rate else None)
+        certificate = certify(
+            problem, conditions, result, solution, coarse, fine, fixed_at, fixed_rate_at if fixed_rate else None
+        )
         escalations += 1
     stages = {"direct": coarse, "direct_2K": fine}
     solution.stats["richardson_intervals"] = [coarse.intervals, fine.intervals]

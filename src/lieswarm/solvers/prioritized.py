@@ -17,11 +17,11 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.integrate
 
-from lieswarm.formation import Formation
-from lieswarm.problem import FormationProblem
+from lieswarm.model.formation import Formation
+from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
-from lieswarm.solvers._common import (
+from lieswarm.solvers.common import (
     ProgressCallback,
     combined_certificate,
     finish,
@@ -72,7 +72,9 @@ def planning_order(problem: FormationProblem, order, field: str = "order") -> li
         else:
             raise ValueError(f"{field}: expected agent indices or names, got {list(order)}")
     if sorted(indices) != list(range(problem.size)):
-        raise ValueError(f"{field}: expected every agent exactly once (indices 0..{problem.size - 1} or names), got {list(order)}")
+        raise ValueError(
+            f"{field}: expected every agent exactly once (indices 0..{problem.size - 1} or names), got {list(order)}"
+        )
     return indices
 
 
@@ -98,11 +100,7 @@ def plan(
         members = sorted(planned + [index])
         sub = restricted_problem(problem, members)
         position = members.index(index)
-        fixed = [
-            plans[planned.index(member)].configurations[0]
-            for member in members
-            if member != index
-        ]
+        fixed = [plans[planned.index(member)].configurations[0] for member in members if member != index]
         solution = direct.solve_subset(
             sub,
             free=[position],
@@ -120,7 +118,9 @@ def plan(
     return plans, order
 
 
-def combine(problem: FormationProblem, plans: Sequence[Solution], order: Sequence[int], method: str = "prioritized") -> Solution:
+def combine(
+    problem: FormationProblem, plans: Sequence[Solution], order: Sequence[int], method: str = "prioritized"
+) -> Solution:
     """The combined motion of per-agent plans, with the full cost ``J`` of theory §4."""
     by_agent = {index: plan for index, plan in zip(order, plans, strict=False)}
     first = plans[0]
@@ -129,12 +129,19 @@ def combine(problem: FormationProblem, plans: Sequence[Solution], order: Sequenc
     configurations = [by_agent[index].configurations[0] for index in range(problem.size)]
     controls = [by_agent[index].controls[0] for index in range(problem.size)]
     costates = [by_agent[index].costates[0] for index in range(problem.size)]
-    energies = {problem.agents[index].name: by_agent[index].energies[problem.agents[index].name] for index in range(problem.size)}
-    potentials = np.array([float(problem.potential_energy([path[k] for path in configurations])) for k in range(len(times))])
+    energies = {
+        problem.agents[index].name: by_agent[index].energies[problem.agents[index].name]
+        for index in range(problem.size)
+    }
+    potentials = np.array(
+        [float(problem.potential_energy([path[k] for path in configurations])) for k in range(len(times))]
+    )
     potential = float(h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
     statuses = [plan.status for plan in plans]
-    status = Status.CONVERGED if all(item is Status.CONVERGED for item in statuses) else next(
-        item for item in statuses if item is not Status.CONVERGED
+    status = (
+        Status.CONVERGED
+        if all(item is Status.CONVERGED for item in statuses)
+        else next(item for item in statuses if item is not Status.CONVERGED)
     )
     return Solution(
         method=method,
@@ -216,7 +223,10 @@ def solve(
 
         def knots(count, others=others):
             times = np.linspace(0.0, problem.horizon, count + 1)
-            return [_matrices(problem, member, _coordinates_at(problem, member, refined[member], times)) for member in others]
+            return [
+                _matrices(problem, member, _coordinates_at(problem, member, refined[member], times))
+                for member in others
+            ]
 
         def fixed(times, others=others):
             return np.vstack([_coordinates_at(problem, member, refined[member], times) for member in others])
@@ -225,40 +235,74 @@ def solve(
             rates = []
             for member in others:
                 size = problem.agents[member].group.coordinate_basis.shape[0]
-                rates.append(np.asarray(refined[member].interpolant.derivative()(np.asarray(times, dtype=float)))[:size])
+                rates.append(
+                    np.asarray(refined[member].interpolant.derivative()(np.asarray(times, dtype=float)))[:size]
+                )
             return np.vstack(rates)
 
         name = problem.agents[index].name
         coarse = direct.solve_subset(
-            sub, free=[position], fixed_configurations=knots(intervals), intervals=intervals, solver=solver,
-            tolerance=tolerance, callback=callback, stage=f"prioritized:{name}", max_iterations=max_iterations,
+            sub,
+            free=[position],
+            fixed_configurations=knots(intervals),
+            intervals=intervals,
+            solver=solver,
+            tolerance=tolerance,
+            callback=callback,
+            stage=f"prioritized:{name}",
+            max_iterations=max_iterations,
         )
         if coarse.converged:
             fine = direct.solve_subset(
-                sub, free=[position], fixed_configurations=knots(2 * intervals), intervals=2 * intervals,
-                solver=solver, tolerance=tolerance, warm_start=coarse, callback=callback, stage=f"prioritized:{name}",
+                sub,
+                free=[position],
+                fixed_configurations=knots(2 * intervals),
+                intervals=2 * intervals,
+                solver=solver,
+                tolerance=tolerance,
+                warm_start=coarse,
+                callback=callback,
+                stage=f"prioritized:{name}",
                 max_iterations=max_iterations,
             )
         if not coarse.converged or not fine.converged:
             failed = coarse if not coarse.converged else fine
-            failed.message = f"planning agent {name!r} failed: {failed.message} (the result holds this agent's last iterate only)"
+            failed.message = (
+                f"planning agent {name!r} failed: {failed.message} (the result holds this agent's last iterate only)"
+            )
             return finish(failed, throw)
+
         def finer(previous, sub=sub, position=position, knots=knots, name=name):
             # The Richardson pair on twice the grid, the planned agents sampled at its knots.
             count = 2 * previous.intervals
             return direct.solve_subset(
-                sub, free=[position], fixed_configurations=knots(count), intervals=count, solver=solver,
-                tolerance=tolerance, warm_start=previous, callback=callback, stage=f"prioritized:{name}",
+                sub,
+                free=[position],
+                fixed_configurations=knots(count),
+                intervals=count,
+                solver=solver,
+                tolerance=tolerance,
+                warm_start=previous,
+                callback=callback,
+                stage=f"prioritized:{name}",
                 max_iterations=max_iterations,
             )
 
         agent_solution = indirect._refine_and_certify(
-            sub, coarse, fine, started, free=[position], fixed=fixed if others else None,
-            fixed_rate=fixed_rate if others else None, finer=finer,
+            sub,
+            coarse,
+            fine,
+            started,
+            free=[position],
+            fixed=fixed if others else None,
+            fixed_rate=fixed_rate if others else None,
+            finer=finer,
         )
         stages[f"agent:{name}"] = agent_solution
         if agent_solution.interpolant is None:
-            agent_solution.message = f"agent {name!r}: {agent_solution.message} (the result holds this agent's plan only)"
+            agent_solution.message = (
+                f"agent {name!r}: {agent_solution.message} (the result holds this agent's plan only)"
+            )
             return finish(agent_solution, throw)
         refined[index] = agent_solution
         planned.append(index)
@@ -274,7 +318,8 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
     # Every agent's collocation mesh refined as its certificate samples it, so that the
     # combined minimum separation is never above the certificates' (and a uniform grid).
     dense = merged_times(
-        [np.linspace(0.0, problem.horizon, 16 * intervals + 1)] + [refined_mesh(stage.times, 4) for stage in stages.values()],
+        [np.linspace(0.0, problem.horizon, 16 * intervals + 1)]
+        + [refined_mesh(stage.times, 4) for stage in stages.values()],
         problem.horizon,
     )
     configurations, controls, costates, energies = [], [], [], {}
@@ -289,7 +334,9 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
         controls.append(np.linalg.solve(agent.metric_matrix, mu[:, list(agent.actuated)].T).T)
         y_dense = np.asarray(solution.interpolant(dense))
         dense_configurations.append(_matrices(problem, index, y_dense[:size]))
-        u_dense = np.linalg.solve(agent.metric_matrix, y_dense[size : size + agent.group.dimension][list(agent.actuated)]).T
+        u_dense = np.linalg.solve(
+            agent.metric_matrix, y_dense[size : size + agent.group.dimension][list(agent.actuated)]
+        ).T
         energies[agent.name] = float(scipy.integrate.simpson(agent.energies(u_dense), x=dense))
     values, _ = problem.evaluator(dense_configurations)
     potential = float(scipy.integrate.simpson(values.sum(axis=0), x=dense)) if values.size else 0.0
@@ -340,12 +387,12 @@ def solve_direct(
     """The prioritized plan by the direct method alone (no indirect refinement)."""
     problem.check()
     started = time.perf_counter()
-    plans, order = plan(problem, order=order, intervals=intervals, tolerance=tolerance, callback=callback,
-                        max_iterations=max_iterations)
+    plans, order = plan(
+        problem, order=order, intervals=intervals, tolerance=tolerance, callback=callback, max_iterations=max_iterations
+    )
     if len(plans) < problem.size:
         failed = plans[-1]
         return finish(failed, throw)
     solution = combine(problem, plans, order)
     solution.timings["total_s"] = time.perf_counter() - started
     return finish(solution, throw)
-

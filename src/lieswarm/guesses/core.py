@@ -21,12 +21,12 @@ import numpy as np
 import scipy.optimize
 import scipy.sparse
 
-from lieswarm._blas import one_blas_thread
 from lieswarm.groups import SE2, SE3, SO3, MatrixLieGroup
-from lieswarm.groups._batch import batch
-from lieswarm.potentials import CollisionBarrier, is_collision_barrier
-from lieswarm.problem import FormationProblem
-from lieswarm.windings import winding_plane
+from lieswarm.groups.batched import batch
+from lieswarm.model.potentials import CollisionBarrier, is_collision_barrier
+from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.blas import one_blas_thread
+from lieswarm.numerics.windings import winding_plane
 
 __all__ = [
     "Guess",
@@ -348,7 +348,7 @@ def _clear_agent(
     ``default_side``. Returns the new positions, or the old ones when nothing is feasible.
 
     An entry of ``others`` may carry a third element, a side ``±1``, and a fourth, the pair's
-    winding plane ``(2, dim)`` (:func:`lieswarm.windings.winding_plane`; default the plane of
+    winding plane ``(2, dim)`` (:func:`lieswarm.numerics.windings.winding_plane`; default the plane of
     planar paths): while the other path is near, the relative path ``Δ = p_other − p``
     projected on that plane must pass the origin on that side (the sign of ``Δv × Δ``, with
     ``Δv`` the relative velocity of the base paths at their closest approach). The two signs
@@ -407,13 +407,15 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
             feasible &= gaps >= (_required_clearance(times, distance) ** 2)[:, None, None]
             if side:
                 # The class of the pair is the side of the origin that the relative path
-                # Δ(t) = p_other - p passes in the pair's winding plane (lieswarm.windings:
+                # Δ(t) = p_other - p passes in the pair's winding plane (lieswarm.numerics.windings:
                 # the plane itself in 2-D, x-y for SE(3), normal to the mean pointing for
                 # SO(3)): the sign of Δv × Δ there, near the closest approach.
                 plane = entry[3] if len(entry) > 3 else np.eye(positions.shape[1])[:2]
                 distance_k = np.linalg.norm(relative, axis=1)
                 closest = int(np.clip(np.argmin(distance_k), 1, count - 2))
-                drift = plane @ (relative[closest + 1] - relative[closest - 1]) / (times[closest + 1] - times[closest - 1])
+                drift = (
+                    plane @ (relative[closest + 1] - relative[closest - 1]) / (times[closest + 1] - times[closest - 1])
+                )
                 if np.linalg.norm(drift) > 1e-6:
                     near = distance_k < 2.0 * CLEARANCE * distance
                     near[0] = near[-1] = False
@@ -518,7 +520,9 @@ def lift_positions(group: MatrixLieGroup, path: np.ndarray, new_positions: np.nd
     # Where either path stands still the attitude is kept.
     moving = (np.linalg.norm(old_velocity, axis=1) >= 1e-9) & (np.linalg.norm(new_velocity, axis=1) >= 1e-9)
     if isinstance(group, SE2):
-        turn = (np.arctan2(new_velocity[:, 1], new_velocity[:, 0]) - np.arctan2(old_velocity[:, 1], old_velocity[:, 0]))[moving]
+        turn = (
+            np.arctan2(new_velocity[:, 1], new_velocity[:, 0]) - np.arctan2(old_velocity[:, 1], old_velocity[:, 0])
+        )[moving]
         cosine, sine = np.cos(turn), np.sin(turn)
         rotation = np.stack([np.stack([cosine, -sine], axis=-1), np.stack([sine, cosine], axis=-1)], axis=-2)
         lifted[moving, :2, :2] = rotation @ path[moving, :2, :2]
@@ -575,10 +579,16 @@ def detour_guess(
         factor = -(-PLANNING_INTERVALS // intervals)
         fine_times = _refined_times(times, factor)
         fine = _planned_detours(
-            problem, fine_times, order, sides,
+            problem,
+            fine_times,
+            order,
+            sides,
             None if base is None else Guess(_refined_paths(problem, base.configurations, factor), base.description),
-            None if not fixed else dict(zip(fixed, _refined_paths(problem, [fixed[i] for i in fixed], factor, list(fixed)), strict=True)),
-            pair_sides, memo,
+            None
+            if not fixed
+            else dict(zip(fixed, _refined_paths(problem, [fixed[i] for i in fixed], factor, list(fixed)), strict=True)),
+            pair_sides,
+            memo,
         )
         taken = [path[::factor] for path in fine.configurations]
         if inside_domain(problem, taken):
@@ -603,7 +613,9 @@ def _refined_times(times: np.ndarray, factor: int) -> np.ndarray:
     return np.concatenate([inner, times[-1:]])
 
 
-def _refined_paths(problem: FormationProblem, paths, factor: int, indices: Sequence[int] | None = None) -> list[np.ndarray]:
+def _refined_paths(
+    problem: FormationProblem, paths, factor: int, indices: Sequence[int] | None = None
+) -> list[np.ndarray]:
     """Paths ``(M, N, N)`` with ``factor - 1`` group-geodesic points inserted in every interval."""
     indices = range(len(paths)) if indices is None else indices
     result = []
@@ -652,8 +664,15 @@ def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo
             prefix = tuple(order[: position + 1])
             members = set(prefix)
             key = (
-                len(times), float(times[-1]), prefix, tuple(sides[member] for member in prefix),
-                tuple(sorted((pair, side) for pair, side in pair_sides.items() if pair[0] in members and pair[1] in members)),
+                len(times),
+                float(times[-1]),
+                prefix,
+                tuple(sides[member] for member in prefix),
+                tuple(
+                    sorted(
+                        (pair, side) for pair, side in pair_sides.items() if pair[0] in members and pair[1] in members
+                    )
+                ),
             )
             if key in memo:
                 # None: the agent kept its base path (identity marks it below).
@@ -678,7 +697,8 @@ def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo
             memo[key] = None if planned[index] is positions[index] else planned[index]
         placed.append(index)
     configurations = [
-        path if planned[index] is None or planned[index] is positions[index]
+        path
+        if planned[index] is None or planned[index] is positions[index]
         else lift_positions(problem.agents[index].group, path, planned[index], times)
         for index, path in enumerate(base.configurations)
     ]
@@ -686,7 +706,9 @@ def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo
     return Guess(configurations, label)
 
 
-def roundabout_guess(problem: FormationProblem, times: np.ndarray, direction: int = 1, radius_fraction: float = 1.0) -> Guess:
+def roundabout_guess(
+    problem: FormationProblem, times: np.ndarray, direction: int = 1, radius_fraction: float = 1.0
+) -> Guess:
     """Every planar agent turns the same way around the team's centre (``direction`` ±1).
 
     Positions are interpolated in polar coordinates about the centroid of the starts and goals,
@@ -725,10 +747,12 @@ def roundabout_guess(problem: FormationProblem, times: np.ndarray, direction: in
     return Guess(configurations, f"roundabout({'+' if direction > 0 else '-'})")
 
 
-def flipped_guess(problem: FormationProblem, times: np.ndarray, base: Guess, pair: tuple[int, int], distance: float) -> Guess | None:
+def flipped_guess(
+    problem: FormationProblem, times: np.ndarray, base: Guess, pair: tuple[int, int], distance: float
+) -> Guess | None:
     """``base`` with the agents of ``pair`` moved to pass each other on the other side.
 
-    In the plane the pair's winding is measured in (:func:`~lieswarm.windings.winding_plane`),
+    In the plane the pair's winding is measured in (:func:`~lieswarm.numerics.windings.winding_plane`),
     at the inner knot where the pair comes closest, its relative position ``r = p_j − p_i`` has a
     lateral offset ``b n`` across the relative velocity ``v`` (``b >= 0``; for a head-on pass,
     ``b = 0``, ``n`` is the left normal of ``v``). The two agents move by opposite halves of a
@@ -783,11 +807,14 @@ def flipped_guess(problem: FormationProblem, times: np.ndarray, base: Guess, pai
     configurations = list(base.configurations)
     for index, sign in ((first, -0.5), (second, 0.5)):
         configurations[index] = lift_positions(
-            problem.agents[index].group, base.configurations[index], positions[index] + sign * bump, times)
+            problem.agents[index].group, base.configurations[index], positions[index] + sign * bump, times
+        )
     return Guess(configurations, f"{base.description}, {problem.pair_label(first, second)} flipped")
 
 
-def rerouted_guess(problem: FormationProblem, times: np.ndarray, base: Guess, agent: int, mirror: bool = False) -> Guess | None:
+def rerouted_guess(
+    problem: FormationProblem, times: np.ndarray, base: Guess, agent: int, mirror: bool = False
+) -> Guess | None:
     """``base`` with one agent's path straightened, or its detour reflected to the other side.
 
     With ``q(t)`` the agent's position on its own path in :func:`geodesic_guess` and ``p(t)``
@@ -827,7 +854,10 @@ def rerouted_guess(problem: FormationProblem, times: np.ndarray, base: Guess, ag
     straight = member.group.positions(_straight_path(member, times))
     deviation = positions - straight
     extent = max(float(np.ptp(positions, axis=0).max()), float(np.ptp(straight, axis=0).max()), 1.0)
-    if float(np.linalg.norm(straight[-1] - straight[0])) <= 1e-9 * extent or float(np.abs(deviation).max()) <= 1e-9 * extent:
+    if (
+        float(np.linalg.norm(straight[-1] - straight[0])) <= 1e-9 * extent
+        or float(np.abs(deviation).max()) <= 1e-9 * extent
+    ):
         return None
     new_positions = straight - deviation if mirror else straight
     configurations = list(base.configurations)
@@ -857,7 +887,9 @@ RELAXATION_ITERATIONS = 2000
 RELAXATION_MEMORY = 20
 
 
-def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max_iterations: int = RELAXATION_ITERATIONS) -> Guess | None:
+def relaxed_guess(
+    problem: FormationProblem, times: np.ndarray, base: Guess, max_iterations: int = RELAXATION_ITERATIONS
+) -> Guess | None:
     """``base`` with its positions moved to a minimum of the point-mass relaxation of the problem.
 
     The relaxation drops the kinematics: each agent's inner-knot positions ``p_k`` minimise
@@ -897,7 +929,10 @@ def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max
         return None
     with one_blas_thread():
         result = scipy.optimize.minimize(
-            relaxation.value_and_gradient, relaxation.initial, jac=True, method="L-BFGS-B",
+            relaxation.value_and_gradient,
+            relaxation.initial,
+            jac=True,
+            method="L-BFGS-B",
             options={"maxiter": max_iterations, "maxcor": RELAXATION_MEMORY, "ftol": RELAXATION_TOLERANCE},
         )
     relaxed = relaxation.positions(result.x)
@@ -914,7 +949,9 @@ def relaxed_guess(problem: FormationProblem, times: np.ndarray, base: Guess, max
 def agent_energies(problem: FormationProblem, configurations: Sequence[np.ndarray], h: float) -> np.ndarray:
     """``(N,)``: each agent's ``sum h C(u_k)`` with the actuated part of ``log(g_k^{-1} g_{k+1}) / h``."""
     controls = controls_from_configurations(problem.agents, configurations, h)
-    return np.array([h * agent.energies(control).sum() for agent, control in zip(problem.agents, controls, strict=True)])
+    return np.array(
+        [h * agent.energies(control).sum() for agent, control in zip(problem.agents, controls, strict=True)]
+    )
 
 
 @dataclass
@@ -966,12 +1003,16 @@ class PointMassRelaxation:
         masses = np.where(moving, energies / np.where(moving, squares, 1.0), 0.0)
         rows = np.arange(len(items))
         incidence = scipy.sparse.csr_matrix(
-            (np.r_[np.ones(len(items)), -np.ones(len(items))],
-             (np.r_[rows, rows], [item.first for item in items] + [item.second for item in items])),
+            (
+                np.r_[np.ones(len(items)), -np.ones(len(items))],
+                (np.r_[rows, rows], [item.first for item in items] + [item.second for item in items]),
+            ),
             shape=(len(items), problem.size),
         )
         fields = items[0].potential.parameter_fields
-        barrier = items[0].potential.substitute([np.array([[float(getattr(item.potential, name))] for item in items]) for name in fields])
+        barrier = items[0].potential.substitute(
+            [np.array([[float(getattr(item.potential, name))] for item in items]) for name in fields]
+        )
         return cls(np.ascontiguousarray(np.moveaxis(positions, 2, 0)), moving, masses, h, incidence, barrier)
 
     @property

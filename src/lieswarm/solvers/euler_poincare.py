@@ -10,7 +10,7 @@ direct solver uses: since ``g ↦ g exp(εE_a)`` moves the linear coordinates ``
 ``ε q(g E_a)`` to first order, ``F_i = R(g_i) ∇_{q_i} V`` with ``R[a, p] = <A_p, g_i E_a>``.
 
 The boundary-value state is ``y = [q_1, μ_1, ..., q_N, μ_N, c]`` where ``q_i`` are the linear
-coordinates of ``g_i`` (see :class:`~lieswarm.solvers._common.StateLayout`) and ``c`` is the
+coordinates of ``g_i`` (see :class:`~lieswarm.solvers.common.StateLayout`) and ``c`` is the
 running cost ``∫ (sum_i C_i + V)``, integrated alongside so that ``J = c(T)`` has the accuracy of
 the collocation. The boundary conditions are ``q_i(0) = q(g_i,start)``,
 ``log(g_i,goal^{-1} g_i(T)) = 0`` (one equation per degree of freedom) and ``c(0) = 0``.
@@ -27,8 +27,8 @@ from functools import cached_property
 import casadi
 import numpy as np
 
-from lieswarm.problem import FormationProblem
-from lieswarm.solvers._common import StateLayout
+from lieswarm.model.problem import FormationProblem
+from lieswarm.solvers.common import StateLayout
 
 __all__ = ["EulerPoincare"]
 
@@ -127,7 +127,9 @@ class EulerPoincare:
             gradient = casadi.gradient(potential, coordinate_symbols[position])
             rows = casadi.vertcat(
                 *[
-                    casadi.mtimes(casadi.DM(self.layout._coordinates[position]), casadi.vec(casadi.mtimes(g, casadi.DM(basis)).T)).T
+                    casadi.mtimes(
+                        casadi.DM(self.layout._coordinates[position]), casadi.vec(casadi.mtimes(g, casadi.DM(basis)).T)
+                    ).T
                     for basis in group.basis
                 ]
             )
@@ -139,12 +141,20 @@ class EulerPoincare:
         derivative.append(running_cost)
         rhs = casadi.vertcat(*derivative)
         margin_vector = casadi.vertcat(*margins) if margins else casadi.SX(0, 1)
-        self.rhs_function = casadi.Function("ep_rhs", [y, fixed], [rhs, margin_vector], ["y", "fixed"], ["ydot", "margin"])
-        self.jacobian_function = casadi.Function("ep_jac", [y, fixed], [casadi.jacobian(rhs, y)], ["y", "fixed"], ["jac"])
+        self.rhs_function = casadi.Function(
+            "ep_rhs", [y, fixed], [rhs, margin_vector], ["y", "fixed"], ["ydot", "margin"]
+        )
+        self.jacobian_function = casadi.Function(
+            "ep_jac", [y, fixed], [casadi.jacobian(rhs, y)], ["y", "fixed"], ["jac"]
+        )
         pattern = self.jacobian_function.sparsity_out(0)
         self._jacobian_pattern = tuple(np.array(part, dtype=int) for part in pattern.get_triplet())
         self.hamiltonian_function = casadi.Function(
-            "ep_hamiltonian", [y, fixed], [kinetic - potential, kinetic, potential], ["y", "fixed"], ["H", "kinetic", "V"]
+            "ep_hamiltonian",
+            [y, fixed],
+            [kinetic - potential, kinetic, potential],
+            ["y", "fixed"],
+            ["H", "kinetic", "V"],
         )
         self.controls_function = casadi.Function("ep_controls", [y], [casadi.vertcat(*controls)], ["y"], ["u"])
         # u = M⁻¹ μ|𝔯 is linear in y: its matrix, taken once from the same expression, turns
@@ -153,7 +163,9 @@ class EulerPoincare:
         self._controls_matrix = (
             None if casadi.depends_on(controls_jacobian, y) else np.array(casadi.DM(casadi.evalf(controls_jacobian)))
         )
-        self.forces_function = casadi.Function("ep_forces", [y, fixed], [casadi.vertcat(*forces)], ["y", "fixed"], ["F"])
+        self.forces_function = casadi.Function(
+            "ep_forces", [y, fixed], [casadi.vertcat(*forces)], ["y", "fixed"], ["F"]
+        )
         # ∂V/∂t through the given agents' motion: H = sum C - V then obeys dH/dt = -∂V/∂t.
         fixed_rate = casadi.SX.sym("fixed_rate", self.n_fixed)
         explicit = casadi.dot(casadi.gradient(potential, fixed), fixed_rate) if self.n_fixed else casadi.SX(0)
@@ -183,7 +195,7 @@ class EulerPoincare:
                 # costate's part off 𝔥, C μ, drives nothing (⟨μ, [u, η]⟩ for u, η ∈ 𝔥 only
                 # involves μ on 𝔥), so its other n - r rows fix that gauge: C μ(0) = 0.
                 inside = agent.reachable_directions
-                outside = np.linalg.svd(inside, full_matrices=True)[2][inside.shape[0]:]
+                outside = np.linalg.svd(inside, full_matrices=True)[2][inside.shape[0] :]
                 residual.append(casadi.mtimes(casadi.DM(inside), error))
                 residual.append(casadi.mtimes(casadi.DM(outside), ya[self.costate_slices[position]]))
         residual.append(ya[self.cost_index])
@@ -259,7 +271,9 @@ class EulerPoincare:
         return np.asarray(residual).ravel(), np.asarray(d_ya), np.asarray(d_yb)
 
     # --- conversions -----------------------------------------------------------------------------------
-    def stack(self, configurations: Sequence[np.ndarray], costates: Sequence[np.ndarray], cost: np.ndarray) -> np.ndarray:
+    def stack(
+        self, configurations: Sequence[np.ndarray], costates: Sequence[np.ndarray], cost: np.ndarray
+    ) -> np.ndarray:
         """``y`` ``(n, m)`` from per-agent configurations ``(m, N, N)``, costates ``(m, n_i)`` and ``c``."""
         count = cost.shape[0]
         y = np.zeros((self.size, count))

@@ -6,7 +6,7 @@ from collections.abc import Iterable, Sequence
 
 import networkx as nx
 
-from lieswarm.potentials import CollisionBarrier, PairPotential
+from lieswarm.model.potentials import CollisionBarrier, PairPotential
 
 __all__ = ["Formation"]
 
@@ -48,9 +48,7 @@ class Formation:
         self.graph = graph
 
     @classmethod
-    def complete(
-        cls, names: Iterable[str], safety_distance: float = 1.0, sigma: float | None = None
-    ) -> Formation:
+    def complete(cls, names: Iterable[str], safety_distance: float = 1.0, sigma: float | None = None) -> Formation:
         """Every pair interacts through ``CollisionBarrier(safety_distance, sigma)``.
 
         ``sigma=None`` follows the paper: each pair takes the σ of its later agent.

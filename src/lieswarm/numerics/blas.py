@@ -1,6 +1,6 @@
 """Small dense linear algebra on one BLAS thread.
 
-scipy's L-BFGS-B (the point-mass relaxation of :mod:`lieswarm.guess`) calls OpenBLAS on vectors
+scipy's L-BFGS-B (the point-mass relaxation of :mod:`lieswarm.guesses.core`) calls OpenBLAS on vectors
 of a few hundred entries. OpenBLAS spreads such calls over its threads, and while another
 process keeps a core busy those threads wait for it: on this project's 2-core machines, with one
 other solver running, a 60-iteration relaxation of a 6-agent swap took 49 ms against 6 ms on one
@@ -33,7 +33,9 @@ def _thread_setters() -> tuple[Callable[[int], int], ...]:
         here = os.path.dirname(package.__file__)
         # Linux and Windows wheels keep their libraries beside the package, macOS ones inside.
         directories = [os.path.join(os.path.dirname(here), f"{package.__name__}.libs"), os.path.join(here, ".dylibs")]
-        for path in sorted(path for directory in directories for path in glob.glob(os.path.join(directory, "*openblas*"))):
+        for path in sorted(
+            path for directory in directories for path in glob.glob(os.path.join(directory, "*openblas*"))
+        ):
             try:
                 setter = ctypes.CDLL(path).openblas_set_num_threads_local
             except (OSError, AttributeError):

@@ -70,7 +70,10 @@ class StateLayout:
     def stack_states(self, matrices: Sequence[np.ndarray]) -> np.ndarray:
         """NumPy stacked state from one matrix per layout position."""
         return np.concatenate(
-            [np.asarray(self.coordinates(index, np.asarray(m, dtype=float)), dtype=float).ravel() for index, m in enumerate(matrices)]
+            [
+                np.asarray(self.coordinates(index, np.asarray(m, dtype=float)), dtype=float).ravel()
+                for index, m in enumerate(matrices)
+            ]
         )
 
     def stack_paths(self, paths: Sequence[np.ndarray]) -> np.ndarray:
@@ -125,7 +128,10 @@ class PotentialEvaluator:
         self._function = casadi.Function(
             "potentials",
             [state],
-            [casadi.vertcat(*values) if values else casadi.SX(0, 1), casadi.vertcat(*margins) if margins else casadi.SX(0, 1)],
+            [
+                casadi.vertcat(*values) if values else casadi.SX(0, 1),
+                casadi.vertcat(*margins) if margins else casadi.SX(0, 1),
+            ],
         )
         self._maps: dict[int, object] = {}
 

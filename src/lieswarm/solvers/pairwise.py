@@ -38,13 +38,15 @@ import casadi
 import numpy as np
 import scipy.sparse
 
-from lieswarm.layout import StateLayout
-from lieswarm.problem import FormationProblem
+from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.layout import StateLayout
 
 __all__ = ["PairwiseTranscription", "near_entries"]
 
 
-def near_entries(problem: FormationProblem, free: Sequence[int], configurations: Sequence[np.ndarray], factor: float) -> frozenset:
+def near_entries(
+    problem: FormationProblem, free: Sequence[int], configurations: Sequence[np.ndarray], factor: float
+) -> frozenset:
     """``(interaction, knot)`` entries whose agents are within ``factor × d`` at that knot.
 
     ``configurations`` holds ``(K+1, N, N)`` per agent (all agents, problem order); interaction
@@ -110,7 +112,9 @@ class PairwiseTranscription:
 
         # K-independent (h is a parameter): shared by the transcriptions of every grid.
         stage_key = ("pairwise", problem.structure_key(), self.free, self.global_parameter_count)
-        stage, terminal, self.force_function = direct.shared_stages(stage_key, lambda: self._stage_functions(problem))["functions"]
+        stage, terminal, self.force_function = direct.shared_stages(stage_key, lambda: self._stage_functions(problem))[
+            "functions"
+        ]
         self.residual_size = int(terminal.size1_out(1))
         self._entries = self._pair_entries(problem)
         self.variable_count = K * nz + nx
@@ -125,7 +129,9 @@ class PairwiseTranscription:
         options: dict = {"print_time": False, "show_eval_warnings": False}
         self._progress = direct._Progress(self)
         options["iteration_callback"] = self._progress
-        options["grad_f"] = casadi.Function("grad_f", [w, p], [casadi.densify(f), casadi.densify(grad_f)], ["x", "p"], ["f", "grad_f"])
+        options["grad_f"] = casadi.Function(
+            "grad_f", [w, p], [casadi.densify(f), casadi.densify(grad_f)], ["x", "p"], ["f", "grad_f"]
+        )
         options["jac_g"] = casadi.Function("jac_g", [w, p], [casadi.densify(g), jac_g], ["x", "p"], ["g", "jac_g"])
         options["hess_lag"] = casadi.Function(
             "hess_lag", [w, p, lam_f, lam_g], [hess_lag], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
@@ -181,15 +187,22 @@ class PairwiseTranscription:
             potential = item.potential.substitute([potential_parameters[cursor + k] for k in range(count)])
             cursor += count
             total = total + potential.value(
-                configurations[item.first], configurations[item.second],
-                problem.agents[item.first].group, problem.agents[item.second].group,
+                configurations[item.first],
+                configurations[item.second],
+                problem.agents[item.first].group,
+                problem.agents[item.second].group,
             )
         forces = []
         for index, agent in enumerate(layout.agents):
-            rows = casadi.vertcat(*[
-                casadi.mtimes(casadi.DM(layout._coordinates[index]), casadi.vec(casadi.mtimes(free_configurations[index], casadi.DM(basis)).T)).T
-                for basis in agent.group.basis
-            ])
+            rows = casadi.vertcat(
+                *[
+                    casadi.mtimes(
+                        casadi.DM(layout._coordinates[index]),
+                        casadi.vec(casadi.mtimes(free_configurations[index], casadi.DM(basis)).T),
+                    ).T
+                    for basis in agent.group.basis
+                ]
+            )
             forces.append(casadi.mtimes(rows, casadi.gradient(total, x[layout.state_slices[index]])))
         force_function = casadi.Function("knot_forces", [x, p, fixed_state], [casadi.vertcat(*forces)])
         return stage, terminal, force_function
@@ -246,19 +259,25 @@ class PairwiseTranscription:
                 else:
                     others.append(self._fixed_indices(agent_index))
             barrier = barrier_number.get(id(item))
-            rows = knots_in(self.row_selection, number) & (knots >= 1) if barrier is not None else np.zeros(K + 1, dtype=bool)
-            kinds[key]["parts"].append({
-                "variables": np.concatenate(variables, axis=1),
-                "others": np.concatenate(others, axis=1) if others else np.zeros((K + 1, 0), dtype=int),
-                "parameters": np.tile(parameters, (K + 1, 1)),
-                "weight": weights,
-                "hessian": knots_in(self.selection, number),
-                "knot": knots,
-                "barrier": np.full(K + 1, -1 if barrier is None else barrier),
-                "floor": np.full(K + 1, -1 if barrier is None else floor_offset + barrier),
-                # φ ≥ ε rows at the free knots 1..K, for the selected entries.
-                "row": rows,
-            })
+            rows = (
+                knots_in(self.row_selection, number) & (knots >= 1)
+                if barrier is not None
+                else np.zeros(K + 1, dtype=bool)
+            )
+            kinds[key]["parts"].append(
+                {
+                    "variables": np.concatenate(variables, axis=1),
+                    "others": np.concatenate(others, axis=1) if others else np.zeros((K + 1, 0), dtype=int),
+                    "parameters": np.tile(parameters, (K + 1, 1)),
+                    "weight": weights,
+                    "hessian": knots_in(self.selection, number),
+                    "knot": knots,
+                    "barrier": np.full(K + 1, -1 if barrier is None else barrier),
+                    "floor": np.full(K + 1, -1 if barrier is None else floor_offset + barrier),
+                    # φ ≥ ε rows at the free knots 1..K, for the selected entries.
+                    "row": rows,
+                }
+            )
         result = []
         for kind in kinds.values():
             parts = kind.pop("parts")
@@ -292,7 +311,8 @@ class PairwiseTranscription:
                 other_cursor += size
             basis = group.coordinate_basis
             matrix = casadi.DM.eye(group.matrix_size) + sum(
-                (coordinates[p] * casadi.DM(basis[p]) for p in range(size)), casadi.SX.zeros(group.matrix_size, group.matrix_size)
+                (coordinates[p] * casadi.DM(basis[p]) for p in range(size)),
+                casadi.SX.zeros(group.matrix_size, group.matrix_size),
             )
             pieces.append(matrix)
         potential = item.potential.substitute([parameters[k] for k in range(parameters.numel())])
@@ -339,7 +359,9 @@ class PairwiseTranscription:
         stage_grad = casadi.Function("stage_grad", [z, ps, fx], [kinetic, casadi.gradient(kinetic, z)])
         stage_jac = casadi.Function("stage_jac", [z, ps, fx], [casadi.jacobian(x_next, z)])
         stage_hess = casadi.Function(
-            "stage_hess", [z, ps, fx, sf, sl], [casadi.triu(casadi.hessian(sf * kinetic - casadi.dot(sl, x_next), z)[0])]
+            "stage_hess",
+            [z, ps, fx, sf, sl],
+            [casadi.triu(casadi.hessian(sf * kinetic - casadi.dot(sl, x_next), z)[0])],
         )
         terminal_jac = casadi.Function("terminal_jac", [xK, ps, fx], [casadi.jacobian(residual_expression, xK)])
         terminal_hess = casadi.Function(
@@ -386,9 +408,13 @@ class PairwiseTranscription:
                     nus = casadi.MX.zeros(chosen.size)
                 sub = lambda matrix: matrix[:, chosen.tolist()]  # noqa: E731
                 block = functions["hessian"].map(chosen.size, "serial")(
-                    sub(variables), sub(others) if O is not None else casadi.MX(0, chosen.size),
+                    sub(variables),
+                    sub(others) if O is not None else casadi.MX(0, chosen.size),
                     sub(parameters) if P is not None else casadi.MX(0, chosen.size),
-                    casadi.DM(kind["weight"][chosen][None, :]), h, lam_f, nus.T,
+                    casadi.DM(kind["weight"][chosen][None, :]),
+                    h,
+                    lam_f,
+                    nus.T,
                 )
                 pattern = functions["hessian"].sparsity_out(0)
                 local_rows, local_columns = (np.array(part, dtype=int) for part in pattern.get_triplet())
@@ -405,9 +431,12 @@ class PairwiseTranscription:
                 index = rows_entries.tolist()
                 floors = source[(variable_count + kind["floor"][rows_entries]).tolist()]
                 margin, margin_gradient = functions["margin"].map(len(index), "serial")(
-                    variables[:, index], others[:, index] if O is not None else casadi.MX(0, len(index)),
+                    variables[:, index],
+                    others[:, index] if O is not None else casadi.MX(0, len(index)),
                     parameters[:, index] if P is not None else casadi.MX(0, len(index)),
-                    casadi.DM(kind["weight"][rows_entries][None, :]), h, floors.T,
+                    casadi.DM(kind["weight"][rows_entries][None, :]),
+                    h,
+                    floors.T,
                 )
                 margins.append(casadi.vec(margin))
                 jac_rows.append(np.repeat(row_number[rows_entries], width))
@@ -476,7 +505,10 @@ class PairwiseTranscription:
         for block, keep in hessian_pieces:
             blocks_by_call.setdefault(id(block), (block, []))[1].append(keep)
         for (block, keeps), rows_part, columns_part in zip(
-            blocks_by_call.values(), _group(hessian_rows, hessian_pieces), _group(hessian_columns, hessian_pieces), strict=True
+            blocks_by_call.values(),
+            _group(hessian_rows, hessian_pieces),
+            _group(hessian_columns, hessian_pieces),
+            strict=True,
         ):
             flat = casadi.vec(block)
             h_pieces.append(flat[np.concatenate(keeps).tolist()])

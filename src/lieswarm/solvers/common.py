@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lieswarm.problem import FormationProblem
-from lieswarm.groups._batch import batch
-from lieswarm.layout import StateLayout as StateLayout
+from lieswarm.groups.batched import batch
+from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.layout import StateLayout as StateLayout
 from lieswarm.solution import Certificate, Solution, SolveError, Status
 
 __all__ = ["IterationInfo", "combined_certificate", "finish", "merged_times", "safety_stats", "separation_report"]
@@ -35,7 +35,11 @@ MAX_INTERVALS = 100_000
 def check_grid_and_solver(intervals, solver: str, tolerance) -> None:
     """Raise ``ValueError`` naming ``intervals``, ``solver`` or ``tolerance`` when invalid
     (``tolerance=None``: the solver's default)."""
-    if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or not 2 <= intervals <= MAX_INTERVALS:
+    if (
+        isinstance(intervals, bool)
+        or not isinstance(intervals, (int, np.integer))
+        or not 2 <= intervals <= MAX_INTERVALS
+    ):
         raise ValueError(f"intervals: expected an integer from 2 to {MAX_INTERVALS}, got {intervals!r}")
     if solver not in ("ipopt", "fatrop"):
         raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
@@ -50,7 +54,7 @@ def separation_report(
     pairs: Sequence[tuple[int, int]] | None = None,
 ) -> dict[str, dict[str, float]]:
     """Smallest distance and its time for every interacting pair with a distance
-    (:meth:`~lieswarm.problem.FormationProblem.has_distance`), over the given samples."""
+    (:meth:`~lieswarm.model.problem.FormationProblem.has_distance`), over the given samples."""
     report = {}
     positions = [
         agent.group.positions(path) if agent.group.position_dimension and path is not None else None

@@ -9,9 +9,9 @@ from functools import cached_property
 
 import numpy as np
 
-from lieswarm.agents import Agent
-from lieswarm.formation import Formation
-from lieswarm.potentials import CollisionBarrier, PairPotential
+from lieswarm.model.agents import Agent
+from lieswarm.model.formation import Formation
+from lieswarm.model.potentials import CollisionBarrier, PairPotential
 
 __all__ = ["FormationProblem", "Interaction", "ProblemError", "ValidationIssue"]
 
@@ -127,8 +127,8 @@ class FormationProblem:
 
     @cached_property
     def evaluator(self):
-        """A :class:`~lieswarm.layout.PotentialEvaluator` of every interaction (NumPy, batched)."""
-        from lieswarm.layout import PotentialEvaluator
+        """A :class:`~lieswarm.numerics.layout.PotentialEvaluator` of every interaction (NumPy, batched)."""
+        from lieswarm.numerics.layout import PotentialEvaluator
 
         return PotentialEvaluator(self)
 
@@ -255,9 +255,7 @@ class FormationProblem:
             for label, configuration in (("start", agent.start), ("goal", agent.goal)):
                 pose = np.asarray(agent.group.to_pose(configuration), dtype=float)
                 reason = agent.group.validate_pose(pose)
-                if reason is None and not np.allclose(
-                    agent.group.from_pose(pose), configuration, atol=1e-6
-                ):
+                if reason is None and not np.allclose(agent.group.from_pose(pose), configuration, atol=1e-6):
                     reason = f"expected an element of {agent.group.name}"
                 if reason:
                     issues.append(ValidationIssue(f"agent[{index}].{label}", reason))
@@ -325,10 +323,12 @@ class FormationProblem:
             for label, configuration in (("start", agent.start), ("goal", agent.goal)):
                 extent = float(np.max(np.abs(configuration)))
                 if not extent <= LARGEST_SCALE:
-                    issues.append(ValidationIssue(
-                        f"agent[{index}].{label}",
-                        f"expected coordinates of at most {LARGEST_SCALE:g} in size, got {extent:.3g}: rescale the units",
-                    ))
+                    issues.append(
+                        ValidationIssue(
+                            f"agent[{index}].{label}",
+                            f"expected coordinates of at most {LARGEST_SCALE:g} in size, got {extent:.3g}: rescale the units",
+                        )
+                    )
             if issues:
                 continue
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
@@ -338,11 +338,13 @@ class FormationProblem:
                 fastest = (speed, agent.name, displacement)
         if fastest is not None and not issues:
             speed, name, displacement = fastest
-            issues.append(ValidationIssue(
-                "horizon",
-                f"expected a horizon long enough for {name!r} to move {displacement:.3g} with controls of "
-                f"at most {LARGEST_SCALE:g}, got T = {self.horizon:.3g} (controls of order {speed:.3g})",
-            ))
+            issues.append(
+                ValidationIssue(
+                    "horizon",
+                    f"expected a horizon long enough for {name!r} to move {displacement:.3g} with controls of "
+                    f"at most {LARGEST_SCALE:g}, got T = {self.horizon:.3g} (controls of order {speed:.3g})",
+                )
+            )
         return issues
 
     def _boundary_feasibility(self) -> list[ValidationIssue]:
@@ -381,10 +383,7 @@ class FormationProblem:
     def transformed(self, element: np.ndarray) -> FormationProblem:
         """Every start and goal moved by the left action ``g ↦ element · g``."""
         return self.with_agents(
-            [
-                agent.with_boundary(start=element @ agent.start, goal=element @ agent.goal)
-                for agent in self.agents
-            ]
+            [agent.with_boundary(start=element @ agent.start, goal=element @ agent.goal) for agent in self.agents]
         )
 
     def structure_key(self) -> tuple:
@@ -400,7 +399,4 @@ class FormationProblem:
         return np.concatenate(values) if values else np.zeros(0)
 
     def __repr__(self) -> str:
-        return (
-            f"FormationProblem({self.size} agents, {len(self.pairs)} interacting pairs, T={self.horizon:g})"
-        )
-
+        return f"FormationProblem({self.size} agents, {len(self.pairs)} interacting pairs, T={self.horizon:g})"

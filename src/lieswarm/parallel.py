@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from lieswarm.problem import FormationProblem
+from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution
 
 __all__ = ["solve_many"]
@@ -76,8 +76,9 @@ def solve_many(
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-        bar = Progress(TextColumn("solving"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                       console=Console(stderr=True))
+        bar = Progress(
+            TextColumn("solving"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=Console(stderr=True)
+        )
         task = bar.add_task("solves", total=len(problems))
         progress = lambda done, total: bar.update(task, completed=done)  # noqa: E731
     if own:

@@ -4,7 +4,7 @@ A certificate proves that an answer is an extremal, not that it is the best: tea
 have many local optima (each pair passes left or right, the team turns one way or the other).
 :func:`explore` solves the direct problem from a deterministic list of initial guesses that
 cover those classes, on a coarse grid; keeps one optimum per winding class
-(:mod:`lieswarm.windings`); refines the distinct ones at the requested grid; and returns them
+(:mod:`lieswarm.numerics.windings`); refines the distinct ones at the requested grid; and returns them
 sorted by cost. The cheapest is then the answer (certified by the indirect method when asked).
 
 The guesses (:func:`exploration_guesses`), in order:
@@ -32,8 +32,8 @@ cheaper optimum restarts the search from it, a pass that finds none moves on to 
 Optima that tie an expanded one's cost to 1e-9 are taken for its images under a symmetry of
 the team and are not expanded. A polish follows (same conditions): from the cheapest optimum
 not polished yet, every conflicting pair is flipped on the optimum's own motion
-(:func:`~lieswarm.guess.flipped_guess`) and every agent of those pairs straightened and mirrored
-(:func:`~lieswarm.guess.rerouted_guess`), each move also relaxed (point masses), and the
+(:func:`~lieswarm.guesses.core.flipped_guess`) and every agent of those pairs straightened and mirrored
+(:func:`~lieswarm.guesses.core.rerouted_guess`), each move also relaxed (point masses), and the
 cheapest new classes by guess cost are solved, until :data:`POLISH_PATIENCE` solves in a row bring no
 cheaper optimum (at most :data:`POLISH_LIMIT` solves). Its solves come on top of ``count``.
 
@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lieswarm.guess import (
+from lieswarm.guesses.core import (
     CLEARANCE,
     Guess,
     conflicting_pairs,
@@ -68,13 +68,13 @@ from lieswarm.guess import (
     rerouted_guess,
     roundabout_guess,
 )
-from lieswarm.problem import FormationProblem
+from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.windings import pair_windings, signature, signature_of, winding_plane
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
-from lieswarm.solvers._common import ProgressCallback
-from lieswarm.windings import pair_windings, signature, signature_of, winding_plane
+from lieswarm.solvers.common import ProgressCallback
 
-__all__ = ["Exploration", "Optimum", "default_exploration", "explore", "exploration_guesses"]
+__all__ = ["Exploration", "Optimum", "default_exploration", "exploration_guesses", "explore"]
 
 #: Seed of the random guesses (the table is the same on every run).
 SEED = 20261214
@@ -116,9 +116,9 @@ EXPLORE_TIME_FLOOR = 1.0
 PATTERN_ORDERS = 4
 
 #: The polish (after the local search): from the cheapest optimum not polished yet, every
-#: conflicting pair is flipped on the optimum itself (:func:`~lieswarm.guess.flipped_guess`),
-#: every agent of those pairs straightened and mirrored (:func:`~lieswarm.guess.rerouted_guess`),
-#: and each move's guess is also relaxed (:func:`~lieswarm.guess.relaxed_guess`); the
+#: conflicting pair is flipped on the optimum itself (:func:`~lieswarm.guesses.core.flipped_guess`),
+#: every agent of those pairs straightened and mirrored (:func:`~lieswarm.guesses.core.rerouted_guess`),
+#: and each move's guess is also relaxed (:func:`~lieswarm.guesses.core.relaxed_guess`); the
 #: POLISH_PER_BASE cheapest new classes by guess cost are solved, then the next optimum. It stops
 #: after POLISH_PATIENCE solves in a row without a cheaper optimum, or POLISH_LIMIT in all. On
 #: the optima benchmark (stop 16) one and two classes per optimum both reached 31 / 32 with a
@@ -198,8 +198,10 @@ class Exploration:
         for rank, optimum in enumerate(self.optima, 1):
             if optimum.solution.intervals != refined_intervals and rank > 1:
                 if refined_intervals is not None:
-                    lines.append(f"  not refined: costs on the coarse grid (K={optimum.solution.intervals}), "
-                                 "comparable only among themselves")
+                    lines.append(
+                        f"  not refined: costs on the coarse grid (K={optimum.solution.intervals}), "
+                        "comparable only among themselves"
+                    )
                 refined_intervals = None
             windings = " ".join("  n/a" if np.isnan(value) else f"{value:+.2f}" for value in optimum.windings.values())
             lines.append(
@@ -264,7 +266,7 @@ def natural_sides(problem: FormationProblem, pairs: list[tuple[int, int]]) -> tu
     :func:`solution_sides`) on which the pair's unobstructed motions pass each other, and
     ``penalties[pair]`` the extra squared relative displacement that passing on the other
     side needs. With ``m`` the geodesics' closest distance and ``D`` the clearance the detours
-    keep (:data:`lieswarm.guess.CLEARANCE` safety distances), the natural side needs the
+    keep (:data:`lieswarm.guesses.core.CLEARANCE` safety distances), the natural side needs the
     relative path moved by ``max(0, D - m)`` and the other by ``D + m``; a detour's energy
     grows with the square of its displacement. A head-on pair (``m`` below 1e-6 D: no side
     is natural, e.g. a symmetric swap) is given side +1 and penalty 0; :func:`side_patterns`
@@ -379,7 +381,7 @@ def side_patterns(
 
 def solution_sides(problem: FormationProblem, configurations, pairs) -> dict:
     """The side (±1) each conflicting pair passes on in a solution: the sign of Δv × Δ at the
-    pair's closest approach, in the pair's winding plane (:func:`lieswarm.windings.winding_plane`),
+    pair's closest approach, in the pair's winding plane (:func:`lieswarm.numerics.windings.winding_plane`),
     the quantity the detour guesses are steered by."""
     sides = {}
     for first, second in pairs:
@@ -462,7 +464,7 @@ def exploration_guesses(
     assignments, the plain solve's guess and the roundabouts. Only guesses inside the barriers'
     domain are listed (one that meets another agent gives its place to the next).
     ``plain`` is the plain solve's guess on ``times`` when the caller has it already;
-    ``memo`` is passed to :func:`~lieswarm.guess.detour_guess` (reused plans, same guesses).
+    ``memo`` is passed to :func:`~lieswarm.guesses.core.detour_guess` (reused plans, same guesses).
     ``solved``: only that many of the guesses will be solved (the rest of the budget goes to a
     local search), so no more side assignments are planned (each costs a dynamic program).
     """
@@ -593,7 +595,7 @@ def sided_guess(
     """
     fallback = None
     # Without required pairs (every assignment is tried anyway) the first two orders serve.
-    for order in planning_orders(problem.size)[:PATTERN_ORDERS if required else 2]:
+    for order in planning_orders(problem.size)[: PATTERN_ORDERS if required else 2]:
         if planned is not None:
             plan_key = (tuple(order), tuple(sorted(pattern.items())))
             if plan_key in planned:
@@ -613,8 +615,11 @@ def sided_guess(
         direction = -uniform.pop()
         guess = roundabout_guess(problem, times, direction, 0.7)
         guess.description = f"roundabout {'+' if direction > 0 else '-'}"
-        if (inside_domain(problem, guess.configurations) and signature_of(problem, guess.configurations) not in covered
-                and solution_sides(problem, guess.configurations, pairs) == pattern):
+        if (
+            inside_domain(problem, guess.configurations)
+            and signature_of(problem, guess.configurations) not in covered
+            and solution_sides(problem, guess.configurations, pairs) == pattern
+        ):
             return guess
     return fallback
 
@@ -722,8 +727,9 @@ def explore(
         # the budget seeds, the rest is a local search over classes (see phase); None: all.
         return max(3, limit // 2) if local_search and len(pairs) > 3 and limit >= 6 else None
 
-    guesses = exploration_guesses(problem, times, count, builtin=builtin, plain=plain, memo=memo,
-                                  solved=seeds(count) if builtin else None)
+    guesses = exploration_guesses(
+        problem, times, count, builtin=builtin, plain=plain, memo=memo, solved=seeds(count) if builtin else None
+    )
     by_class: dict[tuple[int, ...], Optimum] = {}
     converged = 0
     tried = 0
@@ -742,13 +748,22 @@ def explore(
         # The plain solve's own guess keeps the solver's full budget, in iterations and time:
         # exploring never ends above a single solve.
         full = guess.description.startswith("default: ")
-        limit = None if full or not paces else max(
-            EXPLORE_TIME_FLOOR, EXPLORE_TIME_PACE * max(paces) * EXPLORE_MAX_ITERATIONS)
+        limit = (
+            None
+            if full or not paces
+            else max(EXPLORE_TIME_FLOOR, EXPLORE_TIME_PACE * max(paces) * EXPLORE_MAX_ITERATIONS)
+        )
         try:
             with direct.time_limit(limit):
                 solution = direct.solve_subset(
-                    problem, intervals=coarse, guess=guess, solver=solver, tolerance=tolerance, callback=callback,
-                    stage=f"explore K={coarse}", between_knots=intervals == coarse,
+                    problem,
+                    intervals=coarse,
+                    guess=guess,
+                    solver=solver,
+                    tolerance=tolerance,
+                    callback=callback,
+                    stage=f"explore K={coarse}",
+                    between_knots=intervals == coarse,
                     **(full_budget if full else {"max_iterations": coarse_cap}),
                 )
         except direct.SolveTimeout:
@@ -792,8 +807,9 @@ def explore(
                     break
                 pattern = dict(sides)
                 pattern[pair] = -pattern[pair]
-                candidate = sided_guess(problem, times, pattern, pairs, visited, required=[pair], memo=memo,
-                                        planned=planned)
+                candidate = sided_guess(
+                    problem, times, pattern, pairs, visited, required=[pair], memo=memo, planned=planned
+                )
                 if candidate is None:
                     continue
                 visited.add(signature_of(problem, candidate.configurations))
@@ -817,8 +833,11 @@ def explore(
         # relaxation leave it in 1-6 % of such flips, not worth the relaxations of the others).
         start = Guess(base.solution.configurations, f"#{base.found}")
         moves = [flipped_guess(problem, times, start, pair, distances.get(pair, 1.0)) for pair in pairs]
-        moves += [rerouted_guess(problem, times, start, agent, mirror) for agent in conflicting_agents
-                  for mirror in (False, True)]
+        moves += [
+            rerouted_guess(problem, times, start, agent, mirror)
+            for agent in conflicting_agents
+            for mirror in (False, True)
+        ]
         candidates = []
         for move in moves:
             if move is None:
@@ -854,7 +873,11 @@ def explore(
                 break
             taken: set[tuple[int, ...]] = set()
             for _, _, key, option in flips(base):
-                if len(taken) >= POLISH_PER_BASE or tried - last_gain >= POLISH_PATIENCE or polish_solves >= POLISH_LIMIT:
+                if (
+                    len(taken) >= POLISH_PER_BASE
+                    or tried - last_gain >= POLISH_PATIENCE
+                    or polish_solves >= POLISH_LIMIT
+                ):
                     break
                 if key in taken:
                     continue
@@ -893,8 +916,11 @@ def explore(
         # local search, the plain solve's guess, its polish), so that asking for more guesses
         # never ends above the default; the rest of the budget then goes on as usual, and the
         # polish again from the optima not polished yet.
-        first = guesses if builtin else exploration_guesses(problem, times, prefix, builtin=True, plain=plain, memo=memo,
-                                                             solved=seeds(prefix))
+        first = (
+            guesses
+            if builtin
+            else exploration_guesses(problem, times, prefix, builtin=True, plain=plain, memo=memo, solved=seeds(prefix))
+        )
         phase(first, count if builtin else prefix)
         # The built-in default never ends above a single solve: it also starts where one does
         # (and from the plain guess on this grid, another candidate of the same list).
@@ -927,8 +953,13 @@ def explore(
         kept.append(optimum)
         if intervals != coarse:
             solution = direct.solve_subset(
-                problem, intervals=intervals, warm_start=optimum.solution, solver=solver, tolerance=tolerance,
-                callback=callback, **full_budget,
+                problem,
+                intervals=intervals,
+                warm_start=optimum.solution,
+                solver=solver,
+                tolerance=tolerance,
+                callback=callback,
+                **full_budget,
             )
             if not solution.converged:
                 # A class that cannot be refined is not the cheapest answer: the next class
@@ -956,6 +987,9 @@ def explore(
         expanded=expanded,
         polished=polished,
         timed_out=timed_out,
-        timings={"explore_s": explored, "refine_s": time.perf_counter() - started - explored,
-                 "total_s": time.perf_counter() - started},
+        timings={
+            "explore_s": explored,
+            "refine_s": time.perf_counter() - started - explored,
+            "total_s": time.perf_counter() - started,
+        },
     )

@@ -31,7 +31,8 @@ class _Batched:
             "from_pose": casadi.Function("from_pose", [q], [casadi.vec(group.from_pose(q).T)]),
             "between_log": casadi.Function("between_log", [g, h], [group.log(between)]),
             "interpolate": casadi.Function(
-                "interpolate", [g, h, fraction],
+                "interpolate",
+                [g, h, fraction],
                 [casadi.vec(group.compose(g, group.exp(fraction * group.log(between))).T)],
             ),
         }
@@ -65,9 +66,7 @@ class _Batched:
 
     def between_log(self, first: np.ndarray, second: np.ndarray) -> np.ndarray:
         """``log(g_k^{-1} h_k)`` ``(M, n)``."""
-        return np.asarray(
-            self._map("between_log", len(first))(self._matrices_in(first), self._matrices_in(second))
-        ).T
+        return np.asarray(self._map("between_log", len(first))(self._matrices_in(first), self._matrices_in(second))).T
 
     def to_pose(self, matrices: np.ndarray) -> np.ndarray:
         """``(M, N, N) -> (M, pose_size)``."""

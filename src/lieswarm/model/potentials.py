@@ -82,9 +82,9 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float, np.floating, np.integer))
 
 
-
 #: Largest safety distance accepted: φ = |Δp|² - d² is computed in double precision.
 MAX_SAFETY_DISTANCE = 1e150
+
 
 @dataclass(frozen=True)
 class CollisionBarrier(PairPotential):
@@ -134,7 +134,9 @@ class CollisionBarrier(PairPotential):
             problems.append(f"safety_distance: expected a positive number, got {d!r}")
         elif d > MAX_SAFETY_DISTANCE:
             # φ = |Δp|² - d² must stay finite in double precision.
-            problems.append(f"safety_distance: expected a number below {MAX_SAFETY_DISTANCE:g} (d² must be finite), got {d!r}")
+            problems.append(
+                f"safety_distance: expected a number below {MAX_SAFETY_DISTANCE:g} (d² must be finite), got {d!r}"
+            )
         if sigma is None:
             problems.append("sigma: unresolved (None); assemble the problem to take the later agent's sigma")
         elif not _is_number(sigma) or not np.isfinite(sigma) or sigma <= 0:

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from lieswarm.problem import FormationProblem
+from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution
 
 __all__ = ["pair_windings", "signature", "signature_of", "winding_classes", "winding_plane"]
@@ -87,7 +87,9 @@ def _relatives(problem: FormationProblem, configurations: Sequence[np.ndarray]):
         label = problem.pair_label(first, second)
         relative = _planar(problem, first, second, configurations)
         group_i, group_j = problem.agents[first].group, problem.agents[second].group
-        distance = np.linalg.norm(group_j.positions(configurations[second]) - group_i.positions(configurations[first]), axis=1)
+        distance = np.linalg.norm(
+            group_j.positions(configurations[second]) - group_i.positions(configurations[first]), axis=1
+        )
         if np.any(np.linalg.norm(relative, axis=1) <= _DEGENERATE_PROJECTION * distance):
             relative = None
         yield label, relative

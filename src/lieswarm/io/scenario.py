@@ -18,12 +18,12 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError, field_validator
 
-from lieswarm.agents import Agent
-from lieswarm.formation import Formation
 from lieswarm.groups import group_by_name
-from lieswarm.potentials import MAX_SAFETY_DISTANCE, CollisionBarrier
-from lieswarm.problem import FormationProblem
-from lieswarm.solvers._common import MAX_INTERVALS
+from lieswarm.model.agents import Agent
+from lieswarm.model.formation import Formation
+from lieswarm.model.potentials import MAX_SAFETY_DISTANCE, CollisionBarrier
+from lieswarm.model.problem import FormationProblem
+from lieswarm.solvers.common import MAX_INTERVALS
 
 __all__ = [
     "Scenario",
@@ -101,14 +101,15 @@ class _ScenarioFile(_Table):
     def _metric(cls, value):
         if value in ("trace", "identity"):
             return value
-        if isinstance(value, list) and value and all(
-            isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w) and w > 0
-            for w in value
+        if (
+            isinstance(value, list)
+            and value
+            and all(
+                isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w) and w > 0 for w in value
+            )
         ):
             return [float(w) for w in value]
-        raise ValueError(
-            f"expected \"trace\", \"identity\" or a list of positive weights [w1, ..., wm], got {value!r}"
-        )
+        raise ValueError(f'expected "trace", "identity" or a list of positive weights [w1, ..., wm], got {value!r}')
 
 
 # --- what loading gives ----------------------------------------------------------------------
@@ -217,9 +218,7 @@ def _pydantic_message(error: dict) -> str:
     return f"{error['msg']}, got {_describe(given)}"
 
 
-def parse_scenario(
-    data: dict, *, source: str | None = None, normalize_quaternions: bool = False
-) -> Scenario:
+def parse_scenario(data: dict, *, source: str | None = None, normalize_quaternions: bool = False) -> Scenario:
     """Validate a scenario given as a dict (as ``tomllib`` reads it).
 
     Parameters
@@ -293,7 +292,9 @@ def parse_scenario(
         poses.append(entry)
 
     separators = sorted({"/", os.sep, os.altsep} - {None})
-    if table.name is not None and (any(separator in table.name for separator in separators) or table.name in (".", "..")):
+    if table.name is not None and (
+        any(separator in table.name for separator in separators) or table.name in (".", "..")
+    ):
         # The name is the default output directory, results/<name>/: it must stay inside it.
         shown = " or ".join(repr(separator) for separator in separators)
         errors.append(f"name: expected a name without {shown} that is not '.' or '..', got {table.name!r}")
@@ -353,7 +354,7 @@ def parse_scenario(
             errors.append(f"solver.priority: expected every agent exactly once, got {list(priority)}")
     if table.solver.method == "prioritized" and table.solver.explore:
         errors.append(
-            f"solver.explore: expected 0 or no value with method = \"prioritized\" (it plans the agents one at a "
+            f'solver.explore: expected 0 or no value with method = "prioritized" (it plans the agents one at a '
             f"time and does not explore), got {table.solver.explore}"
         )
 
@@ -512,4 +513,3 @@ def dump_scenario(scenario: Scenario) -> str:
     if settings.max_iterations is not None:
         lines.append(f"max_iterations = {_toml_value(settings.max_iterations)}")
     return "\n".join(lines) + "\n"
-

@@ -12,7 +12,6 @@ form; otherwise in the general form ``μ̇ = ad*_u μ + F`` with ``u = M⁻¹ μ
 from __future__ import annotations
 
 import re
-
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,7 +19,7 @@ import sympy
 from sympy.printing.latex import LatexPrinter
 from sympy.printing.str import StrPrinter
 
-from lieswarm.problem import FormationProblem
+from lieswarm.model.problem import FormationProblem
 
 __all__ = ["AgentEquations", "derive", "render_latex", "render_text"]
 
@@ -31,8 +30,17 @@ _DOT = "\u0307"
 
 #: Agent names go into \mathrm{...}: LaTeX's special characters are escaped there.
 _LATEX_ESCAPES = {
-    "\\": r"\backslash{}", "_": r"\_", "&": r"\text{\&}", "%": r"\%", "#": r"\#", "$": r"\$",
-    "{": r"\{", "}": r"\}", "^": r"\hat{}", "~": r"\sim{}", " ": r"\ ",
+    "\\": r"\backslash{}",
+    "_": r"\_",
+    "&": r"\text{\&}",
+    "%": r"\%",
+    "#": r"\#",
+    "$": r"\$",
+    "{": r"\{",
+    "}": r"\}",
+    "^": r"\hat{}",
+    "~": r"\sim{}",
+    " ": r"\ ",
 }
 
 
@@ -72,7 +80,9 @@ class AgentEquations:
 
 def _pose_symbols(agent, tag: str):
     labels = {"theta": "theta"}
-    return sympy.Matrix([sympy.Symbol(f"{labels.get(label, label)}_{tag}", real=True) for label in agent.group.pose_labels])
+    return sympy.Matrix(
+        [sympy.Symbol(f"{labels.get(label, label)}_{tag}", real=True) for label in agent.group.pose_labels]
+    )
 
 
 def _configuration(agent, tag: str):
@@ -120,7 +130,9 @@ def _force_expressions(problem: FormationProblem, index: int):
         margin_expression = None
         if potential.is_barrier:
             # Rational, so that it matches the forces' rational denominators and prints cleanly.
-            margin_expression = _exact(symbolic.margin(configurations[item.first], configurations[item.second], *groups))
+            margin_expression = _exact(
+                symbolic.margin(configurations[item.first], configurations[item.second], *groups)
+            )
             names = f"{problem.agents[item.first].name},{problem.agents[item.second].name}"
             margin_symbol = sympy.Symbol(f"φ_{names}")
             margins[margin_symbol] = margin_expression
@@ -173,14 +185,15 @@ def derive(problem: FormationProblem, index: int) -> AgentEquations:
 
     def ad_star(xi, mu):
         # (ad*_ξ μ)_b = sum_{a,k} ξ^a c^k_ab μ_k (theory §1).
-        return [sympy.expand(sum(xi[a] * constants[k, a, b] * mu[k] for a in range(dimension) for k in range(dimension))) for b in range(dimension)]
+        return [
+            sympy.expand(sum(xi[a] * constants[k, a, b] * mu[k] for a in range(dimension) for k in range(dimension)))
+            for b in range(dimension)
+        ]
 
     u_symbols = {a: sympy.Symbol(f"u{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
     u_dots = {a: sympy.Symbol(f"u{_DOT}{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
     single = len(unactuated) == 1
-    lambda_symbols = {
-        b: sympy.Symbol("λ" if single else f"λ{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated
-    }
+    lambda_symbols = {b: sympy.Symbol("λ" if single else f"λ{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated}
     lambda_dots = {
         b: sympy.Symbol(f"λ{_DOT}" if single else f"λ{_DOT}{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated
     }
@@ -208,7 +221,11 @@ def derive(problem: FormationProblem, index: int) -> AgentEquations:
         first, second = symbol.name.removeprefix("φ_").split(",")
         latex[symbol] = f"\\varphi_{{\\mathrm{{{_latex_text(first)}}},\\mathrm{{{_latex_text(second)}}}}}"
     owners = set()
-    for name in {str(s) for expression in list(definitions.values()) + list(margin_definitions.values()) for s in expression.free_symbols}:
+    for name in {
+        str(s)
+        for expression in list(definitions.values()) + list(margin_definitions.values())
+        for s in expression.free_symbols
+    }:
         if name.startswith(("theta_", "x_", "y_", "z_", "q")) and "_" in name:
             label, owner = name.split("_", 1)
             base = {"theta": "\\theta"}.get(label, label)
@@ -224,7 +241,12 @@ def derive(problem: FormationProblem, index: int) -> AgentEquations:
 
     xi = [u_symbols.get(a, 0) for a in range(dimension)]
     result = AgentEquations(
-        name=agent.name, group=group.name, form="", note="", latex_names=latex, force_definitions=definitions,
+        name=agent.name,
+        group=group.name,
+        form="",
+        note="",
+        latex_names=latex,
+        force_definitions=definitions,
         symbol_notes=symbol_notes,
     )
     result.margin_definitions = margin_definitions
@@ -296,7 +318,9 @@ class _Printer(StrPrinter):
             text = self._print(coefficient) + joint + text
         if denominator:
             below = self._juxtapose(sorted(denominator, key=self._key))
-            text = f"{text or '1'}/{below if len(denominator) == 1 and not denominator[0].is_Add else '(' + below + ')'}"
+            text = (
+                f"{text or '1'}/{below if len(denominator) == 1 and not denominator[0].is_Add else '(' + below + ')'}"
+            )
         return sign + text
 
     @staticmethod
@@ -306,6 +330,7 @@ class _Printer(StrPrinter):
     def _juxtapose(self, factors) -> str:
         """Factors side by side; a middle dot between two configuration symbols (x_a·y_b,
         r11_a·x_a), whose names would otherwise run together."""
+
         def named(factor):
             base = factor.base if factor.is_Pow else factor
             return base.is_Symbol and "_" in base.name
@@ -382,7 +407,9 @@ def render_text(problem: FormationProblem) -> str:
     for index, agent in enumerate(problem.agents):
         equations = derive(problem, index)
         actuated = ", ".join(agent.group.basis_names[a] for a in agent.actuated)
-        lines.append(f"agent {agent.name} ({agent.group.name}; actuated {actuated}; metric {agent.metric if isinstance(agent.metric, str) else list(agent.metric)})")
+        lines.append(
+            f"agent {agent.name} ({agent.group.name}; actuated {actuated}; metric {agent.metric if isinstance(agent.metric, str) else list(agent.metric)})"
+        )
         lines.append(f"  {equations.note}")
         for lhs, rhs, force in zip(equations.lhs, equations.rhs, equations.forces, strict=True):
             right = _plain(rhs) if rhs != 0 else ""
@@ -422,7 +449,9 @@ def render_latex(problem: FormationProblem) -> str:
         equations = derive(problem, index)
         body = " \\\\\n".join(f"{left} &= {right}" for left, right in _latex_rows(equations))
         notes = "".join(f"\n% with {note}" for note in equations.symbol_notes)
-        blocks.append(f"% agent {equations.name} ({equations.form} form){notes}\n\\begin{{aligned}}\n{body}\n\\end{{aligned}}")
+        blocks.append(
+            f"% agent {equations.name} ({equations.form} form){notes}\n\\begin{{aligned}}\n{body}\n\\end{{aligned}}"
+        )
     return "\n\n".join(blocks) + "\n"
 
 

@@ -1,0 +1,1 @@
+"""The problem description: agents, their formation graph and potentials, the optimal control problem."""

@@ -1,0 +1,1 @@
+"""Numerical building blocks shared by the solvers: the state layout, potentials and their forces, windings."""

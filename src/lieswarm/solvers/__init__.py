@@ -1,0 +1,1 @@
+"""The solvers: direct (exact-group NLP), indirect (Euler–Poincaré BVP), prioritized."""
