@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from lieswarm import Agent, Formation, FormationProblem, pipeline
-from lieswarm.explore.core import explore
+from lieswarm.explore import explore
 from lieswarm.groups import SE2
 from scenarios import circle_swap
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from lieswarm import FormationProblem, load_scenario, plotting
-from lieswarm.explore.core import explore
+from lieswarm.explore import explore
 
 
 def crossing() -> FormationProblem:

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from lieswarm import Agent, Formation, FormationProblem, load_scenario, pipeline
 from lieswarm.cli import main
-from lieswarm.explore.core import explore
+from lieswarm.explore import explore
 from lieswarm.groups import SE2, SO3
 from lieswarm.numerics.windings import pair_windings, winding_classes
 from lieswarm.solvers import direct
@@ -334,7 +334,7 @@ def test_asking_for_more_guesses_never_ends_above_the_default():
     # An explicit count above the built-in exploration's replays it first: six unicycles
     # swapping across a circle of radius 4 ended 2.3 % above the default with 12 and 16 guesses
     # (on the 25-interval grid that exploring K = 200 uses).
-    from lieswarm.explore.core import default_exploration
+    from lieswarm.explore import default_exploration
 
     agents = []
     for index in range(6):
@@ -413,8 +413,9 @@ def test_a_seed_passes_its_flipped_pairs_on_their_requested_sides():
     # sides. Planned last agent first or first agent first, the detours drop the 1-2 side (the
     # agent planned before already blocks it) and land in another class; a rotation of the
     # order holds it.
-    from lieswarm.explore.core import conflicting_pairs, natural_sides, planning_orders, sided_guess, solution_sides
-    from lieswarm.guesses.core import detour_guess
+    from lieswarm.explore import natural_sides, planning_orders, sided_guess, solution_sides
+    from lieswarm.guesses import conflicting_pairs
+    from lieswarm.guesses import detour_guess
 
     problem = four_agent_crossing()
     times = np.linspace(0.0, problem.horizon, 14)
@@ -485,8 +486,8 @@ def test_an_exploration_solve_that_crawls_is_given_up_at_its_time_limit():
 
 
 def test_natural_sides_from_the_geometry_of_the_pass():
-    from lieswarm.explore.core import natural_sides
-    from lieswarm.guesses.core import CLEARANCE
+    from lieswarm.explore import natural_sides
+    from lieswarm.guesses import CLEARANCE
 
     def pair(offset, shift=0.0, angle=0.0):
         # a drives along a line through the origin, b the other way on a parallel line
@@ -533,7 +534,7 @@ def test_cheapest_flips_are_the_cheapest_sets_in_order(values, count):
 
 
 def test_ranked_patterns_flip_priced_pairs_and_draw_head_on_sides():
-    from lieswarm.explore.core import side_patterns
+    from lieswarm.explore import side_patterns
 
     pairs = [(0, 1), (0, 2), (1, 2), (1, 3), (2, 3)]
     sides = {(0, 1): 1, (0, 2): -1, (1, 2): 1, (1, 3): 1, (2, 3): -1}
@@ -556,7 +557,7 @@ def test_the_default_tries_the_single_solves_own_start():
     # another than on the exploration grid (14); the class it reaches was never tried, and the
     # default ended 2.7 % above it (25.919 against 25.248). The default now starts from that
     # very guess, taken onto the exploration grid.
-    from lieswarm.explore.core import single_solve_guess
+    from lieswarm.explore import single_solve_guess
 
     agents = []
     for index in range(5):
@@ -629,7 +630,7 @@ def test_the_single_solves_start_built_on_another_grid_has_its_own_name():
     # 6-agent circle swap another class): when it shared the plain guess's name the exploration
     # skipped it as already tried, and a 12-agent swap's default ended above a single solve
     # (180.26 against 176.95).
-    from lieswarm.explore.core import plain_guess, single_solve_guess
+    from lieswarm.explore import plain_guess, single_solve_guess
     from lieswarm.numerics.windings import signature_of
     from solvers.scenarios import circle_swap
 

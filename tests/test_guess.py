@@ -8,7 +8,7 @@ import pytest
 from helpers import near_miss
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2, SE3
-from lieswarm.guesses.core import (
+from lieswarm.guesses import (
     RELAXATION_FLOOR,
     Guess,
     PointMassRelaxation,
@@ -182,8 +182,9 @@ def test_detours_that_lack_knots_on_a_coarse_grid_are_planned_on_a_finer_one():
     # its geodesic (coincident with the first agent at the centre). Planned on a finer grid
     # and taken at the 13 knots, every pass-left/pass-right pattern gives a guess inside the
     # barriers' domain.
-    from lieswarm.explore.core import conflicting_pairs, side_patterns
-    from lieswarm.guesses.core import detour_guess
+    from lieswarm.explore import side_patterns
+    from lieswarm.guesses import conflicting_pairs
+    from lieswarm.guesses import detour_guess
 
     problem = _swap_on_circle("SE2", 5, 3.0)
     times = np.linspace(0.0, problem.horizon, 13)
@@ -197,7 +198,7 @@ def test_detours_that_lack_knots_on_a_coarse_grid_are_planned_on_a_finer_one():
 def test_pass_left_and_pass_right_give_the_two_winding_classes_in_3d():
     # SE(3) bodies crossing in the x-y plane: the requested side of the pair (measured in its
     # winding plane, lieswarm.numerics.windings.winding_plane) decides the class, as in 2-D.
-    from lieswarm.guesses.core import detour_guess
+    from lieswarm.guesses import detour_guess
     from lieswarm.numerics.windings import signature_of
 
     problem = _swap_on_circle("SE3", 2, 3.0)

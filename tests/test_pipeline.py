@@ -129,7 +129,7 @@ def test_max_iterations_bounds_every_method_and_its_groups(method):
 
 
 def test_an_exploration_keeps_the_bound_on_every_coarse_solve():
-    from lieswarm.explore.core import explore
+    from lieswarm.explore import explore
 
     problem = _two_crossings_and_a_loner()
     pair = restricted_problem(problem, [0, 1])

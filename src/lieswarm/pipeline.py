@@ -39,7 +39,7 @@ def solve(
     refined and certified. ``priority`` lists agent names in planning order (default: the
     last agent first). ``max_iterations`` bounds the NLP iterations of each direct solve (default
     1000; an exploration's coarse solves keep their own smaller cap, see
-    :func:`lieswarm.explore.core.explore`). The solution's ``timings["total_s"]`` covers building and
+    :func:`lieswarm.explore.explore`). The solution's ``timings["total_s"]`` covers building and
     solving.
     """
     check_options(
@@ -83,13 +83,13 @@ def solve(
     count = explore
     refine_within = None
     if count is None:
-        from lieswarm.explore.core import DEFAULT_REFINE_WITHIN, default_exploration
+        from lieswarm.explore import DEFAULT_REFINE_WITHIN, default_exploration
 
         count = default_exploration(problem) if method != "prioritized" else 0
         refine_within = DEFAULT_REFINE_WITHIN
     warm = None
     if count and count > 1 and method != "prioritized":
-        from lieswarm.explore.core import explore as run_exploration
+        from lieswarm.explore import explore as run_exploration
 
         # The built-in exploration starts from the plain solve's guess and stops at the distinct
         # side assignments and roundabouts; an explicit count is filled up with further guesses.

@@ -227,7 +227,7 @@ class Solution:
     stages: dict[str, Solution] = field(default_factory=dict)
     #: For indirect solutions, ``t -> y(t)`` of the boundary-value state (not saved to .npz).
     interpolant: Any = field(default=None, repr=False, compare=False)
-    #: The :class:`~lieswarm.explore.core.Exploration` that chose this optimum, if any (not saved).
+    #: The :class:`~lieswarm.explore.Exploration` that chose this optimum, if any (not saved).
     exploration: Any = field(default=None, repr=False, compare=False)
 
     def __eq__(self, other: object) -> bool:

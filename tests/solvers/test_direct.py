@@ -11,7 +11,7 @@ import pytest
 from helpers import near_miss, spring_class
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2
-from lieswarm.guesses.core import guess_margins
+from lieswarm.guesses import guess_margins
 from lieswarm.solution import Solution, SolveError, Status
 from lieswarm.solvers import direct
 from scenarios import circle_swap, free_unicycle, three_unicycles
@@ -466,7 +466,7 @@ def test_an_error_in_the_progress_callback_reaches_the_caller(capfd, kind):
     ("options", "message"),
     [
         ({"max_iterations": -1}, "max_iterations: expected an integer >= 0"),
-        ({"guess": "prioritized"}, "guess: expected a lieswarm.guesses.core.Guess"),
+        ({"guess": "prioritized"}, "guess: expected a lieswarm.guesses.Guess"),
         ({"solver_options": {"bogus_option": 1}}, "solver_options: ipopt rejected"),
     ],
     ids=["max-iterations", "guess-text", "solver-option"],
@@ -524,7 +524,7 @@ def test_custom_groups_that_differ_in_their_position_map_are_different():
 def test_a_colliding_guess_is_pushed_apart_before_the_solve():
     # The two straight lines of the near miss pass closer than d: given as the guess, the pair
     # is pushed apart on its own side first (it used to end as guess_collides).
-    from lieswarm.guesses.core import geodesic_guess
+    from lieswarm.guesses import geodesic_guess
 
     problem = near_miss()
     times = np.linspace(0.0, problem.horizon, 41)
@@ -542,7 +542,7 @@ def test_a_motion_through_a_parked_agent_does_not_hold_it_at_rest():
     # a RuntimeWarning): the forces have no bound, and the agent must not be held.
     import warnings
 
-    from lieswarm.guesses.core import geodesic_guess
+    from lieswarm.guesses import geodesic_guess
 
     agents = [
         Agent("mover", SE2(), np.array([-3.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0])),

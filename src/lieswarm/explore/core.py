@@ -32,8 +32,8 @@ cheaper optimum restarts the search from it, a pass that finds none moves on to 
 Optima that tie an expanded one's cost to 1e-9 are taken for its images under a symmetry of
 the team and are not expanded. A polish follows (same conditions): from the cheapest optimum
 not polished yet, every conflicting pair is flipped on the optimum's own motion
-(:func:`~lieswarm.guesses.core.flipped_guess`) and every agent of those pairs straightened and mirrored
-(:func:`~lieswarm.guesses.core.rerouted_guess`), each move also relaxed (point masses), and the
+(:func:`~lieswarm.guesses.flipped_guess`) and every agent of those pairs straightened and mirrored
+(:func:`~lieswarm.guesses.rerouted_guess`), each move also relaxed (point masses), and the
 cheapest new classes by guess cost are solved, until :data:`POLISH_PATIENCE` solves in a row bring no
 cheaper optimum (at most :data:`POLISH_LIMIT` solves). Its solves come on top of ``count``.
 
@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lieswarm.guesses.core import (
+from lieswarm.guesses import (
     CLEARANCE,
     Guess,
     conflicting_pairs,
@@ -116,9 +116,9 @@ EXPLORE_TIME_FLOOR = 1.0
 PATTERN_ORDERS = 4
 
 #: The polish (after the local search): from the cheapest optimum not polished yet, every
-#: conflicting pair is flipped on the optimum itself (:func:`~lieswarm.guesses.core.flipped_guess`),
-#: every agent of those pairs straightened and mirrored (:func:`~lieswarm.guesses.core.rerouted_guess`),
-#: and each move's guess is also relaxed (:func:`~lieswarm.guesses.core.relaxed_guess`); the
+#: conflicting pair is flipped on the optimum itself (:func:`~lieswarm.guesses.flipped_guess`),
+#: every agent of those pairs straightened and mirrored (:func:`~lieswarm.guesses.rerouted_guess`),
+#: and each move's guess is also relaxed (:func:`~lieswarm.guesses.relaxed_guess`); the
 #: POLISH_PER_BASE cheapest new classes by guess cost are solved, then the next optimum. It stops
 #: after POLISH_PATIENCE solves in a row without a cheaper optimum, or POLISH_LIMIT in all. On
 #: the optima benchmark (stop 16) one and two classes per optimum both reached 31 / 32 with a
@@ -266,7 +266,7 @@ def natural_sides(problem: FormationProblem, pairs: list[tuple[int, int]]) -> tu
     :func:`solution_sides`) on which the pair's unobstructed motions pass each other, and
     ``penalties[pair]`` the extra squared relative displacement that passing on the other
     side needs. With ``m`` the geodesics' closest distance and ``D`` the clearance the detours
-    keep (:data:`lieswarm.guesses.core.CLEARANCE` safety distances), the natural side needs the
+    keep (:data:`lieswarm.guesses.CLEARANCE` safety distances), the natural side needs the
     relative path moved by ``max(0, D - m)`` and the other by ``D + m``; a detour's energy
     grows with the square of its displacement. A head-on pair (``m`` below 1e-6 D: no side
     is natural, e.g. a symmetric swap) is given side +1 and penalty 0; :func:`side_patterns`
@@ -464,7 +464,7 @@ def exploration_guesses(
     assignments, the plain solve's guess and the roundabouts. Only guesses inside the barriers'
     domain are listed (one that meets another agent gives its place to the next).
     ``plain`` is the plain solve's guess on ``times`` when the caller has it already;
-    ``memo`` is passed to :func:`~lieswarm.guesses.core.detour_guess` (reused plans, same guesses).
+    ``memo`` is passed to :func:`~lieswarm.guesses.detour_guess` (reused plans, same guesses).
     ``solved``: only that many of the guesses will be solved (the rest of the budget goes to a
     local search), so no more side assignments are planned (each costs a dynamic program).
     """

@@ -28,7 +28,7 @@ import casadi
 import numpy as np
 
 from lieswarm.groups.batched import batch
-from lieswarm.guesses.core import (
+from lieswarm.guesses import (
     Guess,
     agent_energies,
     controls_from_configurations,
@@ -819,7 +819,7 @@ def guess_cost(problem: FormationProblem, configurations: Sequence[np.ndarray]) 
 
 
 #: Whole teams of more than this many agents also try the point-mass relaxation of the cheapest
-#: candidate (:func:`lieswarm.guesses.core.relaxed_guess`), kept when cheaper. Circle swaps, K = 100:
+#: candidate (:func:`lieswarm.guesses.relaxed_guess`), kept when cheaper. Circle swaps, K = 100:
 #: N = 50 9 iterations and J = 9418.948 against 96 and 9418.654 from the roundabout; N = 25 14
 #: iterations against 45 (1274.603 against 1274.264); but a dearer optimum at N = 10 (114.94
 #: against 112.42), where the built-in exploration chooses the class instead.
@@ -839,7 +839,7 @@ def default_guess(
     tends to mean fewer iterations and, for crowded swaps, a cheaper optimum (the 25-agent circle
     swap: 1277.6 from the roundabout against 1347.9 from the detour). A whole team of more than
     :data:`RELAXED_AGENTS` agents also tries the cheapest candidate's point-mass relaxation
-    (:func:`lieswarm.guesses.core.relaxed_guess`), kept when it is cheaper still. With ``free``, only
+    (:func:`lieswarm.guesses.relaxed_guess`), kept when it is cheaper still. With ``free``, only
     those agents are planned; the others follow ``fixed_configurations``. When no candidate is
     inside the domain, the one that comes nearest is returned (and the solve reports the
     collision).
@@ -971,7 +971,7 @@ def solve(
         A previous :class:`Solution` (any grid): its configurations, controls, costates and
         barrier multipliers start the solve. Pairs that it lets pass closer than their safety
         distance between its knots are pushed apart on this grid first
-        (:func:`lieswarm.guesses.core.separate_paths`).
+        (:func:`lieswarm.guesses.separate_paths`).
     solver
         ``"ipopt"`` (default) or ``"fatrop"``.
     tolerance, max_iterations
@@ -1134,7 +1134,7 @@ def solve_subset(
     check_grid_and_solver(intervals, solver, tolerance)
     if guess is not None and not isinstance(guess, Guess):
         raise ValueError(
-            f"guess: expected a lieswarm.guesses.core.Guess (e.g. detour_guess(problem, times)), got {type(guess).__name__}"
+            f"guess: expected a lieswarm.guesses.Guess (e.g. detour_guess(problem, times)), got {type(guess).__name__}"
         )
     if warm_start is not None and not isinstance(warm_start, Solution):
         raise ValueError(
@@ -1618,7 +1618,7 @@ def _hessian_entries(problem, free, times, starting, fixed, fixed_configurations
     trajectory or on the agents' geodesics (where the optimum's crowd forms when the start keeps
     agents apart), and every knot of any other interaction: only the barrier's curvature is
     known to fade with distance (as σ/r⁴); a spring's does not."""
-    from lieswarm.guesses.core import geodesic_guess
+    from lieswarm.guesses import geodesic_guess
     from lieswarm.solvers.pairwise import near_entries
 
     geodesics = geodesic_guess(problem, times).configurations
@@ -1882,7 +1882,7 @@ def tunnelling_grid(problem: FormationProblem, per_interval: float = 1.0) -> int
 #: each other per interval (along the geodesics): below the 2 d that passing through each other
 #: between two knots takes, with a third to spare for faster motion. Between its knots a pair may
 #: still pass closer than d; the warm start on the fine grid pushes such pairs apart
-#: (:func:`lieswarm.guesses.core.separate_paths`). At 1 d (the previous choice) the 25-agent circle
+#: (:func:`lieswarm.guesses.separate_paths`). At 1 d (the previous choice) the 25-agent circle
 #: swap took 74 coarse iterations on 60 intervals against 35 on 40, and the 30-agent one had no
 #: coarse grid at all (benchmarks/RESULTS.md).
 COARSE_RELATIVE_MOTION = 1.5
@@ -1906,7 +1906,7 @@ def starting_grid(problem: FormationProblem, intervals: int, solver: str = "ipop
 
 
 def positions_of_geodesics(problem: FormationProblem, times: np.ndarray):
-    from lieswarm.guesses.core import geodesic_guess, positions_of
+    from lieswarm.guesses import geodesic_guess, positions_of
 
     return positions_of(problem, geodesic_guess(problem, times).configurations)
 
