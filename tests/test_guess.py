@@ -183,8 +183,7 @@ def test_detours_that_lack_knots_on_a_coarse_grid_are_planned_on_a_finer_one():
     # and taken at the 13 knots, every pass-left/pass-right pattern gives a guess inside the
     # barriers' domain.
     from lieswarm.explore import side_patterns
-    from lieswarm.guesses import conflicting_pairs
-    from lieswarm.guesses import detour_guess
+    from lieswarm.guesses import conflicting_pairs, detour_guess
 
     problem = _swap_on_circle("SE2", 5, 3.0)
     times = np.linspace(0.0, problem.horizon, 13)
@@ -213,7 +212,7 @@ def test_pass_left_and_pass_right_give_the_two_winding_classes_in_3d():
 
 @pytest.mark.parametrize("case", ["unicycles", "bodies"])
 def test_a_flipped_pair_passes_on_the_other_side_and_back(case):
-    # The polish's move (lieswarm.explore.core): one pair of a motion passes the other way, the rest
+    # The polish's move (lieswarm.explore.search): one pair of a motion passes the other way, the rest
     # of the motion stays. Flipping twice comes back to the first class.
     from lieswarm.numerics.windings import signature_of
 
@@ -275,7 +274,7 @@ def _past_a_parked_pair() -> tuple[FormationProblem, np.ndarray, object]:
 
 
 def test_a_mirrored_agent_passes_a_whole_group_on_the_other_side():
-    # The polish's agent move (lieswarm.explore.core): one agent's detour reflected through its
+    # The polish's agent move (lieswarm.explore.search): one agent's detour reflected through its
     # straight path changes its side with both parked agents at once, which one pair flip
     # cannot do; b and c keep theirs. Mirroring twice gives the base back.
     from lieswarm.numerics.windings import signature_of
