@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -40,7 +41,7 @@ def test_explore_8_finds_three_distinct_windings_sorted_by_cost(explored):
     assert len(first.optima) >= 3
     costs = [optimum.cost for optimum in first.optima]
     # Sorted by cost; mirror images tie to rounding and keep their guesses' order.
-    assert all(later >= earlier * (1 - SAME_COST) for earlier, later in zip(costs, costs[1:]))
+    assert all(later >= earlier * (1 - SAME_COST) for earlier, later in itertools.pairwise(costs))
     assert costs[-1] > costs[0] * (1 + 100 * SAME_COST)
     assert len({optimum.classes for optimum in first.optima}) == len(first.optima)
 
@@ -167,7 +168,7 @@ def test_the_default_is_never_worse_than_a_single_solve(scenario):
 def test_a_class_whose_refinement_fails_gives_way_to_the_next(monkeypatch):
     # The cheapest coarse class cannot be refined on K (here: made to fail): the answer must be
     # the next class, refined, and the failed one listed with the reason, not the failure.
-    from lieswarm.explore import core as exploring
+    from lieswarm.explore import search as exploring
     from lieswarm.solution import Status
 
     problem = load_scenario(CROSSING).problem
@@ -218,7 +219,7 @@ def test_when_no_class_can_be_refined_the_answer_is_not_a_coarse_optimum():
 
 def test_an_interrupted_solve_stops_the_exploration(monkeypatch):
     # Without this the exploration took the interruption for a failed guess and went on.
-    from lieswarm.explore import core as exploring
+    from lieswarm.explore import search as exploring
     from lieswarm.solution import Status
 
     original = exploring.direct.solve_subset
@@ -304,7 +305,7 @@ def test_exploration_solves_are_capped_but_the_plain_guess_keeps_the_full_budget
     # A guess that needs hundreds of iterations is given up (EXPLORE_MAX_ITERATIONS); made
     # tiny here, every side-assignment solve fails, and the built-in exploration still returns
     # the single solve's answer from the plain guess, which is not capped.
-    from lieswarm.explore import core as exploring
+    from lieswarm.explore import search as exploring
 
     problem = crossing()
     single = pipeline.solve(problem, method="direct", intervals=40, explore=0)
@@ -414,8 +415,7 @@ def test_a_seed_passes_its_flipped_pairs_on_their_requested_sides():
     # agent planned before already blocks it) and land in another class; a rotation of the
     # order holds it.
     from lieswarm.explore import natural_sides, planning_orders, sided_guess, solution_sides
-    from lieswarm.guesses import conflicting_pairs
-    from lieswarm.guesses import detour_guess
+    from lieswarm.guesses import conflicting_pairs, detour_guess
 
     problem = four_agent_crossing()
     times = np.linspace(0.0, problem.horizon, 14)
@@ -456,33 +456,49 @@ def test_the_local_search_does_not_expand_the_images_of_an_expanded_optimum():
     assert len(images) >= 2
 
 
-def test_an_exploration_solve_that_crawls_is_given_up_at_its_time_limit():
-    # A callback that makes the third coarse solve's iterations 1 s each (a crawling solve:
-    # on a 12-agent crossing one took 1.6 s per iteration against 0.05 s for the others).
-    # Its limit, 200 iterations at twice the pace of the converged solves before it (about
-    # 0.005 s per iteration here) but at least EXPLORE_TIME_FLOOR = 1 s, stops it after one
-    # to three of its 15-25 iterations; the exploration goes on.
-    import time as clock
+class FakeClock:
+    """A clock (seconds) that moves by ``tick`` at every reading and when told to."""
 
-    from lieswarm.explore import core as exploration
+    def __init__(self, tick: float = 0.0):
+        self.now, self.tick = 0.0, tick
+
+    def __call__(self) -> float:
+        self.now += self.tick
+        return self.now
+
+    def advance(self, seconds: float) -> None:
+        self.now += seconds
+
+
+def test_an_exploration_solve_that_crawls_is_given_up_at_its_time_limit(monkeypatch):
+    # A callback makes the third coarse solve's iterations take 1 s each (a crawling solve: on a
+    # 12-agent crossing one takes 1.6 s per iteration against 0.05 s for the others) on a fake
+    # clock that the direct solver's time limits read too. The other solves take no time on it,
+    # so the limit is EXPLORE_TIME_FLOOR = 1 s: the slowed solve stops at its first iteration
+    # past it, not after its 15-25 iterations, and the exploration goes on.
+    from types import SimpleNamespace
+
+    from lieswarm.explore import EXPLORE_TIME_FLOOR, ExploreOptions, Search
 
     problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
+    clock = FakeClock()
+    monkeypatch.setattr(direct, "time", SimpleNamespace(perf_counter=clock))
     starts = []
 
     def slow_third(info):
         if info.stage.startswith("explore") and info.iteration == 0:
-            starts.append(clock.perf_counter())
+            starts.append(clock())
         if len(starts) == 3:
-            clock.sleep(1.0)
+            clock.advance(1.0)
 
-    found = explore(problem, count=8, intervals=25, callback=slow_third, local_search=False)
+    options = ExploreOptions(count=8, intervals=25, callback=slow_third, local_search=False)
+    found = Search(problem, options, clock=clock).run()
     assert found.timed_out == 1
     assert found.converged == found.tried - 1
     assert len(found.optima) >= 3
-    # The third solve ended within its limit (a few seconds even on a slow machine) and one
-    # slowed iteration past it, not after its 15 or more iterations.
-    assert starts[3] - starts[2] < 8.0
-    assert starts[3] - starts[2] >= exploration.EXPLORE_TIME_FLOOR
+    assert EXPLORE_TIME_FLOOR < starts[3] - starts[2] <= EXPLORE_TIME_FLOOR + 1.0
+    # The exploration's timings are read on its clock: the slowed solve is all the time spent.
+    assert found.timings["total_s"] == pytest.approx(starts[3] - starts[2])
 
 
 def test_natural_sides_from_the_geometry_of_the_pass():
@@ -520,10 +536,10 @@ def test_natural_sides_from_the_geometry_of_the_pass():
 def test_cheapest_flips_are_the_cheapest_sets_in_order(values, count):
     from itertools import combinations
 
-    from lieswarm.explore.core import _cheapest_flips
+    from lieswarm.explore import cheapest_flips
 
     penalties = {(index, index + 1): value for index, value in enumerate(values)}
-    flips = _cheapest_flips(penalties, count)
+    flips = cheapest_flips(penalties, count)
     totals = [sum(penalties[pair] for pair in chosen) for chosen in flips]
     every = sorted(sum(chosen) for size in range(len(values) + 1) for chosen in combinations(values, size))
     assert len(flips) == min(count, 2 ** len(values))
@@ -593,10 +609,11 @@ def test_the_polish_finds_a_cheaper_class_than_the_planned_local_search(monkeypa
     # Random 18 of the optima benchmark: the planned flips stall in a class 2.4 % above the
     # cheapest (32.73 against 31.95 at K = 30); flipping pairs of the optima themselves reaches
     # it. Without the polish (patience 0) the same exploration ends in the dearer class.
-    from lieswarm.explore import core as exploration
+    from lieswarm.explore import default_exploration
+    from lieswarm.explore import search as exploration
 
     problem = five_agent_crossing_18()
-    budget = exploration.default_exploration(problem)
+    budget = default_exploration(problem)
     polished = explore(problem, count=budget, intervals=30, builtin=True, refine_within=0.02)
     patience = exploration.POLISH_PATIENCE
     monkeypatch.setattr(exploration, "POLISH_PATIENCE", 0)
@@ -645,10 +662,14 @@ def test_the_single_solves_start_built_on_another_grid_has_its_own_name():
 
 
 def test_solves_given_up_at_their_time_limit_are_counted_and_reported(tmp_path, capsys, monkeypatch):
-    # A limit far below one IPOPT iteration: every coarse solve after the first converged one
-    # (which sets the pace) is given up, except the plain solve's own guess (no limit).
-    from lieswarm.explore import core as explore_module
+    # A limit far below one IPOPT iteration, on a fake clock that moves 1 ms at every reading:
+    # every coarse solve after the first converged one (which sets the pace) is given up, except
+    # the plain solve's own guess (no limit).
+    from types import SimpleNamespace
 
+    from lieswarm.explore import search as explore_module
+
+    monkeypatch.setattr(direct, "time", SimpleNamespace(perf_counter=FakeClock(tick=1e-3)))
     monkeypatch.setattr(explore_module, "EXPLORE_TIME_PACE", 1e-12)
     monkeypatch.setattr(explore_module, "EXPLORE_TIME_FLOOR", 1e-12)
     out = tmp_path / "run"

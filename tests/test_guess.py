@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -475,7 +477,7 @@ def test_a_crowded_swap_relaxes_into_a_cheaper_guess_inside_the_domain():
     # 0.4 %), against 36 % if the attitudes kept the roundabout's headings; 5 % tells them apart.
     h = times[1] - times[0]
     for path in relaxed.configurations:
-        twists = np.array([SE2().log(np.linalg.inv(a) @ b) for a, b in zip(path[:-1], path[1:], strict=True)]) / h
+        twists = np.array([SE2().log(np.linalg.inv(a) @ b) for a, b in itertools.pairwise(path)]) / h
         assert np.abs(twists[:, 2]).sum() < 0.05 * np.abs(twists[:, 1]).sum()
 
 

@@ -70,7 +70,7 @@ def solve(
             max_iterations=max_iterations,
         )
     # Import the solver modules before the clock starts: the timings cover building and solving.
-    from lieswarm.explore import core as _explore  # noqa: F401
+    from lieswarm.explore import search as _explore  # noqa: F401
     from lieswarm.solvers import direct as _direct  # noqa: F401
 
     started = time.perf_counter()

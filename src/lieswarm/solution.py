@@ -63,7 +63,7 @@ _MESSAGES = {
     ),
     Status.RESTORATION_FAILED: (
         "IPOPT's feasibility restoration failed: the guess is probably poor; try other guesses "
-        "(explore=N, or guess=... from lieswarm.guesses.core), more intervals, or a smaller safety distance"
+        "(explore=N, or guess=... from lieswarm.guesses), more intervals, or a smaller safety distance"
     ),
     Status.NUMERICAL_ERROR: (
         "the solver stopped on a numerical error (NaN/inf or a failed step): check the scenario "

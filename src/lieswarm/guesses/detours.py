@@ -218,8 +218,6 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
         along_reach = scale * max(2.0 * largest, 0.2 * length) if along_count > 1 else 0.0
         cross = np.linspace(-cross_reach, cross_reach, cross_offsets)
         along = np.linspace(-along_reach, along_reach, along_offsets) if along_count > 1 else np.zeros(1)
-        cross_step = cross[1] - cross[0]
-        along_step = along[1] - along[0] if along_count > 1 else 1.0
         feasible = np.ones((count, along_offsets, cross_offsets), dtype=bool)
         for entry in others:
             other, distance = entry[0], entry[1]
@@ -260,38 +258,59 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
                         - cross[None, None, :] * cross2(drift, normals @ plane.T)[:, None, None]
                     )
                     feasible &= ~(near[:, None, None] & (side * value < 0))
-        centre = (along_offsets // 2, cross_offsets // 2)
-        feasible[0] = False
-        feasible[0][centre] = True
-        feasible[-1] = False
-        feasible[-1][centre] = True
-        reach_along = max(1, int(np.floor(0.5 * largest / along_step))) if along_count > 1 else 0
-        reach_cross = max(1, int(np.floor(0.5 * largest / cross_step)))
-        size = 1e-3 * ((along[:, None] / along_step) ** 2 + (cross[None, :] / cross_step) ** 2)
-        size = size - 1e-6 * default_side * cross[None, :] / cross_step
-        cost = np.where(feasible[0], 0.0, np.inf)
-        # The move cost (i Δr)² + (j Δs)² is separable: minimise over the cross shift j, then
-        # over the along shift i (two 1-D min-plus passes instead of one over all (i, j)).
-        scale = max(along_step, cross_step) ** 2
-        cross_shifts = range(-reach_cross, reach_cross + 1)
-        along_shifts = range(-reach_along, reach_along + 1)
-        back_cross = np.zeros((count, along_offsets, cross_offsets), dtype=np.int16)
-        back_along = np.zeros((count, cross_offsets, along_offsets), dtype=np.int16)
-        cross_pass = _MinPlus(cross_offsets, cross_shifts, cross_step, scale)
-        along_pass = _MinPlus(along_offsets, along_shifts, along_step, scale)
-        for k in range(1, count):
-            partial, back_cross[k] = cross_pass(cost)
-            best, back_along[k] = along_pass(partial.T)
-            cost = np.where(feasible[k], best.T + size, np.inf)
-        if np.isfinite(cost[centre]):
-            chosen_r, chosen_s = np.zeros(count, dtype=int), np.zeros(count, dtype=int)
-            chosen_r[-1], chosen_s[-1] = centre
-            for k in range(count - 1, 0, -1):
-                i = int(back_along[k, chosen_s[k], chosen_r[k]])
-                j = int(back_cross[k, chosen_r[k] - i, chosen_s[k]])
-                chosen_r[k - 1], chosen_s[k - 1] = chosen_r[k] - i, chosen_s[k] - j
+        chosen = _cheapest_offsets(feasible, along, cross, largest, default_side)
+        if chosen is not None:
+            chosen_r, chosen_s = chosen
             return positions + along[chosen_r][:, None] * tangents + cross[chosen_s][:, None] * normals
     return positions
+
+
+def _cheapest_offsets(
+    feasible: np.ndarray, along: np.ndarray, cross: np.ndarray, largest: float, default_side: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The dynamic program of :func:`_clear_agent_once` over the feasible offsets.
+
+    ``feasible`` ``(M, along, cross)`` marks the offsets ``(along[i], cross[j])`` that clear
+    every other path at each knot (the first and last knots are reset to the centre, no
+    offset). Returns the offset indices ``(M,)`` and ``(M,)`` of the cheapest sequence from the
+    centre to the centre, moving at most half of ``largest`` per knot, or None when none is
+    feasible.
+    """
+    count, along_offsets, cross_offsets = feasible.shape
+    along_step = along[1] - along[0] if len(along) > 1 else 1.0
+    cross_step = cross[1] - cross[0]
+    centre = (along_offsets // 2, cross_offsets // 2)
+    feasible[0] = False
+    feasible[0][centre] = True
+    feasible[-1] = False
+    feasible[-1][centre] = True
+    reach_along = max(1, int(np.floor(0.5 * largest / along_step))) if len(along) > 1 else 0
+    reach_cross = max(1, int(np.floor(0.5 * largest / cross_step)))
+    size = 1e-3 * ((along[:, None] / along_step) ** 2 + (cross[None, :] / cross_step) ** 2)
+    size = size - 1e-6 * default_side * cross[None, :] / cross_step
+    cost = np.where(feasible[0], 0.0, np.inf)
+    # The move cost (i Δr)² + (j Δs)² is separable: minimise over the cross shift j, then
+    # over the along shift i (two 1-D min-plus passes instead of one over all (i, j)).
+    scale = max(along_step, cross_step) ** 2
+    cross_shifts = range(-reach_cross, reach_cross + 1)
+    along_shifts = range(-reach_along, reach_along + 1)
+    back_cross = np.zeros((count, along_offsets, cross_offsets), dtype=np.int16)
+    back_along = np.zeros((count, cross_offsets, along_offsets), dtype=np.int16)
+    cross_pass = _MinPlus(cross_offsets, cross_shifts, cross_step, scale)
+    along_pass = _MinPlus(along_offsets, along_shifts, along_step, scale)
+    for k in range(1, count):
+        partial, back_cross[k] = cross_pass(cost)
+        best, back_along[k] = along_pass(partial.T)
+        cost = np.where(feasible[k], best.T + size, np.inf)
+    if not np.isfinite(cost[centre]):
+        return None
+    chosen_r, chosen_s = np.zeros(count, dtype=int), np.zeros(count, dtype=int)
+    chosen_r[-1], chosen_s[-1] = centre
+    for k in range(count - 1, 0, -1):
+        i = int(back_along[k, chosen_s[k], chosen_r[k]])
+        j = int(back_cross[k, chosen_r[k] - i, chosen_s[k]])
+        chosen_r[k - 1], chosen_s[k - 1] = chosen_r[k] - i, chosen_s[k] - j
+    return chosen_r, chosen_s
 
 
 class _MinPlus:

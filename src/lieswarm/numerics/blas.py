@@ -1,6 +1,6 @@
 """Small dense linear algebra on one BLAS thread.
 
-scipy's L-BFGS-B (the point-mass relaxation of :mod:`lieswarm.guesses.core`) calls OpenBLAS on vectors
+scipy's L-BFGS-B (the point-mass relaxation of :mod:`lieswarm.guesses.relaxation`) calls OpenBLAS on vectors
 of a few hundred entries. OpenBLAS spreads such calls over its threads, and while another
 process keeps a core busy those threads wait for it: on this project's 2-core machines, with one
 other solver running, a 60-iteration relaxation of a 6-agent swap took 49 ms against 6 ms on one

@@ -1,0 +1,605 @@
+"""Multi-start exploration of the local optima, and the cheapest motion among them.
+
+A certificate proves that an answer is an extremal, not that it is the best: teams of agents
+have many local optima (each pair passes left or right, the team turns one way or the other).
+:func:`explore` solves the direct problem from a deterministic list of initial guesses that
+cover those classes (:mod:`lieswarm.explore.seeds`), on a coarse grid; keeps one optimum per
+winding class (:mod:`lieswarm.numerics.windings`); refines the distinct ones at the requested
+grid; and returns them sorted by cost. The cheapest is then the answer (certified by the
+indirect method when asked).
+
+With more than three conflicting pairs and a budget of six or more, half of the budget seeds
+from that list and the rest is a best-first local search over classes: from the cheapest optimum
+not expanded yet, one conflicting pair's side is flipped at a time (closest pairs first); a
+cheaper optimum restarts the search from it, a pass that finds none moves on to the next.
+Optima that tie an expanded one's cost to 1e-9 are taken for its images under a symmetry of
+the team and are not expanded. A polish follows (same conditions): from the cheapest optimum
+not polished yet, every conflicting pair is flipped on the optimum's own motion
+(:func:`~lieswarm.guesses.flipped_guess`) and every agent of those pairs straightened and mirrored
+(:func:`~lieswarm.guesses.rerouted_guess`), each move also relaxed (point masses), and the
+cheapest new classes by guess cost are solved, until :data:`POLISH_PATIENCE` solves in a row bring no
+cheaper optimum (at most :data:`POLISH_LIMIT` solves). Its solves come on top of ``count``.
+
+Everything is seeded, so a run gives the same table every time, with one exception: a coarse
+solve given up at its time limit (:data:`EXPLORE_TIME_PACE`; ``Exploration.timed_out`` counts
+them, and the command line says so) is a failed guess on a loaded machine that a faster one
+might have finished.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from lieswarm.explore.patterns import pairs_by_closeness, solution_sides
+from lieswarm.explore.results import Exploration, Optimum
+from lieswarm.explore.seeds import (
+    default_exploration,
+    exploration_guesses,
+    plain_guess,
+    sided_guess,
+    single_solve_guess,
+)
+from lieswarm.guesses import (
+    Guess,
+    conflicting_pairs,
+    flipped_guess,
+    inside_domain,
+    pair_safety_distances,
+    relaxed_guess,
+    rerouted_guess,
+)
+from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.windings import pair_windings, signature, signature_of
+from lieswarm.solution import Solution, Status
+from lieswarm.solvers import direct
+from lieswarm.solvers.common import ProgressCallback
+
+__all__ = [
+    "DEFAULT_REFINE_WITHIN",
+    "EXPLORE_MAX_ITERATIONS",
+    "EXPLORE_TIME_FLOOR",
+    "EXPLORE_TIME_PACE",
+    "POLISH_LIMIT",
+    "POLISH_PATIENCE",
+    "POLISH_PER_BASE",
+    "POLISH_RELAXATION_ITERATIONS",
+    "REFINE_FLOOR",
+    "REFINE_SAFETY",
+    "ExploreOptions",
+    "Search",
+    "coarse_grid",
+    "explore",
+]
+
+#: The built-in exploration refines only classes whose coarse cost is within 2% of the best:
+#: the coarse grid's O(h²) cost error is alike across classes, and it is what keeps the
+#: default cheap (the tests check that it reaches the optimum a broad search finds).
+DEFAULT_REFINE_WITHIN = 0.02
+#: With ``refine_within``, the margin also shrinks to REFINE_SAFETY times the cheapest class's
+#: own coarse-to-fine cost shift (its measured discretisation error; classes may differ from it
+#: by a few times), but never below REFINE_FLOOR. On the three-unicycle example the shift is
+#: 2e-4, so a class 1.9 % above on the coarse grid is not refined: it could only overtake with a
+#: shift 90 times larger.
+REFINE_SAFETY = 10.0
+REFINE_FLOOR = 0.005
+#: IPOPT iterations allowed to one coarse exploration solve. In broad searches (32 scenarios x
+#: 64 guesses) every converged coarse solve but one takes at most 150 iterations, and every best
+#: class is found by a solve of at most 38. A solve that needs hundreds crawls along a weakly
+#: held class (barrier parameter at its floor, line-search cuts to 1/2^12 of huge steps) and is
+#: given up as a failed guess.
+EXPLORE_MAX_ITERATIONS = 200
+#: An exploration solve is given up when an NLP solver call of it has run longer than 200
+#: iterations (:data:`EXPLORE_MAX_ITERATIONS`) would take at this many times the slowest pace
+#: (seconds per iteration, building excluded) of the converged coarse solves before it, and at
+#: least :data:`EXPLORE_TIME_FLOOR` seconds. The iteration cap alone does not bound the time: on
+#: a 12-agent crossing one guess can take 1.6 s per iteration where the others take 0.05 s.
+EXPLORE_TIME_PACE = 2.0
+EXPLORE_TIME_FLOOR = 1.0
+#: The polish (after the local search): from the cheapest optimum not polished yet, every
+#: conflicting pair is flipped on the optimum itself (:func:`~lieswarm.guesses.flipped_guess`),
+#: every agent of those pairs straightened and mirrored (:func:`~lieswarm.guesses.rerouted_guess`),
+#: and each move's guess is also relaxed (:func:`~lieswarm.guesses.relaxed_guess`); the
+#: POLISH_PER_BASE cheapest new classes by guess cost are solved, then the next optimum. It stops
+#: after POLISH_PATIENCE solves in a row without a cheaper optimum, or POLISH_LIMIT in all. On
+#: 32 benchmark scenarios two classes per optimum and a patience of 8 reach every best class
+#: known; one or three classes per optimum miss some.
+POLISH_PER_BASE = 2
+POLISH_PATIENCE = 8
+POLISH_LIMIT = 32
+#: L-BFGS iterations for a polishing candidate's relaxation: on the 10-agent circle swap's 45
+#: flips the candidates' ranking by guess cost after 60 iterations has a Spearman correlation
+#: of 0.999 with the ranking after a full relaxation (0.90 after 30), at 60 % of its time.
+POLISH_RELAXATION_ITERATIONS = 60
+
+
+@dataclass(frozen=True)
+class ExploreOptions:
+    """How an exploration explores; the fields are the keywords of :func:`explore` (see there)."""
+
+    count: int
+    intervals: int = 200
+    coarse_intervals: int | None = None
+    solver: str = "ipopt"
+    tolerance: float = direct.DEFAULT_TOLERANCE
+    callback: ProgressCallback | None = None
+    refine_within: float | None = None
+    local_search: bool = True
+    builtin: bool = False
+    max_iterations: int | None = None
+
+    def __post_init__(self):
+        if self.count < 1:
+            raise ValueError(f"count: expected at least 1 guess, got {self.count}")
+
+
+def explore(
+    problem: FormationProblem,
+    *,
+    count: int,
+    intervals: int = 200,
+    coarse_intervals: int | None = None,
+    solver: str = "ipopt",
+    tolerance: float = direct.DEFAULT_TOLERANCE,
+    callback: ProgressCallback | None = None,
+    refine_within: float | None = None,
+    local_search: bool = True,
+    builtin: bool = False,
+    max_iterations: int | None = None,
+) -> Exploration:
+    """Solve from ``count`` guesses on a coarse grid, keep one optimum per winding class, refine.
+
+    The public entry point: its keywords are the fields of :class:`ExploreOptions`, and it runs
+    one :class:`Search`.
+
+    Parameters
+    ----------
+    count
+        Number of initial guesses (``>= 1``).
+    intervals
+        The grid the distinct optima are refined on (warm-started from the coarse solves).
+    coarse_intervals
+        The exploration grid (default :func:`coarse_grid`): it only has to tell the classes
+        apart, since every distinct optimum is then solved on ``intervals``.
+    solver, tolerance, callback
+        As for :func:`lieswarm.solvers.direct.solve`.
+    refine_within
+        Refine only the classes whose coarse cost is within this fraction of the cheapest
+        (the built-in default exploration uses 0.02), or within :data:`REFINE_SAFETY` times the
+        cheapest class's coarse-to-fine cost shift when that is smaller (but at least
+        :data:`REFINE_FLOOR`); ``None`` refines every distinct optimum.
+    local_search
+        With more than three conflicting pairs and ``count >= 6``, half of ``count`` seeds and
+        the rest is the local search over classes, then the polish runs (beyond ``count``);
+        False solves the first ``count`` guesses of the list and nothing else.
+    builtin
+        The built-in default exploration of a plain solve: only the side assignments, the
+        plain solve's guess and the roundabouts seed (:func:`~lieswarm.explore.exploration_guesses`).
+    max_iterations
+        NLP iterations allowed to the plain solve's own guess and to each refinement (default:
+        the direct solver's); the other coarse solves get at most
+        :data:`EXPLORE_MAX_ITERATIONS`, or ``max_iterations`` when that is smaller.
+
+    Returns
+    -------
+    Exploration
+        Distinct optima sorted by cost at ``intervals``; failed solves are not listed.
+    """
+    # Ten keyword options over the ~8 parameter rule: the public entry point keeps the keywords
+    # its callers pass and gathers them into one ExploreOptions at once.
+    options = ExploreOptions(
+        count=count,
+        intervals=intervals,
+        coarse_intervals=coarse_intervals,
+        solver=solver,
+        tolerance=tolerance,
+        callback=callback,
+        refine_within=refine_within,
+        local_search=local_search,
+        builtin=builtin,
+        max_iterations=max_iterations,
+    )
+    return Search(problem, options).run()
+
+
+def coarse_grid(problem: FormationProblem, intervals: int, coarse_intervals: int | None = None) -> int:
+    """The exploration's grid: ``coarse_intervals`` when given, else ``max(12, min(K // 8, 30))``,
+    or finer where pairs would otherwise move more than one safety distance relative to each
+    other per interval (:func:`~lieswarm.solvers.direct.tunnelling_grid`), but not finer than
+    ``intervals``; 12 when ``intervals`` is below 12.
+
+    The coarse grid only has to tell the classes apart, but no finer than needed to keep pairs
+    from passing through each other between knots. Grids under 12 intervals are too coarse for
+    the detours to hold their sides (moves between knots are limited to half a safety distance:
+    at K = 10 the three-unicycle example's side assignments collapse into 2 classes, against 6
+    at 12): explore on 12, then solve on K.
+    """
+    if coarse_intervals:
+        return coarse_intervals
+    if intervals < 12:
+        return 12
+    return min(intervals, max(12, min(intervals // 8, 30), direct.tunnelling_grid(problem)))
+
+
+class Search:
+    """One exploration: its coarse grid and seeds, the optima found per class, and its counters.
+
+    Constructing it prepares the grid and the seeds (and starts its clock); :meth:`run` solves
+    and refines. ``clock`` gives the seconds the exploration's timings are measured in; the
+    NLP solver calls' own time limits (:data:`EXPLORE_TIME_PACE`) run on the direct solver's.
+    """
+
+    def __init__(
+        self, problem: FormationProblem, options: ExploreOptions, clock: Callable[[], float] = time.perf_counter
+    ):
+        problem.check()
+        self.problem, self.options, self.clock = problem, options, clock
+        self.started = clock()
+        self.coarse = coarse_grid(problem, options.intervals, options.coarse_intervals)
+        self.times = np.linspace(0.0, problem.horizon, self.coarse + 1)
+        #: The built-in exploration's budget, which an explicit count above it replays first.
+        self.prefix = 0 if options.builtin else default_exploration(problem)
+        self.plain = plain_guess(problem, self.times)
+        # The single solve's own start, when it is another guess than the plain one on this grid.
+        self.single_start = single_solve_guess(problem, options.intervals, self.times, options.solver, built=self.plain)
+        self.memo: dict = {}
+        self.pairs = conflicting_pairs(problem, self.times)
+        self.full_budget = {} if options.max_iterations is None else {"max_iterations": options.max_iterations}
+        self.coarse_cap = min(EXPLORE_MAX_ITERATIONS, options.max_iterations or EXPLORE_MAX_ITERATIONS)
+        solved = self.seeded(options.count) if options.builtin else None
+        self.guesses = exploration_guesses(
+            problem, self.times, options.count, builtin=options.builtin, plain=self.plain, memo=self.memo, solved=solved
+        )
+        self.by_class: dict[tuple[int, ...], Optimum] = {}
+        self.tried = self.converged = self.timed_out = 0
+        self.attempted: list[str] = []
+        #: Seconds per iteration of the converged coarse solves (they set the time limits).
+        self.paces: list[float] = []
+        self.visited: set[tuple[int, ...]] = set()
+        # Detour guesses are deterministic in (order, sides): a pattern met again from another
+        # base gives the same guess, already visited, so it is not planned again (the planning
+        # costs about as much as a coarse solve).
+        self.planned: set[tuple] = set()
+        self.expanded: list[tuple[int, ...]] = []
+        self.expanded_costs: list[float] = []
+        self.polished: list[tuple[int, ...]] = []
+        self.polished_costs: list[float] = []
+        self.polish_solves = 0
+        # A barrier without a safety distance is flipped at the scale conflicting_pairs assumes for it.
+        self.distances = {pair: distance or 1.0 for pair, distance in pair_safety_distances(problem).items()}
+        self.conflicting_agents = sorted({index for pair in self.pairs for index in pair})
+
+    def seeded(self, limit: int) -> int | None:
+        """How many of ``limit`` solves start from the seeds, or None for all of them: with many
+        conflicting pairs the side assignments are too many to enumerate, and half of the budget
+        seeds, the rest is a local search over classes (see :meth:`phase`)."""
+        if self.options.local_search and len(self.pairs) > 3 and limit >= 6:
+            return max(3, limit // 2)
+        return None
+
+    def run(self) -> Exploration:
+        """Solve the seeds (and the local search and polish), then refine the distinct optima."""
+        count = self.options.count
+        if self.options.builtin or 2 <= self.prefix < count:
+            self.replay_default()
+        else:
+            self.phase(self.guesses, count)
+            self.polish_after(count)
+        explored = self.clock() - self.started
+        optima = self.refine()
+        finished = self.clock()
+        return Exploration(
+            optima=optima,
+            tried=self.tried,
+            converged=self.converged,
+            coarse_intervals=self.coarse,
+            expanded=self.expanded,
+            polished=self.polished,
+            timed_out=self.timed_out,
+            timings={
+                "explore_s": explored,
+                "refine_s": finished - self.started - explored,
+                "total_s": finished - self.started,
+            },
+        )
+
+    def replay_default(self) -> None:
+        """The built-in exploration first (its guesses, its local search, the plain solve's guess,
+        its polish), so that asking for more guesses never ends above the default; the rest of an
+        explicit budget then goes on as usual, and the polish again from the optima not polished yet."""
+        count, builtin = self.options.count, self.options.builtin
+        first = (
+            self.guesses
+            if builtin
+            else exploration_guesses(
+                self.problem,
+                self.times,
+                self.prefix,
+                builtin=True,
+                plain=self.plain,
+                memo=self.memo,
+                solved=self.seeded(self.prefix),
+            )
+        )
+        self.phase(first, count if builtin else self.prefix)
+        # The built-in default never ends above a single solve: it also starts where one does
+        # (and from the plain guess on this grid, another candidate of the same list).
+        for guess in (self.plain, self.single_start):
+            if guess.description not in self.attempted:
+                self.attempt(guess)
+        extra = self.polish_after(count if builtin else self.prefix)
+        if not builtin:
+            self.phase([guess for guess in self.guesses if guess.description not in self.attempted], count, extra)
+            self.polish_after(count)
+
+    def phase(self, listed: list[Guess], limit: int, extra: int = 0) -> None:
+        """The seeds, then (with many conflicting pairs) a local search over classes that flips
+        one pair's side at a time; ``extra`` solves already made by a polish do not count."""
+        solved = self.seeded(limit)
+        for guess in listed if solved is None else listed[:solved]:
+            if self.tried >= limit + extra:
+                break
+            self.attempt(guess)
+        if solved is not None:
+            self.flip_search(limit + extra)
+
+    def polish_after(self, limit: int) -> int:
+        """The polish, where a local search ran; returns its solves, which come on top of the budget."""
+        if self.seeded(limit) is None:
+            return 0
+        before = self.tried
+        self.visited.update(self.by_class)
+        self.polish()
+        return self.tried - before
+
+    def time_limit(self) -> float | None:
+        """The time limit of a capped coarse solve (:data:`EXPLORE_TIME_PACE`), None before any converged."""
+        if not self.paces:
+            return None
+        return max(EXPLORE_TIME_FLOOR, EXPLORE_TIME_PACE * max(self.paces) * EXPLORE_MAX_ITERATIONS)
+
+    def attempt(self, guess: Guess) -> Solution | None:
+        """Solve from ``guess`` on the coarse grid and keep the optimum of its class; None when
+        it failed (or was given up, or the guess meets another agent and is skipped, uncounted)."""
+        problem, options = self.problem, self.options
+        if not inside_domain(problem, guess.configurations):
+            return None
+        self.tried += 1
+        self.attempted.append(guess.description)
+        # The plain solve's own guess keeps the solver's full budget, in iterations and time:
+        # exploring never ends above a single solve.
+        full = guess.description.startswith("default: ")
+        try:
+            with direct.time_limit(None if full else self.time_limit()):
+                solution = direct.solve_subset(
+                    problem,
+                    intervals=self.coarse,
+                    guess=guess,
+                    solver=options.solver,
+                    tolerance=options.tolerance,
+                    callback=options.callback,
+                    stage=f"explore K={self.coarse}",
+                    between_knots=options.intervals == self.coarse,
+                    **(self.full_budget if full else {"max_iterations": self.coarse_cap}),
+                )
+        except direct.SolveTimeout:
+            self.timed_out += 1
+            return None
+        if solution.status is Status.INTERRUPTED:
+            # A user's interrupt that IPOPT reports as a status (User_Requested_Stop) instead of
+            # raising stops this solve only: the exploration must not go on to the next guess.
+            raise KeyboardInterrupt("exploration interrupted by the user")
+        if not solution.converged:
+            return None
+        self.record(guess, solution)
+        return solution
+
+    def record(self, guess: Guess, solution: Solution) -> None:
+        """Count a converged coarse solve, its pace, and its optimum when its class is new or cheaper."""
+        self.converged += 1
+        # Per iteration, with the work between rounds (near rows, idle agents) but not the
+        # building of the NLP, which the limit does not count either.
+        spent = solution.timings.get("total_s", 0.0) - solution.timings.get("build_s", 0.0)
+        self.paces.append(max(spent, 0.0) / max(solution.iterations, 1))
+        key = signature(self.problem, solution)
+        if key not in self.by_class or solution.cost < self.by_class[key].solution.cost:
+            self.by_class[key] = Optimum(
+                solution, pair_windings(self.problem, solution), key, guess.description, self.tried
+            )
+
+    def flip_search(self, limit: int) -> None:
+        """Best first: flip the pairs of the cheapest optimum not expanded yet, closest pairs
+        first; an improvement restarts from the new cheapest, a stall moves on to the next."""
+        self.visited.update(self.by_class)
+        while self.tried < limit:
+            base = _next_base(self.by_class.values(), self.expanded, self.expanded_costs)
+            if base is None:
+                break
+            self.flip_pairs_of(base, limit)
+
+    def flip_pairs_of(self, base: Optimum, limit: int) -> None:
+        """Solve ``base`` with one pair's side flipped at a time, until one is cheaper or ``limit`` solves."""
+        problem, pairs = self.problem, self.pairs
+        sides = solution_sides(problem, base.solution.configurations, pairs)
+        for pair in pairs_by_closeness(problem, base.solution.configurations, pairs):
+            if self.tried >= limit:
+                break
+            pattern = dict(sides)
+            pattern[pair] = -pattern[pair]
+            candidate = sided_guess(
+                problem, self.times, pattern, pairs, self.visited, required=[pair], memo=self.memo, planned=self.planned
+            )
+            if candidate is None:
+                continue
+            self.visited.add(signature_of(problem, candidate.configurations))
+            candidate.description = f"flip {problem.pair_label(*pair)}"
+            solution = self.attempt(candidate)
+            if solution is not None and solution.cost < base.cost * (1 - 1e-9):
+                break
+
+    def polish(self) -> None:
+        """Flips of the optima themselves, ranked by the cost of the flipped (or relaxed) guess:
+        a move the planned flips of the local search cannot make, since those re-plan every agent
+        from the geodesics."""
+        best = min((item.cost for item in self.by_class.values()), default=np.inf)
+        last_gain = self.tried
+        for _ in range(POLISH_LIMIT):
+            # Bases whose flips are all visited solve nothing: at most POLISH_LIMIT bases a call.
+            if self.tried - last_gain >= POLISH_PATIENCE or self.polish_solves >= POLISH_LIMIT:
+                break
+            self.visited.update(self.by_class)
+            base = _next_base(self.by_class.values(), self.polished, self.polished_costs)
+            if base is None:
+                break
+            best, last_gain = self.polish_base(base, best, last_gain)
+
+    def polish_base(self, base: Optimum, best: float, last_gain: int) -> tuple[float, int]:
+        """Solve the :data:`POLISH_PER_BASE` cheapest new classes of ``base``'s moves; returns the
+        best cost so far and the solve count at the last gain."""
+        taken: set[tuple[int, ...]] = set()
+        for _, _, key, option in self.polish_candidates(base):
+            if (
+                len(taken) >= POLISH_PER_BASE
+                or self.tried - last_gain >= POLISH_PATIENCE
+                or self.polish_solves >= POLISH_LIMIT
+            ):
+                break
+            if key in taken:
+                continue
+            taken.add(key)
+            self.visited.add(key)
+            option.description = f"polish: {option.description}"
+            before = self.tried
+            solution = self.attempt(option)
+            self.polish_solves += self.tried - before
+            if solution is not None and solution.cost < best * (1 - 1e-9):
+                best, last_gain = solution.cost, self.tried
+        return best, last_gain
+
+    def polish_candidates(self, base: Optimum) -> list[tuple[float, int, tuple[int, ...], Guess]]:
+        """Candidates ``(guess cost, order, class, guess)`` of new classes, cheapest first.
+
+        Each conflicting pair flipped on the base optimum, each agent of those pairs straightened
+        and mirrored, and each of those moves relaxed, unless the move is inside the domain in a
+        class already visited (its relaxation almost always stays there, in 1-6 % of such flips
+        it leaves: not worth the relaxations of the others).
+        """
+        problem, times = self.problem, self.times
+        start = Guess(base.solution.configurations, f"#{base.found}")
+        moves = [flipped_guess(problem, times, start, pair, self.distances.get(pair, 1.0)) for pair in self.pairs]
+        moves += [
+            rerouted_guess(problem, times, start, agent, mirror)
+            for agent in self.conflicting_agents
+            for mirror in (False, True)
+        ]
+        candidates = []
+        for move in moves:
+            if move is None:
+                continue
+            options = []
+            if inside_domain(problem, move.configurations):
+                key = signature_of(problem, move.configurations)
+                if key in self.visited:
+                    continue
+                options.append((key, move))
+            relaxed = relaxed_guess(problem, times, move, max_iterations=POLISH_RELAXATION_ITERATIONS)
+            if relaxed is not None:
+                options.append((signature_of(problem, relaxed.configurations), relaxed))
+            for key, option in options:
+                if key not in self.visited:
+                    candidates.append((direct.guess_cost(problem, option.configurations), len(candidates), key, option))
+        return sorted(candidates, key=lambda item: item[:2])
+
+    def refine(self) -> list[Optimum]:
+        """The distinct optima solved on the requested grid, sorted by cost, then those left on
+        the coarse grid (their ``note`` says why)."""
+        options = self.options
+        refined: dict[tuple[int, ...], Optimum] = {}
+        unrefined: list[Optimum] = []
+        kept: list[Optimum] = []
+        margin = options.refine_within
+        for optimum in _ranked(self.by_class.values()):
+            note = _coarse_note(optimum, kept, margin) if options.refine_within is not None else ""
+            if note:
+                optimum.note = note
+                unrefined.append(optimum)
+                continue
+            kept.append(optimum)
+            solution = self.refined_solution(optimum)
+            if not solution.converged:
+                # A class that cannot be refined is not the cheapest answer: the next class
+                # takes its place (and is compared with the margin and mirror images instead).
+                kept.pop()
+                optimum.note = f"its refinement on K={options.intervals} failed ({solution.status.value})"
+                unrefined.append(optimum)
+                continue
+            if options.refine_within is not None and len(kept) == 1 and options.intervals != self.coarse:
+                shift = abs(solution.cost - optimum.cost) / max(abs(solution.cost), 1e-300)
+                margin = min(options.refine_within, max(REFINE_FLOOR, REFINE_SAFETY * shift))
+            solution.stats["guess"] = optimum.guess
+            key = signature(self.problem, solution)
+            if key not in refined or solution.cost < refined[key].solution.cost:
+                refined[key] = Optimum(
+                    solution, pair_windings(self.problem, solution), key, optimum.guess, optimum.found
+                )
+        optima = _ranked(refined.values())
+        return optima + [item for item in unrefined if item.classes not in refined]
+
+    def refined_solution(self, optimum: Optimum) -> Solution:
+        """``optimum`` solved on the requested grid, warm-started from its coarse solution."""
+        options = self.options
+        if options.intervals == self.coarse:
+            return optimum.solution
+        return direct.solve_subset(
+            self.problem,
+            intervals=options.intervals,
+            warm_start=optimum.solution,
+            solver=options.solver,
+            tolerance=options.tolerance,
+            callback=options.callback,
+            **self.full_budget,
+        )
+
+
+def _coarse_note(optimum: Optimum, kept: list[Optimum], margin: float) -> str:
+    """Why ``optimum`` stays on the coarse grid given the optima ``kept`` for refinement (the
+    cheapest first), or "" when it is refined."""
+    if not kept:
+        return ""
+    # Exact ties are mirror images of a symmetric scenario: one refinement serves.
+    if any(abs(optimum.cost - other.cost) <= 1e-9 * abs(other.cost) for other in kept):
+        return "same coarse cost as a refined optimum (a mirror image)"
+    if optimum.cost > kept[0].cost * (1.0 + margin):
+        return f"coarse cost more than {margin:.1%} above the cheapest"
+    return ""
+
+
+def _next_base(optima, done: list[tuple[int, ...]], done_costs: list[float]) -> Optimum | None:
+    """The cheapest of ``optima`` not in ``done`` (classes) and not tying the cost of one in it
+    to 1e-9, appended to ``done`` and ``done_costs``; None when there is none. An optimum that
+    ties a done one is its image under a symmetry of the team (a rotation or mirror image of a
+    symmetric swap): its flips would give the images of flips already solved."""
+    for item in _ranked(optima):
+        if item.classes in done or any(abs(item.cost - cost) <= 1e-9 * abs(cost) for cost in done_costs):
+            continue
+        done.append(item.classes)
+        done_costs.append(item.cost)
+        return item
+    return None
+
+
+def _ranked(optima) -> list[Optimum]:
+    """Sorted by cost; costs within 1e-9 (relative) of the first of their run are ties, kept in
+    the order their guesses came in (mirror images of a symmetric team: which one comes first
+    must not depend on the last digits, e.g. on which NLP solver produced them)."""
+    by_cost = sorted(optima, key=lambda optimum: optimum.cost)
+    result, run = [], []
+    for optimum in by_cost:
+        if run and abs(optimum.cost - run[0].cost) > 1e-9 * max(abs(run[0].cost), 1e-300):
+            result += sorted(run, key=lambda item: item.found)
+            run = []
+        run.append(optimum)
+    return result + sorted(run, key=lambda item: item.found)
