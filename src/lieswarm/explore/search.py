@@ -189,18 +189,18 @@ def explore(
         Distinct optima sorted by cost at ``intervals``; failed solves are not listed.
     """
     # Ten keyword options over the ~8 parameter rule: the public entry point keeps the keywords
-    # its callers pass and gathers them into one ExploreOptions at once.
+    # its callers pass and gathers them at once into ExploreOptions, whose fields are in their order.
     options = ExploreOptions(
-        count=count,
-        intervals=intervals,
-        coarse_intervals=coarse_intervals,
-        solver=solver,
-        tolerance=tolerance,
-        callback=callback,
-        refine_within=refine_within,
-        local_search=local_search,
-        builtin=builtin,
-        max_iterations=max_iterations,
+        count,
+        intervals,
+        coarse_intervals,
+        solver,
+        tolerance,
+        callback,
+        refine_within,
+        local_search,
+        builtin,
+        max_iterations,
     )
     return Search(problem, options).run()
 

@@ -98,10 +98,8 @@ def rerouted_guess(
 
     Parameters
     ----------
-    times
-        ``(M,)`` knots of ``base``.
-    base
-        Configurations ``(M, n, n)`` per agent.
+    times, base
+        As for :func:`flipped_guess`.
     agent
         The agent's index.
     mirror
