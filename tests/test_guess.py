@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -183,8 +185,7 @@ def test_detours_that_lack_knots_on_a_coarse_grid_are_planned_on_a_finer_one():
     # and taken at the 13 knots, every pass-left/pass-right pattern gives a guess inside the
     # barriers' domain.
     from lieswarm.explore import side_patterns
-    from lieswarm.guesses import conflicting_pairs
-    from lieswarm.guesses import detour_guess
+    from lieswarm.guesses import conflicting_pairs, detour_guess
 
     problem = _swap_on_circle("SE2", 5, 3.0)
     times = np.linspace(0.0, problem.horizon, 13)
@@ -213,7 +214,7 @@ def test_pass_left_and_pass_right_give_the_two_winding_classes_in_3d():
 
 @pytest.mark.parametrize("case", ["unicycles", "bodies"])
 def test_a_flipped_pair_passes_on_the_other_side_and_back(case):
-    # The polish's move (lieswarm.explore.core): one pair of a motion passes the other way, the rest
+    # The polish's move (lieswarm.explore.search): one pair of a motion passes the other way, the rest
     # of the motion stays. Flipping twice comes back to the first class.
     from lieswarm.numerics.windings import signature_of
 
@@ -275,7 +276,7 @@ def _past_a_parked_pair() -> tuple[FormationProblem, np.ndarray, object]:
 
 
 def test_a_mirrored_agent_passes_a_whole_group_on_the_other_side():
-    # The polish's agent move (lieswarm.explore.core): one agent's detour reflected through its
+    # The polish's agent move (lieswarm.explore.search): one agent's detour reflected through its
     # straight path changes its side with both parked agents at once, which one pair flip
     # cannot do; b and c keep theirs. Mirroring twice gives the base back.
     from lieswarm.numerics.windings import signature_of
@@ -476,7 +477,7 @@ def test_a_crowded_swap_relaxes_into_a_cheaper_guess_inside_the_domain():
     # 0.4 %), against 36 % if the attitudes kept the roundabout's headings; 5 % tells them apart.
     h = times[1] - times[0]
     for path in relaxed.configurations:
-        twists = np.array([SE2().log(np.linalg.inv(a) @ b) for a, b in zip(path[:-1], path[1:], strict=True)]) / h
+        twists = np.array([SE2().log(np.linalg.inv(a) @ b) for a, b in itertools.pairwise(path)]) / h
         assert np.abs(twists[:, 2]).sum() < 0.05 * np.abs(twists[:, 1]).sum()
 
 
