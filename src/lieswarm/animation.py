@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lieswarm.plotting import agent_colours, planar_positions, pyplot, safety_distance_of
 from lieswarm.solution import Solution
 
 __all__ = ["animate"]
@@ -17,19 +18,17 @@ def animate(solution: Solution, path: str | Path, *, frames: int = 80, fps: int 
     Each agent is drawn as a disc of radius d/2 (so that two discs touch at the safety
     distance) with a heading arrow for SE(2); its path so far trails behind it.
     """
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.animation import FuncAnimation, PillowWriter  # matplotlib is imported on use only
 
-    from lieswarm.plotting import _colours, _positions, _pyplot, _safety_radius
-
-    plt = _pyplot()  # Agg unless a non-interactive backend is already chosen
+    plt = pyplot()  # Agg unless a non-interactive backend is already chosen
 
     path = Path(path)
     count = len(solution.agent_names)
-    positions = [_positions(solution, index) for index in range(count)]
+    positions = [planar_positions(solution, index) for index in range(count)]
     times = solution.times
     samples = np.linspace(times[0], times[-1], frames)
-    colours = _colours(count)
-    radius = (_safety_radius(solution) or 0.0) / 2
+    colours = agent_colours(count)
+    radius = (safety_distance_of(solution) or 0.0) / 2
     figure, ax = plt.subplots(figsize=(5.5, 5.5))
     everything = np.vstack([p[:, :2] for p in positions])
     margin = max(radius, 0.5)

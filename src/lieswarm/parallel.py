@@ -8,18 +8,20 @@ false), and one that raises comes back as a failed solution whose message quotes
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+
+from lieswarm import pipeline
 from lieswarm.model.problem import FormationProblem
-from lieswarm.solution import Solution
+from lieswarm.solution import Solution, SolveError, Status
 
 __all__ = ["solve_many"]
 
 
 def _solve_one(problem: FormationProblem, options: dict[str, Any]) -> Solution:
-    from lieswarm import pipeline
-
     solution = pipeline.solve(problem, **options)
     solution.interpolant = None  # a spline of the BVP state: large, and not needed remotely
     solution.exploration = None
@@ -54,9 +56,7 @@ def solve_many(
     list[Solution]
         In the order of ``problems``.
     """
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    from lieswarm.pipeline import check_options
+    from dask.distributed import Client, LocalCluster, as_completed  # Dask is imported on use: about a second
 
     # Invalid input is an error here, before any worker starts, not a failed result later.
     for position, problem in enumerate(problems):
@@ -64,7 +64,7 @@ def solve_many(
             raise ValueError(f"problems[{position}]: expected a FormationProblem, got {type(problem).__name__}")
         try:
             problem.check()
-            check_options(problem, **options)
+            pipeline.check_options(problem, **options)
         except ValueError as error:
             raise ValueError(f"problems[{position}]: {error}") from error
     if progress is not None and progress is not False and progress is not True and not callable(progress):
@@ -73,6 +73,7 @@ def solve_many(
     cluster = None
     bar = None
     if progress is True:
+        # rich is imported only when a bar is drawn.
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -82,8 +83,6 @@ def solve_many(
         task = bar.add_task("solves", total=len(problems))
         progress = lambda done, total: bar.update(task, completed=done)  # noqa: E731
     if own:
-        import os
-
         count = workers or os.cpu_count() or 1
         cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None)
         client = Client(cluster)
@@ -93,14 +92,12 @@ def solve_many(
         futures = [client.submit(_solve_one, problem, options, pure=False) for problem in problems]
         index = {future.key: position for position, future in enumerate(futures)}
         results: list[Solution | None] = [None] * len(futures)
-        done = 0
-        for future in as_completed(futures):
+        for done, future in enumerate(as_completed(futures), start=1):
             position = index[future.key]
             try:
                 results[position] = future.result()
             except Exception as error:  # a crash in one solve must not lose the others
                 results[position] = _failed(problems[position], error)
-            done += 1
             if callable(progress):
                 progress(done, len(futures))
         return results
@@ -113,10 +110,6 @@ def solve_many(
 
 
 def _failed(problem: FormationProblem, error: Exception) -> Solution:
-    import numpy as np
-
-    from lieswarm.solution import SolveError, Status
-
     if isinstance(error, SolveError):  # throw=True: the solution with its own status
         return error.solution
     status = Status.WORKER_ERROR

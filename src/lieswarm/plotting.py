@@ -1,10 +1,11 @@
-"""Figures of a :class:`~lieswarm.solution.Solution`. matplotlib is imported here only.
+"""Figures of a :class:`~lieswarm.solution.Solution`. matplotlib is imported on first use.
 
 Every function returns the matplotlib ``Figure`` and writes it when ``path`` is given.
 """
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -12,23 +13,33 @@ import numpy as np
 
 from lieswarm.solution import Solution
 
-__all__ = ["plot_controls", "plot_diagnostics", "plot_separations", "plot_solution", "plot_trajectories"]
+__all__ = [
+    "agent_colours",
+    "planar_positions",
+    "plot_controls",
+    "plot_diagnostics",
+    "plot_separations",
+    "plot_side_by_side",
+    "plot_solution",
+    "plot_trajectories",
+    "pyplot",
+    "safety_distance_of",
+]
 
 
-def _pyplot():
-    import matplotlib
+def pyplot():
+    """``matplotlib.pyplot``, on the Agg backend unless a non-interactive one is already chosen."""
+    import matplotlib  # matplotlib is imported on first use only: it costs about a second
 
     if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo"):
-        try:
+        with contextlib.suppress(Exception):  # a GUI backend already in use
             matplotlib.use("Agg")
-        except Exception:  # pragma: no cover - a GUI backend already in use
-            pass
     import matplotlib.pyplot as plt
 
     return plt
 
 
-def _positions(solution: Solution, index: int) -> np.ndarray:
+def planar_positions(solution: Solution, index: int) -> np.ndarray:
     """Planar positions of agent ``index``: x, y (SE(2), SE(3) projected) or the SO(3) pointing direction."""
     group = solution.group_names[index]
     configurations = solution.configurations[index]
@@ -38,8 +49,9 @@ def _positions(solution: Solution, index: int) -> np.ndarray:
     return configurations[:, : size - 1, size - 1]
 
 
-def _colours(count: int):
-    plt = _pyplot()
+def agent_colours(count: int) -> list:
+    """``count`` distinct RGBA colours: tab10 for up to ten agents, spread over turbo beyond."""
+    plt = pyplot()
     cmap = plt.get_cmap("tab10" if count <= 10 else "turbo")
     return [cmap(i if count <= 10 else i / max(count - 1, 1)) for i in range(count)]
 
@@ -50,7 +62,8 @@ def _save(figure, path):
     return figure
 
 
-def _safety_radius(solution: Solution) -> float | None:
+def safety_distance_of(solution: Solution) -> float | None:
+    """The safety distance d recorded in ``solution.stats``, or None when there is none."""
     value = solution.stats.get("safety_distance")
     return float(value) if value else None
 
@@ -70,16 +83,16 @@ def plot_trajectories(
     ``snapshots`` (times), discs of radius d/2 mark where the agents are at those times, so
     that a pair closer than d would overlap.
     """
-    plt = _pyplot()
+    plt = pyplot()
     figure = None
     if ax is None:
         figure, ax = plt.subplots(figsize=(6, 6))
     else:
         figure = ax.figure
-    colours = _colours(len(solution.agent_names))
-    radius = _safety_radius(solution)
+    colours = agent_colours(len(solution.agent_names))
+    radius = safety_distance_of(solution)
     for index, name in enumerate(solution.agent_names):
-        points = _positions(solution, index)
+        points = planar_positions(solution, index)
         colour = colours[index]
         ax.plot(points[:, 0], points[:, 1], "-", color=colour, lw=1.6, label=name)
         ax.plot(points[0, 0], points[0, 1], "o", color=colour, ms=6)
@@ -114,10 +127,10 @@ def plot_trajectories(
 
 def plot_controls(solution: Solution, path: str | Path | None = None):
     """Each control component of each agent against time."""
-    plt = _pyplot()
+    plt = pyplot()
     width = max(control.shape[1] for control in solution.controls)
     figure, axes = plt.subplots(width, 1, figsize=(7, 2.2 * width), sharex=True, squeeze=False)
-    colours = _colours(len(solution.agent_names))
+    colours = agent_colours(len(solution.agent_names))
     step = solution.method == "direct"
     for index, name in enumerate(solution.agent_names):
         control = solution.controls[index]
@@ -142,18 +155,18 @@ def plot_separations(solution: Solution, path: str | Path | None = None, safety_
     Pairs whose safety distances differ (``solution.stats["pair_safety_distances"]``) get their
     own dashed line, in the pair's colour; ``safety_distance`` draws one line for all.
     """
-    plt = _pyplot()
+    plt = pyplot()
     figure, ax = plt.subplots(figsize=(7, 3.5))
     index = {name: k for k, name in enumerate(solution.agent_names)}
     pair_distances = dict(solution.stats.get("pair_safety_distances") or {})
     own_lines = safety_distance is None and len({pair_distances.get(label) for label in solution.min_separation}) > 1
     for label in solution.min_separation:
         first, second = (index[name] for name in label.split("-", 1))
-        distance = np.linalg.norm(_positions(solution, first) - _positions(solution, second), axis=1)
+        distance = np.linalg.norm(planar_positions(solution, first) - planar_positions(solution, second), axis=1)
         (line,) = ax.plot(solution.times, distance, lw=1.0, label=label if len(solution.min_separation) <= 10 else None)
         if own_lines and pair_distances.get(label):
             ax.axhline(pair_distances[label], color=line.get_color(), ls="--", lw=1)
-    d = safety_distance or _safety_radius(solution)
+    d = safety_distance or safety_distance_of(solution)
     if own_lines:
         ax.plot([], [], color="k", ls="--", lw=1, label="each pair's safety distance")
     elif d:
@@ -170,7 +183,7 @@ def plot_separations(solution: Solution, path: str | Path | None = None, safety_
 
 def plot_diagnostics(solution: Solution, path: str | Path | None = None):
     """Hamiltonian drift and costates of an indirect solution (its evidence, theory §6)."""
-    plt = _pyplot()
+    plt = pyplot()
     figure, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     hamiltonian = solution.stats.get("hamiltonian")
     if hamiltonian is not None:
@@ -182,8 +195,8 @@ def plot_diagnostics(solution: Solution, path: str | Path | None = None):
         axes[0].set_ylabel("H(t) - H(0)")
     else:
         axes[0].text(0.5, 0.5, "no Hamiltonian recorded (direct solve)", ha="center", transform=axes[0].transAxes)
-    for index, name in enumerate(solution.agent_names):
-        axes[1].plot(solution.costate_times, solution.costates[index], lw=1.0)
+    for costates in solution.costates:
+        axes[1].plot(solution.costate_times, costates, lw=1.0)
     axes[1].set_ylabel("costate μ")
     axes[1].set_xlabel("t")
     for ax in axes:
@@ -202,14 +215,14 @@ def plot_solution(solution: Solution, directory: str | Path) -> list[Path]:
         ("separations.png", plot_separations),
     ):
         figure = function(solution, directory / name)
-        _pyplot().close(figure)
+        pyplot().close(figure)
         written.append(directory / name)
     return written
 
 
 def plot_side_by_side(solutions: Sequence[Solution], titles: Sequence[str], path: str | Path | None = None):
     """Several solutions of one scenario next to each other (e.g. two local optima)."""
-    plt = _pyplot()
+    plt = pyplot()
     figure, axes = plt.subplots(1, len(solutions), figsize=(5.2 * len(solutions), 5.2), squeeze=False)
     for ax, solution, title in zip(axes[0], solutions, titles, strict=True):
         plot_trajectories(solution, ax=ax, title=title)
