@@ -325,13 +325,14 @@ def test_indirect_summary_reports_the_requested_grid_and_a_null_certificate_on_f
 def test_outputs_of_a_failed_prioritized_plan_hold_the_agents_it_planned(tmp_path):
     # A prioritized plan that fails at an agent returns that agent's last iterate only: the
     # outputs must still be written (exit 1), for the agents the result holds.
-    from lieswarm import load_scenario, pipeline
+    from lieswarm import load_scenario
+    from lieswarm.io.outputs import write_outputs
     from lieswarm.solvers import direct
     from lieswarm.solvers.prioritized import restricted_problem
 
     problem = load_scenario(EXAMPLE).problem
     partial = direct.solve(restricted_problem(problem, [2]), intervals=20)
-    summary = pipeline.write_outputs(partial, tmp_path / "run", "partial", problem=problem)
+    summary = write_outputs(partial, tmp_path / "run", "partial", problem=problem)
     assert summary["agents_in_solution"] == ["a3"] and summary["windings"] == {}
     rows = (tmp_path / "run" / "trajectory.csv").read_text().splitlines()
     assert len(rows) == 1 + 21 and all(",a3," in row for row in rows[1:])

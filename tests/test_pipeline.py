@@ -65,7 +65,8 @@ def test_a_parked_pair_apart_from_the_team_no_longer_stalls_the_team():
     from lieswarm import load_scenario
 
     base = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
-    agents = list(base.agents) + [
+    agents = [
+        *base.agents,
         Agent("p1", SE2(), np.array([20.0, 0.0, 0.0]), np.array([20.0, 0.0, 0.0])),
         Agent("p2", SE2(), np.array([20.0, 1.5, 0.0]), np.array([20.0, 1.5, 0.0])),
     ]
@@ -107,7 +108,7 @@ def test_arguments_of_the_wrong_type_are_named():
 
     with pytest.raises(ValueError, match="problem: expected a FormationProblem"):
         pipeline.solve("examples/three_unicycles.toml")
-    with pytest.raises(ValueError, match="warm_start: expected a lieswarm.Solution"):
+    with pytest.raises(ValueError, match=r"warm_start: expected a lieswarm\.Solution"):
         direct.solve(_two_crossings_and_a_loner(), intervals=20, warm_start="run/solution.npz")
 
 
@@ -168,3 +169,40 @@ def test_a_smooth_potential_between_a_unicycle_and_a_pointing_agent_has_no_dista
         assert solution.converged, solution.message
         assert set(solution.min_separation) == {"a-b"} and solution.min_separation["a-b"]["distance"] >= 1.0
         assert set(solution.exploration.optima[0].windings) == {"a-b"}
+
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "three_unicycles.toml"
+
+
+def test_solve_takes_a_scenario_with_its_solver_table_and_keyword_overrides():
+    import dataclasses
+
+    import lieswarm
+
+    scenario = lieswarm.load_scenario(EXAMPLE)
+    scenario = dataclasses.replace(
+        scenario, solver=dataclasses.replace(scenario.solver, method="direct", intervals=20, explore=0)
+    )
+    from_table = lieswarm.solve(scenario)
+    assert from_table.method == "direct" and from_table.intervals == 20 and from_table.exploration is None
+    overridden = lieswarm.solve(scenario, intervals=24)
+    assert overridden.intervals == 24
+    bare = pipeline.solve(scenario.problem, method="direct", intervals=20, explore=0)
+    assert bare.cost == pytest.approx(from_table.cost, rel=1e-9) and bare.iterations == from_table.iterations
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"interval": 20}, r"^interval: unknown option; expected one of method, intervals, "),
+        ({"method": "shooting"}, r"^method: expected one of direct, indirect, prioritized, got 'shooting'$"),
+        ({"explore": -1}, r"^explore: expected an integer >= 0"),
+        ({"priority": ["a1", "zz", "a3"]}, r"^priority: names unknown agent 'zz'"),
+    ],
+)
+def test_a_bad_override_is_one_line_naming_the_field(overrides, message):
+    import lieswarm
+
+    with pytest.raises(ValueError, match=message) as raised:
+        lieswarm.solve(lieswarm.load_scenario(EXAMPLE), **overrides)
+    assert "\n" not in str(raised.value)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from lieswarm.solution import Certificate
 
@@ -25,3 +26,14 @@ def test_a_certificate_without_barriers_writes_null_separations_and_reads_them_b
     data = json.loads(json.dumps(certificate.to_dict()))
     assert data["min_separation"] is None and data["min_margin"] is None
     assert Certificate.from_dict(data) == certificate
+
+
+def test_certified_and_certificate_never_raise_when_the_direct_stage_fails():
+    # One NLP iteration cannot converge: the indirect method has no direct solution to refine,
+    # hence no certificate (None), and the solution is not certified.
+    import lieswarm
+
+    scenario = lieswarm.load_scenario(Path(__file__).resolve().parents[1] / "examples" / "three_unicycles.toml")
+    solution = lieswarm.solve(scenario, method="indirect", intervals=20, explore=0, max_iterations=1)
+    assert not solution.converged and solution.status.value == "iteration_limit"
+    assert solution.certificate is None and solution.certified is False

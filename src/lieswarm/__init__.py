@@ -8,6 +8,7 @@ from lieswarm.groups import MatrixLieAlgebra as MatrixLieAlgebra
 from lieswarm.groups import MatrixLieGroup as MatrixLieGroup
 from lieswarm.io.scenario import Scenario as Scenario
 from lieswarm.io.scenario import ScenarioError as ScenarioError
+from lieswarm.io.scenario import SolverSettings as SolverSettings
 from lieswarm.io.scenario import load_scenario as load_scenario
 from lieswarm.model.agents import Agent as Agent
 from lieswarm.model.formation import Formation as Formation
@@ -15,6 +16,8 @@ from lieswarm.model.potentials import CollisionBarrier as CollisionBarrier
 from lieswarm.model.potentials import PairPotential as PairPotential
 from lieswarm.model.problem import FormationProblem as FormationProblem
 from lieswarm.model.problem import ProblemError as ProblemError
+from lieswarm.pipeline import solve as solve
+from lieswarm.solution import Certificate as Certificate
 from lieswarm.solution import Solution as Solution
 from lieswarm.solution import SolveError as SolveError
 from lieswarm.solution import Status as Status

@@ -7,13 +7,19 @@ Exit codes: 0 success; 1 a solver that did not converge or certify (outputs writ
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
+import lieswarm
+from lieswarm import animation, plotting
+from lieswarm.io import outputs
 from lieswarm.io.scenario import Scenario, ScenarioError, load_scenario
 from lieswarm.model.problem import ProblemError
+from lieswarm.pipeline import solve_options
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -28,18 +34,9 @@ class _OneLineParser(argparse.ArgumentParser):
         sys.exit(EXIT_INVALID)
 
 
-#: Every file ``lieswarm solve`` may write into its output directory; those left from an earlier
-#: run are removed before a new run writes its own.
-OUTPUT_FILES = (
-    "summary.json",
-    "trajectory.csv",
-    "solution.npz",
-    "alternatives.json",
-    "trajectories.png",
-    "controls.png",
-    "separations.png",
-    "animation.gif",
-)
+#: The ``solve`` options that override the scenario's ``[solver]`` table (argparse gives None
+#: for an option not given, which leaves the file's value in place).
+SOLVE_OVERRIDES = ("method", "intervals", "solver", "tolerance", "explore", "max_iterations")
 
 
 def _add_scenario_argument(parser: argparse.ArgumentParser) -> None:
@@ -232,6 +229,7 @@ class _Progress:
 
     def __enter__(self):
         if self.enabled:
+            # rich is imported only when the display is drawn.
             from rich.console import Console
             from rich.live import Live
 
@@ -247,7 +245,7 @@ class _Progress:
             self._live.__exit__(*exc)
 
     def _render(self):
-        from rich.table import Table
+        from rich.table import Table  # imported with the display, in __enter__
 
         table = Table(box=None, show_header=True, header_style="bold")
         for column in ("stage", "iteration", "objective", "infeasibility"):
@@ -264,116 +262,59 @@ class _Progress:
 
 
 def _force_progress() -> bool:
-    import os
-
     return os.environ.get("LIESWARM_PROGRESS") == "1"
 
 
-def _unwritable(directory) -> str | None:
-    """Why the outputs could not be written into ``directory`` (checked before solving), or None."""
-    import os
-
-    if directory.exists():
-        if not directory.is_dir():
-            return f"expected a directory for the outputs, {str(directory)!r} is a file"
-        return None if os.access(directory, os.W_OK) else f"cannot write into {str(directory)!r} (permission denied)"
-    parent = directory.absolute().parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        return f"cannot create {str(directory)!r}: {str(parent)!r} is a file"
-    if not os.access(parent, os.W_OK | os.X_OK):
-        return f"cannot create {str(directory)!r}: {str(parent)!r} is not writable"
-    return None
+def _invalid_option(arguments, error: ValueError) -> str:
+    """The message of an invalid option, naming where its value came from: the command line
+    (``--explore``) or the file's ``[solver]`` table (``FILE: solver.explore``)."""
+    text = str(error)
+    field, _, reason = text.partition(": ")
+    if field in (*SOLVE_OVERRIDES, "priority") and reason:
+        if getattr(arguments, field, None) is not None:
+            return f"--{field.replace('_', '-')}: {reason}"
+        return f"{arguments.scenario}: solver.{field}: {reason}"
+    return text
 
 
 def _command_solve(arguments) -> int:
-    from pathlib import Path
-
-    from lieswarm import pipeline
-
     scenario = _load(arguments)
     for text in _pose_warnings(scenario):
         sys.stderr.write(f"warning: {text}\n")
-    settings = scenario.solver
-    method = arguments.method or settings.method
-    intervals = arguments.intervals or settings.intervals
-    solver = arguments.solver or settings.solver
-    tolerance = arguments.tolerance or settings.tolerance
-    explore = arguments.explore if arguments.explore is not None else settings.explore
-    max_iterations = arguments.max_iterations or settings.max_iterations
+    overrides = {name: getattr(arguments, name) for name in SOLVE_OVERRIDES}
     try:
-        pipeline.check_options(
-            scenario.problem,
-            method=method,
-            explore=explore,
-            intervals=intervals,
-            solver=solver,
-            tolerance=tolerance,
-            priority=list(settings.priority) if settings.priority else None,
-            max_iterations=max_iterations,
-        )
+        # Checked before solving, so that an invalid option writes nothing.
+        _, settings = solve_options(scenario, **overrides)
     except ValueError as error:
-        # e.g. --explore with a scenario whose method is prioritized: name the field where the
-        # value came from, the command line or the file's [solver] table.
-        text = str(error)
-        field, _, reason = text.partition(": ")
-        if field in ("explore", "intervals", "solver", "tolerance", "method", "priority", "max_iterations") and reason:
-            if getattr(arguments, field, None) is not None:
-                text = f"--{field.replace('_', '-')}: {reason}"
-            else:
-                text = f"{arguments.scenario}: solver.{field}: {reason}"
-        sys.stderr.write(f"{text}\n")
+        sys.stderr.write(f"{_invalid_option(arguments, error)}\n")
         return EXIT_INVALID
     out = Path(arguments.out) if arguments.out else Path("results") / scenario.name
-    problem = _unwritable(out)
-    if problem:
-        sys.stderr.write(f"{'--out' if arguments.out else 'name'}: {problem}\n")
+    where = "--out" if arguments.out else "name"
+    reason = outputs.unwritable_reason(out)
+    if reason:
+        sys.stderr.write(f"{where}: {reason}\n")
         return EXIT_INVALID
     with _Progress(not arguments.quiet) as progress:
-        solution = pipeline.solve(
-            scenario.problem,
-            method=method,
-            intervals=intervals,
-            solver=solver,
-            tolerance=tolerance,
-            priority=list(settings.priority) if settings.priority else None,
-            explore=explore,
-            callback=progress if progress.enabled else None,
-            max_iterations=max_iterations,
-        )
-    # The grid asked for; a continuous (indirect) solution's own mesh is reported beside it.
-    extra = {"intervals": intervals, "requested_method": method}
-    if solution.method != "direct" or method != "direct":
-        extra["solution_intervals"] = solution.intervals
-    if method != "direct" and solution.certificate is None:
-        extra["certificate"] = None  # the indirect stage failed: nothing to certify
+        solution = lieswarm.solve(scenario, callback=progress if progress.enabled else None, **overrides)
+    extra = outputs.request_fields(solution, settings.method, settings.intervals)
     try:
-        # An earlier run's outputs in the same directory (the default one is the same for every
-        # run of a scenario) would sit beside this run's as if they described it. Only in a
-        # directory an earlier run wrote (it holds a summary.json): `--out .` must not delete a
-        # user's own controls.png.
-        if (out / "summary.json").is_file():
-            for name in OUTPUT_FILES:
-                (out / name).unlink(missing_ok=True)
-        summary = pipeline.write_outputs(solution, out, scenario.name, extra=extra, problem=scenario.problem)
+        outputs.clear_previous_outputs(out)
+        summary = outputs.write_outputs(solution, out, scenario.name, extra=extra, problem=scenario.problem)
     except OSError as error:
         # What the check before solving cannot see (a read-only or virtual file system).
-        sys.stderr.write(
-            f"{'--out' if arguments.out else 'name'}: cannot write the outputs into {str(out)!r}: {error.strerror or error}\n"
-        )
+        sys.stderr.write(f"{where}: cannot write the outputs into {str(out)!r}: {error.strerror or error}\n")
         return EXIT_INVALID
     if arguments.plot:
-        from lieswarm import plotting
-
         plotting.plot_solution(solution, out)
     if arguments.animate:
-        from lieswarm import animation
-
         animation.animate(solution, out / "animation.gif")
-    verdict = ""
-    if solution.certificate is not None:
-        verdict = solution.certificate.verdict()
+    _print_result(arguments, scenario, settings, solution, summary, out)
+    return EXIT_OK if solution.converged and (solution.certificate is None or solution.certified) else EXIT_FAILED
+
+
+def _print_result(arguments, scenario: Scenario, settings, solution, summary: dict, out: Path) -> None:
+    """What ``lieswarm solve`` prints on stdout after writing the outputs."""
+    method, intervals = settings.method, settings.intervals
     separation = f"min separation {solution.smallest_separation:.6g}"
     along = summary.get("min_separation_along_motion")
     if along is not None and along < solution.smallest_separation:
@@ -382,8 +323,8 @@ def _command_solve(arguments) -> int:
         f"{scenario.name}: {method}, K={intervals}: {solution.status.value}; J = {solution.cost:.12g}; "
         f"{separation}; {summary['solve_time_s']:.3f} s"
     )
-    if verdict:
-        print(verdict)
+    if solution.certificate is not None:
+        print(solution.certificate.verdict())
     elif method != "direct":
         print(f"not certified: {solution.status.value} (no continuous solution to check)")
     groups = solution.stats.get("groups")
@@ -394,7 +335,7 @@ def _command_solve(arguments) -> int:
                 f"{'+'.join(entry['agents'])} (J = {entry['cost']:.10g}, {entry['status']})" for entry in groups
             )
         )
-    explorations = pipeline.explorations_of(solution)
+    explorations = outputs.explorations_of(solution)
     for label, exploration in explorations:
         print(
             f"  {'' if label is None else f'group {label}: '}explored {exploration.tried} guesses on "
@@ -416,11 +357,10 @@ def _command_solve(arguments) -> int:
     if arguments.animate:
         written += ", animation.gif"
     print(f"  wrote {out}/{written}")
-    return EXIT_OK if solution.converged and (solution.certificate is None or solution.certified) else EXIT_FAILED
 
 
 def _command_equations(arguments) -> int:
-    from lieswarm.numerics import equations
+    from lieswarm.numerics import equations  # imports SymPy (about half a second): only for this command
 
     scenario = _load(arguments)
     if arguments.latex:
@@ -447,8 +387,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         # The reader of stdout went away (e.g. `| head`): stop quietly, as other tools do.
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_FAILED
 

@@ -20,6 +20,9 @@ from lieswarm.solution import Solution, SolveError, Status
 
 __all__ = ["solve_many"]
 
+#: The options of :func:`lieswarm.pipeline.solve` that are not settings of the solve itself.
+RUNTIME = ("callback", "throw")
+
 
 def _solve_one(problem: FormationProblem, options: dict[str, Any]) -> Solution:
     solution = pipeline.solve(problem, **options)
@@ -64,7 +67,7 @@ def solve_many(
             raise ValueError(f"problems[{position}]: expected a FormationProblem, got {type(problem).__name__}")
         try:
             problem.check()
-            pipeline.check_options(problem, **options)
+            pipeline.solve_options(problem, **{key: value for key, value in options.items() if key not in RUNTIME})
         except ValueError as error:
             raise ValueError(f"problems[{position}]: {error}") from error
     if progress is not None and progress is not False and progress is not True and not callable(progress):

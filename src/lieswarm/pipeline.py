@@ -1,150 +1,196 @@
-"""One entry point for every method: what the command line and the Python API both call."""
+"""One entry point for every method: :func:`solve`, what the command line and the Python API call.
+
+``solve`` takes a :class:`~lieswarm.io.scenario.Scenario` (its ``[solver]`` table gives the
+options) or a bare :class:`~lieswarm.model.problem.FormationProblem` (the defaults), and keyword
+overrides of either; :func:`solve_options` is the one place where the two are merged and checked.
+"""
 
 from __future__ import annotations
 
-import csv
-import json
+import dataclasses
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from lieswarm import explore as exploration_module
+from lieswarm.io.scenario import Scenario, SolverSettings
 from lieswarm.model.problem import FormationProblem
-from lieswarm.solution import Solution
-from lieswarm.solvers.common import ProgressCallback, check_grid_and_solver
+from lieswarm.solution import Solution, SolveError
+from lieswarm.solvers import direct, indirect, prioritized
+from lieswarm.solvers.common import (
+    ProgressCallback,
+    check_grid_and_solver,
+    combined_certificate,
+    finish,
+    merged_times,
+    poses_of,
+    safety_stats,
+)
+from lieswarm.solvers.prioritized import planning_order, restricted_problem
 
-__all__ = ["METHODS", "check_options", "explorations_of", "merge_independent", "solve", "write_outputs"]
+__all__ = ["METHODS", "OPTIONS", "check_options", "merge_independent", "solve", "solve_options"]
 
 METHODS = ("direct", "indirect", "prioritized")
+#: The options :func:`solve` takes as keywords besides ``callback`` and ``throw``: the fields of
+#: a scenario's ``[solver]`` table.
+OPTIONS = tuple(item.name for item in dataclasses.fields(SolverSettings))
+
+
+def solve_options(
+    scenario_or_problem: Scenario | FormationProblem, **overrides: Any
+) -> tuple[FormationProblem, SolverSettings]:
+    """The problem and the checked options :func:`solve` uses.
+
+    Parameters
+    ----------
+    scenario_or_problem
+        A loaded scenario, whose ``[solver]`` table gives the options, or a problem (the
+        defaults of :class:`~lieswarm.io.scenario.SolverSettings`).
+    **overrides
+        Any of :data:`OPTIONS`; a value of None leaves the scenario's (or the default) in place.
+
+    Raises
+    ------
+    ValueError
+        One line naming the field, for an unknown option or an invalid value.
+    """
+    if isinstance(scenario_or_problem, Scenario):
+        problem, settings = scenario_or_problem.problem, scenario_or_problem.solver
+    elif isinstance(scenario_or_problem, FormationProblem):
+        problem, settings = scenario_or_problem, SolverSettings()
+    else:
+        raise ValueError(
+            "problem: expected a FormationProblem or a Scenario (from a scenario file: lieswarm.load_scenario(path)), "
+            f"got {type(scenario_or_problem).__name__}"
+        )
+    unknown = [name for name in overrides if name not in OPTIONS]
+    if unknown:
+        raise ValueError(f"{unknown[0]}: unknown option; expected one of {', '.join(OPTIONS)}, callback, throw")
+    given = {name: value for name, value in overrides.items() if value is not None}
+    if isinstance(given.get("priority"), list):
+        given["priority"] = tuple(given["priority"])
+    settings = dataclasses.replace(settings, **given)
+    check_options(problem, **dataclasses.asdict(settings))
+    return problem, settings
 
 
 def solve(
-    problem: FormationProblem,
+    scenario_or_problem: Scenario | FormationProblem,
     *,
-    method: str = "indirect",
-    intervals: int = 200,
-    solver: str = "ipopt",
-    tolerance: float | None = None,
-    priority: list[str] | None = None,
-    explore: int | None = None,
     callback: ProgressCallback | None = None,
     throw: bool = False,
-    max_iterations: int | None = None,
+    **overrides: Any,
 ) -> Solution:
-    """Solve ``problem`` with ``method`` (``"direct"``, ``"indirect"`` or ``"prioritized"``).
+    """Solve a scenario or a problem with ``method`` (``"direct"``, ``"indirect"`` or ``"prioritized"``).
 
     ``indirect`` runs the direct method, refines it with the boundary-value solver and
     certifies the result; ``prioritized`` plans agents one at a time (theory §7), each
-    refined and certified. ``priority`` lists agent names in planning order (default: the
-    last agent first). ``max_iterations`` bounds the NLP iterations of each direct solve (default
-    1000; an exploration's coarse solves keep their own smaller cap, see
-    :func:`lieswarm.explore.explore`). The solution's ``timings["total_s"]`` covers building and
-    solving.
+    refined and certified.
+
+    Parameters
+    ----------
+    scenario_or_problem
+        A :class:`~lieswarm.io.scenario.Scenario`, whose ``[solver]`` table gives the options,
+        or a :class:`~lieswarm.model.problem.FormationProblem` (default options).
+    callback
+        Called with an ``IterationInfo`` at every solver iteration.
+    throw
+        Raise :class:`~lieswarm.solution.SolveError` when the solve does not succeed.
+    **overrides
+        ``method`` (default ``"indirect"``), ``intervals`` (200), ``solver`` (``"ipopt"``),
+        ``tolerance`` (1e-10), ``priority`` (agent names in planning order; default: the last
+        agent first), ``explore`` (the number of initial guesses; default: the small built-in
+        exploration) and ``max_iterations`` (the NLP iterations of each direct solve, default
+        1000; an exploration's coarse solves keep their own smaller cap, see
+        :func:`lieswarm.explore.explore`). They override the scenario's values.
+
+    Returns
+    -------
+    Solution
+        ``timings["wall_s"]`` covers building and solving.
+
+    Raises
+    ------
+    ValueError
+        One line naming the field, for an unknown option or an invalid value.
     """
-    check_options(
-        problem,
-        method=method,
-        explore=explore,
-        priority=priority,
-        intervals=intervals,
-        solver=solver,
-        tolerance=tolerance,
-        max_iterations=max_iterations,
-    )
+    problem, settings = solve_options(scenario_or_problem, **overrides)
+    return _solve_problem(problem, settings, callback, throw)
+
+
+def _solve_problem(
+    problem: FormationProblem, settings: SolverSettings, callback: ProgressCallback | None, throw: bool
+) -> Solution:
+    """:func:`solve` of a problem with checked ``settings``."""
     problem.check()
+    method, intervals, explore = settings.method, settings.intervals, settings.explore
     groups = problem.independent_groups()
     if method != "prioritized" and sum(len(group) > 1 for group in groups) > 1:
         # Groups that do not interact are independent problems: J is the sum of theirs, and
         # each explores its own classes (a joint NLP only couples their conditioning).
-        return _solve_apart(
-            problem,
-            groups,
-            method=method,
-            intervals=intervals,
-            solver=solver,
-            tolerance=tolerance,
-            explore=explore,
-            callback=callback,
-            throw=throw,
-            max_iterations=max_iterations,
-        )
-    # Import the solver modules before the clock starts: the timings cover building and solving.
-    from lieswarm.explore import core as _explore  # noqa: F401
-    from lieswarm.solvers import direct as _direct  # noqa: F401
-
+        return _solve_apart(problem, groups, settings, callback, throw)
     started = time.perf_counter()
-    options: dict[str, Any] = {"intervals": intervals, "solver": solver, "callback": callback, "throw": throw}
-    if tolerance is not None:
-        options["tolerance"] = tolerance
-    if max_iterations is not None:
-        options["max_iterations"] = int(max_iterations)
+    options: dict[str, Any] = {"intervals": intervals, "solver": settings.solver, "callback": callback, "throw": throw}
+    if settings.tolerance is not None:
+        options["tolerance"] = settings.tolerance
+    if settings.max_iterations is not None:
+        options["max_iterations"] = int(settings.max_iterations)
     exploration = None
     count = explore
     refine_within = None
     if count is None:
-        from lieswarm.explore import DEFAULT_REFINE_WITHIN, default_exploration
-
-        count = default_exploration(problem) if method != "prioritized" else 0
-        refine_within = DEFAULT_REFINE_WITHIN
+        count = exploration_module.default_exploration(problem) if method != "prioritized" else 0
+        refine_within = exploration_module.DEFAULT_REFINE_WITHIN
     warm = None
     if count and count > 1 and method != "prioritized":
-        from lieswarm.explore import explore as run_exploration
-
         # The built-in exploration starts from the plain solve's guess and stops at the distinct
         # side assignments and roundabouts; an explicit count is filled up with further guesses.
-        exploration = run_exploration(
+        exploration = exploration_module.explore(
             problem,
             count=count,
             intervals=intervals,
-            solver=solver,
+            solver=settings.solver,
             callback=callback,
             refine_within=refine_within,
             builtin=explore is None,
             max_iterations=options.get("max_iterations"),
-            **({"tolerance": tolerance} if tolerance is not None else {}),
+            **({"tolerance": settings.tolerance} if settings.tolerance is not None else {}),
         )
         if exploration.best is not None:
             warm = exploration.best.solution
     if method == "direct":
-        from lieswarm.solvers import direct
-
         if warm is not None:
             solution = warm
             if throw and not solution.converged:
-                from lieswarm.solution import SolveError
-
                 raise SolveError(solution)
         else:
             solution = direct.solve(problem, **options)
     elif method == "indirect":
-        from lieswarm.solvers import indirect
-
         if warm is not None and warm.method == "direct" and warm.converged and warm.intervals == intervals:
             # The exploration's best is the direct solve of this problem on this grid: reuse it.
             solution = indirect.solve(problem, direct_stage=warm, **options)
         else:
             solution = indirect.solve(problem, warm_start=warm, **options)
     else:
-        from lieswarm.solvers import prioritized
-
-        order = None
-        if priority is not None:
-            order = list(priority)
+        order = list(settings.priority) if settings.priority is not None else None
         solution = prioritized.solve(problem, order=order, **options)
     solution.timings["wall_s"] = time.perf_counter() - started
     solution.exploration = exploration
     return solution
 
 
-def _solve_apart(problem: FormationProblem, groups, *, throw: bool, **options) -> Solution:
+def _solve_apart(
+    problem: FormationProblem,
+    groups,
+    settings: SolverSettings,
+    callback: ProgressCallback | None,
+    throw: bool,
+) -> Solution:
     """:func:`solve` of each independent group (``problem.independent_groups()``), merged."""
-    from lieswarm.solvers.common import finish
-    from lieswarm.solvers.prioritized import restricted_problem
-
     started = time.perf_counter()
-    parts = [solve(restricted_problem(problem, group), throw=False, **options) for group in groups]
-    solution = merge_independent(problem, groups, parts, requested_method=options["method"])
+    parts = [_solve_problem(restricted_problem(problem, group), settings, callback, False) for group in groups]
+    solution = merge_independent(problem, groups, parts, requested_method=settings.method)
     solution.timings["wall_s"] = time.perf_counter() - started
     return finish(solution, throw)
 
@@ -159,7 +205,6 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
     group); the certificate holds the worst figure of each kind (``certified`` needs every
     part's). ``stats["groups"]`` summarises the parts, ``stages`` holds them.
     """
-    from lieswarm.solvers.common import combined_certificate, merged_times, poses_of, safety_stats
     from lieswarm.solvers.direct import _interpolate_configurations, _interpolate_rows
 
     shared = all(np.array_equal(part.times, parts[0].times) for part in parts)
@@ -270,129 +315,4 @@ def check_options(
                 "explore with the direct or indirect method, or set explore to 0"
             )
     if priority is not None:
-        from lieswarm.solvers.prioritized import planning_order
-
         planning_order(problem, priority, field="priority")
-
-
-def _strict(value):
-    from lieswarm.solution import _jsonable
-
-    return _jsonable(value)
-
-
-def write_outputs(
-    solution: Solution,
-    directory: str | Path,
-    scenario_name: str,
-    extra: dict | None = None,
-    problem: FormationProblem | None = None,
-) -> dict:
-    """Write ``summary.json``, ``trajectory.csv`` and ``solution.npz`` into ``directory``; with an
-    exploration, also ``alternatives.json`` (the other optima found, by cost).
-
-    Returns the summary written.
-    """
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    summary = {"scenario": scenario_name}
-    summary.update(solution.summary())
-    summary["solve_time_s"] = float(solution.timings.get("wall_s", solution.timings.get("total_s", float("nan"))))
-    summary["nlp_solver"] = solution.stats.get("nlp_solver")
-    if problem is not None and list(solution.agent_names) != list(problem.names):
-        # A failed prioritized plan holds the agents planned up to the failure only.
-        from lieswarm.solvers.prioritized import restricted_problem
-
-        summary["agents_in_solution"] = list(solution.agent_names)
-        problem = restricted_problem(problem, [problem.names.index(name) for name in solution.agent_names])
-    if problem is not None:
-        from lieswarm.numerics.windings import pair_windings, winding_classes
-
-        # Undefined windings (NaN) are null.
-        summary["windings"] = {
-            label: None if np.isnan(value) else value for label, value in pair_windings(problem, solution).items()
-        }
-        summary["winding_classes"] = winding_classes(problem, solution)
-    explorations = explorations_of(solution)
-    if "groups" in solution.stats:
-        summary["groups"] = [dict(entry) for entry in solution.stats["groups"]]
-    alternatives = []
-    for label, exploration in explorations:
-        report = {
-            "guesses": exploration.tried,
-            "converged": exploration.converged,
-            "timed_out": exploration.timed_out,
-            "distinct_optima": len(exploration.optima),
-            "coarse_intervals": exploration.coarse_intervals,
-            "time_s": exploration.timings.get("total_s"),
-        }
-        if label is None:
-            summary["exploration"] = report
-        else:
-            next(entry for entry in summary["groups"] if "+".join(entry["agents"]) == label)["exploration"] = report
-        chosen = exploration.best
-        alternatives += [
-            {**({"group": label} if label is not None else {}), **optimum.to_dict()}
-            for optimum in exploration.optima
-            if optimum is not chosen
-        ]
-    if explorations:
-        (directory / "alternatives.json").write_text(
-            json.dumps(_strict(alternatives), indent=2, allow_nan=False) + "\n"
-        )
-    summary.update(extra or {})
-    (directory / "summary.json").write_text(json.dumps(_strict(summary), indent=2, allow_nan=False) + "\n")
-    write_trajectory_csv(solution, directory / "trajectory.csv")
-    solution.save(directory / "solution.npz")
-    return summary
-
-
-def explorations_of(solution: Solution) -> list[tuple[str | None, Any]]:
-    """The explorations behind a solution: ``[(None, exploration)]``, or for a team solved as
-    independent groups one ``(group label, exploration)`` per group that explored."""
-    if getattr(solution, "exploration", None) is not None:
-        return [(None, solution.exploration)]
-    return [
-        (name.removeprefix("group:"), stage.exploration)
-        for name, stage in solution.stages.items()
-        if name.startswith("group:") and getattr(stage, "exploration", None) is not None
-    ]
-
-
-def write_trajectory_csv(solution: Solution, path: Path) -> None:
-    """One row per (t, agent): pose coordinates and controls.
-
-    Direct solutions hold constant controls on each interval; the row at a knot carries the
-    control of the interval that starts there (the last knot repeats the last interval's).
-    """
-    from lieswarm.groups import GROUPS
-
-    with open(path, "w", newline="") as handle:
-        writer = csv.writer(handle)
-        labels = []
-        for name in dict.fromkeys(solution.group_names):
-            group_type = GROUPS.get(name)
-            labels.append(group_type.pose_labels if group_type else None)
-        width = max(control.shape[1] for control in solution.controls)
-        pose_width = max(poses.shape[1] for poses in solution.poses)
-        pose_header = list(labels[0]) if len(labels) == 1 and labels[0] else [f"q{i}" for i in range(pose_width)]
-        writer.writerow(["t", "agent", *pose_header, *[f"u{i + 1}" for i in range(width)]])
-        for index, name in enumerate(solution.agent_names):
-            poses = solution.poses[index]
-            controls = solution.controls[index]
-            for k, t in enumerate(solution.times):
-                if solution.control_times.shape[0] == solution.times.shape[0]:
-                    control = controls[k]
-                else:
-                    control = controls[min(k, controls.shape[0] - 1)]
-                writer.writerow(
-                    [
-                        f"{t:.12g}",
-                        name,
-                        *[f"{value:.12g}" for value in poses[k]],
-                        *[
-                            f"{value:.12g}"
-                            for value in np.pad(control, (0, width - control.size), constant_values=np.nan)
-                        ],
-                    ]
-                )

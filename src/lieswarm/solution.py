@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Certificate", "Solution", "SolveError", "Status"]
+__all__ = ["Certificate", "Solution", "SolveError", "Status", "jsonable"]
 
 
 class Status(enum.Enum):
@@ -138,6 +138,7 @@ class Certificate:
 
     @property
     def certified(self) -> bool:
+        """True when a certificate was computed and every one of its checks passed."""
         return not self.failures
 
     #: Figures that are +inf when no pair has a barrier: null in JSON, like summary.json's
@@ -150,7 +151,7 @@ class Certificate:
         for name in self._UNBOUNDED:
             if data[name] == float("inf"):
                 data[name] = None
-        return _jsonable(data, strict)
+        return jsonable(data, strict)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Certificate:
@@ -199,6 +200,10 @@ class Solution:
         Per pair ``"a-b"``: ``{"distance": ..., "time": ...}``.
     status, message
         How the solve ended; the message suggests a fix when it failed.
+    certificate
+        The :class:`Certificate` of an indirect or prioritized solve. None for the direct method,
+        and whenever there is no continuous solution to check (the direct stage or the
+        boundary-value stage failed): :attr:`certified` is then False. Neither raises.
     """
 
     method: str
@@ -245,6 +250,7 @@ class Solution:
 
     @property
     def certified(self) -> bool:
+        """True when a certificate was computed and every one of its checks passed."""
         return self.certificate is not None and self.certificate.certified
 
     @property
@@ -289,7 +295,7 @@ class Solution:
             "stats": self.stats,
             "stages": list(self.stages),
         }
-        arrays["metadata"] = np.array(json.dumps(_jsonable(metadata, strict=False)))
+        arrays["metadata"] = np.array(json.dumps(jsonable(metadata, strict=False)))
         for stage_name, stage in self.stages.items():
             stage_arrays = stage._to_arrays()
             for key, value in stage_arrays.items():
@@ -370,7 +376,7 @@ class Solution:
             data["pair_min_separation_along_motion"] = along
         if self.certificate is not None:
             data["certificate"] = self.certificate.to_dict()
-        return _jsonable(data)
+        return jsonable(data)
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -390,14 +396,23 @@ def _same(a: Any, b: Any) -> bool:
     return bool(a == b)
 
 
-def _jsonable(value: Any, strict: bool = True) -> Any:
-    """Plain JSON types. With ``strict``, NaN and inf become strings (valid JSON for any reader)."""
+def jsonable(value: Any, strict: bool = True) -> Any:
+    """``value`` with NumPy scalars and arrays, tuples and enums turned into plain JSON types.
+
+    Parameters
+    ----------
+    value
+        Nested dicts, lists, tuples, arrays and scalars.
+    strict
+        Turn NaN and inf into the strings ``"nan"``, ``"inf"``, ``"-inf"`` (valid JSON for any
+        reader); otherwise they stay floats (Python's ``json`` reads them back).
+    """
     if isinstance(value, dict):
-        return {str(key): _jsonable(item, strict) for key, item in value.items()}
+        return {str(key): jsonable(item, strict) for key, item in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(item, strict) for item in value]
+        return [jsonable(item, strict) for item in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist(), strict)
+        return jsonable(value.tolist(), strict)
     if isinstance(value, (np.floating, float)):
         value = float(value)
         if np.isfinite(value) or not strict:
