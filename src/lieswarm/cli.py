@@ -17,7 +17,7 @@ import numpy as np
 import lieswarm
 from lieswarm import animation, plotting
 from lieswarm.io import outputs
-from lieswarm.io.scenario import Scenario, ScenarioError, load_scenario
+from lieswarm.io.scenario import METHODS, NLP_SOLVERS, Scenario, ScenarioError, load_scenario
 from lieswarm.model.problem import ProblemError
 from lieswarm.pipeline import solve_options
 
@@ -65,9 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Solve a scenario. Options override the file's [solver] table.",
     )
     _add_scenario_argument(solve)
-    solve.add_argument("--method", choices=["direct", "indirect", "prioritized"], help="solution method")
+    solve.add_argument("--method", choices=METHODS, help="solution method")
     solve.add_argument("--intervals", type=_positive_int(2), metavar="K", help="number of intervals K (>= 2)")
-    solve.add_argument("--solver", choices=["ipopt", "fatrop"], help="NLP solver for the direct method")
+    solve.add_argument("--solver", choices=NLP_SOLVERS, help="NLP solver for the direct method")
     solve.add_argument("--tolerance", type=_positive_float, help="NLP tolerance (default 1e-10)")
     solve.add_argument(
         "--max-iterations",

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from lieswarm import explore as exploration_module
-from lieswarm.io.scenario import Scenario, SolverSettings
+from lieswarm.io.scenario import METHODS, Scenario, SolverSettings
 from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution, SolveError
 from lieswarm.solvers import direct, indirect, prioritized
@@ -31,7 +31,6 @@ from lieswarm.solvers.prioritized import planning_order, restricted_problem
 
 __all__ = ["METHODS", "OPTIONS", "check_options", "merge_independent", "solve", "solve_options"]
 
-METHODS = ("direct", "indirect", "prioritized")
 #: The options :func:`solve` takes as keywords besides ``callback`` and ``throw``: the fields of
 #: a scenario's ``[solver]`` table.
 OPTIONS = tuple(item.name for item in dataclasses.fields(SolverSettings))

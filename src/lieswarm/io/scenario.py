@@ -2,30 +2,31 @@
 
 The format is documented in ``docs/scenario-format.md``. :func:`load_scenario` validates the
 whole file and raises one :class:`ScenarioError` that lists every problem, each naming its
-field (``agent[2].start``; array indices count from 0) and what was expected.
+field (``agent[2].start``; array indices count from 0) and what was expected: first the schema
+(:mod:`lieswarm.io.schema`), then the meaning of the values (:mod:`lieswarm.io.checks`), then
+the problem's feasibility (:meth:`~lieswarm.model.problem.FormationProblem.validate`).
 """
 
 from __future__ import annotations
 
-import math
-import os
 import tomllib
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError, field_validator
 
 from lieswarm.groups import group_by_name
+from lieswarm.io import checks
+from lieswarm.io.schema import METHODS, NLP_SOLVERS, ScenarioError, ScenarioFile, read_tables
 from lieswarm.model.agents import Agent
 from lieswarm.model.formation import Formation
-from lieswarm.model.potentials import MAX_SAFETY_DISTANCE, CollisionBarrier
+from lieswarm.model.potentials import CollisionBarrier
 from lieswarm.model.problem import FormationProblem
-from lieswarm.solvers.common import MAX_INTERVALS
 
 __all__ = [
+    "METHODS",
+    "NLP_SOLVERS",
     "Scenario",
     "ScenarioError",
     "SolverSettings",
@@ -34,88 +35,12 @@ __all__ = [
     "parse_scenario",
 ]
 
-Positive = Annotated[FiniteFloat, Field(gt=0)]
-#: Safety distances: positive, and small enough that d² is a finite double.
-Distance = Annotated[FiniteFloat, Field(gt=0, le=MAX_SAFETY_DISTANCE)]
-METHODS = ("direct", "indirect", "prioritized")
-NLP_SOLVERS = ("ipopt", "fatrop")
-
-
-class ScenarioError(ValueError):
-    """An invalid scenario. ``errors`` holds one ``"field: expected ..."`` line per problem."""
-
-    def __init__(self, errors: Sequence[str], source: str | None = None):
-        self.errors = list(errors)
-        self.source = source
-        prefix = f"{source}: " if source else ""
-        super().__init__("\n".join(prefix + line for line in self.errors))
-
-
-# --- the file's schema (structure and types; meaning is checked afterwards) ----------------
-class _Table(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True)
-
-
-class _FormationTable(_Table):
-    graph: Literal["complete", "edges"] = "complete"
-    safety_distance: Distance = 1.0
-    sigma: Positive = 1.0
-
-
-class _AgentTable(_Table):
-    name: Annotated[str, Field(min_length=1)]
-    start: list[FiniteFloat]
-    goal: list[FiniteFloat]
-    sigma: Positive | None = None
-
-
-class _EdgeTable(_Table):
-    agents: list[str]
-    safety_distance: Distance | None = None
-    sigma: Positive | None = None
-
-
-class _SolverTable(_Table):
-    method: Literal["direct", "indirect", "prioritized"] = "indirect"
-    intervals: Annotated[int, Field(ge=2, le=MAX_INTERVALS)] = 200
-    solver: Literal["ipopt", "fatrop"] = "ipopt"
-    priority: list[str] | None = None
-    explore: Annotated[int, Field(ge=0)] | None = None
-    tolerance: Annotated[FiniteFloat, Field(gt=0, lt=1)] | None = None
-    max_iterations: Annotated[int, Field(ge=1)] | None = None
-
-
-class _ScenarioFile(_Table):
-    name: Annotated[str, Field(min_length=1)] | None = None
-    group: Literal["SE2", "SO3", "SE3"]
-    horizon: Positive
-    metric: Any = "trace"
-    actuated: list[Annotated[int, Field(ge=0)]] | None = None
-    formation: _FormationTable = Field(default_factory=_FormationTable)
-    agent: Annotated[list[_AgentTable], Field(min_length=1)]
-    edge: list[_EdgeTable] = Field(default_factory=list)
-    solver: _SolverTable = Field(default_factory=_SolverTable)
-
-    @field_validator("metric")
-    @classmethod
-    def _metric(cls, value):
-        if value in ("trace", "identity"):
-            return value
-        if (
-            isinstance(value, list)
-            and value
-            and all(
-                isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w) and w > 0 for w in value
-            )
-        ):
-            return [float(w) for w in value]
-        raise ValueError(f'expected "trace", "identity" or a list of positive weights [w1, ..., wm], got {value!r}')
-
 
 # --- what loading gives ----------------------------------------------------------------------
 @dataclass(frozen=True)
 class SolverSettings:
-    """The ``[solver]`` table: defaults that command-line options override."""
+    """The ``[solver]`` table: the options of :func:`lieswarm.solve`, which its keywords and the
+    command line's options override. None: the solver's own default (see ``docs/scenario-format.md``)."""
 
     method: str = "indirect"
     intervals: int = 200
@@ -145,79 +70,6 @@ class Scenario:
     source: str | None = None
 
 
-def _format_location(location: Sequence[Any], *, last_is_key: bool = False) -> str:
-    text = ""
-    for position, part in enumerate(location):
-        if isinstance(part, int):
-            text += f"[{part}]"
-        elif (
-            isinstance(part, str)
-            and not (last_is_key and position == len(location) - 1)  # a user's key, e.g. `int = 3`
-            and (part.startswith(("literal[", "list[", "constrained")) or part in ("float", "int", "str"))
-        ):
-            continue  # union branch tags added by pydantic
-        else:
-            text += ("." if text else "") + str(part)
-    return text or "(file)"
-
-
-def _describe(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-_ALLOWED_KEYS = {
-    "": ["name", "group", "horizon", "metric", "actuated", "formation", "agent", "edge", "solver"],
-    "formation": list(_FormationTable.model_fields),
-    "agent": list(_AgentTable.model_fields),
-    "edge": list(_EdgeTable.model_fields),
-    "solver": list(_SolverTable.model_fields),
-}
-
-
-def _pydantic_message(error: dict) -> str:
-    kind = error["type"]
-    context = error.get("ctx") or {}
-    given = error.get("input")
-    if kind == "missing":
-        return "required field is missing"
-    if kind == "extra_forbidden":
-        table = next((str(p) for p in reversed(error["loc"][:-1]) if isinstance(p, str)), "")
-        allowed = _ALLOWED_KEYS.get(table, _ALLOWED_KEYS[""])
-        return f"unknown field; expected one of {', '.join(allowed)}"
-    if kind in ("float_type", "float_parsing"):
-        return f"expected a number, got {_describe(given)}"
-    if kind == "finite_number":
-        return f"expected a finite number, got {_describe(given)}"
-    if kind in ("int_type", "int_parsing", "int_from_float"):
-        return f"expected an integer, got {_describe(given)}"
-    if kind == "string_type":
-        return f"expected a string, got {_describe(given)}"
-    if kind == "list_type":
-        return f"expected a list, got {_describe(given)}"
-    if kind == "literal_error":
-        return f"expected {context.get('expected')}, got {_describe(given)}"
-    if kind == "greater_than":
-        return f"expected a number > {context.get('gt')}, got {_describe(given)}"
-    if kind == "greater_than_equal":
-        return f"expected a number >= {context.get('ge')}, got {_describe(given)}"
-    if kind == "less_than":
-        return f"expected a number < {context.get('lt')}, got {_describe(given)}"
-    if kind == "less_than_equal":
-        return f"expected a number <= {context.get('le')}, got {_describe(given)}"
-    if kind == "too_short":
-        count = context.get("min_length")
-        found = len(given) if isinstance(given, (list, tuple, str)) else 0
-        return f"expected at least {count} {'entry' if count == 1 else 'entries'}, got {found}"
-    if kind == "string_too_short":
-        return f"expected a non-empty string, got {_describe(given)}"
-    if kind in ("model_type", "dict_type"):
-        return f"expected a table, got {_describe(given)}"
-    if kind == "value_error":
-        return str(error["msg"]).removeprefix("Value error, ")
-    return f"{error['msg']}, got {_describe(given)}"
-
-
 def parse_scenario(data: dict, *, source: str | None = None, normalize_quaternions: bool = False) -> Scenario:
     """Validate a scenario given as a dict (as ``tomllib`` reads it).
 
@@ -236,128 +88,16 @@ def parse_scenario(data: dict, *, source: str | None = None, normalize_quaternio
     ScenarioError
         Listing every problem found.
     """
-    try:
-        table = _ScenarioFile.model_validate(data)
-    except ValidationError as error:
-        lines = []
-        for item in error.errors():
-            where = _format_location(item["loc"], last_is_key=item["type"] == "extra_forbidden")
-            line = f"{where}: {_pydantic_message(item)}"
-            if line not in lines:
-                lines.append(line)
-        raise ScenarioError(lines, source) from None
-
-    errors: list[str] = []
+    table = read_tables(data, source)
     group = group_by_name(table.group)
-    dimension = group.dimension
-    actuated = tuple(table.actuated) if table.actuated is not None else group.default_actuated
-    if table.actuated is not None:
-        if not actuated:
-            errors.append("actuated: expected at least one basis index")
-        elif any(index >= dimension for index in actuated):
-            errors.append(
-                f"actuated: expected indices in 0..{dimension - 1} for {group.name} "
-                f"({', '.join(group.basis_names)}), got {list(actuated)}"
-            )
-        elif len(set(actuated)) != len(actuated):
-            errors.append(f"actuated: expected distinct indices, got {list(actuated)}")
-    if isinstance(table.metric, list) and len(table.metric) != len(actuated):
-        errors.append(
-            f"metric: expected {len(actuated)} weights (one per actuated direction {list(actuated)}), "
-            f"got {len(table.metric)}"
-        )
-
-    labels = ", ".join(group.pose_labels)
-    poses: list[dict[str, np.ndarray]] = []
-    for index, agent in enumerate(table.agent):
-        entry = {}
-        for key in ("start", "goal"):
-            values = np.asarray(getattr(agent, key), dtype=float)
-            where = f"agent[{index}].{key}"
-            if values.shape != (group.pose_size,):
-                errors.append(
-                    f"{where}: expected {group.pose_size} numbers [{labels}] for {group.name}, got {values.size}"
-                )
-                continue
-            if normalize_quaternions and group.name in ("SO3", "SE3"):  # SE2 poses have no quaternion
-                if np.linalg.norm(values[-4:]) == 0:
-                    errors.append(f"{where}: expected a nonzero quaternion")
-                    continue
-                values = group.normalize_pose(values)
-            reason = group.validate_pose(values)
-            if reason:
-                errors.append(f"{where}: {reason}")
-                continue
-            entry[key] = values
-        poses.append(entry)
-
-    separators = sorted({"/", os.sep, os.altsep} - {None})
-    if table.name is not None and (
-        any(separator in table.name for separator in separators) or table.name in (".", "..")
-    ):
-        # The name is the default output directory, results/<name>/: it must stay inside it.
-        shown = " or ".join(repr(separator) for separator in separators)
-        errors.append(f"name: expected a name without {shown} that is not '.' or '..', got {table.name!r}")
-
-    names: dict[str, int] = {}
-    for index, agent in enumerate(table.agent):
-        if agent.name in names:
-            errors.append(
-                f"agent[{index}].name: expected a unique name, {agent.name!r} is also agent[{names[agent.name]}]"
-            )
-        else:
-            names[agent.name] = index
-
-    edge_overrides: dict[frozenset, dict] = {}
-    for index, edge in enumerate(table.edge):
-        where = f"edge[{index}].agents"
-        if len(edge.agents) != 2:
-            errors.append(f"{where}: expected two agent names, got {len(edge.agents)}")
-            continue
-        unknown = [name for name in edge.agents if name not in names]
-        if unknown:
-            errors.append(f"{where}: names unknown agent {unknown[0]!r}; agents are {list(names)}")
-            continue
-        if edge.agents[0] == edge.agents[1]:
-            errors.append(f"{where}: expected two different agents, got {edge.agents[0]!r} twice")
-            continue
-        key = frozenset(edge.agents)
-        if key in edge_overrides:
-            errors.append(f"{where}: the pair {edge.agents[0]!r}-{edge.agents[1]!r} is listed twice")
-            continue
-        edge_overrides[key] = {
-            "agents": tuple(edge.agents),
-            "safety_distance": edge.safety_distance,
-            "sigma": edge.sigma,
-        }
-
-    if table.group == "SO3":
-        # Pointing directions are unit vectors: chords are at most 2 (theory §3).
-        distances = [("formation.safety_distance", table.formation.safety_distance)] + [
-            (f"edge[{index}].safety_distance", edge.safety_distance)
-            for index, edge in enumerate(table.edge)
-            if edge.safety_distance is not None
-        ]
-        for where, distance in distances:
-            if distance >= 2:
-                errors.append(
-                    f"{where}: expected a chord length < 2 on the unit sphere for SO3 pointing agents, got {distance:g}"
-                )
-
-    priority = None
-    if table.solver.priority is not None:
-        priority = tuple(table.solver.priority)
-        unknown = [name for name in priority if name not in names]
-        if unknown:
-            errors.append(f"solver.priority: names unknown agent {unknown[0]!r}; agents are {list(names)}")
-        elif sorted(priority) != sorted(names):
-            errors.append(f"solver.priority: expected every agent exactly once, got {list(priority)}")
-    if table.solver.method == "prioritized" and table.solver.explore:
-        errors.append(
-            f'solver.explore: expected 0 or no value with method = "prioritized" (it plans the agents one at a '
-            f"time and does not explore), got {table.solver.explore}"
-        )
-
+    actuated, errors = checks.check_actuated(table, group)
+    errors += checks.check_metric(table, actuated)
+    poses, pose_errors = checks.check_poses(table, group, normalize_quaternions)
+    errors += pose_errors + checks.check_name(table)
+    names, name_errors = checks.check_agent_names(table)
+    edge_overrides, edge_errors = checks.check_edges(table, names)
+    priority, solver_errors = checks.check_solver(table, names)
+    errors += name_errors + edge_errors + checks.check_chords(table) + solver_errors
     if errors:
         raise ScenarioError(errors, source)
 
@@ -406,7 +146,7 @@ def parse_scenario(data: dict, *, source: str | None = None, normalize_quaternio
     )
 
 
-def _build_formation(table: _ScenarioFile, agents: list[Agent], overrides: dict) -> Formation:
+def _build_formation(table: ScenarioFile, agents: list[Agent], overrides: dict) -> Formation:
     order = {agent.name: index for index, agent in enumerate(agents)}
     default_distance = table.formation.safety_distance
 

@@ -1,0 +1,209 @@
+"""The scenario file's schema: its tables, their keys and types (pydantic), and the messages
+for what the schema rejects. What the values mean is checked afterwards (:mod:`lieswarm.io.checks`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError, field_validator
+
+from lieswarm.model.potentials import MAX_SAFETY_DISTANCE
+from lieswarm.solvers.common import MAX_INTERVALS
+
+__all__ = [
+    "GROUP_NAMES",
+    "METHODS",
+    "NLP_SOLVERS",
+    "AgentTable",
+    "EdgeTable",
+    "FormationTable",
+    "ScenarioError",
+    "ScenarioFile",
+    "SolverTable",
+    "read_tables",
+]
+
+Positive = Annotated[FiniteFloat, Field(gt=0)]
+#: Safety distances: positive, and small enough that d² is a finite double.
+Distance = Annotated[FiniteFloat, Field(gt=0, le=MAX_SAFETY_DISTANCE)]
+GROUP_NAMES = ("SE2", "SO3", "SE3")
+METHODS = ("direct", "indirect", "prioritized")
+NLP_SOLVERS = ("ipopt", "fatrop")
+
+
+class ScenarioError(ValueError):
+    """An invalid scenario. ``errors`` holds one ``"field: expected ..."`` line per problem."""
+
+    def __init__(self, errors: Sequence[str], source: str | None = None):
+        self.errors = list(errors)
+        self.source = source
+        prefix = f"{source}: " if source else ""
+        super().__init__("\n".join(prefix + line for line in self.errors))
+
+
+class Table(BaseModel):
+    """A TOML table: unknown keys are errors, and values are not coerced (``"10"`` is not 10)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+class FormationTable(Table):
+    """``[formation]``."""
+
+    graph: Literal["complete", "edges"] = "complete"
+    safety_distance: Distance = 1.0
+    sigma: Positive = 1.0
+
+
+class AgentTable(Table):
+    """One ``[[agent]]``."""
+
+    name: Annotated[str, Field(min_length=1)]
+    start: list[FiniteFloat]
+    goal: list[FiniteFloat]
+    sigma: Positive | None = None
+
+
+class EdgeTable(Table):
+    """One ``[[edge]]``."""
+
+    agents: list[str]
+    safety_distance: Distance | None = None
+    sigma: Positive | None = None
+
+
+class SolverTable(Table):
+    """``[solver]``."""
+
+    method: Literal[METHODS] = "indirect"
+    intervals: Annotated[int, Field(ge=2, le=MAX_INTERVALS)] = 200
+    solver: Literal[NLP_SOLVERS] = "ipopt"
+    priority: list[str] | None = None
+    explore: Annotated[int, Field(ge=0)] | None = None
+    tolerance: Annotated[FiniteFloat, Field(gt=0, lt=1)] | None = None
+    max_iterations: Annotated[int, Field(ge=1)] | None = None
+
+
+class ScenarioFile(Table):
+    """The whole file: its top-level keys and tables."""
+
+    name: Annotated[str, Field(min_length=1)] | None = None
+    group: Literal[GROUP_NAMES]
+    horizon: Positive
+    metric: Any = "trace"
+    actuated: list[Annotated[int, Field(ge=0)]] | None = None
+    formation: FormationTable = Field(default_factory=FormationTable)
+    agent: Annotated[list[AgentTable], Field(min_length=1)]
+    edge: list[EdgeTable] = Field(default_factory=list)
+    solver: SolverTable = Field(default_factory=SolverTable)
+
+    @field_validator("metric")
+    @classmethod
+    def _metric(cls, value):
+        if value in ("trace", "identity"):
+            return value
+        if (
+            isinstance(value, list)
+            and value
+            and all(
+                isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w) and w > 0 for w in value
+            )
+        ):
+            return [float(w) for w in value]
+        raise ValueError(f'expected "trace", "identity" or a list of positive weights [w1, ..., wm], got {value!r}')
+
+
+def read_tables(data: dict, source: str | None = None) -> ScenarioFile:
+    """The file's tables, checked against the schema.
+
+    Raises
+    ------
+    ScenarioError
+        One line per problem, each naming its key path (``agent[1].sigma``).
+    """
+    try:
+        return ScenarioFile.model_validate(data)
+    except ValidationError as error:
+        lines = []
+        for item in error.errors():
+            where = _format_location(item["loc"], last_is_key=item["type"] == "extra_forbidden")
+            line = f"{where}: {_pydantic_message(item)}"
+            if line not in lines:
+                lines.append(line)
+        raise ScenarioError(lines, source) from None
+
+
+def _format_location(location: Sequence[Any], *, last_is_key: bool = False) -> str:
+    text = ""
+    for position, part in enumerate(location):
+        if isinstance(part, int):
+            text += f"[{part}]"
+        elif (
+            isinstance(part, str)
+            and not (last_is_key and position == len(location) - 1)  # a user's key, e.g. `int = 3`
+            and (part.startswith(("literal[", "list[", "constrained")) or part in ("float", "int", "str"))
+        ):
+            continue  # union branch tags added by pydantic
+        else:
+            text += ("." if text else "") + str(part)
+    return text or "(file)"
+
+
+def _describe(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+_ALLOWED_KEYS = {
+    "": list(ScenarioFile.model_fields),
+    "formation": list(FormationTable.model_fields),
+    "agent": list(AgentTable.model_fields),
+    "edge": list(EdgeTable.model_fields),
+    "solver": list(SolverTable.model_fields),
+}
+
+
+def _pydantic_message(error: dict) -> str:
+    kind = error["type"]
+    context = error.get("ctx") or {}
+    given = error.get("input")
+    if kind == "missing":
+        return "required field is missing"
+    if kind == "extra_forbidden":
+        table = next((str(p) for p in reversed(error["loc"][:-1]) if isinstance(p, str)), "")
+        allowed = _ALLOWED_KEYS.get(table, _ALLOWED_KEYS[""])
+        return f"unknown field; expected one of {', '.join(allowed)}"
+    if kind in ("float_type", "float_parsing"):
+        return f"expected a number, got {_describe(given)}"
+    if kind == "finite_number":
+        return f"expected a finite number, got {_describe(given)}"
+    if kind in ("int_type", "int_parsing", "int_from_float"):
+        return f"expected an integer, got {_describe(given)}"
+    if kind == "string_type":
+        return f"expected a string, got {_describe(given)}"
+    if kind == "list_type":
+        return f"expected a list, got {_describe(given)}"
+    if kind == "literal_error":
+        return f"expected {context.get('expected')}, got {_describe(given)}"
+    if kind == "greater_than":
+        return f"expected a number > {context.get('gt')}, got {_describe(given)}"
+    if kind == "greater_than_equal":
+        return f"expected a number >= {context.get('ge')}, got {_describe(given)}"
+    if kind == "less_than":
+        return f"expected a number < {context.get('lt')}, got {_describe(given)}"
+    if kind == "less_than_equal":
+        return f"expected a number <= {context.get('le')}, got {_describe(given)}"
+    if kind == "too_short":
+        count = context.get("min_length")
+        found = len(given) if isinstance(given, (list, tuple, str)) else 0
+        return f"expected at least {count} {'entry' if count == 1 else 'entries'}, got {found}"
+    if kind == "string_too_short":
+        return f"expected a non-empty string, got {_describe(given)}"
+    if kind in ("model_type", "dict_type"):
+        return f"expected a table, got {_describe(given)}"
+    if kind == "value_error":
+        return str(error["msg"]).removeprefix("Value error, ")
+    return f"{error['msg']}, got {_describe(given)}"
