@@ -166,6 +166,29 @@ _ALLOWED_KEYS = {
 }
 
 
+#: What a pydantic error type expected, for the message "expected ..., got <value>".
+_EXPECTED = {
+    "float_type": "a number",
+    "float_parsing": "a number",
+    "finite_number": "a finite number",
+    "int_type": "an integer",
+    "int_parsing": "an integer",
+    "int_from_float": "an integer",
+    "string_type": "a string",
+    "list_type": "a list",
+    "string_too_short": "a non-empty string",
+    "model_type": "a table",
+    "dict_type": "a table",
+}
+#: Bounds: the pydantic error type's comparison and the key of its bound in the error's context.
+_BOUNDS = {
+    "greater_than": (">", "gt"),
+    "greater_than_equal": (">=", "ge"),
+    "less_than": ("<", "lt"),
+    "less_than_equal": ("<=", "le"),
+}
+
+
 def _pydantic_message(error: dict) -> str:
     kind = error["type"]
     context = error.get("ctx") or {}
@@ -176,34 +199,17 @@ def _pydantic_message(error: dict) -> str:
         table = next((str(p) for p in reversed(error["loc"][:-1]) if isinstance(p, str)), "")
         allowed = _ALLOWED_KEYS.get(table, _ALLOWED_KEYS[""])
         return f"unknown field; expected one of {', '.join(allowed)}"
-    if kind in ("float_type", "float_parsing"):
-        return f"expected a number, got {_describe(given)}"
-    if kind == "finite_number":
-        return f"expected a finite number, got {_describe(given)}"
-    if kind in ("int_type", "int_parsing", "int_from_float"):
-        return f"expected an integer, got {_describe(given)}"
-    if kind == "string_type":
-        return f"expected a string, got {_describe(given)}"
-    if kind == "list_type":
-        return f"expected a list, got {_describe(given)}"
+    if kind in _EXPECTED:
+        return f"expected {_EXPECTED[kind]}, got {_describe(given)}"
+    if kind in _BOUNDS:
+        sign, bound = _BOUNDS[kind]
+        return f"expected a number {sign} {context.get(bound)}, got {_describe(given)}"
     if kind == "literal_error":
         return f"expected {context.get('expected')}, got {_describe(given)}"
-    if kind == "greater_than":
-        return f"expected a number > {context.get('gt')}, got {_describe(given)}"
-    if kind == "greater_than_equal":
-        return f"expected a number >= {context.get('ge')}, got {_describe(given)}"
-    if kind == "less_than":
-        return f"expected a number < {context.get('lt')}, got {_describe(given)}"
-    if kind == "less_than_equal":
-        return f"expected a number <= {context.get('le')}, got {_describe(given)}"
     if kind == "too_short":
         count = context.get("min_length")
         found = len(given) if isinstance(given, (list, tuple, str)) else 0
         return f"expected at least {count} {'entry' if count == 1 else 'entries'}, got {found}"
-    if kind == "string_too_short":
-        return f"expected a non-empty string, got {_describe(given)}"
-    if kind in ("model_type", "dict_type"):
-        return f"expected a table, got {_describe(given)}"
     if kind == "value_error":
         return str(error["msg"]).removeprefix("Value error, ")
     return f"{error['msg']}, got {_describe(given)}"
