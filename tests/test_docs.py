@@ -1,0 +1,154 @@
+"""Every code block of README.md and docs/*.md is run or checked.
+
+- ``python`` blocks are executed (from the repository root, where they find ``examples/``);
+- ``bash`` and ``console`` blocks: their ``lieswarm ...`` commands run through the command line
+  in a temporary directory holding a copy of ``examples/`` (and ``scenario.toml``, a copy of the
+  first example); set-up commands (venv, pip, pytest) are not run;
+- ``toml`` blocks are parsed, and those that define agents load as scenarios;
+- ``text`` blocks are ``lieswarm check``'s output for the scenario just above them, compared
+  line for line, or error messages in the documented ``FILE: FIELD: message`` form;
+- blocks without a language are the command line's synopsis: every option they show exists.
+
+The blocks that solve are marked slow.
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+import shutil
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from lieswarm.cli import build_parser, main, summarize
+from lieswarm.io.scenario import parse_scenario
+from lieswarm.io.schema import ScenarioFile
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+FENCE = re.compile(r"^```(\w*)\n(.*?)^```\n", re.S | re.M)
+
+
+@dataclass(frozen=True)
+class Block:
+    """A fenced code block: where it is, its language, its text and the prose before it."""
+
+    path: Path
+    line: int
+    language: str
+    text: str
+    before: str
+    previous: Block | None
+
+    @property
+    def label(self) -> str:
+        return f"{self.path.name}:{self.line}"
+
+
+def blocks_of(path: Path) -> list[Block]:
+    document = path.read_text()
+    found: list[Block] = []
+    end = 0
+    for match in FENCE.finditer(document):
+        line = document.count("\n", 0, match.start()) + 1
+        previous = found[-1] if found else None
+        found.append(Block(path, line, match.group(1), match.group(2), document[end : match.start()], previous))
+        end = match.end()
+    return found
+
+
+BLOCKS = [block for path in DOCUMENTS for block in blocks_of(path)]
+
+
+def _solves(block: Block) -> bool:
+    return "solve(" in block.text or "lieswarm solve" in block.text
+
+
+def _params(language: str):
+    return [
+        pytest.param(block, id=block.label, marks=[pytest.mark.slow] if _solves(block) else [])
+        for block in BLOCKS
+        if block.language == language
+    ]
+
+
+def test_every_block_has_a_language_this_file_checks():
+    assert BLOCKS and {block.language for block in BLOCKS} <= {"python", "bash", "console", "toml", "text", ""}
+
+
+@pytest.mark.parametrize("block", _params("python"))
+def test_python_blocks_run(block, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    # dont_inherit: the block runs without this file's `from __future__ import annotations`.
+    exec(compile(block.text, block.label, "exec", dont_inherit=True), {"__name__": "docs"})
+
+
+def _commands(block: Block) -> list[list[str]]:
+    """The ``lieswarm`` commands of a shell block (a ``$`` prompt dropped, ``&&`` chains split)."""
+    commands = []
+    for line in block.text.splitlines():
+        for part in line.removeprefix("$ ").split("&&"):
+            words = shlex.split(part)
+            if words and words[0] == "lieswarm":
+                commands.append(words[1:])
+    return commands
+
+
+@pytest.mark.parametrize("block", _params("bash") + _params("console"))
+def test_shell_blocks_run_their_lieswarm_commands(block, tmp_path, monkeypatch, capsys):
+    shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    shutil.copy(ROOT / "examples" / "three_unicycles.toml", tmp_path / "scenario.toml")
+    monkeypatch.chdir(tmp_path)
+    for arguments in _commands(block):
+        code = main(arguments)
+        assert code == 0, f"lieswarm {shlex.join(arguments)} exited with {code}: {capsys.readouterr().err}"
+
+
+def test_the_readme_runs_the_main_job():
+    # Its set-up commands are not run here, but the solve they end with is.
+    readme = [block for block in BLOCKS if block.path.name == "README.md"]
+    assert _commands(readme[0]) == [["solve", "examples/three_unicycles.toml", "--method", "indirect"]]
+
+
+@pytest.mark.parametrize("block", _params("toml"))
+def test_toml_blocks_parse_and_scenarios_load(block):
+    data = tomllib.loads(block.text)
+    assert set(data) <= set(ScenarioFile.model_fields), block.label
+    if any(data.get("agent", [])):  # the layout sketch's tables are empty
+        parse_scenario(data, source=block.label)
+
+
+@pytest.mark.parametrize("block", _params("text"))
+def test_text_blocks_are_what_the_command_line_prints(block):
+    if block.before.rstrip().endswith("`lieswarm check` prints:"):
+        assert block.previous is not None and block.previous.language == "toml"
+        scenario = parse_scenario(tomllib.loads(block.previous.text))
+        assert summarize(scenario) == block.text.rstrip("\n")
+        return
+    keys = set(ScenarioFile.model_fields)
+    for line in block.text.splitlines():
+        match = re.match(r"^e\d+\.toml: ([^:]+): \S", line)
+        assert match, f"{block.label}: {line!r} is not of the form FILE: FIELD: message"
+        field = match.group(1)
+        known = field == "invalid TOML" or "unknown field" in line or re.split(r"[.\[]", field)[0] in keys
+        assert known, line
+
+
+def _help(command: str, capsys) -> str:
+    with pytest.raises(SystemExit):
+        build_parser().parse_args([command, "--help"])
+    return capsys.readouterr().out
+
+
+@pytest.mark.parametrize("block", _params(""))
+def test_the_synopsis_shows_existing_options_only(block, capsys):
+    known: set[str] = set()
+    for line in block.text.splitlines():
+        words = line.split()
+        if words and words[0] == "lieswarm":
+            known = set(re.findall(r"--[a-z-]+", _help(words[1], capsys)))
+        shown = set(re.findall(r"--[a-z-]+", line))
+        assert shown and shown <= known, f"{block.label}: {sorted(shown - known)}"
