@@ -83,7 +83,7 @@ def test_command_line_options_override_the_file(tmp_path):
 
 def test_a_second_run_leaves_no_output_of_the_first(tmp_path):
     # The first run's plots and alternatives would otherwise sit beside the second run's
-    # summary as if they described it (found by a helper's sweep).
+    # summary as if they described it.
     out = tmp_path / "run"
     assert (
         main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--out", str(out), "--quiet", "--plot"])

@@ -103,7 +103,7 @@ def test_the_command_line_lists_the_groups_and_their_alternatives(tmp_path, caps
 
 
 def test_arguments_of_the_wrong_type_are_named():
-    # Found by a helper's sweep: both raised AttributeError from deep inside the solve.
+    # Named, rather than an AttributeError from deep inside the solve.
     from lieswarm.solvers import direct
 
     with pytest.raises(ValueError, match="problem: expected a FormationProblem"):
@@ -140,9 +140,9 @@ def test_an_exploration_keeps_the_bound_on_every_coarse_solve():
 
 
 def test_a_smooth_potential_between_a_unicycle_and_a_pointing_agent_has_no_distance():
-    # Found by a helper's sweep: a user's potential coupling an SE(2) agent with an SO(3) one
-    # crashed the separation report and the windings (positions of 2 and 3 coordinates
-    # subtracted). Such a pair has no distance or winding; the others keep theirs.
+    # A user's potential may couple an SE(2) agent with an SO(3) one, whose positions (2 and 3
+    # coordinates) cannot be subtracted: such a pair has no distance or winding in the
+    # separation report; the others keep theirs.
     from dataclasses import dataclass
 
     from lieswarm import PairPotential

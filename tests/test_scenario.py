@@ -552,7 +552,7 @@ MALFORMED = [
     ("horizon-inf", se2(("horizon = 10.0", "horizon = inf")), "horizon", ["expected a finite number", "inf"], 1),
     ("horizon-string", se2(("horizon = 10.0", 'horizon = "10"')), "horizon", ["expected a number", "'10'"], 1),
     ("horizon-boolean", se2(("horizon = 10.0", "horizon = true")), "horizon", ["expected a number", "True"], 1),
-    # Numbers the solvers' arithmetic cannot carry (a helper's sweep: tracebacks from the guesses).
+    # Numbers the solvers' arithmetic cannot carry are errors, not tracebacks from the guesses.
     ("horizon-tiny", se2(("horizon = 10.0", "horizon = 1e-300")), "horizon", ["horizon long enough", "T = 1e-300"], 1),
     (
         "start-huge",

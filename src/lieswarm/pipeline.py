@@ -237,22 +237,7 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
     certificate = combined_certificate(labelled) if requested_method != "direct" else None
     if certificate is not None and any(part.certificate is None for part in parts):
         certificate.failures.append("a group has no certificate (its indirect stage failed)")
-    stats = {
-        "groups": [
-            {
-                "agents": [problem.agents[i].name for i in group],
-                "cost": part.cost,
-                "status": part.status.value,
-                "method": part.method,
-            }
-            for group, part in zip(groups, parts, strict=True)
-        ],
-        "nlp_solver": parts[0].stats.get("nlp_solver"),
-        **safety_stats(problem, problem.barrier_interactions),
-    }
-    along = [part.stats.get("min_separation_along_motion") for part in parts]
-    if all(entry is not None for entry in along):
-        stats["min_separation_along_motion"] = {label: entry for part in along for label, entry in part.items()}
+    stats = _merged_stats(problem, groups, parts)
     return Solution(
         method=methods.pop() if len(methods) == 1 else "direct",
         agent_names=problem.names,
@@ -278,6 +263,28 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
         stats=stats,
         stages={f"group:{label}": part for label, part in labelled.items()},
     )
+
+
+def _merged_stats(problem: FormationProblem, groups, parts) -> dict[str, Any]:
+    """``stats`` of :func:`merge_independent`: each group's summary, the safety figures of the
+    whole team and, when every part has it, the separation along the motion."""
+    stats: dict[str, Any] = {
+        "groups": [
+            {
+                "agents": [problem.agents[i].name for i in group],
+                "cost": part.cost,
+                "status": part.status.value,
+                "method": part.method,
+            }
+            for group, part in zip(groups, parts, strict=True)
+        ],
+        "nlp_solver": parts[0].stats.get("nlp_solver"),
+        **safety_stats(problem, problem.barrier_interactions),
+    }
+    along = [part.stats.get("min_separation_along_motion") for part in parts]
+    if all(entry is not None for entry in along):
+        stats["min_separation_along_motion"] = {label: entry for part in along for label, entry in part.items()}
+    return stats
 
 
 def check_options(
