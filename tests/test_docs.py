@@ -6,7 +6,8 @@
   first example); set-up commands (venv, pip, pytest) are not run;
 - ``toml`` blocks are parsed, and those that define agents load as scenarios;
 - ``text`` blocks are ``lieswarm check``'s output for the scenario just above them, compared
-  line for line, or error messages in the documented ``FILE: FIELD: message`` form;
+  line for line, or error messages in the documented ``FILE: FIELD: message`` form, each
+  reproduced exactly from a file made out of the complete examples;
 - blocks without a language are the command line's synopsis: every option they show exists.
 
 The blocks that solve are marked slow.
@@ -24,7 +25,7 @@ from pathlib import Path
 import pytest
 
 from lieswarm.cli import build_parser, main, summarize
-from lieswarm.io.scenario import parse_scenario
+from lieswarm.io.scenario import ScenarioError, load_scenario, parse_scenario
 from lieswarm.io.schema import ScenarioFile
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -152,3 +153,70 @@ def test_the_synopsis_shows_existing_options_only(block, capsys):
             known = set(re.findall(r"--[a-z-]+", _help(words[1], capsys)))
         shown = set(re.findall(r"--[a-z-]+", line))
         assert shown and shown <= known, f"{block.label}: {sorted(shown - known)}"
+
+
+def _example(name: str) -> str:
+    """The text of the format reference's complete example called ``name``."""
+    examples = [block for block in BLOCKS if block.language == "toml" and "[[agent]]\nname" in block.text]
+    return next(block.text for block in examples if f'name = "{name}"' in block.text)
+
+
+def _edited(base: str, *edits: tuple[str, str]) -> str:
+    for old, new in edits:
+        assert base.count(old) == 1, old
+        base = base.replace(old, new)
+    return base
+
+
+def _documented_error_files() -> dict[str, str]:
+    """A file for each documented error example (``e1.toml`` ...), made from the complete examples."""
+    se2, so3, se3 = _example("three-unicycles"), _example("two-instruments"), _example("three-drones")
+    a2_sigma = "sigma = 2.0                   # sigma of pair a1-a2"
+    no_edge = ('[[edge]]\nagents = ["a1", "a3"]\nsafety_distance = 1.2\nsigma = 0.5\n', "")
+    return {
+        "e1": _edited(se2, ("horizon = 10.0", "horizn = 10.0")),
+        "e8": _edited(
+            se2,
+            ("horizon = 10.0", "horizon = inf"),
+            ('graph = "complete"', 'graph = "ring"'),
+            (a2_sigma, 'sigma = "big"'),
+            ("intervals = 200", "intervals = 1"),
+        ),
+        "e13": _edited(
+            se3, ("start = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]", "start = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, nan]")
+        ),
+        "e14": _edited(se2, (a2_sigma, 'color = "red"')) + '\n[[edge]]\nagents = ["a1", "a2"]\nsigma = true\n',
+        "e15": 'group = "SE2"\nhorizon = 10.0\nagent = []\n',
+        "e16": _edited(se2, ("intervals = 200", "intervals = 200.0")),
+        "e10": 'name = "e10"\ngroup = "SE2"\nhorizon = 100 s\n',
+        "e2": _edited(
+            se2, ("start = [-1.5, 2.598076211353316, -1.0471975511965976]", "start = [-1.5, 2.598076211353316]")
+        ),
+        "e5": _edited(se2, ('metric = "trace"', "metric = [1.0, 2.0, 3.0]")),
+        "e6": _edited(se2, ("actuated = [0, 1]", "actuated = [0, 3]")),
+        "e3": _edited(se2, ('name = "a3"', 'name = "a1"'), no_edge),
+        "e7": _edited(se2, ('agents = ["a1", "a3"]', 'agents = ["a1", "a4"]')),
+        "e9": _edited(se2, ('solver = "ipopt"', 'solver = "ipopt"\npriority = ["a1", "a2", "a2"]')),
+        "e12": _edited(so3, ("start = [1.0, 0.0, 0.0, 0.0]", "start = [1.0, 0.1, 0.0, 0.0]")),
+        "e11": _edited(so3, ("safety_distance = 0.5", "safety_distance = 2")),
+        "e4": _edited(
+            se2, ("start = [-1.5, -2.598076211353316, 1.0471975511965976]", "start = [3.0, 0.5, 1.0471975511965976]")
+        ),
+    }
+
+
+def test_the_documented_errors_are_real_output(tmp_path):
+    documented: dict[str, list[str]] = {}
+    for block in BLOCKS:
+        if block.path.name == "scenario-format.md" and block.language == "text" and ".toml: " in block.text:
+            for line in block.text.splitlines():
+                name, _, message = line.partition(".toml: ")
+                documented.setdefault(name, []).append(message)
+    files = _documented_error_files()
+    assert set(documented) == set(files)
+    for name, text in files.items():
+        path = tmp_path / f"{name}.toml"
+        path.write_text(text)
+        with pytest.raises(ScenarioError) as caught:
+            load_scenario(path)
+        assert caught.value.errors == documented[name], name

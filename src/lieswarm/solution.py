@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import enum
+import io
 import json
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -303,8 +304,6 @@ class Solution:
         np.savez_compressed(path if hasattr(path, "write") else Path(path), **arrays)
 
     def _to_arrays(self) -> dict[str, np.ndarray]:
-        import io
-
         buffer = io.BytesIO()
         self.save(buffer)
         return {"blob": np.frombuffer(buffer.getvalue(), dtype=np.uint8)}
@@ -322,8 +321,6 @@ class Solution:
             lists = {name: [np.array(data[f"{name}_{index}"]) for index in range(count)] for name in cls._ARRAY_LISTS}
             stages = {}
             for stage_name in metadata.get("stages", []):
-                import io
-
                 blob = data[f"stage.{stage_name}.blob"].tobytes()
                 stages[stage_name] = cls.load(io.BytesIO(blob))
             certificate = metadata.get("certificate")
