@@ -13,13 +13,16 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
 
-import lieswarm
 from lieswarm import animation, plotting
 from lieswarm.io import outputs
 from lieswarm.io.scenario import METHODS, NLP_SOLVERS, Scenario, ScenarioError, load_scenario
 from lieswarm.model.problem import ProblemError
-from lieswarm.pipeline import solve_options
+from lieswarm.numerics import equations
+from lieswarm.pipeline import solve, solve_options
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -229,10 +232,6 @@ class _Progress:
 
     def __enter__(self):
         if self.enabled:
-            # rich is imported only when the display is drawn.
-            from rich.console import Console
-            from rich.live import Live
-
             # Forced (LIESWARM_PROGRESS=1) where stderr is not a terminal, e.g. an IDE's console or
             # a log: rich then draws the display as a terminal would.
             console = Console(stderr=True, force_terminal=True if _force_progress() else None)
@@ -245,8 +244,6 @@ class _Progress:
             self._live.__exit__(*exc)
 
     def _render(self):
-        from rich.table import Table  # imported with the display, in __enter__
-
         table = Table(box=None, show_header=True, header_style="bold")
         for column in ("stage", "iteration", "objective", "infeasibility"):
             table.add_column(column, justify="right")
@@ -295,7 +292,9 @@ def _command_solve(arguments) -> int:
         sys.stderr.write(f"{where}: {reason}\n")
         return EXIT_INVALID
     with _Progress(not arguments.quiet) as progress:
-        solution = lieswarm.solve(scenario, callback=progress if progress.enabled else None, **overrides)
+        # lieswarm.solve (pipeline.solve, which the package exports): the file's [solver] table
+        # with the options given on the command line.
+        solution = solve(scenario, callback=progress if progress.enabled else None, **overrides)
     extra = outputs.request_fields(solution, settings.method, settings.intervals)
     try:
         outputs.clear_previous_outputs(out)
@@ -360,8 +359,6 @@ def _print_result(arguments, scenario: Scenario, settings, solution, summary: di
 
 
 def _command_equations(arguments) -> int:
-    from lieswarm.numerics import equations  # imports SymPy (about half a second): only for this command
-
     scenario = _load(arguments)
     if arguments.latex:
         print(equations.render_latex(scenario.problem), end="")

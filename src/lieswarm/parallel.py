@@ -13,6 +13,8 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from lieswarm import pipeline
 from lieswarm.model.problem import FormationProblem
@@ -76,10 +78,6 @@ def solve_many(
     cluster = None
     bar = None
     if progress is True:
-        # rich is imported only when a bar is drawn.
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
         bar = Progress(
             TextColumn("solving"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=Console(stderr=True)
         )
