@@ -1,0 +1,190 @@
+"""The certificate refuses (theory §6): every check, on its own, turns ``certified`` false and is named.
+
+One honest, certified solve of two free unicycles is taken apart: each test spoils exactly one
+piece of evidence (the collocation result, the direct stages, or the problem it is checked
+against) and requires the certificate to fail on that check and on no other. Switching any one
+refusal off in :func:`lieswarm.solvers.indirect.certify` makes its test fail.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from lieswarm import Agent, Formation, FormationProblem
+from lieswarm.groups import SE2
+from lieswarm.solution import Status
+from lieswarm.solvers import direct, indirect
+from lieswarm.solvers.euler_poincare import EulerPoincare
+
+# Names of the checks, as the failure lines begin.
+FAILURE_PREFIXES = {
+    "bvp_residual": "bvp_residual",
+    "boundary_residual": "boundary_residual",
+    "hamiltonian_drift": "hamiltonian_drift",
+    "direct_indirect_gap": "direct_indirect_gap",
+    "min_margin": "min_margin",
+    "direct_K": "direct stage at K ",
+    "direct_2K": "direct stage at 2K ",
+    "bvp_status": "the boundary-value solver",
+}
+# SE(2)'s algebra basis is (ω, v_x, v_y) and a unicycle drives (ω, v_x): μ_y is unactuated.
+UNACTUATED = 2
+ACTUATED = 1
+
+
+def failed_checks(certificate) -> set[str]:
+    """The names of the checks that ``certificate`` lists as failed (an unknown line fails the test)."""
+    names = set()
+    for failure in certificate.failures:
+        matches = [name for name, prefix in FAILURE_PREFIXES.items() if failure.startswith(prefix)]
+        assert len(matches) == 1, f"unrecognised certificate failure: {failure!r}"
+        names.add(matches[0])
+    return names
+
+
+def passing_unicycles() -> FormationProblem:
+    """Two unicycles side-stepping past each other without any interaction: each has to turn,
+    so H, the costates and the controls all vary, and their paths come within 1.0 of each other."""
+    agents = [
+        Agent("a", SE2(), np.array([-2.0, 0.0, 0.0]), np.array([2.0, 1.0, 0.0])),
+        Agent("b", SE2(), np.array([2.0, 0.0, np.pi]), np.array([-2.0, -1.0, np.pi])),
+    ]
+    return FormationProblem(agents, 4.0, Formation.empty(["a", "b"]))
+
+
+@pytest.fixture(scope="module")
+def evidence():
+    """The inputs of :func:`indirect.certify` for a solve that certifies."""
+    problem = passing_unicycles()
+    coarse = direct.solve(problem, intervals=20)
+    fine = direct.solve(problem, intervals=40)
+    conditions = EulerPoincare(problem)
+    solution, result = indirect.refine(problem, fine, conditions=conditions)
+    certificate = indirect.certify(problem, conditions, result, solution, coarse, fine)
+    assert certificate.certified, certificate.failures
+    return SimpleNamespace(
+        problem=problem, coarse=coarse, fine=fine, conditions=conditions, solution=solution, result=result
+    )
+
+
+def certify(evidence, **changes):
+    """:func:`indirect.certify` on ``evidence`` with some of its inputs replaced."""
+    inputs = {name: getattr(evidence, name) for name in ("problem", "conditions", "result", "solution")}
+    inputs |= {"coarse": evidence.coarse, "fine": evidence.fine} | changes
+    return indirect.certify(
+        inputs["problem"],
+        inputs["conditions"],
+        inputs["result"],
+        inputs["solution"],
+        inputs["coarse"],
+        inputs["fine"],
+    )
+
+
+def spoiled(result, **changes) -> SimpleNamespace:
+    """A stand-in for a collocation result: what :func:`indirect.certify` reads, some of it replaced."""
+    fields = {name: getattr(result, name) for name in ("x", "y", "sol", "rms_residuals", "status")}
+    return SimpleNamespace(**(fields | changes))
+
+
+def with_costate_bump(evidence, component: int, size: float):
+    """The collocation result with ``size sin²(π t / T)`` added to agent a's costate ``component``
+    (zero at both ends, so the boundary rows are untouched); everything else as solved."""
+    conditions, result = evidence.conditions, evidence.result
+    row = conditions.costate_slices[0].start + component
+    horizon = evidence.problem.horizon
+
+    def bumped(t):
+        y = np.array(result.sol(t), dtype=float)
+        y[row] += size * np.sin(np.pi * np.asarray(t) / horizon) ** 2
+        return y
+
+    return spoiled(result, y=bumped(result.x), sol=bumped)
+
+
+def test_the_untouched_evidence_certifies(evidence):
+    assert failed_checks(certify(evidence)) == set()
+
+
+def test_a_drifting_hamiltonian_is_refused_by_name(evidence):
+    # A 1e-3 bump of an actuated costate changes the control, hence C(μ), by about 1e-3 in the
+    # middle of the horizon: H drifts 1e-3, far above the 1e-6 tolerance.
+    certificate = certify(evidence, result=with_costate_bump(evidence, ACTUATED, 1e-3))
+    assert not certificate.certified
+    assert failed_checks(certificate) == {"hamiltonian_drift"}
+    assert certificate.hamiltonian_drift > 1e-4
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="certify takes bvp_residual from solve_bvp's own rms_residuals and never re-evaluates the "
+    "Euler-Poincaré equations on the solution it certifies; a costate that violates them in an "
+    "unactuated direction leaves H, the controls and the boundary rows unchanged and certifies.",
+)
+def test_a_perturbed_costate_is_refused_by_name(evidence):
+    # μ_y of a unicycle enters only through μ̇ = ad*_u μ: a 1e-3 bump violates that equation by
+    # ~1e-3 (relative to |μ| ~ 1) everywhere in the interior, 1000x the 1e-6 tolerance.
+    certificate = certify(evidence, result=with_costate_bump(evidence, UNACTUATED, 1e-3))
+    assert not certificate.certified
+    assert "bvp_residual" in failed_checks(certificate)
+
+
+def test_a_large_collocation_residual_is_refused_by_name(evidence):
+    residuals = np.full(len(evidence.result.x) - 1, 1e-3)
+    certificate = certify(evidence, result=spoiled(evidence.result, rms_residuals=residuals))
+    assert failed_checks(certificate) == {"bvp_residual"}
+
+
+def test_a_missed_goal_is_refused_by_name(evidence):
+    # The final state 1e-6 off the goal in x (a coordinate row of agent a), against 1e-8.
+    y = np.array(evidence.result.y, dtype=float)
+    y[evidence.conditions.state_slices[0].start + 1, -1] += 1e-6
+    certificate = certify(evidence, result=spoiled(evidence.result, y=y))
+    assert failed_checks(certificate) == {"boundary_residual"}
+
+
+def test_a_pair_inside_its_safety_distance_is_refused_by_name(evidence):
+    # The same motions checked against a formation that requires 1.5 between the agents, which
+    # pass 1.0 apart: φ < 0 along the middle of the horizon. σ = 1e-14 keeps the barrier's share
+    # of H at most σ / (2 |φ|) ≈ 1e-14 away from φ = 0, so that only the margin check fails.
+    guarded = FormationProblem(
+        evidence.problem.agents,
+        evidence.problem.horizon,
+        Formation.complete(["a", "b"], safety_distance=1.5, sigma=1e-14),
+    )
+    certificate = certify(evidence, problem=guarded, conditions=EulerPoincare(guarded))
+    assert not certificate.certified
+    assert failed_checks(certificate) == {"min_margin"}
+    assert certificate.min_margin < 0
+
+
+def test_disagreeing_direct_and_indirect_costs_are_refused_by_name(evidence):
+    # Both direct costs 1e-3 higher (relative): the extrapolated direct cost is then 1e-3 above
+    # the indirect one, against a 1e-5 tolerance.
+    coarse = dataclasses.replace(evidence.coarse, cost=evidence.coarse.cost * (1 + 1e-3))
+    fine = dataclasses.replace(evidence.fine, cost=evidence.fine.cost * (1 + 1e-3))
+    certificate = certify(evidence, coarse=coarse, fine=fine)
+    assert failed_checks(certificate) == {"direct_indirect_gap"}
+    assert certificate.direct_indirect_gap == pytest.approx(1e-3, rel=1e-3)
+
+
+@pytest.mark.parametrize("stage", ["coarse", "fine"])
+def test_a_direct_stage_that_did_not_converge_is_refused_by_name(evidence, stage):
+    spoiled = dataclasses.replace(getattr(evidence, stage), status=Status.ITERATION_LIMIT)
+    certificate = certify(evidence, **{stage: spoiled})
+    assert failed_checks(certificate) == {"direct_K" if stage == "coarse" else "direct_2K"}
+
+
+def test_a_direct_stage_on_the_wrong_grid_is_refused_by_name(evidence):
+    certificate = certify(evidence, fine=dataclasses.replace(evidence.fine, intervals=30))
+    assert failed_checks(certificate) == {"direct_2K"}
+    assert "is on 30 intervals, not 40" in certificate.failures[0]
+
+
+def test_a_boundary_value_solve_that_did_not_converge_is_refused_by_name(evidence):
+    certificate = certify(evidence, result=spoiled(evidence.result, status=1))
+    assert failed_checks(certificate) == {"bvp_status"}
