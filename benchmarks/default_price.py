@@ -21,7 +21,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from lieswarm import pipeline
-from scenarios import repeat_timed, three_unicycles
+from lieswarm.testing import three_unicycles
+from timing import repeat_timed
 
 
 def timed(problem, repeats, cold, **options):

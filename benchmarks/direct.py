@@ -28,8 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from lieswarm.solvers import direct
 from lieswarm.solvers.common import poses_of
+from lieswarm.testing import circle_swap, three_unicycles
 from opti_baseline import solve_opti
-from scenarios import circle_swap, repeat_timed, three_unicycles
+from timing import repeat_timed
 
 
 def measure_lieswarm(problem, intervals, repeats, **options):

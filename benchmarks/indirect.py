@@ -29,7 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from lieswarm.solvers import indirect
 from lieswarm.solvers.euler_poincare import EulerPoincare
-from scenarios import circle_swap, repeat_timed, three_unicycles
+from lieswarm.testing import circle_swap, three_unicycles
+from timing import repeat_timed
 
 
 def pipeline_times(problem, intervals, repeats, cold):

@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from lieswarm import Agent, Formation, FormationProblem, pipeline
 from lieswarm.explore import explore
 from lieswarm.groups import SE2
-from scenarios import circle_swap
+from lieswarm.testing import circle_swap
 
 SEED = 7
 TOLERANCE = 1e-6

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.backend import NUMPY
 from lieswarm.groups import SE2, SE3, SO3, CustomGroup
 from lieswarm.groups.so3 import skew
@@ -24,6 +25,9 @@ HEISENBERG = CustomGroup(
     name="heisenberg",
     default_actuated=(0, 1),
 )
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+EXAMPLE = EXAMPLES / "three_unicycles.toml"
 
 ALL_GROUPS = [SE2(), SO3(), SE3(), CUSTOM_SO3, HEISENBERG]
 GROUP_IDS = [group.name for group in ALL_GROUPS]
@@ -53,25 +57,11 @@ def sample_tangent(group, seed: int, scale: float) -> np.ndarray:
     rng = np.random.default_rng(seed)
     xi = rng.normal(size=group.dimension)
     angle = rotation_angle(group, xi)
-    if angle > 0:
-        xi = xi * (scale / angle)
-    else:
-        xi = xi * scale
-    return xi
+    return xi * (scale / angle) if angle > 0 else xi * scale
 
 
 def sample_element(group, seed: int, scale: float = 1.0) -> np.ndarray:
     return group.exp(sample_tangent(group, seed, scale))
-
-
-def near_miss(offset: float = 0.2) -> FormationProblem:
-    """Two unicycles driving head-on along parallel lines 2·offset apart (d = 1): their straight
-    lines collide, and on a coarse grid they can pass closer than d between knots."""
-    agents = [
-        Agent("a", SE2(), np.array([-3.0, offset, 0.0]), np.array([3.0, offset, 0.0])),
-        Agent("b", SE2(), np.array([3.0, -offset, np.pi]), np.array([-3.0, -offset, np.pi])),
-    ]
-    return FormationProblem(agents, 6.0, Formation.complete(["a", "b"], safety_distance=1.0))
 
 
 def spring_class(power: int = 2):

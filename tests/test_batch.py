@@ -11,7 +11,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "solvers"))
 
 from lieswarm.parallel import solve_many
 from lieswarm.solvers import direct
-from scenarios import free_unicycle, three_unicycles
+from lieswarm.testing import free_unicycle, three_unicycles
 
 
 def test_solve_many_matches_solving_one_at_a_time():

@@ -16,6 +16,7 @@ from lieswarm.explore import explore
 from lieswarm.groups import SE2, SO3
 from lieswarm.numerics.windings import pair_windings, winding_classes
 from lieswarm.solvers import direct
+from lieswarm.testing import circle_swap
 
 # The same optimum reached twice agrees to the NLP tolerance (1e-10 on the KKT conditions).
 SAME_COST = 1e-8
@@ -632,7 +633,6 @@ def test_the_single_solves_start_built_on_another_grid_has_its_own_name():
     # (180.26 against 176.95).
     from lieswarm.explore import plain_guess, single_solve_guess
     from lieswarm.numerics.windings import signature_of
-    from solvers.scenarios import circle_swap
 
     problem = circle_swap(6)
     times = np.linspace(0.0, problem.horizon, 16)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from helpers import near_miss
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2, SE3
 from lieswarm.guesses import (
@@ -24,6 +23,7 @@ from lieswarm.guesses import (
     roundabout_guess,
     separate_paths,
 )
+from lieswarm.testing import circle_swap, near_miss
 
 
 def test_pairs_closer_than_the_safety_distance_are_pushed_apart_on_their_own_side():
@@ -382,8 +382,6 @@ def test_a_mirrored_body_stays_on_se3():
 # --- the point-mass relaxation ------------------------------------------------------------------
 def _swap(count: int) -> FormationProblem:
     """``count`` agents on a circle of radius max(3, 0.6 count) going to the antipodes."""
-    from solvers.scenarios import circle_swap
-
     return circle_swap(count)
 
 

@@ -1,6 +1,6 @@
 """The certificate refuses (theory §6): every check, on its own, turns ``certified`` false and is named.
 
-One honest, certified solve of two free unicycles is taken apart: each test spoils exactly one
+One honest, certified solve of two free unicycles (:func:`lieswarm.testing.side_stepping_unicycles`) is taken apart: each test spoils exactly one
 piece of evidence (the collocation result, the direct stages, or the problem it is checked
 against) and requires the certificate to fail on that check and on no other. Switching any one
 refusal off in :func:`lieswarm.solvers.indirect.certify` makes its test fail.
@@ -14,11 +14,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from lieswarm import Agent, Formation, FormationProblem
-from lieswarm.groups import SE2
 from lieswarm.solution import Status
 from lieswarm.solvers import direct, indirect
 from lieswarm.solvers.euler_poincare import EulerPoincare
+from lieswarm.testing import side_stepping_unicycles
 
 # Names of the checks, as the failure lines begin.
 FAILURE_PREFIXES = {
@@ -46,20 +45,10 @@ def failed_checks(certificate) -> set[str]:
     return names
 
 
-def passing_unicycles() -> FormationProblem:
-    """Two unicycles side-stepping past each other without any interaction: each has to turn,
-    so H, the costates and the controls all vary, and their paths come within 1.0 of each other."""
-    agents = [
-        Agent("a", SE2(), np.array([-2.0, 0.0, 0.0]), np.array([2.0, 1.0, 0.0])),
-        Agent("b", SE2(), np.array([2.0, 0.0, np.pi]), np.array([-2.0, -1.0, np.pi])),
-    ]
-    return FormationProblem(agents, 4.0, Formation.empty(["a", "b"]))
-
-
 @pytest.fixture(scope="module")
 def evidence():
     """The inputs of :func:`indirect.certify` for a solve that certifies."""
-    problem = passing_unicycles()
+    problem = side_stepping_unicycles()
     coarse = direct.solve(problem, intervals=20)
     fine = direct.solve(problem, intervals=40)
     conditions = EulerPoincare(problem)
@@ -151,11 +140,7 @@ def test_a_pair_inside_its_safety_distance_is_refused_by_name(evidence):
     # The same motions checked against a formation that requires 1.5 between the agents, which
     # pass 1.0 apart: φ < 0 along the middle of the horizon. σ = 1e-14 keeps the barrier's share
     # of H at most σ / (2 |φ|) ≈ 1e-14 away from φ = 0, so that only the margin check fails.
-    guarded = FormationProblem(
-        evidence.problem.agents,
-        evidence.problem.horizon,
-        Formation.complete(["a", "b"], safety_distance=1.5, sigma=1e-14),
-    )
+    guarded = side_stepping_unicycles(safety_distance=1.5, sigma=1e-14)
     certificate = certify(evidence, problem=guarded, conditions=EulerPoincare(guarded))
     assert not certificate.certified
     assert failed_checks(certificate) == {"min_margin"}

@@ -8,13 +8,13 @@ import casadi
 import numpy as np
 import pytest
 
-from helpers import near_miss, spring_class
+from helpers import spring_class
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2
 from lieswarm.guesses import guess_margins
 from lieswarm.solution import Solution, SolveError, Status
 from lieswarm.solvers import direct
-from scenarios import circle_swap, free_unicycle, three_unicycles
+from lieswarm.testing import circle_swap, free_unicycle, near_miss, three_unicycles
 
 # The NLP is solved to IPOPT tol 1e-10 on the KKT conditions; the optimal cost is then exact to
 # ~1e-10 relative, so invariances of the discrete problem should hold to 1e-8 with margin.
@@ -367,8 +367,8 @@ def test_a_team_far_from_the_origin_is_solved_as_near_it():
     # Translation invariance in UTM-like coordinates (a helper's sweep: moved by (1e6, 1e6) a
     # certified crossing stopped at IPOPT's acceptable level in another class). The solve runs
     # in a frame centred on the team; the answer comes back in the world frame.
+    from helpers import EXAMPLE
     from lieswarm import load_scenario
-    from scenarios import EXAMPLE
 
     problem = load_scenario(EXAMPLE.parent / "three_agent_crossing.toml").problem
     assert direct.local_frame(problem) is None

@@ -15,7 +15,7 @@ from lieswarm.numerics import equations
 from lieswarm.solution import Status
 from lieswarm.solvers import direct, indirect, prioritized
 from lieswarm.solvers.euler_poincare import EulerPoincare
-from scenarios import free_unicycle, three_unicycles
+from lieswarm.testing import free_unicycle, three_unicycles
 
 # theory §6: H was seen constant to 4e-11 and the issue asks for 1e-8.
 HAMILTONIAN_TOLERANCE = 1e-8
