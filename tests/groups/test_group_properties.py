@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from helpers import ALL_GROUPS, EXACT, EXPM, GROUP_IDS, SCALES, rotation_angle, sample_element, sample_tangent
+from lieswarm.groups import SE3, SO3
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 scales = st.sampled_from(SCALES)
@@ -221,3 +222,84 @@ def test_casadi_expm_matches_scipy(seed):
     symbol = casadi.SX.sym("a", 4, 4)
     function = casadi.Function("expm", [symbol], [CASADI.expm(symbol)])
     close(np.asarray(function(matrix)), scipy.linalg.expm(matrix), 1e-11, scale=np.abs(scipy.linalg.expm(matrix)).max())
+
+
+# --- the cut locus θ = π of SO(3) and SE(3) ------------------------------------------------------
+# The logarithm at θ = π is well conditioned when the axis comes from the symmetric part of R and
+# the angle from atan2: 20 000 samples within 1e-6 of π gave errors of at most 2.2e-15 (10 ulp of
+# the O(1) entries) for exp∘log, log∘exp, the closed form against expm and the CasADi forms
+# against NumPy. 1e-13 leaves a 45x margin; a formula that divides by sin θ misses it by far
+# (its error grows as ε/δ, 1e-10 at δ = 1e-6).
+NEAR_PI = 1e-13
+# Below this distance from π the skew part of R (of size sin δ ≈ δ) is at roundoff: rotations
+# by π about ±axis are then the same element to working precision, and log may return either.
+AXIS_SIGN_LOST = 1e-14
+
+rotation_groups = pytest.mark.parametrize("group", [SO3(), SE3()], ids=["SO3", "SE3"])
+distances_to_pi = st.one_of(st.just(0.0), st.floats(min_value=-14.0, max_value=-6.0).map(lambda power: 10.0**power))
+
+
+def near_pi(group, seed: int, distance: float, side: int = -1) -> np.ndarray:
+    """A tangent vector of rotation angle ``π + side·distance`` about a random axis (SE(3): and
+    a random N(0, 1) translation part)."""
+    rng = np.random.default_rng(seed)
+    axis = rng.normal(size=3)
+    xi = rng.normal(size=group.dimension)
+    xi[:3] = (np.pi + side * distance) * axis / np.linalg.norm(axis)
+    return xi
+
+
+@rotation_groups
+@given(seed=seeds, distance=distances_to_pi, side=st.sampled_from([-1, 1]))
+def test_exp_of_log_is_identity_at_the_cut_locus(group, seed, distance, side):
+    g = group.exp(near_pi(group, seed, distance, side))
+    close(group.exp(group.log(g)), g, NEAR_PI, scale=np.abs(g).max())
+
+
+@rotation_groups
+@given(seed=seeds, distance=distances_to_pi, side=st.sampled_from([-1, 1]))
+def test_closed_form_exp_equals_expm_at_the_cut_locus(group, seed, distance, side):
+    xi = near_pi(group, seed, distance, side)
+    close(group.exp(xi), scipy.linalg.expm(group.hat(xi)), NEAR_PI, scale=np.abs(xi).max())
+
+
+@rotation_groups
+@given(seed=seeds, distance=distances_to_pi)
+def test_log_of_exp_is_identity_just_inside_the_cut_locus(group, seed, distance):
+    xi = near_pi(group, seed, distance)
+    log = group.log(group.exp(xi))
+    if distance >= AXIS_SIGN_LOST:
+        close(log, xi, NEAR_PI, scale=np.abs(xi).max())
+    else:
+        # Either axis: the angle is π all the same.
+        assert abs(np.linalg.norm(log[:3]) - np.pi) <= NEAR_PI * np.pi
+
+
+@rotation_groups
+@given(seed=seeds, distance=st.floats(min_value=-12.0, max_value=-6.0).map(lambda power: 10.0**power))
+def test_log_just_beyond_the_cut_locus_is_the_principal_rotation(group, seed, distance):
+    # θ = π + δ is the rotation by π - δ about the opposite axis.
+    xi = near_pi(group, seed, distance, side=+1)
+    angle = np.pi + distance
+    close(group.log(group.exp(xi))[:3], xi[:3] * (1 - 2 * np.pi / angle), NEAR_PI, scale=np.pi)
+
+
+@rotation_groups
+@given(seed=seeds, distance=distances_to_pi)
+def test_adjoint_conjugates_the_algebra_at_the_cut_locus(group, seed, distance):
+    g = group.exp(near_pi(group, seed, distance))
+    xi = sample_tangent(group, seed + 1, 1.0)
+    expected = group.vee(g @ group.hat(xi) @ np.linalg.inv(g))
+    close(group.adjoint(g) @ xi, expected, NEAR_PI, scale=np.abs(g).max() ** 2 * np.abs(xi).max())
+
+
+@rotation_groups
+@settings(max_examples=25)
+@given(seed=seeds, distance=distances_to_pi, side=st.sampled_from([-1, 1]))
+def test_casadi_exp_and_log_agree_with_numpy_at_the_cut_locus(group, seed, distance, side):
+    xi = near_pi(group, seed, distance, side)
+    g = group.exp(xi)
+    exp = np.asarray(_casadi_function(group, "exp", (group.dimension, 1))(xi), dtype=float)
+    close(exp, g, NEAR_PI, scale=np.abs(xi).max())
+    log = np.asarray(_casadi_function(group, "log", g.shape)(g), dtype=float).ravel()
+    close(group.exp(log), g, NEAR_PI, scale=np.abs(g).max())
