@@ -14,6 +14,7 @@ from lieswarm.solvers import direct
 from lieswarm.testing import free_unicycle, three_unicycles
 
 
+@pytest.mark.slow
 def test_solve_many_matches_solving_one_at_a_time():
     problems = [three_unicycles(), free_unicycle([2.0, 1.0, 0.0], 2.0), three_unicycles().with_horizon(12.0)]
     seen = []
@@ -50,6 +51,7 @@ def test_solve_many_rejects_invalid_input_before_any_worker_starts():
         solve_many([three_unicycles(), "not a problem"], workers=1)
 
 
+@pytest.mark.slow
 def test_solve_many_keeps_the_status_of_a_solve_that_raised_with_throw():
     # throw=True makes the worker raise SolveError: the result is that solution, with its own
     # status (the unreachable sideways goal of a forward-only agent), not a generic error.

@@ -64,6 +64,7 @@ def test_solve_indirect_prints_the_certificate_verdict(tmp_path, capsys):
     assert certificate["certified"] is True
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["three_pointers_so3", "four_drones_se3"])
 def test_so3_and_se3_examples_solve_certified_from_the_command_line(tmp_path, capsys, name):
     # The examples a new user of 3-D groups starts from: the file's own solver settings.
@@ -81,6 +82,7 @@ def test_command_line_options_override_the_file(tmp_path):
     assert json.loads((out / "summary.json").read_text())["intervals"] == 30
 
 
+@pytest.mark.slow
 def test_a_second_run_leaves_no_output_of_the_first(tmp_path):
     # The first run's plots and alternatives would otherwise sit beside the second run's
     # summary as if they described it (found by a helper's sweep).
@@ -140,6 +142,7 @@ def test_a_second_run_leaves_no_output_of_the_first(tmp_path):
     assert (mine / "controls.png").read_bytes() == b"a user's own figure"
 
 
+@pytest.mark.slow
 def test_default_output_directory_is_results_scenario_name(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--quiet"]) == 0
@@ -225,6 +228,7 @@ def test_equations_command_prints_the_free_unicycle_exactly(tmp_path, capsys):
     assert "\\dot{u}^{1}" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_module_entry_point_runs_check():
     result = subprocess.run(
         [sys.executable, "-m", "lieswarm", "check", str(EXAMPLE)], capture_output=True, text=True, check=False
@@ -270,6 +274,7 @@ def test_agent_names_whose_pair_labels_collide_are_rejected(tmp_path, capsys):
     assert len(error) == 1 and "'x-y-z'" in error[0] and "rename an agent" in error[0]
 
 
+@pytest.mark.slow
 def test_indirect_summary_reports_the_requested_grid_and_a_null_certificate_on_failure(tmp_path, capsys):
     # Two knot intervals are too coarse for this crossing: the agents pass through each other
     # between the knots. The direct stage says so, nothing is certified, and the summary says so.

@@ -36,6 +36,7 @@ def explored():
     return problem, explore(problem, count=8, intervals=60), explore(problem, count=8, intervals=60)
 
 
+@pytest.mark.slow
 def test_explore_8_finds_three_distinct_windings_sorted_by_cost(explored):
     _, first, _ = explored
     assert len(first.optima) >= 3
@@ -46,11 +47,13 @@ def test_explore_8_finds_three_distinct_windings_sorted_by_cost(explored):
     assert len({optimum.classes for optimum in first.optima}) == len(first.optima)
 
 
+@pytest.mark.slow
 def test_exploration_is_deterministic(explored):
     _, first, second = explored
     assert first.table() == second.table()
 
 
+@pytest.mark.slow
 def test_default_reaches_the_cheapest_optimum_of_a_broad_search():
     problem = crossing()
     broad = explore(problem, count=16, intervals=60)
@@ -68,6 +71,7 @@ def test_one_agent_has_one_class_and_exploring_does_not_change_the_answer():
     assert exploration.best.cost == pytest.approx(plain.cost, rel=SAME_COST)
 
 
+@pytest.mark.slow
 def test_windings_of_a_swap_are_half_turns_of_opposite_sign_for_the_two_classes():
     problem = crossing()
     exploration = explore(problem, count=8, intervals=40)
@@ -90,6 +94,7 @@ def test_pointing_agents_have_windings_about_their_mean_direction():
     assert abs(abs(winding) - 0.5) < 0.1
 
 
+@pytest.mark.slow
 def test_cli_explore_writes_alternatives_and_prints_a_table(tmp_path, capsys):
     scenario = CROSSING
     out = tmp_path / "run"
@@ -138,6 +143,7 @@ def test_cli_explore_writes_alternatives_and_prints_a_table(tmp_path, capsys):
     assert not (tmp_path / "plain" / "alternatives.json").exists()
 
 
+@pytest.mark.slow
 def test_the_default_lists_unrefined_optima_apart_and_says_why():
     # The example is mirror-symmetric: mirror images tie on the coarse grid and are not refined.
     problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
@@ -154,6 +160,7 @@ def test_the_default_lists_unrefined_optima_apart_and_says_why():
     assert solution.cost == min(optimum.cost for optimum in optima[:first_unrefined])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", ["three_unicycles.toml", "three_agent_crossing.toml"])
 def test_the_default_is_never_worse_than_a_single_solve(scenario):
     # The built-in exploration starts from the plain solve's own guess (explore.py).
@@ -165,6 +172,7 @@ def test_the_default_is_never_worse_than_a_single_solve(scenario):
     assert default.exploration.tried <= 10  # 8 side assignments, the plain guess and the single solve's start
 
 
+@pytest.mark.slow
 def test_a_class_whose_refinement_fails_gives_way_to_the_next(monkeypatch):
     # The cheapest coarse class cannot be refined on K (here: made to fail): the answer must be
     # the next class, refined, and the failed one listed with the reason, not the failure.
@@ -193,6 +201,7 @@ def test_a_class_whose_refinement_fails_gives_way_to_the_next(monkeypatch):
     assert failed and "refinement on K=40 failed (collides_between_knots)" in failed[0].note
 
 
+@pytest.mark.slow
 def test_when_no_class_can_be_refined_the_answer_is_not_a_coarse_optimum():
     # A metric that makes driving nearly free lets head-on agents jump past each other within
     # one interval: on K = 20 every class's refinement collides between knots (a helper's sweep
@@ -237,6 +246,7 @@ def test_an_interrupted_solve_stops_the_exploration(monkeypatch):
     assert len(calls) == 1
 
 
+@pytest.mark.slow
 def test_the_default_answer_of_pointing_agents_is_mirror_symmetric():
     # The SO(3) example and its mirror image (y -> -y: quaternions (w, x, y, z) -> (w, -x, y, -z))
     # have the same optima. The default exploration must reach the same cost on both: it did
@@ -254,6 +264,7 @@ def test_the_default_answer_of_pointing_agents_is_mirror_symmetric():
     assert abs(costs[0] - costs[1]) <= SAME_COST * costs[0]
 
 
+@pytest.mark.slow
 def test_guesses_that_meet_another_agent_are_replaced_not_counted():
     # A symmetric five-agent swap (all geodesics meet at the centre): --explore 12 used to seed
     # with side assignments whose detours met another agent, skip them all, and report
@@ -301,6 +312,7 @@ def test_the_winding_of_a_pass_right_overhead_is_undefined():
     assert np.isnan(pair_windings(problem, solution)["a-b"])
 
 
+@pytest.mark.slow
 def test_exploration_solves_are_capped_but_the_plain_guess_keeps_the_full_budget(monkeypatch):
     # A guess that needs hundreds of iterations is given up (EXPLORE_MAX_ITERATIONS); made
     # tiny here, every side-assignment solve fails, and the built-in exploration still returns
@@ -320,6 +332,7 @@ def test_exploration_solves_are_capped_but_the_plain_guess_keeps_the_full_budget
     assert explicit.converged <= 1  # only a plain-guess solve, if it is among the four
 
 
+@pytest.mark.slow
 def test_a_grid_under_12_intervals_is_explored_on_12():
     # On 10 intervals the detours could not hold their sides (the side assignments collapsed
     # into two classes and the default missed the cheaper one): the exploration runs on 12.
@@ -331,6 +344,7 @@ def test_a_grid_under_12_intervals_is_explored_on_12():
     assert len({optimum.classes for optimum in default.exploration.optima}) >= 4
 
 
+@pytest.mark.slow
 def test_asking_for_more_guesses_never_ends_above_the_default():
     # An explicit count above the built-in exploration's replays it first: six unicycles
     # swapping across a circle of radius 4 ended 2.3 % above the default with 12 and 16 guesses
@@ -391,6 +405,7 @@ def four_agent_crossing() -> FormationProblem:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("crossing", [five_agent_crossing, four_agent_crossing])
 def test_the_default_finds_the_cheapest_class_of_a_crossing(crossing):
     # Too many side assignments to enumerate: the default seeds from the pairs' natural sides
@@ -436,6 +451,7 @@ def test_a_seed_passes_its_flipped_pairs_on_their_requested_sides():
     )
 
 
+@pytest.mark.slow
 def test_the_local_search_does_not_expand_the_images_of_an_expanded_optimum():
     # Four unicycles swapping across a circle: each optimum comes with its rotations and
     # mirror images (exact cost ties). Expanding an image only gives the images of flips
@@ -457,6 +473,7 @@ def test_the_local_search_does_not_expand_the_images_of_an_expanded_optimum():
     assert len(images) >= 2
 
 
+@pytest.mark.slow
 def test_an_exploration_solve_that_crawls_is_given_up_at_its_time_limit():
     # A callback that makes the third coarse solve's iterations 1 s each (a crawling solve:
     # on a 12-agent crossing one took 1.6 s per iteration against 0.05 s for the others).
@@ -552,6 +569,7 @@ def test_ranked_patterns_flip_priced_pairs_and_draw_head_on_sides():
     assert [1] * 5 in [list(p.values()) for p in patterns[:6]] and [-1] * 5 in [list(p.values()) for p in patterns[:6]]
 
 
+@pytest.mark.slow
 def test_the_default_tries_the_single_solves_own_start():
     # Five unicycles swapping across a circle of radius 3.5: the single solve builds its guess
     # on its mesh-sequencing grid (15 intervals for K = 60), where the cheapest candidate is
@@ -590,6 +608,7 @@ def five_agent_crossing_18() -> FormationProblem:
     )
 
 
+@pytest.mark.slow
 def test_the_polish_finds_a_cheaper_class_than_the_planned_local_search(monkeypatch):
     # Random 18 of the optima benchmark: the planned flips stall in a class 2.4 % above the
     # cheapest (32.73 against 31.95 at K = 30); flipping pairs of the optima themselves reaches

@@ -176,6 +176,7 @@ def _swap_on_circle(group, count: int, radius: float):
     return FormationProblem(agents, 10.0, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
 
 
+@pytest.mark.slow
 def test_detours_that_lack_knots_on_a_coarse_grid_are_planned_on_a_finer_one():
     # Five agents crossing the centre together: on 12 intervals the last agent planned cannot
     # weave past the others with moves of half a safety distance per knot, and used to keep

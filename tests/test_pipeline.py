@@ -36,6 +36,7 @@ def test_independent_groups_are_the_connected_interaction_groups_and_the_loners(
     assert problem.independent_groups() == [[0, 1], [2, 3], [4]]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["direct", "indirect"])
 def test_a_team_in_independent_groups_is_solved_group_by_group(method, tmp_path):
     problem = _two_crossings_and_a_loner()
@@ -59,6 +60,7 @@ def test_a_team_in_independent_groups_is_solved_group_by_group(method, tmp_path)
     assert back.cost == solution.cost and list(back.stages) == ["group:a+b", "group:c+d", "group:e"]
 
 
+@pytest.mark.slow
 def test_a_parked_pair_apart_from_the_team_no_longer_stalls_the_team():
     # Two unicycles parked side by side, pushing each other sideways, in a group of their own:
     # solved with the team, the joint NLP ended at the iteration limit after 91 s.
@@ -117,6 +119,7 @@ def test_max_iterations_must_be_a_positive_integer(value):
         pipeline.solve(_two_crossings_and_a_loner(), method="direct", intervals=20, max_iterations=value)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["direct", "indirect", "prioritized"])
 def test_max_iterations_bounds_every_method_and_its_groups(method):
     # Each head-on pair takes more than two IPOPT iterations on 20 intervals (the 2K stage and
@@ -138,6 +141,7 @@ def test_an_exploration_keeps_the_bound_on_every_coarse_solve():
     assert explore(pair, count=4, intervals=20).converged >= 2
 
 
+@pytest.mark.slow
 def test_a_smooth_potential_between_a_unicycle_and_a_pointing_agent_has_no_distance():
     # Found by a helper's sweep: a user's potential coupling an SE(2) agent with an SO(3) one
     # crashed the separation report and the windings (positions of 2 and 3 coordinates

@@ -38,6 +38,7 @@ def _crossing(group):
     return FormationProblem(agents, 4.0, Formation.complete(["a0", "a1"], safety_distance=distance))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("group", [SE2(), SO3(), SE3()], ids=["SE2", "SO3", "SE3"])
 def test_every_figure_and_the_animation_are_written(tmp_path, group):
     solution = direct.solve(_crossing(group), intervals=30)

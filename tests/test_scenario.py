@@ -949,6 +949,7 @@ def test_valid_file_through_the_cli(tmp_path, capsys):
     assert any(line.startswith("    a1-a3: CollisionBarrier(d=1.2, sigma=7)") for line in lines)
 
 
+@pytest.mark.slow
 def test_subprocess_check_reports_one_line_per_error(tmp_path):
     text = se2(
         ("horizon = 10.0", "horizon = inf"),

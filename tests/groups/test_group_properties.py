@@ -10,11 +10,20 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from helpers import ALL_GROUPS, EXACT, EXPM, GROUP_IDS, SCALES, rotation_angle, sample_element, sample_tangent
-from lieswarm.groups import SE3, SO3
+from lieswarm.groups import SE3, SO3, CustomGroup
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 scales = st.sampled_from(SCALES)
 groups = pytest.mark.parametrize("group", ALL_GROUPS, ids=GROUP_IDS)
+# A custom group's exp and log are scipy's expm and logm, several times the cost of the closed
+# forms: its sampled (hypothesis) properties run with the slow tests, its fixed checks always.
+sampled_groups = pytest.mark.parametrize(
+    "group",
+    [
+        pytest.param(group, id=group.name, marks=[pytest.mark.slow] if isinstance(group, CustomGroup) else [])
+        for group in ALL_GROUPS
+    ],
+)
 
 
 def close(actual, expected, tolerance, scale=1.0):
@@ -26,7 +35,7 @@ def close(actual, expected, tolerance, scale=1.0):
 
 
 # --- the algebra ----------------------------------------------------------------------------
-@groups
+@sampled_groups
 @given(seed=seeds)
 def test_bracket_is_antisymmetric_and_satisfies_jacobi(group, seed):
     algebra = group.algebra
@@ -41,7 +50,7 @@ def test_bracket_is_antisymmetric_and_satisfies_jacobi(group, seed):
     close(jacobi, np.zeros(group.dimension), EXACT, scale=np.abs(x).max() * np.abs(y).max() * np.abs(z).max())
 
 
-@groups
+@sampled_groups
 @given(seed=seeds)
 def test_bracket_from_structure_constants_is_the_commutator(group, seed):
     rng = np.random.default_rng(seed)
@@ -50,7 +59,7 @@ def test_bracket_from_structure_constants_is_the_commutator(group, seed):
     close(group.hat(group.algebra.bracket(x, y)), hx @ hy - hy @ hx, EXACT)
 
 
-@groups
+@sampled_groups
 @given(seed=seeds)
 def test_coadjoint_is_dual_to_adjoint(group, seed):
     # <ad*_xi mu, eta> = <mu, [xi, eta]> (theory §1).
@@ -62,7 +71,7 @@ def test_coadjoint_is_dual_to_adjoint(group, seed):
     assert abs(left - right) <= EXACT * (1 + abs(right))
 
 
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_hat_and_vee_are_inverse(group, seed, scale):
     xi = sample_tangent(group, seed, scale)
@@ -78,14 +87,14 @@ def test_trace_metric_is_the_gram_matrix_of_the_basis(group):
 
 
 # --- exp and log ---------------------------------------------------------------------------------
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_closed_form_exp_equals_expm_of_hat(group, seed, scale):
     xi = sample_tangent(group, seed, scale)
     close(group.exp(xi), scipy.linalg.expm(group.hat(xi)), EXPM, scale=np.abs(xi).max())
 
 
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_log_of_exp_is_identity_inside_the_injectivity_domain(group, seed, scale):
     xi = sample_tangent(group, seed, scale)
@@ -94,7 +103,7 @@ def test_log_of_exp_is_identity_inside_the_injectivity_domain(group, seed, scale
     close(group.log(group.exp(xi)), xi, EXPM, scale=np.abs(xi).max())
 
 
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_exp_of_log_is_identity(group, seed, scale):
     g = sample_element(group, seed, scale)
@@ -109,7 +118,7 @@ def test_exp_and_log_at_the_identity(group):
 
 
 # --- group axioms -----------------------------------------------------------------------------
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_group_axioms(group, seed, scale):
     a = sample_element(group, seed, scale)
@@ -123,7 +132,7 @@ def test_group_axioms(group, seed, scale):
     close(group.compose(group.inverse(a), a), identity, EXACT, scale=np.abs(a).max() ** 2)
 
 
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_adjoint_conjugates_the_algebra(group, seed, scale):
     g = sample_element(group, seed, scale)
@@ -134,7 +143,7 @@ def test_adjoint_conjugates_the_algebra(group, seed, scale):
     close(group.exp(group.adjoint(g) @ xi), g @ group.exp(xi) @ np.linalg.inv(g), EXPM, scale=np.abs(g).max() ** 3)
 
 
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_pose_round_trip(group, seed, scale):
     g = sample_element(group, seed, scale)

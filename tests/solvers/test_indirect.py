@@ -235,6 +235,7 @@ def test_running_out_of_memory_in_the_bvp_is_reported(monkeypatch):
     assert {"direct_s", "direct_2K_s", "bvp_s", "total_s"} <= set(kept.timings)
 
 
+@pytest.mark.slow
 def test_latex_equations_render_with_mathtext():
     import matplotlib
 
@@ -385,6 +386,7 @@ def test_a_sideways_step_of_a_driving_agent_converges_and_is_certified():
     assert body.cost == pytest.approx(unicycle.cost, rel=1e-8)
 
 
+@pytest.mark.slow
 def test_agents_at_rest_with_no_neighbours_get_the_exact_extremal():
     # A unicycle whose start is its goal and that interacts with no one rests: g ≡ g(0), μ ≡ 0,
     # J = 0. The collocation Jacobian is singular there (status bvp_singular before); the
@@ -479,6 +481,7 @@ def test_a_richardson_gap_out_of_the_asymptotic_regime_moves_to_finer_grids():
     assert solution.certificate.direct_indirect_gap <= indirect.CERTIFICATE_TOLERANCES["direct_indirect_gap"]
 
 
+@pytest.mark.slow
 def test_latex_escapes_agent_names():
     # Names are free text: LaTeX's special characters must not leak into the formulas.
     import matplotlib
@@ -509,6 +512,7 @@ def test_prioritized_agents_move_their_richardson_pair_to_finer_grids_too():
     assert solution.stats["nlp_solver"] == "ipopt"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("group", "actuated", "start_a", "goal_a", "start_b", "goal_b"),
     [
@@ -546,6 +550,7 @@ def test_a_goal_off_the_generated_subgroup_is_unreachable():
     assert agent.reachable_directions.shape == (3, 6) and not agent.goal_reachable()
 
 
+@pytest.mark.slow
 def test_a_parked_agent_far_away_is_held_at_rest_in_the_certificate_too():
     # The collocation of a unicycle at rest under a sideways force is nearly singular (its
     # mesh grew until scipy's LU ran out of memory): the idle agent is held at rest as a given
