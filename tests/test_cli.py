@@ -212,8 +212,8 @@ def test_a_failed_solve_exits_1_and_still_writes_its_outputs(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["solve", str(scenario), "--method", "direct", "--intervals", "20", "--out", str(out), "--quiet"]) == 1
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["converged"] is False and summary["status"] != "converged"
-    assert capsys.readouterr().out.count("\n") >= 2
+    assert summary["converged"] is False and summary["status"] == "infeasible"
+    assert "K=20: infeasible" in (printed := capsys.readouterr().out) and "a's goal is not reachable" in printed
 
 
 def test_equations_command_prints_the_free_unicycle_exactly(tmp_path, capsys):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -42,7 +43,7 @@ def test_explore_8_finds_three_distinct_windings_sorted_by_cost(explored):
     assert len(first.optima) >= 3
     costs = [optimum.cost for optimum in first.optima]
     # Sorted by cost; mirror images tie to rounding and keep their guesses' order.
-    assert all(later >= earlier * (1 - SAME_COST) for earlier, later in zip(costs, costs[1:]))
+    assert all(later >= earlier * (1 - SAME_COST) for earlier, later in itertools.pairwise(costs))
     assert costs[-1] > costs[0] * (1 + 100 * SAME_COST)
     assert len({optimum.classes for optimum in first.optima}) == len(first.optima)
 
@@ -77,7 +78,7 @@ def test_windings_of_a_swap_are_half_turns_of_opposite_sign_for_the_two_classes(
     exploration = explore(problem, count=8, intervals=40)
     for optimum in exploration.optima:
         for value in optimum.windings.values():
-            assert abs(abs(value) - 0.5) < 0.5  # each pair swaps sides once: |w| close to 1/2
+            assert abs(abs(value) - 0.5) < 1e-10  # goals = -starts: one side swap is w = ±1/2 (1e-15 seen)
     classes = {tuple(winding_classes(problem, optimum.solution).values()) for optimum in exploration.optima}
     assert len(classes) == len(exploration.optima)
 
@@ -91,7 +92,7 @@ def test_pointing_agents_have_windings_about_their_mean_direction():
     assert solution.converged
     (winding,) = pair_windings(problem, solution).values()
     # The pointing directions swap along the equator: the relative vector turns half a turn.
-    assert abs(abs(winding) - 0.5) < 0.1
+    assert abs(abs(winding) - 0.5) < 1e-10  # the directions end swapped exactly: ±1/2 (4e-14 seen)
 
 
 @pytest.mark.slow
@@ -430,8 +431,7 @@ def test_a_seed_passes_its_flipped_pairs_on_their_requested_sides():
     # agent planned before already blocks it) and land in another class; a rotation of the
     # order holds it.
     from lieswarm.explore import natural_sides, planning_orders, sided_guess, solution_sides
-    from lieswarm.guesses import conflicting_pairs
-    from lieswarm.guesses import detour_guess
+    from lieswarm.guesses import conflicting_pairs, detour_guess
 
     problem = four_agent_crossing()
     times = np.linspace(0.0, problem.horizon, 14)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -184,8 +186,7 @@ def test_detours_that_lack_knots_on_a_coarse_grid_are_planned_on_a_finer_one():
     # and taken at the 13 knots, every pass-left/pass-right pattern gives a guess inside the
     # barriers' domain.
     from lieswarm.explore import side_patterns
-    from lieswarm.guesses import conflicting_pairs
-    from lieswarm.guesses import detour_guess
+    from lieswarm.guesses import conflicting_pairs, detour_guess
 
     problem = _swap_on_circle("SE2", 5, 3.0)
     times = np.linspace(0.0, problem.horizon, 13)
@@ -475,7 +476,7 @@ def test_a_crowded_swap_relaxes_into_a_cheaper_guess_inside_the_domain():
     # 0.4 %), against 36 % if the attitudes kept the roundabout's headings; 5 % tells them apart.
     h = times[1] - times[0]
     for path in relaxed.configurations:
-        twists = np.array([SE2().log(np.linalg.inv(a) @ b) for a, b in zip(path[:-1], path[1:], strict=True)]) / h
+        twists = np.array([SE2().log(np.linalg.inv(a) @ b) for a, b in itertools.pairwise(path)]) / h
         assert np.abs(twists[:, 2]).sum() < 0.05 * np.abs(twists[:, 1]).sum()
 
 

@@ -121,7 +121,7 @@ def test_a_potential_is_written_once_for_numpy_casadi_and_sympy(potential):
     assert float(symbolic(pose_i, pose_j)) == pytest.approx(float(numeric), rel=1e-13)
     s_i, s_j = sympy.Matrix(sympy.symbols("x_i y_i theta_i")), sympy.Matrix(sympy.symbols("x_j y_j theta_j"))
     expression = potential.value(group.from_pose(s_i), group.from_pose(s_j), group, group)
-    substituted = expression.subs(dict(zip(list(s_i) + list(s_j), list(pose_i) + list(pose_j))))
+    substituted = expression.subs(dict(zip(list(s_i) + list(s_j), list(pose_i) + list(pose_j), strict=True)))
     assert float(substituted) == pytest.approx(float(numeric), rel=1e-13)
     # Parameters can be symbols, so a built solver is reused when they change.
     parameters = casadi.SX.sym("p", len(potential.parameter_fields))

@@ -67,7 +67,8 @@ def test_a_parked_pair_apart_from_the_team_no_longer_stalls_the_team():
     from lieswarm import load_scenario
 
     base = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
-    agents = list(base.agents) + [
+    agents = [
+        *list(base.agents),
         Agent("p1", SE2(), np.array([20.0, 0.0, 0.0]), np.array([20.0, 0.0, 0.0])),
         Agent("p2", SE2(), np.array([20.0, 1.5, 0.0]), np.array([20.0, 1.5, 0.0])),
     ]
@@ -109,7 +110,7 @@ def test_arguments_of_the_wrong_type_are_named():
 
     with pytest.raises(ValueError, match="problem: expected a FormationProblem"):
         pipeline.solve("examples/three_unicycles.toml")
-    with pytest.raises(ValueError, match="warm_start: expected a lieswarm.Solution"):
+    with pytest.raises(ValueError, match=r"warm_start: expected a lieswarm\.Solution"):
         direct.solve(_two_crossings_and_a_loner(), intervals=20, warm_start="run/solution.npz")
 
 

@@ -67,7 +67,7 @@ def test_diagnostics_of_an_indirect_solution_plot_the_hamiltonian_over_the_horiz
         np.max(np.abs(drift))
         <= solution.certificate.hamiltonian_drift * max(1.0, abs(solution.stats["hamiltonian"][0])) * 1.000001
     )
-    assert (tmp_path / "diagnostics.png").stat().st_size > 0
+    assert (tmp_path / "diagnostics.png").read_bytes().startswith(b"\x89PNG\r\n\x1a\n")  # a whole PNG header
     matplotlib.pyplot.close(figure)
 
 

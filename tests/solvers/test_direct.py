@@ -559,7 +559,7 @@ def test_a_motion_through_a_parked_agent_does_not_hold_it_at_rest():
 
 
 def _with_parked(problem, where):
-    agents = list(problem.agents) + [Agent("parked", SE2(), np.array(where), np.array(where))]
+    agents = [*problem.agents, Agent("parked", SE2(), np.array(where), np.array(where))]
     return FormationProblem(
         agents, problem.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0)
     )
