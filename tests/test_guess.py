@@ -7,7 +7,6 @@ import itertools
 import numpy as np
 import pytest
 
-from helpers import near_miss
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2, SE3
 from lieswarm.guesses import (
@@ -26,6 +25,7 @@ from lieswarm.guesses import (
     roundabout_guess,
     separate_paths,
 )
+from lieswarm.testing import circle_swap, near_miss
 
 
 def test_pairs_closer_than_the_safety_distance_are_pushed_apart_on_their_own_side():
@@ -178,6 +178,7 @@ def _swap_on_circle(group, count: int, radius: float):
     return FormationProblem(agents, 10.0, Formation.complete([agent.name for agent in agents], safety_distance=1.0))
 
 
+@pytest.mark.slow
 def test_detours_that_lack_knots_on_a_coarse_grid_are_planned_on_a_finer_one():
     # Five agents crossing the centre together: on 12 intervals the last agent planned cannot
     # weave past the others with moves of half a safety distance per knot, and used to keep
@@ -383,8 +384,6 @@ def test_a_mirrored_body_stays_on_se3():
 # --- the point-mass relaxation ------------------------------------------------------------------
 def _swap(count: int) -> FormationProblem:
     """``count`` agents on a circle of radius max(3, 0.6 count) going to the antipodes."""
-    from solvers.scenarios import circle_swap
-
     return circle_swap(count)
 
 

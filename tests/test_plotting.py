@@ -38,6 +38,7 @@ def _crossing(group):
     return FormationProblem(agents, 4.0, Formation.complete(["a0", "a1"], safety_distance=distance))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("group", [SE2(), SO3(), SE3()], ids=["SE2", "SO3", "SE3"])
 def test_every_figure_and_the_animation_are_written(tmp_path, group):
     solution = direct.solve(_crossing(group), intervals=30)
@@ -66,7 +67,7 @@ def test_diagnostics_of_an_indirect_solution_plot_the_hamiltonian_over_the_horiz
         np.max(np.abs(drift))
         <= solution.certificate.hamiltonian_drift * max(1.0, abs(solution.stats["hamiltonian"][0])) * 1.000001
     )
-    assert (tmp_path / "diagnostics.png").stat().st_size > 0
+    assert (tmp_path / "diagnostics.png").read_bytes().startswith(b"\x89PNG\r\n\x1a\n")  # a whole PNG header
     matplotlib.pyplot.close(figure)
 
 

@@ -10,10 +10,20 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from helpers import ALL_GROUPS, EXACT, EXPM, GROUP_IDS, SCALES, rotation_angle, sample_element, sample_tangent
+from lieswarm.groups import SE3, SO3, CustomGroup
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 scales = st.sampled_from(SCALES)
 groups = pytest.mark.parametrize("group", ALL_GROUPS, ids=GROUP_IDS)
+# A custom group's exp and log are scipy's expm and logm, several times the cost of the closed
+# forms: its sampled (hypothesis) properties run with the slow tests, its fixed checks always.
+sampled_groups = pytest.mark.parametrize(
+    "group",
+    [
+        pytest.param(group, id=group.name, marks=[pytest.mark.slow] if isinstance(group, CustomGroup) else [])
+        for group in ALL_GROUPS
+    ],
+)
 
 
 def close(actual, expected, tolerance, scale=1.0):
@@ -25,7 +35,7 @@ def close(actual, expected, tolerance, scale=1.0):
 
 
 # --- the algebra ----------------------------------------------------------------------------
-@groups
+@sampled_groups
 @given(seed=seeds)
 def test_bracket_is_antisymmetric_and_satisfies_jacobi(group, seed):
     algebra = group.algebra
@@ -40,7 +50,7 @@ def test_bracket_is_antisymmetric_and_satisfies_jacobi(group, seed):
     close(jacobi, np.zeros(group.dimension), EXACT, scale=np.abs(x).max() * np.abs(y).max() * np.abs(z).max())
 
 
-@groups
+@sampled_groups
 @given(seed=seeds)
 def test_bracket_from_structure_constants_is_the_commutator(group, seed):
     rng = np.random.default_rng(seed)
@@ -49,7 +59,7 @@ def test_bracket_from_structure_constants_is_the_commutator(group, seed):
     close(group.hat(group.algebra.bracket(x, y)), hx @ hy - hy @ hx, EXACT)
 
 
-@groups
+@sampled_groups
 @given(seed=seeds)
 def test_coadjoint_is_dual_to_adjoint(group, seed):
     # <ad*_xi mu, eta> = <mu, [xi, eta]> (theory §1).
@@ -61,7 +71,7 @@ def test_coadjoint_is_dual_to_adjoint(group, seed):
     assert abs(left - right) <= EXACT * (1 + abs(right))
 
 
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_hat_and_vee_are_inverse(group, seed, scale):
     xi = sample_tangent(group, seed, scale)
@@ -77,14 +87,14 @@ def test_trace_metric_is_the_gram_matrix_of_the_basis(group):
 
 
 # --- exp and log ---------------------------------------------------------------------------------
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_closed_form_exp_equals_expm_of_hat(group, seed, scale):
     xi = sample_tangent(group, seed, scale)
     close(group.exp(xi), scipy.linalg.expm(group.hat(xi)), EXPM, scale=np.abs(xi).max())
 
 
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_log_of_exp_is_identity_inside_the_injectivity_domain(group, seed, scale):
     xi = sample_tangent(group, seed, scale)
@@ -93,7 +103,7 @@ def test_log_of_exp_is_identity_inside_the_injectivity_domain(group, seed, scale
     close(group.log(group.exp(xi)), xi, EXPM, scale=np.abs(xi).max())
 
 
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_exp_of_log_is_identity(group, seed, scale):
     g = sample_element(group, seed, scale)
@@ -108,7 +118,7 @@ def test_exp_and_log_at_the_identity(group):
 
 
 # --- group axioms -----------------------------------------------------------------------------
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_group_axioms(group, seed, scale):
     a = sample_element(group, seed, scale)
@@ -122,7 +132,7 @@ def test_group_axioms(group, seed, scale):
     close(group.compose(group.inverse(a), a), identity, EXACT, scale=np.abs(a).max() ** 2)
 
 
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_adjoint_conjugates_the_algebra(group, seed, scale):
     g = sample_element(group, seed, scale)
@@ -133,7 +143,7 @@ def test_adjoint_conjugates_the_algebra(group, seed, scale):
     close(group.exp(group.adjoint(g) @ xi), g @ group.exp(xi) @ np.linalg.inv(g), EXPM, scale=np.abs(g).max() ** 3)
 
 
-@groups
+@sampled_groups
 @given(seed=seeds, scale=scales)
 def test_pose_round_trip(group, seed, scale):
     g = sample_element(group, seed, scale)
@@ -221,3 +231,84 @@ def test_casadi_expm_matches_scipy(seed):
     symbol = casadi.SX.sym("a", 4, 4)
     function = casadi.Function("expm", [symbol], [CASADI.expm(symbol)])
     close(np.asarray(function(matrix)), scipy.linalg.expm(matrix), 1e-11, scale=np.abs(scipy.linalg.expm(matrix)).max())
+
+
+# --- the cut locus θ = π of SO(3) and SE(3) ------------------------------------------------------
+# The logarithm at θ = π is well conditioned when the axis comes from the symmetric part of R and
+# the angle from atan2: 20 000 samples within 1e-6 of π gave errors of at most 2.2e-15 (10 ulp of
+# the O(1) entries) for exp∘log, log∘exp, the closed form against expm and the CasADi forms
+# against NumPy. 1e-13 leaves a 45x margin; a formula that divides by sin θ misses it by far
+# (its error grows as ε/δ, 1e-10 at δ = 1e-6).
+NEAR_PI = 1e-13
+# Below this distance from π the skew part of R (of size sin δ ≈ δ) is at roundoff: rotations
+# by π about ±axis are then the same element to working precision, and log may return either.
+AXIS_SIGN_LOST = 1e-14
+
+rotation_groups = pytest.mark.parametrize("group", [SO3(), SE3()], ids=["SO3", "SE3"])
+distances_to_pi = st.one_of(st.just(0.0), st.floats(min_value=-14.0, max_value=-6.0).map(lambda power: 10.0**power))
+
+
+def near_pi(group, seed: int, distance: float, side: int = -1) -> np.ndarray:
+    """A tangent vector of rotation angle ``π + side·distance`` about a random axis (SE(3): and
+    a random N(0, 1) translation part)."""
+    rng = np.random.default_rng(seed)
+    axis = rng.normal(size=3)
+    xi = rng.normal(size=group.dimension)
+    xi[:3] = (np.pi + side * distance) * axis / np.linalg.norm(axis)
+    return xi
+
+
+@rotation_groups
+@given(seed=seeds, distance=distances_to_pi, side=st.sampled_from([-1, 1]))
+def test_exp_of_log_is_identity_at_the_cut_locus(group, seed, distance, side):
+    g = group.exp(near_pi(group, seed, distance, side))
+    close(group.exp(group.log(g)), g, NEAR_PI, scale=np.abs(g).max())
+
+
+@rotation_groups
+@given(seed=seeds, distance=distances_to_pi, side=st.sampled_from([-1, 1]))
+def test_closed_form_exp_equals_expm_at_the_cut_locus(group, seed, distance, side):
+    xi = near_pi(group, seed, distance, side)
+    close(group.exp(xi), scipy.linalg.expm(group.hat(xi)), NEAR_PI, scale=np.abs(xi).max())
+
+
+@rotation_groups
+@given(seed=seeds, distance=distances_to_pi)
+def test_log_of_exp_is_identity_just_inside_the_cut_locus(group, seed, distance):
+    xi = near_pi(group, seed, distance)
+    log = group.log(group.exp(xi))
+    if distance >= AXIS_SIGN_LOST:
+        close(log, xi, NEAR_PI, scale=np.abs(xi).max())
+    else:
+        # Either axis: the angle is π all the same.
+        assert abs(np.linalg.norm(log[:3]) - np.pi) <= NEAR_PI * np.pi
+
+
+@rotation_groups
+@given(seed=seeds, distance=st.floats(min_value=-12.0, max_value=-6.0).map(lambda power: 10.0**power))
+def test_log_just_beyond_the_cut_locus_is_the_principal_rotation(group, seed, distance):
+    # θ = π + δ is the rotation by π - δ about the opposite axis.
+    xi = near_pi(group, seed, distance, side=+1)
+    angle = np.pi + distance
+    close(group.log(group.exp(xi))[:3], xi[:3] * (1 - 2 * np.pi / angle), NEAR_PI, scale=np.pi)
+
+
+@rotation_groups
+@given(seed=seeds, distance=distances_to_pi)
+def test_adjoint_conjugates_the_algebra_at_the_cut_locus(group, seed, distance):
+    g = group.exp(near_pi(group, seed, distance))
+    xi = sample_tangent(group, seed + 1, 1.0)
+    expected = group.vee(g @ group.hat(xi) @ np.linalg.inv(g))
+    close(group.adjoint(g) @ xi, expected, NEAR_PI, scale=np.abs(g).max() ** 2 * np.abs(xi).max())
+
+
+@rotation_groups
+@settings(max_examples=25)
+@given(seed=seeds, distance=distances_to_pi, side=st.sampled_from([-1, 1]))
+def test_casadi_exp_and_log_agree_with_numpy_at_the_cut_locus(group, seed, distance, side):
+    xi = near_pi(group, seed, distance, side)
+    g = group.exp(xi)
+    exp = np.asarray(_casadi_function(group, "exp", (group.dimension, 1))(xi), dtype=float)
+    close(exp, g, NEAR_PI, scale=np.abs(xi).max())
+    log = np.asarray(_casadi_function(group, "log", g.shape)(g), dtype=float).ravel()
+    close(group.exp(log), g, NEAR_PI, scale=np.abs(g).max())
