@@ -159,8 +159,9 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
     group); the certificate holds the worst figure of each kind (``certified`` needs every
     part's). ``stats["groups"]`` summarises the parts, ``stages`` holds them.
     """
+    from lieswarm.numerics.resampling import interpolate_configurations as _interpolate_configurations
+    from lieswarm.numerics.resampling import interpolate_rows as _interpolate_rows
     from lieswarm.solvers.common import combined_certificate, merged_times, poses_of, safety_stats
-    from lieswarm.solvers.direct import _interpolate_configurations, _interpolate_rows
 
     shared = all(np.array_equal(part.times, parts[0].times) for part in parts)
     if shared:

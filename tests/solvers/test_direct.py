@@ -11,9 +11,9 @@ import pytest
 from helpers import near_miss, spring_class
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2
-from lieswarm.guesses import guess_margins
+from lieswarm.guesses import default, guess_margins
 from lieswarm.solution import Solution, SolveError, Status
-from lieswarm.solvers import direct
+from lieswarm.solvers import direct, policies
 from scenarios import circle_swap, free_unicycle, three_unicycles
 
 # The NLP is solved to IPOPT tol 1e-10 on the KKT conditions; the optimal cost is then exact to
@@ -271,7 +271,7 @@ def test_repeated_solves_are_bit_identical(problem_factory):
 def test_pairwise_transcription_is_the_same_nlp():
     # Pair terms mapped over (pair, knot) entries: same cost, gradient, Jacobian (through Jᵀλ
     # with corresponding multipliers) and Hessian as CasADi's automatic derivatives.
-    from lieswarm.solvers.pairwise import PairwiseTranscription
+    from lieswarm.solvers.nlp.pairwise import PairwiseTranscription
 
     problem = circle_swap(3)
     intervals = 12
@@ -318,13 +318,13 @@ def test_a_hessian_of_near_pairs_only_ends_at_a_kkt_point_of_the_full_problem(mo
     # Beyond EXACT_HESSIAN_AGENTS (here lowered to 4) far pair-knots are left out of the
     # Hessian, not out of the cost or gradient: the converged point must then be a solution of
     # the full NLP, so the exact-Hessian solve started from it has nothing left to do.
-    monkeypatch.setattr(direct, "EXACT_HESSIAN_AGENTS", 4)
+    monkeypatch.setattr(policies, "EXACT_HESSIAN_AGENTS", 4)
     problem = circle_swap(6)
     selected = direct.solve(problem, intervals=40, pair_rows="near", coarse_intervals=0)
     assert selected.converged and selected.stats["pair_hessian"].startswith("near")
     kept, total = map(int, re.findall(r"\d+", selected.stats["pair_hessian"])[:2])
     assert kept < total
-    monkeypatch.setattr(direct, "EXACT_HESSIAN_AGENTS", 1000)
+    monkeypatch.setattr(policies, "EXACT_HESSIAN_AGENTS", 1000)
     exact = direct.solve(problem, intervals=40, pair_rows="near", warm_start=selected)
     assert exact.converged and exact.stats["pair_hessian"] == "all"
     # Warm starts of a converged point take at most 3 iterations (issue 3's warm-start test).
@@ -356,7 +356,7 @@ def test_the_near_pair_hessian_keeps_every_knot_of_a_smooth_pair_potential(monke
     ]
     problem = FormationProblem(agents, 10.0, Formation.from_edges(names, edges))
     exact = direct.solve(problem, intervals=30, pair_rows="near", coarse_intervals=0)
-    monkeypatch.setattr(direct, "EXACT_HESSIAN_AGENTS", 4)
+    monkeypatch.setattr(policies, "EXACT_HESSIAN_AGENTS", 4)
     selected = direct.solve(problem, intervals=30, pair_rows="near", coarse_intervals=0)
     assert selected.stats["pair_hessian"].startswith("near")
     assert selected.converged and selected.iterations == exact.iterations
@@ -559,7 +559,7 @@ def test_a_motion_through_a_parked_agent_does_not_hold_it_at_rest():
 
 
 def _with_parked(problem, where):
-    agents = list(problem.agents) + [Agent("parked", SE2(), np.array(where), np.array(where))]
+    agents = [*problem.agents, Agent("parked", SE2(), np.array(where), np.array(where))]
     return FormationProblem(
         agents, problem.horizon, Formation.complete([agent.name for agent in agents], safety_distance=1.0)
     )
@@ -609,18 +609,18 @@ def test_a_goal_outside_the_reachable_subgroup_fails_at_once_naming_the_agent():
 
 
 def test_time_limits_nest_to_the_tighter_one_and_end_with_their_block():
-    from lieswarm.solvers.direct import _TIME_LIMIT, time_limit
+    from lieswarm.solvers.nlp.progress import TIME_LIMIT, time_limit
 
-    assert _TIME_LIMIT.get() is None
+    assert TIME_LIMIT.get() is None
     with time_limit(5.0):
         with time_limit(None):
-            assert _TIME_LIMIT.get() == 5.0
+            assert TIME_LIMIT.get() == 5.0
         with time_limit(9.0):
-            assert _TIME_LIMIT.get() == 5.0
+            assert TIME_LIMIT.get() == 5.0
         with time_limit(2.0):
-            assert _TIME_LIMIT.get() == 2.0
-        assert _TIME_LIMIT.get() == 5.0
-    assert _TIME_LIMIT.get() is None
+            assert TIME_LIMIT.get() == 2.0
+        assert TIME_LIMIT.get() == 5.0
+    assert TIME_LIMIT.get() is None
 
 
 def test_teams_beyond_the_relaxation_threshold_start_from_the_relaxed_guess(monkeypatch):
@@ -628,7 +628,7 @@ def test_teams_beyond_the_relaxation_threshold_start_from_the_relaxed_guess(monk
     times = np.linspace(0.0, problem.horizon, 41)
     guess = direct.default_guess(problem, times)
     assert guess.description.startswith("relaxed ")
-    monkeypatch.setattr(direct, "RELAXED_AGENTS", problem.size)
+    monkeypatch.setattr(default, "RELAXED_AGENTS", problem.size)
     plain = direct.default_guess(problem, times)
     assert not plain.description.startswith("relaxed ")
     # The relaxation starts from the cheapest plain candidate and is kept only when cheaper.

@@ -1,6 +1,6 @@
 """The direct transcription with pair terms mapped over (pair, knot) entries.
 
-Same discrete problem as :class:`~lieswarm.solvers.direct.DirectTranscription`; what changes is
+Same discrete problem as :class:`~lieswarm.solvers.nlp.transcription.DirectTranscription`; what changes is
 how the pair potentials enter the NLP. Instead of one stage function holding every pair, a
 small function of the two agents' coordinates is mapped over all ``(pair, knot)`` entries:
 
@@ -16,17 +16,15 @@ it can bind, and with a complete formation graph the N(N−1)/2 rows per knot wo
 dominate the KKT system. :func:`lieswarm.solvers.direct.solve_subset` checks after
 convergence that no unconstrained pair came close, and re-solves with its rows if one did.
 
-Teams of more than :data:`~lieswarm.solvers.direct.EXACT_HESSIAN_AGENTS` agents also select the
+Teams of more than :data:`~lieswarm.solvers.policies.EXACT_HESSIAN_AGENTS` agents also select the
 Hessian's entries: the collision barriers' pair-knots within a few safety distances in the
 starting trajectory or on the geodesics, and every knot of other pair potentials
-(:func:`lieswarm.solvers.direct._hessian_entries`). Cost and gradient keep every
+(:func:`lieswarm.solvers.policies.hessian_entries`). Cost and gradient keep every
 entry, so a converged point is a KKT point of the full NLP; only the Newton steps on the way
-leave out far pairs' curvature, which is of order σ/r⁴. On the 50-agent circle swap this cut an
-iteration from about 1.8 s to 0.7 s (the far pair blocks coupled every agent with every other at
-every knot, and MUMPS factorised that). Selecting by the starting trajectory alone (the guess
-keeps agents on a ring, the optimum crowds them at the centre) missed the pairs that matter:
-the 25-agent swap then took 66 iterations against 45, and an earlier variant did not converge
-in 500.
+leave out far pairs' curvature, which is of order σ/r⁴ (the far pair blocks would otherwise
+couple every agent with every other at every knot in the KKT system that MUMPS factorises).
+The geodesics count besides the starting trajectory because a guess can keep agents on a ring
+where the optimum crowds them at the centre.
 """
 
 from __future__ import annotations
@@ -39,38 +37,34 @@ import numpy as np
 import scipy.sparse
 
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.layout import StateLayout
+from lieswarm.solvers.nlp.settings import IPOPT, build_nlp, ipopt_options
+from lieswarm.solvers.nlp.transcription import (
+    Transcription,
+    ccs,
+    dynamics,
+    goal_residual,
+    knot_force_function,
+    shared_stages,
+    triplets,
+)
 
-__all__ = ["PairwiseTranscription", "near_entries"]
+__all__ = ["PairwiseTranscription"]
 
 
-def near_entries(
-    problem: FormationProblem, free: Sequence[int], configurations: Sequence[np.ndarray], factor: float
-) -> frozenset:
-    """``(interaction, knot)`` entries whose agents are within ``factor × d`` at that knot.
+class PairwiseTranscription(Transcription):
+    """The direct NLP with mapped pair terms (module docstring), for IPOPT.
 
-    ``configurations`` holds ``(K+1, N, N)`` per agent (all agents, problem order); interaction
-    indices count the interactions that involve a free agent, in problem order.
+    Parameters
+    ----------
+    problem, intervals, tolerance, free
+        As for :class:`~lieswarm.solvers.nlp.transcription.Transcription`.
+    max_iterations, warm, solver_options
+        IPOPT's settings (:func:`~lieswarm.solvers.nlp.settings.ipopt_options`).
+    selection
+        The ``(interaction, knot)`` entries in the Lagrangian Hessian (default: all).
+    row_selection
+        The entries that get a row ``φ ≥ ε`` (default: all barrier entries at knots 1..K).
     """
-    interactions, _ = problem.interactions_with(free)
-    positions = [
-        agent.group.positions(path) if agent.group.position_dimension else None
-        for agent, path in zip(problem.agents, configurations, strict=True)
-    ]
-    selected = set()
-    for number, item in enumerate(interactions):
-        if positions[item.first] is None or positions[item.second] is None:
-            continue
-        distance = float(getattr(item.potential, "safety_distance", 1.0))
-        gaps = np.linalg.norm(positions[item.first] - positions[item.second], axis=1)
-        for k in np.nonzero(gaps < factor * distance)[0]:
-            selected.add((number, int(k)))
-    return frozenset(selected)
-
-
-class PairwiseTranscription:
-    """The direct NLP with mapped pair terms (module docstring). Same interface as
-    :class:`~lieswarm.solvers.direct.DirectTranscription` for the solve."""
 
     def __init__(
         self,
@@ -85,39 +79,20 @@ class PairwiseTranscription:
         selection: Iterable[tuple[int, int]] | None = None,
         row_selection: Iterable[tuple[int, int]] | None = None,
     ):
-        from lieswarm.solvers import direct
-
         started = time.perf_counter()
-        self.intervals = K = intervals
-        self.solver_name = "ipopt"
-        self.tolerance = tolerance
-        self.free = tuple(range(problem.size)) if free is None else tuple(free)
-        self.fixed = tuple(index for index in range(problem.size) if index not in self.free)
-        self.layout = layout = StateLayout(problem, self.free)
-        self.fixed_layout = StateLayout(problem, self.fixed)
-        self.interactions, self.all_barriers = problem.interactions_with(self.free)
-        self.constrained = tuple(range(len(self.all_barriers)))
-        self.barriers = self.all_barriers
-        self.nb = len(self.all_barriers)
-        self.n_fixed = self.fixed_layout.state_size
-        self.nx = nx = layout.state_size
-        self.nu = nu = layout.control_size
-        self.nz = nz = nx + nu
-        self.n_potential_parameters = int(sum(len(item.potential.parameter_fields) for item in self.interactions))
-        self.global_parameter_count = 1 + nx + self.n_potential_parameters + self.nb + nx
-        self.parameter_count = self.global_parameter_count + self.n_fixed * (K + 1)
-        self.start_as_constraint = False
+        super().__init__(problem, intervals, tolerance=tolerance, free=free)
+        K, nx = intervals, self.nx
+        self.solver_name = IPOPT
         self.selection = None if selection is None else frozenset(selection)
         self.row_selection = None if row_selection is None else frozenset(row_selection)
 
         # K-independent (h is a parameter): shared by the transcriptions of every grid.
         stage_key = ("pairwise", problem.structure_key(), self.free, self.global_parameter_count)
-        stage, terminal, self.force_function = direct.shared_stages(stage_key, lambda: self._stage_functions(problem))[
+        stage, terminal, self.force_function = shared_stages(stage_key, lambda: self._stage_functions(problem))[
             "functions"
         ]
         self.residual_size = int(terminal.size1_out(1))
         self._entries = self._pair_entries(problem)
-        self.variable_count = K * nz + nx
         self.margin_row_count = int(sum(kind["rows"].size for kind in self._entries))
         self.constraint_count = K * nx + self.residual_size + self.margin_row_count
 
@@ -126,9 +101,7 @@ class PairwiseTranscription:
         lam_f = casadi.MX.sym("lam_f")
         lam_g = casadi.MX.sym("lam_g", self.constraint_count)
         f, g, grad_f, jac_g, hess_lag = self._assemble(stage, terminal, w, p, lam_f, lam_g)
-        options: dict = {"print_time": False, "show_eval_warnings": False}
-        self._progress = direct._Progress(self)
-        options["iteration_callback"] = self._progress
+        options = self.nlp_options()
         options["grad_f"] = casadi.Function(
             "grad_f", [w, p], [casadi.densify(f), casadi.densify(grad_f)], ["x", "p"], ["f", "grad_f"]
         )
@@ -136,75 +109,34 @@ class PairwiseTranscription:
         options["hess_lag"] = casadi.Function(
             "hess_lag", [w, p, lam_f, lam_g], [hess_lag], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
         )
-        options["ipopt"] = direct.ipopt_options(tolerance, max_iterations, warm, solver_options)
-        self.nlp = casadi.nlpsol("lieswarm_direct_pairwise", "ipopt", {"x": w, "p": p, "f": f, "g": g}, options)
+        options["ipopt"] = ipopt_options(tolerance, max_iterations, warm, solver_options)
+        self.nlp = build_nlp(
+            "lieswarm_direct_pairwise", IPOPT, {"x": w, "p": p, "f": f, "g": g}, options, solver_options
+        )
         self.build_time = time.perf_counter() - started
 
     # --- pieces ------------------------------------------------------------------------------
-    def _split(self, w):
-        K, nz = self.intervals, self.nz
-        return casadi.reshape(w[: K * nz], nz, K), w[K * nz :]
-
-    def _fixed_columns(self, p):
-        K, count = self.intervals, self.global_parameter_count
-        fixed = casadi.reshape(p[count:], self.n_fixed, K + 1)
-        return p[:count], fixed[:, :K], fixed[:, K]
-
     def _stage_functions(self, problem):
+        """The stage function ``(z, p, fixed) -> (x_next, kinetic cost)``, the terminal one
+        ``(x_K, p, fixed) -> (0, residual)`` and the knot forces (the full potential, all pairs)."""
         layout = self.layout
-        nx, nu = self.nx, self.nu
-        z = casadi.SX.sym("z", nx + nu)
-        x, u = z[:nx], z[nx:]
-        p = casadi.SX.sym("p", self.global_parameter_count)
-        fixed_state = casadi.SX.sym("fixed", self.n_fixed)
+        z, x, u, p, fixed_state = self.symbols()
         h = p[0]
-        goal_state = p[1 : 1 + nx]
         free_configurations = layout.matrices(x)
-        next_coordinates, kinetic = [], 0
-        for index, agent in enumerate(layout.agents):
-            controls = layout.controls(index, u)
-            step = agent.group.exp(h * agent.algebra_element(controls))
-            next_coordinates.append(layout.coordinates(index, casadi.mtimes(free_configurations[index], step)))
-            kinetic = kinetic + agent.energy(controls)
-        stage = casadi.Function("stage", [z, p, fixed_state], [casadi.vertcat(*next_coordinates), h * kinetic])
-        goal_configurations = layout.matrices(goal_state)
-        residuals = [
-            agent.group.log(agent.group.between(goal_configurations[index], free_configurations[index]))
-            for index, agent in enumerate(layout.agents)
-        ]
-        terminal = casadi.Function("terminal", [x, p, fixed_state], [casadi.SX(0), casadi.vertcat(*residuals)])
-        # Forces at a knot for the costate estimate: the full potential, all pairs.
-        configurations: list = [None] * problem.size
-        for position, index in enumerate(self.free):
-            configurations[index] = free_configurations[position]
-        for position, matrix in enumerate(self.fixed_layout.matrices(fixed_state)):
-            configurations[self.fixed[position]] = matrix
-        offset = 1 + nx
-        potential_parameters = p[offset : offset + self.n_potential_parameters]
-        total, cursor = 0, 0
-        for item in self.interactions:
-            count = len(item.potential.parameter_fields)
-            potential = item.potential.substitute([potential_parameters[cursor + k] for k in range(count)])
-            cursor += count
+        x_next, kinetic = dynamics(layout, free_configurations, u, h)
+        stage = casadi.Function("stage", [z, p, fixed_state], [x_next, h * kinetic])
+        residual = goal_residual(layout, free_configurations, p[1 : 1 + self.nx])
+        terminal = casadi.Function("terminal", [x, p, fixed_state], [casadi.SX(0), residual])
+        configurations = self.configurations_of(problem, free_configurations, fixed_state)
+        total = 0
+        for item, potential in zip(self.interactions, self.substituted_potentials(p), strict=True):
             total = total + potential.value(
                 configurations[item.first],
                 configurations[item.second],
                 problem.agents[item.first].group,
                 problem.agents[item.second].group,
             )
-        forces = []
-        for index, agent in enumerate(layout.agents):
-            rows = casadi.vertcat(
-                *[
-                    casadi.mtimes(
-                        casadi.DM(layout._coordinates[index]),
-                        casadi.vec(casadi.mtimes(free_configurations[index], casadi.DM(basis)).T),
-                    ).T
-                    for basis in agent.group.basis
-                ]
-            )
-            forces.append(casadi.mtimes(rows, casadi.gradient(total, x[layout.state_slices[index]])))
-        force_function = casadi.Function("knot_forces", [x, p, fixed_state], [casadi.vertcat(*forces)])
+        force_function = knot_force_function(layout, x, p, fixed_state, free_configurations, total)
         return stage, terminal, force_function
 
     def _variable_indices(self, agent_index: int) -> np.ndarray:
@@ -322,26 +254,24 @@ class PairwiseTranscription:
             value = casadi.if_else(margin > 0, value, np.inf)
         cost = weight * h * value
         inputs = [variables, others, parameters, weight, h]
-        names = ["v", "o", "k", "w", "h"]
         functions = {
             "cost": casadi.Function("pair_cost", inputs, [cost, casadi.gradient(cost, variables)]),
         }
         lagrangian = lam_f * cost
         if margin is not None:
             functions["margin"] = casadi.Function(
-                "pair_margin", inputs + [floor], [margin - floor, casadi.gradient(margin, variables).T]
+                "pair_margin", [*inputs, floor], [margin - floor, casadi.gradient(margin, variables).T]
             )
             lagrangian = lagrangian + nu * margin
         hessian = casadi.hessian(lagrangian, variables)[0]
         # Keep the structural sparsity: pairs couple only through the position coordinates.
-        functions["hessian"] = casadi.Function("pair_hessian", inputs + [lam_f, nu], [hessian])
-        del names
+        functions["hessian"] = casadi.Function("pair_hessian", [*inputs, lam_f, nu], [hessian])
         return functions, sum(sizes)
 
     def _assemble(self, stage, terminal, w, p, lam_f, lam_g):
         K, nx, nz, nr = self.intervals, self.nx, self.nz, self.residual_size
-        Z, state_last = self._split(w)
-        pg, fixed_head, fixed_last = self._fixed_columns(p)
+        Z, state_last = self.split(w)
+        pg, fixed_head, fixed_last = self.split_parameters(p)
         h = p[0]
         source = casadi.vertcat(w, p)
         variable_count = self.variable_count
@@ -382,12 +312,19 @@ class PairwiseTranscription:
             functions, width = self._pair_functions(kind)
             count = kind["weight"].size
             V = kind["variables"].T  # (width, count)
-            O = kind["others"].T if kind["others"].shape[1] else None
-            P = kind["parameters"].T if kind["parameters"].shape[1] else None
-            gather = lambda matrix, rows: casadi.reshape(source[matrix.ravel(order="F").tolist()], rows, count)  # noqa: E731
-            variables = gather(V, width)
-            others = gather(O + variable_count, O.shape[0]) if O is not None else casadi.MX(0, count)
-            parameters = gather(P + variable_count, P.shape[0]) if P is not None else casadi.MX(0, count)
+            other_index = kind["others"].T if kind["others"].shape[1] else None
+            parameter_index = kind["parameters"].T if kind["parameters"].shape[1] else None
+            variables = _gather(source, V, width, count)
+            others = (
+                _gather(source, other_index + variable_count, other_index.shape[0], count)
+                if other_index is not None
+                else casadi.MX(0, count)
+            )
+            parameters = (
+                _gather(source, parameter_index + variable_count, parameter_index.shape[0], count)
+                if parameter_index is not None
+                else casadi.MX(0, count)
+            )
             weights = casadi.DM(kind["weight"][None, :])
             value, gradient = functions["cost"].map(count, "serial")(variables, others, parameters, weights, h)
             costs.append(casadi.sum2(value))
@@ -406,18 +343,18 @@ class PairwiseTranscription:
                     nus = padded[row_number[chosen].tolist()]
                 else:
                     nus = casadi.MX.zeros(chosen.size)
-                sub = lambda matrix: matrix[:, chosen.tolist()]  # noqa: E731
+                picked = chosen.tolist()
                 block = functions["hessian"].map(chosen.size, "serial")(
-                    sub(variables),
-                    sub(others) if O is not None else casadi.MX(0, chosen.size),
-                    sub(parameters) if P is not None else casadi.MX(0, chosen.size),
+                    variables[:, picked],
+                    others[:, picked] if other_index is not None else casadi.MX(0, chosen.size),
+                    parameters[:, picked] if parameter_index is not None else casadi.MX(0, chosen.size),
                     casadi.DM(kind["weight"][chosen][None, :]),
                     h,
                     lam_f,
                     nus.T,
                 )
                 pattern = functions["hessian"].sparsity_out(0)
-                local_rows, local_columns = (np.array(part, dtype=int) for part in pattern.get_triplet())
+                local_rows, local_columns = triplets(pattern)
                 block = block.nz[:]  # the mapped blocks' nonzeros, block after block
                 # Global indices of every block's entries, (blocks, per_block); keep the upper
                 # triangle. Row-major flattening keeps block after block, as in ``block``.
@@ -432,8 +369,8 @@ class PairwiseTranscription:
                 floors = source[(variable_count + kind["floor"][rows_entries]).tolist()]
                 margin, margin_gradient = functions["margin"].map(len(index), "serial")(
                     variables[:, index],
-                    others[:, index] if O is not None else casadi.MX(0, len(index)),
-                    parameters[:, index] if P is not None else casadi.MX(0, len(index)),
+                    others[:, index] if other_index is not None else casadi.MX(0, len(index)),
+                    parameters[:, index] if parameter_index is not None else casadi.MX(0, len(index)),
                     casadi.DM(kind["weight"][rows_entries][None, :]),
                     h,
                     floors.T,
@@ -463,7 +400,7 @@ class PairwiseTranscription:
         rows, columns, pieces = [], [], []
         jac_F = stage_jac.map(K, "serial")(Z, pg, fixed_head)
         sparsity_F = stage_jac.sparsity_out(0)
-        fr, fc = (np.array(part, dtype=int) for part in sparsity_F.get_triplet())
+        fr, fc = triplets(sparsity_F)
         for k in range(K):
             rows.append(fr + k * nx)
             columns.append(fc + k * nz)
@@ -473,16 +410,14 @@ class PairwiseTranscription:
             columns.append(np.arange(nx) + (k + 1) * nz)
         pieces.append(casadi.DM.ones(nx * K))
         jac_residual = terminal_jac(state_last, pg, fixed_last)
-        rr, rc = (np.array(part, dtype=int) for part in terminal_jac.sparsity_out(0).get_triplet())
+        rr, rc = triplets(terminal_jac.sparsity_out(0))
         rows.append(rr + K * nx)
         columns.append(rc + K * nz)
         pieces.append(casadi.vec(jac_residual.nz[:]))
         rows += jac_rows
         columns += jac_columns
         pieces += jac_pieces
-        from lieswarm.solvers.direct import _ccs
-
-        jac_sparsity, order = _ccs(np.concatenate(rows), np.concatenate(columns), self.constraint_count, variable_count)
+        jac_sparsity, order = ccs(np.concatenate(rows), np.concatenate(columns), self.constraint_count, variable_count)
         jacobian = casadi.MX(jac_sparsity, casadi.vertcat(*pieces)[order.tolist()])
 
         # Hessian: stage blocks, terminal block, selected pair blocks; duplicates summed.
@@ -491,12 +426,12 @@ class PairwiseTranscription:
         stage_blocks = stage_hess.map(K, "serial")(Z, pg, fixed_head, lam_f, lam_gap)
         terminal_block = terminal_hess(state_last, pg, fixed_last, lam_residual)
         h_rows, h_columns, h_pieces = [], [], []
-        sr_, sc_ = (np.array(part, dtype=int) for part in stage_hess.sparsity_out(0).get_triplet())
+        sr_, sc_ = triplets(stage_hess.sparsity_out(0))
         for k in range(K):
             h_rows.append(sr_ + k * nz)
             h_columns.append(sc_ + k * nz)
         h_pieces.append(casadi.vec(stage_blocks.nz[:]))
-        tr_, tc_ = (np.array(part, dtype=int) for part in terminal_hess.sparsity_out(0).get_triplet())
+        tr_, tc_ = triplets(terminal_hess.sparsity_out(0))
         h_rows.append(tr_ + K * nz)
         h_columns.append(tc_ + K * nz)
         h_pieces.append(casadi.vec(terminal_block.nz[:]))
@@ -525,36 +460,15 @@ class PairwiseTranscription:
         hessian = casadi.MX(hess_sparsity, casadi.mtimes(_dm(scatter), casadi.vertcat(*h_pieces)))
         return f, g, gradient, jacobian, hessian
 
-    # --- numbers in and out (the interface the solve uses) ------------------------------------------
-    def bind(self, problem: FormationProblem):
-        from lieswarm.solvers.direct import _Bound
-
-        return _Bound(self, problem)
-
-    def parameters(self, problem, fixed_configurations=()):
-        from lieswarm.solvers.direct import DirectTranscription
-
-        return DirectTranscription.parameters(self, problem, fixed_configurations)
-
-    def bounds(self, problem):
-        from lieswarm.solvers import direct
-
+    # --- numbers in and out (the rest is the base class's) ----------------------------------------
+    def bounds(self, problem: FormationProblem):
+        """Bounds ``(lbx, ubx, lbg, ubg)`` of the variables and constraint rows."""
         nx, K = self.nx, self.intervals
-        lbx, ubx = direct.variable_bounds(self, problem)
+        lbx, ubx = self.variable_bounds(problem)
         lbg = np.zeros(self.constraint_count)
         ubg = np.zeros(self.constraint_count)
         ubg[K * nx + self.residual_size :] = np.inf
         return lbx, ubx, lbg, ubg
-
-    def pack(self, states, controls):
-        K = self.intervals
-        head = np.concatenate([states[:K], controls], axis=1).ravel()
-        return np.concatenate([head, states[K]])
-
-    def unpack(self, w):
-        K, nx, nz = self.intervals, self.nx, self.nz
-        head = w[: K * nz].reshape(K, nz)
-        return np.vstack([head[:, :nx], w[K * nz :][None, :]]), head[:, nx:]
 
     def _margin_rows(self):
         """(row, barrier number, knot) of every φ row, in row order."""
@@ -566,7 +480,8 @@ class PairwiseTranscription:
                 row += 1
         return result
 
-    def split_multipliers(self, lam_g):
+    def split_multipliers(self, lam_g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gap multipliers ``(K, nx)`` and barrier multipliers at knots 1..K ``(K, n_barrier)``."""
         K, nx = self.intervals, self.nx
         gaps = lam_g[: K * nx].reshape(K, nx)
         barriers = np.zeros((K, self.nb))
@@ -574,13 +489,19 @@ class PairwiseTranscription:
             barriers[knot - 1, barrier] = lam_g[row]
         return gaps, barriers
 
-    def join_multipliers(self, gaps, barriers):
+    def join_multipliers(self, gaps: np.ndarray, barriers: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`split_multipliers`."""
         K, nx = self.intervals, self.nx
         lam_g = np.zeros(self.constraint_count)
         lam_g[: K * nx] = gaps.ravel()
         for row, barrier, knot in self._margin_rows():
             lam_g[row] = barriers[knot - 1, barrier]
         return lam_g
+
+
+def _gather(source, indices: np.ndarray, rows: int, count: int):
+    """The entries of ``source`` at ``indices`` ``(rows, count)``, as an MX ``(rows, count)``."""
+    return casadi.reshape(source[indices.ravel(order="F").tolist()], rows, count)
 
 
 def _dm(matrix: scipy.sparse.csc_matrix) -> casadi.DM:
