@@ -130,55 +130,8 @@ def solve(
         ``status`` and ``message`` say how it ended; a failure never has ``converged=True``.
     """
     problem.check()
-    if coarse_intervals is None:
-        coarse_intervals = coarse_grid(problem, intervals) if intervals >= 40 and warm_start is None else 0
-    if sequenced(coarse_intervals, intervals, solver, warm_start):
-        started = time.perf_counter()
-        coarse = solve_subset(
-            problem,
-            intervals=coarse_intervals,
-            guess=None if guess is None else resample_guess(problem, guess, coarse_intervals),
-            solver=solver,
-            tolerance=tolerance,
-            max_iterations=max_iterations,
-            callback=callback,
-            derivatives=derivatives,
-            pair_rows=pair_rows,
-            solver_options=solver_options,
-            stage=f"direct K={coarse_intervals}",
-            between_knots=False,
-        )
-        if coarse.converged:
-            fine = solve_subset(
-                problem,
-                intervals=intervals,
-                warm_start=coarse,
-                solver=solver,
-                tolerance=tolerance,
-                max_iterations=max_iterations,
-                callback=callback,
-                throw=throw,
-                derivatives=derivatives,
-                pair_rows=pair_rows,
-                solver_options=solver_options,
-            )
-            fine.stats["coarse"] = {
-                "intervals": coarse_intervals,
-                "iterations": coarse.iterations,
-                "guess": coarse.stats.get("guess"),
-                "warm_start": fine.stats.get("guess"),
-            }
-            fine.stats["guess"] = coarse.stats.get("guess")
-            fine.iterations += coarse.iterations
-            fine.timings["build_s"] = fine.timings.get("build_s", 0.0) + coarse.timings.get("build_s", 0.0)
-            fine.timings["total_s"] = time.perf_counter() - started
-            if fine.converged:
-                return fine
-    return solve_subset(
-        problem,
+    options = DirectOptions(
         intervals=intervals,
-        guess=guess,
-        warm_start=warm_start,
         solver=solver,
         tolerance=tolerance,
         max_iterations=max_iterations,
@@ -188,6 +141,40 @@ def solve(
         pair_rows=pair_rows,
         solver_options=solver_options,
     )
+    if coarse_intervals is None:
+        coarse_intervals = coarse_grid(problem, intervals) if intervals >= 40 and warm_start is None else 0
+    if sequenced(coarse_intervals, intervals, solver, warm_start):
+        fine = _mesh_sequenced(problem, guess, options, coarse_intervals)
+        if fine is not None and fine.converged:
+            return fine
+    return _solve_free(problem, tuple(range(problem.size)), (), guess, warm_start, options)
+
+
+def _mesh_sequenced(
+    problem: FormationProblem, guess: Guess | None, options: DirectOptions, coarse_intervals: int
+) -> Solution | None:
+    """The solve on ``coarse_intervals`` and, when it converged, the one on ``options.intervals``
+    warm-started from it (that one is returned, or None)."""
+    started = time.perf_counter()
+    coarse_options = replace(
+        options, intervals=coarse_intervals, throw=False, stage=f"direct K={coarse_intervals}", between_knots=False
+    )
+    coarse_guess = None if guess is None else resample_guess(problem, guess, coarse_intervals)
+    coarse = _solve_free(problem, tuple(range(problem.size)), (), coarse_guess, None, coarse_options)
+    if not coarse.converged:
+        return None
+    fine = _solve_free(problem, tuple(range(problem.size)), (), None, coarse, options)
+    fine.stats["coarse"] = {
+        "intervals": coarse_intervals,
+        "iterations": coarse.iterations,
+        "guess": coarse.stats.get("guess"),
+        "warm_start": fine.stats.get("guess"),
+    }
+    fine.stats["guess"] = coarse.stats.get("guess")
+    fine.iterations += coarse.iterations
+    fine.timings["build_s"] = fine.timings.get("build_s", 0.0) + coarse.timings.get("build_s", 0.0)
+    fine.timings["total_s"] = time.perf_counter() - started
+    return fine
 
 
 def solve_subset(
@@ -237,17 +224,6 @@ def solve_subset(
     forces are checked again along the solution, and the agents are solved with the others
     when they have grown.
     """
-    check_grid_and_solver(intervals, solver, tolerance)
-    if guess is not None and not isinstance(guess, Guess):
-        raise ValueError(
-            f"guess: expected a lieswarm.guesses.Guess (e.g. detour_guess(problem, times)), got {type(guess).__name__}"
-        )
-    if warm_start is not None and not isinstance(warm_start, Solution):
-        raise ValueError(
-            f"warm_start: expected a lieswarm.Solution (e.g. an earlier solve's result or Solution.load(path)), "
-            f"got {type(warm_start).__name__}"
-        )
-    free = tuple(range(problem.size)) if free is None else tuple(free)
     options = DirectOptions(
         intervals=intervals,
         solver=solver,
@@ -261,6 +237,30 @@ def solve_subset(
         stage=stage,
         between_knots=between_knots,
     )
+    free = tuple(range(problem.size)) if free is None else tuple(free)
+    return _solve_free(problem, free, fixed_configurations, guess, warm_start, options)
+
+
+def _solve_free(
+    problem: FormationProblem,
+    free: tuple[int, ...],
+    fixed_configurations: Sequence[np.ndarray],
+    guess: Guess | None,
+    warm_start: Solution | None,
+    options: DirectOptions,
+) -> Solution:
+    """:func:`solve_subset` with its settings in ``options``."""
+    intervals, solver = options.intervals, options.solver
+    check_grid_and_solver(intervals, solver, options.tolerance)
+    if guess is not None and not isinstance(guess, Guess):
+        raise ValueError(
+            f"guess: expected a lieswarm.guesses.Guess (e.g. detour_guess(problem, times)), got {type(guess).__name__}"
+        )
+    if warm_start is not None and not isinstance(warm_start, Solution):
+        raise ValueError(
+            f"warm_start: expected a lieswarm.Solution (e.g. an earlier solve's result or Solution.load(path)), "
+            f"got {type(warm_start).__name__}"
+        )
     fixed = [index for index in range(problem.size) if index not in free]
     if len(fixed_configurations) != len(fixed):
         raise ValueError(
@@ -287,21 +287,15 @@ def solve_subset(
             problem, free, fixed_configurations, guess, warm_start, replace(options, max_iterations=0, throw=False)
         )
         solution.status = Status.INFEASIBLE
-        solution.message = (
-            "; ".join(
-                f"{agent.name}'s goal is not reachable: its actuated directions generate "
-                f"{agent.reachable_directions.shape[0]} of {agent.group.dimension} directions, and log(g_start⁻¹ g_goal) "
-                "leaves them (e.g. a body that cannot turn asked to turn)"
-                for agent in unreachable
-            )
-            + "; change the goal or the actuated directions"
+        solution.message = "; ".join(map(_unreachable_message, unreachable)) + (
+            "; change the goal or the actuated directions"
         )
-        return finish(solution, throw)
+        return finish(solution, options.throw)
     if reference is not None and any(np.shape(path)[0] != len(times) for path in [*reference, *fixed_configurations]):
         reference = None  # _solve_moving names the mismatch
     idle = idle_agents(problem, free, reference, fixed_configurations, times) if reference is not None else []
     if (
-        pair_rows == "auto"
+        options.pair_rows == "auto"
         and solver == IPOPT
         and reference is not None
         and has_distant_pair(problem, free, reference, fixed_configurations)
@@ -312,6 +306,29 @@ def solve_subset(
         options = replace(options, pair_rows="near")
     if not idle:
         return _solve_moving(problem, free, fixed_configurations, guess, warm_start, options)
+    return _solve_with_idle(problem, free, fixed_configurations, idle, guess, warm_start, options)
+
+
+def _unreachable_message(agent) -> str:
+    return (
+        f"{agent.name}'s goal is not reachable: its actuated directions generate "
+        f"{agent.reachable_directions.shape[0]} of {agent.group.dimension} directions, and log(g_start⁻¹ g_goal) "
+        "leaves them (e.g. a body that cannot turn asked to turn)"
+    )
+
+
+def _solve_with_idle(
+    problem: FormationProblem,
+    free: tuple[int, ...],
+    fixed_configurations: Sequence[np.ndarray],
+    idle: list[int],
+    guess: Guess | None,
+    warm_start: Solution | None,
+    options: DirectOptions,
+) -> Solution:
+    """The solve of ``free`` with its ``idle`` agents held at rest (see :func:`solve_subset`)."""
+    times = np.linspace(0.0, problem.horizon, int(options.intervals) + 1)
+    fixed = [index for index in range(problem.size) if index not in free]
     moving = tuple(index for index in free if index not in idle)
     rest = {index: np.repeat(problem.agents[index].start[None], len(times), axis=0) for index in idle}
     held = sorted(fixed + idle)
@@ -328,7 +345,7 @@ def solve_subset(
         part = _solve_moving(problem, moving, [given[index] for index in held], sub_guess, sub_warm, options)
     else:
         part = None
-    solution = with_idle(problem, part, free, idle, given, times, stage, started)
+    solution = with_idle(problem, part, free, idle, given, times, options.stage, started)
     if solution.converged and moving:
         everyone = [given.get(index) for index in range(problem.size)]
         for index, path in zip(free, solution.configurations, strict=True):
@@ -338,7 +355,7 @@ def solve_subset(
             again = _solve_moving(problem, free, fixed_configurations, None, solution, options)
             again.iterations += solution.iterations
             return again
-    return finish(solution, throw)
+    return finish(solution, options.throw)
 
 
 def _restricted(solution: Solution, positions: Sequence[int]) -> Solution:
@@ -377,16 +394,8 @@ def _solve_moving(
     if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 0:
         raise ValueError(f"max_iterations: expected an integer >= 0, got {max_iterations!r}")
     free = tuple(free)
-    free_names = [problem.agents[index].name for index in free]
-    if warm_start is not None and warm_start.agent_names != free_names:
-        raise ValueError(
-            f"warm_start: expected a solution for agents {free_names}, got one for {warm_start.agent_names}"
-        )
-    free_groups = [problem.agents[index].group.name for index in free]
-    if warm_start is not None and list(warm_start.group_names) != free_groups:
-        raise ValueError(
-            f"warm_start: expected a solution on groups {free_groups}, got one on {list(warm_start.group_names)}"
-        )
+    if warm_start is not None:
+        _check_warm_start(problem, free, warm_start)
     pair_rows, derivatives = resolved_rows(options.pair_rows, options.derivatives, len(free), options.solver)
     options = replace(options, pair_rows=pair_rows, derivatives=derivatives, intervals=int(options.intervals))
     started = time.perf_counter()
@@ -449,6 +458,20 @@ def _solve_moving(
     return finish(solution, options.throw)
 
 
+def _check_warm_start(problem: FormationProblem, free: tuple[int, ...], warm_start: Solution) -> None:
+    """``ValueError`` unless ``warm_start`` is a solution for the agents ``free``, on their groups."""
+    free_names = [problem.agents[index].name for index in free]
+    if warm_start.agent_names != free_names:
+        raise ValueError(
+            f"warm_start: expected a solution for agents {free_names}, got one for {warm_start.agent_names}"
+        )
+    free_groups = [problem.agents[index].group.name for index in free]
+    if list(warm_start.group_names) != free_groups:
+        raise ValueError(
+            f"warm_start: expected a solution on groups {free_groups}, got one on {list(warm_start.group_names)}"
+        )
+
+
 def _solve_once(
     problem: FormationProblem,
     free: tuple[int, ...],
@@ -490,33 +513,14 @@ def _solve_once(
         )
         return assemble(problem, bound, times, fixed_configurations, options.stage, motion), 0.0
 
-    # The NLP is solved in a frame centred on the team when the team sits far from the origin
-    # (left translations leave costs, controls, costates and multipliers unchanged).
-    frame = local_frame(problem)
-    local_problem, local_fixed, local_paths = problem, list(fixed_configurations), configurations
-    if frame is not None:
-        inverse = np.linalg.inv(frame)
-        local_problem = problem.transformed(inverse)
-        local_fixed = [inverse @ np.asarray(path) for path in fixed_configurations]
-        local_paths = [inverse @ np.asarray(path) for path in configurations]
+    frame, local_problem, local_fixed, local_paths = _in_local_frame(problem, fixed_configurations, configurations)
     states = layout.stack_paths(local_paths)
     w0 = transcription.pack(states, np.concatenate(controls, axis=1))
     lam_g0 = np.zeros(transcription.constraint_count)
     if warm_start is not None:
         lam_g0 = _warm_multipliers(transcription, layout, local_problem, states, local_fixed, warm_start, times)
-
-    lbx, ubx, lbg, ubg = transcription.bounds(local_problem)
     solve_started = time.perf_counter()
-    with transcription.progress.watching(options.callback, (lbg, ubg), options.stage):
-        result = transcription.nlp(
-            x0=w0,
-            p=transcription.parameters(local_problem, local_fixed),
-            lbx=lbx,
-            ubx=ubx,
-            lbg=lbg,
-            ubg=ubg,
-            lam_g0=lam_g0,
-        )
+    result = _call_nlp(transcription, local_problem, local_fixed, w0, lam_g0, options)
     solve_time = time.perf_counter() - solve_started
     stats = transcription.nlp.stats()
     return_status = stats.get("return_status", "unknown")
@@ -551,6 +555,45 @@ def _solve_once(
     if fatrop_stalled:
         solution.message = FATROP_STALLED.format(iterations=solution.iterations)
     return solution, build_time
+
+
+def _in_local_frame(
+    problem: FormationProblem, fixed_configurations: Sequence[np.ndarray], configurations: Sequence[np.ndarray]
+) -> tuple:
+    """The frame (:func:`~lieswarm.solvers.policies.local_frame`, or None) and the problem, the
+    fixed agents' paths and the free agents' paths expressed in it.
+
+    The NLP is solved in a frame centred on the team when the team sits far from the origin
+    (left translations leave costs, controls, costates and multipliers unchanged).
+    """
+    frame = local_frame(problem)
+    if frame is None:
+        return None, problem, list(fixed_configurations), configurations
+    inverse = np.linalg.inv(frame)
+    local_fixed = [inverse @ np.asarray(path) for path in fixed_configurations]
+    return frame, problem.transformed(inverse), local_fixed, [inverse @ np.asarray(path) for path in configurations]
+
+
+def _call_nlp(
+    transcription: Transcription,
+    problem: FormationProblem,
+    fixed_configurations: Sequence[np.ndarray],
+    w0: np.ndarray,
+    lam_g0: np.ndarray,
+    options: DirectOptions,
+) -> dict:
+    """The NLP solver's result from ``w0`` and ``lam_g0``, its iterations reported to ``options.callback``."""
+    lbx, ubx, lbg, ubg = transcription.bounds(problem)
+    with transcription.progress.watching(options.callback, (lbg, ubg), options.stage):
+        return transcription.nlp(
+            x0=w0,
+            p=transcription.parameters(problem, fixed_configurations),
+            lbx=lbx,
+            ubx=ubx,
+            lbg=lbg,
+            ubg=ubg,
+            lam_g0=lam_g0,
+        )
 
 
 def _starting_motion(problem, bound, times, guess, warm_start, fixed_configurations) -> tuple:
