@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
 
 import casadi
 import numpy as np
@@ -269,14 +270,34 @@ class PairwiseTranscription(Transcription):
         return functions, sum(sizes)
 
     def _assemble(self, stage, terminal, w, p, lam_f, lam_g):
-        K, nx, nz, nr = self.intervals, self.nx, self.nz, self.residual_size
+        """``f``, ``g`` and IPOPT's ``grad_f``, ``jac_g`` and ``hess_lag`` as MX of ``w``, ``p``,
+        ``lam_f`` and ``lam_g``: the mapped stages (dynamics, kinetic energy, goal residual)
+        plus the pair entries, kind by kind."""
+        K, nx, nr = self.intervals, self.nx, self.residual_size
         Z, state_last = self.split(w)
         pg, fixed_head, fixed_last = self.split_parameters(p)
-        h = p[0]
-        source = casadi.vertcat(w, p)
-        variable_count = self.variable_count
+        knots = (Z, state_last, pg, fixed_head, fixed_last)
+        derivatives = self._stage_derivatives(stage, terminal)
+        predicted, kinetic_costs = stage.map(K, "serial")(Z, pg, fixed_head)
+        _, residual = terminal(state_last, pg, fixed_last)
+        gaps = casadi.horzcat(Z[:nx, 1:], state_last) - predicted
 
-        # --- stage part (dynamics and kinetic energy), as in the stage-structured transcription
+        terms = _PairTerms(costs=[casadi.sum2(kinetic_costs)])
+        source = casadi.vertcat(w, p)
+        h = p[0]
+        row = K * nx + nr
+        for kind in self._entries:
+            row = self._add_kind(kind, source, h, lam_f, lam_g, row, terms)
+        f = sum(terms.costs[1:], terms.costs[0])
+        g = casadi.vertcat(casadi.vec(gaps), residual, *terms.margins)
+        gradient = self._gradient(derivatives["stage_grad"], knots, terms)
+        jacobian = self._jacobian(derivatives["stage_jac"], derivatives["terminal_jac"], knots, terms)
+        hessian = self._hessian(derivatives["stage_hess"], derivatives["terminal_hess"], knots, lam_f, lam_g, terms)
+        return f, g, gradient, jacobian, hessian
+
+    def _stage_derivatives(self, stage, terminal) -> dict:
+        """The stage part's SX derivatives (dynamics and kinetic energy, goal residual)."""
+        nx, nz, nr = self.nx, self.nz, self.residual_size
         z = casadi.SX.sym("z", nz)
         xK = casadi.SX.sym("x", nx)
         ps = casadi.SX.sym("p", self.global_parameter_count)
@@ -286,121 +307,117 @@ class PairwiseTranscription(Transcription):
         sr = casadi.SX.sym("lam_residual", nr)
         x_next, kinetic = stage(z, ps, fx)
         _, residual_expression = terminal(xK, ps, fx)
-        stage_grad = casadi.Function("stage_grad", [z, ps, fx], [kinetic, casadi.gradient(kinetic, z)])
-        stage_jac = casadi.Function("stage_jac", [z, ps, fx], [casadi.jacobian(x_next, z)])
-        stage_hess = casadi.Function(
-            "stage_hess",
-            [z, ps, fx, sf, sl],
-            [casadi.triu(casadi.hessian(sf * kinetic - casadi.dot(sl, x_next), z)[0])],
-        )
-        terminal_jac = casadi.Function("terminal_jac", [xK, ps, fx], [casadi.jacobian(residual_expression, xK)])
-        terminal_hess = casadi.Function(
-            "terminal_hess", [xK, ps, fx, sr], [casadi.triu(casadi.hessian(casadi.dot(sr, residual_expression), xK)[0])]
-        )
-        predicted, kinetic_costs = stage.map(K, "serial")(Z, pg, fixed_head)
-        _, residual = terminal(state_last, pg, fixed_last)
-        gaps = casadi.horzcat(Z[:nx, 1:], state_last) - predicted
+        return {
+            "stage_grad": casadi.Function("stage_grad", [z, ps, fx], [kinetic, casadi.gradient(kinetic, z)]),
+            "stage_jac": casadi.Function("stage_jac", [z, ps, fx], [casadi.jacobian(x_next, z)]),
+            "stage_hess": casadi.Function(
+                "stage_hess",
+                [z, ps, fx, sf, sl],
+                [casadi.triu(casadi.hessian(sf * kinetic - casadi.dot(sl, x_next), z)[0])],
+            ),
+            "terminal_jac": casadi.Function("terminal_jac", [xK, ps, fx], [casadi.jacobian(residual_expression, xK)]),
+            "terminal_hess": casadi.Function(
+                "terminal_hess",
+                [xK, ps, fx, sr],
+                [casadi.triu(casadi.hessian(casadi.dot(sr, residual_expression), xK)[0])],
+            ),
+        }
 
-        # --- pair part, one mapped function per kind of entry
-        costs = [casadi.sum2(kinetic_costs)]
-        gradient_pieces, gradient_rows = [], []
-        hessian_pieces, hessian_rows, hessian_columns = [], [], []
-        jac_pieces, jac_rows, jac_columns = [], [], []
-        margins = []
-        row = K * nx + nr
-        for kind in self._entries:
-            functions, width = self._pair_functions(kind)
-            count = kind["weight"].size
-            V = kind["variables"].T  # (width, count)
-            other_index = kind["others"].T if kind["others"].shape[1] else None
-            parameter_index = kind["parameters"].T if kind["parameters"].shape[1] else None
-            variables = _gather(source, V, width, count)
-            others = (
-                _gather(source, other_index + variable_count, other_index.shape[0], count)
-                if other_index is not None
-                else casadi.MX(0, count)
-            )
-            parameters = (
-                _gather(source, parameter_index + variable_count, parameter_index.shape[0], count)
-                if parameter_index is not None
-                else casadi.MX(0, count)
-            )
-            weights = casadi.DM(kind["weight"][None, :])
-            value, gradient = functions["cost"].map(count, "serial")(variables, others, parameters, weights, h)
-            costs.append(casadi.sum2(value))
-            gradient_pieces.append(casadi.vec(gradient))
-            gradient_rows.append(V.ravel(order="F"))
-            # Hessian blocks of the selected entries (multiplier ν of their φ row, 0 if none).
-            chosen = np.flatnonzero(kind["hessian"])
-            rows_entries = kind["rows"]
-            # Entries without a φ row read the zero appended after lam_g.
-            row_number = np.full(count, self.constraint_count)
-            row_number[rows_entries] = row + np.arange(rows_entries.size)
-            row += rows_entries.size
-            if chosen.size:
-                if rows_entries.size:
-                    padded = casadi.vertcat(lam_g, casadi.MX.zeros(1))
-                    nus = padded[row_number[chosen].tolist()]
-                else:
-                    nus = casadi.MX.zeros(chosen.size)
-                picked = chosen.tolist()
-                block = functions["hessian"].map(chosen.size, "serial")(
-                    variables[:, picked],
-                    others[:, picked] if other_index is not None else casadi.MX(0, chosen.size),
-                    parameters[:, picked] if parameter_index is not None else casadi.MX(0, chosen.size),
-                    casadi.DM(kind["weight"][chosen][None, :]),
-                    h,
-                    lam_f,
-                    nus.T,
-                )
-                pattern = functions["hessian"].sparsity_out(0)
-                local_rows, local_columns = triplets(pattern)
-                block = block.nz[:]  # the mapped blocks' nonzeros, block after block
-                # Global indices of every block's entries, (blocks, per_block); keep the upper
-                # triangle. Row-major flattening keeps block after block, as in ``block``.
-                chosen_variables = V[:, chosen]
-                global_rows, global_columns = chosen_variables[local_rows, :].T, chosen_variables[local_columns, :].T
-                keep = global_rows <= global_columns
-                hessian_rows.append(global_rows[keep])
-                hessian_columns.append(global_columns[keep])
-                hessian_pieces.append((block, np.flatnonzero(keep.ravel())))
+    def _add_kind(self, kind: dict, source, h, lam_f, lam_g, row: int, terms: _PairTerms) -> int:
+        """Add one kind of pair entries (one mapped function) to ``terms``; ``row`` is its first
+        φ row, and the row after its last is returned."""
+        variable_count = self.variable_count
+        functions, width = self._pair_functions(kind)
+        count = kind["weight"].size
+        V = kind["variables"].T  # (width, count)
+        other_index = kind["others"].T if kind["others"].shape[1] else None
+        parameter_index = kind["parameters"].T if kind["parameters"].shape[1] else None
+        variables = _gather(source, V, width, count)
+        others = (
+            _gather(source, other_index + variable_count, other_index.shape[0], count)
+            if other_index is not None
+            else casadi.MX(0, count)
+        )
+        parameters = (
+            _gather(source, parameter_index + variable_count, parameter_index.shape[0], count)
+            if parameter_index is not None
+            else casadi.MX(0, count)
+        )
+        weights = casadi.DM(kind["weight"][None, :])
+        value, gradient = functions["cost"].map(count, "serial")(variables, others, parameters, weights, h)
+        terms.costs.append(casadi.sum2(value))
+        terms.gradient_pieces.append(casadi.vec(gradient))
+        terms.gradient_rows.append(V.ravel(order="F"))
+        rows_entries = kind["rows"]
+        # Entries without a φ row read the zero appended after lam_g.
+        row_number = np.full(count, self.constraint_count)
+        row_number[rows_entries] = row + np.arange(rows_entries.size)
+        inputs = (
+            variables,
+            others if other_index is not None else None,
+            parameters if parameter_index is not None else None,
+        )
+        chosen = np.flatnonzero(kind["hessian"])
+        if chosen.size:
             if rows_entries.size:
-                index = rows_entries.tolist()
-                floors = source[(variable_count + kind["floor"][rows_entries]).tolist()]
-                margin, margin_gradient = functions["margin"].map(len(index), "serial")(
-                    variables[:, index],
-                    others[:, index] if other_index is not None else casadi.MX(0, len(index)),
-                    parameters[:, index] if parameter_index is not None else casadi.MX(0, len(index)),
-                    casadi.DM(kind["weight"][rows_entries][None, :]),
-                    h,
-                    floors.T,
-                )
-                margins.append(casadi.vec(margin))
-                jac_rows.append(np.repeat(row_number[rows_entries], width))
-                jac_columns.append(V[:, rows_entries].T.ravel())
-                jac_pieces.append(casadi.vec(margin_gradient.T))
-
-        f = sum(costs[1:], costs[0])
-        g = casadi.vertcat(casadi.vec(gaps), residual, *margins)
-
-        # Gradient: the stage part in order, plus every pair contribution scattered (summed).
-        _, stage_gradients = stage_grad.map(K, "serial")(Z, pg, fixed_head)
-        stage_gradient = casadi.vertcat(casadi.vec(stage_gradients), casadi.MX.zeros(nx))
-        if gradient_pieces:
-            contributions = casadi.vertcat(*gradient_pieces)
-            targets = np.concatenate(gradient_rows)
-            scatter = scipy.sparse.csc_matrix(
-                (np.ones(targets.size), (targets, np.arange(targets.size))), shape=(variable_count, targets.size)
+                padded = casadi.vertcat(lam_g, casadi.MX.zeros(1))
+                nus = padded[row_number[chosen].tolist()]
+            else:
+                nus = casadi.MX.zeros(chosen.size)
+            self._add_hessian_blocks(functions["hessian"], kind, V, inputs, chosen, (h, lam_f, nus), terms)
+        if rows_entries.size:
+            index = rows_entries.tolist()
+            floors = source[(variable_count + kind["floor"][rows_entries]).tolist()]
+            margin, margin_gradient = functions["margin"].map(len(index), "serial")(
+                *_columns(inputs, index), casadi.DM(kind["weight"][rows_entries][None, :]), h, floors.T
             )
-            gradient = stage_gradient + casadi.mtimes(_dm(scatter), contributions)
-        else:
-            gradient = stage_gradient
+            terms.margins.append(casadi.vec(margin))
+            terms.jac_rows.append(np.repeat(row_number[rows_entries], width))
+            terms.jac_columns.append(V[:, rows_entries].T.ravel())
+            terms.jac_pieces.append(casadi.vec(margin_gradient.T))
+        return row + rows_entries.size
 
-        # Jacobian: gaps (−∂F/∂z on z_k, I on x_{k+1}), terminal residual, φ rows.
+    @staticmethod
+    def _add_hessian_blocks(function, kind, V, inputs, chosen, multipliers, terms: _PairTerms) -> None:
+        """Hessian blocks of the ``chosen`` entries (multiplier ν of their φ row, 0 if none),
+        with their upper-triangle global indices."""
+        h, lam_f, nus = multipliers
+        picked = chosen.tolist()
+        block = function.map(chosen.size, "serial")(
+            *_columns(inputs, picked), casadi.DM(kind["weight"][chosen][None, :]), h, lam_f, nus.T
+        )
+        local_rows, local_columns = triplets(function.sparsity_out(0))
+        block = block.nz[:]  # the mapped blocks' nonzeros, block after block
+        # Global indices of every block's entries, (blocks, per_block); keep the upper
+        # triangle. Row-major flattening keeps block after block, as in ``block``.
+        chosen_variables = V[:, chosen]
+        global_rows, global_columns = chosen_variables[local_rows, :].T, chosen_variables[local_columns, :].T
+        keep = global_rows <= global_columns
+        terms.hessian_rows.append(global_rows[keep])
+        terms.hessian_columns.append(global_columns[keep])
+        terms.hessian_pieces.append((block, np.flatnonzero(keep.ravel())))
+
+    def _gradient(self, stage_grad, knots: tuple, terms: _PairTerms):
+        """The stage part in order, plus every pair contribution scattered (summed)."""
+        Z, _, pg, fixed_head, _ = knots
+        _, stage_gradients = stage_grad.map(self.intervals, "serial")(Z, pg, fixed_head)
+        stage_gradient = casadi.vertcat(casadi.vec(stage_gradients), casadi.MX.zeros(self.nx))
+        if not terms.gradient_pieces:
+            return stage_gradient
+        contributions = casadi.vertcat(*terms.gradient_pieces)
+        targets = np.concatenate(terms.gradient_rows)
+        scatter = scipy.sparse.csc_matrix(
+            (np.ones(targets.size), (targets, np.arange(targets.size))), shape=(self.variable_count, targets.size)
+        )
+        return stage_gradient + casadi.mtimes(_dm(scatter), contributions)
+
+    def _jacobian(self, stage_jac, terminal_jac, knots: tuple, terms: _PairTerms):
+        """Gaps (−∂F/∂z on z_k, I on x_{k+1}), terminal residual, φ rows."""
+        K, nx, nz = self.intervals, self.nx, self.nz
+        Z, state_last, pg, fixed_head, fixed_last = knots
         rows, columns, pieces = [], [], []
         jac_F = stage_jac.map(K, "serial")(Z, pg, fixed_head)
-        sparsity_F = stage_jac.sparsity_out(0)
-        fr, fc = triplets(sparsity_F)
+        fr, fc = triplets(stage_jac.sparsity_out(0))
         for k in range(K):
             rows.append(fr + k * nx)
             columns.append(fc + k * nz)
@@ -414,13 +431,17 @@ class PairwiseTranscription(Transcription):
         rows.append(rr + K * nx)
         columns.append(rc + K * nz)
         pieces.append(casadi.vec(jac_residual.nz[:]))
-        rows += jac_rows
-        columns += jac_columns
-        pieces += jac_pieces
-        jac_sparsity, order = ccs(np.concatenate(rows), np.concatenate(columns), self.constraint_count, variable_count)
-        jacobian = casadi.MX(jac_sparsity, casadi.vertcat(*pieces)[order.tolist()])
+        rows += terms.jac_rows
+        columns += terms.jac_columns
+        pieces += terms.jac_pieces
+        sparsity, order = ccs(np.concatenate(rows), np.concatenate(columns), self.constraint_count, self.variable_count)
+        return casadi.MX(sparsity, casadi.vertcat(*pieces)[order.tolist()])
 
-        # Hessian: stage blocks, terminal block, selected pair blocks; duplicates summed.
+    def _hessian(self, stage_hess, terminal_hess, knots: tuple, lam_f, lam_g, terms: _PairTerms):
+        """Stage blocks, terminal block, selected pair blocks; duplicates summed."""
+        K, nx, nz, nr = self.intervals, self.nx, self.nz, self.residual_size
+        variable_count = self.variable_count
+        Z, state_last, pg, fixed_head, fixed_last = knots
         lam_gap = casadi.reshape(lam_g[: K * nx], nx, K)
         lam_residual = lam_g[K * nx : K * nx + nr]
         stage_blocks = stage_hess.map(K, "serial")(Z, pg, fixed_head, lam_f, lam_gap)
@@ -437,12 +458,12 @@ class PairwiseTranscription(Transcription):
         h_pieces.append(casadi.vec(terminal_block.nz[:]))
         # Pair blocks: the dense local Hessians, of which the upper-triangle entries were kept.
         blocks_by_call = {}
-        for block, keep in hessian_pieces:
+        for block, keep in terms.hessian_pieces:
             blocks_by_call.setdefault(id(block), (block, []))[1].append(keep)
         for (block, keeps), rows_part, columns_part in zip(
             blocks_by_call.values(),
-            _group(hessian_rows, hessian_pieces),
-            _group(hessian_columns, hessian_pieces),
+            _group(terms.hessian_rows, terms.hessian_pieces),
+            _group(terms.hessian_columns, terms.hessian_pieces),
             strict=True,
         ):
             flat = casadi.vec(block)
@@ -457,8 +478,7 @@ class PairwiseTranscription(Transcription):
         scatter = scipy.sparse.csc_matrix(
             (np.ones(inverse.size), (inverse, np.arange(inverse.size))), shape=(unique.size, inverse.size)
         )
-        hessian = casadi.MX(hess_sparsity, casadi.mtimes(_dm(scatter), casadi.vertcat(*h_pieces)))
-        return f, g, gradient, jacobian, hessian
+        return casadi.MX(hess_sparsity, casadi.mtimes(_dm(scatter), casadi.vertcat(*h_pieces)))
 
     # --- numbers in and out (the rest is the base class's) ----------------------------------------
     def bounds(self, problem: FormationProblem):
@@ -497,6 +517,28 @@ class PairwiseTranscription(Transcription):
         for row, barrier, knot in self._margin_rows():
             lam_g[row] = barriers[knot - 1, barrier]
         return lam_g
+
+
+@dataclass
+class _PairTerms:
+    """The pair entries' pieces of the cost, gradient, Hessian and φ rows, collected kind by kind."""
+
+    costs: list
+    gradient_pieces: list = field(default_factory=list)
+    gradient_rows: list = field(default_factory=list)
+    hessian_pieces: list = field(default_factory=list)
+    hessian_rows: list = field(default_factory=list)
+    hessian_columns: list = field(default_factory=list)
+    jac_pieces: list = field(default_factory=list)
+    jac_rows: list = field(default_factory=list)
+    jac_columns: list = field(default_factory=list)
+    margins: list = field(default_factory=list)
+
+
+def _columns(inputs: tuple, index: list) -> list:
+    """The columns ``index`` of the mapped inputs (variables, others, parameters); an absent
+    input (None) is an empty ``(0, len(index))`` matrix."""
+    return [casadi.MX(0, len(index)) if matrix is None else matrix[:, index] for matrix in inputs]
 
 
 def _gather(source, indices: np.ndarray, rows: int, count: int):
