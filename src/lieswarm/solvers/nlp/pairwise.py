@@ -41,7 +41,7 @@ from lieswarm.model.problem import FormationProblem
 from lieswarm.solvers.nlp.settings import IPOPT, build_nlp, ipopt_options
 from lieswarm.solvers.nlp.transcription import (
     Transcription,
-    ccs,
+    Triplets,
     dynamics,
     goal_residual,
     knot_force_function,
@@ -415,27 +415,16 @@ class PairwiseTranscription(Transcription):
         """Gaps (−∂F/∂z on z_k, I on x_{k+1}), terminal residual, φ rows."""
         K, nx, nz = self.intervals, self.nx, self.nz
         Z, state_last, pg, fixed_head, fixed_last = knots
-        rows, columns, pieces = [], [], []
+        blocks = Triplets()
         jac_F = stage_jac.map(K, "serial")(Z, pg, fixed_head)
-        fr, fc = triplets(stage_jac.sparsity_out(0))
-        for k in range(K):
-            rows.append(fr + k * nx)
-            columns.append(fc + k * nz)
-        pieces.append(-casadi.vec(jac_F.nz[:]))
-        for k in range(K):
-            rows.append(np.arange(nx) + k * nx)
-            columns.append(np.arange(nx) + (k + 1) * nz)
-        pieces.append(casadi.DM.ones(nx * K))
+        blocks.add(jac_F.nz[:], stage_jac.sparsity_out(0), [k * nx for k in range(K)], [k * nz for k in range(K)], -1.0)
+        identity = casadi.Sparsity.diag(nx)
+        blocks.add(casadi.DM.ones(nx * K), identity, [k * nx for k in range(K)], [(k + 1) * nz for k in range(K)])
         jac_residual = terminal_jac(state_last, pg, fixed_last)
-        rr, rc = triplets(terminal_jac.sparsity_out(0))
-        rows.append(rr + K * nx)
-        columns.append(rc + K * nz)
-        pieces.append(casadi.vec(jac_residual.nz[:]))
-        rows += terms.jac_rows
-        columns += terms.jac_columns
-        pieces += terms.jac_pieces
-        sparsity, order = ccs(np.concatenate(rows), np.concatenate(columns), self.constraint_count, self.variable_count)
-        return casadi.MX(sparsity, casadi.vertcat(*pieces)[order.tolist()])
+        blocks.add(jac_residual.nz[:], terminal_jac.sparsity_out(0), [K * nx], [K * nz])
+        for rows, columns, values in zip(terms.jac_rows, terms.jac_columns, terms.jac_pieces, strict=True):
+            blocks.add_entries(rows, columns, values)
+        return blocks.matrix(self.constraint_count, self.variable_count)
 
     def _hessian(self, stage_hess, terminal_hess, knots: tuple, lam_f, lam_g, terms: _PairTerms):
         """Stage blocks, terminal block, selected pair blocks; duplicates summed."""

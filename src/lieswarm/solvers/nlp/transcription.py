@@ -44,6 +44,7 @@ __all__ = [
     "Bound",
     "DirectTranscription",
     "Transcription",
+    "Triplets",
     "ccs",
     "clear_stages",
     "remember",
@@ -99,6 +100,35 @@ def triplets(sparsity: casadi.Sparsity) -> tuple[np.ndarray, np.ndarray]:
     """Row and column indices ``(nnz,)`` of a sparsity's nonzeros, in CasADi's order."""
     rows, columns = sparsity.get_triplet()
     return np.array(rows, dtype=int), np.array(columns, dtype=int)
+
+
+class Triplets:
+    """A sparse MX matrix gathered block by block: each block's nonzeros and their indices."""
+
+    def __init__(self):
+        self.rows: list[np.ndarray] = []
+        self.columns: list[np.ndarray] = []
+        self.pieces: list = []
+
+    def add(self, values_nz, sparsity: casadi.Sparsity, row_offsets, column_offsets, sign: float = 1.0) -> None:
+        """Copies of one block pattern at ``(row_offsets[i], column_offsets[i])``, their nonzeros
+        ``values_nz`` (copy after copy) times ``sign``."""
+        block_rows, block_columns = triplets(sparsity)
+        for row_offset, column_offset in zip(row_offsets, column_offsets, strict=True):
+            self.rows.append(block_rows + row_offset)
+            self.columns.append(block_columns + column_offset)
+        self.pieces.append(sign * casadi.vec(values_nz))
+
+    def add_entries(self, rows: np.ndarray, columns: np.ndarray, values) -> None:
+        """Nonzeros ``values`` at the given global ``rows`` and ``columns``."""
+        self.rows.append(rows)
+        self.columns.append(columns)
+        self.pieces.append(values)
+
+    def matrix(self, row_count: int, column_count: int):
+        """The ``(row_count, column_count)`` MX matrix (no entry may repeat)."""
+        sparsity, order = ccs(np.concatenate(self.rows), np.concatenate(self.columns), row_count, column_count)
+        return casadi.MX(sparsity, casadi.vertcat(*self.pieces)[order.tolist()])
 
 
 # --- symbolic pieces shared by the transcriptions ------------------------------------------------
@@ -514,92 +544,80 @@ class DirectTranscription(Transcription):
         self, stage, terminal, stage_grad, stage_jac, stage_hess, terminal_grad, terminal_jac, terminal_hess
     ) -> dict:
         """The stage pieces mapped over the K knots and assembled into IPOPT's sparse derivatives."""
-        K, nx, nz, nb = self.intervals, self.nx, self.nz, self.nb
         w = casadi.MX.sym("w", self.variable_count)
         pm = casadi.MX.sym("p", self.parameter_count)
         lam_f_mx = casadi.MX.sym("lam_f")
         lam_g = casadi.MX.sym("lam_g", self.constraint_count)
         Z, state_last = self.split(w)
-        weights = self._weights()
-        pg, fixed_head, fixed_last = self.split_parameters(pm)
-
-        costs, gradients = stage_grad.map(K, "serial")(Z, weights, pg, fixed_head)
-        t_cost, t_gradient = terminal_grad(state_last, pg, fixed_last)
+        knots = (Z, state_last, *self.split_parameters(pm))
         # Dense outputs: IPOPT reads the gradient as a dense vector, and a structural zero
         # (a variable the cost does not depend on) would otherwise be left unwritten.
         grad_f = casadi.Function(
             "grad_f",
             [w, pm],
-            [
-                casadi.densify(casadi.sum2(costs) + t_cost),
-                casadi.densify(casadi.vertcat(casadi.vec(gradients), t_gradient)),
-            ],
+            [casadi.densify(part) for part in self._gradient(stage_grad, terminal_grad, knots)],
             ["x", "p"],
             ["f", "grad_f"],
         )
-
-        # Constraint Jacobian: every block's nonzeros stacked, then permuted into CCS order.
-        jac_Fs, jac_margins = stage_jac.map(K, "serial")(Z, pg, fixed_head)
-        t_jac_margin, t_jac_residual = terminal_jac(state_last, pg, fixed_last)
-        pieces, rows, columns = [], [], []
-
-        def add(values_nz, sparsity, row_offsets, column_offsets, sign=1.0):
-            block_rows, block_columns = triplets(sparsity)
-            for row_offset, column_offset in zip(row_offsets, column_offsets, strict=True):
-                rows.append(block_rows + row_offset)
-                columns.append(block_columns + column_offset)
-            pieces.append(sign * casadi.vec(values_nz))
-
-        def gap_row(k):
-            return 0 if k == 0 else self._first_rows + (k - 1) * self._row_block
-
-        sparsity_F = stage_jac.sparsity_out(0)
-        add(jac_Fs.nz[:], sparsity_F, [gap_row(k) for k in range(K)], [k * nz for k in range(K)], -1.0)
-        identity = casadi.Sparsity.diag(nx)
-        add(casadi.DM.ones(nx * K), identity, [gap_row(k) for k in range(K)], [(k + 1) * nz for k in range(K)])
-        if self.start_as_constraint:
-            add(casadi.DM.ones(nx), identity, [nx], [0])
-        if nb:
-            sparsity_margin = stage_jac.sparsity_out(1)
-            count = sparsity_margin.nnz()
-            add(
-                jac_margins.nz[count:],
-                sparsity_margin,
-                [gap_row(k) + nx for k in range(1, K)],
-                [k * nz for k in range(1, K)],
-            )
-        terminal_row = self._first_rows + (K - 1) * self._row_block
-        if nb:
-            add(t_jac_margin.nz[:], terminal_jac.sparsity_out(0), [terminal_row], [K * nz])
-        add(t_jac_residual.nz[:], terminal_jac.sparsity_out(1), [terminal_row + nb], [K * nz])
-        jac_sparsity, order = ccs(
-            np.concatenate(rows), np.concatenate(columns), self.constraint_count, self.variable_count
-        )
-        stacked = casadi.vertcat(*pieces)
-        jacobian = casadi.MX(jac_sparsity, stacked[order.tolist()])
         jac_g = casadi.Function(
             "jac_g",
             [w, pm],
-            [casadi.densify(self._constraints_of(w, pm, stage, terminal)), jacobian],
+            [
+                casadi.densify(self._constraints_of(w, pm, stage, terminal)),
+                self._jacobian(stage_jac, terminal_jac, knots),
+            ],
             ["x", "p"],
             ["g", "jac_g"],
         )
-
-        # Lagrangian Hessian: block diagonal in (x_k, u_k), then x_K.
-        lam_gap_stage, lam_margin_stage, lam_margin_terminal, lam_residual_terminal = self._multiplier_blocks(lam_g)
-        hessians = stage_hess.map(K, "serial")(Z, weights, pg, fixed_head, lam_f_mx, lam_gap_stage, lam_margin_stage)
-        t_hessian = terminal_hess(state_last, pg, fixed_last, lam_f_mx, lam_margin_terminal, lam_residual_terminal)
-        rows, columns, pieces = [], [], []
-        add(hessians.nz[:], stage_hess.sparsity_out(0), [k * nz for k in range(K)], [k * nz for k in range(K)])
-        add(t_hessian.nz[:], terminal_hess.sparsity_out(0), [K * nz], [K * nz])
-        hess_sparsity, order = ccs(
-            np.concatenate(rows), np.concatenate(columns), self.variable_count, self.variable_count
-        )
-        hessian = casadi.MX(hess_sparsity, casadi.vertcat(*pieces)[order.tolist()])
+        hessian = self._hessian(stage_hess, terminal_hess, knots, lam_f_mx, lam_g)
         hess_lag = casadi.Function(
             "hess_lag", [w, pm, lam_f_mx, lam_g], [hessian], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
         )
         return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag}
+
+    def _gradient(self, stage_grad, terminal_grad, knots: tuple) -> tuple:
+        """The cost and its gradient."""
+        Z, state_last, pg, fixed_head, fixed_last = knots
+        costs, gradients = stage_grad.map(self.intervals, "serial")(Z, self._weights(), pg, fixed_head)
+        t_cost, t_gradient = terminal_grad(state_last, pg, fixed_last)
+        return casadi.sum2(costs) + t_cost, casadi.vertcat(casadi.vec(gradients), t_gradient)
+
+    def _jacobian(self, stage_jac, terminal_jac, knots: tuple):
+        """The constraint Jacobian: every block's nonzeros stacked, then permuted into CCS order."""
+        K, nx, nz, nb = self.intervals, self.nx, self.nz, self.nb
+        Z, state_last, pg, fixed_head, fixed_last = knots
+        jac_Fs, jac_margins = stage_jac.map(K, "serial")(Z, pg, fixed_head)
+        t_jac_margin, t_jac_residual = terminal_jac(state_last, pg, fixed_last)
+        gap_rows = [0] + [self._first_rows + (k - 1) * self._row_block for k in range(1, K)]
+        blocks = Triplets()
+        blocks.add(jac_Fs.nz[:], stage_jac.sparsity_out(0), gap_rows, [k * nz for k in range(K)], -1.0)
+        identity = casadi.Sparsity.diag(nx)
+        blocks.add(casadi.DM.ones(nx * K), identity, gap_rows, [(k + 1) * nz for k in range(K)])
+        if self.start_as_constraint:
+            blocks.add(casadi.DM.ones(nx), identity, [nx], [0])
+        if nb:
+            sparsity_margin = stage_jac.sparsity_out(1)
+            count = sparsity_margin.nnz()
+            margin_rows = [row + nx for row in gap_rows[1:]]
+            blocks.add(jac_margins.nz[count:], sparsity_margin, margin_rows, [k * nz for k in range(1, K)])
+        terminal_row = self._first_rows + (K - 1) * self._row_block
+        if nb:
+            blocks.add(t_jac_margin.nz[:], terminal_jac.sparsity_out(0), [terminal_row], [K * nz])
+        blocks.add(t_jac_residual.nz[:], terminal_jac.sparsity_out(1), [terminal_row + nb], [K * nz])
+        return blocks.matrix(self.constraint_count, self.variable_count)
+
+    def _hessian(self, stage_hess, terminal_hess, knots: tuple, lam_f, lam_g):
+        """The Lagrangian Hessian (upper triangle): block diagonal in (x_k, u_k), then x_K."""
+        K, nz = self.intervals, self.nz
+        Z, state_last, pg, fixed_head, fixed_last = knots
+        lam_gap_stage, lam_margin_stage, lam_margin_terminal, lam_residual_terminal = self._multiplier_blocks(lam_g)
+        weights = self._weights()
+        hessians = stage_hess.map(K, "serial")(Z, weights, pg, fixed_head, lam_f, lam_gap_stage, lam_margin_stage)
+        t_hessian = terminal_hess(state_last, pg, fixed_last, lam_f, lam_margin_terminal, lam_residual_terminal)
+        blocks = Triplets()
+        blocks.add(hessians.nz[:], stage_hess.sparsity_out(0), [k * nz for k in range(K)], [k * nz for k in range(K)])
+        blocks.add(t_hessian.nz[:], terminal_hess.sparsity_out(0), [K * nz], [K * nz])
+        return blocks.matrix(self.variable_count, self.variable_count)
 
     def _constraints_of(self, w, p, stage, terminal):
         Z, state_last = self.split(w)
