@@ -125,12 +125,13 @@ class FormationProblem:
         interactions.sort(key=lambda item: (item.first, item.second))
         return tuple(interactions)
 
-    @cached_property
+    @property
     def evaluator(self):
-        """A :class:`~lieswarm.numerics.layout.PotentialEvaluator` of every interaction (NumPy, batched)."""
-        from lieswarm.numerics.layout import PotentialEvaluator
+        """Deprecated alias of :func:`lieswarm.numerics.forces.evaluator_of` (``evaluator_of(problem)``)."""
+        # Upward import, only until solvers/direct.py calls evaluator_of itself; then this goes.
+        from lieswarm.numerics.forces import evaluator_of
 
-        return PotentialEvaluator(self)
+        return evaluator_of(self)
 
     def interactions_with(self, free) -> tuple[tuple[Interaction, ...], tuple[Interaction, ...]]:
         """The interactions that involve an agent of ``free``, and the barriers among them.
@@ -259,7 +260,7 @@ class FormationProblem:
                     reason = f"expected an element of {agent.group.name}"
                 if reason:
                     issues.append(ValidationIssue(f"agent[{index}].{label}", reason))
-        for left, right, potentials in self.formation.edges():
+        for left, right, _ in self.formation.edges():
             for name in (left, right):
                 if name not in self._index:
                     issues.append(

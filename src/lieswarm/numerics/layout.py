@@ -1,4 +1,4 @@
-"""Numbers for configurations: linear coordinates of each agent, and batched potentials."""
+"""Numbers for configurations: the linear coordinates of each agent, stacked."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 
 from lieswarm.backend import namespace_of
 
-__all__ = ["PotentialEvaluator", "StateLayout"]
+__all__ = ["StateLayout"]
 
 
 class StateLayout:
@@ -55,13 +55,9 @@ class StateLayout:
         deviation = matrix - xp.eye(size)
         return xp.matmul(xp.constant(self._coordinates[index]), xp.flatten(deviation))
 
-    def tangent_rows(self, index: int, matrix: np.ndarray) -> np.ndarray:
-        """``R[a, p] = <A_p, g E_a>_F`` (n, P): coordinates of the tangent vectors ``g E_a``."""
-        group = self.agents[index].group
-        return np.array([self._coordinates[index] @ (matrix @ basis).reshape(-1) for basis in group.basis])
-
     def batched_tangent_rows(self, index: int, coordinates: np.ndarray) -> np.ndarray:
-        """:meth:`tangent_rows` for many configurations given by coordinates ``(M, P)`` -> ``(M, n, P)``."""
+        """:func:`~lieswarm.numerics.forces.batched_tangent_rows` of layout position ``index`` (kept for
+        the callers in solvers/direct.py until they call that function)."""
         group = self.agents[index].group
         basis = group.coordinate_basis
         matrices = np.eye(group.matrix_size)[None] + np.einsum("mp,pij->mij", coordinates, basis)
@@ -96,63 +92,3 @@ class StateLayout:
 
     def controls(self, index: int, stacked):
         return stacked[self.control_slices[index]]
-
-
-class PotentialEvaluator:
-    """Potential values and barrier margins of some interactions, evaluated on many knots.
-
-    One CasADi function of the stacked coordinates of every agent, mapped over the knots: the
-    potential code is the same the solvers differentiate, and NumPy loops over knots are avoided.
-    """
-
-    def __init__(self, problem, interactions=None):
-        import casadi
-
-        self.problem = problem
-        self.layout = StateLayout(problem)
-        self.interactions = tuple(problem.interactions if interactions is None else interactions)
-        self.barriers = tuple(item for item in self.interactions if item.potential.is_barrier)
-        state = casadi.SX.sym("q", self.layout.state_size)
-        configurations = self.layout.matrices(state)
-        values, margins = [], []
-        for item in self.interactions:
-            arguments = (
-                configurations[item.first],
-                configurations[item.second],
-                problem.agents[item.first].group,
-                problem.agents[item.second].group,
-            )
-            values.append(item.potential.value(*arguments))
-            if item.potential.is_barrier:
-                margins.append(item.potential.margin(*arguments))
-        self._function = casadi.Function(
-            "potentials",
-            [state],
-            [
-                casadi.vertcat(*values) if values else casadi.SX(0, 1),
-                casadi.vertcat(*margins) if margins else casadi.SX(0, 1),
-            ],
-        )
-        self._maps: dict[int, object] = {}
-
-    def stack(self, configurations: Sequence[np.ndarray]) -> np.ndarray:
-        """Coordinates ``(n_state, M)`` of every agent's matrices ``(M, N, N)``."""
-        blocks = []
-        for index, path in enumerate(configurations):
-            basis = self.layout._coordinates[index]
-            size = self.problem.agents[index].group.matrix_size
-            deviation = np.asarray(path, dtype=float) - np.eye(size)[None]
-            blocks.append(basis @ deviation.reshape(deviation.shape[0], -1).T)
-        return np.vstack(blocks)
-
-    def __call__(self, configurations: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """Per-interaction values ``(n_interactions, M)`` and barrier margins ``(n_barrier, M)``."""
-        stacked = self.stack(configurations)
-        count = stacked.shape[1]
-        if count not in self._maps:
-            self._maps[count] = self._function.map(count, "serial")
-        values, margins = self._maps[count](stacked)
-        return (
-            np.asarray(values).reshape(len(self.interactions), count),
-            np.asarray(margins).reshape(len(self.barriers), count),
-        )

@@ -1,0 +1,180 @@
+"""Potentials on many knots, and the left-trivialised force ``F_i`` of theory §5, written once.
+
+:func:`left_trivialised_force` is backend-neutral (NumPy, CasADi, SymPy through
+:func:`~lieswarm.backend.namespace_of`): the NLP's costate estimate, the Euler–Poincaré
+conditions and the printed equations all call it. :func:`evaluator_of` gives the batched NumPy
+:class:`PotentialEvaluator` of a problem, cached away from the problem (which stays a plain
+description).
+"""
+
+from __future__ import annotations
+
+import weakref
+from collections.abc import Sequence
+
+import numpy as np
+
+from lieswarm.backend import namespace_of
+from lieswarm.numerics.layout import StateLayout
+
+__all__ = [
+    "PotentialEvaluator",
+    "batched_tangent_rows",
+    "coordinate_matrix",
+    "entry_matrix",
+    "evaluator_of",
+    "left_trivialised_force",
+    "tangent_rows",
+]
+
+
+def coordinate_matrix(group) -> np.ndarray:
+    """The linear coordinates ``q_p = <A_p, g - I>_F`` as a matrix ``(P, N*N)`` on row-major entries of ``g``."""
+    basis = group.coordinate_basis
+    return basis.reshape(basis.shape[0], -1)
+
+
+def entry_matrix(group) -> np.ndarray:
+    """The identity ``(N*N, N*N)``: the matrix entries of ``g`` themselves as coordinates (for SymPy)."""
+    return np.eye(group.matrix_size**2)
+
+
+def tangent_rows(matrix, group, coordinates: np.ndarray | None = None):
+    """``R[a, p] = <A_p, g E_a>_F``: the coordinates of the tangent vectors ``g E_a`` (any backend).
+
+    Parameters
+    ----------
+    matrix
+        The configuration ``g`` ``(N, N)`` (NumPy array, CasADi or SymPy matrix).
+    group
+        Its :class:`~lieswarm.groups.MatrixLieGroup`, whose basis gives ``E_a`` (``n`` of them).
+    coordinates
+        Rows ``(P, N*N)`` of linear functionals of the row-major entries of ``g``; default
+        :func:`coordinate_matrix` (``P`` coordinates ``q_p``), :func:`entry_matrix` for the entries.
+
+    Returns
+    -------
+    ``(n, P)`` in ``matrix``'s backend.
+    """
+    xp = namespace_of(matrix)
+    functionals = xp.constant(coordinate_matrix(group) if coordinates is None else coordinates)
+    return xp.matrix(
+        [xp.entries(xp.matmul(functionals, xp.flatten(xp.matmul(matrix, xp.constant(basis))))) for basis in group.basis]
+    )
+
+
+def batched_tangent_rows(group, coordinates: np.ndarray) -> np.ndarray:
+    """:func:`tangent_rows` of many configurations given by their coordinates ``(M, P)`` -> ``(M, n, P)`` (NumPy)."""
+    basis = group.coordinate_basis
+    matrices = np.eye(group.matrix_size)[None] + np.einsum("mp,pij->mij", coordinates, basis)
+    return np.einsum("pij,mik,akj->map", basis, matrices, group.basis)
+
+
+def left_trivialised_force(gradient, matrix, group, coordinates: np.ndarray | None = None):
+    """``F_a = d/dε|₀ V(g exp(ε E_a)) = sum_p R[a, p] ∂V/∂q_p`` (theory §5), any backend.
+
+    ``g ↦ g exp(ε E_a)`` moves linear coordinates ``q`` of ``g`` by ``ε q(g E_a)`` to first
+    order, so the force is the coordinate gradient seen through :func:`tangent_rows`.
+
+    Parameters
+    ----------
+    gradient
+        ``∇_q V`` ``(P,)`` (NumPy) or ``(P, 1)`` (CasADi, SymPy) in the coordinates ``coordinates``.
+    matrix
+        The configuration ``g`` ``(N, N)``.
+    group
+        Its group (``n`` basis directions).
+    coordinates
+        As in :func:`tangent_rows` (default: the group's linear coordinates).
+
+    Returns
+    -------
+    ``F`` ``(n,)`` (NumPy) or ``(n, 1)`` (CasADi, SymPy).
+    """
+    xp = namespace_of(matrix, gradient)
+    return xp.matmul(tangent_rows(matrix, group, coordinates), gradient)
+
+
+class PotentialEvaluator:
+    """Potential values and barrier margins of some interactions, evaluated on many knots.
+
+    One CasADi function of the stacked coordinates of every agent, mapped over the knots: the
+    potential code is the same the solvers differentiate, and NumPy loops over knots are avoided.
+
+    Parameters
+    ----------
+    problem
+        The :class:`~lieswarm.model.problem.FormationProblem`.
+    interactions
+        The interactions to evaluate (default: all of the problem's).
+    """
+
+    def __init__(self, problem, interactions=None):
+        import casadi
+
+        self.problem = problem
+        self.layout = StateLayout(problem)
+        self.interactions = tuple(problem.interactions if interactions is None else interactions)
+        self.barriers = tuple(item for item in self.interactions if item.potential.is_barrier)
+        state = casadi.SX.sym("q", self.layout.state_size)
+        configurations = self.layout.matrices(state)
+        values, margins = [], []
+        for item in self.interactions:
+            arguments = (
+                configurations[item.first],
+                configurations[item.second],
+                problem.agents[item.first].group,
+                problem.agents[item.second].group,
+            )
+            values.append(item.potential.value(*arguments))
+            if item.potential.is_barrier:
+                margins.append(item.potential.margin(*arguments))
+        self._function = casadi.Function(
+            "potentials",
+            [state],
+            [
+                casadi.vertcat(*values) if values else casadi.SX(0, 1),
+                casadi.vertcat(*margins) if margins else casadi.SX(0, 1),
+            ],
+        )
+        self._maps: dict[int, object] = {}
+
+    def stack(self, configurations: Sequence[np.ndarray]) -> np.ndarray:
+        """Coordinates ``(n_state, M)`` of every agent's matrices ``(M, N, N)``."""
+        blocks = []
+        for index, path in enumerate(configurations):
+            group = self.problem.agents[index].group
+            deviation = np.asarray(path, dtype=float) - np.eye(group.matrix_size)[None]
+            blocks.append(coordinate_matrix(group) @ deviation.reshape(deviation.shape[0], -1).T)
+        return np.vstack(blocks)
+
+    def rows_with(self, index: int) -> list[int]:
+        """Rows of :attr:`interactions` (the first output of a call) that involve agent ``index``."""
+        return [row for row, item in enumerate(self.interactions) if index in (item.first, item.second)]
+
+    def __call__(self, configurations: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Per-interaction values ``(n_interactions, M)`` and barrier margins ``(n_barrier, M)``."""
+        stacked = self.stack(configurations)
+        count = stacked.shape[1]
+        if count not in self._maps:
+            self._maps[count] = self._function.map(count, "serial")
+        values, margins = self._maps[count](stacked)
+        return (
+            np.asarray(values).reshape(len(self.interactions), count),
+            np.asarray(margins).reshape(len(self.barriers), count),
+        )
+
+
+_EVALUATORS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def evaluator_of(problem) -> PotentialEvaluator:
+    """The :class:`PotentialEvaluator` of every interaction of ``problem``, built once per problem.
+
+    The cache holds the problem weakly: it lives as long as the problem does, and the problem
+    carries no solver state.
+    """
+    evaluator = _EVALUATORS.get(problem)
+    if evaluator is None:
+        evaluator = _EVALUATORS[problem] = PotentialEvaluator(problem)
+    return evaluator
