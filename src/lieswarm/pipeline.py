@@ -12,11 +12,9 @@ import numpy as np
 
 from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution
-from lieswarm.solvers.common import ProgressCallback, check_grid_and_solver
+from lieswarm.solvers.common import METHODS, ProgressCallback, check_grid_and_solver
 
 __all__ = ["METHODS", "check_options", "explorations_of", "merge_independent", "solve", "write_outputs"]
-
-METHODS = ("direct", "indirect", "prioritized")
 
 
 def solve(
@@ -159,7 +157,8 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
     group); the certificate holds the worst figure of each kind (``certified`` needs every
     part's). ``stats["groups"]`` summarises the parts, ``stages`` holds them.
     """
-    from lieswarm.solvers.common import combined_certificate, merged_times, poses_of, safety_stats
+    from lieswarm.solvers.certificate import combined_certificate
+    from lieswarm.solvers.common import merged_times, poses_of, safety_stats
     from lieswarm.solvers.direct import _interpolate_configurations, _interpolate_rows
 
     shared = all(np.array_equal(part.times, parts[0].times) for part in parts)

@@ -14,6 +14,7 @@ from lieswarm.groups import SE2, SE3, SO3
 from lieswarm.numerics import equations
 from lieswarm.solution import Status
 from lieswarm.solvers import direct, indirect, prioritized
+from lieswarm.solvers.certificate import CERTIFICATE_TOLERANCES, certify
 from lieswarm.solvers.euler_poincare import EulerPoincare
 from scenarios import free_unicycle, three_unicycles
 
@@ -464,7 +465,7 @@ def test_the_certificate_refuses_direct_stages_that_did_not_converge():
     fine = direct.solve(problem, intervals=80)
     conditions = EulerPoincare(problem)
     solution, result = indirect.refine(problem, fine, conditions=conditions)
-    certificate = indirect.certify(problem, conditions, result, solution, coarse, fine)
+    certificate = certify(problem, conditions, result, solution, coarse, fine)
     assert not certificate.certified
     assert any("direct stage at K did not converge" in failure for failure in certificate.failures)
 
@@ -476,7 +477,7 @@ def test_a_richardson_gap_out_of_the_asymptotic_regime_moves_to_finer_grids():
     assert solution.certified, solution.certificate.failures
     assert solution.stats["richardson_intervals"] == [20, 40]
     assert solution.stages["direct"].intervals == 20 and solution.stages["direct_2K"].intervals == 40
-    assert solution.certificate.direct_indirect_gap <= indirect.CERTIFICATE_TOLERANCES["direct_indirect_gap"]
+    assert solution.certificate.direct_indirect_gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"]
 
 
 def test_latex_escapes_agent_names():

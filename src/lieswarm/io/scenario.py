@@ -37,8 +37,6 @@ __all__ = [
 Positive = Annotated[FiniteFloat, Field(gt=0)]
 #: Safety distances: positive, and small enough that d² is a finite double.
 Distance = Annotated[FiniteFloat, Field(gt=0, le=MAX_SAFETY_DISTANCE)]
-METHODS = ("direct", "indirect", "prioritized")
-NLP_SOLVERS = ("ipopt", "fatrop")
 
 
 class ScenarioError(ValueError):

@@ -13,7 +13,7 @@ from lieswarm.model.agents import Agent
 from lieswarm.model.formation import Formation
 from lieswarm.model.potentials import CollisionBarrier, PairPotential
 
-__all__ = ["FormationProblem", "Interaction", "ProblemError", "ValidationIssue"]
+__all__ = ["FormationProblem", "Interaction", "ProblemError", "ValidationIssue", "hamiltonian"]
 
 
 #: The largest position coordinate and control scale (displacement / horizon) accepted: the
@@ -39,6 +39,11 @@ class ProblemError(ValueError):
     def __init__(self, issues: Sequence[ValidationIssue]):
         self.issues = tuple(issues)
         super().__init__("; ".join(str(issue) for issue in self.issues))
+
+
+def hamiltonian(kinetic, potential):
+    """``H = sum_i C_i - V`` (theory §5-6) from the kinetic and potential energies (any backend)."""
+    return kinetic - potential
 
 
 @dataclass(frozen=True)
@@ -142,6 +147,10 @@ class FormationProblem:
         interactions = tuple(item for item in self.interactions if item.first in free or item.second in free)
         return interactions, tuple(item for item in interactions if item.potential.is_barrier)
 
+    def others(self, free) -> tuple[int, ...]:
+        """The agents not in ``free``, in problem order (those that follow given motions)."""
+        return tuple(index for index in range(self.size) if index not in free)
+
     def pair_label(self, first: int, second: int) -> str:
         """The label ``"name_i-name_j"`` of a pair in the outputs (summary.json, tables)."""
         return f"{self.agents[first].name}-{self.agents[second].name}"
@@ -189,10 +198,15 @@ class FormationProblem:
         return tuple(item for item in self.interactions if item.potential.is_barrier)
 
     # --- the cost functional ----------------------------------------------------------------
-    def potential_energy(self, configurations: Sequence) -> object:
-        """``V(g) = sum over interactions of V_ij(g_i, g_j)`` for one configuration per agent."""
-        total = 0.0
-        for item in self.interactions:
+    def potential_energy(self, configurations: Sequence, free=None) -> object:
+        """``V(g) = sum over interactions of V_ij(g_i, g_j)`` for one configuration per agent.
+
+        With ``free``, only the interactions that involve an agent of ``free``
+        (:meth:`interactions_with`).
+        """
+        interactions = self.interactions if free is None else self.interactions_with(free)[0]
+        total = 0
+        for item in interactions:
             total = total + item.potential.value(
                 configurations[item.first],
                 configurations[item.second],
@@ -201,10 +215,11 @@ class FormationProblem:
             )
         return total
 
-    def kinetic_energy(self, controls: Sequence) -> object:
-        """``sum_i C_i(u_i)`` for one control vector per agent."""
-        total = 0.0
-        for agent, u in zip(self.agents, controls, strict=True):
+    def kinetic_energy(self, controls: Sequence, free=None) -> object:
+        """``sum_i C_i(u_i)`` for one control vector per agent (per agent of ``free``, in its order, with ``free``)."""
+        agents = self.agents if free is None else [self.agents[index] for index in free]
+        total = 0
+        for agent, u in zip(agents, controls, strict=True):
             total = total + agent.energy(u)
         return total
 
@@ -214,10 +229,14 @@ class FormationProblem:
 
     def hamiltonian(self, configurations: Sequence, controls: Sequence) -> object:
         """``H = sum_i C_i(u_i) - V(g)`` on an extremal (theory §6), constant in time."""
-        return self.kinetic_energy(controls) - self.potential_energy(configurations)
+        return hamiltonian(self.kinetic_energy(controls), self.potential_energy(configurations))
 
-    def margins(self, configurations: Sequence) -> list:
-        """``φ`` of every barrier interaction, in the order of :attr:`barrier_interactions`."""
+    def margins(self, configurations: Sequence, free=None) -> list:
+        """``φ`` of every barrier interaction, in the order of :attr:`barrier_interactions`.
+
+        With ``free``, only the barriers that involve an agent of ``free`` (:meth:`interactions_with`).
+        """
+        barriers = self.barrier_interactions if free is None else self.interactions_with(free)[1]
         return [
             item.potential.margin(
                 configurations[item.first],
@@ -225,7 +244,7 @@ class FormationProblem:
                 self.agents[item.first].group,
                 self.agents[item.second].group,
             )
-            for item in self.barrier_interactions
+            for item in barriers
         ]
 
     def separation(self, configurations: Sequence, first: int, second: int) -> float:

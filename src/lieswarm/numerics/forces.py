@@ -152,6 +152,26 @@ class PotentialEvaluator:
         """Rows of :attr:`interactions` (the first output of a call) that involve agent ``index``."""
         return [row for row, item in enumerate(self.interactions) if index in (item.first, item.second)]
 
+    def rows_of(self, interactions) -> list[int]:
+        """Rows of :attr:`interactions` holding the given interactions (the same objects)."""
+        wanted = {id(item) for item in interactions}
+        return [row for row, item in enumerate(self.interactions) if id(item) in wanted]
+
+    def potential(self, configurations: Sequence[np.ndarray], interactions=None) -> np.ndarray:
+        """``V`` ``(M,)`` summed over ``interactions`` (default: all of :attr:`interactions`)."""
+        values, _ = self(configurations)
+        rows = list(range(len(self.interactions))) if interactions is None else self.rows_of(interactions)
+        count = len(configurations[0]) if len(configurations) else 0
+        return values[rows].sum(axis=0) if rows else np.zeros(count)
+
+    def margins(self, configurations: Sequence[np.ndarray], barriers=None) -> np.ndarray:
+        """``φ`` ``(n, M)`` of ``barriers`` (default: all of :attr:`barriers`), in their order here."""
+        _, margins = self(configurations)
+        if barriers is None:
+            return margins
+        wanted = {id(item) for item in barriers}
+        return margins[[row for row, item in enumerate(self.barriers) if id(item) in wanted]]
+
     def __call__(self, configurations: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Per-interaction values ``(n_interactions, M)`` and barrier margins ``(n_barrier, M)``."""
         stacked = self.stack(configurations)

@@ -18,8 +18,11 @@ def trapezoid(values: np.ndarray, step: float) -> float:
     return float(step * (values.sum() - 0.5 * values[0] - 0.5 * values[-1]))
 
 
-def trapezoid_increments(values: np.ndarray, step: float) -> np.ndarray:
-    """The trapezoid rule's integral over each interval, ``(h/2)(v_k + v_{k+1})`` ``(K,)``, of ``values`` ``(K+1,)``."""
+def trapezoid_increments(values: np.ndarray, step) -> np.ndarray:
+    """The trapezoid rule over each interval, ``(h_k/2)(v_k + v_{k+1})`` ``(K,)``, of ``values`` ``(K+1,)``.
+
+    ``step`` is one step ``h`` or the steps ``h_k`` ``(K,)`` of a non-uniform grid.
+    """
     return 0.5 * step * (values[:-1] + values[1:])
 
 

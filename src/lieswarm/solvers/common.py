@@ -1,4 +1,4 @@
-"""What every solver shares: the stacked layout of configurations and controls, and reports."""
+"""What every solver shares: method and NLP solver names, option checks, and the parts of reports."""
 
 from __future__ import annotations
 
@@ -10,9 +10,18 @@ import numpy as np
 from lieswarm.groups.batched import batch
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.layout import StateLayout as StateLayout
-from lieswarm.solution import Certificate, Solution, SolveError, Status
+from lieswarm.solution import Solution, SolveError, Status
 
-__all__ = ["IterationInfo", "combined_certificate", "finish", "merged_times", "safety_stats", "separation_report"]
+__all__ = [
+    "DEFAULT_SOLVER",
+    "METHODS",
+    "NLP_SOLVERS",
+    "IterationInfo",
+    "finish",
+    "merged_times",
+    "safety_stats",
+    "separation_report",
+]
 
 
 @dataclass(frozen=True)
@@ -26,6 +35,13 @@ class IterationInfo:
 
 
 ProgressCallback = Callable[[IterationInfo], None]
+
+#: The solution methods, by the name ``solve(method=...)``, scenario files and the CLI give them.
+METHODS = ("direct", "indirect", "prioritized")
+
+#: The NLP solvers of the direct method, and the default.
+NLP_SOLVERS = ("ipopt", "fatrop")
+DEFAULT_SOLVER = "ipopt"
 
 #: The finest grid accepted. The direct cost converges at O(h²) (theory §6): K = 1e5 is already
 #: about 1e-8 of the example's K = 200 error; finer grids only exhaust memory.
@@ -41,8 +57,8 @@ def check_grid_and_solver(intervals, solver: str, tolerance) -> None:
         or not 2 <= intervals <= MAX_INTERVALS
     ):
         raise ValueError(f"intervals: expected an integer from 2 to {MAX_INTERVALS}, got {intervals!r}")
-    if solver not in ("ipopt", "fatrop"):
-        raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
+    if solver not in NLP_SOLVERS:
+        raise ValueError(f"solver: expected {' or '.join(repr(name) for name in NLP_SOLVERS)}, got {solver!r}")
     if tolerance is not None and not (isinstance(tolerance, (int, float, np.floating)) and tolerance > 0):
         raise ValueError(f"tolerance: expected a positive number, got {tolerance!r}")
 
@@ -90,32 +106,6 @@ def merged_times(grids: Sequence[np.ndarray], horizon: float) -> np.ndarray:
     merged = merged[np.concatenate([[True], np.diff(merged) > 1e-9 * horizon])]
     merged[-1] = horizon
     return merged
-
-
-def combined_certificate(parts: dict[str, Solution]) -> Certificate | None:
-    """One certificate for solutions of independent parts (agents planned one at a time, or
-    groups that do not interact): the worst figure of each kind, the costs summed, every part's
-    failures named by its key (a part without a certificate fails it). None without any."""
-    certificates = [part.certificate for part in parts.values() if part.certificate is not None]
-    if not certificates:
-        return None
-    return Certificate(
-        bvp_residual=max(c.bvp_residual for c in certificates),
-        boundary_residual=max(c.boundary_residual for c in certificates),
-        hamiltonian_drift=max(c.hamiltonian_drift for c in certificates),
-        direct_cost=float(sum(c.direct_cost for c in certificates)),
-        direct_cost_extrapolated=float(sum(c.direct_cost_extrapolated for c in certificates)),
-        indirect_cost=float(sum(c.indirect_cost for c in certificates)),
-        direct_indirect_gap=max(c.direct_indirect_gap for c in certificates),
-        min_separation=min(c.min_separation for c in certificates),
-        min_margin=min(c.min_margin for c in certificates),
-        tolerances=dict(certificates[0].tolerances),
-        failures=[
-            f"{name}: {failure}"
-            for name, part in parts.items()
-            for failure in (part.certificate.failures if part.certificate else ["no certificate"])
-        ],
-    )
 
 
 def boundary_residual_of(agents, configurations: Sequence[np.ndarray]) -> float:

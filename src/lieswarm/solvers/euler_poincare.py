@@ -5,12 +5,12 @@ For every agent ``i``::
     ġ_i = g_i u_i,    μ̇_i = ad*_{u_i} μ_i + F_i,    u_i = M_i⁻¹ μ_i|𝔯,
     (F_i)_a = d/dε|₀ V(..., g_i exp(ε E_a), ...)
 
-``F_i`` is computed by algorithmic differentiation (CasADi) through the same potential code the
-direct solver uses: since ``g ↦ g exp(εE_a)`` moves the linear coordinates ``q`` of ``g`` by
-``ε q(g E_a)`` to first order, ``F_i = R(g_i) ∇_{q_i} V`` with ``R[a, p] = <A_p, g_i E_a>``.
+``F_i`` is :func:`~lieswarm.numerics.forces.left_trivialised_force` of the gradient that
+algorithmic differentiation (CasADi) takes through the same potential code the direct solver
+uses: ``F_i = R(g_i) ∇_{q_i} V`` with ``R[a, p] = <A_p, g_i E_a>``.
 
 The boundary-value state is ``y = [q_1, μ_1, ..., q_N, μ_N, c]`` where ``q_i`` are the linear
-coordinates of ``g_i`` (see :class:`~lieswarm.solvers.common.StateLayout`) and ``c`` is the
+coordinates of ``g_i`` (see :class:`~lieswarm.numerics.layout.StateLayout`) and ``c`` is the
 running cost ``∫ (sum_i C_i + V)``, integrated alongside so that ``J = c(T)`` has the accuracy of
 the collocation. The boundary conditions are ``q_i(0) = q(g_i,start)``,
 ``log(g_i,goal^{-1} g_i(T)) = 0`` (one equation per degree of freedom) and ``c(0) = 0``.
@@ -27,8 +27,9 @@ from functools import cached_property
 import casadi
 import numpy as np
 
-from lieswarm.model.problem import FormationProblem
-from lieswarm.solvers.common import StateLayout
+from lieswarm.model.problem import FormationProblem, hamiltonian
+from lieswarm.numerics.forces import coordinate_matrix, left_trivialised_force
+from lieswarm.numerics.layout import StateLayout
 
 __all__ = ["EulerPoincare"]
 
@@ -49,7 +50,7 @@ class EulerPoincare:
     def __init__(self, problem: FormationProblem, free: Sequence[int] | None = None):
         self.problem = problem
         self.free = tuple(range(problem.size)) if free is None else tuple(free)
-        self.fixed = tuple(index for index in range(problem.size) if index not in self.free)
+        self.fixed = problem.others(self.free)
         self.layout = StateLayout(problem, self.free)
         self.fixed_layout = StateLayout(problem, self.fixed)
         self.interactions, self.barriers = problem.interactions_with(self.free)
@@ -75,15 +76,8 @@ class EulerPoincare:
         return stacked
 
     def potential(self, configurations):
-        total = 0
-        for item in self.interactions:
-            total = total + item.potential.value(
-                configurations[item.first],
-                configurations[item.second],
-                self.problem.agents[item.first].group,
-                self.problem.agents[item.second].group,
-            )
-        return total
+        """``V`` of the interactions with a free agent, for one configuration per agent of the problem."""
+        return self.problem.potential_energy(configurations, self.free)
 
     def _build(self) -> None:
         y = casadi.SX.sym("y", self.size)
@@ -97,15 +91,7 @@ class EulerPoincare:
         for position, matrix in enumerate(self.fixed_layout.matrices(fixed)):
             configurations[self.fixed[position]] = matrix
         potential = self.potential(configurations)
-        margins = [
-            item.potential.margin(
-                configurations[item.first],
-                configurations[item.second],
-                self.problem.agents[item.first].group,
-                self.problem.agents[item.second].group,
-            )
-            for item in self.barriers
-        ]
+        margins = self.problem.margins(configurations, self.free)
         derivative = []
         kinetic = 0
         controls = []
@@ -122,18 +108,8 @@ class EulerPoincare:
             kinetic = kinetic + agent.energy(u)
             # ġ = g û  ⇒  q̇ = q(g û) - q(0): coordinates are linear in g - I.
             g_dot = casadi.mtimes(g, group.hat(xi))
-            q_dot = casadi.mtimes(casadi.DM(self.layout._coordinates[position]), casadi.vec(g_dot.T))
-            # F_i = R(g_i) ∇_{q_i} V, R[a, p] = <A_p, g E_a> (the left-trivialised differential).
-            gradient = casadi.gradient(potential, coordinate_symbols[position])
-            rows = casadi.vertcat(
-                *[
-                    casadi.mtimes(
-                        casadi.DM(self.layout._coordinates[position]), casadi.vec(casadi.mtimes(g, casadi.DM(basis)).T)
-                    ).T
-                    for basis in group.basis
-                ]
-            )
-            force = casadi.mtimes(rows, gradient)
+            q_dot = casadi.mtimes(casadi.DM(coordinate_matrix(group)), casadi.vec(g_dot.T))
+            force = left_trivialised_force(casadi.gradient(potential, coordinate_symbols[position]), g, group)
             forces.append(force)
             mu_dot = group.algebra.ad_star(xi, mu) + force
             derivative += [q_dot, mu_dot]
@@ -152,7 +128,7 @@ class EulerPoincare:
         self.hamiltonian_function = casadi.Function(
             "ep_hamiltonian",
             [y, fixed],
-            [kinetic - potential, kinetic, potential],
+            [hamiltonian(kinetic, potential), kinetic, potential],
             ["y", "fixed"],
             ["H", "kinetic", "V"],
         )

@@ -9,7 +9,7 @@ The default pipeline for ``method = "indirect"`` is:
    ``2K`` solution: configurations from its knots, costates from its NLP multipliers (theory §8);
 3. the certificate: collocation residual, boundary residual on the group, Hamiltonian drift,
    direct/indirect agreement and the continuous minimum separation, each against the
-   tolerance in :data:`CERTIFICATE_TOLERANCES`.
+   tolerance in :data:`~lieswarm.solvers.certificate.CERTIFICATE_TOLERANCES`.
 
 A failure of step 2 or 3 keeps the direct solution, says what failed and never reports the
 direct answer as certified.
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 import scipy.integrate
@@ -28,9 +29,13 @@ import scipy.integrate
 import scipy.interpolate
 
 from lieswarm.model.problem import FormationProblem
-from lieswarm.solution import Certificate, Solution, Status
+from lieswarm.numerics.forces import evaluator_of
+from lieswarm.numerics.quadrature import energies_by_simpson, trapezoid_increments
+from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
+from lieswarm.solvers.certificate import certify, refined_mesh
 from lieswarm.solvers.common import (
+    DEFAULT_SOLVER,
     ProgressCallback,
     boundary_residual_of,
     finish,
@@ -40,24 +45,7 @@ from lieswarm.solvers.common import (
 )
 from lieswarm.solvers.euler_poincare import EulerPoincare
 
-__all__ = ["CERTIFICATE_TOLERANCES", "refine", "solve"]
-
-#: What ``certified`` requires. ``bvp_residual``: solve_bvp is run at BVP_TOLERANCE (4e-7), so its
-#: largest relative residual is below 4e-7; 1e-6 leaves 2.5x room (a warm start or a custom
-#: tolerance may end nearer it).
-#: ``boundary_residual``: the collocation system satisfies the conditions to ~1e-12; 1e-8 is well
-#: above roundoff. ``hamiltonian_drift``: H was seen constant to 4e-11 (theory §6); a drift above
-#: 1e-6 means the trajectory is not an extremal to solver accuracy. ``direct_indirect_gap``:
-#: Richardson extrapolation of K and 2K agreed to 1e-7 (theory §6); 1e-5 allows coarser grids.
-#: ``min_margin``: every pair must stay outside its safety distance (φ > 0) along the continuous
-#: solution.
-CERTIFICATE_TOLERANCES = {
-    "bvp_residual": 1e-6,
-    "boundary_residual": 1e-8,
-    "hamiltonian_drift": 1e-6,
-    "direct_indirect_gap": 1e-5,
-    "min_margin": 0.0,
-}
+__all__ = ["RICHARDSON_ESCALATIONS", "refine", "refine_and_certify", "solve"]
 
 # solve_bvp's relative residual tolerance and the boundary-condition tolerance. At 4e-7 the
 # three-unicycle example's cost is within 3e-11 (relative) of the solve at 1e-8 and its
@@ -109,10 +97,7 @@ def _initial_costates(solution: Solution) -> list[np.ndarray]:
     extrapolated linearly."""
     result = []
     for mu in solution.costates:
-        if mu.shape[0] >= 2:
-            first = 2 * mu[0] - mu[1]
-        else:
-            first = mu[0]
+        first = 2 * mu[0] - mu[1] if mu.shape[0] >= 2 else mu[0]
         result.append(np.vstack([first, mu]))
     return result
 
@@ -127,7 +112,7 @@ def _running_cost(
     kinetic = sum(agent.energies(control) for agent, control in zip(agents, solution.controls, strict=True))
     y_probe = conditions.stack(solution.configurations, _initial_costates(solution), np.zeros(len(times)))
     _, _, potential = conditions.hamiltonian(y_probe, fixed)
-    increments = h * kinetic + 0.5 * h * (potential[:-1] + potential[1:])
+    increments = h * kinetic + trapezoid_increments(potential, h)
     return np.concatenate([[0.0], np.cumsum(increments)])
 
 
@@ -389,7 +374,7 @@ def _uncovered_cost(problem, conditions, moving, mesh, fixed_at):
     own = {id(item) for item in conditions.interactions}
     rows = [
         row
-        for row, item in enumerate(problem.evaluator.interactions)
+        for row, item in enumerate(evaluator_of(problem).interactions)
         if id(item) in own and not ({item.first, item.second} & moving_indices)
     ]
     if not rows:
@@ -403,27 +388,12 @@ def _uncovered_cost(problem, conditions, moving, mesh, fixed_at):
         if everyone[index] is None:
             # Held idle agents rest at their start (the moving ones take no part in these rows).
             everyone[index] = np.repeat(problem.agents[index].start[None], len(times), axis=0)
-    values = problem.evaluator(everyone)[0][rows].sum(axis=0)
+    values = evaluator_of(problem)(everyone)[0][rows].sum(axis=0)
     return scipy.interpolate.CubicSpline(times, values).antiderivative()
 
 
 def _copy_with_status(solution: Solution, status: Status) -> Solution:
-    from dataclasses import replace
-
     return replace(solution, status=status, message=status.message, certificate=None)
-
-
-def _dense_times(result, factor: int = 4) -> np.ndarray:
-    """The BVP mesh with ``factor - 1`` extra points in every interval."""
-    return refined_mesh(result.x, factor)
-
-
-def refined_mesh(mesh: np.ndarray, factor: int = 4) -> np.ndarray:
-    """``mesh`` with ``factor - 1`` evenly spaced extra points in every interval."""
-    mesh = np.asarray(mesh, dtype=float)
-    fractions = np.linspace(0.0, 1.0, factor, endpoint=False)
-    inner = (mesh[:-1, None] + np.diff(mesh)[:, None] * fractions[None, :]).ravel()
-    return np.concatenate([inner, mesh[-1:]])
 
 
 def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -> Solution:
@@ -433,13 +403,10 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
     configurations = conditions.configurations(y)
     controls = conditions.controls(y)
     # Energies by Simpson's rule on a dense sample of the interpolant (error O(h⁴) ≪ 1e-10).
-    dense = _dense_times(result)
+    dense = refined_mesh(result.x)
     y_dense = result.sol(dense)
     dense_controls = conditions.controls(y_dense)
-    energies = {
-        agent.name: float(scipy.integrate.simpson(agent.energies(control), x=dense))
-        for agent, control in zip(agents, dense_controls, strict=True)
-    }
+    energies = energies_by_simpson(agents, dense_controls, dense)
     cost = float(y[conditions.cost_index, -1])
     potential = cost - float(sum(energies.values()))
     dense_configurations = conditions.configurations(y_dense)
@@ -490,87 +457,11 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
     )
 
 
-def certify(
-    problem: FormationProblem,
-    conditions: EulerPoincare,
-    result,
-    indirect_solution: Solution,
-    coarse: Solution,
-    fine: Solution,
-    fixed_at: Callable | None = None,
-    fixed_rate_at: Callable | None = None,
-) -> Certificate:
-    """The evidence of theory §6 for an indirect solution, against :data:`CERTIFICATE_TOLERANCES`.
-
-    With agents that follow given motions (the prioritized mode), ``H = sum C - V`` is not
-    constant: ``dH/dt = -∂V/∂t``. The drift is then that of ``H(t) + ∫₀ᵗ ∂V/∂τ dτ``, the
-    integral by cumulative Simpson's rule on the dense sample.
-    """
-    if conditions.problem is not problem:
-        raise ValueError("conditions: expected the EulerPoincare conditions of this problem, got another problem's")
-    fixed_at = fixed_at or (lambda t: None)
-    dense = _dense_times(result, 4)
-    y_dense = result.sol(dense)
-    fixed_dense = fixed_at(dense)
-    hamiltonian, _, _ = conditions.hamiltonian(y_dense, fixed_dense)
-    if conditions.n_fixed and fixed_rate_at is not None:
-        rate = conditions.potential_rate(y_dense, fixed_dense, fixed_rate_at(dense))
-        hamiltonian = hamiltonian + scipy.integrate.cumulative_simpson(rate, x=dense, initial=0.0)
-    drift = float(np.max(np.abs(hamiltonian - hamiltonian[0])) / max(1.0, abs(hamiltonian[0])))
-    _, margins = conditions.evaluate(y_dense, fixed_dense)
-    min_margin = float(margins.min()) if margins.size else float("inf")
-    separation = min((entry["distance"] for entry in indirect_solution.min_separation.values()), default=float("inf"))
-    residual = conditions.boundary(result.y[:, 0], result.y[:, -1], problem)[0]
-    extrapolated = (4.0 * fine.cost - coarse.cost) / 3.0
-    gap = abs(extrapolated - indirect_solution.cost) / max(abs(indirect_solution.cost), 1e-300)
-    figures = {
-        "bvp_residual": float(np.max(result.rms_residuals)) if len(result.rms_residuals) else 0.0,
-        # The boundary rows (for agents that cannot reach every direction, only the reachable
-        # ones: theory.md) and the whole log(g_goal⁻¹ g(T)), log(g_start⁻¹ g(0)) on the group.
-        "boundary_residual": float(max(np.max(np.abs(residual)), indirect_solution.boundary_residual)),
-        "hamiltonian_drift": drift,
-        "direct_indirect_gap": float(gap),
-    }
-    failures = []
-    for name, value in figures.items():
-        limit = CERTIFICATE_TOLERANCES[name]
-        if not (value <= limit):
-            failures.append(f"{name} {value:.2e} > {limit:.0e}")
-    if not (min_margin > CERTIFICATE_TOLERANCES["min_margin"]):
-        failures.append(f"min_margin {min_margin:.3e} <= 0: a pair comes closer than its safety distance")
-    # The evidence is only as good as its inputs: the Richardson stages must be converged direct
-    # solves, on K and 2K, and the collocation must have met its tolerance.
-    for label, stage, count in (
-        ("direct stage at K", coarse, coarse.intervals),
-        ("direct stage at 2K", fine, 2 * coarse.intervals),
-    ):
-        if not stage.converged:
-            failures.append(f"{label} did not converge ({stage.status.value})")
-        elif stage.intervals != count:
-            failures.append(f"{label} is on {stage.intervals} intervals, not {count}")
-    if int(getattr(result, "status", 0)) != 0:
-        failures.append(f"the boundary-value solver did not converge (status {int(result.status)})")
-    return Certificate(
-        bvp_residual=figures["bvp_residual"],
-        boundary_residual=figures["boundary_residual"],
-        hamiltonian_drift=drift,
-        direct_cost=float(coarse.cost),
-        direct_cost_extrapolated=float(extrapolated),
-        indirect_cost=float(indirect_solution.cost),
-        direct_indirect_gap=float(gap),
-        min_separation=float(separation),
-        min_margin=min_margin,
-        tolerances=dict(CERTIFICATE_TOLERANCES),
-        failures=failures,
-        direct_intervals=[int(coarse.intervals), int(fine.intervals)],
-    )
-
-
 def solve(
     problem: FormationProblem,
     *,
     intervals: int = 200,
-    solver: str = "ipopt",
+    solver: str = DEFAULT_SOLVER,
     tolerance: float = direct.DEFAULT_TOLERANCE,
     callback: ProgressCallback | None = None,
     throw: bool = False,
@@ -646,7 +537,7 @@ def solve(
             max_iterations=max_iterations,
         )
 
-    return finish(_refine_and_certify(problem, coarse, fine, started, max_nodes=max_nodes, finer=finer), throw)
+    return finish(refine_and_certify(problem, coarse, fine, started, max_nodes=max_nodes, finer=finer), throw)
 
 
 #: When the only failing check is the Richardson gap, the direct pair (K, 2K) is replaced by
@@ -657,13 +548,11 @@ def solve(
 RICHARDSON_ESCALATIONS = 2
 
 
-def _refine_and_certify(
+def refine_and_certify(
     problem, coarse, fine, started, free=None, fixed=None, fixed_rate=None, max_nodes: int = 200000, finer=None
 ) -> Solution:
     """The BVP from ``fine`` and its certificate. ``finer(solution) -> Solution`` solves the
     direct problem on twice the solution's grid, for :data:`RICHARDSON_ESCALATIONS`."""
-    from dataclasses import replace
-
     conditions = EulerPoincare(problem, free)
     solution, result = refine(problem, fine, free=free, fixed=fixed, max_nodes=max_nodes, conditions=conditions)
     stages = {"direct": coarse, "direct_2K": fine}

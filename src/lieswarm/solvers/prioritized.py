@@ -15,21 +15,24 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.integrate
 
 from lieswarm.model.formation import Formation
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.forces import evaluator_of
+from lieswarm.numerics.quadrature import simpson, trapezoid
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
+from lieswarm.solvers.certificate import combined_certificate, refined_mesh
 from lieswarm.solvers.common import (
+    DEFAULT_SOLVER,
     ProgressCallback,
-    combined_certificate,
     finish,
     merged_times,
     poses_of,
     safety_stats,
     separation_report,
 )
+from lieswarm.solvers.indirect import refine_and_certify
 
 __all__ = ["plan", "restricted_problem", "solve"]
 
@@ -97,7 +100,7 @@ def plan(
     planned: list[int] = []
     plans: list[Solution] = []
     for index in order:
-        members = sorted(planned + [index])
+        members = sorted([*planned, index])
         sub = restricted_problem(problem, members)
         position = members.index(index)
         fixed = [plans[planned.index(member)].configurations[0] for member in members if member != index]
@@ -136,7 +139,7 @@ def combine(
     potentials = np.array(
         [float(problem.potential_energy([path[k] for path in configurations])) for k in range(len(times))]
     )
-    potential = float(h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
+    potential = trapezoid(potentials, h)
     statuses = [plan.status for plan in plans]
     status = (
         Status.CONVERGED
@@ -191,7 +194,7 @@ def solve(
     *,
     order: Sequence[int] | None = None,
     intervals: int = 200,
-    solver: str = "ipopt",
+    solver: str = DEFAULT_SOLVER,
     tolerance: float = direct.DEFAULT_TOLERANCE,
     callback: ProgressCallback | None = None,
     throw: bool = False,
@@ -207,8 +210,6 @@ def solve(
     the worst figure of each kind; ``certified`` needs every agent's. ``max_iterations`` bounds
     each direct solve's NLP iterations.
     """
-    from lieswarm.solvers import indirect
-
     problem.check()
     started = time.perf_counter()
     order = planning_order(problem, order)
@@ -216,7 +217,7 @@ def solve(
     refined: dict[int, Solution] = {}
     stages: dict[str, Solution] = {}
     for index in order:
-        members = sorted(planned + [index])
+        members = sorted([*planned, index])
         sub = restricted_problem(problem, members)
         position = members.index(index)
         others = [member for member in members if member != index]
@@ -288,7 +289,7 @@ def solve(
                 max_iterations=max_iterations,
             )
 
-        agent_solution = indirect._refine_and_certify(
+        agent_solution = refine_and_certify(
             sub,
             coarse,
             fine,
@@ -312,8 +313,6 @@ def solve(
 
 
 def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
-    from lieswarm.solvers.indirect import refined_mesh
-
     times = np.linspace(0.0, problem.horizon, 2 * intervals + 1)
     # Every agent's collocation mesh refined as its certificate samples it, so that the
     # combined minimum separation is never above the certificates' (and a uniform grid).
@@ -337,9 +336,8 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
         u_dense = np.linalg.solve(
             agent.metric_matrix, y_dense[size : size + agent.group.dimension][list(agent.actuated)]
         ).T
-        energies[agent.name] = float(scipy.integrate.simpson(agent.energies(u_dense), x=dense))
-    values, _ = problem.evaluator(dense_configurations)
-    potential = float(scipy.integrate.simpson(values.sum(axis=0), x=dense)) if values.size else 0.0
+        energies[agent.name] = simpson(agent.energies(u_dense), dense)
+    potential = simpson(evaluator_of(problem).potential(dense_configurations), dense)
     worst = combined_certificate(stages)
     status = Status.CONVERGED if worst.certified else Status.NOT_CERTIFIED
     return Solution(

@@ -1,0 +1,146 @@
+"""The certificate of theory §6: the evidence that an indirect solution is an extremal, and its tolerances.
+
+:func:`certify` checks one boundary-value solution against its direct Richardson pair;
+:func:`combined_certificate` joins the certificates of independent parts (agents planned one
+at a time, or groups that do not interact).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.quadrature import cumulative_simpson
+from lieswarm.solution import Certificate, Solution
+from lieswarm.solvers.euler_poincare import EulerPoincare
+
+__all__ = ["CERTIFICATE_TOLERANCES", "certify", "combined_certificate", "refined_mesh"]
+
+#: What ``certified`` requires. ``bvp_residual``: solve_bvp is run at indirect.BVP_TOLERANCE (4e-7), so its
+#: largest relative residual is below 4e-7; 1e-6 leaves 2.5x room (a warm start or a custom
+#: tolerance may end nearer it).
+#: ``boundary_residual``: the collocation system satisfies the conditions to ~1e-12; 1e-8 is well
+#: above roundoff. ``hamiltonian_drift``: H was seen constant to 4e-11 (theory §6); a drift above
+#: 1e-6 means the trajectory is not an extremal to solver accuracy. ``direct_indirect_gap``:
+#: Richardson extrapolation of K and 2K agreed to 1e-7 (theory §6); 1e-5 allows coarser grids.
+#: ``min_margin``: every pair must stay outside its safety distance (φ > 0) along the continuous
+#: solution.
+CERTIFICATE_TOLERANCES = {
+    "bvp_residual": 1e-6,
+    "boundary_residual": 1e-8,
+    "hamiltonian_drift": 1e-6,
+    "direct_indirect_gap": 1e-5,
+    "min_margin": 0.0,
+}
+
+
+def refined_mesh(mesh: np.ndarray, factor: int = 4) -> np.ndarray:
+    """``mesh`` with ``factor - 1`` evenly spaced extra points in every interval."""
+    mesh = np.asarray(mesh, dtype=float)
+    fractions = np.linspace(0.0, 1.0, factor, endpoint=False)
+    inner = (mesh[:-1, None] + np.diff(mesh)[:, None] * fractions[None, :]).ravel()
+    return np.concatenate([inner, mesh[-1:]])
+
+
+def certify(
+    problem: FormationProblem,
+    conditions: EulerPoincare,
+    result,
+    indirect_solution: Solution,
+    coarse: Solution,
+    fine: Solution,
+    fixed_at: Callable | None = None,
+    fixed_rate_at: Callable | None = None,
+) -> Certificate:
+    """The evidence of theory §6 for an indirect solution, against :data:`CERTIFICATE_TOLERANCES`.
+
+    With agents that follow given motions (the prioritized mode), ``H = sum C - V`` is not
+    constant: ``dH/dt = -∂V/∂t``. The drift is then that of ``H(t) + ∫₀ᵗ ∂V/∂τ dτ``, the
+    integral by cumulative Simpson's rule on the dense sample.
+    """
+    if conditions.problem is not problem:
+        raise ValueError("conditions: expected the EulerPoincare conditions of this problem, got another problem's")
+    fixed_at = fixed_at or (lambda t: None)
+    dense = refined_mesh(result.x, 4)
+    y_dense = result.sol(dense)
+    fixed_dense = fixed_at(dense)
+    hamiltonian, _, _ = conditions.hamiltonian(y_dense, fixed_dense)
+    if conditions.n_fixed and fixed_rate_at is not None:
+        rate = conditions.potential_rate(y_dense, fixed_dense, fixed_rate_at(dense))
+        hamiltonian = hamiltonian + cumulative_simpson(rate, dense)
+    drift = float(np.max(np.abs(hamiltonian - hamiltonian[0])) / max(1.0, abs(hamiltonian[0])))
+    _, margins = conditions.evaluate(y_dense, fixed_dense)
+    min_margin = float(margins.min()) if margins.size else float("inf")
+    separation = min((entry["distance"] for entry in indirect_solution.min_separation.values()), default=float("inf"))
+    residual = conditions.boundary(result.y[:, 0], result.y[:, -1], problem)[0]
+    extrapolated = (4.0 * fine.cost - coarse.cost) / 3.0
+    gap = abs(extrapolated - indirect_solution.cost) / max(abs(indirect_solution.cost), 1e-300)
+    figures = {
+        "bvp_residual": float(np.max(result.rms_residuals)) if len(result.rms_residuals) else 0.0,
+        # The boundary rows (for agents that cannot reach every direction, only the reachable
+        # ones: theory.md) and the whole log(g_goal⁻¹ g(T)), log(g_start⁻¹ g(0)) on the group.
+        "boundary_residual": float(max(np.max(np.abs(residual)), indirect_solution.boundary_residual)),
+        "hamiltonian_drift": drift,
+        "direct_indirect_gap": float(gap),
+    }
+    failures = []
+    for name, value in figures.items():
+        limit = CERTIFICATE_TOLERANCES[name]
+        if not (value <= limit):
+            failures.append(f"{name} {value:.2e} > {limit:.0e}")
+    if not (min_margin > CERTIFICATE_TOLERANCES["min_margin"]):
+        failures.append(f"min_margin {min_margin:.3e} <= 0: a pair comes closer than its safety distance")
+    # The evidence is only as good as its inputs: the Richardson stages must be converged direct
+    # solves, on K and 2K, and the collocation must have met its tolerance.
+    for label, stage, count in (
+        ("direct stage at K", coarse, coarse.intervals),
+        ("direct stage at 2K", fine, 2 * coarse.intervals),
+    ):
+        if not stage.converged:
+            failures.append(f"{label} did not converge ({stage.status.value})")
+        elif stage.intervals != count:
+            failures.append(f"{label} is on {stage.intervals} intervals, not {count}")
+    if int(getattr(result, "status", 0)) != 0:
+        failures.append(f"the boundary-value solver did not converge (status {int(result.status)})")
+    return Certificate(
+        bvp_residual=figures["bvp_residual"],
+        boundary_residual=figures["boundary_residual"],
+        hamiltonian_drift=drift,
+        direct_cost=float(coarse.cost),
+        direct_cost_extrapolated=float(extrapolated),
+        indirect_cost=float(indirect_solution.cost),
+        direct_indirect_gap=float(gap),
+        min_separation=float(separation),
+        min_margin=min_margin,
+        tolerances=dict(CERTIFICATE_TOLERANCES),
+        failures=failures,
+        direct_intervals=[int(coarse.intervals), int(fine.intervals)],
+    )
+
+
+def combined_certificate(parts: dict[str, Solution]) -> Certificate | None:
+    """One certificate for solutions of independent parts (agents planned one at a time, or
+    groups that do not interact): the worst figure of each kind, the costs summed, every part's
+    failures named by its key (a part without a certificate fails it). None without any."""
+    certificates = [part.certificate for part in parts.values() if part.certificate is not None]
+    if not certificates:
+        return None
+    return Certificate(
+        bvp_residual=max(c.bvp_residual for c in certificates),
+        boundary_residual=max(c.boundary_residual for c in certificates),
+        hamiltonian_drift=max(c.hamiltonian_drift for c in certificates),
+        direct_cost=float(sum(c.direct_cost for c in certificates)),
+        direct_cost_extrapolated=float(sum(c.direct_cost_extrapolated for c in certificates)),
+        indirect_cost=float(sum(c.indirect_cost for c in certificates)),
+        direct_indirect_gap=max(c.direct_indirect_gap for c in certificates),
+        min_separation=min(c.min_separation for c in certificates),
+        min_margin=min(c.min_margin for c in certificates),
+        tolerances=dict(certificates[0].tolerances),
+        failures=[
+            f"{name}: {failure}"
+            for name, part in parts.items()
+            for failure in (part.certificate.failures if part.certificate else ["no certificate"])
+        ],
+    )
