@@ -2,8 +2,9 @@
 
 Nothing here is typed by hand: the coadjoint terms come from the structure constants computed
 from the basis matrices, the mass matrix from the agent's metric, and the forces from the same
-potential code the solvers use, evaluated on SymPy symbols and differentiated along
-``g_i ↦ g_i (I + ε E_a)`` (the left-trivialised differential).
+potential code the solvers use, evaluated on SymPy symbols, through the one force formula
+:func:`~lieswarm.numerics.forces.left_trivialised_force` (the left-trivialised differential along
+``g_i ↦ g_i exp(ε E_a)``, with the matrix entries of ``g_i`` as coordinates).
 
 Where the Proposition's splitting holds the equations are given in the paper's ``(u, λ)``
 form; otherwise in the general form ``μ̇ = ad*_u μ + F`` with ``u = M⁻¹ μ|𝔯``.
@@ -20,6 +21,7 @@ from sympy.printing.latex import LatexPrinter
 from sympy.printing.str import StrPrinter
 
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.forces import entry_matrix, left_trivialised_force
 
 __all__ = ["AgentEquations", "derive", "render_latex", "render_text"]
 
@@ -116,8 +118,11 @@ def _force_expressions(problem: FormationProblem, index: int):
     """
     agent = problem.agents[index]
     configurations = {k: _configuration(problem.agents[k], problem.agents[k].name) for k in range(problem.size)}
-    epsilon = sympy.Symbol("epsilon")
-    unit = sympy.eye(agent.group.matrix_size)
+    size = agent.group.matrix_size
+    # The potential on a matrix of free entries: its entry gradient, taken at the agent's
+    # configuration, gives the force through the one formula (the entries as coordinates).
+    entries = sympy.Matrix(size, size, lambda i, j: sympy.Dummy(f"g{i}{j}"))
+    at_configuration = dict(zip(entries, configurations[index], strict=True))
     terms: list[list] = [[] for _ in range(agent.group.dimension)]
     margins: dict = {}
     for item in problem.interactions:
@@ -136,12 +141,13 @@ def _force_expressions(problem: FormationProblem, index: int):
             names = f"{problem.agents[item.first].name},{problem.agents[item.second].name}"
             margin_symbol = sympy.Symbol(f"φ_{names}")
             margins[margin_symbol] = margin_expression
-        for a, basis in enumerate(agent.group.basis):
-            moved = dict(configurations)
-            moved[index] = configurations[index] * (unit + epsilon * sympy.Matrix(basis.tolist()).applyfunc(_rational))
-            value = symbolic.value(moved[item.first], moved[item.second], *groups)
-            derivative = sympy.diff(value, epsilon).subs(epsilon, 0)
-            terms[a].append(_simplify(derivative, margin_expression, margin_symbol))
+        free = dict(configurations)
+        free[index] = entries
+        value = symbolic.value(free[item.first], free[item.second], *groups)
+        gradient = sympy.Matrix([sympy.diff(value, entry) for entry in entries]).xreplace(at_configuration)
+        force = left_trivialised_force(gradient, configurations[index], agent.group, entry_matrix(agent.group))
+        for a in range(agent.group.dimension):
+            terms[a].append(_simplify(force[a], margin_expression, margin_symbol))
     return terms, margins
 
 

@@ -112,12 +112,13 @@ class PotentialEvaluator:
     def __init__(self, problem, interactions=None):
         import casadi
 
-        self.problem = problem
-        self.layout = StateLayout(problem)
+        # No reference to the problem is kept: evaluator_of's cache holds the problem weakly.
+        self.groups = tuple(agent.group for agent in problem.agents)
         self.interactions = tuple(problem.interactions if interactions is None else interactions)
         self.barriers = tuple(item for item in self.interactions if item.potential.is_barrier)
-        state = casadi.SX.sym("q", self.layout.state_size)
-        configurations = self.layout.matrices(state)
+        layout = StateLayout(problem)
+        state = casadi.SX.sym("q", layout.state_size)
+        configurations = layout.matrices(state)
         values, margins = [], []
         for item in self.interactions:
             arguments = (
@@ -142,8 +143,7 @@ class PotentialEvaluator:
     def stack(self, configurations: Sequence[np.ndarray]) -> np.ndarray:
         """Coordinates ``(n_state, M)`` of every agent's matrices ``(M, N, N)``."""
         blocks = []
-        for index, path in enumerate(configurations):
-            group = self.problem.agents[index].group
+        for group, path in zip(self.groups, configurations, strict=True):
             deviation = np.asarray(path, dtype=float) - np.eye(group.matrix_size)[None]
             blocks.append(coordinate_matrix(group) @ deviation.reshape(deviation.shape[0], -1).T)
         return np.vstack(blocks)

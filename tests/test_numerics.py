@@ -1,0 +1,124 @@
+"""The force formula of theory §5 on every backend, the batched evaluator's cache, and the quadrature rules."""
+
+from __future__ import annotations
+
+import gc
+import weakref
+
+import casadi
+import numpy as np
+import pytest
+import scipy.linalg
+import sympy
+
+from lieswarm import Agent, CollisionBarrier, Formation, FormationProblem
+from lieswarm.groups import SE2, SE3, SO3
+from lieswarm.numerics.forces import (
+    batched_tangent_rows,
+    coordinate_matrix,
+    entry_matrix,
+    evaluator_of,
+    left_trivialised_force,
+    tangent_rows,
+)
+from lieswarm.numerics.quadrature import cumulative_simpson, simpson, trapezoid, trapezoid_increments
+
+
+def pair(group, seed: int = 0) -> FormationProblem:
+    rng = np.random.default_rng(seed)
+    agents = [
+        Agent(name, group, group.exp(rng.normal(size=group.dimension)), group.exp(rng.normal(size=group.dimension)))
+        for name in ("a", "b")
+    ]
+    barrier = CollisionBarrier(safety_distance=0.1)
+    return FormationProblem(agents, 1.0, Formation.from_edges(["a", "b"], [("a", "b", (barrier,))]))
+
+
+@pytest.mark.parametrize("group", [SE2(), SO3(), SE3()], ids=lambda group: group.name)
+def test_the_force_is_the_derivative_along_right_translations(group):
+    """``F_a = d/dε V(g exp(ε E_a))`` (central differences), from the CasADi coordinate gradient."""
+    problem = pair(group)
+    agents = problem.agents
+    coordinates = casadi.SX.sym("q", coordinate_matrix(group).shape[0])
+    moving = casadi.DM.eye(group.matrix_size)
+    for p, basis in enumerate(group.coordinate_basis):
+        moving = moving + coordinates[p] * casadi.DM(basis)
+    value = problem.potential_energy([moving, agents[1].start])
+    force = casadi.Function(
+        "F", [coordinates], [left_trivialised_force(casadi.gradient(value, coordinates), moving, group)]
+    )
+    g = agents[0].start
+    q = coordinate_matrix(group) @ (g - np.eye(group.matrix_size)).reshape(-1)
+    step = 1e-6
+    expected = [
+        (
+            problem.potential_energy([g @ scipy.linalg.expm(step * basis), agents[1].start])
+            - problem.potential_energy([g @ scipy.linalg.expm(-step * basis), agents[1].start])
+        )
+        / (2 * step)
+        for basis in group.basis
+    ]
+    np.testing.assert_allclose(np.asarray(force(q)).ravel(), expected, rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("group", [SE2(), SO3(), SE3()], ids=lambda group: group.name)
+def test_tangent_rows_agree_on_every_backend(group):
+    g = group.exp(np.random.default_rng(1).normal(size=group.dimension))
+    rows = tangent_rows(g, group)
+    assert rows.shape == (group.dimension, coordinate_matrix(group).shape[0])
+    np.testing.assert_allclose(np.asarray(tangent_rows(casadi.DM(g), group)), rows, atol=1e-14)
+    np.testing.assert_allclose(
+        batched_tangent_rows(group, (coordinate_matrix(group) @ (g - np.eye(len(g))).ravel())[None])[0],
+        rows,
+        atol=1e-14,
+    )
+    # In the matrix entries as coordinates the rows are g E_a itself.
+    entries = tangent_rows(g, group, entry_matrix(group))
+    np.testing.assert_allclose(entries, [(g @ basis).ravel() for basis in group.basis], atol=1e-14)
+
+
+def test_the_sympy_force_is_the_same_formula():
+    group = SE2()
+    theta, x, y = sympy.symbols("theta x y", real=True)
+    g = sympy.Matrix(group.from_pose(sympy.Matrix([x, y, theta])))
+    entries = sympy.Matrix(3, 3, lambda i, j: sympy.Dummy(f"g{i}{j}"))
+    value = entries[0, 2] ** 2 + 3 * entries[1, 2]  # V = x² + 3y in the world frame
+    gradient = sympy.Matrix([sympy.diff(value, entry) for entry in entries]).xreplace(
+        dict(zip(entries, g, strict=True))
+    )
+    force = sympy.simplify(left_trivialised_force(gradient, g, group, entry_matrix(group)))
+    # Body-frame gradient R^T ∇p V in the translational directions, none in the rotation.
+    expected = sympy.Matrix(
+        [0, 2 * x * sympy.cos(theta) + 3 * sympy.sin(theta), -2 * x * sympy.sin(theta) + 3 * sympy.cos(theta)]
+    )
+    assert sympy.simplify(force - expected) == sympy.zeros(3, 1)
+
+
+def test_the_evaluator_is_cached_away_from_the_problem():
+    problem = pair(SE2())
+    evaluator = evaluator_of(problem)
+    assert evaluator_of(problem) is evaluator
+    assert not hasattr(problem, "__dict__") or "evaluator" not in vars(problem)
+    path = [np.repeat(agent.start[None], 5, axis=0) for agent in problem.agents]
+    values, margins = evaluator(path)
+    assert values.shape == (1, 5) and margins.shape == (1, 5)
+    np.testing.assert_allclose(evaluator.potential(path), values[0])
+    np.testing.assert_allclose(evaluator.margins(path, problem.barrier_interactions), margins)
+    assert evaluator.potential(path, []).tolist() == [0.0] * 5
+    alive = weakref.ref(problem)
+    del problem
+    gc.collect()
+    assert alive() is None
+
+
+def test_quadrature_rules():
+    times = np.linspace(0.0, 2.0, 9)
+    step = times[1] - times[0]
+    linear = 3.0 * times + 1.0
+    assert trapezoid(linear, step) == pytest.approx(8.0, rel=1e-14)
+    assert trapezoid_increments(linear, step).sum() == pytest.approx(trapezoid(linear, step), rel=1e-14)
+    np.testing.assert_allclose(trapezoid_increments(linear, np.diff(times)), trapezoid_increments(linear, step))
+    cubic = times**3
+    assert simpson(cubic, times) == pytest.approx(4.0, rel=1e-14)
+    running = cumulative_simpson(cubic, times)
+    assert running[0] == 0.0 and running[-1] == pytest.approx(4.0, rel=1e-12)
