@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
+import networkx as nx
 import numpy as np
 
 from lieswarm.model.agents import Agent
@@ -183,12 +184,10 @@ class FormationProblem:
         agents without any interaction form one more. Their costs add up and their optima are
         independent, so they can be solved apart.
         """
-        import networkx
-
-        graph = networkx.Graph()
+        graph = nx.Graph()
         graph.add_nodes_from(range(self.size))
         graph.add_edges_from((item.first, item.second) for item in self.interactions)
-        connected = sorted(sorted(group) for group in networkx.connected_components(graph))
+        connected = sorted(sorted(group) for group in nx.connected_components(graph))
         groups = [group for group in connected if len(group) > 1]
         alone = sorted(group[0] for group in connected if len(group) == 1)
         return groups + ([alone] if alone else [])

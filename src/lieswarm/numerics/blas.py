@@ -19,15 +19,15 @@ import glob
 import os
 from collections.abc import Callable, Iterator
 
+import numpy
+import scipy
+
 __all__ = ["one_blas_thread"]
 
 
 @functools.cache
 def _thread_setters() -> tuple[Callable[[int], int], ...]:
     """``openblas_set_num_threads_local`` of every OpenBLAS bundled with scipy and numpy."""
-    import numpy
-    import scipy
-
     setters = []
     for package in (scipy, numpy):
         here = os.path.dirname(package.__file__)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import weakref
 from collections.abc import Sequence
 
+import casadi
 import numpy as np
 
 from lieswarm.backend import namespace_of
@@ -110,8 +111,6 @@ class PotentialEvaluator:
     """
 
     def __init__(self, problem, interactions=None):
-        import casadi
-
         # No reference to the problem is kept: evaluator_of's cache holds the problem weakly.
         self.groups = tuple(agent.group for agent in problem.agents)
         self.interactions = tuple(problem.interactions if interactions is None else interactions)

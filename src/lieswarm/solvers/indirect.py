@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.integrate
@@ -45,7 +45,7 @@ from lieswarm.solvers.common import (
 )
 from lieswarm.solvers.euler_poincare import EulerPoincare
 
-__all__ = ["RICHARDSON_ESCALATIONS", "refine", "refine_and_certify", "solve"]
+__all__ = ["RICHARDSON_ESCALATIONS", "CollocationOptions", "GivenMotions", "refine", "refine_and_certify", "solve"]
 
 # solve_bvp's relative residual tolerance and the boundary-condition tolerance. At 4e-7 the
 # three-unicycle example's cost is within 3e-11 (relative) of the solve at 1e-8 and its
@@ -69,6 +69,40 @@ BC_TOLERANCE = 1e-11
 FIRST_ROUND_NODES = 50
 MESH_ORDER = 3
 MESH_SAFETY = 0.2
+
+
+@dataclass(frozen=True)
+class CollocationOptions:
+    """How solve_bvp runs: its relative residual tolerance, its node limit, and whether it gets
+    the exact CasADi Jacobians (False leaves it its own finite differences)."""
+
+    tolerance: float = BVP_TOLERANCE
+    max_nodes: int = 200000
+    exact_jacobians: bool = True
+
+
+@dataclass(frozen=True)
+class GivenMotions:
+    """The agents ``free`` solved while the others follow given motions (the prioritized mode).
+
+    ``at(t)`` maps times ``(m,)`` to the others' coordinates ``(n_fixed, m)`` and ``rate(t)`` to
+    their time derivatives; both are None when ``free`` holds every agent of the problem.
+    """
+
+    free: Sequence[int]
+    at: Callable[[np.ndarray], np.ndarray] | None = None
+    rate: Callable[[np.ndarray], np.ndarray] | None = None
+
+
+def _sampler(motion, count: int):
+    """``t -> (count, m)`` from a given motion ``t (m,) -> (count, m)``, None without one."""
+
+    def sample(t):
+        if motion is None:
+            return None
+        return np.asarray(motion(np.atleast_1d(t)), dtype=float).reshape(count, -1)
+
+    return sample
 
 
 def predicted_mesh(mesh: np.ndarray, residuals: np.ndarray, tolerance: float) -> np.ndarray:
@@ -151,11 +185,8 @@ def refine(
     if conditions.n_fixed and fixed is None:
         raise ValueError("fixed: expected the trajectories of the agents that are not free")
 
-    def fixed_at(t):
-        if fixed is None:
-            return None
-        return np.asarray(fixed(np.atleast_1d(t)), dtype=float).reshape(conditions.n_fixed, -1)
-
+    fixed_at = _sampler(fixed, conditions.n_fixed)
+    options = CollocationOptions(tolerance, max_nodes, exact_jacobians)
     fixed_warm = fixed_at(warm.times)
     y0 = conditions.stack(
         warm.configurations, _initial_costates(warm), _running_cost(problem, conditions, warm, fixed_warm)
@@ -165,12 +196,10 @@ def refine(
     resting = _resting_positions(problem, conditions, warm, fixed_matrices)
     if resting:
         result, status, predicted_nodes = _collocate_around_resting(
-            problem, conditions, resting, y0, warm.times, fixed_at, tolerance, max_nodes, exact_jacobians
+            problem, conditions, resting, y0, warm.times, fixed_at, options
         )
     else:
-        result, status, predicted_nodes = _collocate(
-            problem, conditions, y0, warm.times, fixed_at, tolerance, max_nodes, exact_jacobians
-        )
+        result, status, predicted_nodes = _collocate(problem, conditions, y0, warm.times, fixed_at, options)
     elapsed = time.perf_counter() - started
     if result is None or status in (Status.LEFT_BARRIER_DOMAIN, Status.BVP_OUT_OF_MEMORY):
         failed = _copy_with_status(warm, status)
@@ -183,7 +212,7 @@ def refine(
     return solution, result
 
 
-def _collocate(problem, conditions, y0, mesh, fixed_at, tolerance, max_nodes, exact_jacobians):
+def _collocate(problem, conditions, y0, mesh, fixed_at, options: CollocationOptions):
     """solve_bvp on ``conditions`` from ``y0`` on ``mesh``: ``(result or None, status, predicted nodes)``."""
 
     def fun(t, y):
@@ -202,7 +231,8 @@ def _collocate(problem, conditions, y0, mesh, fixed_at, tolerance, max_nodes, ex
         _, d_ya, d_yb = conditions.boundary(ya, yb, problem)
         return d_ya, d_yb
 
-    jacobians = {"fun_jac": fun_jac, "bc_jac": bc_jac} if exact_jacobians else {}
+    tolerance, max_nodes = options.tolerance, options.max_nodes
+    jacobians = {"fun_jac": fun_jac, "bc_jac": bc_jac} if options.exact_jacobians else {}
 
     def collocate(nodes, guess, node_limit):
         return scipy.integrate.solve_bvp(
@@ -317,7 +347,7 @@ class _WithResting:
         self.rms_residuals = inner.rms_residuals if inner is not None else np.zeros(len(self.x) - 1)
 
 
-def _collocate_around_resting(problem, conditions, resting, y0, mesh, fixed_at, tolerance, max_nodes, exact_jacobians):
+def _collocate_around_resting(problem, conditions, resting, y0, mesh, fixed_at, options: CollocationOptions):
     """:func:`_collocate` on the agents that move, the resting ones held at their exact solution."""
     starts = conditions.layout.stack_states([problem.agents[index].start for index in conditions.free])
     constant = np.zeros(conditions.size)
@@ -354,9 +384,7 @@ def _collocate_around_resting(problem, conditions, resting, y0, mesh, fixed_at, 
                 pieces.append(outer[conditions.fixed_layout.state_slices[position]])
         return np.vstack(pieces)
 
-    result, status, predicted_nodes = _collocate(
-        problem, inner, y0[rows], mesh, inner_fixed_at, tolerance, max_nodes, exact_jacobians
-    )
+    result, status, predicted_nodes = _collocate(problem, inner, y0[rows], mesh, inner_fixed_at, options)
     if result is None:
         return None, status, predicted_nodes
     return _WithResting(result, rows, constant, result.x, extra_cost, conditions.cost_index), status, predicted_nodes
@@ -512,19 +540,6 @@ def solve(
     if not coarse.converged:
         coarse.message = f"the direct stage failed, so the indirect stage was not attempted: {coarse.message}"
         return finish(coarse, throw)
-    fine = direct.solve(
-        problem,
-        intervals=2 * intervals,
-        solver=solver,
-        tolerance=tolerance,
-        warm_start=coarse,
-        callback=callback,
-        max_iterations=max_iterations,
-    )
-    if not fine.converged:
-        fine.message = f"the direct solve at 2K = {2 * intervals} failed: {fine.message}"
-        fine.stages = {"direct": coarse}
-        return finish(fine, throw)
 
     def finer(previous):
         return direct.solve(
@@ -537,6 +552,11 @@ def solve(
             max_iterations=max_iterations,
         )
 
+    fine = finer(coarse)
+    if not fine.converged:
+        fine.message = f"the direct solve at 2K = {2 * intervals} failed: {fine.message}"
+        fine.stages = {"direct": coarse}
+        return finish(fine, throw)
     return finish(refine_and_certify(problem, coarse, fine, started, max_nodes=max_nodes, finer=finer), throw)
 
 
@@ -549,10 +569,24 @@ RICHARDSON_ESCALATIONS = 2
 
 
 def refine_and_certify(
-    problem, coarse, fine, started, free=None, fixed=None, fixed_rate=None, max_nodes: int = 200000, finer=None
+    problem: FormationProblem,
+    coarse: Solution,
+    fine: Solution,
+    started: float,
+    given: GivenMotions | None = None,
+    max_nodes: int = 200000,
+    finer: Callable[[Solution], Solution] | None = None,
 ) -> Solution:
-    """The BVP from ``fine`` and its certificate. ``finer(solution) -> Solution`` solves the
-    direct problem on twice the solution's grid, for :data:`RICHARDSON_ESCALATIONS`."""
+    """The BVP from ``fine`` and its certificate against the direct pair ``(coarse, fine)``.
+
+    ``given``: the agents solved and the others' motions (default: every agent solved).
+    ``started``: the ``time.perf_counter()`` of the whole solve, for ``timings["total_s"]``.
+    ``finer(solution) -> Solution`` solves the direct problem on twice the solution's grid, for
+    :data:`RICHARDSON_ESCALATIONS`.
+    """
+    free = None if given is None else given.free
+    fixed = None if given is None else given.at
+    fixed_rate = None if given is None else given.rate
     conditions = EulerPoincare(problem, free)
     solution, result = refine(problem, fine, free=free, fixed=fixed, max_nodes=max_nodes, conditions=conditions)
     stages = {"direct": coarse, "direct_2K": fine}
@@ -576,17 +610,9 @@ def refine_and_certify(
         )
         return fallback
 
-    def fixed_at(t):
-        if fixed is None:
-            return None
-        return np.asarray(fixed(np.atleast_1d(t)), dtype=float).reshape(conditions.n_fixed, -1)
-
-    def fixed_rate_at(t):
-        return np.asarray(fixed_rate(np.atleast_1d(t)), dtype=float).reshape(conditions.n_fixed, -1)
-
-    certificate = certify(
-        problem, conditions, result, solution, coarse, fine, fixed_at, fixed_rate_at if fixed_rate else None
-    )
+    fixed_at = _sampler(fixed, conditions.n_fixed)
+    fixed_rate_at = _sampler(fixed_rate, conditions.n_fixed) if fixed_rate else None
+    certificate = certify(problem, conditions, result, solution, coarse, fine, fixed_at, fixed_rate_at)
     escalations = 0
     refined_s = 0.0
     while (
@@ -601,9 +627,7 @@ def refine_and_certify(
         if not finest.converged:
             break
         coarse, fine = fine, finest
-        certificate = certify(
-            problem, conditions, result, solution, coarse, fine, fixed_at, fixed_rate_at if fixed_rate else None
-        )
+        certificate = certify(problem, conditions, result, solution, coarse, fine, fixed_at, fixed_rate_at)
         escalations += 1
     stages = {"direct": coarse, "direct_2K": fine}
     solution.stats["richardson_intervals"] = [coarse.intervals, fine.intervals]

@@ -32,7 +32,7 @@ from lieswarm.solvers.common import (
     safety_stats,
     separation_report,
 )
-from lieswarm.solvers.indirect import refine_and_certify
+from lieswarm.solvers.indirect import GivenMotions, refine_and_certify
 
 __all__ = ["plan", "restricted_problem", "solve"]
 
@@ -189,6 +189,32 @@ def _matrices(problem: FormationProblem, index: int, coordinates: np.ndarray) ->
     return np.eye(group.matrix_size)[None] + np.einsum("pm,pij->mij", coordinates, group.coordinate_basis)
 
 
+def _planned_motions(problem: FormationProblem, refined: dict[int, Solution], others: Sequence[int], position: int):
+    """The continuous motions of the agents ``others`` planned already, for the agent at
+    ``position`` of their restricted problem: ``knots(count)`` samples them on a grid of
+    ``count`` intervals (for its direct solves), and the :class:`GivenMotions` at any time (for
+    its boundary-value problem)."""
+
+    def knots(count):
+        times = np.linspace(0.0, problem.horizon, count + 1)
+        return [
+            _matrices(problem, member, _coordinates_at(problem, member, refined[member], times)) for member in others
+        ]
+
+    def at(times):
+        return np.vstack([_coordinates_at(problem, member, refined[member], times) for member in others])
+
+    def rate(times):
+        rates = []
+        for member in others:
+            size = problem.agents[member].group.coordinate_basis.shape[0]
+            rates.append(np.asarray(refined[member].interpolant.derivative()(np.asarray(times, dtype=float)))[:size])
+        return np.vstack(rates)
+
+    given = GivenMotions([position], at if others else None, rate if others else None)
+    return knots, given
+
+
 def solve(
     problem: FormationProblem,
     *,
@@ -221,61 +247,11 @@ def solve(
         sub = restricted_problem(problem, members)
         position = members.index(index)
         others = [member for member in members if member != index]
-
-        def knots(count, others=others):
-            times = np.linspace(0.0, problem.horizon, count + 1)
-            return [
-                _matrices(problem, member, _coordinates_at(problem, member, refined[member], times))
-                for member in others
-            ]
-
-        def fixed(times, others=others):
-            return np.vstack([_coordinates_at(problem, member, refined[member], times) for member in others])
-
-        def fixed_rate(times, others=others):
-            rates = []
-            for member in others:
-                size = problem.agents[member].group.coordinate_basis.shape[0]
-                rates.append(
-                    np.asarray(refined[member].interpolant.derivative()(np.asarray(times, dtype=float)))[:size]
-                )
-            return np.vstack(rates)
-
+        knots, given = _planned_motions(problem, refined, others, position)
         name = problem.agents[index].name
-        coarse = direct.solve_subset(
-            sub,
-            free=[position],
-            fixed_configurations=knots(intervals),
-            intervals=intervals,
-            solver=solver,
-            tolerance=tolerance,
-            callback=callback,
-            stage=f"prioritized:{name}",
-            max_iterations=max_iterations,
-        )
-        if coarse.converged:
-            fine = direct.solve_subset(
-                sub,
-                free=[position],
-                fixed_configurations=knots(2 * intervals),
-                intervals=2 * intervals,
-                solver=solver,
-                tolerance=tolerance,
-                warm_start=coarse,
-                callback=callback,
-                stage=f"prioritized:{name}",
-                max_iterations=max_iterations,
-            )
-        if not coarse.converged or not fine.converged:
-            failed = coarse if not coarse.converged else fine
-            failed.message = (
-                f"planning agent {name!r} failed: {failed.message} (the result holds this agent's last iterate only)"
-            )
-            return finish(failed, throw)
 
-        def finer(previous, sub=sub, position=position, knots=knots, name=name):
-            # The Richardson pair on twice the grid, the planned agents sampled at its knots.
-            count = 2 * previous.intervals
+        def on_grid(count, warm=None, sub=sub, position=position, knots=knots, name=name):
+            # The planned agents sampled at the grid's knots.
             return direct.solve_subset(
                 sub,
                 free=[position],
@@ -283,22 +259,26 @@ def solve(
                 intervals=count,
                 solver=solver,
                 tolerance=tolerance,
-                warm_start=previous,
+                warm_start=warm,
                 callback=callback,
                 stage=f"prioritized:{name}",
                 max_iterations=max_iterations,
             )
 
-        agent_solution = refine_and_certify(
-            sub,
-            coarse,
-            fine,
-            started,
-            free=[position],
-            fixed=fixed if others else None,
-            fixed_rate=fixed_rate if others else None,
-            finer=finer,
-        )
+        def finer(previous, on_grid=on_grid):
+            # The Richardson pair on twice the grid.
+            return on_grid(2 * previous.intervals, previous)
+
+        coarse = on_grid(intervals)
+        if coarse.converged:
+            fine = finer(coarse)
+        if not coarse.converged or not fine.converged:
+            failed = coarse if not coarse.converged else fine
+            failed.message = (
+                f"planning agent {name!r} failed: {failed.message} (the result holds this agent's last iterate only)"
+            )
+            return finish(failed, throw)
+        agent_solution = refine_and_certify(sub, coarse, fine, started, given=given, finer=finer)
         stages[f"agent:{name}"] = agent_solution
         if agent_solution.interpolant is None:
             agent_solution.message = (
