@@ -178,6 +178,50 @@ def _simplify(expression, margin=None, symbol=None):
     return numerator / denominator
 
 
+def _force_symbols(force_terms: list[list], latex: dict) -> tuple[list, dict]:
+    """One symbol ``F_a`` per direction with a nonzero force (0 otherwise), and their definitions
+    (the sum of the interactions' terms); adds their LaTeX names to ``latex``."""
+    force_symbols = []
+    definitions = {}
+    for a, terms in enumerate(force_terms):
+        nonzero = [term for term in terms if term != 0]
+        if not nonzero:
+            force_symbols.append(sympy.Integer(0))
+        else:
+            symbol = sympy.Symbol(f"F{str(a + 1).translate(_SUBSCRIPTS)}")
+            latex[symbol] = f"F_{{{a + 1}}}"
+            force_symbols.append(symbol)
+            definitions[symbol] = sympy.Add(*nonzero, evaluate=False) if len(nonzero) > 1 else nonzero[0]
+    return force_symbols, definitions
+
+
+def _configuration_names(definitions: dict, margin_definitions: dict, latex: dict) -> list[str]:
+    """LaTeX names of the margin and configuration symbols in the definitions, added to
+    ``latex``; returns the notes on what rotation-entry symbols stand for."""
+    for symbol in margin_definitions:
+        first, second = symbol.name.removeprefix("φ_").split(",")
+        latex[symbol] = f"\\varphi_{{\\mathrm{{{_latex_text(first)}}},\\mathrm{{{_latex_text(second)}}}}}"
+    owners = set()
+    for name in {
+        str(s)
+        for expression in list(definitions.values()) + list(margin_definitions.values())
+        for s in expression.free_symbols
+    }:
+        if name.startswith(("theta_", "x_", "y_", "z_", "q")) and "_" in name:
+            label, owner = name.split("_", 1)
+            base = {"theta": "\\theta"}.get(label, label)
+            latex[sympy.Symbol(name, real=True)] = f"{base}_{{\\mathrm{{{_latex_text(owner)}}}}}"
+        elif re.fullmatch(r"r[1-3][1-3]_.+", name):
+            label, owner = name.split("_", 1)
+            latex[sympy.Symbol(name, real=True)] = f"r^{{\\mathrm{{{_latex_text(owner)}}}}}_{{{label[1:]}}}"
+            owners.add(owner)
+    symbol_notes = [
+        f"rij_{owner} = (R_{owner})_ij, the rotation matrix of agent {owner} (its columns are the body axes in world axes)"
+        for owner in sorted(owners)
+    ]
+    return symbol_notes
+
+
 def derive(problem: FormationProblem, index: int) -> AgentEquations:
     """The reduced equations of agent ``index``."""
     agent = problem.agents[index]
@@ -212,38 +256,8 @@ def derive(problem: FormationProblem, index: int) -> AgentEquations:
         latex[lambda_dots[b]] = "\\dot{\\lambda}" if single else f"\\dot{{\\lambda}}^{{{b + 1}}}"
 
     force_terms, margin_definitions = _force_expressions(problem, index)
-    force_symbols = []
-    definitions = {}
-    for a in range(dimension):
-        nonzero = [term for term in force_terms[a] if term != 0]
-        if not nonzero:
-            force_symbols.append(sympy.Integer(0))
-        else:
-            symbol = sympy.Symbol(f"F{str(a + 1).translate(_SUBSCRIPTS)}")
-            latex[symbol] = f"F_{{{a + 1}}}"
-            force_symbols.append(symbol)
-            definitions[symbol] = sympy.Add(*nonzero, evaluate=False) if len(nonzero) > 1 else nonzero[0]
-    for symbol in margin_definitions:
-        first, second = symbol.name.removeprefix("φ_").split(",")
-        latex[symbol] = f"\\varphi_{{\\mathrm{{{_latex_text(first)}}},\\mathrm{{{_latex_text(second)}}}}}"
-    owners = set()
-    for name in {
-        str(s)
-        for expression in list(definitions.values()) + list(margin_definitions.values())
-        for s in expression.free_symbols
-    }:
-        if name.startswith(("theta_", "x_", "y_", "z_", "q")) and "_" in name:
-            label, owner = name.split("_", 1)
-            base = {"theta": "\\theta"}.get(label, label)
-            latex[sympy.Symbol(name, real=True)] = f"{base}_{{\\mathrm{{{_latex_text(owner)}}}}}"
-        elif re.fullmatch(r"r[1-3][1-3]_.+", name):
-            label, owner = name.split("_", 1)
-            latex[sympy.Symbol(name, real=True)] = f"r^{{\\mathrm{{{_latex_text(owner)}}}}}_{{{label[1:]}}}"
-            owners.add(owner)
-    symbol_notes = [
-        f"rij_{owner} = (R_{owner})_ij, the rotation matrix of agent {owner} (its columns are the body axes in world axes)"
-        for owner in sorted(owners)
-    ]
+    force_symbols, definitions = _force_symbols(force_terms, latex)
+    symbol_notes = _configuration_names(definitions, margin_definitions, latex)
 
     xi = [u_symbols.get(a, 0) for a in range(dimension)]
     result = AgentEquations(

@@ -16,7 +16,7 @@ import casadi
 import numpy as np
 
 from lieswarm.backend import namespace_of
-from lieswarm.numerics.layout import StateLayout
+from lieswarm.numerics.layout import StateLayout, matrices_of
 
 __all__ = [
     "PotentialEvaluator",
@@ -66,9 +66,7 @@ def tangent_rows(matrix, group, coordinates: np.ndarray | None = None):
 
 def batched_tangent_rows(group, coordinates: np.ndarray) -> np.ndarray:
     """:func:`tangent_rows` of many configurations given by their coordinates ``(M, P)`` -> ``(M, n, P)`` (NumPy)."""
-    basis = group.coordinate_basis
-    matrices = np.eye(group.matrix_size)[None] + np.einsum("mp,pij->mij", coordinates, basis)
-    return np.einsum("pij,mik,akj->map", basis, matrices, group.basis)
+    return np.einsum("pij,mik,akj->map", group.coordinate_basis, matrices_of(group, coordinates), group.basis)
 
 
 def left_trivialised_force(gradient, matrix, group, coordinates: np.ndarray | None = None):

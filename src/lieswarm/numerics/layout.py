@@ -8,7 +8,12 @@ import numpy as np
 
 from lieswarm.backend import namespace_of
 
-__all__ = ["StateLayout"]
+__all__ = ["StateLayout", "matrices_of"]
+
+
+def matrices_of(group, coordinates: np.ndarray) -> np.ndarray:
+    """Configurations ``(M, N, N)`` from their coordinates ``(M, P)``: ``g = I + sum_p q_p A_p`` (NumPy)."""
+    return np.eye(group.matrix_size)[None] + np.einsum("mp,pij->mij", coordinates, group.coordinate_basis)
 
 
 class StateLayout:
@@ -59,9 +64,7 @@ class StateLayout:
         """:func:`~lieswarm.numerics.forces.batched_tangent_rows` of layout position ``index`` (kept for
         the callers in solvers/direct.py until they call that function)."""
         group = self.agents[index].group
-        basis = group.coordinate_basis
-        matrices = np.eye(group.matrix_size)[None] + np.einsum("mp,pij->mij", coordinates, basis)
-        return np.einsum("pij,mik,akj->map", basis, matrices, group.basis)
+        return np.einsum("pij,mik,akj->map", group.coordinate_basis, matrices_of(group, coordinates), group.basis)
 
     def stack_states(self, matrices: Sequence[np.ndarray]) -> np.ndarray:
         """NumPy stacked state from one matrix per layout position."""
@@ -85,9 +88,7 @@ class StateLayout:
         """Inverse of :meth:`stack_paths`: one path ``(M, N, N)`` per layout position."""
         paths = []
         for index, agent in enumerate(self.agents):
-            basis = agent.group.coordinate_basis
-            coordinates = states[:, self.state_slices[index]]
-            paths.append(np.eye(agent.group.matrix_size)[None] + np.einsum("mp,pij->mij", coordinates, basis))
+            paths.append(matrices_of(agent.group, states[:, self.state_slices[index]]))
         return paths
 
     def controls(self, index: int, stacked):

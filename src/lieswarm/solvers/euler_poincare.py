@@ -29,7 +29,7 @@ import numpy as np
 
 from lieswarm.model.problem import FormationProblem, hamiltonian
 from lieswarm.numerics.forces import coordinate_matrix, left_trivialised_force
-from lieswarm.numerics.layout import StateLayout
+from lieswarm.numerics.layout import StateLayout, matrices_of
 
 __all__ = ["EulerPoincare"]
 
@@ -80,6 +80,7 @@ class EulerPoincare:
         return self.problem.potential_energy(configurations, self.free)
 
     def _build(self) -> None:
+        """The flow's CasADi functions: right-hand side, its Jacobian, H, controls, forces, ∂V/∂t."""
         y = casadi.SX.sym("y", self.size)
         fixed = casadi.SX.sym("fixed", self.n_fixed)
         configurations: list = [None] * self.problem.size
@@ -148,7 +149,11 @@ class EulerPoincare:
         self.potential_rate_function = casadi.Function(
             "ep_potential_rate", [y, fixed, fixed_rate], [explicit], ["y", "fixed", "fixed_rate"], ["dVdt"]
         )
+        self._build_boundary()
+        self._maps: dict[tuple[str, int], casadi.Function] = {}
 
+    def _build_boundary(self) -> None:
+        """``bc_function``: the boundary residual ``(ya, yb, start, goal)`` and its Jacobians."""
         ya = casadi.SX.sym("ya", self.size)
         yb = casadi.SX.sym("yb", self.size)
         start = casadi.SX.sym("start", self.layout.state_size)
@@ -183,7 +188,6 @@ class EulerPoincare:
             ["ya", "yb", "start", "goal"],
             ["residual", "d_ya", "d_yb"],
         )
-        self._maps: dict[tuple[str, int], casadi.Function] = {}
 
     # --- numeric evaluation on many points ---------------------------------------------------------
     def _mapped(self, name: str, function: casadi.Function, count: int) -> casadi.Function:
@@ -264,18 +268,14 @@ class EulerPoincare:
         """Per free agent, matrices ``(m, N, N)`` from ``y`` ``(n, m)``."""
         result = []
         for position, agent in enumerate(self.layout.agents):
-            basis = agent.group.coordinate_basis
-            coordinates = y[self.state_slices[position]]
-            result.append(np.eye(agent.group.matrix_size)[None] + np.einsum("pm,pij->mij", coordinates, basis))
+            result.append(matrices_of(agent.group, y[self.state_slices[position]].T))
         return result
 
     def fixed_layout_matrices(self, fixed: np.ndarray) -> list[np.ndarray]:
         """Per fixed agent, matrices ``(m, N, N)`` from their coordinates ``(n_fixed, m)``."""
         result = []
         for position, agent in enumerate(self.fixed_layout.agents):
-            coordinates = fixed[self.fixed_layout.state_slices[position]]
-            basis = agent.group.coordinate_basis
-            result.append(np.eye(agent.group.matrix_size)[None] + np.einsum("pm,pij->mij", coordinates, basis))
+            result.append(matrices_of(agent.group, fixed[self.fixed_layout.state_slices[position]].T))
         return result
 
     def costates(self, y: np.ndarray) -> list[np.ndarray]:

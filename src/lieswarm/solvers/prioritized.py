@@ -19,6 +19,7 @@ import numpy as np
 from lieswarm.model.formation import Formation
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.forces import evaluator_of
+from lieswarm.numerics.layout import matrices_of
 from lieswarm.numerics.quadrature import simpson, trapezoid
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
@@ -185,8 +186,7 @@ def _coordinates_at(problem: FormationProblem, index: int, solution: Solution, t
 
 
 def _matrices(problem: FormationProblem, index: int, coordinates: np.ndarray) -> np.ndarray:
-    group = problem.agents[index].group
-    return np.eye(group.matrix_size)[None] + np.einsum("pm,pij->mij", coordinates, group.coordinate_basis)
+    return matrices_of(problem.agents[index].group, coordinates.T)
 
 
 def _planned_motions(problem: FormationProblem, refined: dict[int, Solution], others: Sequence[int], position: int):
