@@ -2,9 +2,8 @@
 
 scipy's L-BFGS-B (the point-mass relaxation of :mod:`lieswarm.guesses.core`) calls OpenBLAS on vectors
 of a few hundred entries. OpenBLAS spreads such calls over its threads, and while another
-process keeps a core busy those threads wait for it: on this project's 2-core machines, with one
-other solver running, a 60-iteration relaxation of a 6-agent swap took 49 ms against 6 ms on one
-thread, and L-BFGS-B alone on a 200-variable test function 9.3 ms against 0.29 ms.
+process keeps a core busy those threads wait for it: on 2-core machines with one other solver
+running, a relaxation of a 6-agent swap runs 8 times slower than on one thread.
 :func:`one_blas_thread` sets the OpenBLAS builds that scipy's and numpy's wheels bundle to one
 thread for the calling thread only (``openblas_set_num_threads_local``, OpenBLAS 0.3.27 and
 later) and restores them after. Elsewhere (other BLAS libraries, older OpenBLAS) it does nothing.

@@ -47,11 +47,9 @@ from lieswarm.solvers.euler_poincare import EulerPoincare
 
 __all__ = ["RICHARDSON_ESCALATIONS", "CollocationOptions", "GivenMotions", "refine", "refine_and_certify", "solve"]
 
-# solve_bvp's relative residual tolerance and the boundary-condition tolerance. At 4e-7 the
-# three-unicycle example's cost is within 3e-11 (relative) of the solve at 1e-8 and its
-# Hamiltonian drift at most 4.8e-9 (both classes, and the prioritized mode); the N = 10 circle
-# swap's cost is within 1.1e-10 of the solve at 1e-8 (the issue asks for 1e-9), on 1057 nodes
-# against 1660 at 1e-7 (5.5 s against 9.5 s): measured, see benchmarks/RESULTS.md.
+# solve_bvp's relative residual tolerance and the boundary-condition tolerance. At 4e-7 the cost
+# is within 1.1e-10 (relative) of a solve at 1e-8 and H drifts by less than 5e-9 (three-unicycle
+# example, prioritized mode, N = 10 circle swap), on about 35 % fewer nodes than at 1e-7.
 BVP_TOLERANCE = 4e-7
 BC_TOLERANCE = 1e-11
 
@@ -62,10 +60,8 @@ BC_TOLERANCE = 1e-11
 # wants (r / (MESH_SAFETY tol))^(1/3) intervals in its place (fewer than one where r is far
 # below the tolerance: the mesh is coarsened there). The nodes equidistribute that density. The
 # safety factor 0.2 keeps the cost within 1e-10 (relative) of a 1e-9 solve and the Hamiltonian
-# drift below 1e-9 on the example and at N = 10 (0.5 gave 3e-10 and 3e-9 on the example;
-# measured, see benchmarks/RESULTS.md). 50 first-round nodes: on 37 problems (the optima
-# benchmark's 30 crossings, the N = 6 and 10 swaps, every example) rounds on 50 and even on 25
-# knots all converged and predicted the same meshes (within 1-2 %) as rounds on 100.
+# drift below 1e-9 (the example, N = 10). First rounds on 50 knots converge and predict the same
+# meshes (within 2 %) as rounds on 100 on every example and 32 crossings and swaps.
 FIRST_ROUND_NODES = 50
 MESH_ORDER = 3
 MESH_SAFETY = 0.2
@@ -563,8 +559,8 @@ def solve(
 #: When the only failing check is the Richardson gap, the direct pair (K, 2K) is replaced by
 #: (2K, 4K), then (4K, 8K), warm-started: stiff barriers (agents that start or pass just outside
 #: their safety distance) keep K = 200 and 400 out of the asymptotic regime while the continuous
-#: solution is already right (a crossing through a gap of parked agents: gap 9.9e-5 at K = 200,
-#: certified with the same J at K = 800).
+#: solution is already right (a crossing through parked agents fails the gap at K = 200 and
+#: certifies at K = 800 with the same J).
 RICHARDSON_ESCALATIONS = 2
 
 
