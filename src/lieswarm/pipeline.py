@@ -12,11 +12,9 @@ import numpy as np
 
 from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution
-from lieswarm.solvers.common import ProgressCallback, check_grid_and_solver
+from lieswarm.solvers.common import METHODS, ProgressCallback, check_grid_and_solver
 
 __all__ = ["METHODS", "check_options", "explorations_of", "merge_independent", "solve", "write_outputs"]
-
-METHODS = ("direct", "indirect", "prioritized")
 
 
 def solve(
@@ -161,7 +159,8 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
     """
     from lieswarm.numerics.resampling import interpolate_configurations as _interpolate_configurations
     from lieswarm.numerics.resampling import interpolate_rows as _interpolate_rows
-    from lieswarm.solvers.common import combined_certificate, merged_times, poses_of, safety_stats
+    from lieswarm.solvers.certificate import combined_certificate
+    from lieswarm.solvers.common import merged_times, poses_of, safety_stats
 
     shared = all(np.array_equal(part.times, parts[0].times) for part in parts)
     if shared:

@@ -7,13 +7,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
+import networkx as nx
 import numpy as np
 
 from lieswarm.model.agents import Agent
 from lieswarm.model.formation import Formation
 from lieswarm.model.potentials import CollisionBarrier, PairPotential
 
-__all__ = ["FormationProblem", "Interaction", "ProblemError", "ValidationIssue"]
+__all__ = ["FormationProblem", "Interaction", "ProblemError", "ValidationIssue", "hamiltonian"]
 
 
 #: The largest position coordinate and control scale (displacement / horizon) accepted: the
@@ -39,6 +40,11 @@ class ProblemError(ValueError):
     def __init__(self, issues: Sequence[ValidationIssue]):
         self.issues = tuple(issues)
         super().__init__("; ".join(str(issue) for issue in self.issues))
+
+
+def hamiltonian(kinetic, potential):
+    """``H = sum_i C_i - V`` (theory §5-6) from the kinetic and potential energies (any backend)."""
+    return kinetic - potential
 
 
 @dataclass(frozen=True)
@@ -125,12 +131,13 @@ class FormationProblem:
         interactions.sort(key=lambda item: (item.first, item.second))
         return tuple(interactions)
 
-    @cached_property
+    @property
     def evaluator(self):
-        """A :class:`~lieswarm.numerics.layout.PotentialEvaluator` of every interaction (NumPy, batched)."""
-        from lieswarm.numerics.layout import PotentialEvaluator
+        """Deprecated alias of :func:`lieswarm.numerics.forces.evaluator_of` (``evaluator_of(problem)``)."""
+        # Upward import, only until solvers/direct.py calls evaluator_of itself; then this goes.
+        from lieswarm.numerics.forces import evaluator_of
 
-        return PotentialEvaluator(self)
+        return evaluator_of(self)
 
     def interactions_with(self, free) -> tuple[tuple[Interaction, ...], tuple[Interaction, ...]]:
         """The interactions that involve an agent of ``free``, and the barriers among them.
@@ -140,6 +147,10 @@ class FormationProblem:
         """
         interactions = tuple(item for item in self.interactions if item.first in free or item.second in free)
         return interactions, tuple(item for item in interactions if item.potential.is_barrier)
+
+    def others(self, free) -> tuple[int, ...]:
+        """The agents not in ``free``, in problem order (those that follow given motions)."""
+        return tuple(index for index in range(self.size) if index not in free)
 
     def pair_label(self, first: int, second: int) -> str:
         """The label ``"name_i-name_j"`` of a pair in the outputs (summary.json, tables)."""
@@ -173,12 +184,10 @@ class FormationProblem:
         agents without any interaction form one more. Their costs add up and their optima are
         independent, so they can be solved apart.
         """
-        import networkx
-
-        graph = networkx.Graph()
+        graph = nx.Graph()
         graph.add_nodes_from(range(self.size))
         graph.add_edges_from((item.first, item.second) for item in self.interactions)
-        connected = sorted(sorted(group) for group in networkx.connected_components(graph))
+        connected = sorted(sorted(group) for group in nx.connected_components(graph))
         groups = [group for group in connected if len(group) > 1]
         alone = sorted(group[0] for group in connected if len(group) == 1)
         return groups + ([alone] if alone else [])
@@ -188,10 +197,15 @@ class FormationProblem:
         return tuple(item for item in self.interactions if item.potential.is_barrier)
 
     # --- the cost functional ----------------------------------------------------------------
-    def potential_energy(self, configurations: Sequence) -> object:
-        """``V(g) = sum over interactions of V_ij(g_i, g_j)`` for one configuration per agent."""
-        total = 0.0
-        for item in self.interactions:
+    def potential_energy(self, configurations: Sequence, free=None) -> object:
+        """``V(g) = sum over interactions of V_ij(g_i, g_j)`` for one configuration per agent.
+
+        With ``free``, only the interactions that involve an agent of ``free``
+        (:meth:`interactions_with`).
+        """
+        interactions = self.interactions if free is None else self.interactions_with(free)[0]
+        total = 0
+        for item in interactions:
             total = total + item.potential.value(
                 configurations[item.first],
                 configurations[item.second],
@@ -200,10 +214,11 @@ class FormationProblem:
             )
         return total
 
-    def kinetic_energy(self, controls: Sequence) -> object:
-        """``sum_i C_i(u_i)`` for one control vector per agent."""
-        total = 0.0
-        for agent, u in zip(self.agents, controls, strict=True):
+    def kinetic_energy(self, controls: Sequence, free=None) -> object:
+        """``sum_i C_i(u_i)`` for one control vector per agent (per agent of ``free``, in its order, with ``free``)."""
+        agents = self.agents if free is None else [self.agents[index] for index in free]
+        total = 0
+        for agent, u in zip(agents, controls, strict=True):
             total = total + agent.energy(u)
         return total
 
@@ -213,10 +228,14 @@ class FormationProblem:
 
     def hamiltonian(self, configurations: Sequence, controls: Sequence) -> object:
         """``H = sum_i C_i(u_i) - V(g)`` on an extremal (theory §6), constant in time."""
-        return self.kinetic_energy(controls) - self.potential_energy(configurations)
+        return hamiltonian(self.kinetic_energy(controls), self.potential_energy(configurations))
 
-    def margins(self, configurations: Sequence) -> list:
-        """``φ`` of every barrier interaction, in the order of :attr:`barrier_interactions`."""
+    def margins(self, configurations: Sequence, free=None) -> list:
+        """``φ`` of every barrier interaction, in the order of :attr:`barrier_interactions`.
+
+        With ``free``, only the barriers that involve an agent of ``free`` (:meth:`interactions_with`).
+        """
+        barriers = self.barrier_interactions if free is None else self.interactions_with(free)[1]
         return [
             item.potential.margin(
                 configurations[item.first],
@@ -224,7 +243,7 @@ class FormationProblem:
                 self.agents[item.first].group,
                 self.agents[item.second].group,
             )
-            for item in self.barrier_interactions
+            for item in barriers
         ]
 
     def separation(self, configurations: Sequence, first: int, second: int) -> float:
@@ -259,7 +278,7 @@ class FormationProblem:
                     reason = f"expected an element of {agent.group.name}"
                 if reason:
                     issues.append(ValidationIssue(f"agent[{index}].{label}", reason))
-        for left, right, potentials in self.formation.edges():
+        for left, right, _ in self.formation.edges():
             for name in (left, right):
                 if name not in self._index:
                     issues.append(
