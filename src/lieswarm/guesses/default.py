@@ -15,6 +15,8 @@ from lieswarm.guesses import (
     roundabout_guess,
 )
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.forces import evaluator_of
+from lieswarm.numerics.quadrature import trapezoid
 from lieswarm.numerics.resampling import interpolate_configurations
 
 __all__ = ["RELAXED_AGENTS", "default_guess", "guess_cost", "resample_guess"]
@@ -29,9 +31,7 @@ def guess_cost(problem: FormationProblem, configurations: Sequence[np.ndarray]) 
     count = configurations[0].shape[0]
     h = problem.horizon / (count - 1)
     kinetic = float(agent_energies(problem, configurations, h).sum())
-    values, _ = problem.evaluator(configurations)
-    potentials = values.sum(axis=0) if values.size else np.zeros(count)
-    return float(kinetic + h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
+    return kinetic + trapezoid(evaluator_of(problem).potential(configurations), h)
 
 
 #: Whole teams of more than this many agents also try the point-mass relaxation of the cheapest

@@ -11,10 +11,12 @@ import numpy as np
 
 from lieswarm.groups.batched import batch
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.forces import evaluator_of
+from lieswarm.numerics.quadrature import trapezoid
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers.common import boundary_residual_of, poses_of, safety_stats, separation_report
 from lieswarm.solvers.nlp.transcription import Bound
-from lieswarm.solvers.policies import barrier_margins, merge_paths
+from lieswarm.solvers.policies import merge_paths
 
 __all__ = [
     "BETWEEN_KNOTS_SAMPLES",
@@ -111,7 +113,7 @@ def assemble(
     residual = max(boundary_residual_of(agents, configurations), dynamics_gap(agents, configurations, controls, h))
     message = status.message
     if status is Status.CONVERGED:
-        margins = barrier_margins(problem, bound.all_barriers, everyone)
+        margins = evaluator_of(problem).margins(everyone, bound.all_barriers)
         problems = []
         if not np.isfinite(cost):
             problems.append("the cost is not finite")
@@ -139,14 +141,12 @@ def assemble(
     )
 
 
-def trapezoid_potential(problem, interactions, everyone, times) -> float:
-    """The trapezoid rule on the knots of the potential of ``interactions`` (the NLP's own)."""
-    values, _ = problem.evaluator(everyone)
-    wanted = {id(item) for item in interactions}
-    rows = [row for row, item in enumerate(problem.evaluator.interactions) if id(item) in wanted]
-    potentials = values[rows].sum(axis=0) if rows else np.zeros(len(times))
-    h = times[1] - times[0]
-    return float(h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
+def trapezoid_potential(
+    problem: FormationProblem, interactions, everyone: Sequence[np.ndarray], times: np.ndarray
+) -> float:
+    """The trapezoid rule on the knots ``times`` ``(K+1,)`` of the potential of ``interactions``
+    (the NLP's own), ``everyone`` holding every agent's ``(K+1, N, N)``."""
+    return trapezoid(evaluator_of(problem).potential(everyone, interactions), times[1] - times[0])
 
 
 def dynamics_gap(agents, configurations, controls, h) -> float:
@@ -208,7 +208,7 @@ def check_between_knots(
         if label not in along or entry["distance"] < along[label]["distance"]:
             along[label] = entry
     solution.stats["min_separation_along_motion"] = along
-    margins = barrier_margins(problem, barriers, sampled)
+    margins = evaluator_of(problem).margins(sampled, barriers)
     if not margins.size or float(margins.min()) > 0:
         return
     row, column = np.unravel_index(int(np.argmin(margins)), margins.shape)

@@ -21,12 +21,13 @@ from lieswarm.guesses.default import default_guess as default_guess
 from lieswarm.guesses.default import guess_cost as guess_cost
 from lieswarm.guesses.default import resample_guess as resample_guess
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.forces import evaluator_of
 from lieswarm.numerics.layout import StateLayout
 from lieswarm.numerics.resampling import interpolate_rows
 from lieswarm.numerics.resampling import resample_configurations as resample_configurations
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers.assembly import Motion, assemble, check_between_knots, with_idle
-from lieswarm.solvers.common import ProgressCallback, check_grid_and_solver, finish
+from lieswarm.solvers.common import DEFAULT_SOLVER, ProgressCallback, check_grid_and_solver, finish
 from lieswarm.solvers.nlp.cache import clear_cache as clear_cache
 from lieswarm.solvers.nlp.cache import transcription_for
 from lieswarm.solvers.nlp.multipliers import costate_to_multipliers, multipliers_to_costate
@@ -45,7 +46,6 @@ from lieswarm.solvers.policies import IDLE_GAIN as IDLE_GAIN
 from lieswarm.solvers.policies import NEAR_CHECK_FACTOR as NEAR_CHECK_FACTOR
 from lieswarm.solvers.policies import NEAR_FACTOR as NEAR_FACTOR
 from lieswarm.solvers.policies import (
-    barrier_margins,
     coarse_grid,
     collides,
     entry_count,
@@ -70,7 +70,7 @@ def solve(
     intervals: int = 200,
     guess: Guess | None = None,
     warm_start: Solution | None = None,
-    solver: str = IPOPT,
+    solver: str = DEFAULT_SOLVER,
     tolerance: float = DEFAULT_TOLERANCE,
     max_iterations: int = 1000,
     callback: ProgressCallback | None = None,
@@ -185,7 +185,7 @@ def solve_subset(
     intervals: int = 200,
     guess: Guess | None = None,
     warm_start: Solution | None = None,
-    solver: str = IPOPT,
+    solver: str = DEFAULT_SOLVER,
     tolerance: float = DEFAULT_TOLERANCE,
     max_iterations: int = 1000,
     callback: ProgressCallback | None = None,
@@ -611,7 +611,7 @@ def _starting_motion(problem, bound, times, guess, warm_start, fixed_configurati
         controls = controls_from_configurations(agents, configurations, h)
         description = guess.description
     everyone = merge_paths(problem, bound.free, configurations, bound.fixed, fixed_configurations)
-    margins = barrier_margins(problem, bound.all_barriers, everyone)
+    margins = evaluator_of(problem).margins(everyone, bound.all_barriers)
     if collides(margins):
         # A coarser solution can pass closer than d between its knots, where its barrier is
         # not evaluated, and a guess on a fine grid can meet where its planner's clearance
@@ -620,7 +620,7 @@ def _starting_motion(problem, bound, times, guess, warm_start, fixed_configurati
         if repaired is not None:
             configurations = [repaired[index] for index in bound.free]
             everyone = merge_paths(problem, bound.free, configurations, bound.fixed, fixed_configurations)
-            margins = barrier_margins(problem, bound.all_barriers, everyone)
+            margins = evaluator_of(problem).margins(everyone, bound.all_barriers)
             description += ", pairs pushed apart between its knots"
     return configurations, controls, description, collides(margins)
 

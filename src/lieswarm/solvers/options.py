@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from lieswarm.solvers.common import ProgressCallback
-from lieswarm.solvers.nlp.settings import DEFAULT_TOLERANCE, IPOPT
+from lieswarm.solvers.common import DEFAULT_SOLVER, ProgressCallback
+from lieswarm.solvers.nlp.settings import DEFAULT_TOLERANCE
 
 __all__ = ["DirectOptions"]
 
@@ -35,7 +35,7 @@ class DirectOptions:
     """
 
     intervals: int = 200
-    solver: str = IPOPT
+    solver: str = DEFAULT_SOLVER
     tolerance: float = DEFAULT_TOLERANCE
     max_iterations: int = 1000
     callback: ProgressCallback | None = None

@@ -12,6 +12,7 @@ from lieswarm.groups.batched import batch
 from lieswarm.guesses import geodesic_guess, positions_of
 from lieswarm.model.potentials import is_collision_barrier
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.forces import evaluator_of
 from lieswarm.solvers.nlp.settings import IPOPT
 
 __all__ = [
@@ -24,7 +25,6 @@ __all__ = [
     "LOCAL_FRAME_RATIO",
     "NEAR_CHECK_FACTOR",
     "NEAR_FACTOR",
-    "barrier_margins",
     "coarse_grid",
     "collides",
     "entry_count",
@@ -65,14 +65,6 @@ def collides(margins: np.ndarray) -> bool:
     """Whether some pair is inside its safety distance (φ <= 0) at an inner knot."""
     inner = margins[:, 1:-1]
     return bool(inner.size) and float(inner.min()) <= 0
-
-
-def barrier_margins(problem: FormationProblem, barriers, configurations: Sequence[np.ndarray]) -> np.ndarray:
-    """``φ`` ``(n_barrier, M)`` of the given barrier interactions along trajectories."""
-    wanted = {id(item) for item in barriers}
-    margins = problem.evaluator(configurations)[1]
-    rows = [row for row, item in enumerate(problem.evaluator.barriers) if id(item) in wanted]
-    return margins[rows]
 
 
 # --- which pair-knots get rows φ ≥ ε and Hessian terms -----------------------------------------------
@@ -211,7 +203,7 @@ def has_distant_pair(problem: FormationProblem, free, free_configurations, fixed
     barriers = problem.interactions_with(free)[1]
     if not barriers:
         return False
-    margins = barrier_margins(problem, barriers, everyone)
+    margins = evaluator_of(problem).margins(everyone, barriers)
     distances = np.array([float(getattr(item.potential, "safety_distance", 0.0)) for item in barriers])
     # φ = |Δp|² - d² > (DISTANT_FACTOR² - 1) d² at every knot.
     return bool(np.any(margins.min(axis=1) > (DISTANT_FACTOR**2 - 1) * distances**2))
@@ -243,24 +235,21 @@ def idle_agents(
     Forces are the left-trivialised differentials of the potential, by central differences
     along every basis direction of the agent's algebra at every knot.
     """
-    fixed = [index for index in range(problem.size) if index not in free]
-    everyone = merge_paths(problem, tuple(free), list(free_configurations), tuple(fixed), list(fixed_configurations))
+    everyone = merge_paths(problem, free, free_configurations, problem.others(free), fixed_configurations)
+    evaluator = evaluator_of(problem)
     horizon = float(times[-1] - times[0])
     result = []
     for index in free:
         agent = problem.agents[index]
         if not np.allclose(agent.start, agent.goal, rtol=0.0, atol=1e-12):
             continue
-        involved = [
-            row for row, item in enumerate(problem.evaluator.interactions) if index in (item.first, item.second)
-        ]
+        involved = evaluator.rows_with(index)
         if not involved:
             result.append(index)
             continue
         path = np.repeat(agent.start[None], len(times), axis=0)
         at_rest = list(everyone)
         at_rest[index] = path
-        evaluator = problem.evaluator
         margins = evaluator(at_rest)[1]
         met = [row for row, item in enumerate(evaluator.barriers) if index in (item.first, item.second)]
         if met and not float(margins[met].min()) > 0:
@@ -274,7 +263,7 @@ def idle_agents(
                 moved[index] = np.einsum(
                     "kij,jl->kil", path, np.asarray(batch(agent.group).exp((sign * step * direction)[None])[0])
                 )
-                values.append(problem.evaluator(moved)[0][involved].sum(axis=0))
+                values.append(evaluator(moved)[0][involved].sum(axis=0))
             if not (np.all(np.isfinite(values[0])) and np.all(np.isfinite(values[1]))):
                 largest = np.inf  # a barrier at its edge (φ → 0): no bound on the forces
                 break

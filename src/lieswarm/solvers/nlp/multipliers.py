@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lieswarm.numerics.forces import batched_tangent_rows
 from lieswarm.numerics.layout import StateLayout
 
 __all__ = ["costate_to_multipliers", "multipliers_to_costate"]
@@ -13,8 +14,8 @@ def costate_to_multipliers(layout: StateLayout, states_next: np.ndarray, costate
     """Minimum-norm gap multipliers λ_k ``(M, nx)`` with ``<λ_k, q(g_{k+1} E_a)> = μ_a`` (theory §8),
     from the states ``(M, nx)`` at knots ``k+1`` and ``(M, n_i)`` costates per agent."""
     multipliers = np.zeros((states_next.shape[0], layout.state_size))
-    for index in range(len(layout.agents)):
-        rows = layout.batched_tangent_rows(index, states_next[:, layout.state_slices[index]])  # (M, n, P)
+    for index, agent in enumerate(layout.agents):
+        rows = batched_tangent_rows(agent.group, states_next[:, layout.state_slices[index]])  # (M, n, P)
         gram = np.einsum("map,mbp->mab", rows, rows)
         coefficients = np.linalg.solve(gram, np.asarray(costates[index])[..., None])[..., 0]
         multipliers[:, layout.state_slices[index]] = np.einsum("map,ma->mp", rows, coefficients)
@@ -37,7 +38,7 @@ def multipliers_to_costate(
     costates = []
     offset = 0
     for index, agent in enumerate(layout.agents):
-        rows = layout.batched_tangent_rows(index, states[1:, layout.state_slices[index]])
+        rows = batched_tangent_rows(agent.group, states[1:, layout.state_slices[index]])
         raw = np.einsum("map,mp->ma", rows, gap_multipliers[:, layout.state_slices[index]])
         dimension = agent.group.dimension
         costates.append(raw + 0.5 * h * forces[1:, offset : offset + dimension])

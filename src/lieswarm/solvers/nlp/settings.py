@@ -5,6 +5,7 @@ from __future__ import annotations
 import casadi
 
 from lieswarm.solution import Status
+from lieswarm.solvers.common import NLP_SOLVERS
 
 __all__ = [
     "DEFAULT_TOLERANCE",
@@ -12,17 +13,14 @@ __all__ = [
     "FATROP_STALLED",
     "IPOPT",
     "IPOPT_STATUS",
-    "SOLVERS",
     "build_nlp",
-    "check_solver",
     "fatrop_options",
     "ipopt_options",
     "status_of",
 ]
 
-#: The NLP solvers the direct method can call (CasADi plugin names); the first is the default.
-SOLVERS = ("ipopt", "fatrop")
-IPOPT, FATROP = SOLVERS
+#: The two NLP solvers (:data:`lieswarm.solvers.common.NLP_SOLVERS`, CasADi plugin names) by name.
+IPOPT, FATROP = NLP_SOLVERS
 
 # IPOPT's KKT tolerance. The cost is then accurate to well below 1e-10 relative, which the
 # Richardson extrapolation of two grids (theory §6) needs to reach 1e-6 agreement.
@@ -38,12 +36,6 @@ IPOPT_STATUS = {
     "Restoration_Failed": Status.RESTORATION_FAILED,
     "User_Requested_Stop": Status.INTERRUPTED,
 }
-
-
-def check_solver(solver: str) -> None:
-    """Raise ``ValueError`` unless ``solver`` is one of :data:`SOLVERS`."""
-    if solver not in SOLVERS:
-        raise ValueError(f"solver: expected 'ipopt' or 'fatrop', got {solver!r}")
 
 
 def ipopt_options(tolerance: float, max_iterations: int, warm: bool, extra: dict | None) -> dict:

@@ -26,14 +26,15 @@ import casadi
 import numpy as np
 
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.forces import left_trivialised_force
 from lieswarm.numerics.layout import StateLayout
+from lieswarm.solvers.common import DEFAULT_SOLVER, check_grid_and_solver
 from lieswarm.solvers.nlp.progress import Progress
 from lieswarm.solvers.nlp.settings import (
     DEFAULT_TOLERANCE,
     FATROP,
     IPOPT,
     build_nlp,
-    check_solver,
     fatrop_options,
     ipopt_options,
 )
@@ -156,22 +157,14 @@ def goal_residual(layout: StateLayout, free_configurations: Sequence, goal_state
 
 
 def knot_force_function(layout: StateLayout, x, p, fixed_state, free_configurations: Sequence, total):
-    """``F_i = R(g_i) ∇_{q_i} V`` of every free agent at a knot (theory §5), as a function of
-    ``(x, p, fixed)``: for the costate estimate of theory §8."""
-    forces = []
-    for index, agent in enumerate(layout.agents):
-        basis = agent.group.coordinate_basis
-        coordinate_matrix = casadi.DM(basis.reshape(basis.shape[0], -1))
-        rows = casadi.vertcat(
-            *[
-                casadi.mtimes(
-                    coordinate_matrix,
-                    casadi.vec(casadi.mtimes(free_configurations[index], casadi.DM(element)).T),
-                ).T
-                for element in agent.group.basis
-            ]
+    """``F_i`` (:func:`~lieswarm.numerics.forces.left_trivialised_force`) of every free agent at a
+    knot, as a function of ``(x, p, fixed)``: for the costate estimate of theory §8."""
+    forces = [
+        left_trivialised_force(
+            casadi.gradient(total, x[layout.state_slices[index]]), free_configurations[index], agent.group
         )
-        forces.append(casadi.mtimes(rows, casadi.gradient(total, x[layout.state_slices[index]])))
+        for index, agent in enumerate(layout.agents)
+    ]
     return casadi.Function("knot_forces", [x, p, fixed_state], [casadi.vertcat(*forces)])
 
 
@@ -386,7 +379,7 @@ class DirectTranscription(Transcription):
         self,
         problem: FormationProblem,
         intervals: int,
-        solver: str = IPOPT,
+        solver: str = DEFAULT_SOLVER,
         *,
         derivatives: str = "structured",
         tolerance: float = DEFAULT_TOLERANCE,
@@ -396,7 +389,7 @@ class DirectTranscription(Transcription):
         free: Sequence[int] | None = None,
         constrained: Sequence[int] | None = None,
     ):
-        check_solver(solver)
+        check_grid_and_solver(intervals, solver, tolerance)
         if derivatives not in ("structured", "automatic"):
             raise ValueError(f"derivatives: expected 'structured' or 'automatic', got {derivatives!r}")
         started = time.perf_counter()
