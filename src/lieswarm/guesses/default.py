@@ -61,7 +61,7 @@ def default_guess(
     returned (and the solve reports the collision).
     """
     free = list(range(problem.size)) if free is None else list(free)
-    fixed = [index for index in range(problem.size) if index not in free]
+    fixed = problem.others(free)
     fixed_map = dict(zip(fixed, fixed_configurations, strict=True))
     candidates = [lambda: detour_guess(problem, times, order=free[::-1], fixed=fixed_map)]
     if not fixed and problem.barrier_interactions:

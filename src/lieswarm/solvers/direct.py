@@ -261,7 +261,7 @@ def _solve_free(
             f"warm_start: expected a lieswarm.Solution (e.g. an earlier solve's result or Solution.load(path)), "
             f"got {type(warm_start).__name__}"
         )
-    fixed = [index for index in range(problem.size) if index not in free]
+    fixed = problem.others(free)
     if len(fixed_configurations) != len(fixed):
         raise ValueError(
             f"fixed_configurations: expected {len(fixed)} paths (the agents not in free), got {len(fixed_configurations)}"
@@ -328,10 +328,10 @@ def _solve_with_idle(
 ) -> Solution:
     """The solve of ``free`` with its ``idle`` agents held at rest (see :func:`solve_subset`)."""
     times = np.linspace(0.0, problem.horizon, int(options.intervals) + 1)
-    fixed = [index for index in range(problem.size) if index not in free]
+    fixed = problem.others(free)
     moving = tuple(index for index in free if index not in idle)
     rest = {index: np.repeat(problem.agents[index].start[None], len(times), axis=0) for index in idle}
-    held = sorted(fixed + idle)
+    held = sorted([*fixed, *idle])
     given = dict(zip(fixed, fixed_configurations, strict=True)) | rest
     started = time.perf_counter()
     if moving:
@@ -413,7 +413,7 @@ def _solve_moving(
         raise ValueError(
             f"guess: expected configurations at {intervals + 1} knots, got {guess.configurations[0].shape[0]}"
         )
-    fixed = tuple(index for index in range(problem.size) if index not in free)
+    fixed = problem.others(free)
     reference = (
         resample_configurations(layout.agents, warm_start, times)
         if warm_start is not None

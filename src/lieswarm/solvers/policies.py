@@ -198,8 +198,7 @@ DISTANT_FACTOR = 20.0
 
 def has_distant_pair(problem: FormationProblem, free, free_configurations, fixed_configurations) -> bool:
     """Whether some barrier pair stays more than :data:`DISTANT_FACTOR` safety distances apart."""
-    fixed = [index for index in range(problem.size) if index not in free]
-    everyone = merge_paths(problem, tuple(free), list(free_configurations), tuple(fixed), list(fixed_configurations))
+    everyone = merge_paths(problem, free, free_configurations, problem.others(free), fixed_configurations)
     barriers = problem.interactions_with(free)[1]
     if not barriers:
         return False

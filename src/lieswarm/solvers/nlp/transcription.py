@@ -208,7 +208,7 @@ class Transcription:
         self.intervals = K = intervals
         self.tolerance = tolerance
         self.free = tuple(range(problem.size)) if free is None else tuple(free)
-        self.fixed = tuple(index for index in range(problem.size) if index not in self.free)
+        self.fixed = problem.others(self.free)
         self.layout = layout = StateLayout(problem, self.free)
         self.fixed_layout = StateLayout(problem, self.fixed)
         self.interactions, all_barriers = problem.interactions_with(self.free)
