@@ -35,16 +35,11 @@ from lieswarm.solvers.nlp.progress import SolveTimeout as SolveTimeout
 from lieswarm.solvers.nlp.progress import time_limit as time_limit
 from lieswarm.solvers.nlp.settings import DEFAULT_TOLERANCE as DEFAULT_TOLERANCE
 from lieswarm.solvers.nlp.settings import FATROP_STALLED, IPOPT, status_of
-from lieswarm.solvers.nlp.settings import ipopt_options as ipopt_options
-from lieswarm.solvers.nlp.transcription import MARGIN_FLOOR as MARGIN_FLOOR
 from lieswarm.solvers.nlp.transcription import DirectTranscription as DirectTranscription
 from lieswarm.solvers.nlp.transcription import Transcription
 from lieswarm.solvers.options import DirectOptions
-from lieswarm.solvers.policies import ALL_ROWS_AGENTS as ALL_ROWS_AGENTS
 from lieswarm.solvers.policies import DISTANT_FACTOR as DISTANT_FACTOR
 from lieswarm.solvers.policies import IDLE_GAIN as IDLE_GAIN
-from lieswarm.solvers.policies import NEAR_CHECK_FACTOR as NEAR_CHECK_FACTOR
-from lieswarm.solvers.policies import NEAR_FACTOR as NEAR_FACTOR
 from lieswarm.solvers.policies import (
     coarse_grid,
     collides,
@@ -89,8 +84,8 @@ def solve(
     intervals
         ``K >= 2``.
     guess
-        Initial configurations (default: :func:`~lieswarm.guesses.default.default_guess`, a detour guess in the barriers'
-        domain). Ignored when ``warm_start`` is given.
+        Initial configurations (default: :func:`~lieswarm.guesses.default.default_guess`, the
+        cheapest of a few guesses in the barriers' domain). Ignored when ``warm_start`` is given.
     warm_start
         A previous :class:`Solution` (any grid): its configurations, controls, costates and
         barrier multipliers start the solve. Pairs that it lets pass closer than their safety
@@ -107,7 +102,7 @@ def solve(
     derivatives
         ``"structured"`` (per-stage derivatives assembled by the stage structure),
         ``"pairwise"`` (pair terms mapped over (pair, knot) entries) or ``"automatic"``
-        (CasADi differentiates the whole expanded NLP); ``"auto"`` picks by ``hessian_pairs``.
+        (CasADi differentiates the whole expanded NLP); ``"auto"`` picks by ``pair_rows``.
     pair_rows
         Which pair-knots get the inequality ``φ ≥ ε``: ``"all"``, ``"near"`` (those that come
         within a few safety distances) or ``"auto"`` (all up to 12 agents); see
@@ -117,9 +112,10 @@ def solve(
     coarse_intervals
         Solve first on this coarser grid and warm-start the requested one from it (mesh
         sequencing). Default: ``K // 4``, or finer when a pair would move more than
-        :data:`~lieswarm.solvers.policies.COARSE_RELATIVE_MOTION` safety distances relative to each other per interval
-        (the barrier acts at the knots only: a coarser grid could let pairs pass through each
-        other between knots, see :func:`~lieswarm.solvers.policies.tunnelling_grid`), and none when that is not coarser
+        :data:`~lieswarm.solvers.policies.COARSE_RELATIVE_MOTION` safety distances relative to
+        each other per interval (the barrier acts at the knots only: a coarser grid could let
+        pairs pass through each other between knots, see
+        :func:`~lieswarm.solvers.policies.tunnelling_grid`), and none when that is not coarser
         than about ``2K/3``; ``0`` turns it off. Pairs that the coarse solution lets pass
         closer than ``d`` between its knots are pushed apart on ``K`` before the fine solve
         starts. A failed coarse solve falls back to solving on ``K`` directly.
@@ -204,9 +200,12 @@ def solve_subset(
     interactions. :func:`solve` is the case ``free = all``.
 
     ``pair_rows``: ``"all"`` gives every pair-knot its inequality row φ ≥ ε; ``"near"`` only the
-    pair-knots within ``NEAR_FACTOR`` safety distances in the starting trajectory (an
-    unconstrained pair found closer than ``NEAR_CHECK_FACTOR`` d at the solution triggers a
-    re-solve with its rows); ``"auto"`` is ``"all"`` up to ``ALL_ROWS_AGENTS`` free agents.
+    pair-knots within :data:`~lieswarm.solvers.policies.NEAR_FACTOR` safety distances in the
+    starting trajectory (an unconstrained pair found closer than
+    :data:`~lieswarm.solvers.policies.NEAR_CHECK_FACTOR` d at the solution triggers a re-solve
+    with its rows); ``"auto"`` is ``"all"`` up to :data:`~lieswarm.solvers.policies.ALL_ROWS_AGENTS`
+    free agents (and ``"near"`` when a pair stays far apart,
+    :data:`~lieswarm.solvers.policies.DISTANT_FACTOR`).
     Cost, gradient and Hessian are exact either way. ``derivatives="auto"`` takes the
     stage-structured derivatives with all rows and the mapped-pair ones with ``"near"``.
 
@@ -216,13 +215,12 @@ def solve_subset(
 
     Idle agents (start = goal, and every force on them along the starting trajectory so weak
     that following it would gain less than :data:`~lieswarm.solvers.policies.IDLE_GAIN`, see
-    :func:`~lieswarm.solvers.policies.idle_agents`) are
-    held at rest: an underactuated agent at rest is a degenerate point of the NLP (a unicycle
-    has no first-order motion sideways, so a sideways force leaves its multipliers free), and
-    IPOPT could drift there for hundreds of iterations into another optimum. They enter the
-    solve as given motions and are put back with zero controls (``stats["idle_agents"]``); the
-    forces are checked again along the solution, and the agents are solved with the others
-    when they have grown.
+    :func:`~lieswarm.solvers.policies.idle_agents`) are held at rest: an underactuated agent
+    at rest is a degenerate point of the NLP (a unicycle has no first-order motion sideways, so
+    a sideways force leaves its multipliers free), and IPOPT could drift there for hundreds of
+    iterations into another optimum. They enter the solve as given motions and are put back
+    with zero controls (``stats["idle_agents"]``); the forces are checked again along the
+    solution, and the agents are solved with the others when they have grown.
     """
     options = DirectOptions(
         intervals=intervals,
@@ -264,7 +262,8 @@ def _solve_free(
     fixed = problem.others(free)
     if len(fixed_configurations) != len(fixed):
         raise ValueError(
-            f"fixed_configurations: expected {len(fixed)} paths (the agents not in free), got {len(fixed_configurations)}"
+            f"fixed_configurations: expected {len(fixed)} paths (the agents not in free), "
+            f"got {len(fixed_configurations)}"
         )
     times = np.linspace(0.0, problem.horizon, int(intervals) + 1)
     if warm_start is not None:
