@@ -13,6 +13,7 @@ from lieswarm.guesses import geodesic_guess, positions_of
 from lieswarm.model.potentials import is_collision_barrier
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.forces import evaluator_of
+from lieswarm.solvers.common import DEFAULT_SOLVER
 from lieswarm.solvers.nlp.settings import IPOPT
 
 __all__ = [
@@ -334,21 +335,24 @@ COARSE_RELATIVE_MOTION = 1.5
 
 
 def coarse_grid(problem: FormationProblem, intervals: int) -> int:
-    """The coarse grid of mesh sequencing (see :func:`solve`), 0 for none."""
+    """The coarse grid of mesh sequencing (see :func:`lieswarm.solvers.direct.solve`), 0 for none."""
     coarse = max(intervals // 4, tunnelling_grid(problem, COARSE_RELATIVE_MOTION), 10)
     return coarse if coarse <= (2 * intervals) // 3 else 0
 
 
 def sequenced(coarse_intervals: int, intervals: int, solver: str, warm_start) -> bool:
-    return bool(coarse_intervals) and warm_start is None and solver == "ipopt" and 2 <= coarse_intervals < intervals
+    """Whether a solve on ``intervals`` runs on ``coarse_intervals`` first (IPOPT, a cold start,
+    and a coarse grid of at least 2 intervals that is coarser)."""
+    return bool(coarse_intervals) and warm_start is None and solver == IPOPT and 2 <= coarse_intervals < intervals
 
 
-def starting_grid(problem: FormationProblem, intervals: int, solver: str = "ipopt") -> int:
-    """The grid a cold :func:`solve` on ``intervals`` starts on: its mesh sequencing's coarse
+def starting_grid(problem: FormationProblem, intervals: int, solver: str = DEFAULT_SOLVER) -> int:
+    """The grid a cold :func:`lieswarm.solvers.direct.solve` on ``intervals`` starts on: its mesh sequencing's coarse
     grid, or ``intervals`` itself. Its default guess is built on that grid."""
     coarse = coarse_grid(problem, intervals) if intervals >= 40 else 0
     return coarse if sequenced(coarse, intervals, solver, None) else intervals
 
 
-def positions_of_geodesics(problem: FormationProblem, times: np.ndarray):
+def positions_of_geodesics(problem: FormationProblem, times: np.ndarray) -> list:
+    """Every agent's positions ``(M, d)`` along its geodesic at ``times`` ``(M,)`` (None without a position)."""
     return positions_of(problem, geodesic_guess(problem, times).configurations)

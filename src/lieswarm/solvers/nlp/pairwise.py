@@ -110,7 +110,7 @@ class PairwiseTranscription(Transcription):
         options["hess_lag"] = casadi.Function(
             "hess_lag", [w, p, lam_f, lam_g], [hess_lag], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
         )
-        options["ipopt"] = ipopt_options(tolerance, max_iterations, warm, solver_options)
+        options[IPOPT] = ipopt_options(tolerance, max_iterations, warm, solver_options)
         self.nlp = build_nlp(
             "lieswarm_direct_pairwise", IPOPT, {"x": w, "p": p, "f": f, "g": g}, options, solver_options
         )

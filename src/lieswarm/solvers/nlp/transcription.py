@@ -425,12 +425,12 @@ class DirectTranscription(Transcription):
             options.update(self._structured_derivatives(stage, terminal))
         # Otherwise FATROP's plugin derives its own functions from the MX graph of mapped stages.
         if solver == IPOPT:
-            options["ipopt"] = ipopt_options(tolerance, max_iterations, warm, solver_options)
+            options[IPOPT] = ipopt_options(tolerance, max_iterations, warm, solver_options)
         else:
             equality = [True] * self._first_rows + ([True] * nx + [False] * nb) * (K - 1)
             options["structure_detection"] = "auto"
             options["equality"] = equality + [False] * nb + [True] * self.residual_size
-            options["fatrop"] = fatrop_options(tolerance, max_iterations, solver_options)
+            options[FATROP] = fatrop_options(tolerance, max_iterations, solver_options)
         self.nlp = build_nlp("lieswarm_direct", solver, {"x": w, "p": p, "f": f, "g": g}, options, solver_options)
         self.build_time = time.perf_counter() - started
 
