@@ -272,11 +272,12 @@ def test_pairwise_transcription_is_the_same_nlp():
     # Pair terms mapped over (pair, knot) entries: same cost, gradient, Jacobian (through Jᵀλ
     # with corresponding multipliers) and Hessian as CasADi's automatic derivatives.
     from lieswarm.solvers.nlp.pairwise import PairwiseTranscription
+    from lieswarm.solvers.nlp.settings import NlpSettings
 
     problem = circle_swap(3)
     intervals = 12
     automatic = direct.DirectTranscription(problem, intervals, derivatives="automatic")
-    pairwise = PairwiseTranscription(problem, intervals, tolerance=1e-10, max_iterations=50)
+    pairwise = PairwiseTranscription(problem, intervals, settings=NlpSettings(tolerance=1e-10, max_iterations=50))
     rng = np.random.default_rng(2)
     times = np.linspace(0, problem.horizon, intervals + 1)
     guess = direct.default_guess(problem, times)

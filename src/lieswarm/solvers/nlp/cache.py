@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from lieswarm.model.problem import FormationProblem
 from lieswarm.solvers.nlp.pairwise import PairwiseTranscription
-from lieswarm.solvers.nlp.settings import IPOPT
+from lieswarm.solvers.nlp.settings import IPOPT, NlpSettings
 from lieswarm.solvers.nlp.transcription import DirectTranscription, Transcription, clear_stages, remember
 from lieswarm.solvers.options import DirectOptions
 
@@ -26,10 +26,7 @@ class _Key:
     intervals: int
     solver: str
     derivatives: str
-    tolerance: float
-    max_iterations: int
-    warm: bool
-    solver_options: tuple
+    settings: tuple
 
 
 _CACHE: OrderedDict[_Key, Transcription] = OrderedDict()
@@ -56,21 +53,9 @@ def transcription_for(
     """
     free = tuple(range(problem.size)) if free is None else tuple(free)
     intervals, solver, derivatives = options.intervals, options.solver, options.derivatives
-    settings = {
-        "tolerance": options.tolerance,
-        "max_iterations": options.max_iterations,
-        "warm": warm,
-        "solver_options": options.solver_options,
-    }
+    settings = NlpSettings(options.tolerance, options.max_iterations, warm, options.solver_options)
     key = _Key(
-        (problem.structure_key(), free, selection, row_selection),
-        intervals,
-        solver,
-        derivatives,
-        options.tolerance,
-        options.max_iterations,
-        warm,
-        tuple(sorted((options.solver_options or {}).items())),
+        (problem.structure_key(), free, selection, row_selection), intervals, solver, derivatives, settings.key()
     )
     if derivatives == "pairwise" and solver != IPOPT:
         raise ValueError("derivatives: 'pairwise' works with the ipopt solver only")
@@ -78,9 +63,9 @@ def transcription_for(
     def build() -> Transcription:
         if derivatives == "pairwise":
             return PairwiseTranscription(
-                problem, intervals, free=free, selection=selection, row_selection=row_selection, **settings
+                problem, intervals, settings=settings, free=free, selection=selection, row_selection=row_selection
             )
-        return DirectTranscription(problem, intervals, solver, derivatives=derivatives, free=free, **settings)
+        return DirectTranscription(problem, intervals, solver, derivatives=derivatives, settings=settings, free=free)
 
     return remember(_CACHE, key, build)
 

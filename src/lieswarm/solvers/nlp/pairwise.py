@@ -38,7 +38,7 @@ import numpy as np
 import scipy.sparse
 
 from lieswarm.model.problem import FormationProblem
-from lieswarm.solvers.nlp.settings import IPOPT, build_nlp, ipopt_options
+from lieswarm.solvers.nlp.settings import IPOPT, NlpSettings, build_nlp
 from lieswarm.solvers.nlp.transcription import (
     Transcription,
     Triplets,
@@ -57,10 +57,10 @@ class PairwiseTranscription(Transcription):
 
     Parameters
     ----------
-    problem, intervals, tolerance, free
+    problem, intervals, free
         As for :class:`~lieswarm.solvers.nlp.transcription.Transcription`.
-    max_iterations, warm, solver_options
-        IPOPT's settings (:func:`~lieswarm.solvers.nlp.settings.ipopt_options`).
+    settings
+        IPOPT's settings (:class:`~lieswarm.solvers.nlp.settings.NlpSettings`).
     selection
         The ``(interaction, knot)`` entries in the Lagrangian Hessian (default: all).
     row_selection
@@ -72,16 +72,13 @@ class PairwiseTranscription(Transcription):
         problem: FormationProblem,
         intervals: int,
         *,
-        tolerance: float,
-        max_iterations: int,
-        warm: bool = False,
-        solver_options: dict | None = None,
+        settings: NlpSettings,
         free: Sequence[int] | None = None,
         selection: Iterable[tuple[int, int]] | None = None,
         row_selection: Iterable[tuple[int, int]] | None = None,
     ):
         started = time.perf_counter()
-        super().__init__(problem, intervals, tolerance=tolerance, free=free)
+        super().__init__(problem, intervals, tolerance=settings.tolerance, free=free)
         K, nx = intervals, self.nx
         self.solver_name = IPOPT
         self.selection = None if selection is None else frozenset(selection)
@@ -110,9 +107,9 @@ class PairwiseTranscription(Transcription):
         options["hess_lag"] = casadi.Function(
             "hess_lag", [w, p, lam_f, lam_g], [hess_lag], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
         )
-        options[IPOPT] = ipopt_options(tolerance, max_iterations, warm, solver_options)
+        options[IPOPT] = settings.options_for(IPOPT)
         self.nlp = build_nlp(
-            "lieswarm_direct_pairwise", IPOPT, {"x": w, "p": p, "f": f, "g": g}, options, solver_options
+            "lieswarm_direct_pairwise", IPOPT, {"x": w, "p": p, "f": f, "g": g}, options, settings.solver_options
         )
         self.build_time = time.perf_counter() - started
 

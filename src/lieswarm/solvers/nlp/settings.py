@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi
 
 from lieswarm.solution import Status
@@ -13,6 +15,7 @@ __all__ = [
     "FATROP_STALLED",
     "IPOPT",
     "IPOPT_STATUS",
+    "NlpSettings",
     "build_nlp",
     "fatrop_options",
     "ipopt_options",
@@ -73,6 +76,36 @@ def fatrop_options(tolerance: float, max_iterations: int, extra: dict | None) ->
     options = {"print_level": 0, "tol": tolerance, "max_iter": max_iterations}
     options.update(extra or {})
     return options
+
+
+@dataclass(frozen=True)
+class NlpSettings:
+    """The NLP solver's settings that a built transcription holds.
+
+    Attributes
+    ----------
+    tolerance, max_iterations
+        The stopping tolerance and iteration limit.
+    warm
+        Start IPOPT from the given primal-dual point (:func:`ipopt_options`).
+    solver_options
+        The caller's extra options for IPOPT or FATROP (they win).
+    """
+
+    tolerance: float = DEFAULT_TOLERANCE
+    max_iterations: int = 1000
+    warm: bool = False
+    solver_options: dict | None = None
+
+    def options_for(self, solver: str) -> dict:
+        """The options of ``solver`` (:func:`ipopt_options` or :func:`fatrop_options`)."""
+        if solver == IPOPT:
+            return ipopt_options(self.tolerance, self.max_iterations, self.warm, self.solver_options)
+        return fatrop_options(self.tolerance, self.max_iterations, self.solver_options)
+
+    def key(self) -> tuple:
+        """The settings as a hashable tuple (a cache key)."""
+        return (self.tolerance, self.max_iterations, self.warm, tuple(sorted((self.solver_options or {}).items())))
 
 
 def build_nlp(name: str, solver: str, nlp: dict, options: dict, solver_options: dict | None) -> casadi.Function:

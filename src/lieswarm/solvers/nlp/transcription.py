@@ -30,14 +30,7 @@ from lieswarm.numerics.forces import left_trivialised_force
 from lieswarm.numerics.layout import StateLayout
 from lieswarm.solvers.common import DEFAULT_SOLVER, check_grid_and_solver
 from lieswarm.solvers.nlp.progress import Progress
-from lieswarm.solvers.nlp.settings import (
-    DEFAULT_TOLERANCE,
-    FATROP,
-    IPOPT,
-    build_nlp,
-    fatrop_options,
-    ipopt_options,
-)
+from lieswarm.solvers.nlp.settings import FATROP, IPOPT, NlpSettings, build_nlp
 
 __all__ = [
     "CACHE_SIZE",
@@ -365,8 +358,8 @@ class DirectTranscription(Transcription):
         are assembled from per-stage SX derivatives mapped over the knots (exact, and cheap
         to build because the stage structure is known: the Hessian is block diagonal in
         ``(x_k, u_k)``). ``"automatic"``: CasADi derives them from the whole expanded NLP.
-    tolerance, max_iterations, warm, solver_options
-        The NLP solver's settings (:mod:`lieswarm.solvers.nlp.settings`).
+    settings
+        The NLP solver's settings (default: :class:`~lieswarm.solvers.nlp.settings.NlpSettings()`).
 
     Notes
     -----
@@ -382,18 +375,16 @@ class DirectTranscription(Transcription):
         solver: str = DEFAULT_SOLVER,
         *,
         derivatives: str = "structured",
-        tolerance: float = DEFAULT_TOLERANCE,
-        max_iterations: int = 1000,
-        warm: bool = False,
-        solver_options: dict | None = None,
+        settings: NlpSettings | None = None,
         free: Sequence[int] | None = None,
         constrained: Sequence[int] | None = None,
     ):
-        check_grid_and_solver(intervals, solver, tolerance)
+        settings = NlpSettings() if settings is None else settings
+        check_grid_and_solver(intervals, solver, settings.tolerance)
         if derivatives not in ("structured", "automatic"):
             raise ValueError(f"derivatives: expected 'structured' or 'automatic', got {derivatives!r}")
         started = time.perf_counter()
-        super().__init__(problem, intervals, tolerance=tolerance, free=free, constrained=constrained)
+        super().__init__(problem, intervals, tolerance=settings.tolerance, free=free, constrained=constrained)
         K, nx, nb = intervals, self.nx, self.nb
         self.solver_name = solver
         self.start_as_constraint = solver == FATROP
@@ -425,13 +416,14 @@ class DirectTranscription(Transcription):
             options.update(self._structured_derivatives(stage, terminal))
         # Otherwise FATROP's plugin derives its own functions from the MX graph of mapped stages.
         if solver == IPOPT:
-            options[IPOPT] = ipopt_options(tolerance, max_iterations, warm, solver_options)
+            options[IPOPT] = settings.options_for(IPOPT)
         else:
             equality = [True] * self._first_rows + ([True] * nx + [False] * nb) * (K - 1)
             options["structure_detection"] = "auto"
             options["equality"] = equality + [False] * nb + [True] * self.residual_size
-            options[FATROP] = fatrop_options(tolerance, max_iterations, solver_options)
-        self.nlp = build_nlp("lieswarm_direct", solver, {"x": w, "p": p, "f": f, "g": g}, options, solver_options)
+            options[FATROP] = settings.options_for(FATROP)
+        nlp = {"x": w, "p": p, "f": f, "g": g}
+        self.nlp = build_nlp("lieswarm_direct", solver, nlp, options, settings.solver_options)
         self.build_time = time.perf_counter() - started
 
     def _weights(self) -> casadi.DM:
