@@ -639,3 +639,48 @@ def test_teams_beyond_the_relaxation_threshold_start_from_the_relaxed_guess(monk
     solution = direct.solve(problem, intervals=40, coarse_intervals=0)
     assert solution.converged and solution.stats["guess"] == guess.description
     assert solution.smallest_separation > 1.0
+
+
+def test_fatrop_status_tells_its_iteration_limit_from_a_stalled_line_search():
+    from lieswarm.solvers.nlp.settings import status_of
+
+    assert status_of({"success": True, "iter_count": 7}, "fatrop", 100, None) == (Status.CONVERGED, False)
+    assert status_of({"success": False, "iter_count": 100}, "fatrop", 100, None) == (Status.ITERATION_LIMIT, False)
+    assert status_of({"success": False, "iter_count": 5}, "fatrop", 100, {"max_iter": 5}) == (
+        Status.ITERATION_LIMIT,
+        False,
+    )
+    assert status_of({"success": False, "iter_count": 12}, "fatrop", 100, None) == (Status.NUMERICAL_ERROR, True)
+    assert status_of({"return_status": "Solve_Succeeded"}, "ipopt", 100, None) == (Status.CONVERGED, False)
+    assert status_of({"return_status": "something new"}, "ipopt", 100, None) == (Status.NUMERICAL_ERROR, False)
+
+
+def test_the_transcription_cache_keeps_the_most_recently_used():
+    from collections import OrderedDict
+
+    from lieswarm.solvers.nlp.transcription import CACHE_SIZE, remember
+
+    cache: OrderedDict = OrderedDict()
+    for key in range(CACHE_SIZE + 2):
+        value, built = remember(cache, key, lambda key=key: key * 10)
+        assert built and value == key * 10
+    assert list(cache) == list(range(2, CACHE_SIZE + 2))
+    assert remember(cache, 2, lambda: pytest.fail("rebuilt a cached entry")) == (20, False)
+    remember(cache, "new", lambda: 0)
+    assert 3 not in cache and 2 in cache
+
+
+def test_assembled_sparse_blocks_reject_a_repeated_entry():
+    from lieswarm.solvers.nlp.transcription import Triplets
+
+    blocks = Triplets()
+    # Two copies of a 2 x 2 diagonal pattern, their nonzeros copy after copy.
+    blocks.add(casadi.DM([1.0, 2.0, 3.0, 4.0]), casadi.Sparsity.diag(2), [0, 2], [0, 2])
+    blocks.add_entries(np.array([3]), np.array([0]), casadi.DM([5.0]))
+    matrix = np.array(casadi.evalf(casadi.densify(blocks.matrix(4, 4))))
+    expected = np.diag([1.0, 2.0, 3.0, 4.0])
+    expected[3, 0] = 5.0
+    assert np.array_equal(matrix, expected)
+    blocks.add_entries(np.array([0]), np.array([0]), casadi.DM([5.0]))
+    with pytest.raises(RuntimeError, match="duplicate"):
+        blocks.matrix(4, 4)
