@@ -222,6 +222,26 @@ def _configuration_names(definitions: dict, margin_definitions: dict, latex: dic
     return symbol_notes
 
 
+def _control_symbols(actuated: list[int], unactuated: list[int]):
+    """Symbols ``u^a``, ``u̇^a`` (actuated ``a``) and ``λ^b``, ``λ̇^b`` (the others; plain ``λ`` when
+    there is one), by direction, and their LaTeX names."""
+    u_symbols = {a: sympy.Symbol(f"u{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
+    u_dots = {a: sympy.Symbol(f"u{_DOT}{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
+    single = len(unactuated) == 1
+    lambda_symbols = {b: sympy.Symbol("λ" if single else f"λ{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated}
+    lambda_dots = {
+        b: sympy.Symbol(f"λ{_DOT}" if single else f"λ{_DOT}{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated
+    }
+    latex = {}
+    for a in actuated:
+        latex[u_symbols[a]] = f"u^{{{a + 1}}}"
+        latex[u_dots[a]] = f"\\dot{{u}}^{{{a + 1}}}"
+    for b in unactuated:
+        latex[lambda_symbols[b]] = "\\lambda" if single else f"\\lambda^{{{b + 1}}}"
+        latex[lambda_dots[b]] = "\\dot{\\lambda}" if single else f"\\dot{{\\lambda}}^{{{b + 1}}}"
+    return u_symbols, u_dots, lambda_symbols, lambda_dots, latex
+
+
 def derive(problem: FormationProblem, index: int) -> AgentEquations:
     """The reduced equations of agent ``index``."""
     agent = problem.agents[index]
@@ -240,20 +260,7 @@ def derive(problem: FormationProblem, index: int) -> AgentEquations:
             for b in range(dimension)
         ]
 
-    u_symbols = {a: sympy.Symbol(f"u{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
-    u_dots = {a: sympy.Symbol(f"u{_DOT}{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
-    single = len(unactuated) == 1
-    lambda_symbols = {b: sympy.Symbol("λ" if single else f"λ{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated}
-    lambda_dots = {
-        b: sympy.Symbol(f"λ{_DOT}" if single else f"λ{_DOT}{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated
-    }
-    latex = {}
-    for a in actuated:
-        latex[u_symbols[a]] = f"u^{{{a + 1}}}"
-        latex[u_dots[a]] = f"\\dot{{u}}^{{{a + 1}}}"
-    for b in unactuated:
-        latex[lambda_symbols[b]] = "\\lambda" if single else f"\\lambda^{{{b + 1}}}"
-        latex[lambda_dots[b]] = "\\dot{\\lambda}" if single else f"\\dot{{\\lambda}}^{{{b + 1}}}"
+    u_symbols, u_dots, lambda_symbols, lambda_dots, latex = _control_symbols(actuated, unactuated)
 
     force_terms, margin_definitions = _force_expressions(problem, index)
     force_symbols, definitions = _force_symbols(force_terms, latex)
