@@ -20,7 +20,7 @@ from lieswarm.model.formation import Formation
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.forces import evaluator_of
 from lieswarm.numerics.layout import matrices_of
-from lieswarm.numerics.quadrature import simpson, trapezoid
+from lieswarm.numerics.quadrature import energies_by_simpson, simpson, trapezoid
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
 from lieswarm.solvers.certificate import combined_certificate, refined_mesh
@@ -301,8 +301,8 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
         + [refined_mesh(stage.times, 4) for stage in stages.values()],
         problem.horizon,
     )
-    configurations, controls, costates, energies = [], [], [], {}
-    dense_configurations = []
+    configurations, controls, costates = [], [], []
+    dense_configurations, dense_controls = [], []
     for index, agent in enumerate(problem.agents):
         solution = refined[index]
         y = np.asarray(solution.interpolant(times))
@@ -313,10 +313,10 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
         controls.append(np.linalg.solve(agent.metric_matrix, mu[:, list(agent.actuated)].T).T)
         y_dense = np.asarray(solution.interpolant(dense))
         dense_configurations.append(_matrices(problem, index, y_dense[:size]))
-        u_dense = np.linalg.solve(
-            agent.metric_matrix, y_dense[size : size + agent.group.dimension][list(agent.actuated)]
-        ).T
-        energies[agent.name] = simpson(agent.energies(u_dense), dense)
+        dense_controls.append(
+            np.linalg.solve(agent.metric_matrix, y_dense[size : size + agent.group.dimension][list(agent.actuated)]).T
+        )
+    energies = energies_by_simpson(problem.agents, dense_controls, dense)
     potential = simpson(evaluator_of(problem).potential(dense_configurations), dense)
     worst = combined_certificate(stages)
     status = Status.CONVERGED if worst.certified else Status.NOT_CERTIFIED
