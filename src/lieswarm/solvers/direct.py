@@ -27,7 +27,7 @@ from lieswarm.numerics.resampling import interpolate_rows
 from lieswarm.numerics.resampling import resample_configurations as resample_configurations
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers.assembly import Motion, assemble, check_between_knots, with_idle
-from lieswarm.solvers.common import DEFAULT_SOLVER, ProgressCallback, check_grid_and_solver, finish
+from lieswarm.solvers.common import check_grid_and_solver, finish
 from lieswarm.solvers.nlp.cache import clear_cache as clear_cache
 from lieswarm.solvers.nlp.cache import transcription_for
 from lieswarm.solvers.nlp.multipliers import costate_to_multipliers, multipliers_to_costate
@@ -37,7 +37,7 @@ from lieswarm.solvers.nlp.settings import DEFAULT_TOLERANCE as DEFAULT_TOLERANCE
 from lieswarm.solvers.nlp.settings import FATROP_STALLED, IPOPT, status_of
 from lieswarm.solvers.nlp.transcription import DirectTranscription as DirectTranscription
 from lieswarm.solvers.nlp.transcription import Transcription
-from lieswarm.solvers.options import DirectOptions
+from lieswarm.solvers.options import SOLVE_SETTINGS, SUBSET_SETTINGS, DirectOptions, options_from
 from lieswarm.solvers.policies import DISTANT_FACTOR as DISTANT_FACTOR
 from lieswarm.solvers.policies import IDLE_GAIN as IDLE_GAIN
 from lieswarm.solvers.policies import (
@@ -62,27 +62,22 @@ __all__ = ["DirectTranscription", "solve", "solve_subset"]
 def solve(
     problem: FormationProblem,
     *,
-    intervals: int = 200,
     guess: Guess | None = None,
     warm_start: Solution | None = None,
-    solver: str = DEFAULT_SOLVER,
-    tolerance: float = DEFAULT_TOLERANCE,
-    max_iterations: int = 1000,
-    callback: ProgressCallback | None = None,
-    throw: bool = False,
-    derivatives: str = "auto",
-    pair_rows: str = "auto",
-    solver_options: dict | None = None,
     coarse_intervals: int | None = None,
+    **settings,
 ) -> Solution:
     """Solve ``problem`` by the direct method.
+
+    The settings (``intervals`` to ``solver_options`` below) are keywords that make a
+    :class:`~lieswarm.solvers.options.DirectOptions`; their defaults are its fields'.
 
     Parameters
     ----------
     problem
         The problem; :meth:`~lieswarm.model.problem.FormationProblem.check` is called first.
     intervals
-        ``K >= 2``.
+        ``K >= 2`` (default 200).
     guess
         Initial configurations (default: :func:`~lieswarm.guesses.default.default_guess`, the
         cheapest of a few guesses in the barriers' domain). Ignored when ``warm_start`` is given.
@@ -94,7 +89,7 @@ def solve(
     solver
         ``"ipopt"`` (default) or ``"fatrop"``.
     tolerance, max_iterations
-        Passed to the NLP solver.
+        Passed to the NLP solver (default ``1e-10`` and 1000).
     callback
         Called with an :class:`IterationInfo` at every iteration.
     throw
@@ -125,21 +120,12 @@ def solve(
     Solution
         ``status`` and ``message`` say how it ended; a failure never has ``converged=True``.
     """
+    options = options_from(settings, SOLVE_SETTINGS, "solve")
     problem.check()
-    options = DirectOptions(
-        intervals=intervals,
-        solver=solver,
-        tolerance=tolerance,
-        max_iterations=max_iterations,
-        callback=callback,
-        throw=throw,
-        derivatives=derivatives,
-        pair_rows=pair_rows,
-        solver_options=solver_options,
-    )
+    intervals = options.intervals
     if coarse_intervals is None:
         coarse_intervals = coarse_grid(problem, intervals) if intervals >= 40 and warm_start is None else 0
-    if sequenced(coarse_intervals, intervals, solver, warm_start):
+    if sequenced(coarse_intervals, intervals, options.solver, warm_start):
         fine = _mesh_sequenced(problem, guess, options, coarse_intervals)
         if fine is not None and fine.converged:
             return fine
@@ -178,21 +164,15 @@ def solve_subset(
     *,
     free: Sequence[int] | None = None,
     fixed_configurations: Sequence[np.ndarray] = (),
-    intervals: int = 200,
     guess: Guess | None = None,
     warm_start: Solution | None = None,
-    solver: str = DEFAULT_SOLVER,
-    tolerance: float = DEFAULT_TOLERANCE,
-    max_iterations: int = 1000,
-    callback: ProgressCallback | None = None,
-    throw: bool = False,
-    derivatives: str = "auto",
-    pair_rows: str = "auto",
-    solver_options: dict | None = None,
-    stage: str = "direct",
-    between_knots: bool = True,
+    **settings,
 ) -> Solution:
     """The direct solve of the agents ``free``, the others following ``fixed_configurations``.
+
+    ``guess``, ``warm_start`` and the settings are :func:`solve`'s, and ``stage`` (the
+    solution's ``method``, default ``"direct"``) and ``between_knots`` (default True): every
+    field of :class:`~lieswarm.solvers.options.DirectOptions`.
 
     ``fixed_configurations`` holds ``(K+1, N, N)`` per agent not in ``free`` (in agent order),
     sampled at the knots. Only interactions involving a free agent enter the NLP; the
@@ -222,19 +202,7 @@ def solve_subset(
     with zero controls (``stats["idle_agents"]``); the forces are checked again along the
     solution, and the agents are solved with the others when they have grown.
     """
-    options = DirectOptions(
-        intervals=intervals,
-        solver=solver,
-        tolerance=tolerance,
-        max_iterations=max_iterations,
-        callback=callback,
-        throw=throw,
-        derivatives=derivatives,
-        pair_rows=pair_rows,
-        solver_options=solver_options,
-        stage=stage,
-        between_knots=between_knots,
-    )
+    options = options_from(settings, SUBSET_SETTINGS, "solve_subset")
     free = tuple(range(problem.size)) if free is None else tuple(free)
     return _solve_free(problem, free, fixed_configurations, guess, warm_start, options)
 

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from lieswarm.solvers.common import DEFAULT_SOLVER, ProgressCallback
 from lieswarm.solvers.nlp.settings import DEFAULT_TOLERANCE
 
-__all__ = ["DirectOptions"]
+__all__ = ["SOLVE_SETTINGS", "SUBSET_SETTINGS", "DirectOptions", "options_from"]
 
 
 @dataclass(frozen=True)
@@ -45,3 +46,28 @@ class DirectOptions:
     solver_options: dict | None = None
     stage: str = "direct"
     between_knots: bool = True
+
+
+#: The settings :func:`lieswarm.solvers.direct.solve` takes as keywords.
+SOLVE_SETTINGS = (
+    "intervals",
+    "solver",
+    "tolerance",
+    "max_iterations",
+    "callback",
+    "throw",
+    "derivatives",
+    "pair_rows",
+    "solver_options",
+)
+#: Those :func:`lieswarm.solvers.direct.solve_subset` takes: every field.
+SUBSET_SETTINGS = (*SOLVE_SETTINGS, "stage", "between_knots")
+
+
+def options_from(settings: dict, names: Sequence[str], caller: str) -> DirectOptions:
+    """:class:`DirectOptions` from keyword ``settings``, which may name only ``names``; another
+    name raises ``TypeError`` as a function called with it would (``caller`` names the function)."""
+    for name in settings:
+        if name not in names:
+            raise TypeError(f"{caller}() got an unexpected keyword argument {name!r}")
+    return DirectOptions(**settings)
