@@ -19,10 +19,11 @@ from rich.table import Table
 
 from lieswarm import animation, plotting
 from lieswarm.io import outputs
-from lieswarm.io.scenario import METHODS, NLP_SOLVERS, Scenario, ScenarioError, load_scenario
+from lieswarm.io.scenario import Scenario, ScenarioError, load_scenario
 from lieswarm.model.problem import ProblemError
 from lieswarm.numerics import equations
 from lieswarm.pipeline import solve, solve_options
+from lieswarm.solvers.common import METHODS, NLP_SOLVERS
 
 EXIT_OK = 0
 EXIT_FAILED = 1

@@ -14,11 +14,13 @@ from typing import Any
 import numpy as np
 
 from lieswarm import explore as exploration_module
-from lieswarm.io.scenario import METHODS, Scenario, SolverSettings
+from lieswarm.io.scenario import Scenario, SolverSettings
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.resampling import interpolate_configurations, interpolate_rows
 from lieswarm.solution import Solution, SolveError
 from lieswarm.solvers import direct, indirect, prioritized
 from lieswarm.solvers.common import (
+    METHODS,
     ProgressCallback,
     check_grid_and_solver,
     combined_certificate,
@@ -204,7 +206,6 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
     group); the certificate holds the worst figure of each kind (``certified`` needs every
     part's). ``stats["groups"]`` summarises the parts, ``stages`` holds them.
     """
-    from lieswarm.solvers.direct import _interpolate_configurations, _interpolate_rows
 
     shared = all(np.array_equal(part.times, parts[0].times) for part in parts)
     if shared:
@@ -223,11 +224,11 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
                 controls[index] = part.controls[position]
                 costates[index] = part.costates[position]
             else:
-                configurations[index] = _interpolate_configurations(
+                configurations[index] = interpolate_configurations(
                     group_of, part.times, part.configurations[position], times
                 )
-                controls[index] = _interpolate_rows(part.control_times, part.controls[position], times)
-                costates[index] = _interpolate_rows(part.costate_times, part.costates[position], times)
+                controls[index] = interpolate_rows(part.control_times, part.controls[position], times)
+                costates[index] = interpolate_rows(part.costate_times, part.costates[position], times)
     labels = ["+".join(problem.agents[i].name for i in group) for group in groups]
     labelled = dict(zip(labels, parts, strict=True))
     failing = next(((label, part) for label, part in labelled.items() if not part.converged), None)

@@ -11,9 +11,9 @@ import pytest
 from helpers import spring_class
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2
-from lieswarm.guesses import guess_margins
+from lieswarm.guesses import default, guess_margins
 from lieswarm.solution import Solution, SolveError, Status
-from lieswarm.solvers import direct
+from lieswarm.solvers import direct, policies
 from lieswarm.testing import circle_swap, free_unicycle, near_miss, three_unicycles
 
 # The NLP is solved to IPOPT tol 1e-10 on the KKT conditions; the optimal cost is then exact to
@@ -271,12 +271,13 @@ def test_repeated_solves_are_bit_identical(problem_factory):
 def test_pairwise_transcription_is_the_same_nlp():
     # Pair terms mapped over (pair, knot) entries: same cost, gradient, Jacobian (through Jᵀλ
     # with corresponding multipliers) and Hessian as CasADi's automatic derivatives.
-    from lieswarm.solvers.pairwise import PairwiseTranscription
+    from lieswarm.solvers.nlp.pairwise import PairwiseTranscription
+    from lieswarm.solvers.nlp.settings import NlpSettings
 
     problem = circle_swap(3)
     intervals = 12
     automatic = direct.DirectTranscription(problem, intervals, derivatives="automatic")
-    pairwise = PairwiseTranscription(problem, intervals, tolerance=1e-10, max_iterations=50)
+    pairwise = PairwiseTranscription(problem, intervals, settings=NlpSettings(tolerance=1e-10, max_iterations=50))
     rng = np.random.default_rng(2)
     times = np.linspace(0, problem.horizon, intervals + 1)
     guess = direct.default_guess(problem, times)
@@ -318,13 +319,13 @@ def test_a_hessian_of_near_pairs_only_ends_at_a_kkt_point_of_the_full_problem(mo
     # Beyond EXACT_HESSIAN_AGENTS (here lowered to 4) far pair-knots are left out of the
     # Hessian, not out of the cost or gradient: the converged point must then be a solution of
     # the full NLP, so the exact-Hessian solve started from it has nothing left to do.
-    monkeypatch.setattr(direct, "EXACT_HESSIAN_AGENTS", 4)
+    monkeypatch.setattr(policies, "EXACT_HESSIAN_AGENTS", 4)
     problem = circle_swap(6)
     selected = direct.solve(problem, intervals=40, pair_rows="near", coarse_intervals=0)
     assert selected.converged and selected.stats["pair_hessian"].startswith("near")
     kept, total = map(int, re.findall(r"\d+", selected.stats["pair_hessian"])[:2])
     assert kept < total
-    monkeypatch.setattr(direct, "EXACT_HESSIAN_AGENTS", 1000)
+    monkeypatch.setattr(policies, "EXACT_HESSIAN_AGENTS", 1000)
     exact = direct.solve(problem, intervals=40, pair_rows="near", warm_start=selected)
     assert exact.converged and exact.stats["pair_hessian"] == "all"
     # Warm starts of a converged point take at most 3 iterations (issue 3's warm-start test).
@@ -356,7 +357,7 @@ def test_the_near_pair_hessian_keeps_every_knot_of_a_smooth_pair_potential(monke
     ]
     problem = FormationProblem(agents, 10.0, Formation.from_edges(names, edges))
     exact = direct.solve(problem, intervals=30, pair_rows="near", coarse_intervals=0)
-    monkeypatch.setattr(direct, "EXACT_HESSIAN_AGENTS", 4)
+    monkeypatch.setattr(policies, "EXACT_HESSIAN_AGENTS", 4)
     selected = direct.solve(problem, intervals=30, pair_rows="near", coarse_intervals=0)
     assert selected.stats["pair_hessian"].startswith("near")
     assert selected.converged and selected.iterations == exact.iterations
@@ -609,18 +610,18 @@ def test_a_goal_outside_the_reachable_subgroup_fails_at_once_naming_the_agent():
 
 
 def test_time_limits_nest_to_the_tighter_one_and_end_with_their_block():
-    from lieswarm.solvers.direct import _TIME_LIMIT, time_limit
+    from lieswarm.solvers.nlp.progress import TIME_LIMIT, time_limit
 
-    assert _TIME_LIMIT.get() is None
+    assert TIME_LIMIT.get() is None
     with time_limit(5.0):
         with time_limit(None):
-            assert _TIME_LIMIT.get() == 5.0
+            assert TIME_LIMIT.get() == 5.0
         with time_limit(9.0):
-            assert _TIME_LIMIT.get() == 5.0
+            assert TIME_LIMIT.get() == 5.0
         with time_limit(2.0):
-            assert _TIME_LIMIT.get() == 2.0
-        assert _TIME_LIMIT.get() == 5.0
-    assert _TIME_LIMIT.get() is None
+            assert TIME_LIMIT.get() == 2.0
+        assert TIME_LIMIT.get() == 5.0
+    assert TIME_LIMIT.get() is None
 
 
 def test_teams_beyond_the_relaxation_threshold_start_from_the_relaxed_guess(monkeypatch):
@@ -628,7 +629,7 @@ def test_teams_beyond_the_relaxation_threshold_start_from_the_relaxed_guess(monk
     times = np.linspace(0.0, problem.horizon, 41)
     guess = direct.default_guess(problem, times)
     assert guess.description.startswith("relaxed ")
-    monkeypatch.setattr(direct, "RELAXED_AGENTS", problem.size)
+    monkeypatch.setattr(default, "RELAXED_AGENTS", problem.size)
     plain = direct.default_guess(problem, times)
     assert not plain.description.startswith("relaxed ")
     # The relaxation starts from the cheapest plain candidate and is kept only when cheaper.
@@ -638,3 +639,48 @@ def test_teams_beyond_the_relaxation_threshold_start_from_the_relaxed_guess(monk
     solution = direct.solve(problem, intervals=40, coarse_intervals=0)
     assert solution.converged and solution.stats["guess"] == guess.description
     assert solution.smallest_separation > 1.0
+
+
+def test_fatrop_status_tells_its_iteration_limit_from_a_stalled_line_search():
+    from lieswarm.solvers.nlp.settings import status_of
+
+    assert status_of({"success": True, "iter_count": 7}, "fatrop", 100, None) == (Status.CONVERGED, False)
+    assert status_of({"success": False, "iter_count": 100}, "fatrop", 100, None) == (Status.ITERATION_LIMIT, False)
+    assert status_of({"success": False, "iter_count": 5}, "fatrop", 100, {"max_iter": 5}) == (
+        Status.ITERATION_LIMIT,
+        False,
+    )
+    assert status_of({"success": False, "iter_count": 12}, "fatrop", 100, None) == (Status.NUMERICAL_ERROR, True)
+    assert status_of({"return_status": "Solve_Succeeded"}, "ipopt", 100, None) == (Status.CONVERGED, False)
+    assert status_of({"return_status": "something new"}, "ipopt", 100, None) == (Status.NUMERICAL_ERROR, False)
+
+
+def test_the_transcription_cache_keeps_the_most_recently_used():
+    from collections import OrderedDict
+
+    from lieswarm.solvers.nlp.transcription import CACHE_SIZE, remember
+
+    cache: OrderedDict = OrderedDict()
+    for key in range(CACHE_SIZE + 2):
+        value, built = remember(cache, key, lambda key=key: key * 10)
+        assert built and value == key * 10
+    assert list(cache) == list(range(2, CACHE_SIZE + 2))
+    assert remember(cache, 2, lambda: pytest.fail("rebuilt a cached entry")) == (20, False)
+    remember(cache, "new", lambda: 0)
+    assert 3 not in cache and 2 in cache
+
+
+def test_assembled_sparse_blocks_reject_a_repeated_entry():
+    from lieswarm.solvers.nlp.transcription import Triplets
+
+    blocks = Triplets()
+    # Two copies of a 2 x 2 diagonal pattern, their nonzeros copy after copy.
+    blocks.add(casadi.DM([1.0, 2.0, 3.0, 4.0]), casadi.Sparsity.diag(2), [0, 2], [0, 2])
+    blocks.add_entries(np.array([3]), np.array([0]), casadi.DM([5.0]))
+    matrix = np.array(casadi.evalf(casadi.densify(blocks.matrix(4, 4))))
+    expected = np.diag([1.0, 2.0, 3.0, 4.0])
+    expected[3, 0] = 5.0
+    assert np.array_equal(matrix, expected)
+    blocks.add_entries(np.array([0]), np.array([0]), casadi.DM([5.0]))
+    with pytest.raises(RuntimeError, match="duplicate"):
+        blocks.matrix(4, 4)

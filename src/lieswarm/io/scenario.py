@@ -18,11 +18,12 @@ import numpy as np
 
 from lieswarm.groups import group_by_name
 from lieswarm.io import checks
-from lieswarm.io.schema import METHODS, NLP_SOLVERS, ScenarioError, ScenarioFile, read_tables
+from lieswarm.io.schema import ScenarioError, ScenarioFile, read_tables
 from lieswarm.model.agents import Agent
 from lieswarm.model.formation import Formation
 from lieswarm.model.potentials import CollisionBarrier
 from lieswarm.model.problem import FormationProblem
+from lieswarm.solvers.common import METHODS, NLP_SOLVERS
 
 __all__ = [
     "METHODS",

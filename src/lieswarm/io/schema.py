@@ -10,13 +10,12 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError, field_validator
 
+from lieswarm.groups import GROUPS
 from lieswarm.model.potentials import MAX_SAFETY_DISTANCE
-from lieswarm.solvers.common import MAX_INTERVALS
+from lieswarm.solvers.common import MAX_INTERVALS, METHODS, NLP_SOLVERS
 
 __all__ = [
     "GROUP_NAMES",
-    "METHODS",
-    "NLP_SOLVERS",
     "AgentTable",
     "EdgeTable",
     "FormationTable",
@@ -29,9 +28,7 @@ __all__ = [
 Positive = Annotated[FiniteFloat, Field(gt=0)]
 #: Safety distances: positive, and small enough that d² is a finite double.
 Distance = Annotated[FiniteFloat, Field(gt=0, le=MAX_SAFETY_DISTANCE)]
-GROUP_NAMES = ("SE2", "SO3", "SE3")
-METHODS = ("direct", "indirect", "prioritized")
-NLP_SOLVERS = ("ipopt", "fatrop")
+GROUP_NAMES = tuple(GROUPS)
 
 
 class ScenarioError(ValueError):

@@ -2,8 +2,9 @@
 
 Nothing here is typed by hand: the coadjoint terms come from the structure constants computed
 from the basis matrices, the mass matrix from the agent's metric, and the forces from the same
-potential code the solvers use, evaluated on SymPy symbols and differentiated along
-``g_i ↦ g_i (I + ε E_a)`` (the left-trivialised differential).
+potential code the solvers use, evaluated on SymPy symbols, through the one force formula
+:func:`~lieswarm.numerics.forces.left_trivialised_force` (the left-trivialised differential along
+``g_i ↦ g_i exp(ε E_a)``, with the matrix entries of ``g_i`` as coordinates).
 
 Where the Proposition's splitting holds the equations are given in the paper's ``(u, λ)``
 form; otherwise in the general form ``μ̇ = ad*_u μ + F`` with ``u = M⁻¹ μ|𝔯``.
@@ -20,6 +21,7 @@ from sympy.printing.latex import LatexPrinter
 from sympy.printing.str import StrPrinter
 
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.forces import entry_matrix, left_trivialised_force
 
 __all__ = ["AgentEquations", "derive", "render_latex", "render_text"]
 
@@ -116,8 +118,11 @@ def _force_expressions(problem: FormationProblem, index: int):
     """
     agent = problem.agents[index]
     configurations = {k: _configuration(problem.agents[k], problem.agents[k].name) for k in range(problem.size)}
-    epsilon = sympy.Symbol("epsilon")
-    unit = sympy.eye(agent.group.matrix_size)
+    size = agent.group.matrix_size
+    # The potential on a matrix of free entries: its entry gradient, taken at the agent's
+    # configuration, gives the force through the one formula (the entries as coordinates).
+    entries = sympy.Matrix(size, size, lambda i, j: sympy.Dummy(f"g{i}{j}"))
+    at_configuration = dict(zip(entries, configurations[index], strict=True))
     terms: list[list] = [[] for _ in range(agent.group.dimension)]
     margins: dict = {}
     for item in problem.interactions:
@@ -136,12 +141,13 @@ def _force_expressions(problem: FormationProblem, index: int):
             names = f"{problem.agents[item.first].name},{problem.agents[item.second].name}"
             margin_symbol = sympy.Symbol(f"φ_{names}")
             margins[margin_symbol] = margin_expression
-        for a, basis in enumerate(agent.group.basis):
-            moved = dict(configurations)
-            moved[index] = configurations[index] * (unit + epsilon * sympy.Matrix(basis.tolist()).applyfunc(_rational))
-            value = symbolic.value(moved[item.first], moved[item.second], *groups)
-            derivative = sympy.diff(value, epsilon).subs(epsilon, 0)
-            terms[a].append(_simplify(derivative, margin_expression, margin_symbol))
+        free = dict(configurations)
+        free[index] = entries
+        value = symbolic.value(free[item.first], free[item.second], *groups)
+        gradient = sympy.Matrix([sympy.diff(value, entry) for entry in entries]).xreplace(at_configuration)
+        force = left_trivialised_force(gradient, configurations[index], agent.group, entry_matrix(agent.group))
+        for a in range(agent.group.dimension):
+            terms[a].append(_simplify(force[a], margin_expression, margin_symbol))
     return terms, margins
 
 
@@ -172,44 +178,13 @@ def _simplify(expression, margin=None, symbol=None):
     return numerator / denominator
 
 
-def derive(problem: FormationProblem, index: int) -> AgentEquations:
-    """The reduced equations of agent ``index``."""
-    agent = problem.agents[index]
-    group = agent.group
-    algebra = group.algebra
-    dimension = group.dimension
-    actuated = list(agent.actuated)
-    unactuated = [a for a in range(dimension) if a not in actuated]
-    constants = np.vectorize(_rational, otypes=[object])(algebra.structure_constants)
-    metric = sympy.Matrix(agent.metric_matrix.tolist()).applyfunc(_rational)
-
-    def ad_star(xi, mu):
-        # (ad*_ξ μ)_b = sum_{a,k} ξ^a c^k_ab μ_k (theory §1).
-        return [
-            sympy.expand(sum(xi[a] * constants[k, a, b] * mu[k] for a in range(dimension) for k in range(dimension)))
-            for b in range(dimension)
-        ]
-
-    u_symbols = {a: sympy.Symbol(f"u{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
-    u_dots = {a: sympy.Symbol(f"u{_DOT}{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
-    single = len(unactuated) == 1
-    lambda_symbols = {b: sympy.Symbol("λ" if single else f"λ{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated}
-    lambda_dots = {
-        b: sympy.Symbol(f"λ{_DOT}" if single else f"λ{_DOT}{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated
-    }
-    latex = {}
-    for a in actuated:
-        latex[u_symbols[a]] = f"u^{{{a + 1}}}"
-        latex[u_dots[a]] = f"\\dot{{u}}^{{{a + 1}}}"
-    for b in unactuated:
-        latex[lambda_symbols[b]] = "\\lambda" if single else f"\\lambda^{{{b + 1}}}"
-        latex[lambda_dots[b]] = "\\dot{\\lambda}" if single else f"\\dot{{\\lambda}}^{{{b + 1}}}"
-
-    force_terms, margin_definitions = _force_expressions(problem, index)
+def _force_symbols(force_terms: list[list], latex: dict) -> tuple[list, dict]:
+    """One symbol ``F_a`` per direction with a nonzero force (0 otherwise), and their definitions
+    (the sum of the interactions' terms); adds their LaTeX names to ``latex``."""
     force_symbols = []
     definitions = {}
-    for a in range(dimension):
-        nonzero = [term for term in force_terms[a] if term != 0]
+    for a, terms in enumerate(force_terms):
+        nonzero = [term for term in terms if term != 0]
         if not nonzero:
             force_symbols.append(sympy.Integer(0))
         else:
@@ -217,6 +192,12 @@ def derive(problem: FormationProblem, index: int) -> AgentEquations:
             latex[symbol] = f"F_{{{a + 1}}}"
             force_symbols.append(symbol)
             definitions[symbol] = sympy.Add(*nonzero, evaluate=False) if len(nonzero) > 1 else nonzero[0]
+    return force_symbols, definitions
+
+
+def _configuration_names(definitions: dict, margin_definitions: dict, latex: dict) -> list[str]:
+    """LaTeX names of the margin and configuration symbols in the definitions, added to
+    ``latex``; returns the notes on what rotation-entry symbols stand for."""
     for symbol in margin_definitions:
         first, second = symbol.name.removeprefix("φ_").split(",")
         latex[symbol] = f"\\varphi_{{\\mathrm{{{_latex_text(first)}}},\\mathrm{{{_latex_text(second)}}}}}"
@@ -238,6 +219,52 @@ def derive(problem: FormationProblem, index: int) -> AgentEquations:
         f"rij_{owner} = (R_{owner})_ij, the rotation matrix of agent {owner} (its columns are the body axes in world axes)"
         for owner in sorted(owners)
     ]
+    return symbol_notes
+
+
+def _control_symbols(actuated: list[int], unactuated: list[int]):
+    """Symbols ``u^a``, ``u̇^a`` (actuated ``a``) and ``λ^b``, ``λ̇^b`` (the others; plain ``λ`` when
+    there is one), by direction, and their LaTeX names."""
+    u_symbols = {a: sympy.Symbol(f"u{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
+    u_dots = {a: sympy.Symbol(f"u{_DOT}{str(a + 1).translate(_SUPERSCRIPTS)}") for a in actuated}
+    single = len(unactuated) == 1
+    lambda_symbols = {b: sympy.Symbol("λ" if single else f"λ{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated}
+    lambda_dots = {
+        b: sympy.Symbol(f"λ{_DOT}" if single else f"λ{_DOT}{str(b + 1).translate(_SUPERSCRIPTS)}") for b in unactuated
+    }
+    latex = {}
+    for a in actuated:
+        latex[u_symbols[a]] = f"u^{{{a + 1}}}"
+        latex[u_dots[a]] = f"\\dot{{u}}^{{{a + 1}}}"
+    for b in unactuated:
+        latex[lambda_symbols[b]] = "\\lambda" if single else f"\\lambda^{{{b + 1}}}"
+        latex[lambda_dots[b]] = "\\dot{\\lambda}" if single else f"\\dot{{\\lambda}}^{{{b + 1}}}"
+    return u_symbols, u_dots, lambda_symbols, lambda_dots, latex
+
+
+def derive(problem: FormationProblem, index: int) -> AgentEquations:
+    """The reduced equations of agent ``index``."""
+    agent = problem.agents[index]
+    group = agent.group
+    algebra = group.algebra
+    dimension = group.dimension
+    actuated = list(agent.actuated)
+    unactuated = [a for a in range(dimension) if a not in actuated]
+    constants = np.vectorize(_rational, otypes=[object])(algebra.structure_constants)
+    metric = sympy.Matrix(agent.metric_matrix.tolist()).applyfunc(_rational)
+
+    def ad_star(xi, mu):
+        # (ad*_ξ μ)_b = sum_{a,k} ξ^a c^k_ab μ_k (theory §1).
+        return [
+            sympy.expand(sum(xi[a] * constants[k, a, b] * mu[k] for a in range(dimension) for k in range(dimension)))
+            for b in range(dimension)
+        ]
+
+    u_symbols, u_dots, lambda_symbols, lambda_dots, latex = _control_symbols(actuated, unactuated)
+
+    force_terms, margin_definitions = _force_expressions(problem, index)
+    force_symbols, definitions = _force_symbols(force_terms, latex)
+    symbol_notes = _configuration_names(definitions, margin_definitions, latex)
 
     xi = [u_symbols.get(a, 0) for a in range(dimension)]
     result = AgentEquations(

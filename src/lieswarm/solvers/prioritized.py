@@ -15,21 +15,25 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.integrate
 
 from lieswarm.model.formation import Formation
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.forces import evaluator_of
+from lieswarm.numerics.layout import matrices_of
+from lieswarm.numerics.quadrature import energies_by_simpson, simpson, trapezoid
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
+from lieswarm.solvers.certificate import combined_certificate, refined_mesh
 from lieswarm.solvers.common import (
+    DEFAULT_SOLVER,
     ProgressCallback,
-    combined_certificate,
     finish,
     merged_times,
     poses_of,
     safety_stats,
     separation_report,
 )
+from lieswarm.solvers.indirect import GivenMotions, refine_and_certify
 
 __all__ = ["plan", "restricted_problem", "solve"]
 
@@ -97,7 +101,7 @@ def plan(
     planned: list[int] = []
     plans: list[Solution] = []
     for index in order:
-        members = sorted(planned + [index])
+        members = sorted([*planned, index])
         sub = restricted_problem(problem, members)
         position = members.index(index)
         fixed = [plans[planned.index(member)].configurations[0] for member in members if member != index]
@@ -136,7 +140,7 @@ def combine(
     potentials = np.array(
         [float(problem.potential_energy([path[k] for path in configurations])) for k in range(len(times))]
     )
-    potential = float(h * (potentials.sum() - 0.5 * potentials[0] - 0.5 * potentials[-1]))
+    potential = trapezoid(potentials, h)
     statuses = [plan.status for plan in plans]
     status = (
         Status.CONVERGED
@@ -182,8 +186,33 @@ def _coordinates_at(problem: FormationProblem, index: int, solution: Solution, t
 
 
 def _matrices(problem: FormationProblem, index: int, coordinates: np.ndarray) -> np.ndarray:
-    group = problem.agents[index].group
-    return np.eye(group.matrix_size)[None] + np.einsum("pm,pij->mij", coordinates, group.coordinate_basis)
+    return matrices_of(problem.agents[index].group, coordinates.T)
+
+
+def _planned_motions(problem: FormationProblem, refined: dict[int, Solution], others: Sequence[int], position: int):
+    """The continuous motions of the agents ``others`` planned already, for the agent at
+    ``position`` of their restricted problem: ``knots(count)`` samples them on a grid of
+    ``count`` intervals (for its direct solves), and the :class:`GivenMotions` at any time (for
+    its boundary-value problem)."""
+
+    def knots(count):
+        times = np.linspace(0.0, problem.horizon, count + 1)
+        return [
+            _matrices(problem, member, _coordinates_at(problem, member, refined[member], times)) for member in others
+        ]
+
+    def at(times):
+        return np.vstack([_coordinates_at(problem, member, refined[member], times) for member in others])
+
+    def rate(times):
+        rates = []
+        for member in others:
+            size = problem.agents[member].group.coordinate_basis.shape[0]
+            rates.append(np.asarray(refined[member].interpolant.derivative()(np.asarray(times, dtype=float)))[:size])
+        return np.vstack(rates)
+
+    given = GivenMotions([position], at if others else None, rate if others else None)
+    return knots, given
 
 
 def solve(
@@ -191,7 +220,7 @@ def solve(
     *,
     order: Sequence[int] | None = None,
     intervals: int = 200,
-    solver: str = "ipopt",
+    solver: str = DEFAULT_SOLVER,
     tolerance: float = direct.DEFAULT_TOLERANCE,
     callback: ProgressCallback | None = None,
     throw: bool = False,
@@ -207,8 +236,6 @@ def solve(
     the worst figure of each kind; ``certified`` needs every agent's. ``max_iterations`` bounds
     each direct solve's NLP iterations.
     """
-    from lieswarm.solvers import indirect
-
     problem.check()
     started = time.perf_counter()
     order = planning_order(problem, order)
@@ -216,65 +243,15 @@ def solve(
     refined: dict[int, Solution] = {}
     stages: dict[str, Solution] = {}
     for index in order:
-        members = sorted(planned + [index])
+        members = sorted([*planned, index])
         sub = restricted_problem(problem, members)
         position = members.index(index)
         others = [member for member in members if member != index]
-
-        def knots(count, others=others):
-            times = np.linspace(0.0, problem.horizon, count + 1)
-            return [
-                _matrices(problem, member, _coordinates_at(problem, member, refined[member], times))
-                for member in others
-            ]
-
-        def fixed(times, others=others):
-            return np.vstack([_coordinates_at(problem, member, refined[member], times) for member in others])
-
-        def fixed_rate(times, others=others):
-            rates = []
-            for member in others:
-                size = problem.agents[member].group.coordinate_basis.shape[0]
-                rates.append(
-                    np.asarray(refined[member].interpolant.derivative()(np.asarray(times, dtype=float)))[:size]
-                )
-            return np.vstack(rates)
-
+        knots, given = _planned_motions(problem, refined, others, position)
         name = problem.agents[index].name
-        coarse = direct.solve_subset(
-            sub,
-            free=[position],
-            fixed_configurations=knots(intervals),
-            intervals=intervals,
-            solver=solver,
-            tolerance=tolerance,
-            callback=callback,
-            stage=f"prioritized:{name}",
-            max_iterations=max_iterations,
-        )
-        if coarse.converged:
-            fine = direct.solve_subset(
-                sub,
-                free=[position],
-                fixed_configurations=knots(2 * intervals),
-                intervals=2 * intervals,
-                solver=solver,
-                tolerance=tolerance,
-                warm_start=coarse,
-                callback=callback,
-                stage=f"prioritized:{name}",
-                max_iterations=max_iterations,
-            )
-        if not coarse.converged or not fine.converged:
-            failed = coarse if not coarse.converged else fine
-            failed.message = (
-                f"planning agent {name!r} failed: {failed.message} (the result holds this agent's last iterate only)"
-            )
-            return finish(failed, throw)
 
-        def finer(previous, sub=sub, position=position, knots=knots, name=name):
-            # The Richardson pair on twice the grid, the planned agents sampled at its knots.
-            count = 2 * previous.intervals
+        def on_grid(count, warm=None, sub=sub, position=position, knots=knots, name=name):
+            # The planned agents sampled at the grid's knots.
             return direct.solve_subset(
                 sub,
                 free=[position],
@@ -282,22 +259,26 @@ def solve(
                 intervals=count,
                 solver=solver,
                 tolerance=tolerance,
-                warm_start=previous,
+                warm_start=warm,
                 callback=callback,
                 stage=f"prioritized:{name}",
                 max_iterations=max_iterations,
             )
 
-        agent_solution = indirect._refine_and_certify(
-            sub,
-            coarse,
-            fine,
-            started,
-            free=[position],
-            fixed=fixed if others else None,
-            fixed_rate=fixed_rate if others else None,
-            finer=finer,
-        )
+        def finer(previous, on_grid=on_grid):
+            # The Richardson pair on twice the grid.
+            return on_grid(2 * previous.intervals, previous)
+
+        coarse = on_grid(intervals)
+        if coarse.converged:
+            fine = finer(coarse)
+        if not coarse.converged or not fine.converged:
+            failed = coarse if not coarse.converged else fine
+            failed.message = (
+                f"planning agent {name!r} failed: {failed.message} (the result holds this agent's last iterate only)"
+            )
+            return finish(failed, throw)
+        agent_solution = refine_and_certify(sub, coarse, fine, started, given=given, finer=finer)
         stages[f"agent:{name}"] = agent_solution
         if agent_solution.interpolant is None:
             agent_solution.message = (
@@ -312,8 +293,6 @@ def solve(
 
 
 def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
-    from lieswarm.solvers.indirect import refined_mesh
-
     times = np.linspace(0.0, problem.horizon, 2 * intervals + 1)
     # Every agent's collocation mesh refined as its certificate samples it, so that the
     # combined minimum separation is never above the certificates' (and a uniform grid).
@@ -322,8 +301,8 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
         + [refined_mesh(stage.times, 4) for stage in stages.values()],
         problem.horizon,
     )
-    configurations, controls, costates, energies = [], [], [], {}
-    dense_configurations = []
+    configurations, controls, costates = [], [], []
+    dense_configurations, dense_controls = [], []
     for index, agent in enumerate(problem.agents):
         solution = refined[index]
         y = np.asarray(solution.interpolant(times))
@@ -334,12 +313,11 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
         controls.append(np.linalg.solve(agent.metric_matrix, mu[:, list(agent.actuated)].T).T)
         y_dense = np.asarray(solution.interpolant(dense))
         dense_configurations.append(_matrices(problem, index, y_dense[:size]))
-        u_dense = np.linalg.solve(
-            agent.metric_matrix, y_dense[size : size + agent.group.dimension][list(agent.actuated)]
-        ).T
-        energies[agent.name] = float(scipy.integrate.simpson(agent.energies(u_dense), x=dense))
-    values, _ = problem.evaluator(dense_configurations)
-    potential = float(scipy.integrate.simpson(values.sum(axis=0), x=dense)) if values.size else 0.0
+        dense_controls.append(
+            np.linalg.solve(agent.metric_matrix, y_dense[size : size + agent.group.dimension][list(agent.actuated)]).T
+        )
+    energies = energies_by_simpson(problem.agents, dense_controls, dense)
+    potential = simpson(evaluator_of(problem).potential(dense_configurations), dense)
     worst = combined_certificate(stages)
     status = Status.CONVERGED if worst.certified else Status.NOT_CERTIFIED
     return Solution(
