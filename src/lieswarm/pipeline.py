@@ -19,11 +19,11 @@ from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.resampling import interpolate_configurations, interpolate_rows
 from lieswarm.solution import Solution, SolveError
 from lieswarm.solvers import direct, indirect, prioritized
+from lieswarm.solvers.certificate import combined_certificate
 from lieswarm.solvers.common import (
     METHODS,
     ProgressCallback,
     check_grid_and_solver,
-    combined_certificate,
     finish,
     merged_times,
     poses_of,

@@ -13,6 +13,7 @@ import numpy as np
 
 from lieswarm.groups.batched import batch
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.forces import evaluator_of
 
 __all__ = [
     "CLEARANCE",
@@ -52,7 +53,7 @@ def positions_of(problem: FormationProblem, configurations: Sequence[np.ndarray]
 
 def guess_margins(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> np.ndarray:
     """Barrier margins ``φ`` ``(n_barrier, M)`` along a guess."""
-    return problem.evaluator(configurations)[1]
+    return evaluator_of(problem).margins(configurations)
 
 
 def inside_domain(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> bool:

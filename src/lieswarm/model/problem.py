@@ -131,14 +131,6 @@ class FormationProblem:
         interactions.sort(key=lambda item: (item.first, item.second))
         return tuple(interactions)
 
-    @property
-    def evaluator(self):
-        """Deprecated alias of :func:`lieswarm.numerics.forces.evaluator_of` (``evaluator_of(problem)``)."""
-        # Upward import, only until solvers/direct.py calls evaluator_of itself; then this goes.
-        from lieswarm.numerics.forces import evaluator_of
-
-        return evaluator_of(self)
-
     def interactions_with(self, free) -> tuple[tuple[Interaction, ...], tuple[Interaction, ...]]:
         """The interactions that involve an agent of ``free``, and the barriers among them.
 

@@ -60,12 +60,6 @@ class StateLayout:
         deviation = matrix - xp.eye(size)
         return xp.matmul(xp.constant(self._coordinates[index]), xp.flatten(deviation))
 
-    def batched_tangent_rows(self, index: int, coordinates: np.ndarray) -> np.ndarray:
-        """:func:`~lieswarm.numerics.forces.batched_tangent_rows` of layout position ``index`` (kept for
-        the callers in solvers/direct.py until they call that function)."""
-        group = self.agents[index].group
-        return np.einsum("pij,mik,akj->map", group.coordinate_basis, matrices_of(group, coordinates), group.basis)
-
     def stack_states(self, matrices: Sequence[np.ndarray]) -> np.ndarray:
         """NumPy stacked state from one matrix per layout position."""
         return np.concatenate(

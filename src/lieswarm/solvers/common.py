@@ -9,11 +9,7 @@ import numpy as np
 
 from lieswarm.groups.batched import batch
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.layout import StateLayout as StateLayout
 from lieswarm.solution import Solution, SolveError, Status
-
-# Re-exported for main's pipeline.py, which imports it from here, until it imports solvers.certificate.
-from lieswarm.solvers.certificate import combined_certificate as combined_certificate
 
 __all__ = [
     "DEFAULT_SOLVER",

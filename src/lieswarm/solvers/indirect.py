@@ -35,8 +35,6 @@ from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
 from lieswarm.solvers.certificate import certify, refined_mesh
 from lieswarm.solvers.common import (
-    DEFAULT_SOLVER,
-    ProgressCallback,
     boundary_residual_of,
     finish,
     poses_of,
@@ -44,8 +42,17 @@ from lieswarm.solvers.common import (
     separation_report,
 )
 from lieswarm.solvers.euler_poincare import EulerPoincare
+from lieswarm.solvers.options import DirectOptions
 
-__all__ = ["RICHARDSON_ESCALATIONS", "CollocationOptions", "GivenMotions", "refine", "refine_and_certify", "solve"]
+__all__ = [
+    "RICHARDSON_ESCALATIONS",
+    "SETTINGS",
+    "CollocationOptions",
+    "GivenMotions",
+    "refine",
+    "refine_and_certify",
+    "solve",
+]
 
 # solve_bvp's relative residual tolerance and the boundary-condition tolerance. At 4e-7 the cost
 # is within 1.1e-10 (relative) of a solve at 1e-8 and H drifts by less than 5e-9 (three-unicycle
@@ -481,32 +488,41 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
     )
 
 
+#: The settings :func:`solve` takes as keywords: the fields of
+#: :class:`~lieswarm.solvers.options.DirectOptions` its direct solves use.
+SETTINGS = ("intervals", "solver", "tolerance", "callback", "throw", "max_iterations")
+
+
 def solve(
     problem: FormationProblem,
     *,
-    intervals: int = 200,
-    solver: str = DEFAULT_SOLVER,
-    tolerance: float = direct.DEFAULT_TOLERANCE,
-    callback: ProgressCallback | None = None,
-    throw: bool = False,
     warm_start: Solution | None = None,
     guess=None,
     max_nodes: int = 200000,
     direct_stage: Solution | None = None,
-    max_iterations: int = 1000,
+    **settings,
 ) -> Solution:
     """Direct solve, indirect refinement and certificate (the module docstring's pipeline).
 
-    ``max_iterations`` bounds each direct solve's NLP iterations (at ``K``, ``2K`` and finer).
-    ``warm_start`` (any solution, any grid) starts the direct solve at ``K``. ``direct_stage``
-    *is* that solve: a converged direct solution of this very problem on ``K`` intervals (as an
-    exploration returns), used as it is.
+    The settings are the keywords of :data:`SETTINGS`, with the defaults of
+    :class:`~lieswarm.solvers.options.DirectOptions`: ``intervals`` ``K`` (200), ``solver``
+    (``"ipopt"``), ``tolerance`` and ``max_iterations`` of each direct solve's NLP (at ``K``,
+    ``2K`` and finer), ``callback`` and ``throw``. ``warm_start`` (any solution, any grid)
+    starts the direct solve at ``K``. ``direct_stage`` *is* that solve: a converged direct
+    solution of this very problem on ``K`` intervals (as an exploration returns), used as it
+    is. ``max_nodes`` bounds the collocation mesh.
 
     Returns the certified indirect solution (``method="indirect"``), or, when the indirect
     stage fails, the direct solution at ``2K`` with ``certificate=None`` (or a failing one), a
     status that says what failed and a message that suggests a fix. ``solution.stages`` holds
     the ``direct`` solutions at ``K`` and ``2K``.
     """
+    unknown = sorted(set(settings) - set(SETTINGS))
+    if unknown:
+        raise TypeError(f"solve() got an unexpected keyword argument {unknown[0]!r}")
+    options = DirectOptions(**settings)
+    intervals, solver, tolerance = options.intervals, options.solver, options.tolerance
+    callback, throw, max_iterations = options.callback, options.throw, options.max_iterations
     problem.check()
     started = time.perf_counter()
     if direct_stage is not None:
