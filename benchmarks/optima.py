@@ -70,9 +70,9 @@ def random_scenario(rng: np.random.Generator, number: int) -> FormationProblem:
                 return problem
 
 
-def timed(function):
+def timed(function, *arguments, **keywords):
     started = time.perf_counter()
-    value = function()
+    value = function(*arguments, **keywords)
     return value, time.perf_counter() - started
 
 
@@ -96,22 +96,22 @@ def main() -> None:
         # then all-left, all-right and random ones, prioritized plans, random perturbations). A
         # single broad search is a weaker reference than it looks: on random 18 and the N = 6
         # circle swap one of the two missed the other's best in some versions of the code.
-        broad, broad_s = timed(lambda: explore(problem, count=arguments.broad, intervals=K))
-        diverse, diverse_s = timed(lambda: explore(problem, count=arguments.broad, intervals=K, local_search=False))
+        broad, broad_s = timed(explore, problem, count=arguments.broad, intervals=K)
+        diverse, diverse_s = timed(explore, problem, count=arguments.broad, intervals=K, local_search=False)
         # And the first on a finer exploration grid (30 intervals, half of K = 60, against the
         # 12-24 of the rule): the coarse grid shapes which optimum a guess falls into, and on it
         # the circle swaps reach optima 2 % (N = 6) and 0.2 % (N = 10) below the other two's.
         fine, fine_s = timed(
-            lambda: explore(problem, count=arguments.broad, intervals=K, coarse_intervals=min(K, arguments.fine_grid))
+            explore, problem, count=arguments.broad, intervals=K, coarse_intervals=min(K, arguments.fine_grid)
         )
         searches = (broad, diverse, fine)
         costs = [search.best.cost for search in searches if search.best is not None]
         best = min(costs) if costs else float("nan")
-        default, default_s = timed(lambda: pipeline.solve(problem, method="direct", intervals=K))
-        eight, eight_s = timed(lambda: pipeline.solve(problem, method="direct", intervals=K, explore=8))
-        single, single_s = timed(lambda: pipeline.solve(problem, method="direct", intervals=K, explore=0))
+        default, default_s = timed(pipeline.solve, problem, method="direct", intervals=K)
+        eight, eight_s = timed(pipeline.solve, problem, method="direct", intervals=K, explore=8)
+        single, single_s = timed(pipeline.solve, problem, method="direct", intervals=K, explore=0)
 
-        def reaches(solution):
+        def reaches(solution, best=best):
             return bool(solution.converged and solution.cost <= best * (1 + TOLERANCE))
 
         row = {

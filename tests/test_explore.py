@@ -17,6 +17,7 @@ from lieswarm.explore import explore
 from lieswarm.groups import SE2, SO3
 from lieswarm.numerics.windings import pair_windings, winding_classes
 from lieswarm.solvers import direct
+from lieswarm.solvers.nlp import progress
 from lieswarm.testing import circle_swap
 
 # The same optimum reached twice agrees to the NLP tolerance (1e-10 on the KKT conditions).
@@ -490,7 +491,7 @@ class FakeClock:
 def test_an_exploration_solve_that_crawls_is_given_up_at_its_time_limit(monkeypatch):
     # A callback makes the third coarse solve's iterations take 1 s each (a crawling solve: on a
     # 12-agent crossing one takes 1.6 s per iteration against 0.05 s for the others) on a fake
-    # clock that the direct solver's time limits read too. The other solves take no time on it,
+    # clock that the NLP's time limits (solvers.nlp.progress) read too. The other solves take no time on it,
     # so the limit is EXPLORE_TIME_FLOOR = 1 s: the slowed solve stops at its first iteration
     # past it, not after its 15-25 iterations, and the exploration goes on.
     from types import SimpleNamespace
@@ -499,7 +500,7 @@ def test_an_exploration_solve_that_crawls_is_given_up_at_its_time_limit(monkeypa
 
     problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
     clock = FakeClock()
-    monkeypatch.setattr(direct, "time", SimpleNamespace(perf_counter=clock))
+    monkeypatch.setattr(progress, "time", SimpleNamespace(perf_counter=clock))
     starts = []
 
     def slow_third(info):
@@ -687,7 +688,7 @@ def test_solves_given_up_at_their_time_limit_are_counted_and_reported(tmp_path, 
 
     from lieswarm.explore import search as explore_module
 
-    monkeypatch.setattr(direct, "time", SimpleNamespace(perf_counter=FakeClock(tick=1e-3)))
+    monkeypatch.setattr(progress, "time", SimpleNamespace(perf_counter=FakeClock(tick=1e-3)))
     monkeypatch.setattr(explore_module, "EXPLORE_TIME_PACE", 1e-12)
     monkeypatch.setattr(explore_module, "EXPLORE_TIME_FLOOR", 1e-12)
     out = tmp_path / "run"

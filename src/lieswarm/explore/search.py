@@ -31,6 +31,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -140,20 +141,12 @@ def explore(
     problem: FormationProblem,
     *,
     count: int,
-    intervals: int = 200,
-    coarse_intervals: int | None = None,
-    solver: str = "ipopt",
-    tolerance: float = direct.DEFAULT_TOLERANCE,
-    callback: ProgressCallback | None = None,
-    refine_within: float | None = None,
-    local_search: bool = True,
-    builtin: bool = False,
-    max_iterations: int | None = None,
+    **settings: Any,
 ) -> Exploration:
     """Solve from ``count`` guesses on a coarse grid, keep one optimum per winding class, refine.
 
-    The public entry point: its keywords are the fields of :class:`ExploreOptions`, and it runs
-    one :class:`Search`.
+    The public entry point: its keywords are the fields of :class:`ExploreOptions` (an unknown
+    one raises ``TypeError``), and it runs one :class:`Search`.
 
     Parameters
     ----------
@@ -188,20 +181,7 @@ def explore(
     Exploration
         Distinct optima sorted by cost at ``intervals``; failed solves are not listed.
     """
-    # Ten keyword options over the ~8 parameter rule: the public entry point keeps the keywords
-    # its callers pass and gathers them at once into ExploreOptions, whose fields are in their order.
-    options = ExploreOptions(
-        count,
-        intervals,
-        coarse_intervals,
-        solver,
-        tolerance,
-        callback,
-        refine_within,
-        local_search,
-        builtin,
-        max_iterations,
-    )
+    options = ExploreOptions(count, **settings)
     return Search(problem, options).run()
 
 

@@ -98,7 +98,7 @@ def _relatives(problem: FormationProblem, configurations: Sequence[np.ndarray]):
 def _classes(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> dict[str, int]:
     # An undefined winding has a single class, 0.
     return {
-        label: 0 if relative is None else int(round(_turns(relative) - _boundary_turn(relative)))
+        label: 0 if relative is None else int(round(_turns(relative) - _boundary_turn(relative)))  # noqa: RUF046 (NumPy scalar)
         for label, relative in _relatives(problem, configurations)
     }
 
