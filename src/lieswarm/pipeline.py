@@ -21,6 +21,7 @@ from lieswarm.solution import Solution, SolveError
 from lieswarm.solvers import direct, indirect, prioritized
 from lieswarm.solvers.certificate import combined_certificate
 from lieswarm.solvers.common import (
+    DEFAULT_SOLVER,
     METHODS,
     ProgressCallback,
     check_grid_and_solver,
@@ -295,7 +296,7 @@ def check_options(
     explore=None,
     priority=None,
     intervals=200,
-    solver="ipopt",
+    solver=DEFAULT_SOLVER,
     tolerance=None,
     max_iterations=None,
     **_,

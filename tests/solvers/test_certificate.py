@@ -101,25 +101,20 @@ def test_the_untouched_evidence_certifies(evidence):
 
 def test_a_drifting_hamiltonian_is_refused_by_name(evidence):
     # A 1e-3 bump of an actuated costate changes the control, hence C(μ), by about 1e-3 in the
-    # middle of the horizon: H drifts 1e-3, far above the 1e-6 tolerance.
+    # middle of the horizon: H drifts 1e-3, far above the 1e-6 tolerance. The bumped costate
+    # also breaks μ̇ = ad*_u μ + F, which the residual check sees as well.
     certificate = certify(evidence, result=with_costate_bump(evidence, ACTUATED, 1e-3))
     assert not certificate.certified
-    assert failed_checks(certificate) == {"hamiltonian_drift"}
+    assert failed_checks(certificate) == {"hamiltonian_drift", "bvp_residual"}
     assert certificate.hamiltonian_drift > 1e-4
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="certify takes bvp_residual from solve_bvp's own rms_residuals and never re-evaluates the "
-    "Euler-Poincaré equations on the solution it certifies; a costate that violates them in an "
-    "unactuated direction leaves H, the controls and the boundary rows unchanged and certifies.",
-)
 def test_a_perturbed_costate_is_refused_by_name(evidence):
     # μ_y of a unicycle enters only through μ̇ = ad*_u μ: a 1e-3 bump violates that equation by
     # ~1e-3 (relative to |μ| ~ 1) everywhere in the interior, 1000x the 1e-6 tolerance.
     certificate = certify(evidence, result=with_costate_bump(evidence, UNACTUATED, 1e-3))
-    assert not certificate.certified
-    assert "bvp_residual" in failed_checks(certificate)
+    assert failed_checks(certificate) == {"bvp_residual"}
+    assert certificate.bvp_residual > 1e-4
 
 
 def test_a_large_collocation_residual_is_refused_by_name(evidence):

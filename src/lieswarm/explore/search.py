@@ -57,7 +57,7 @@ from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import pair_windings, signature, signature_of
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
-from lieswarm.solvers.common import ProgressCallback
+from lieswarm.solvers.common import DEFAULT_SOLVER, ProgressCallback
 
 __all__ = [
     "DEFAULT_REFINE_WITHIN",
@@ -124,7 +124,7 @@ class ExploreOptions:
     count: int
     intervals: int = 200
     coarse_intervals: int | None = None
-    solver: str = "ipopt"
+    solver: str = DEFAULT_SOLVER
     tolerance: float = direct.DEFAULT_TOLERANCE
     callback: ProgressCallback | None = None
     refine_within: float | None = None

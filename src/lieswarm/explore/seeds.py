@@ -46,6 +46,7 @@ from lieswarm.guesses import (
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import signature_of
 from lieswarm.solvers import direct, prioritized
+from lieswarm.solvers.common import DEFAULT_SOLVER
 
 __all__ = [
     "PATTERN_ORDERS",
@@ -99,7 +100,11 @@ def plain_guess(problem: FormationProblem, times: np.ndarray) -> Guess:
 
 
 def single_solve_guess(
-    problem: FormationProblem, intervals: int, times: np.ndarray, solver: str = "ipopt", built: Guess | None = None
+    problem: FormationProblem,
+    intervals: int,
+    times: np.ndarray,
+    solver: str = DEFAULT_SOLVER,
+    built: Guess | None = None,
 ) -> Guess:
     """The very guess a single solve on ``intervals`` starts from, taken onto ``times``.
 

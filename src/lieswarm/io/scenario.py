@@ -23,7 +23,7 @@ from lieswarm.model.agents import Agent
 from lieswarm.model.formation import Formation
 from lieswarm.model.potentials import CollisionBarrier
 from lieswarm.model.problem import FormationProblem
-from lieswarm.solvers.common import METHODS, NLP_SOLVERS
+from lieswarm.solvers.common import DEFAULT_SOLVER, METHODS, NLP_SOLVERS
 
 __all__ = [
     "METHODS",
@@ -45,7 +45,7 @@ class SolverSettings:
 
     method: str = "indirect"
     intervals: int = 200
-    solver: str = "ipopt"
+    solver: str = DEFAULT_SOLVER
     priority: tuple[str, ...] | None = None
     explore: int | None = None
     tolerance: float | None = None

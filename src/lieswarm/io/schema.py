@@ -12,7 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError,
 
 from lieswarm.groups import GROUPS
 from lieswarm.model.potentials import MAX_SAFETY_DISTANCE
-from lieswarm.solvers.common import MAX_INTERVALS, METHODS, NLP_SOLVERS
+from lieswarm.solvers.common import DEFAULT_SOLVER, MAX_INTERVALS, METHODS, NLP_SOLVERS
 
 __all__ = [
     "GROUP_NAMES",
@@ -77,7 +77,7 @@ class SolverTable(Table):
 
     method: Literal[METHODS] = "indirect"
     intervals: Annotated[int, Field(ge=2, le=MAX_INTERVALS)] = 200
-    solver: Literal[NLP_SOLVERS] = "ipopt"
+    solver: Literal[NLP_SOLVERS] = DEFAULT_SOLVER
     priority: list[str] | None = None
     explore: Annotated[int, Field(ge=0)] | None = None
     tolerance: Annotated[FiniteFloat, Field(gt=0, lt=1)] | None = None

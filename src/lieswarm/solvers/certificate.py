@@ -16,7 +16,7 @@ from lieswarm.numerics.quadrature import cumulative_simpson
 from lieswarm.solution import Certificate, Solution
 from lieswarm.solvers.euler_poincare import EulerPoincare
 
-__all__ = ["CERTIFICATE_TOLERANCES", "certify", "combined_certificate", "refined_mesh"]
+__all__ = ["CERTIFICATE_TOLERANCES", "certify", "collocation_residuals", "combined_certificate", "refined_mesh"]
 
 #: What ``certified`` requires. ``bvp_residual``: solve_bvp is run at indirect.BVP_TOLERANCE (4e-7), so its
 #: largest relative residual is below 4e-7; 1e-6 leaves 2.5x room (a warm start or a custom
@@ -34,6 +34,37 @@ CERTIFICATE_TOLERANCES = {
     "direct_indirect_gap": 1e-5,
     "min_margin": 0.0,
 }
+
+
+#: Where in each mesh interval [x, x + h] the residual is measured, as fractions of h: the
+#: midpoint and the two interior Lobatto points 1/2 ± √(3/7)/2, with the weights of the
+#: Lobatto rule that averages its square over the interval (the endpoints, where a collocation
+#: solution meets the equations exactly, carry the rest of the rule: 1/20 each).
+RESIDUAL_POINTS = (0.5, 0.5 - 0.5 * (3.0 / 7.0) ** 0.5, 0.5 + 0.5 * (3.0 / 7.0) ** 0.5)
+RESIDUAL_WEIGHTS = (16.0 / 45.0, 49.0 / 180.0, 49.0 / 180.0)
+#: The central difference that gives y' of the checked solution, as a fraction of each interval:
+#: truncation ~(1e-4 h)² |y‴| and rounding ~1e-16 |y| / (1e-4 h), both far below 1e-6.
+DIFFERENCE_STEP = 1e-4
+
+
+def collocation_residuals(conditions: EulerPoincare, result, fixed_at: Callable) -> np.ndarray:
+    """The RMS relative residual ``|y' − f(y)| / (1 + |f(y)|)`` of the solution ``result.sol`` on
+    each interval of its mesh ``result.x`` ``(M,)``: ``(M − 1,)``.
+
+    The equations are evaluated here on the very solution that is certified, with ``y'`` by
+    central differences, so the check does not rest on the collocation solver's own report.
+    """
+    mesh = np.asarray(result.x, dtype=float)
+    h = np.diff(mesh)
+    squares = np.zeros(len(h))
+    for fraction, weight in zip(RESIDUAL_POINTS, RESIDUAL_WEIGHTS, strict=True):
+        times = mesh[:-1] + fraction * h
+        step = DIFFERENCE_STEP * h
+        slope = (np.asarray(result.sol(times + step)) - np.asarray(result.sol(times - step))) / (2.0 * step)
+        rates, _ = conditions.evaluate(np.asarray(result.sol(times)), fixed_at(times))
+        relative = (slope - rates) / (1.0 + np.abs(rates))
+        squares += weight * np.sum(relative**2, axis=0)
+    return np.sqrt(squares)
 
 
 def refined_mesh(mesh: np.ndarray, factor: int = 4) -> np.ndarray:
@@ -70,6 +101,7 @@ def certify(
     if conditions.n_fixed and fixed_rate_at is not None:
         rate = conditions.potential_rate(y_dense, fixed_dense, fixed_rate_at(dense))
         hamiltonian = hamiltonian + cumulative_simpson(rate, dense)
+    measured = collocation_residuals(conditions, result, fixed_at)
     drift = float(np.max(np.abs(hamiltonian - hamiltonian[0])) / max(1.0, abs(hamiltonian[0])))
     _, margins = conditions.evaluate(y_dense, fixed_dense)
     min_margin = float(margins.min()) if margins.size else float("inf")
@@ -78,7 +110,8 @@ def certify(
     extrapolated = (4.0 * fine.cost - coarse.cost) / 3.0
     gap = abs(extrapolated - indirect_solution.cost) / max(abs(indirect_solution.cost), 1e-300)
     figures = {
-        "bvp_residual": float(np.max(result.rms_residuals)) if len(result.rms_residuals) else 0.0,
+        # The larger of the solver's own figure and the residual measured here on its solution.
+        "bvp_residual": float(max(np.max(result.rms_residuals, initial=0.0), np.max(measured, initial=0.0))),
         # The boundary rows (for agents that cannot reach every direction, only the reachable
         # ones: theory.md) and the whole log(g_goal⁻¹ g(T)), log(g_start⁻¹ g(0)) on the group.
         "boundary_residual": float(max(np.max(np.abs(residual)), indirect_solution.boundary_residual)),
