@@ -41,7 +41,7 @@ def plain_bvp(problem, warm):
     """The baseline: solve_bvp with its default finite differences and its own mesh refinement."""
     conditions = EulerPoincare(problem)
     y0 = conditions.stack(
-        warm.configurations, indirect._initial_costates(warm), indirect._running_cost(problem, conditions, warm, None)
+        warm.configurations, indirect.initial_costates(warm), indirect.running_cost(problem, conditions, warm, None)
     )
 
     def fun(t, y):

@@ -2,12 +2,7 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent / "solvers"))
 
 from lieswarm.parallel import solve_many
 from lieswarm.solvers import direct

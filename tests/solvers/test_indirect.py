@@ -355,7 +355,7 @@ def test_mesh_prediction_reaches_the_tolerance_in_one_more_round_with_the_same_s
     assert solution.stats["predicted_mesh_nodes"] > len(warm.times)
     conditions = EulerPoincare(problem)
     y0 = conditions.stack(
-        warm.configurations, indirect._initial_costates(warm), indirect._running_cost(problem, conditions, warm, None)
+        warm.configurations, indirect.initial_costates(warm), indirect.running_cost(problem, conditions, warm, None)
     )
     plain = scipy.integrate.solve_bvp(
         lambda t, y: conditions.evaluate(y)[0],

@@ -129,7 +129,7 @@ class _LeftDomain(RuntimeError):
     """An iterate of the collocation left the barriers' domain (φ ≤ 0 somewhere)."""
 
 
-def _initial_costates(solution: Solution) -> list[np.ndarray]:
+def initial_costates(solution: Solution) -> list[np.ndarray]:
     """Costates at every knot: the direct costate sits at knots 1..K (theory §8); knot 0 is
     extrapolated linearly."""
     result = []
@@ -139,7 +139,7 @@ def _initial_costates(solution: Solution) -> list[np.ndarray]:
     return result
 
 
-def _running_cost(
+def running_cost(
     problem: FormationProblem, conditions: EulerPoincare, solution: Solution, fixed: np.ndarray | None
 ) -> np.ndarray:
     """``c(t_k)`` along a direct solution: cumulative energy plus trapezoid potential."""
@@ -147,7 +147,7 @@ def _running_cost(
     h = np.diff(times)
     agents = conditions.layout.agents
     kinetic = sum(agent.energies(control) for agent, control in zip(agents, solution.controls, strict=True))
-    y_probe = conditions.stack(solution.configurations, _initial_costates(solution), np.zeros(len(times)))
+    y_probe = conditions.stack(solution.configurations, initial_costates(solution), np.zeros(len(times)))
     _, _, potential = conditions.hamiltonian(y_probe, fixed)
     increments = h * kinetic + trapezoid_increments(potential, h)
     return np.concatenate([[0.0], np.cumsum(increments)])
@@ -192,7 +192,7 @@ def refine(
     options = CollocationOptions(tolerance, max_nodes, exact_jacobians)
     fixed_warm = fixed_at(warm.times)
     y0 = conditions.stack(
-        warm.configurations, _initial_costates(warm), _running_cost(problem, conditions, warm, fixed_warm)
+        warm.configurations, initial_costates(warm), running_cost(problem, conditions, warm, fixed_warm)
     )
 
     fixed_matrices = conditions.fixed_layout_matrices(fixed_warm) if conditions.fixed else []

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import itertools
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from helpers import EXAMPLES
 from lieswarm import Agent, Formation, FormationProblem, load_scenario, pipeline
 from lieswarm.cli import main
 from lieswarm.explore import explore
@@ -24,7 +24,7 @@ from lieswarm.testing import circle_swap
 SAME_COST = 1e-8
 
 
-CROSSING = Path(__file__).resolve().parent.parent / "examples" / "three_agent_crossing.toml"
+CROSSING = EXAMPLES / "three_agent_crossing.toml"
 
 
 def crossing() -> FormationProblem:
@@ -148,7 +148,7 @@ def test_cli_explore_writes_alternatives_and_prints_a_table(tmp_path, capsys):
 @pytest.mark.slow
 def test_the_default_lists_unrefined_optima_apart_and_says_why():
     # The example is mirror-symmetric: mirror images tie on the coarse grid and are not refined.
-    problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
+    problem = load_scenario(EXAMPLES / "three_unicycles.toml").problem
     solution = pipeline.solve(problem, method="direct", intervals=60)
     optima = solution.exploration.optima
     unrefined = [optimum for optimum in optima if optimum.solution.intervals != 60]
@@ -166,7 +166,7 @@ def test_the_default_lists_unrefined_optima_apart_and_says_why():
 @pytest.mark.parametrize("scenario", ["three_unicycles.toml", "three_agent_crossing.toml"])
 def test_the_default_is_never_worse_than_a_single_solve(scenario):
     # The built-in exploration starts from the plain solve's own guess (explore.py).
-    problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / scenario).problem
+    problem = load_scenario(EXAMPLES / scenario).problem
     default = pipeline.solve(problem, method="direct", intervals=60)
     single = pipeline.solve(problem, method="direct", intervals=60, explore=0)
     assert default.converged and single.converged
@@ -254,7 +254,7 @@ def test_the_default_answer_of_pointing_agents_is_mirror_symmetric():
     # have the same optima. The default exploration must reach the same cost on both: it did
     # not while pass-left/pass-right detours were planar only (every 3-D side assignment gave
     # the same guess, and the mirror landed 1.4 % higher).
-    original = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_pointers_so3.toml").problem
+    original = load_scenario(EXAMPLES / "three_pointers_so3.toml").problem
     flip = np.array([1.0, -1.0, 1.0, -1.0])
     mirrored = original.with_agents(
         [
@@ -338,7 +338,7 @@ def test_exploration_solves_are_capped_but_the_plain_guess_keeps_the_full_budget
 def test_a_grid_under_12_intervals_is_explored_on_12():
     # On 10 intervals the detours could not hold their sides (the side assignments collapsed
     # into two classes and the default missed the cheaper one): the exploration runs on 12.
-    problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
+    problem = load_scenario(EXAMPLES / "three_unicycles.toml").problem
     default = pipeline.solve(problem, method="direct", intervals=10)
     broad = explore(problem, count=16, intervals=10)
     assert default.exploration.coarse_intervals == 12 and default.intervals == 10 and default.converged
@@ -498,7 +498,7 @@ def test_an_exploration_solve_that_crawls_is_given_up_at_its_time_limit(monkeypa
 
     from lieswarm.explore import EXPLORE_TIME_FLOOR, ExploreOptions, Search
 
-    problem = load_scenario(Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml").problem
+    problem = load_scenario(EXAMPLES / "three_unicycles.toml").problem
     clock = FakeClock()
     monkeypatch.setattr(progress, "time", SimpleNamespace(perf_counter=clock))
     starts = []

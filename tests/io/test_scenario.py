@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import EXAMPLES
 from lieswarm import cli
 from lieswarm.groups import group_by_name
 from lieswarm.io.scenario import Scenario, ScenarioError, SolverSettings, dump_scenario, load_scenario
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 S = math.sqrt(0.5)  # cos 45° = sin 45°: quaternions of quarter turns
 
 
