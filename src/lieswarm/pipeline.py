@@ -27,7 +27,7 @@ from lieswarm.solvers.common import (
     check_grid_and_solver,
     finish,
     merged_times,
-    poses_of,
+    motion_fields,
     safety_stats,
 )
 from lieswarm.solvers.prioritized import planning_order, restricted_problem
@@ -242,15 +242,7 @@ def merge_independent(problem: FormationProblem, groups, parts, requested_method
     stats = _merged_stats(problem, groups, parts)
     return Solution(
         method=methods.pop() if len(methods) == 1 else "direct",
-        agent_names=problem.names,
-        group_names=[agent.group.name for agent in problem.agents],
-        times=times,
-        configurations=configurations,
-        poses=poses_of(problem.agents, configurations),
-        control_times=control_times,
-        controls=controls,
-        costate_times=costate_times,
-        costates=costates,
+        **motion_fields(problem, times, configurations, (control_times, controls), (costate_times, costates)),
         cost=float(sum(part.cost for part in parts)),
         energies={name: value for part in parts for name, value in part.energies.items()},
         potential=float(sum(part.potential for part in parts)),

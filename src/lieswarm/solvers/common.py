@@ -127,6 +127,29 @@ def poses_of(agents, configurations: Sequence[np.ndarray]) -> list[np.ndarray]:
     return result
 
 
+def motion_fields(
+    problem: FormationProblem,
+    times: np.ndarray,
+    configurations: Sequence[np.ndarray],
+    controls: tuple[np.ndarray, Sequence[np.ndarray]],
+    costates: tuple[np.ndarray, Sequence[np.ndarray]],
+) -> dict:
+    """The :class:`Solution` fields that name the team and give its motion: agent and group
+    names, knot ``times`` ``(M,)``, the ``configurations`` ``(M, N, N)`` per agent and their poses,
+    and ``controls`` and ``costates`` as ``(their times, values per agent)``."""
+    return {
+        "agent_names": problem.names,
+        "group_names": [agent.group.name for agent in problem.agents],
+        "times": times,
+        "configurations": configurations,
+        "poses": poses_of(problem.agents, configurations),
+        "control_times": controls[0],
+        "controls": controls[1],
+        "costate_times": costates[0],
+        "costates": costates[1],
+    }
+
+
 def finish(solution: Solution, throw: bool) -> Solution:
     """Raise :class:`SolveError` for a failed solve when ``throw`` is set."""
     if throw and solution.status is not Status.CONVERGED:

@@ -29,7 +29,7 @@ from lieswarm.solvers.common import (
     ProgressCallback,
     finish,
     merged_times,
-    poses_of,
+    motion_fields,
     safety_stats,
     separation_report,
 )
@@ -82,6 +82,15 @@ def planning_order(problem: FormationProblem, order, field: str = "order") -> li
     return indices
 
 
+def agent_solve(sub: FormationProblem, position: int, fixed: list, name: str, **settings) -> Solution:
+    """Agent ``position`` of ``sub`` solved directly against the ``fixed`` configurations
+    ``(M, N, N)`` of the others (each in ``sub``'s order); ``settings`` as for
+    :func:`lieswarm.solvers.direct.solve_subset`."""
+    return direct.solve_subset(
+        sub, free=[position], fixed_configurations=fixed, stage=f"prioritized:{name}", **settings
+    )
+
+
 def plan(
     problem: FormationProblem,
     *,
@@ -105,15 +114,15 @@ def plan(
         sub = restricted_problem(problem, members)
         position = members.index(index)
         fixed = [plans[planned.index(member)].configurations[0] for member in members if member != index]
-        solution = direct.solve_subset(
+        solution = agent_solve(
             sub,
-            free=[position],
-            fixed_configurations=fixed,
+            position,
+            fixed,
+            problem.agents[index].name,
             intervals=intervals,
             tolerance=tolerance,
             max_iterations=max_iterations,
             callback=callback,
-            stage=f"prioritized:{problem.agents[index].name}",
         )
         plans.append(solution)
         planned.append(index)
@@ -149,15 +158,9 @@ def combine(
     )
     return Solution(
         method=method,
-        agent_names=problem.names,
-        group_names=[agent.group.name for agent in problem.agents],
-        times=times,
-        configurations=configurations,
-        poses=poses_of(problem.agents, configurations),
-        control_times=first.control_times,
-        controls=controls,
-        costate_times=first.costate_times,
-        costates=costates,
+        **motion_fields(
+            problem, times, configurations, (first.control_times, controls), (first.costate_times, costates)
+        ),
         cost=float(sum(energies.values()) + potential),
         energies=energies,
         potential=potential,
@@ -242,6 +245,7 @@ def solve(
     planned: list[int] = []
     refined: dict[int, Solution] = {}
     stages: dict[str, Solution] = {}
+    settings = {"solver": solver, "tolerance": tolerance, "callback": callback, "max_iterations": max_iterations}
     for index in order:
         members = sorted([*planned, index])
         sub = restricted_problem(problem, members)
@@ -252,18 +256,7 @@ def solve(
 
         def on_grid(count, warm=None, sub=sub, position=position, knots=knots, name=name):
             # The planned agents sampled at the grid's knots.
-            return direct.solve_subset(
-                sub,
-                free=[position],
-                fixed_configurations=knots(count),
-                intervals=count,
-                solver=solver,
-                tolerance=tolerance,
-                warm_start=warm,
-                callback=callback,
-                stage=f"prioritized:{name}",
-                max_iterations=max_iterations,
-            )
+            return agent_solve(sub, position, knots(count), name, intervals=count, warm_start=warm, **settings)
 
         def finer(previous, on_grid=on_grid):
             # The Richardson pair on twice the grid.
@@ -322,15 +315,7 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
     status = Status.CONVERGED if worst.certified else Status.NOT_CERTIFIED
     return Solution(
         method="prioritized",
-        agent_names=problem.names,
-        group_names=[agent.group.name for agent in problem.agents],
-        times=times,
-        configurations=configurations,
-        poses=poses_of(problem.agents, configurations),
-        control_times=times,
-        controls=controls,
-        costate_times=times,
-        costates=costates,
+        **motion_fields(problem, times, configurations, (times, controls), (times, costates)),
         cost=float(sum(energies.values()) + potential),
         energies=energies,
         potential=potential,
