@@ -99,11 +99,16 @@ def write_cases(folder: Path, selection: str) -> list[dict]:
 
 def worker(case: dict) -> dict:
     """Solve one case with the lieswarm on ``sys.path`` and return what the table needs."""
+    import importlib
     import time
 
     import lieswarm
     from lieswarm import pipeline
 
+    # Both trees' solver modules imported before the clock starts (one tree imports them with
+    # the package, the other on its first solve): the times are of solving only.
+    for name in ("lieswarm.solvers.direct", "lieswarm.solvers.indirect", "lieswarm.explore"):
+        importlib.import_module(name)
     problem = lieswarm.load_scenario(case["file"]).problem
     started = time.perf_counter()
     solution = pipeline.solve(problem, **case["options"])

@@ -15,6 +15,7 @@ The blocks that solve are marked slow.
 
 from __future__ import annotations
 
+import importlib
 import re
 import shlex
 import shutil
@@ -220,3 +221,26 @@ def test_the_documented_errors_are_real_output(tmp_path):
         with pytest.raises(ScenarioError) as caught:
             load_scenario(path)
         assert caught.value.errors == documented[name], name
+
+
+def _resolves(reference: str) -> bool:
+    """Whether a dotted ``lieswarm.…`` name is a module or an attribute reached from one."""
+    parts = reference.split(".")
+    for split in range(len(parts), 0, -1):
+        try:
+            target = importlib.import_module(".".join(parts[:split]))
+        except ImportError:
+            continue
+        for name in parts[split:]:
+            if not hasattr(target, name):
+                return False
+            target = getattr(target, name)
+        return True
+    return False
+
+
+def test_the_names_the_docs_cite_exist():
+    pages = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").glob("*.md"))]
+    cited = {name for page in pages for name in re.findall(r"`(lieswarm(?:\.\w+)+)", page.read_text())}
+    missing = sorted(name for name in cited if not _resolves(name))
+    assert cited and not missing, missing
