@@ -122,3 +122,27 @@ def test_quadrature_rules():
     assert simpson(cubic, times) == pytest.approx(4.0, rel=1e-14)
     running = cumulative_simpson(cubic, times)
     assert running[0] == 0.0 and running[-1] == pytest.approx(4.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("group", [SE2(), SO3(), SE3()], ids=lambda group: group.name)
+def test_the_evaluators_forces_are_the_derivatives_along_right_translations(group):
+    """``PotentialEvaluator.forces`` at several knots against central differences of ``V`` on the
+    group, for both agents (the same tolerances as the single-configuration test above)."""
+    problem = pair(group, seed=1)
+    rng = np.random.default_rng(2)
+    paths = [
+        np.stack([agent.start @ group.exp(0.1 * rng.normal(size=group.dimension)) for _ in range(5)])
+        for agent in problem.agents
+    ]
+    evaluator = evaluator_of(problem)
+    forces = evaluator.forces(paths)
+    step = 1e-6
+    for index in range(problem.size):
+        assert forces[index].shape == (5, group.dimension)
+        for a, basis in enumerate(group.basis):
+            values = []
+            for sign in (1.0, -1.0):
+                moved = list(paths)
+                moved[index] = paths[index] @ scipy.linalg.expm(sign * step * basis)
+                values.append(evaluator.potential(moved))
+            np.testing.assert_allclose(forces[index][:, a], (values[0] - values[1]) / (2 * step), rtol=1e-6, atol=1e-8)

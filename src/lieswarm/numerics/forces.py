@@ -9,6 +9,7 @@ description).
 
 from __future__ import annotations
 
+import itertools
 import weakref
 from collections.abc import Sequence
 
@@ -135,7 +136,20 @@ class PotentialEvaluator:
                 casadi.vertcat(*margins) if margins else casadi.SX(0, 1),
             ],
         )
-        self._maps: dict[int, object] = {}
+        total = casadi.sum1(casadi.vertcat(*values)) if values else casadi.SX(0)
+        self._force_function = casadi.Function(
+            "forces",
+            [state],
+            [
+                casadi.vertcat(
+                    *(
+                        left_trivialised_force(casadi.gradient(total, state[span]), matrix, group)
+                        for span, matrix, group in zip(layout.state_slices, configurations, self.groups, strict=True)
+                    )
+                )
+            ],
+        )
+        self._maps: dict[tuple[str, int], object] = {}
 
     def stack(self, configurations: Sequence[np.ndarray]) -> np.ndarray:
         """Coordinates ``(n_state, M)`` of every agent's matrices ``(M, N, N)``."""
@@ -169,13 +183,26 @@ class PotentialEvaluator:
         wanted = {id(item) for item in barriers}
         return margins[[row for row, item in enumerate(self.barriers) if id(item) in wanted]]
 
+    def forces(self, configurations: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """Each agent's left-trivialised force ``F_i`` of the summed potential (theory §5) at every
+        knot: per agent ``(M, n_i)``."""
+        stacked = self.stack(configurations)
+        count = stacked.shape[1]
+        forces = np.asarray(self._mapped(self._force_function, count)(stacked)).reshape(-1, count)
+        sizes = np.cumsum([0] + [group.dimension for group in self.groups])
+        return [forces[start:stop].T for start, stop in itertools.pairwise(sizes)]
+
+    def _mapped(self, function: casadi.Function, count: int) -> casadi.Function:
+        key = (function.name(), count)
+        if key not in self._maps:
+            self._maps[key] = function.map(count, "serial")
+        return self._maps[key]
+
     def __call__(self, configurations: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Per-interaction values ``(n_interactions, M)`` and barrier margins ``(n_barrier, M)``."""
         stacked = self.stack(configurations)
         count = stacked.shape[1]
-        if count not in self._maps:
-            self._maps[count] = self._function.map(count, "serial")
-        values, margins = self._maps[count](stacked)
+        values, margins = self._mapped(self._function, count)(stacked)
         return (
             np.asarray(values).reshape(len(self.interactions), count),
             np.asarray(margins).reshape(len(self.barriers), count),

@@ -8,7 +8,6 @@ from collections.abc import Sequence
 import numpy as np
 
 from lieswarm.groups import SE2, SE3
-from lieswarm.groups.batched import batch
 from lieswarm.guesses import geodesic_guess, positions_of
 from lieswarm.model.potentials import is_collision_barrier
 from lieswarm.model.problem import FormationProblem
@@ -232,8 +231,7 @@ def idle_agents(
     """The agents of ``free`` at rest (start = goal) whose forces along these motions are weak
     enough to hold them there (:data:`IDLE_GAIN`), in agent order.
 
-    Forces are the left-trivialised differentials of the potential, by central differences
-    along every basis direction of the agent's algebra at every knot.
+    Forces are the left-trivialised differentials of the potential (theory §5) at every knot.
     """
     everyone = merge_paths(problem, free, free_configurations, problem.others(free), fixed_configurations)
     evaluator = evaluator_of(problem)
@@ -254,20 +252,9 @@ def idle_agents(
         met = [row for row, item in enumerate(evaluator.barriers) if index in (item.first, item.second)]
         if met and not float(margins[met].min()) > 0:
             continue  # the motion meets the parked agent: no bound on its forces, not idle
-        step = 1e-6 * max(1.0, float(np.abs(path[0]).max()))
-        largest = 0.0
-        for direction in np.eye(agent.group.dimension):
-            values = []
-            for sign in (1.0, -1.0):
-                moved = list(everyone)
-                moved[index] = np.einsum(
-                    "kij,jl->kil", path, np.asarray(batch(agent.group).exp((sign * step * direction)[None])[0])
-                )
-                values.append(evaluator(moved)[0][involved].sum(axis=0))
-            if not (np.all(np.isfinite(values[0])) and np.all(np.isfinite(values[1]))):
-                largest = np.inf  # a barrier at its edge (φ → 0): no bound on the forces
-                break
-            largest = max(largest, float(np.max(np.abs(values[0] - values[1]))) / (2 * step))
+        forces = evaluator.forces(at_rest)[index]
+        # A barrier at its edge (φ → 0) gives no bound on the forces.
+        largest = float(np.max(np.abs(forces))) if np.all(np.isfinite(forces)) else np.inf
         weakest = float(np.min(np.linalg.eigvalsh(agent.metric_matrix)))
         if largest**2 * horizon**3 / weakest <= IDLE_GAIN:
             result.append(index)
