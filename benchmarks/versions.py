@@ -11,7 +11,7 @@ so that both solve the very same problem. Solves go through ``pipeline.solve`` (
 
 Usage::
 
-    python benchmarks/versions.py --old /path/to/old/checkout --new . [--repeats 3] [--cases all]
+    python benchmarks/versions.py --old /path/to/old/checkout --new . [--repeats 3] [--cases all|small] [--only NAME ...]
 
 Writes ``benchmarks/_out/versions.json`` and prints a Markdown table.
 """
@@ -171,6 +171,7 @@ def main() -> None:
     parser.add_argument("--new", type=Path, default=HERE.parent, help="checkout of the new tree")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--cases", choices=("all", "small"), default="all")
+    parser.add_argument("--only", nargs="*", help="case names to run (default: every case of --cases)")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     arguments = parser.parse_args()
     if arguments.worker:
@@ -180,6 +181,8 @@ def main() -> None:
         parser.error("--old: expected the path of the old checkout")
     with tempfile.TemporaryDirectory() as folder:
         cases = write_cases(Path(folder), arguments.cases)
+        if arguments.only:
+            cases = [case for case in cases if case["name"] in arguments.only]
         print("| case | old J | new J | ΔJ/J | same | its old / new | time old / new | ratio |")
         print("|---|---|---|---|---|---|---|---|")
         rows = compare(arguments.old.resolve(), arguments.new.resolve(), cases, arguments.repeats)

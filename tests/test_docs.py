@@ -240,7 +240,12 @@ def _resolves(reference: str) -> bool:
 
 
 def test_the_names_the_docs_cite_exist():
-    pages = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").glob("*.md"))]
+    pages = [
+        ROOT / "README.md",
+        ROOT / "CHANGELOG.md",
+        ROOT / "benchmarks" / "RESULTS.md",
+        *sorted((ROOT / "docs").glob("*.md")),
+    ]
     cited = {name for page in pages for name in re.findall(r"`(lieswarm(?:\.\w+)+)", page.read_text())}
     missing = sorted(name for name in cited if not _resolves(name))
     assert cited and not missing, missing

@@ -136,19 +136,10 @@ class PotentialEvaluator:
                 casadi.vertcat(*margins) if margins else casadi.SX(0, 1),
             ],
         )
-        total = casadi.sum1(casadi.vertcat(*values)) if values else casadi.SX(0)
-        self._force_function = casadi.Function(
-            "forces",
-            [state],
-            [
-                casadi.vertcat(
-                    *(
-                        left_trivialised_force(casadi.gradient(total, state[span]), matrix, group)
-                        for span, matrix, group in zip(layout.state_slices, configurations, self.groups, strict=True)
-                    )
-                )
-            ],
-        )
+        # The forces' function is built on first use (few callers need it).
+        self._force_inputs = (state, configurations, casadi.sum1(casadi.vertcat(*values)) if values else casadi.SX(0))
+        self._force_function: casadi.Function | None = None
+        self._spans = tuple(layout.state_slices)
         self._maps: dict[tuple[str, int], object] = {}
 
     def stack(self, configurations: Sequence[np.ndarray]) -> np.ndarray:
@@ -186,6 +177,13 @@ class PotentialEvaluator:
     def forces(self, configurations: Sequence[np.ndarray]) -> list[np.ndarray]:
         """Each agent's left-trivialised force ``F_i`` of the summed potential (theory §5) at every
         knot: per agent ``(M, n_i)``."""
+        if self._force_function is None:
+            state, matrices, total = self._force_inputs
+            rows = [
+                left_trivialised_force(casadi.gradient(total, state[span]), matrix, group)
+                for span, matrix, group in zip(self._spans, matrices, self.groups, strict=True)
+            ]
+            self._force_function = casadi.Function("forces", [state], [casadi.vertcat(*rows)])
         stacked = self.stack(configurations)
         count = stacked.shape[1]
         forces = np.asarray(self._mapped(self._force_function, count)(stacked)).reshape(-1, count)
