@@ -42,7 +42,7 @@ from lieswarm.solvers.common import (
     separation_report,
 )
 from lieswarm.solvers.euler_poincare import EulerPoincare
-from lieswarm.solvers.options import DirectOptions
+from lieswarm.solvers.options import options_from
 
 __all__ = [
     "RICHARDSON_ESCALATIONS",
@@ -517,10 +517,7 @@ def solve(
     status that says what failed and a message that suggests a fix. ``solution.stages`` holds
     the ``direct`` solutions at ``K`` and ``2K``.
     """
-    unknown = sorted(set(settings) - set(SETTINGS))
-    if unknown:
-        raise TypeError(f"solve() got an unexpected keyword argument {unknown[0]!r}")
-    options = DirectOptions(**settings)
+    options = options_from(settings, SETTINGS, "solve")
     intervals, solver, tolerance = options.intervals, options.solver, options.tolerance
     callback, throw, max_iterations = options.callback, options.throw, options.max_iterations
     problem.check()
