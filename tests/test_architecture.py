@@ -17,6 +17,7 @@ SOURCE = Path(__file__).resolve().parent.parent / "src" / "lieswarm"
 #: Layer of each module prefix, lowest first (docs/architecture.md). The longest prefix wins.
 LAYERS = {
     "lieswarm.backend": 0,
+    "lieswarm.runtime": 0,
     "lieswarm.groups": 1,
     "lieswarm.model": 2,
     "lieswarm.solution": 2,

@@ -1,13 +1,15 @@
 """The ``lieswarm`` command line. This module alone prints.
 
-Exit codes: 0 success; 1 a solver that did not converge or certify (outputs written);
-2 invalid input (one line per error on stderr, nothing written).
+Exit codes: 0 success; 1 a solver that did not converge or certify, or stopped at its time
+limit (outputs written); 2 invalid input (one line per error on stderr, nothing written);
+130 interrupted (SIGINT or SIGTERM; ``lieswarm: interrupted`` on stderr).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,7 +19,7 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
-from lieswarm import animation, plotting
+from lieswarm import animation, plotting, runtime
 from lieswarm.io import outputs
 from lieswarm.io.scenario import Scenario, ScenarioError, load_scenario
 from lieswarm.model.problem import ProblemError
@@ -28,6 +30,7 @@ from lieswarm.solvers.common import METHODS, NLP_SOLVERS
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_INVALID = 2
+EXIT_INTERRUPTED = 130
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -40,7 +43,7 @@ class _OneLineParser(argparse.ArgumentParser):
 
 #: The ``solve`` options that override the scenario's ``[solver]`` table (argparse gives None
 #: for an option not given, which leaves the file's value in place).
-SOLVE_OVERRIDES = ("method", "intervals", "solver", "tolerance", "explore", "max_iterations")
+SOLVE_OVERRIDES = ("method", "intervals", "solver", "tolerance", "explore", "max_iterations", "time_limit")
 
 
 def _add_scenario_argument(parser: argparse.ArgumentParser) -> None:
@@ -85,6 +88,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="solve from N initial guesses and keep the cheapest local optimum (0 turns the default exploration off)",
     )
+    solve.add_argument(
+        "--time-limit",
+        type=_seconds,
+        metavar="SECONDS",
+        help="stop the whole solve after this many seconds and write the best result found so far, "
+        "with status time_limit (exit code 1)",
+    )
     solve.add_argument("--out", metavar="DIR", help="output directory (default results/<scenario name>/)")
     solve.add_argument("--quiet", action="store_true", help="no progress display")
     solve.add_argument("--plot", action="store_true", help="also write trajectories/controls/separations PNGs")
@@ -116,6 +126,16 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
     if not (value > 0 and value < 1):
         raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}")
+    return value
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}") from None
+    if not (value > 0 and np.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}")
     return value
 
 
@@ -208,6 +228,7 @@ def summarize(scenario: Scenario) -> str:
             ("max_iterations", settings.max_iterations),
             ("explore", settings.explore),
             ("priority", settings.priority),
+            ("time_limit", settings.time_limit),
         )
         if value is not None
     )
@@ -345,6 +366,7 @@ def _print_result(arguments, scenario: Scenario, settings, solution, summary: di
                 if exploration.timed_out
                 else ""
             )
+            + (", its search cut short by --time-limit" if exploration.cut_short else "")
         )
         # The table's header alone says nothing when no guess converged.
         for line in exploration.table().splitlines()[: 1 + 10] if exploration.optima else []:
@@ -373,7 +395,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     arguments = parser.parse_args(argv)
     handlers = {"check": _command_check, "solve": _command_solve, "equations": _command_equations}
     try:
-        return handlers[arguments.command](arguments)
+        # SIGINT and SIGTERM stop the run at the solver's next iteration (lieswarm.runtime).
+        with runtime.handling_signals(signal.SIGINT, signal.SIGTERM):
+            return handlers[arguments.command](arguments)
     except ScenarioError as error:
         return _report_invalid(error)
     except ProblemError as error:
@@ -382,7 +406,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INVALID
     except KeyboardInterrupt:
         sys.stderr.write("lieswarm: interrupted\n")
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         # The reader of stdout went away (e.g. `| head`): stop quietly, as other tools do.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -8,20 +8,22 @@ overrides of either; :func:`solve_options` is the one place where the two are me
 from __future__ import annotations
 
 import dataclasses
+import math
+import signal
 import time
 from typing import Any
 
 import numpy as np
 
 from lieswarm import explore as exploration_module
+from lieswarm import runtime
 from lieswarm.io.scenario import Scenario, SolverSettings
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.resampling import interpolate_configurations, interpolate_rows
-from lieswarm.solution import Solution, SolveError
+from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct, indirect, prioritized
 from lieswarm.solvers.certificate import combined_certificate
 from lieswarm.solvers.common import (
-    DEFAULT_SOLVER,
     METHODS,
     ProgressCallback,
     check_grid_and_solver,
@@ -37,6 +39,11 @@ __all__ = ["METHODS", "OPTIONS", "check_options", "merge_independent", "solve", 
 #: The options :func:`solve` takes as keywords besides ``callback`` and ``throw``: the fields of
 #: a scenario's ``[solver]`` table.
 OPTIONS = tuple(item.name for item in dataclasses.fields(SolverSettings))
+
+#: The share of a run's time limit the exploration's coarse search may take. The rest refines
+#: the chosen class on K and runs the indirect stage (2K, the BVP), which together take about as
+#: long as the search on the examples.
+EXPLORE_SHARE = 0.5
 
 
 def solve_options(
@@ -73,7 +80,7 @@ def solve_options(
     if isinstance(given.get("priority"), list):
         given["priority"] = tuple(given["priority"])
     settings = dataclasses.replace(settings, **given)
-    check_options(problem, **dataclasses.asdict(settings))
+    check_options(problem, settings)
     return problem, settings
 
 
@@ -103,37 +110,65 @@ def solve(
         ``method`` (default ``"indirect"``), ``intervals`` (200), ``solver`` (``"ipopt"``),
         ``tolerance`` (1e-10), ``priority`` (agent names in planning order; default: the last
         agent first), ``explore`` (the number of initial guesses; default: the small built-in
-        exploration) and ``max_iterations`` (the NLP iterations of each direct solve, default
+        exploration), ``max_iterations`` (the NLP iterations of each direct solve, default
         1000; an exploration's coarse solves keep their own smaller cap, see
-        :func:`lieswarm.explore.explore`). They override the scenario's values.
+        :func:`lieswarm.explore.explore`) and ``time_limit`` (seconds for the whole solve;
+        default none). They override the scenario's values.
 
     Returns
     -------
     Solution
-        ``timings["wall_s"]`` covers building and solving.
+        ``timings["wall_s"]`` covers building and solving. A run that reached its time limit
+        returns the best result found so far with status ``time_limit``; its message says what
+        the limit cut short (``stats["time_limit"]`` too) and what the result is.
 
     Raises
     ------
     ValueError
         One line naming the field, for an unknown option or an invalid value.
+    KeyboardInterrupt
+        On Ctrl-C (SIGINT), at the solver's next iteration: an interrupt never ends as a status.
     """
     problem, settings = solve_options(scenario_or_problem, **overrides)
-    return _solve_problem(problem, settings, callback, throw)
+    with runtime.handling_signals(signal.SIGINT), runtime.limit(settings.time_limit) as budget:
+        solution = _solve_problem(problem, settings, callback)
+    if budget.cut:
+        mark_time_limit(solution, settings.time_limit, budget.cut)
+    return finish(solution, throw)
 
 
-def _solve_problem(
-    problem: FormationProblem, settings: SolverSettings, callback: ProgressCallback | None, throw: bool
-) -> Solution:
-    """:func:`solve` of a problem with checked ``settings``."""
+def mark_time_limit(solution: Solution, seconds: float, cut: list[str]) -> None:
+    """Give ``solution`` the status ``time_limit`` and a message that says what the limit of
+    ``seconds`` cut short (``cut``) and what the result is."""
+    if solution.status is Status.TIME_LIMIT:
+        what = solution.message
+    elif solution.certified:
+        what = "the result is certified as a local optimum, but cheaper classes may have been missed"
+    elif solution.converged and solution.method == "direct":
+        what = "the result is a converged direct solution"
+    elif solution.converged or solution.status is Status.NOT_CERTIFIED:
+        what = "the result is converged but not certified"
+    else:
+        what = f"the result did not converge ({solution.status.value}: {solution.message})"
+    solution.stats["time_limit"] = {"seconds": seconds, "cut_short": list(cut), "status": solution.status.value}
+    solution.status = Status.TIME_LIMIT
+    solution.message = (
+        f"the time limit of {seconds:g} s was reached: it cut short {'; '.join(cut)}; {what}. "
+        "Raise the limit (--time-limit), or ask for less work (fewer --intervals, a smaller --explore)"
+    )
+
+
+def _solve_problem(problem: FormationProblem, settings: SolverSettings, callback: ProgressCallback | None) -> Solution:
+    """:func:`solve` of a problem with checked ``settings`` (a failed solve is returned, not raised)."""
     problem.check()
     method, intervals, explore = settings.method, settings.intervals, settings.explore
     groups = problem.independent_groups()
     if method != "prioritized" and sum(len(group) > 1 for group in groups) > 1:
         # Groups that do not interact are independent problems: J is the sum of theirs, and
         # each explores its own classes (a joint NLP only couples their conditioning).
-        return _solve_apart(problem, groups, settings, callback, throw)
+        return _solve_apart(problem, groups, settings, callback)
     started = time.perf_counter()
-    options: dict[str, Any] = {"intervals": intervals, "solver": settings.solver, "callback": callback, "throw": throw}
+    options: dict[str, Any] = {"intervals": intervals, "solver": settings.solver, "callback": callback, "throw": False}
     if settings.tolerance is not None:
         options["tolerance"] = settings.tolerance
     if settings.max_iterations is not None:
@@ -146,28 +181,22 @@ def _solve_problem(
         refine_within = exploration_module.DEFAULT_REFINE_WITHIN
     warm = None
     if count and count > 1 and method != "prioritized":
-        # The built-in exploration starts from the plain solve's guess and stops at the distinct
-        # side assignments and roundabouts; an explicit count is filled up with further guesses.
-        exploration = exploration_module.explore(
-            problem,
-            count=count,
-            intervals=intervals,
-            solver=settings.solver,
-            callback=callback,
-            refine_within=refine_within,
-            builtin=explore is None,
-            max_iterations=options.get("max_iterations"),
-            **({"tolerance": settings.tolerance} if settings.tolerance is not None else {}),
-        )
+        exploration = _explore(problem, settings, callback, count, refine_within)
         if exploration.best is not None:
             warm = exploration.best.solution
-    if method == "direct":
-        if warm is not None:
-            solution = warm
-            if throw and not solution.converged:
-                raise SolveError(solution)
-        else:
-            solution = direct.solve(problem, **options)
+        elif exploration.optima and runtime.expired():
+            # Out of time before a class was refined on K: the cheapest coarse optimum is the best found.
+            warm = exploration.optima[0].solution
+    if warm is not None and runtime.expired():
+        solution = dataclasses.replace(
+            warm,
+            stages={},
+            status=Status.TIME_LIMIT,
+            message=f"no stage after the exploration ran: its best optimum (K = {warm.intervals}) is returned, "
+            "converged on its grid, not certified",
+        )
+    elif method == "direct":
+        solution = warm if warm is not None else direct.solve(problem, **options)
     elif method == "indirect":
         if warm is not None and warm.method == "direct" and warm.converged and warm.intervals == intervals:
             # The exploration's best is the direct solve of this problem on this grid: reuse it.
@@ -182,19 +211,40 @@ def _solve_problem(
     return solution
 
 
+def _explore(problem: FormationProblem, settings: SolverSettings, callback, count: int, refine_within):
+    """The exploration of :func:`solve`, its coarse search given :data:`EXPLORE_SHARE` of the time left.
+
+    The built-in exploration (``settings.explore`` None) starts from the plain solve's guess and
+    stops at the distinct side assignments and roundabouts; an explicit count is filled up with
+    further guesses.
+    """
+    left = runtime.remaining()
+    return exploration_module.explore(
+        problem,
+        count=count,
+        intervals=settings.intervals,
+        solver=settings.solver,
+        callback=callback,
+        refine_within=refine_within,
+        builtin=settings.explore is None,
+        max_iterations=None if settings.max_iterations is None else int(settings.max_iterations),
+        search_time_limit=None if left is None else EXPLORE_SHARE * left,
+        **({"tolerance": settings.tolerance} if settings.tolerance is not None else {}),
+    )
+
+
 def _solve_apart(
     problem: FormationProblem,
     groups,
     settings: SolverSettings,
     callback: ProgressCallback | None,
-    throw: bool,
 ) -> Solution:
     """:func:`solve` of each independent group (``problem.independent_groups()``), merged."""
     started = time.perf_counter()
-    parts = [_solve_problem(restricted_problem(problem, group), settings, callback, False) for group in groups]
+    parts = [_solve_problem(restricted_problem(problem, group), settings, callback) for group in groups]
     solution = merge_independent(problem, groups, parts, requested_method=settings.method)
     solution.timings["wall_s"] = time.perf_counter() - started
-    return finish(solution, throw)
+    return solution
 
 
 def merge_independent(problem: FormationProblem, groups, parts, requested_method: str) -> Solution:
@@ -281,19 +331,10 @@ def _merged_stats(problem: FormationProblem, groups, parts) -> dict[str, Any]:
     return stats
 
 
-def check_options(
-    problem: FormationProblem,
-    *,
-    method: str = "indirect",
-    explore=None,
-    priority=None,
-    intervals=200,
-    solver=DEFAULT_SOLVER,
-    tolerance=None,
-    max_iterations=None,
-    **_,
-) -> None:
-    """Raise ``ValueError`` naming the option when one of :func:`solve`'s options is invalid."""
+def check_options(problem: FormationProblem, settings: SolverSettings) -> None:
+    """Raise ``ValueError`` naming the option when one of :func:`solve`'s options (``settings``) is invalid."""
+    method, explore, priority = settings.method, settings.explore, settings.priority
+    max_iterations, time_limit = settings.max_iterations, settings.time_limit
     if not isinstance(problem, FormationProblem):
         raise ValueError(
             "problem: expected a FormationProblem (from a scenario file: lieswarm.load_scenario(path).problem), "
@@ -301,11 +342,18 @@ def check_options(
         )
     if method not in METHODS:
         raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    check_grid_and_solver(intervals, solver, tolerance)
+    check_grid_and_solver(settings.intervals, settings.solver, settings.tolerance)
     if max_iterations is not None and (
         isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1
     ):
         raise ValueError(f"max_iterations: expected an integer >= 1, got {max_iterations!r}")
+    if time_limit is not None and (
+        isinstance(time_limit, bool)
+        or not isinstance(time_limit, (int, float, np.integer, np.floating))
+        or not math.isfinite(time_limit)
+        or time_limit <= 0
+    ):
+        raise ValueError(f"time_limit: expected a finite number of seconds > 0, got {time_limit!r}")
     if explore is not None:
         if isinstance(explore, bool) or not isinstance(explore, (int, np.integer)) or explore < 0:
             raise ValueError(f"explore: expected an integer >= 0 (0: no exploration), got {explore!r}")

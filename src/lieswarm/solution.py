@@ -31,6 +31,7 @@ class Status(enum.Enum):
     BVP_OUT_OF_MEMORY = "bvp_out_of_memory"
     NOT_CERTIFIED = "not_certified"
     INTERRUPTED = "interrupted"
+    TIME_LIMIT = "time_limit"
     WORKER_ERROR = "worker_error"
 
     @property
@@ -103,6 +104,11 @@ _MESSAGES = {
         "refine with more intervals or a tighter tolerance"
     ),
     Status.INTERRUPTED: "interrupted by the user",
+    Status.TIME_LIMIT: (
+        "the run reached its time limit before it finished: the result is the best found so far, "
+        "not a complete solve; raise the limit (--time-limit, [solver] time_limit, time_limit=), "
+        "or ask for less work (fewer --intervals, a smaller --explore)"
+    ),
 }
 
 

@@ -229,18 +229,17 @@ def test_when_no_class_can_be_refined_the_answer_is_not_a_coarse_optimum():
 
 
 def test_an_interrupted_solve_stops_the_exploration(monkeypatch):
-    # Without this the exploration took the interruption for a failed guess and went on.
+    # A direct solve raises KeyboardInterrupt at an interrupt (tests/solvers/test_interrupts.py):
+    # the exploration must let it through, not take it for a failed guess and go on.
     from lieswarm.explore import search as exploring
-    from lieswarm.solution import Status
 
     original = exploring.direct.solve_subset
     calls = []
 
     def interrupted(problem_, **options):
-        solution = original(problem_, **options)
+        original(problem_, **options)
         calls.append(1)
-        solution.status = Status.INTERRUPTED
-        return solution
+        raise KeyboardInterrupt
 
     monkeypatch.setattr(exploring.direct, "solve_subset", interrupted)
     with pytest.raises(KeyboardInterrupt):

@@ -57,6 +57,8 @@ class Exploration:
     polished: list[tuple[int, ...]] = field(default_factory=list)
     #: Coarse solves given up at their time limit (:data:`EXPLORE_TIME_PACE`), counted in ``tried``.
     timed_out: int = 0
+    #: Whether the search stopped at its time limit (``search_time_limit``) before its budget.
+    cut_short: bool = False
 
     @property
     def best(self) -> Optimum | None:

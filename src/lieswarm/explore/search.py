@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from lieswarm import runtime
 from lieswarm.explore.patterns import pairs_by_closeness, solution_sides
 from lieswarm.explore.results import Exploration, Optimum
 from lieswarm.explore.seeds import (
@@ -131,10 +132,13 @@ class ExploreOptions:
     local_search: bool = True
     builtin: bool = False
     max_iterations: int | None = None
+    search_time_limit: float | None = None
 
     def __post_init__(self):
         if self.count < 1:
             raise ValueError(f"count: expected at least 1 guess, got {self.count}")
+        if self.search_time_limit is not None and not self.search_time_limit >= 0:
+            raise ValueError(f"search_time_limit: expected seconds >= 0, got {self.search_time_limit!r}")
 
 
 def explore(
@@ -175,6 +179,10 @@ def explore(
         NLP iterations allowed to the plain solve's own guess and to each refinement (default:
         the direct solver's); the other coarse solves get at most
         :data:`EXPLORE_MAX_ITERATIONS`, or ``max_iterations`` when that is smaller.
+    search_time_limit
+        Seconds the coarse search may take (default: no limit): past them no further guess is
+        solved and the optima found so far are refined (``Exploration.cut_short``). The
+        refinement itself runs under the caller's :func:`lieswarm.runtime.limit`, if any.
 
     Returns
     -------
@@ -235,6 +243,10 @@ class Search:
         )
         self.by_class: dict[tuple[int, ...], Optimum] = {}
         self.tried = self.converged = self.timed_out = 0
+        limit = options.search_time_limit
+        #: The clock's time past which the search solves no further guess, or None.
+        self.search_ends = None if limit is None else self.started + limit
+        self.cut_short = False
         self.attempted: list[str] = []
         #: Seconds per iteration of the converged coarse solves (they set the time limits).
         self.paces: list[float] = []
@@ -263,11 +275,15 @@ class Search:
     def run(self) -> Exploration:
         """Solve the seeds (and the local search and polish), then refine the distinct optima."""
         count = self.options.count
-        if self.options.builtin or 2 <= self.prefix < count:
-            self.replay_default()
-        else:
-            self.phase(self.guesses, count)
-            self.polish_after(count)
+        try:
+            if self.options.builtin or 2 <= self.prefix < count:
+                self.replay_default()
+            else:
+                self.phase(self.guesses, count)
+                self.polish_after(count)
+        except _SearchSpent:
+            self.cut_short = True
+            runtime.record_cut(f"the exploration's search, after {self.tried} guesses")
         explored = self.clock() - self.started
         optima = self.refine()
         finished = self.clock()
@@ -279,6 +295,7 @@ class Search:
             expanded=self.expanded,
             polished=self.polished,
             timed_out=self.timed_out,
+            cut_short=self.cut_short,
             timings={
                 "explore_s": explored,
                 "refine_s": finished - self.started - explored,
@@ -347,13 +364,17 @@ class Search:
         problem, options = self.problem, self.options
         if not inside_domain(problem, guess.configurations):
             return None
+        left = None if self.search_ends is None else self.search_ends - self.clock()
+        if left is not None and left <= 0:
+            raise _SearchSpent
         self.tried += 1
         self.attempted.append(guess.description)
         # The plain solve's own guess keeps the solver's full budget, in iterations and time:
         # exploring never ends above a single solve.
         full = guess.description.startswith("default: ")
         try:
-            with direct.time_limit(None if full else self.time_limit()):
+            # This search reports its own cut (run), not each coarse solve it stops.
+            with runtime.limit(left, shared=False), direct.time_limit(None if full else self.time_limit()):
                 solution = direct.solve_subset(
                     problem,
                     intervals=self.coarse,
@@ -368,10 +389,8 @@ class Search:
         except direct.SolveTimeout:
             self.timed_out += 1
             return None
-        if solution.status is Status.INTERRUPTED:
-            # A user's interrupt that IPOPT reports as a status (User_Requested_Stop) instead of
-            # raising stops this solve only: the exploration must not go on to the next guess.
-            raise KeyboardInterrupt("exploration interrupted by the user")
+        if solution.status is Status.TIME_LIMIT:
+            raise _SearchSpent
         if not solution.converged:
             return None
         self.record(guess, solution)
@@ -503,6 +522,9 @@ class Search:
         margin = options.refine_within
         for optimum in _ranked(self.by_class.values()):
             note = _coarse_note(optimum, kept, margin) if options.refine_within is not None else ""
+            if not note and runtime.expired():
+                note = "not refined: the time limit was reached"
+                runtime.record_cut("the refinement of the exploration's other classes")
             if note:
                 optimum.note = note
                 unrefined.append(optimum)
@@ -542,6 +564,10 @@ class Search:
             callback=options.callback,
             **self.full_budget,
         )
+
+
+class _SearchSpent(Exception):
+    """The search's time (``search_time_limit``) is spent: no further guess is solved."""
 
 
 def _coarse_note(optimum: Optimum, kept: list[Optimum], margin: float) -> str:

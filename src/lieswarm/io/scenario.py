@@ -50,6 +50,7 @@ class SolverSettings:
     explore: int | None = None
     tolerance: float | None = None
     max_iterations: int | None = None
+    time_limit: float | None = None
 
 
 @dataclass(frozen=True)
@@ -129,6 +130,7 @@ def parse_scenario(data: dict, *, source: str | None = None, normalize_quaternio
         explore=table.solver.explore,
         tolerance=table.solver.tolerance,
         max_iterations=table.solver.max_iterations,
+        time_limit=table.solver.time_limit,
     )
     return Scenario(
         name=table.name or (Path(source).stem if source else "scenario"),
@@ -253,4 +255,6 @@ def dump_scenario(scenario: Scenario) -> str:
         lines.append(f"tolerance = {_toml_value(settings.tolerance)}")
     if settings.max_iterations is not None:
         lines.append(f"max_iterations = {_toml_value(settings.max_iterations)}")
+    if settings.time_limit is not None:
+        lines.append(f"time_limit = {_toml_value(settings.time_limit)}")
     return "\n".join(lines) + "\n"

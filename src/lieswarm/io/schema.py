@@ -82,6 +82,7 @@ class SolverTable(Table):
     explore: Annotated[int, Field(ge=0)] | None = None
     tolerance: Annotated[FiniteFloat, Field(gt=0, lt=1)] | None = None
     max_iterations: Annotated[int, Field(ge=1)] | None = None
+    time_limit: Annotated[FiniteFloat, Field(gt=0)] | None = None
 
 
 class ScenarioFile(Table):

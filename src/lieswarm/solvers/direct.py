@@ -15,6 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from lieswarm import runtime
 from lieswarm.guesses import Guess, controls_from_configurations, separate_paths
 from lieswarm.guesses.default import RELAXED_AGENTS as RELAXED_AGENTS
 from lieswarm.guesses.default import default_guess as default_guess
@@ -127,7 +128,7 @@ def solve(
         coarse_intervals = coarse_grid(problem, intervals) if intervals >= 40 and warm_start is None else 0
     if sequenced(coarse_intervals, intervals, options.solver, warm_start):
         fine = _mesh_sequenced(problem, guess, options, coarse_intervals)
-        if fine is not None and fine.converged:
+        if fine is not None and (fine.converged or fine.status is Status.TIME_LIMIT):
             return fine
     return _solve_free(problem, tuple(range(problem.size)), (), guess, warm_start, options)
 
@@ -136,13 +137,16 @@ def _mesh_sequenced(
     problem: FormationProblem, guess: Guess | None, options: DirectOptions, coarse_intervals: int
 ) -> Solution | None:
     """The solve on ``coarse_intervals`` and, when it converged, the one on ``options.intervals``
-    warm-started from it (that one is returned, or None)."""
+    warm-started from it (that one is returned, or None; or the coarse one, cut short by the
+    run's time limit)."""
     started = time.perf_counter()
     coarse_options = replace(
         options, intervals=coarse_intervals, throw=False, stage=f"direct K={coarse_intervals}", between_knots=False
     )
     coarse_guess = None if guess is None else resample_guess(problem, guess, coarse_intervals)
     coarse = _solve_free(problem, tuple(range(problem.size)), (), coarse_guess, None, coarse_options)
+    if coarse.status is Status.TIME_LIMIT:
+        return coarse
     if not coarse.converged:
         return None
     fine = _solve_free(problem, tuple(range(problem.size)), (), None, coarse, options)
@@ -492,6 +496,9 @@ def _solve_once(
     stats = transcription.nlp.stats()
     return_status = stats.get("return_status", "unknown")
     status, fatrop_stalled = status_of(stats, solver, options.max_iterations, options.solver_options)
+    if transcription.progress.limit_reached:
+        status = Status.TIME_LIMIT
+        runtime.record_cut(f"the direct solve on K={intervals} ({options.stage})")
 
     states, stacked_controls = transcription.unpack(np.asarray(result["x"]).ravel())
     gap_multipliers, barrier_multipliers = transcription.split_multipliers(np.asarray(result["lam_g"]).ravel())
@@ -519,6 +526,10 @@ def _solve_once(
         },
     )
     solution = assemble(problem, bound, times, fixed_configurations, options.stage, motion)
+    if status is Status.TIME_LIMIT:
+        solution.message = (
+            f"the direct solve on K={intervals} was cut short: its last iterate is returned, not converged"
+        )
     if fatrop_stalled:
         solution.message = FATROP_STALLED.format(iterations=solution.iterations)
     return solution, build_time
@@ -551,8 +562,9 @@ def _call_nlp(
 ) -> dict:
     """The NLP solver's result from ``w0`` and ``lam_g0``, its iterations reported to ``options.callback``."""
     lbx, ubx, lbg, ubg = transcription.bounds(problem)
-    with transcription.progress.watching(options.callback, (lbg, ubg), options.stage):
-        return transcription.nlp(
+    progress = transcription.progress
+    with progress.watching(options.callback, (lbg, ubg), options.stage):
+        result = transcription.nlp(
             x0=w0,
             p=transcription.parameters(problem, fixed_configurations),
             lbx=lbx,
@@ -561,6 +573,10 @@ def _call_nlp(
             ubg=ubg,
             lam_g0=lam_g0,
         )
+    if transcription.nlp.stats().get("return_status") == "User_Requested_Stop" and not progress.limit_reached:
+        # Python's own SIGINT handler raised inside IPOPT, which CasADi reports as a status.
+        raise KeyboardInterrupt("interrupted")
+    return result
 
 
 def _starting_motion(problem, bound, times, guess, warm_start, fixed_configurations) -> tuple:

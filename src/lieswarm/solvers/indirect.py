@@ -28,6 +28,7 @@ import scipy.integrate
 # module, before any solve's timer starts (solve_time_s excludes imports).
 import scipy.interpolate
 
+from lieswarm import runtime
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.forces import evaluator_of
 from lieswarm.numerics.quadrature import energies_by_simpson, trapezoid_increments
@@ -129,6 +130,10 @@ class _LeftDomain(RuntimeError):
     """An iterate of the collocation left the barriers' domain (φ ≤ 0 somewhere)."""
 
 
+class _TimeUp(RuntimeError):
+    """The run's deadline (:func:`lieswarm.runtime.limit`) passed during the collocation."""
+
+
 def initial_costates(solution: Solution) -> list[np.ndarray]:
     """Costates at every knot: the direct costate sits at knots 1..K (theory §8); knot 0 is
     extrapolated linearly."""
@@ -219,6 +224,8 @@ def _collocate(problem, conditions, y0, mesh, fixed_at, options: CollocationOpti
     """solve_bvp on ``conditions`` from ``y0`` on ``mesh``: ``(result or None, status, predicted nodes)``."""
 
     def fun(t, y):
+        if runtime.expired():
+            raise _TimeUp
         derivative, margins = conditions.evaluate(y, fixed_at(t))
         if margins.size and (not np.all(np.isfinite(margins)) or margins.min() <= 0):
             raise _LeftDomain
@@ -279,6 +286,9 @@ def _collocate(problem, conditions, y0, mesh, fixed_at, options: CollocationOpti
             status = Status.NUMERICAL_ERROR
     except _LeftDomain:
         status = Status.LEFT_BARRIER_DOMAIN
+    except _TimeUp:
+        result, status = None, Status.TIME_LIMIT
+        runtime.record_cut("the boundary-value solve (the indirect stage)")
     except MemoryError:
         # scipy's sparse LU of the global collocation Jacobian grows with nodes x states².
         status = Status.BVP_OUT_OF_MEMORY
@@ -562,6 +572,13 @@ def solve(
         )
 
     fine = finer(coarse)
+    if fine.status is Status.TIME_LIMIT:
+        # The best found so far is the converged solution at K.
+        message = (
+            f"the direct solve at 2K = {2 * intervals} was cut short: the converged direct solution at "
+            f"K = {intervals} is returned, not certified"
+        )
+        return finish(replace(coarse, status=Status.TIME_LIMIT, message=message), throw)
     if not fine.converged:
         fine.message = f"the direct solve at 2K = {2 * intervals} failed: {fine.message}"
         fine.stages = {"direct": coarse}
@@ -604,7 +621,10 @@ def refine_and_certify(
             fine,
             status=solution.status,
             message=(
-                f"indirect stage failed ({solution.status.value}): {solution.status.message}. "
+                f"the boundary-value solve was cut short: the converged direct solution at 2K = {fine.intervals} "
+                "is returned, not certified"
+                if solution.status is Status.TIME_LIMIT
+                else f"indirect stage failed ({solution.status.value}): {solution.status.message}. "
                 "The direct solution at 2K is returned, not certified."
             ),
             certificate=None,

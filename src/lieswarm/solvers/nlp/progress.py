@@ -1,4 +1,6 @@
-"""Progress of an NLP solve: the iteration callback that forwards IPOPT's iterations, and time limits."""
+"""Progress of an NLP solve: the iteration callback that forwards IPOPT's iterations, stops the
+solver at a user's interrupt and at the run's deadline (:mod:`lieswarm.runtime`), and per-call
+time limits."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from collections.abc import Iterator
 import casadi
 import numpy as np
 
+from lieswarm import runtime
 from lieswarm.solvers.common import IterationInfo, ProgressCallback
 
 __all__ = ["TIME_LIMIT", "Progress", "SolveTimeout", "time_limit"]
@@ -64,6 +67,10 @@ class Progress(casadi.Callback):
         self.error: BaseException | None = None
         #: time.perf_counter() past which the current solver call stops (time_limit), or None.
         self.deadline: float | None = None
+        #: The run's deadline (:func:`lieswarm.runtime.limit`) during the current call, or None.
+        self.run_deadline: float | None = None
+        #: Whether the current (or last) call stopped at the run's deadline.
+        self.limit_reached = False
         self.construct("lieswarm_progress", {})
 
     def get_n_in(self):
@@ -82,8 +89,17 @@ class Progress(casadi.Callback):
         return casadi.Sparsity.dense(self._sizes[casadi.nlpsol_out(index)], 1)
 
     def eval(self, arguments):
+        if runtime.interrupt_requested():
+            self.error = KeyboardInterrupt("interrupted")
+            self.iteration += 1
+            return [1]
         if self.deadline is not None and time.perf_counter() > self.deadline:
             self.error = SolveTimeout("the solve ran past its time limit")
+            self.iteration += 1
+            return [1]
+        if self.run_deadline is not None and time.perf_counter() > self.run_deadline:
+            # Not an error: the iterate is what the caller reports, with its TIME_LIMIT status.
+            self.limit_reached = True
             self.iteration += 1
             return [1]
         if self.target is not None:
@@ -112,12 +128,19 @@ class Progress(casadi.Callback):
     ) -> Iterator[None]:
         """Forward the iterations of the solver call in the block to ``callback`` (labelled
         ``stage``, the violation measured against the constraint ``bounds``), under the current
-        :func:`time_limit`; an error raised by the callback, or the timeout, is raised after it."""
+        :func:`time_limit`; an error raised by the callback, or the timeout, is raised after it.
+
+        The call runs with interrupts deferred (:func:`lieswarm.runtime.deferred_interrupts`):
+        a signal stops the solver at its next iteration and ``KeyboardInterrupt`` is raised
+        after it. At the run's deadline the solver stops too and :attr:`limit_reached` is set.
+        """
         self.target, self.bounds, self.iteration, self.stage = callback, bounds, 0, stage
         limit = TIME_LIMIT.get()
         self.deadline = None if limit is None else time.perf_counter() + limit
+        self.run_deadline, self.limit_reached = runtime.deadline(), False
         try:
-            yield
+            with runtime.deferred_interrupts():
+                yield
         finally:
             self.target, self.deadline = None, None
             # Taken in any case: an error left set would be raised by the next solve.
