@@ -7,6 +7,7 @@ interrupt while they load prints ``lieswarm: interrupted`` and exits 130, as it 
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 from lieswarm import runtime
@@ -20,7 +21,10 @@ def run() -> int:
             cli = importlib.import_module("lieswarm.cli")
         except KeyboardInterrupt:
             sys.stderr.write("lieswarm: interrupted\n")
-            return 130
+            sys.stderr.flush()
+            # Nothing is written yet. Under `python -m`, a plain exit here was seen to end as
+            # killed by SIGINT (-2) when the signal came while the modules loaded: _exit keeps 130.
+            os._exit(130)
         return cli.main()
 
 

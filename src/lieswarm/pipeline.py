@@ -19,6 +19,7 @@ from lieswarm import explore as exploration_module
 from lieswarm import runtime
 from lieswarm.io.scenario import Scenario, SolverSettings
 from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics.blas import pinned_blas_threads
 from lieswarm.numerics.resampling import interpolate_configurations, interpolate_rows
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct, indirect, prioritized
@@ -118,7 +119,9 @@ def solve(
     Returns
     -------
     Solution
-        ``timings["wall_s"]`` covers building and solving. A run that reached its time limit
+        ``timings["wall_s"]`` covers building and solving. Every OpenBLAS (numpy's, scipy's,
+        CasADi's) runs on one thread during the solve, so that the answer does not depend on
+        the machine's core count (:func:`lieswarm.numerics.blas.pinned_blas_threads`). A run that reached its time limit
         returns the best result found so far with status ``time_limit``; its message says what
         the limit cut short (``stats["time_limit"]`` too) and what the result is.
 
@@ -130,7 +133,7 @@ def solve(
         On Ctrl-C (SIGINT), at the solver's next iteration: an interrupt never ends as a status.
     """
     problem, settings = solve_options(scenario_or_problem, **overrides)
-    with runtime.handling_signals(signal.SIGINT), runtime.limit(settings.time_limit) as budget:
+    with runtime.handling_signals(signal.SIGINT), runtime.limit(settings.time_limit) as budget, pinned_blas_threads():
         solution = _solve_problem(problem, settings, callback)
     if budget.cut:
         mark_time_limit(solution, settings.time_limit, budget.cut)
