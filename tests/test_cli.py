@@ -83,63 +83,35 @@ def test_command_line_options_override_the_file(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_second_run_leaves_no_output_of_the_first(tmp_path):
+def test_a_second_run_replaces_the_first_whole_and_a_users_own_files_are_refused(tmp_path, capsys):
     # The first run's plots and alternatives would otherwise sit beside the second run's
-    # summary as if they described it.
+    # summary as if they described it: the folder is replaced whole.
     out = tmp_path / "run"
-    assert (
-        main(["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--out", str(out), "--quiet", "--plot"])
-        == 0
-    )
+    arguments = ["solve", str(EXAMPLE), "--method", "direct", "--intervals", "20", "--quiet"]
+    assert main([*arguments, "--out", str(out), "--plot"]) == 0
     assert (out / "alternatives.json").exists() and (out / "trajectories.png").exists()
-    (out / "notes.txt").write_text("the user's own file")
-    assert (
-        main(
-            [
-                "solve",
-                str(EXAMPLE),
-                "--method",
-                "direct",
-                "--intervals",
-                "20",
-                "--out",
-                str(out),
-                "--quiet",
-                "--explore",
-                "0",
-            ]
-        )
-        == 0
-    )
+    assert main([*arguments, "--out", str(out), "--explore", "0"]) == 0
     assert sorted(path.name for path in out.iterdir()) == [
-        "notes.txt",
+        "scenario.toml",
         "solution.npz",
         "summary.json",
         "trajectory.csv",
     ]
-    # A directory no run wrote keeps files that happen to share an output's name.
+    capsys.readouterr()
+    # Replacing the folder whole would delete a file lieswarm did not write, in a result folder
+    # or in a folder of the user's own (which earlier kept its files beside the outputs): the
+    # run is refused before solving, naming the file, and writes nothing.
+    (out / "notes.txt").write_text("the user's own file")
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "controls.png").write_bytes(b"a user's own figure")
-    assert (
-        main(
-            [
-                "solve",
-                str(EXAMPLE),
-                "--method",
-                "direct",
-                "--intervals",
-                "20",
-                "--out",
-                str(mine),
-                "--quiet",
-                "--explore",
-                "0",
-            ]
-        )
-        == 0
-    )
-    assert (mine / "controls.png").read_bytes() == b"a user's own figure"
+    for folder, name in ((out, "notes.txt"), (mine, "controls.png")):
+        before = {path.name: path.read_bytes() for path in folder.iterdir()}
+        assert main([*arguments, "--out", str(folder), "--explore", "0", "--force"]) == 2
+        error = capsys.readouterr().err.strip().splitlines()
+        assert len(error) == 1 and error[0].startswith("--out: ") and f"holds {name!r}" in error[0]
+        assert {path.name: path.read_bytes() for path in folder.iterdir()} == before
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["mine", "run"]
 
 
 @pytest.mark.slow

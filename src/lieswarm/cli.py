@@ -19,7 +19,7 @@ from rich.table import Table
 
 from lieswarm import animation, plotting
 from lieswarm.io import outputs
-from lieswarm.io.scenario import Scenario, ScenarioError, load_scenario
+from lieswarm.io.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
 from lieswarm.model.problem import ProblemError
 from lieswarm.numerics import equations
 from lieswarm.pipeline import solve, solve_options
@@ -85,7 +85,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="solve from N initial guesses and keep the cheapest local optimum (0 turns the default exploration off)",
     )
-    solve.add_argument("--out", metavar="DIR", help="output directory (default results/<scenario name>/)")
+    solve.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output directory (default results/<scenario name>/), replaced whole when the run ends; an existing "
+        "one must be empty or hold an earlier result (see docs/usage.md, 'Output folders')",
+    )
+    solve.add_argument(
+        "--force", action="store_true", help="replace an output directory that holds another scenario's result"
+    )
     solve.add_argument("--quiet", action="store_true", help="no progress display")
     solve.add_argument("--plot", action="store_true", help="also write trajectories/controls/separations PNGs")
     solve.add_argument("--animate", action="store_true", help="also write an animation.gif")
@@ -276,7 +284,7 @@ def _invalid_option(arguments, error: ValueError) -> str:
 
 
 def _command_solve(arguments) -> int:
-    scenario = _load(arguments)
+    scenario, source = _load_with_source(arguments)
     for text in _pose_warnings(scenario):
         sys.stderr.write(f"warning: {text}\n")
     overrides = {name: getattr(arguments, name) for name in SOLVE_OVERRIDES}
@@ -288,28 +296,61 @@ def _command_solve(arguments) -> int:
         return EXIT_INVALID
     out = Path(arguments.out) if arguments.out else Path("results") / scenario.name
     where = "--out" if arguments.out else "name"
-    reason = outputs.unwritable_reason(out)
+    try:
+        reason = outputs.unwritable_reason(out)
+        # Held until the run ends: a second run into the same folder is refused here.
+        folder = None if reason else outputs.OutputFolder.claim(out, scenario.name, force=arguments.force)
+    except outputs.OutputFolderError as error:
+        reason = str(error)
+    except OSError as error:
+        reason = f"cannot create {str(out)!r}: {error.strerror or error}"
     if reason:
         sys.stderr.write(f"{where}: {reason}\n")
         return EXIT_INVALID
-    with _Progress(not arguments.quiet) as progress:
-        # lieswarm.solve (pipeline.solve, which the package exports): the file's [solver] table
-        # with the options given on the command line.
-        solution = solve(scenario, callback=progress if progress.enabled else None, **overrides)
-    extra = outputs.request_fields(solution, settings.method, settings.intervals)
-    try:
-        outputs.clear_previous_outputs(out)
-        summary = outputs.write_outputs(solution, out, scenario.name, extra=extra, problem=scenario.problem)
-    except OSError as error:
-        # What the check before solving cannot see (a read-only or virtual file system).
-        sys.stderr.write(f"{where}: cannot write the outputs into {str(out)!r}: {error.strerror or error}\n")
-        return EXIT_INVALID
-    if arguments.plot:
-        plotting.plot_solution(solution, out)
-    if arguments.animate:
-        animation.animate(solution, out / "animation.gif")
+    with folder:
+        with _Progress(not arguments.quiet) as progress:
+            # lieswarm.solve (pipeline.solve, which the package exports): the file's [solver] table
+            # with the options given on the command line.
+            solution = solve(scenario, callback=progress if progress.enabled else None, **overrides)
+        extra = outputs.request_fields(solution, settings.method, settings.intervals)
+        try:
+            staging = folder.staging()
+            summary = outputs.write_outputs(
+                solution, staging, scenario.name, extra=extra, problem=scenario.problem, scenario_source=source
+            )
+            if arguments.plot:
+                plotting.plot_solution(solution, staging)
+            if arguments.animate:
+                animation.animate(solution, staging / "animation.gif")
+            folder.commit()
+        except OSError as error:
+            # What the check before solving cannot see (a full disk, a read-only or virtual file system).
+            sys.stderr.write(f"{where}: cannot write the outputs into {str(out)!r}: {error.strerror or error}\n")
+            return EXIT_INVALID
     _print_result(arguments, scenario, settings, solution, summary, out)
     return EXIT_OK if solution.converged and (solution.certificate is None or solution.certified) else EXIT_FAILED
+
+
+def _load_with_source(arguments) -> tuple[Scenario, bytes]:
+    """The scenario and the bytes of its file, for ``scenario.toml``: read on either side of
+    the load, so that a file edited meanwhile is reported rather than copied unlike what was
+    solved. A file that cannot be read twice (a pipe) is written back as the scenario loaded."""
+    path = Path(arguments.scenario)
+    regular = path.is_file()
+    try:
+        before = path.read_bytes() if regular else None
+    except OSError:
+        before = None  # the load says why
+    scenario = _load(arguments)
+    if not regular:
+        return scenario, dump_scenario(scenario).encode()
+    try:
+        after = path.read_bytes()
+    except OSError as error:
+        raise ScenarioError([f"cannot read the file: {error.strerror or error}"], str(path)) from None
+    if after != before:
+        raise ScenarioError(["the file changed while it was read; run again"], str(path))
+    return scenario, after
 
 
 def _print_result(arguments, scenario: Scenario, settings, solution, summary: dict, out: Path) -> None:
@@ -351,7 +392,9 @@ def _print_result(arguments, scenario: Scenario, settings, solution, summary: di
             print("  " + line)
     if not solution.converged:
         print(f"  {solution.message}")
-    written = "summary.json, trajectory.csv, solution.npz" + (", alternatives.json" if explorations else "")
+    written = "summary.json, trajectory.csv, solution.npz, scenario.toml" + (
+        ", alternatives.json" if explorations else ""
+    )
     if arguments.plot:
         written += ", trajectories.png, controls.png, separations.png"
     if arguments.animate:

@@ -5,13 +5,15 @@ from __future__ import annotations
 import enum
 import io
 import json
+import os
+import zipfile
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Certificate", "Solution", "SolveError", "Status", "jsonable"]
+__all__ = ["NPZ_DATE", "Certificate", "Solution", "SolveError", "Status", "jsonable"]
 
 
 class Status(enum.Enum):
@@ -266,8 +268,15 @@ class Solution:
     # --- persistence ------------------------------------------------------------------------
     _ARRAY_LISTS = ("configurations", "poses", "controls", "costates")
 
-    def save(self, path: str | Path) -> None:
-        """Write every field to a ``.npz`` file; :meth:`load` restores it exactly."""
+    def save(self, path: str | Path, *, timings: bool = True) -> None:
+        """Write every field to a ``.npz`` file; :meth:`load` restores it exactly.
+
+        The file's bytes depend on the fields alone: its zip entries carry a fixed date
+        (:data:`NPZ_DATE`), not the time of writing. ``timings=False`` leaves out the clock
+        readings (``timings``, here and in every stage), the one field that differs between two
+        runs of the same solve, so that their files are byte for byte the same; the solution
+        read back then has empty ``timings``.
+        """
         arrays: dict[str, np.ndarray] = {
             "times": self.times,
             "control_times": self.control_times,
@@ -289,7 +298,7 @@ class Solution:
             "status": self.status.value,
             "message": self.message,
             "iterations": self.iterations,
-            "timings": self.timings,
+            "timings": self.timings if timings else {},
             "intervals": self.intervals,
             "boundary_residual": self.boundary_residual,
             "certificate": self.certificate.to_dict(strict=False) if self.certificate else None,
@@ -298,14 +307,14 @@ class Solution:
         }
         arrays["metadata"] = np.array(json.dumps(jsonable(metadata, strict=False)))
         for stage_name, stage in self.stages.items():
-            stage_arrays = stage._to_arrays()
+            stage_arrays = stage._to_arrays(timings)
             for key, value in stage_arrays.items():
                 arrays[f"stage.{stage_name}.{key}"] = value
-        np.savez_compressed(path if hasattr(path, "write") else Path(path), **arrays)
+        _write_npz(path, arrays)
 
-    def _to_arrays(self) -> dict[str, np.ndarray]:
+    def _to_arrays(self, timings: bool = True) -> dict[str, np.ndarray]:
         buffer = io.BytesIO()
-        self.save(buffer)
+        self.save(buffer, timings=timings)
         return {"blob": np.frombuffer(buffer.getvalue(), dtype=np.uint8)}
 
     @classmethod
@@ -374,6 +383,28 @@ class Solution:
         if self.certificate is not None:
             data["certificate"] = self.certificate.to_dict()
         return jsonable(data)
+
+
+#: The date stamped on every entry of a saved ``.npz`` (zip's earliest): ``numpy.savez``
+#: stamps the time of writing, which would make two saves of one solution differ.
+NPZ_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def _write_npz(path: Any, arrays: dict[str, np.ndarray]) -> None:
+    """``numpy.savez_compressed(path, **arrays)`` with the fixed date :data:`NPZ_DATE` on each
+    entry (a file object, or a path to which ``.npz`` is added when missing, as numpy does)."""
+    if not hasattr(path, "write"):
+        path = os.fspath(path)
+        if not path.endswith(".npz"):
+            path += ".npz"
+    with zipfile.ZipFile(path, mode="w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for key, value in arrays.items():
+            info = zipfile.ZipInfo(key + ".npy", date_time=NPZ_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            # zip64 always, as numpy writes it (numpy gh-10776: entries over 2 GiB).
+            with archive.open(info, "w", force_zip64=True) as entry:
+                np.lib.format.write_array(entry, np.asanyarray(value), allow_pickle=False)
 
 
 def _same(a: Any, b: Any) -> bool:

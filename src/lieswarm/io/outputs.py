@@ -1,11 +1,29 @@
-"""What ``lieswarm solve`` writes: ``summary.json``, ``trajectory.csv``, ``solution.npz`` and
-``alternatives.json``, and the checks on the output directory made before solving."""
+"""What ``lieswarm solve`` writes: ``summary.json``, ``trajectory.csv``, ``solution.npz``,
+``scenario.toml`` and ``alternatives.json``, and the output folder they go into.
+
+A run's folder is replaced whole and at once (:class:`OutputFolder`): the outputs are written
+into a hidden sibling, ``.NAME.tmp-<pid>-<hex>``, which is swapped into place at the end, so that
+a crash, a ``kill -9`` or an interrupt leaves either the previous complete result or nothing at
+``NAME``. A lock on the hidden sibling ``.NAME.lock`` (``fcntl.flock``, released by the system
+when its process dies) keeps a second run out of the folder while the first one runs.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import ctypes
+import errno
+import functools
 import json
 import os
+import re
+import secrets
+import shutil
+import signal
+import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -17,12 +35,23 @@ from lieswarm.numerics.windings import pair_windings, winding_classes
 from lieswarm.solution import Solution, jsonable
 from lieswarm.solvers.prioritized import restricted_problem
 
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: no advisory locks, runs are not kept apart
+    fcntl = None
+
 __all__ = [
     "OUTPUT_FILES",
-    "clear_previous_outputs",
+    "TIMING_KEYS",
+    "OutputFolder",
+    "OutputFolderError",
+    "deferred_signals",
+    "exchange_paths",
     "explorations_of",
+    "replacement_refusal",
     "request_fields",
     "unwritable_reason",
+    "without_timings",
     "write_outputs",
     "write_trajectory_csv",
 ]
@@ -32,6 +61,7 @@ OUTPUT_FILES = (
     "summary.json",
     "trajectory.csv",
     "solution.npz",
+    "scenario.toml",
     "alternatives.json",
     "trajectories.png",
     "controls.png",
@@ -39,13 +69,33 @@ OUTPUT_FILES = (
     "animation.gif",
 )
 
+#: The ``summary.json`` keys that hold clock readings in seconds, at any depth: ``timings``,
+#: ``solve_time_s`` and each exploration report's ``time_s``. They are the only fields that
+#: differ between two runs of one scenario with the same options (see :func:`without_timings`).
+TIMING_KEYS = frozenset({"timings", "solve_time_s", "time_s"})
+
+
+def without_timings(data: Any) -> Any:
+    """``data`` (a summary as read from ``summary.json``) without its :data:`TIMING_KEYS`, at any depth."""
+    if isinstance(data, dict):
+        return {key: without_timings(value) for key, value in data.items() if key not in TIMING_KEYS}
+    if isinstance(data, list):
+        return [without_timings(item) for item in data]
+    return data
+
 
 def unwritable_reason(directory: Path) -> str | None:
-    """Why the outputs could not be written into ``directory`` (checked before solving), or None."""
+    """Why the outputs could not be written into ``directory`` (checked before solving), or None.
+
+    The folder is replaced beside itself, so its parent must be writable too.
+    """
     if directory.exists():
         if not directory.is_dir():
             return f"expected a directory for the outputs, {str(directory)!r} is a file"
-        return None if os.access(directory, os.W_OK) else f"cannot write into {str(directory)!r} (permission denied)"
+        parent = Path(os.path.realpath(directory)).parent
+        if not os.access(parent, os.W_OK | os.X_OK):
+            return f"cannot replace {str(directory)!r}: {str(parent)!r} is not writable"
+        return None
     parent = directory.absolute().parent
     while not parent.exists():
         parent = parent.parent
@@ -56,16 +106,307 @@ def unwritable_reason(directory: Path) -> str | None:
     return None
 
 
-def clear_previous_outputs(directory: Path) -> None:
-    """Remove the :data:`OUTPUT_FILES` of an earlier run from ``directory``.
+def replacement_refusal(directory: Path, scenario_name: str, *, force: bool = False) -> str | None:
+    """Why a run of ``scenario_name`` may not replace ``directory`` whole, or None when it may.
 
-    Files an earlier run left would sit beside a new run's as if they described it. Only a
-    directory that holds a ``summary.json`` is one a run wrote: elsewhere (``--out .``) a user's
-    own ``controls.png`` is kept.
+    It may replace a folder that does not exist, an empty one, and one that holds an earlier
+    result of the same scenario (a ``summary.json`` naming it, beside other :data:`OUTPUT_FILES`
+    only); with ``force``, also another scenario's result. A folder that holds anything else (a
+    user's own files, a folder lieswarm did not write) is never replaced: the reason names one
+    of its files.
     """
-    if (directory / "summary.json").is_file():
-        for name in OUTPUT_FILES:
-            (directory / name).unlink(missing_ok=True)
+    shown = str(directory)
+    if not directory.exists():
+        return None
+    if not directory.is_dir():
+        return f"expected a directory for the outputs, {shown!r} is a file"
+    names = sorted(os.listdir(directory))
+    if not names:
+        return None
+    try:
+        summary = json.loads((directory / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        summary = None
+    scenario = summary.get("scenario") if isinstance(summary, dict) else None
+    foreign = names if not isinstance(scenario, str) else [name for name in names if name not in OUTPUT_FILES]
+    if foreign:
+        return (
+            f"{shown!r} holds {foreign[0]!r}, which lieswarm did not write; a run replaces its output folder "
+            f"whole, so give a new or empty folder, or move {foreign[0]!r} away"
+        )
+    if scenario != scenario_name and not force:
+        return (
+            f"{shown!r} holds the result of scenario {scenario!r}, not {scenario_name!r}: "
+            "pass --force to replace it, or give another folder"
+        )
+    return None
+
+
+class OutputFolderError(Exception):
+    """Why a run may not write into its output folder (one line, said before solving)."""
+
+
+class OutputFolder:
+    """The output folder of one run, replaced whole and at once.
+
+    :meth:`claim` locks the folder and checks that it may be replaced; the outputs go into
+    :meth:`staging`, a hidden sibling; :meth:`commit` swaps it into place. As a context manager,
+    leaving without a commit (an exception, an interrupt) removes the staging folder and the
+    parent folders the claim made, and leaves the folder as it was.
+
+    Parameters
+    ----------
+    target : Path
+        The folder, its symbolic links resolved.
+    shown : str
+        The folder as the user named it, for messages.
+    created : list of Path
+        Parent folders the claim made, outermost first.
+    """
+
+    def __init__(self, target: Path, shown: str, created: list[Path]):
+        self.target = target
+        self.shown = shown
+        self.committed = False
+        self._created = created
+        self._staging: Path | None = None
+        self._lock: int | None = None
+
+    @classmethod
+    def claim(cls, directory: str | Path, scenario_name: str, *, force: bool = False) -> OutputFolder:
+        """Lock ``directory`` for this run and check that it may be replaced (see
+        :func:`replacement_refusal`); the hidden siblings a killed run left are removed.
+
+        Raises
+        ------
+        OutputFolderError
+            When another run holds the folder, when it is the current directory (or holds it),
+            or when it may not be replaced.
+        OSError
+            When its parent cannot be made.
+        """
+        shown = str(directory)
+        target = Path(os.path.realpath(directory))
+        here = Path.cwd().resolve()
+        if target == here or target in here.parents:
+            raise OutputFolderError(
+                f"{shown!r} is the current directory or holds it, and a run replaces its output folder whole: "
+                f"give a folder of its own (e.g. {str(Path(directory) / 'results')!r})"
+            )
+        created = [parent for parent in reversed(target.parents) if not parent.exists()]
+        for parent in created:
+            os.makedirs(parent, exist_ok=True)
+        folder = cls(target, shown, created)
+        try:
+            folder._lock = _lock(target.parent / f".{target.name}.lock", shown)
+            reason = replacement_refusal(Path(directory), scenario_name, force=force)
+            if reason:
+                raise OutputFolderError(reason)
+            for path in folder.leftovers():
+                shutil.rmtree(path, ignore_errors=True)
+        except BaseException:
+            folder.release()
+            raise
+        return folder
+
+    def leftovers(self) -> list[Path]:
+        """The hidden staging and old siblings of the folder: a run killed at the wrong moment
+        leaves them (held under the lock, any that exist are another run's remains)."""
+        pattern = re.compile(rf"\.{re.escape(self.target.name)}\.(tmp|old)-[0-9]+-[0-9a-f]{{8}}")
+        return sorted(self.target.parent / name for name in os.listdir(self.target.parent) if pattern.fullmatch(name))
+
+    def staging(self) -> Path:
+        """The hidden sibling folder the outputs are written into (made on first call)."""
+        if self._staging is None:
+            while True:
+                path = self._sibling("tmp")
+                try:
+                    os.mkdir(path)
+                    break
+                except FileExistsError:
+                    continue
+            if self.target.is_dir():
+                # The new folder keeps the permissions the user gave the old one.
+                with contextlib.suppress(OSError):
+                    shutil.copymode(self.target, path)
+            self._staging = path
+        return self._staging
+
+    def commit(self) -> None:
+        """Put the staging folder in the target's place, at once, and remove the old folder.
+
+        On Linux the two are exchanged by one ``renameat2(RENAME_EXCHANGE)``: the target always
+        holds one complete result. Elsewhere the old folder is renamed away first, and a kill in
+        between leaves nothing at the target. SIGINT and SIGTERM wait until it is done.
+        """
+        staging = self.staging()
+        _sync(staging)
+        with deferred_signals():
+            old = None
+            if self.target.is_dir() and exchange_paths(staging, self.target):
+                old = staging
+            else:
+                if self.target.is_dir():
+                    old = self._sibling("old")
+                    os.rename(self.target, old)
+                try:
+                    os.rename(staging, self.target)
+                except OSError:
+                    if old is not None:
+                        os.rename(old, self.target)
+                    raise
+            self._staging = None
+            self.committed = True
+            with contextlib.suppress(OSError):
+                _sync_directory(self.target.parent)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+
+    def release(self) -> None:
+        """Remove the staging folder (unless committed), unlock, and remove the parent folders
+        the claim made when nothing was committed into them."""
+        if self._staging is not None:
+            shutil.rmtree(self._staging, ignore_errors=True)
+            self._staging = None
+        if self._lock is not None:
+            lock_path = self.target.parent / f".{self.target.name}.lock"
+            # Removed while still held: a run that opened it meanwhile sees it gone and retries.
+            with contextlib.suppress(OSError):
+                os.unlink(lock_path)
+            os.close(self._lock)
+            self._lock = None
+        if not self.committed:
+            for parent in reversed(self._created):
+                with contextlib.suppress(OSError):
+                    os.rmdir(parent)
+            self._created = []
+
+    def _sibling(self, kind: str) -> Path:
+        return self.target.parent / f".{self.target.name}.{kind}-{os.getpid()}-{secrets.token_hex(4)}"
+
+    def __enter__(self) -> OutputFolder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        with deferred_signals():
+            self.release()
+
+
+def _lock(path: Path, shown: str) -> int | None:
+    """An exclusive ``flock`` on ``path`` (made if missing), holding this process's id.
+
+    Raises
+    ------
+    OutputFolderError
+        When another process holds it.
+    """
+    if fcntl is None:  # pragma: no cover
+        return None
+    while True:
+        handle = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(handle, 32).decode(errors="replace").strip()
+            os.close(handle)
+            who = f" (pid {holder})" if holder.isdigit() else ""
+            raise OutputFolderError(
+                f"another lieswarm run{who} is writing into {shown!r}: wait for it to end, or give another folder"
+            ) from None
+        try:
+            current = os.path.samestat(os.fstat(handle), os.stat(path))
+        except FileNotFoundError:
+            current = False
+        if current:
+            os.ftruncate(handle, 0)
+            os.write(handle, f"{os.getpid()}\n".encode())
+            return handle
+        # The holder removed the file as it finished: lock the one now at the path.
+        os.close(handle)
+
+
+@contextlib.contextmanager
+def deferred_signals(numbers: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) -> Iterator[None]:
+    """Hold back the signals ``numbers`` while the block runs, then deliver those that came.
+
+    A signal's Python handler runs between two bytecodes of the main thread, whichever thread
+    the system gave it to; here it only records the signal, and the handlers in place before
+    the block see it once the block is done. Outside the main thread (where no handler runs)
+    the block runs as it is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {}
+    for number in numbers:
+        handler = signal.getsignal(number)
+        if handler is not None:  # None: installed outside Python, cannot be put back
+            previous[number] = handler
+            signal.signal(number, lambda received, frame: caught.append(received))
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+        for number in dict.fromkeys(caught):
+            signal.raise_signal(number)
+
+
+#: ``renameat2`` flag and directory descriptor (linux/fs.h, fcntl.h).
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+@functools.cache
+def _renameat2():
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        function = ctypes.CDLL(None, use_errno=True).renameat2
+    except (AttributeError, OSError):
+        return None
+    function.argtypes = (ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint)
+    function.restype = ctypes.c_int
+    return function
+
+
+def exchange_paths(first: Path, second: Path) -> bool:
+    """Swap two existing paths in one step (Linux ``renameat2`` with ``RENAME_EXCHANGE``).
+
+    Returns False where the system or the file system cannot (the caller then renames in two
+    steps); raises OSError for any other failure.
+    """
+    function = _renameat2()
+    if function is None:
+        return False
+    if function(_AT_FDCWD, os.fsencode(first), _AT_FDCWD, os.fsencode(second), _RENAME_EXCHANGE) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
+        return False
+    raise OSError(code, os.strerror(code), str(second))
+
+
+def _sync(directory: Path) -> None:
+    """Flush the files of ``directory`` and the folder itself to the disk, so that a system
+    crash after the rename cannot leave a folder of empty files."""
+    for root, _, names in os.walk(directory):
+        for name in names:
+            handle = os.open(os.path.join(root, name), os.O_RDONLY)
+            try:
+                os.fsync(handle)
+            finally:
+                os.close(handle)
+        _sync_directory(Path(root))
+
+
+def _sync_directory(directory: Path) -> None:
+    handle = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(handle)
+    finally:
+        os.close(handle)
 
 
 def request_fields(solution: Solution, method: str, intervals: int) -> dict[str, Any]:
@@ -88,9 +429,14 @@ def write_outputs(
     scenario_name: str,
     extra: dict | None = None,
     problem: FormationProblem | None = None,
+    scenario_source: bytes | None = None,
 ) -> dict:
     """Write ``summary.json``, ``trajectory.csv`` and ``solution.npz`` into ``directory``; with an
-    exploration, also ``alternatives.json`` (the other optima found, by cost).
+    exploration, also ``alternatives.json`` (the other optima found, by cost); with
+    ``scenario_source`` (the scenario file's bytes), ``scenario.toml``.
+
+    Two runs of one solve write the same bytes, ``summary.json``'s :data:`TIMING_KEYS` aside:
+    ``solution.npz`` holds no timings (``Solution.save(timings=False)``), ``summary.json`` has them.
 
     Returns the summary written.
     """
@@ -140,7 +486,9 @@ def write_outputs(
     summary.update(extra or {})
     (directory / "summary.json").write_text(json.dumps(jsonable(summary), indent=2, allow_nan=False) + "\n")
     write_trajectory_csv(solution, directory / "trajectory.csv")
-    solution.save(directory / "solution.npz")
+    solution.save(directory / "solution.npz", timings=False)
+    if scenario_source is not None:
+        (directory / "scenario.toml").write_bytes(scenario_source)
     return summary
 
 
