@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
 from lieswarm.cli import main
+from lieswarm.io import outputs
+from lieswarm.io.outputs import OUTPUT_FILES
+from lieswarm.solution import Solution
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "three_unicycles.toml"
 SUMMARY_KEYS = {
@@ -364,3 +370,179 @@ def test_progress_display_forced_where_stderr_is_not_a_terminal(tmp_path, capsys
         == 0
     )
     assert "infeasibility" in capsys.readouterr().err
+
+
+# --- the output folder: atomic, locked, refused when it holds what a run must not delete -------
+
+SOURCE = Path(__file__).resolve().parent.parent / "src"
+#: A direct solve of the example on a coarse grid: about a second once imported.
+QUICK = ["--method", "direct", "--intervals", "20", "--explore", "0", "--quiet"]
+
+
+def lieswarm_process(*arguments: str) -> subprocess.Popen:
+    """``python -m lieswarm ARGUMENTS`` as a user runs it, from this tree's sources."""
+    path = os.pathsep.join(filter(None, [str(SOURCE), os.environ.get("PYTHONPATH")]))
+    return subprocess.Popen(
+        [sys.executable, "-m", "lieswarm", *arguments],
+        env={**os.environ, "PYTHONPATH": path},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def folder_bytes(path: Path) -> dict[str, bytes]:
+    return {item.name: item.read_bytes() for item in sorted(path.iterdir())}
+
+
+def siblings(parent: Path) -> list[str]:
+    return sorted(item.name for item in parent.iterdir() if item.name.startswith("."))
+
+
+def test_the_outputs_include_the_exact_scenario_file(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["solve", str(EXAMPLE), *QUICK, "--out", str(out)]) == 0
+    assert (out / "scenario.toml").read_bytes() == EXAMPLE.read_bytes()
+    assert f"wrote {out}/summary.json, trajectory.csv, solution.npz, scenario.toml\n" in capsys.readouterr().out
+    assert siblings(tmp_path) == []
+
+
+def test_another_scenarios_result_is_refused_and_replaced_whole_with_force(tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "summary.json").write_text('{"scenario": "crossing"}')
+    (out / "controls.png").write_bytes(b"the crossing's controls")
+    before = folder_bytes(out)
+    assert main(["solve", str(EXAMPLE), *QUICK, "--out", str(out)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert error == [
+        f"--out: {str(out)!r} holds the result of scenario 'crossing', not 'three-unicycles': "
+        "pass --force to replace it, or give another folder"
+    ]
+    assert folder_bytes(out) == before and siblings(tmp_path) == []
+    assert main(["solve", str(EXAMPLE), *QUICK, "--out", str(out), "--force"]) == 0
+    assert sorted(folder_bytes(out)) == ["scenario.toml", "solution.npz", "summary.json", "trajectory.csv"]
+    assert json.loads((out / "summary.json").read_text())["scenario"] == "three-unicycles"
+
+
+def test_the_current_directory_is_refused_as_an_output_folder(tmp_path, capsys, monkeypatch):
+    # The folder is replaced whole: the shell would be left standing in a deleted directory,
+    # and every other file in it deleted.
+    monkeypatch.chdir(tmp_path)
+    assert main(["solve", str(EXAMPLE), *QUICK, "--out", "."]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and error[0].startswith("--out: '.' is the current directory or holds it")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_run_into_a_folder_another_run_holds_is_refused_before_solving(tmp_path, capsys):
+    # Another run's lock (taken here by the same call a run makes): refused at once, exit 2.
+    out = tmp_path / "run"
+    with outputs.OutputFolder.claim(out, "three-unicycles"):
+        assert main(["solve", str(EXAMPLE), *QUICK, "--out", str(out)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert error == [
+        f"--out: another lieswarm run (pid {os.getpid()}) is writing into {str(out)!r}: "
+        "wait for it to end, or give another folder"
+    ]
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_two_runs_of_one_scenario_give_the_same_bytes_with_the_exploration_on(tmp_path):
+    # The default exploration (8 guesses on the coarse grid) and the indirect method with its
+    # certificate; only summary.json's clock readings (outputs.TIMING_KEYS) may differ.
+    folders = [tmp_path / "first", tmp_path / "second"]
+    for folder in folders:
+        process = lieswarm_process("solve", str(EXAMPLE), "--intervals", "40", "--quiet", "--out", str(folder))
+        assert process.wait(timeout=300) == 0, process.stderr.read()
+    first, second = (folder_bytes(folder) for folder in folders)
+    assert sorted(first) == sorted(OUTPUT_FILES[:5])
+    for name in ("trajectory.csv", "solution.npz", "alternatives.json", "scenario.toml"):
+        assert first[name] == second[name], name
+    summaries = [json.loads(files["summary.json"]) for files in (first, second)]
+    assert summaries[0]["certificate"]["certified"] and summaries[0]["exploration"]["guesses"] == 8
+    assert outputs.without_timings(summaries[0]) == outputs.without_timings(summaries[1])
+
+
+def kill_when(process: subprocess.Popen, moment: float | str, out: Path, number: int) -> bool:
+    """Send signal ``number`` to ``process``: ``moment`` seconds after its start; once it holds
+    the lock on ``out`` (``"solving"``, 0.2 s later); or as soon as its staging folder appears
+    (``"writing"``). True when it was sent before the process ended."""
+    started = time.monotonic()
+    marks = {"solving": f".{out.name}.lock", "writing": f".{out.name}.tmp-{process.pid}-"}
+    while process.poll() is None:
+        if isinstance(moment, str):
+            ready = any(name.startswith(marks[moment]) for name in siblings(out.parent))
+        else:
+            ready = time.monotonic() - started >= moment
+        if ready:
+            if moment == "solving":
+                time.sleep(0.2)
+            process.send_signal(number)
+            return True
+        time.sleep(0.002)
+    return False
+
+
+@pytest.mark.slow
+def test_a_run_killed_at_any_moment_leaves_the_previous_result_whole(tmp_path):
+    out = tmp_path / "run"
+    first = lieswarm_process("solve", str(EXAMPLE), *QUICK, "--out", str(out))
+    assert first.wait(timeout=300) == 0, first.stderr.read()
+    before = folder_bytes(out)
+    # A different grid and the plots: a result unlike the first, and a write that lasts.
+    second = ["solve", str(EXAMPLE), "--method", "direct", "--intervals", "30", "--explore", "0", "--quiet"]
+    second += ["--plot", "--out", str(out)]
+    for moment in (0.5, 1.5, "solving", "writing"):
+        process = lieswarm_process(*second)
+        assert kill_when(process, moment, out, signal.SIGKILL), f"the run ended before {moment}"
+        assert process.wait(timeout=60) == -signal.SIGKILL
+        assert folder_bytes(out) == before, moment
+        if moment == "writing":
+            # Killed while writing: its staging folder is left, beside the untouched result.
+            assert [name for name in siblings(tmp_path) if ".tmp-" in name]
+    # The next run removes what the killed ones left, and replaces the result whole.
+    process = lieswarm_process(*second)
+    assert process.wait(timeout=300) == 0, process.stderr.read()
+    assert siblings(tmp_path) == []
+    assert sorted(folder_bytes(out)) == sorted([*OUTPUT_FILES[:4], *OUTPUT_FILES[5:8]])
+    assert json.loads((out / "summary.json").read_text())["intervals"] == 30
+
+
+@pytest.mark.slow
+def test_an_interrupt_while_writing_leaves_the_previous_result_and_nothing_beside_it(tmp_path):
+    out = tmp_path / "run"
+    first = lieswarm_process("solve", str(EXAMPLE), *QUICK, "--out", str(out))
+    assert first.wait(timeout=300) == 0, first.stderr.read()
+    before = folder_bytes(out)
+    process = lieswarm_process("solve", str(EXAMPLE), *QUICK, "--plot", "--out", str(out))
+    assert kill_when(process, "writing", out, signal.SIGINT), "the run ended before it wrote"
+    assert process.wait(timeout=60) == 130
+    assert process.stderr.read().strip().splitlines()[-1] == "lieswarm: interrupted"
+    assert folder_bytes(out) == before and siblings(tmp_path) == []
+
+
+@pytest.mark.slow
+def test_two_runs_into_one_folder_at_once_never_mix(tmp_path):
+    # Started together on two grids: one holds the folder, the other is refused at its start
+    # (or, had the first ended by then, replaces it whole). The result is one run's, whole.
+    out = tmp_path / "run"
+    grids = ("20", "30")
+    processes = [
+        lieswarm_process("solve", str(EXAMPLE), *QUICK, "--intervals", grid, "--plot", "--out", str(out))
+        for grid in grids
+    ]
+    codes = [process.wait(timeout=300) for process in processes]
+    errors = [process.stderr.read() for process in processes]
+    assert sorted(codes) in ([0, 2], [0, 0]), errors
+    for code, error in zip(codes, errors, strict=True):
+        if code == 2:
+            assert error.startswith("--out: another lieswarm run") and error.count("\n") == 1
+    summary = json.loads((out / "summary.json").read_text())
+    winner = grids.index(str(summary["intervals"]))
+    assert codes[winner] == 0
+    rows = (out / "trajectory.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3 * (int(grids[winner]) + 1)
+    assert Solution.load(out / "solution.npz").intervals == int(grids[winner])
+    assert siblings(tmp_path) == []
