@@ -1,7 +1,8 @@
 """The ``lieswarm`` command line. This module alone prints.
 
 Exit codes: 0 success; 1 a solver that did not converge or certify (outputs written);
-2 invalid input (one line per error on stderr, nothing written).
+2 invalid input, or an output folder that may not be replaced (one line per error on stderr,
+nothing written).
 """
 
 from __future__ import annotations
