@@ -257,8 +257,7 @@ class OutputFolder:
                     raise
             self._staging = None
             self.committed = True
-            with contextlib.suppress(OSError):
-                _sync_directory(self.target.parent)
+            _sync_directory(self.target.parent)
             if old is not None:
                 shutil.rmtree(old, ignore_errors=True)
 
@@ -402,9 +401,14 @@ def _sync(directory: Path) -> None:
 
 
 def _sync_directory(directory: Path) -> None:
-    handle = os.open(directory, os.O_RDONLY)
+    """Flush a folder's entries, where the system can (not on Windows, nor on every file system)."""
     try:
-        os.fsync(handle)
+        handle = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        with contextlib.suppress(OSError):
+            os.fsync(handle)
     finally:
         os.close(handle)
 
