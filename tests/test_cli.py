@@ -488,6 +488,10 @@ def kill_when(process: subprocess.Popen, moment: float | str, out: Path, number:
 @pytest.mark.slow
 def test_a_run_killed_at_any_moment_leaves_the_previous_result_whole(tmp_path):
     out = tmp_path / "run"
+    # Killed while writing its first result: nothing at --out, not a part of it.
+    process = lieswarm_process("solve", str(EXAMPLE), *QUICK, "--plot", "--out", str(out))
+    assert kill_when(process, "writing", out, signal.SIGKILL), "the run ended before it wrote"
+    assert process.wait(timeout=60) == -signal.SIGKILL and not out.exists()
     first = lieswarm_process("solve", str(EXAMPLE), *QUICK, "--out", str(out))
     assert first.wait(timeout=300) == 0, first.stderr.read()
     before = folder_bytes(out)
