@@ -105,8 +105,8 @@ def test_a_second_run_replaces_the_first_whole_and_a_users_own_files_are_refused
     ]
     capsys.readouterr()
     # Replacing the folder whole would delete a file lieswarm did not write, in a result folder
-    # or in a folder of the user's own (which earlier kept its files beside the outputs): the
-    # run is refused before solving, naming the file, and writes nothing.
+    # or in a folder of the user's own: the run is refused before solving, naming the file, and
+    # writes nothing, --force or not.
     (out / "notes.txt").write_text("the user's own file")
     mine = tmp_path / "mine"
     mine.mkdir()
