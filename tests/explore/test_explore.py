@@ -496,10 +496,14 @@ def test_an_exploration_solve_that_crawls_is_given_up_at_its_time_limit(monkeypa
     from types import SimpleNamespace
 
     from lieswarm.explore import EXPLORE_TIME_FLOOR, ExploreOptions, Search
+    from lieswarm.explore import search as search_module
 
     problem = load_scenario(EXAMPLES / "three_unicycles.toml").problem
     clock = FakeClock()
     monkeypatch.setattr(progress, "time", SimpleNamespace(perf_counter=clock))
+    # The limit is the larger of the floor and a pace the solves measure on the real clock: on
+    # a loaded machine that pace can exceed the floor. A pace of 0 leaves the floor alone.
+    monkeypatch.setattr(search_module, "EXPLORE_TIME_PACE", 0.0)
     starts = []
 
     def slow_third(info):
