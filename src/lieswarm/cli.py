@@ -24,6 +24,7 @@ from lieswarm.model.problem import ProblemError
 from lieswarm.numerics import equations
 from lieswarm.pipeline import solve, solve_options
 from lieswarm.solvers.common import METHODS, NLP_SOLVERS
+from lieswarm.verify import VerifyError, verify_result
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -93,6 +94,13 @@ def build_parser() -> argparse.ArgumentParser:
     equations = commands.add_parser("equations", help="print each agent's reduced equations, derived symbolically")
     _add_scenario_argument(equations)
     equations.add_argument("--latex", action="store_true", help="print LaTeX instead of Unicode text")
+
+    verify = commands.add_parser(
+        "verify",
+        help="re-check a saved result (dynamics, boundary, cost, separation, Hamiltonian) without the solvers",
+    )
+    verify.add_argument("result", metavar="RESULT_DIR", help="a folder written by lieswarm solve")
+    verify.add_argument("--scenario", metavar="FILE", help="the scenario file (default RESULT_DIR/scenario.toml)")
     return parser
 
 
@@ -368,10 +376,26 @@ def _command_equations(arguments) -> int:
     return EXIT_OK
 
 
+def _command_verify(arguments) -> int:
+    try:
+        verification = verify_result(arguments.result, scenario=arguments.scenario)
+    except VerifyError as error:
+        sys.stderr.write(f"{error}\n")
+        return EXIT_INVALID
+    print(verification.verdict())
+    print(verification.table())
+    return EXIT_OK if verification.passed else EXIT_FAILED
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     arguments = parser.parse_args(argv)
-    handlers = {"check": _command_check, "solve": _command_solve, "equations": _command_equations}
+    handlers = {
+        "check": _command_check,
+        "solve": _command_solve,
+        "equations": _command_equations,
+        "verify": _command_verify,
+    }
     try:
         return handlers[arguments.command](arguments)
     except ScenarioError as error:

@@ -1,0 +1,608 @@
+"""``lieswarm verify RESULT_DIR``: a saved result re-checked without trusting the solver.
+
+The check reads ``solution.npz`` with :func:`numpy.load` (the arrays :meth:`Solution.save
+<lieswarm.solution.Solution.save>` writes, none of its derived figures), ``summary.json``'s
+cost and the scenario's raw parameters, and recomputes everything from the group formulas
+alone (:mod:`lieswarm.groups`: basis matrices and ``log``); the matrix exponential, the
+interpolation of the controls, the quadrature, the potentials and the separations are its own.
+It shares no code with the solvers, the guesses, the exploration or the pipeline.
+
+Checks (theory §2-§4, §6, §8):
+
+- ``on the group``: every saved configuration is an element of its group;
+- ``dynamics``: ``g_{k+1} = g_k exp(h u_k)`` for a direct result (controls constant on each
+  interval); for a continuous (indirect, prioritized) result, the saved knots against the
+  motion ``ġ = g u`` integrated from each knot to the next with the saved controls;
+- ``boundary``: the first and last configurations against the scenario's start and goal;
+- ``cost``: ``J`` recomputed against the cost in ``solution.npz`` and ``summary.json``;
+- ``separation``: every pair with a barrier stays at least its safety distance apart on
+  :data:`SAMPLES_PER_INTERVAL` samples of every interval;
+- ``hamiltonian`` (indirect results): ``H = sum C - V`` constant along the motion.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.interpolate
+
+from lieswarm.groups import MatrixLieGroup
+from lieswarm.groups.batched import batch
+from lieswarm.io.scenario import Scenario, load_scenario
+from lieswarm.model.potentials import CollisionBarrier
+
+__all__ = [
+    "SAMPLES_PER_INTERVAL",
+    "TOLERANCES",
+    "Check",
+    "Verification",
+    "VerifyError",
+    "verify_result",
+]
+
+#: Samples of the motion in every interval between two knots (the knot itself included), for
+#: the separation and the cost of a continuous result. Even, for Simpson's rule.
+SAMPLES_PER_INTERVAL = 16
+
+#: The tolerances of the checks, and where each number comes from.
+TOLERANCES = {
+    # An element of SE(n)/SO(n) has RᵀR = I to rounding (1e-15). A direct result's knots are
+    # products of exponentials, on G to rounding: 1e-8 leaves room for K products. A continuous
+    # result's are the BVP's linear coordinates of the matrices: their defect grows at most at
+    # the residual bound's rate, 1e-6 per unit time (seen: 1e-10 over T = 10), so 1e-6 (1 + T).
+    "on the group": 1e-8,
+    "continuous on the group": 1e-6,
+    # Direct: the NLP meets g_{k+1} = g_k exp(h u_k) and the goal to IPOPT's tolerance (1e-10 by
+    # default, on the scaled constraint violation): 100 x the solve tolerance, at least 1e-8.
+    "direct constraints": 1e-8,
+    # Continuous: solve_bvp's relative residual |y' - f| / (1 + |f|) is below 1e-6 (the
+    # certificate's bound; it solves to 4e-7). Integrated over an interval of length h, that lets
+    # the knot g_{k+1} sit up to h 1e-6 (1 + |u|) from the flow of ġ = g u; the factor 10 covers
+    # the change from the solver's matrix coordinates to the group distance used here. The
+    # verifier's own error is below it: its cubic spline of the controls errs by
+    # (5/384) h⁴ |u⁗| on an interval, and the collocation mesh was refined until a cubic's defect
+    # h³ |y⁗| met the tolerance, so that error is at most about h 1e-6 / 77, and the two-point
+    # Magnus step adds O(h⁵).
+    "continuous residual": 1e-5,
+    # The BVP meets its boundary conditions to 1e-11; the certificate asks 1e-8.
+    "continuous boundary": 1e-8,
+    # Direct: J = sum_k h C(u_k) + the trapezoid rule on V at the knots (theory §8) is the NLP's
+    # objective at the saved iterate: both sums agree to rounding (K eps relative).
+    "direct cost": 1e-9,
+    # Continuous: J is the BVP's cost row, integrated under the same relative residual bound
+    # 1e-6, so |ΔJ| <= 1e-6 (T + J); Simpson's rule on the dense samples errs by O(h⁴) below it.
+    "continuous cost": 1e-6,
+    # H = sum C - V is constant on an extremal (theory §6): seen to 4e-11; the certificate's bound.
+    "hamiltonian": 1e-6,
+}
+
+#: The degree of the Taylor polynomial of the matrix exponential, used on matrices scaled to a
+#: 1-norm of at most 1/2: its remainder 0.5^13/13! < 2e-14.
+TAYLOR_DEGREE = 12
+
+
+class VerifyError(ValueError):
+    """A result folder or scenario that cannot be checked: one line naming the file or field."""
+
+
+@dataclass(frozen=True)
+class Check:
+    """One row of the verification table.
+
+    ``passed`` is ``value <= tolerance`` (``relation "<="``) or ``value >= tolerance``
+    (``">="``, the separation against the safety distance); a NaN value fails. ``where``
+    names the agent, pair or interval of the worst value.
+    """
+
+    name: str
+    value: float
+    tolerance: float
+    relation: str
+    where: str = ""
+
+    @property
+    def passed(self) -> bool:
+        if self.relation == ">=":
+            return bool(self.value >= self.tolerance)
+        return bool(self.value <= self.tolerance)
+
+
+@dataclass(frozen=True)
+class Verification:
+    """What :func:`verify_result` found: one :class:`Check` per row."""
+
+    directory: str
+    method: str
+    checks: tuple[Check, ...]
+
+    @property
+    def passed(self) -> bool:
+        return all(check.passed for check in self.checks)
+
+    @property
+    def failures(self) -> list[str]:
+        """The names of the checks that failed."""
+        return [check.name for check in self.checks if not check.passed]
+
+    def verdict(self) -> str:
+        """One line: ``verified: every check holds`` or ``NOT verified: <failed checks>``."""
+        if self.passed:
+            return "verified: every check holds"
+        return "NOT verified: " + ", ".join(self.failures)
+
+    def table(self) -> str:
+        """The checks as a text table: name, value, tolerance, pass/fail and where."""
+        rows = [("check", "value", "tolerance", "result", "worst at")]
+        for check in self.checks:
+            rows.append(
+                (
+                    check.name,
+                    f"{check.value:.3e}",
+                    f"{check.relation} {check.tolerance:.3e}",
+                    "pass" if check.passed else "FAIL",
+                    check.where,
+                )
+            )
+        widths = [max(len(row[column]) for row in rows) for column in range(len(rows[0]))]
+        return "\n".join(
+            "  ".join(cell.ljust(width) for cell, width in zip(row, widths, strict=True)).rstrip() for row in rows
+        )
+
+
+# --- what is read ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Agent:
+    """An agent's raw parameters: its group (for the basis and ``log``), actuated basis indices,
+    metric ``(m, m)``, start and goal ``(N, N)``."""
+
+    name: str
+    group: MatrixLieGroup
+    actuated: tuple[int, ...]
+    metric: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Barrier:
+    """``V = σ / (2 (|p_i - p_j|² - d²))`` between agents ``first < second``."""
+
+    first: int
+    second: int
+    distance: float
+    sigma: float
+    label: str
+
+
+@dataclass(frozen=True)
+class _Team:
+    agents: tuple[_Agent, ...]
+    barriers: tuple[_Barrier, ...]
+    horizon: float
+    nlp_tolerance: float
+
+
+@dataclass(frozen=True)
+class _Saved:
+    """The arrays of ``solution.npz``: knots ``(M,)``, configurations ``(M, N, N)`` and controls
+    ``(Mc, m)`` per agent (``Mc = M - 1`` for a direct result, ``M`` for a continuous one)."""
+
+    method: str
+    names: tuple[str, ...]
+    groups: tuple[str, ...]
+    times: np.ndarray
+    configurations: tuple[np.ndarray, ...]
+    controls: tuple[np.ndarray, ...]
+    costs: dict[str, float]
+
+    @property
+    def continuous(self) -> bool:
+        return self.controls[0].shape[0] == self.times.shape[0]
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text())
+    except OSError as error:
+        raise VerifyError(f"{path}: cannot read: {error.strerror or error}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise VerifyError(f"{path}: invalid JSON: {error}") from None
+    if not isinstance(data, dict):
+        raise VerifyError(f"{path}: expected a JSON object")
+    return data
+
+
+def _number(value, where: str) -> float:
+    if isinstance(value, str) and value in ("nan", "inf", "-inf"):
+        return float(value)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise VerifyError(f"{where}: expected a number, got {value!r}")
+    return float(value)
+
+
+def _array(data, key: str, path: Path, dimensions: int) -> np.ndarray:
+    if key not in data.files:
+        raise VerifyError(f"{path}: missing array {key!r}")
+    array = np.asarray(data[key])
+    if array.ndim != dimensions or array.dtype.kind not in "fi":
+        raise VerifyError(f"{path}: {key}: expected a {dimensions}-d array of numbers, got shape {array.shape}")
+    return array.astype(float)
+
+
+def _read_saved(directory: Path) -> _Saved:
+    path = directory / "solution.npz"
+    if not path.is_file():
+        raise VerifyError(f"{path}: missing")
+    summary = directory / "summary.json"
+    if not summary.is_file():
+        raise VerifyError(f"{summary}: missing")
+    summary_cost = _number(_read_json(summary).get("cost"), f"{summary}: cost")
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise VerifyError(f"{path}: cannot read: {error}") from None
+    with data:
+        if "metadata" not in data.files:
+            raise VerifyError(f"{path}: missing array 'metadata'")
+        try:
+            metadata = json.loads(str(data["metadata"]))
+            names = tuple(str(name) for name in metadata["agent_names"])
+            groups = tuple(str(name) for name in metadata["group_names"])
+            method = str(metadata["method"])
+            npz_cost = _number(metadata["cost"], f"{path}: metadata.cost")
+        except (json.JSONDecodeError, KeyError, TypeError) as error:
+            raise VerifyError(
+                f"{path}: metadata: expected agent_names, group_names, method and cost ({error})"
+            ) from None
+        times = _array(data, "times", path, 1)
+        configurations = tuple(_array(data, f"configurations_{i}", path, 3) for i in range(len(names)))
+        controls = tuple(_array(data, f"controls_{i}", path, 2) for i in range(len(names)))
+    saved = _Saved(
+        method, names, groups, times, configurations, controls, {"solution.npz": npz_cost, "summary.json": summary_cost}
+    )
+    _check_shapes(saved, path)
+    return saved
+
+
+def _check_shapes(saved: _Saved, path: Path) -> None:
+    count = saved.times.shape[0]
+    if count < 2 or not np.all(np.diff(saved.times) > 0):
+        raise VerifyError(f"{path}: times: expected at least two increasing knots")
+    for index, (matrices, controls) in enumerate(zip(saved.configurations, saved.controls, strict=True)):
+        if matrices.shape[0] != count or matrices.shape[1] != matrices.shape[2]:
+            raise VerifyError(f"{path}: configurations_{index}: expected ({count}, N, N), got {matrices.shape}")
+        if controls.shape[0] not in (count - 1, count) or controls.shape[0] != saved.controls[0].shape[0]:
+            raise VerifyError(
+                f"{path}: controls_{index}: expected {count - 1} (direct) or {count} (continuous) rows, got {controls.shape[0]}"
+            )
+
+
+def _read_team(scenario: Scenario, saved: _Saved, source: str) -> _Team:
+    problem = scenario.problem
+    names = tuple(agent.name for agent in problem.agents)
+    if names != saved.names:
+        raise VerifyError(f"{source}: agents {list(names)} are not the result's {list(saved.names)}")
+    agents = []
+    for index, agent in enumerate(problem.agents):
+        if agent.group.name != saved.groups[index]:
+            raise VerifyError(
+                f"{source}: agent[{index}] lives on {agent.group.name}, the result on {saved.groups[index]}"
+            )
+        if saved.configurations[index].shape[1] != agent.group.matrix_size:
+            raise VerifyError(
+                f"solution.npz: configurations_{index}: expected {agent.group.matrix_size}x{agent.group.matrix_size} matrices"
+            )
+        if saved.controls[index].shape[1] != len(agent.actuated):
+            raise VerifyError(
+                f"solution.npz: controls_{index}: expected {len(agent.actuated)} columns (one per actuated direction)"
+            )
+        agents.append(
+            _Agent(
+                agent.name,
+                agent.group,
+                tuple(int(a) for a in agent.actuated),
+                np.array(agent.metric_matrix, dtype=float),
+                np.array(agent.start, dtype=float),
+                np.array(agent.goal, dtype=float),
+            )
+        )
+    barriers = []
+    for item in problem.interactions:
+        if type(item.potential) is not CollisionBarrier:
+            raise VerifyError(f"{source}: verify knows collision barriers only, got {item.potential.describe()}")
+        label = f"{names[item.first]}-{names[item.second]}"
+        barriers.append(
+            _Barrier(item.first, item.second, float(item.potential.safety_distance), float(item.potential.sigma), label)
+        )
+    tolerance = scenario.solver.tolerance if scenario.solver.tolerance is not None else 1e-10
+    return _Team(tuple(agents), tuple(barriers), float(problem.horizon), float(tolerance))
+
+
+def _load(directory: Path, scenario) -> tuple[_Team, _Saved]:
+    if not directory.is_dir():
+        raise VerifyError(f"RESULT_DIR: no such directory: {str(directory)!r}")
+    saved = _read_saved(directory)
+    if isinstance(scenario, Scenario):
+        return _read_team(scenario, saved, "scenario"), saved
+    path = Path(scenario) if scenario is not None else directory / "scenario.toml"
+    if not path.is_file():
+        hint = "" if scenario is not None else " (pass --scenario FILE)"
+        raise VerifyError(f"{path}: missing{hint}")
+    return _read_team(load_scenario(path), saved, str(path)), saved
+
+
+# --- the group, independently ------------------------------------------------------------------
+def _expm(matrices: np.ndarray) -> np.ndarray:
+    """``exp`` of a stack of matrices ``(..., N, N)``: Taylor polynomial after scaling, then squaring."""
+    matrices = np.asarray(matrices, dtype=float)
+    norm = float(np.abs(matrices).sum(axis=-2).max()) if matrices.size else 0.0
+    if not math.isfinite(norm):
+        return np.full_like(matrices, np.nan)
+    squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    scaled = matrices / 2.0**squarings
+    result = np.broadcast_to(np.eye(matrices.shape[-1]), matrices.shape).copy()
+    term = result.copy()
+    for degree in range(1, TAYLOR_DEGREE + 1):
+        term = term @ scaled / degree
+        result += term
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
+def _algebra_matrices(agent: _Agent, controls: np.ndarray) -> np.ndarray:
+    """``sum_w u^w E_w`` ``(..., N, N)`` of controls ``(..., m)``."""
+    return np.einsum("...a,aij->...ij", controls, agent.group.basis[list(agent.actuated)])
+
+
+def _positions(agent: _Agent, matrices: np.ndarray) -> np.ndarray:
+    """What the barrier keeps apart (theory §3): the translation column on SE(n), the pointing
+    direction ``R e₁`` on SO(3)."""
+    if agent.group.name in ("SE2", "SE3"):
+        return matrices[..., :-1, -1]
+    if agent.group.name == "SO3":
+        return matrices[..., :, 0]
+    raise VerifyError(f"scenario: verify knows SE2, SO3 and SE3, not {agent.group.name}")
+
+
+def _between_log_norm(agent: _Agent, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """``|log(first_k^{-1} second_k)|`` ``(M,)``, NaN where either is not finite."""
+    finite = np.isfinite(first).all(axis=(1, 2)) & np.isfinite(second).all(axis=(1, 2))
+    norms = np.full(first.shape[0], np.nan)
+    if finite.any():
+        logs = batch(agent.group).between_log(first[finite], second[finite])
+        norms[finite] = np.linalg.norm(logs, axis=1)
+    return norms
+
+
+# --- the motion between the knots ---------------------------------------------------------------
+#: The two Gauss-Legendre points of [0, 1], for the fourth-order Magnus step.
+GAUSS_POINTS = (0.5 - math.sqrt(3.0) / 6.0, 0.5 + math.sqrt(3.0) / 6.0)
+
+
+def _flows(agent: _Agent, saved: _Saved, index: int, fractions: np.ndarray) -> np.ndarray:
+    """``g(t_k + s h_k)`` ``(K, S, N, N)`` for every interval k and fraction s of ``fractions``, from
+    the knot ``g_k``: ``g_k exp(s h_k u_k)`` for a direct result; for a continuous one the
+    fourth-order Magnus step ``g_k exp(Ω)`` of ``ġ = g ξ(t)`` over ``[t_k, t_k + s h_k]``,
+    ``Ω = δ/2 (A₁ + A₂) + √3/12 δ² [A₁, A₂]`` with ``A`` the controls' cubic spline at the two
+    Gauss points (the bracket's order is that of right multiplication, ġ = g ξ)."""
+    times, knots, controls = saved.times, saved.configurations[index], saved.controls[index]
+    h = np.diff(times)
+    steps = h[:, None] * fractions[None, :]
+    if not saved.continuous:
+        exponents = _algebra_matrices(agent, controls)[:, None] * steps[:, :, None, None]
+    else:
+        spline = scipy.interpolate.CubicSpline(times, controls, axis=0)
+        first, second = (_algebra_matrices(agent, spline(times[:-1, None] + point * steps)) for point in GAUSS_POINTS)
+        delta = steps[:, :, None, None]
+        bracket = first @ second - second @ first
+        exponents = delta / 2.0 * (first + second) + math.sqrt(3.0) / 12.0 * delta**2 * bracket
+    return knots[:-1, None] @ _expm(exponents)
+
+
+def _dense(team: _Team, saved: _Saved) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """Dense samples of the motion: times ``(K S + 1,)``, configurations ``(K S + 1, N, N)`` and
+    controls ``(K S + 1, m)`` per agent (S = :data:`SAMPLES_PER_INTERVAL`); the knots are among
+    them, as saved."""
+    fractions = np.arange(SAMPLES_PER_INTERVAL) / SAMPLES_PER_INTERVAL
+    times = saved.times
+    dense_times = np.append((times[:-1, None] + np.diff(times)[:, None] * fractions[None, :]).ravel(), times[-1])
+    configurations, controls = [], []
+    for index, agent in enumerate(team.agents):
+        flow = _flows(agent, saved, index, fractions)
+        configurations.append(np.concatenate([flow.reshape(-1, *flow.shape[2:]), saved.configurations[index][-1:]]))
+        if saved.continuous:
+            spline = scipy.interpolate.CubicSpline(times, saved.controls[index], axis=0)
+            controls.append(spline(dense_times))
+        else:
+            per_sample = np.repeat(saved.controls[index], SAMPLES_PER_INTERVAL, axis=0)
+            controls.append(np.concatenate([per_sample, saved.controls[index][-1:]]))
+    return dense_times, configurations, controls
+
+
+# --- the cost's parts ------------------------------------------------------------------------------
+def _kinetic(agent: _Agent, controls: np.ndarray) -> np.ndarray:
+    """``C(u) = ½ uᵀ M u`` ``(M,)`` of controls ``(M, m)``."""
+    return 0.5 * np.einsum("ka,ab,kb->k", controls, agent.metric, controls)
+
+
+def _potential(team: _Team, configurations: Sequence[np.ndarray]) -> np.ndarray:
+    """``V = sum σ / (2 φ)``, ``φ = |p_i - p_j|² - d²`` ``(M,)``; +inf where some φ <= 0."""
+    total = np.zeros(configurations[0].shape[0])
+    for barrier in team.barriers:
+        first, second = team.agents[barrier.first], team.agents[barrier.second]
+        delta = _positions(first, configurations[barrier.first]) - _positions(second, configurations[barrier.second])
+        margin = np.sum(delta**2, axis=1) - barrier.distance**2
+        with np.errstate(divide="ignore"):
+            total = total + np.where(margin > 0, barrier.sigma / (2.0 * np.where(margin > 0, margin, 1.0)), np.inf)
+    return total
+
+
+def _simpson(values: np.ndarray, times: np.ndarray) -> float:
+    """Composite Simpson's rule on the dense samples: each knot interval holds an even number
+    :data:`SAMPLES_PER_INTERVAL` of equal steps."""
+    per = SAMPLES_PER_INTERVAL
+    h = np.diff(times[::per]) / per
+    weights = np.ones(per + 1)
+    weights[1:-1:2], weights[2:-1:2] = 4.0, 2.0
+    blocks = np.lib.stride_tricks.sliding_window_view(values, per + 1)[::per]
+    return float(np.sum(h / 3.0 * (blocks @ weights)))
+
+
+# --- the checks --------------------------------------------------------------------------------------
+def _on_group_check(team: _Team, saved: _Saved) -> Check:
+    worst, where = 0.0, ""
+    for index, agent in enumerate(team.agents):
+        matrices = saved.configurations[index]
+        size = matrices.shape[1]
+        rotation = matrices if agent.group.name == "SO3" else matrices[:, :-1, :-1]
+        defect = np.linalg.norm(np.swapaxes(rotation, 1, 2) @ rotation - np.eye(rotation.shape[1]), axis=(1, 2))
+        defect = defect + (np.abs(np.linalg.det(rotation) - 1.0) > 0.5)
+        if agent.group.name != "SO3":
+            bottom = np.zeros(size)
+            bottom[-1] = 1.0
+            defect = defect + np.linalg.norm(matrices[:, -1, :] - bottom, axis=1)
+        k = int(np.argmax(np.where(np.isnan(defect), np.inf, defect)))
+        if not defect[k] <= worst:
+            worst, where = float(defect[k]), f"{agent.name}, knot {k}"
+    if saved.continuous:
+        tolerance = TOLERANCES["continuous on the group"] * (1.0 + team.horizon)
+    else:
+        tolerance = TOLERANCES["on the group"]
+    return Check("on the group", worst, tolerance, "<=", where)
+
+
+def _dynamics_check(team: _Team, saved: _Saved) -> Check:
+    """The worst ratio of a knot's distance from the flow of the previous one to its tolerance."""
+    h = np.diff(saved.times)
+    worst = (-1.0, 0.0, 1.0, "")
+    for index, agent in enumerate(team.agents):
+        predicted = _flows(agent, saved, index, np.ones(1))[:, 0]
+        residual = _between_log_norm(agent, predicted, saved.configurations[index][1:])
+        if saved.continuous:
+            speed = np.linalg.norm(saved.controls[index], axis=1)
+            tolerance = TOLERANCES["continuous residual"] * h * (1.0 + np.maximum(speed[:-1], speed[1:]))
+        else:
+            tolerance = np.full(h.shape, _direct_tolerance(team))
+        ratio = np.where(np.isnan(residual), np.inf, residual / tolerance)
+        k = int(np.argmax(ratio))
+        if ratio[k] > worst[0]:
+            worst = (ratio[k], residual[k], tolerance[k], f"{agent.name}, interval {k} (t = {saved.times[k]:.4g})")
+    return Check("dynamics", float(worst[1]), float(worst[2]), "<=", worst[3])
+
+
+def _direct_tolerance(team: _Team) -> float:
+    return max(TOLERANCES["direct constraints"], 100.0 * team.nlp_tolerance)
+
+
+def _boundary_check(team: _Team, saved: _Saved) -> Check:
+    tolerance = TOLERANCES["continuous boundary"] if saved.continuous else _direct_tolerance(team)
+    worst, where = 0.0, ""
+    for index, agent in enumerate(team.agents):
+        knots = saved.configurations[index]
+        ends = _between_log_norm(agent, np.array([agent.start, agent.goal]), np.array([knots[0], knots[-1]]))
+        for label, value in zip(("start", "goal"), ends, strict=True):
+            if not value <= worst:
+                worst, where = float(value), f"{agent.name}, {label}"
+    return Check("boundary", worst, tolerance, "<=", where)
+
+
+def _cost_check(team: _Team, saved: _Saved, dense) -> Check:
+    """Direct: ``sum_k h C(u_k)`` (exact for constant controls) plus the trapezoid rule on V at
+    the knots, theory §8's objective. Continuous: Simpson's rule on the dense samples."""
+    h = np.diff(saved.times)
+    if saved.continuous:
+        dense_times, configurations, controls = dense
+        integrand = _potential(team, configurations)
+        for index, agent in enumerate(team.agents):
+            integrand = integrand + _kinetic(agent, controls[index])
+        cost = _simpson(integrand, dense_times)
+    else:
+        cost = sum(float(h @ _kinetic(agent, saved.controls[index])) for index, agent in enumerate(team.agents))
+        potential = _potential(team, saved.configurations)
+        cost += float(np.sum(0.5 * h * (potential[:-1] + potential[1:])))
+    scale = max(abs(cost), 1e-300)
+    errors = {name: abs(value - cost) / scale for name, value in saved.costs.items()}
+    name = max(errors, key=lambda key: errors[key] if not math.isnan(errors[key]) else math.inf)
+    if saved.continuous:
+        # |ΔJ| <= 1e-6 (T + J): relative to J, that is 1e-6 (1 + T / J).
+        tolerance = TOLERANCES["continuous cost"] * (1.0 + team.horizon / scale)
+    else:
+        tolerance = TOLERANCES["direct cost"]
+    return Check(
+        "cost", float(errors[name]), float(tolerance), "<=", f"{name}: {saved.costs[name]:.12g}, recomputed {cost:.12g}"
+    )
+
+
+def _separation_check(team: _Team, dense) -> Check:
+    """The pair closest to its safety distance (smallest distance / d) on the dense samples."""
+    dense_times, configurations, _ = dense
+    worst = (math.inf, math.inf, 0.0, "no pair has a barrier")
+    for barrier in team.barriers:
+        first, second = team.agents[barrier.first], team.agents[barrier.second]
+        delta = _positions(first, configurations[barrier.first]) - _positions(second, configurations[barrier.second])
+        distance = np.linalg.norm(delta, axis=1)
+        k = int(np.argmin(np.where(np.isnan(distance), -np.inf, distance)))
+        ratio = distance[k] / barrier.distance
+        if not ratio >= worst[0]:
+            worst = (ratio, float(distance[k]), barrier.distance, f"{barrier.label}, t = {dense_times[k]:.4g}")
+    if not team.barriers:
+        return Check("separation", math.inf, 0.0, ">=", worst[3])
+    return Check("separation", worst[1], worst[2], ">=", worst[3])
+
+
+def _hamiltonian_check(team: _Team, saved: _Saved) -> Check:
+    """``H = sum C(u) - V(g)`` at the knots, where both are saved: ``max |H_k - H_0| / max(1, |H_0|)``."""
+    hamiltonian = -_potential(team, saved.configurations)
+    for index, agent in enumerate(team.agents):
+        hamiltonian = hamiltonian + _kinetic(agent, saved.controls[index])
+    drift = np.abs(hamiltonian - hamiltonian[0]) / max(1.0, abs(float(hamiltonian[0])))
+    k = int(np.argmax(np.where(np.isnan(drift), np.inf, drift)))
+    return Check(
+        "hamiltonian", float(drift[k]), TOLERANCES["hamiltonian"], "<=", f"knot {k} (t = {saved.times[k]:.4g})"
+    )
+
+
+def verify_result(directory: str | Path, scenario: str | Path | Scenario | None = None) -> Verification:
+    """Re-check the result ``lieswarm solve`` wrote into ``directory``, independently of the solvers.
+
+    Parameters
+    ----------
+    directory
+        A folder holding ``solution.npz`` and ``summary.json``.
+    scenario
+        The scenario file (or a loaded :class:`~lieswarm.io.scenario.Scenario`); default
+        ``directory/scenario.toml``.
+
+    Returns
+    -------
+    Verification
+        One :class:`Check` per row: ``on the group``, ``dynamics``, ``boundary``, ``cost``,
+        ``separation`` and, for indirect results, ``hamiltonian``.
+
+    Raises
+    ------
+    VerifyError
+        A missing or unreadable folder or file, or a scenario that does not describe the result.
+    ScenarioError
+        An invalid scenario file (one line per problem).
+    """
+    directory = Path(directory)
+    team, saved = _load(directory, scenario)
+    dense = _dense(team, saved)
+    with np.errstate(invalid="ignore", over="ignore"):
+        checks = [
+            _on_group_check(team, saved),
+            _dynamics_check(team, saved),
+            _boundary_check(team, saved),
+            _cost_check(team, saved, dense),
+            _separation_check(team, dense),
+        ]
+        if saved.method == "indirect" and saved.continuous:
+            checks.append(_hamiltonian_check(team, saved))
+    return Verification(str(directory), saved.method, tuple(checks))
