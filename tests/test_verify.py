@@ -67,7 +67,37 @@ start = [4.0, 0.3, 0.0, 0.0, 0.0, 0.0, 1.0]
 goal = [0.0, 0.3, 0.0, 0.0, 0.0, 0.0, 1.0]
 """,
 }
+#: Two pairs that do not interact: solved apart, on two collocation meshes, and merged.
+TWO_GROUPS = """name = "two-groups"
+group = "SE2"
+horizon = 5.0
+[formation]
+graph = "edges"
+safety_distance = 0.5
+[[agent]]
+name = "a"
+start = [-2.0, 0.0, 0.0]
+goal = [2.0, 1.0, 0.0]
+[[agent]]
+name = "b"
+start = [2.0, 0.0, 3.141592653589793]
+goal = [-2.0, -1.0, 3.141592653589793]
+[[agent]]
+name = "c"
+start = [-2.0, 10.0, 0.0]
+goal = [2.0, 10.0, 0.0]
+[[agent]]
+name = "d"
+start = [2.0, 10.5, 3.141592653589793]
+goal = [-2.0, 10.2, 3.141592653589793]
+[[edge]]
+agents = ["a", "b"]
+[[edge]]
+agents = ["c", "d"]
+"""
 CASES = [(group, method) for group in SCENARIOS for method in ("direct", "indirect")]
+#: Results checked through the stages they carry: independent groups, agents planned one by one.
+STAGED = [("two-groups", "indirect"), ("SE2", "prioritized")]
 #: A small grid keeps each solve under two seconds; the indirect solution has its own mesh.
 INTERVALS = 16
 
@@ -77,9 +107,9 @@ def results(tmp_path_factory) -> dict[tuple[str, str], Path]:
     """Result folders as ``lieswarm solve`` writes them, with the scenario copied beside them."""
     root = tmp_path_factory.mktemp("results")
     folders = {}
-    for group, method in CASES:
+    for group, method in CASES + STAGED:
         source = root / f"{group}.toml"
-        source.write_text(SCENARIOS[group])
+        source.write_text(TWO_GROUPS if group == "two-groups" else SCENARIOS[group])
         scenario = lieswarm.load_scenario(source)
         solution = lieswarm.solve(scenario, method=method, intervals=INTERVALS, explore=0)
         assert solution.converged, (group, method, solution.message)
@@ -199,10 +229,43 @@ def test_rejects_agents_pushed_inside_their_safety_distance(results, case, tmp_p
     assert "separation" in verification.verdict()
 
 
+@pytest.mark.parametrize("case", STAGED, ids=[f"{g}-{m}" for g, m in STAGED])
+def test_accepts_results_checked_through_their_stages(results, case):
+    verification = verify_result(results[case])
+    assert verification.passed, verification.table()
+    # The team's arrays are tied to the stages' (interpolated from them) by their own row.
+    assert [check.name for check in verification.checks][-1] == "merged"
+
+
+@pytest.mark.parametrize("case", STAGED, ids=[f"{g}-{m}" for g, m in STAGED])
+def test_rejects_a_moved_knot_of_a_staged_result(results, case, tmp_path):
+    folder = copy_of(results, case, tmp_path)
+    turn = group_by_name("SE2").exp(np.array([1e-3, 0.0, 0.0]))
+    # A knot of agent b's own stage (a merged team's other knots interpolate between them).
+    stage = lieswarm.Solution.load(folder / "solution.npz").stages.get("group:a+b")
+
+    def move(arrays, _):
+        times = arrays["times"]
+        k = middle(arrays) if stage is None else int(np.argmin(np.abs(times - stage.times[len(stage.times) // 2])))
+        arrays["configurations_1"][k] = arrays["configurations_1"][k] @ turn
+
+    rewrite_npz(folder, move)
+    assert verify_result(folder).failures == ["merged"]
+
+
+@pytest.mark.parametrize("case", STAGED, ids=[f"{g}-{m}" for g, m in STAGED])
+def test_rejects_a_changed_cost_of_a_staged_result(results, case, tmp_path):
+    folder = copy_of(results, case, tmp_path)
+    summary = json.loads((folder / "summary.json").read_text())
+    summary["cost"] *= 1 + 1e-4
+    (folder / "summary.json").write_text(json.dumps(summary))
+    assert verify_result(folder).failures == ["cost"]
+
+
 def test_the_tolerances_leave_the_good_results_far_inside(results):
     """The good results sit orders of magnitude inside each tolerance (not at its edge), so the
     tolerances are not tuned to these cases."""
-    for case in CASES:
+    for case in CASES + STAGED:
         for check in verify_result(results[case]).checks:
             if check.relation == "<=":
                 assert check.value <= 1e-2 * check.tolerance, (case, check)

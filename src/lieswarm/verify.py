@@ -22,6 +22,8 @@ Checks (theory §2-§4, §6, §8):
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import json
 import math
 from collections.abc import Sequence
@@ -79,6 +81,10 @@ TOLERANCES = {
     "continuous cost": 1e-6,
     # H = sum C - V is constant on an extremal (theory §6): seen to 4e-11; the certificate's bound.
     "hamiltonian": 1e-6,
+    # A team solved as independent groups on different grids holds each group's knots, except
+    # where two grids' nodes closer than 1e-9 T were merged: the group's motion is then read
+    # 1e-9 T away, |u| 1e-9 T off (u of order 1 to 100).
+    "merged": 1e-6,
 }
 
 #: The degree of the Taylor polynomial of the matrix exponential, used on matrices scaled to a
@@ -199,6 +205,13 @@ class _Saved:
     configurations: tuple[np.ndarray, ...]
     controls: tuple[np.ndarray, ...]
     costs: dict[str, float]
+    #: The independent groups a team was solved as (``stage.group:...`` in the file), each with
+    #: its own arrays: they are what is checked when their time grids differ (the merged
+    #: arrays then hold the other groups interpolated onto each group's knots).
+    parts: tuple[_Saved, ...] = ()
+    #: A prioritized result's per-agent plans (``stage.agent:...``): each agent's own
+    #: continuous solution on its own mesh, which the team's arrays resample.
+    plans: tuple[_Saved, ...] = ()
 
     @property
     def continuous(self) -> bool:
@@ -225,13 +238,13 @@ def _number(value, where: str) -> float:
     return float(value)
 
 
-def _array(data, key: str, path: Path, dimensions: int) -> np.ndarray:
+def _array(data, key: str, label: str, dimensions: int, kinds: str = "fi") -> np.ndarray:
     if key not in data.files:
-        raise VerifyError(f"{path}: missing array {key!r}")
+        raise VerifyError(f"{label} missing array {key!r}")
     array = np.asarray(data[key])
-    if array.ndim != dimensions or array.dtype.kind not in "fi":
-        raise VerifyError(f"{path}: {key}: expected a {dimensions}-d array of numbers, got shape {array.shape}")
-    return array.astype(float)
+    if array.ndim != dimensions or array.dtype.kind not in kinds:
+        raise VerifyError(f"{label} {key}: expected a {dimensions}-d array of numbers, got shape {array.shape}")
+    return array if kinds == "u" else array.astype(float)
 
 
 def _read_saved(directory: Path) -> _Saved:
@@ -242,75 +255,73 @@ def _read_saved(directory: Path) -> _Saved:
     if not summary.is_file():
         raise VerifyError(f"{summary}: missing")
     summary_cost = _number(_read_json(summary).get("cost"), f"{summary}: cost")
+    saved = _read_npz(path, path)
+    return dataclasses.replace(saved, costs={**saved.costs, "summary.json": summary_cost})
+
+
+def _read_npz(source, path: Path, stage: str = "") -> _Saved:
+    """The arrays of a ``solution.npz`` (``source``: its path, or a stage's bytes inside it)."""
+    label = f"{path}: {stage}" if stage else f"{path}:"
     try:
-        data = np.load(path, allow_pickle=False)
+        data = np.load(source, allow_pickle=False)
     except (OSError, ValueError) as error:
-        raise VerifyError(f"{path}: cannot read: {error}") from None
+        raise VerifyError(f"{label} cannot read: {error}") from None
     with data:
         if "metadata" not in data.files:
-            raise VerifyError(f"{path}: missing array 'metadata'")
+            raise VerifyError(f"{label} missing array 'metadata'")
         try:
             metadata = json.loads(str(data["metadata"]))
             names = tuple(str(name) for name in metadata["agent_names"])
             groups = tuple(str(name) for name in metadata["group_names"])
             method = str(metadata["method"])
-            npz_cost = _number(metadata["cost"], f"{path}: metadata.cost")
-        except (json.JSONDecodeError, KeyError, TypeError) as error:
+            cost = _number(metadata["cost"], f"{label} metadata.cost")
+            stages = [str(name) for name in metadata.get("stages", []) if str(name).startswith(("group:", "agent:"))]
+        except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as error:
             raise VerifyError(
-                f"{path}: metadata: expected agent_names, group_names, method and cost ({error})"
+                f"{label} metadata: expected agent_names, group_names, method and cost ({error})"
             ) from None
-        times = _array(data, "times", path, 1)
-        configurations = tuple(_array(data, f"configurations_{i}", path, 3) for i in range(len(names)))
-        controls = tuple(_array(data, f"controls_{i}", path, 2) for i in range(len(names)))
-    saved = _Saved(
-        method, names, groups, times, configurations, controls, {"solution.npz": npz_cost, "summary.json": summary_cost}
-    )
-    _check_shapes(saved, path)
+        times = _array(data, "times", label, 1)
+        configurations = tuple(_array(data, f"configurations_{i}", label, 3) for i in range(len(names)))
+        controls = tuple(_array(data, f"controls_{i}", label, 2) for i in range(len(names)))
+        blobs = {name: _array(data, f"stage.{name}.blob", label, 1, "u").tobytes() for name in stages}
+    stages = {name: _read_npz(io.BytesIO(blob), path, f"stage {name}:") for name, blob in blobs.items()}
+    parts = tuple(stage for name, stage in stages.items() if name.startswith("group:"))
+    plans = tuple(stage for name, stage in stages.items() if name.startswith("agent:") and stage.continuous)
+    saved = _Saved(method, names, groups, times, configurations, controls, {"solution.npz": cost}, parts, plans)
+    _check_shapes(saved, label)
     return saved
 
 
-def _check_shapes(saved: _Saved, path: Path) -> None:
+def _check_shapes(saved: _Saved, label: str) -> None:
     count = saved.times.shape[0]
     if count < 2 or not np.all(np.diff(saved.times) > 0):
-        raise VerifyError(f"{path}: times: expected at least two increasing knots")
+        raise VerifyError(f"{label} times: expected at least two increasing knots")
+    if not saved.names or len(saved.groups) != len(saved.names):
+        raise VerifyError(f"{label} metadata: expected one group name per agent")
     for index, (matrices, controls) in enumerate(zip(saved.configurations, saved.controls, strict=True)):
         if matrices.shape[0] != count or matrices.shape[1] != matrices.shape[2]:
-            raise VerifyError(f"{path}: configurations_{index}: expected ({count}, N, N), got {matrices.shape}")
+            raise VerifyError(f"{label} configurations_{index}: expected ({count}, N, N), got {matrices.shape}")
         if controls.shape[0] not in (count - 1, count) or controls.shape[0] != saved.controls[0].shape[0]:
             raise VerifyError(
-                f"{path}: controls_{index}: expected {count - 1} (direct) or {count} (continuous) rows, got {controls.shape[0]}"
+                f"{label} controls_{index}: expected {count - 1} (direct) or {count} (continuous) rows, got {controls.shape[0]}"
             )
 
 
-def _read_team(scenario: Scenario, saved: _Saved, source: str) -> _Team:
+def _read_team(scenario: Scenario, source: str) -> _Team:
+    """The scenario's agents, barriers and horizon as plain numbers."""
     problem = scenario.problem
     names = tuple(agent.name for agent in problem.agents)
-    if names != saved.names:
-        raise VerifyError(f"{source}: agents {list(names)} are not the result's {list(saved.names)}")
-    agents = []
-    for index, agent in enumerate(problem.agents):
-        if agent.group.name != saved.groups[index]:
-            raise VerifyError(
-                f"{source}: agent[{index}] lives on {agent.group.name}, the result on {saved.groups[index]}"
-            )
-        if saved.configurations[index].shape[1] != agent.group.matrix_size:
-            raise VerifyError(
-                f"solution.npz: configurations_{index}: expected {agent.group.matrix_size}x{agent.group.matrix_size} matrices"
-            )
-        if saved.controls[index].shape[1] != len(agent.actuated):
-            raise VerifyError(
-                f"solution.npz: controls_{index}: expected {len(agent.actuated)} columns (one per actuated direction)"
-            )
-        agents.append(
-            _Agent(
-                agent.name,
-                agent.group,
-                tuple(int(a) for a in agent.actuated),
-                np.array(agent.metric_matrix, dtype=float),
-                np.array(agent.start, dtype=float),
-                np.array(agent.goal, dtype=float),
-            )
+    agents = tuple(
+        _Agent(
+            agent.name,
+            agent.group,
+            tuple(int(a) for a in agent.actuated),
+            np.array(agent.metric_matrix, dtype=float),
+            np.array(agent.start, dtype=float),
+            np.array(agent.goal, dtype=float),
         )
+        for agent in problem.agents
+    )
     barriers = []
     for item in problem.interactions:
         if type(item.potential) is not CollisionBarrier:
@@ -319,8 +330,44 @@ def _read_team(scenario: Scenario, saved: _Saved, source: str) -> _Team:
         barriers.append(
             _Barrier(item.first, item.second, float(item.potential.safety_distance), float(item.potential.sigma), label)
         )
+    for agent in agents:
+        if agent.group.name not in ("SE2", "SO3", "SE3"):
+            raise VerifyError(f"{source}: verify knows SE2, SO3 and SE3, not {agent.group.name}")
     tolerance = scenario.solver.tolerance if scenario.solver.tolerance is not None else 1e-10
-    return _Team(tuple(agents), tuple(barriers), float(problem.horizon), float(tolerance))
+    return _Team(agents, tuple(barriers), float(problem.horizon), float(tolerance))
+
+
+def _restrict(team: _Team, names: Sequence[str]) -> _Team:
+    """The agents ``names`` (in team order) with the barriers among them."""
+    keep = [index for index, agent in enumerate(team.agents) if agent.name in names]
+    position = {index: new for new, index in enumerate(keep)}
+    barriers = tuple(
+        dataclasses.replace(item, first=position[item.first], second=position[item.second])
+        for item in team.barriers
+        if item.first in position and item.second in position
+    )
+    return dataclasses.replace(team, agents=tuple(team.agents[index] for index in keep), barriers=barriers)
+
+
+def _match(team: _Team, saved: _Saved, source: str, label: str = "solution.npz:") -> None:
+    """Raise :class:`VerifyError` unless ``saved`` holds ``team``'s agents, groups and shapes."""
+    names = tuple(agent.name for agent in team.agents)
+    if names != saved.names:
+        raise VerifyError(f"{source}: agents {list(names)} are not the result's {list(saved.names)}")
+    for index, agent in enumerate(team.agents):
+        size = agent.group.matrix_size
+        if agent.group.name != saved.groups[index]:
+            raise VerifyError(
+                f"{source}: agent {agent.name} lives on {agent.group.name}, the result on {saved.groups[index]}"
+            )
+        if saved.configurations[index].shape[1] != size:
+            raise VerifyError(f"{label} configurations_{index}: expected {size}x{size} matrices")
+        if saved.controls[index].shape[1] != len(agent.actuated):
+            raise VerifyError(
+                f"{label} controls_{index}: expected {len(agent.actuated)} columns, one per actuated direction"
+            )
+    for part in (*saved.parts, *saved.plans):
+        _match(_restrict(team, part.names), part, source, f"{label} stage {'+'.join(part.names)}:")
 
 
 def _load(directory: Path, scenario) -> tuple[_Team, _Saved]:
@@ -328,12 +375,15 @@ def _load(directory: Path, scenario) -> tuple[_Team, _Saved]:
         raise VerifyError(f"RESULT_DIR: no such directory: {str(directory)!r}")
     saved = _read_saved(directory)
     if isinstance(scenario, Scenario):
-        return _read_team(scenario, saved, "scenario"), saved
-    path = Path(scenario) if scenario is not None else directory / "scenario.toml"
-    if not path.is_file():
-        hint = "" if scenario is not None else " (pass --scenario FILE)"
-        raise VerifyError(f"{path}: missing{hint}")
-    return _read_team(load_scenario(path), saved, str(path)), saved
+        team, source = _read_team(scenario, "scenario"), "scenario"
+    else:
+        path = Path(scenario) if scenario is not None else directory / "scenario.toml"
+        if not path.is_file():
+            hint = "" if scenario is not None else " (pass --scenario FILE)"
+            raise VerifyError(f"{path}: missing{hint}")
+        team, source = _read_team(load_scenario(path), str(path)), str(path)
+    _match(team, saved, source)
+    return team, saved
 
 
 # --- the group, independently ------------------------------------------------------------------
@@ -363,11 +413,9 @@ def _algebra_matrices(agent: _Agent, controls: np.ndarray) -> np.ndarray:
 def _positions(agent: _Agent, matrices: np.ndarray) -> np.ndarray:
     """What the barrier keeps apart (theory §3): the translation column on SE(n), the pointing
     direction ``R e₁`` on SO(3)."""
-    if agent.group.name in ("SE2", "SE3"):
-        return matrices[..., :-1, -1]
     if agent.group.name == "SO3":
         return matrices[..., :, 0]
-    raise VerifyError(f"scenario: verify knows SE2, SO3 and SE3, not {agent.group.name}")
+    return matrices[..., :-1, -1]
 
 
 def _between_log_norm(agent: _Agent, first: np.ndarray, second: np.ndarray) -> np.ndarray:
@@ -423,6 +471,18 @@ def _dense(team: _Team, saved: _Saved) -> tuple[np.ndarray, list[np.ndarray], li
             per_sample = np.repeat(saved.controls[index], SAMPLES_PER_INTERVAL, axis=0)
             controls.append(np.concatenate([per_sample, saved.controls[index][-1:]]))
     return dense_times, configurations, controls
+
+
+def _motion_at(agent: _Agent, saved: _Saved, index: int, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A continuous result's configurations ``(S, N, N)`` and controls ``(S, m)`` at any
+    ``times`` ``(S,)``: the Magnus step of :func:`_flows` from the last knot at or before each."""
+    knots = saved.times
+    k = np.clip(np.searchsorted(knots, times, side="right") - 1, 0, len(knots) - 2)
+    delta = (times - knots[k])[:, None, None]
+    spline = scipy.interpolate.CubicSpline(knots, saved.controls[index], axis=0)
+    first, second = (_algebra_matrices(agent, spline(knots[k] + point * delta[:, 0, 0])) for point in GAUSS_POINTS)
+    exponents = delta / 2.0 * (first + second) + math.sqrt(3.0) / 12.0 * delta**2 * (first @ second - second @ first)
+    return saved.configurations[index][k] @ _expm(exponents), spline(times)
 
 
 # --- the cost's parts ------------------------------------------------------------------------------
@@ -512,9 +572,10 @@ def _boundary_check(team: _Team, saved: _Saved) -> Check:
     return Check("boundary", worst, tolerance, "<=", where)
 
 
-def _cost_check(team: _Team, saved: _Saved, dense) -> Check:
-    """Direct: ``sum_k h C(u_k)`` (exact for constant controls) plus the trapezoid rule on V at
-    the knots, theory §8's objective. Continuous: Simpson's rule on the dense samples."""
+def _cost(team: _Team, saved: _Saved, dense) -> tuple[float, float]:
+    """``J`` recomputed and its absolute tolerance. Direct: ``sum_k h C(u_k)`` (exact for
+    constant controls) plus the trapezoid rule on V at the knots, theory §8's objective.
+    Continuous: Simpson's rule on the dense samples."""
     h = np.diff(saved.times)
     if saved.continuous:
         dense_times, configurations, controls = dense
@@ -522,21 +583,21 @@ def _cost_check(team: _Team, saved: _Saved, dense) -> Check:
         for index, agent in enumerate(team.agents):
             integrand = integrand + _kinetic(agent, controls[index])
         cost = _simpson(integrand, dense_times)
-    else:
-        cost = sum(float(h @ _kinetic(agent, saved.controls[index])) for index, agent in enumerate(team.agents))
-        potential = _potential(team, saved.configurations)
-        cost += float(np.sum(0.5 * h * (potential[:-1] + potential[1:])))
+        # |ΔJ| <= 1e-6 (T + J), the residual bound on the cost row.
+        return cost, TOLERANCES["continuous cost"] * (team.horizon + abs(cost))
+    cost = sum(float(h @ _kinetic(agent, saved.controls[index])) for index, agent in enumerate(team.agents))
+    potential = _potential(team, saved.configurations)
+    cost += float(np.sum(0.5 * h * (potential[:-1] + potential[1:])))
+    return cost, TOLERANCES["direct cost"] * abs(cost)
+
+
+def _cost_check(costs: dict[str, float], cost: float, tolerance: float) -> Check:
+    """The saved costs against the recomputed one, relative to it."""
     scale = max(abs(cost), 1e-300)
-    errors = {name: abs(value - cost) / scale for name, value in saved.costs.items()}
+    errors = {name: abs(value - cost) / scale for name, value in costs.items()}
     name = max(errors, key=lambda key: errors[key] if not math.isnan(errors[key]) else math.inf)
-    if saved.continuous:
-        # |ΔJ| <= 1e-6 (T + J): relative to J, that is 1e-6 (1 + T / J).
-        tolerance = TOLERANCES["continuous cost"] * (1.0 + team.horizon / scale)
-    else:
-        tolerance = TOLERANCES["direct cost"]
-    return Check(
-        "cost", float(errors[name]), float(tolerance), "<=", f"{name}: {saved.costs[name]:.12g}, recomputed {cost:.12g}"
-    )
+    where = f"{name}: {costs[name]:.12g}, recomputed {cost:.12g}"
+    return Check("cost", float(errors[name]), float(tolerance / scale), "<=", where)
 
 
 def _separation_check(team: _Team, dense) -> Check:
@@ -594,15 +655,101 @@ def verify_result(directory: str | Path, scenario: str | Path | Scenario | None 
     """
     directory = Path(directory)
     team, saved = _load(directory, scenario)
-    dense = _dense(team, saved)
     with np.errstate(invalid="ignore", over="ignore"):
-        checks = [
-            _on_group_check(team, saved),
-            _dynamics_check(team, saved),
-            _boundary_check(team, saved),
-            _cost_check(team, saved, dense),
-            _separation_check(team, dense),
-        ]
-        if saved.method == "indirect" and saved.continuous:
-            checks.append(_hamiltonian_check(team, saved))
+        if saved.plans and len(saved.plans) == len(team.agents):
+            checks = _checks_of_plans(team, saved)
+        elif saved.parts and not all(np.array_equal(part.times, saved.times) for part in saved.parts):
+            checks = _checks_of_parts(team, saved)
+        else:
+            checks, cost, tolerance = _motion_checks(team, saved)
+            checks.insert(3, _cost_check(saved.costs, cost, tolerance))
     return Verification(str(directory), saved.method, tuple(checks))
+
+
+def _motion_checks(team: _Team, saved: _Saved) -> tuple[list[Check], float, float]:
+    """Every check but the cost's, and the recomputed cost with its absolute tolerance."""
+    dense = _dense(team, saved)
+    checks = [
+        _on_group_check(team, saved),
+        _dynamics_check(team, saved),
+        _boundary_check(team, saved),
+        _separation_check(team, dense),
+    ]
+    if saved.method == "indirect" and saved.continuous:
+        checks.append(_hamiltonian_check(team, saved))
+    return checks, *_cost(team, saved, dense)
+
+
+def _checks_of_parts(team: _Team, saved: _Saved) -> list[Check]:
+    """A team solved as independent groups on different grids: each group checked on its own
+    arrays (the worst of each check kept), their costs summed against the team's, and the
+    team's knots against each group's (``merged``)."""
+    rows: dict[str, list[Check]] = {}
+    total, tolerance, merged = 0.0, 0.0, Check("merged", 0.0, TOLERANCES["merged"], "<=", "")
+    for part in saved.parts:
+        sub = _restrict(team, part.names)
+        checks, cost, part_tolerance = _motion_checks(sub, part)
+        total, tolerance = total + cost, tolerance + part_tolerance
+        label = "+".join(part.names)
+        for check in checks:
+            rows.setdefault(check.name, []).append(dataclasses.replace(check, where=f"group {label}: {check.where}"))
+        merged = max(merged, _merged_check(team, saved, part), key=lambda check: check.value / check.tolerance)
+    checks = [min(found, key=_margin) for found in rows.values()]
+    checks.insert(3, _cost_check(saved.costs, total, tolerance))
+    return [*checks, merged]
+
+
+def _margin(check: Check) -> float:
+    """How far inside its tolerance a check is: tolerance / value, or value / tolerance for a
+    lower bound (NaN: -inf, the worst)."""
+    small, large = (check.value, check.tolerance) if check.relation == "<=" else (check.tolerance, check.value)
+    if math.isnan(check.value):
+        return -math.inf
+    return math.inf if small == 0 else large / small
+
+
+def _merged_check(team: _Team, saved: _Saved, part: _Saved) -> Check:
+    """``|log(g_part^{-1} g_team)|`` at the group's knots, each matched with the team's nearest knot."""
+    nearest = np.clip(np.searchsorted(saved.times, part.times), 1, len(saved.times) - 1)
+    nearest = np.where(
+        np.abs(saved.times[nearest - 1] - part.times) < np.abs(saved.times[nearest] - part.times), nearest - 1, nearest
+    )
+    worst = Check("merged", 0.0, TOLERANCES["merged"], "<=", "")
+    for position, name in enumerate(part.names):
+        index = saved.names.index(name)
+        gaps = _between_log_norm(
+            team.agents[index], part.configurations[position], saved.configurations[index][nearest]
+        )
+        k = int(np.argmax(np.where(np.isnan(gaps), np.inf, gaps)))
+        if not gaps[k] <= worst.value:
+            worst = Check("merged", float(gaps[k]), TOLERANCES["merged"], "<=", f"{name}, t = {part.times[k]:.4g}")
+    return worst
+
+
+def _checks_of_plans(team: _Team, saved: _Saved) -> list[Check]:
+    """A prioritized result: each agent's dynamics and boundary on its own plan's mesh; the
+    separations and the cost on the team's grid refined :data:`SAMPLES_PER_INTERVAL` times,
+    every agent's motion read off its plan; the team's knots against the plans (``merged``)."""
+    fractions = np.arange(SAMPLES_PER_INTERVAL) / SAMPLES_PER_INTERVAL
+    times = saved.times
+    dense_times = np.append((times[:-1, None] + np.diff(times)[:, None] * fractions[None, :]).ravel(), times[-1])
+    rows: dict[str, list[Check]] = {}
+    configurations: list = [None] * len(team.agents)
+    controls: list = [None] * len(team.agents)
+    merged = Check("merged", 0.0, TOLERANCES["merged"], "<=", "")
+    for plan in saved.plans:
+        sub = _restrict(team, plan.names)
+        for check in (_on_group_check(sub, plan), _dynamics_check(sub, plan), _boundary_check(sub, plan)):
+            rows.setdefault(check.name, []).append(check)
+        index = saved.names.index(plan.names[0])
+        configurations[index], controls[index] = _motion_at(sub.agents[0], plan, 0, dense_times)
+        gaps = _between_log_norm(
+            sub.agents[0], configurations[index][::SAMPLES_PER_INTERVAL], saved.configurations[index]
+        )
+        k = int(np.argmax(np.where(np.isnan(gaps), np.inf, gaps)))
+        if not gaps[k] <= merged.value:
+            merged = Check("merged", float(gaps[k]), TOLERANCES["merged"], "<=", f"{plan.names[0]}, t = {times[k]:.4g}")
+    dense = (dense_times, configurations, controls)
+    cost, tolerance = _cost(team, saved, dense)
+    checks = [min(found, key=_margin) for found in rows.values()]
+    return [*checks, _cost_check(saved.costs, cost, tolerance), _separation_check(team, dense), merged]
