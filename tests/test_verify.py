@@ -262,6 +262,18 @@ def test_rejects_a_changed_cost_of_a_staged_result(results, case, tmp_path):
     assert verify_result(folder).failures == ["cost"]
 
 
+@pytest.mark.parametrize("case", [("SE2", "direct"), ("SE3", "indirect")], ids=["SE2-direct", "SE3-indirect"])
+def test_a_nan_in_the_arrays_fails_the_checks_it_reaches(results, case, tmp_path):
+    folder = copy_of(results, case, tmp_path)
+
+    def spoil(arrays, _):
+        arrays["controls_0"][1, 0] = np.nan
+
+    rewrite_npz(folder, spoil)
+    verification = verify_result(folder)
+    assert "dynamics" in verification.failures and "cost" in verification.failures
+
+
 def test_the_tolerances_leave_the_good_results_far_inside(results):
     """The good results sit orders of magnitude inside each tolerance (not at its edge), so the
     tolerances are not tuned to these cases."""

@@ -17,7 +17,10 @@ Checks (theory §2-§4, §6, §8):
 - ``cost``: ``J`` recomputed against the cost in ``solution.npz`` and ``summary.json``;
 - ``separation``: every pair with a barrier stays at least its safety distance apart on
   :data:`SAMPLES_PER_INTERVAL` samples of every interval;
-- ``hamiltonian`` (indirect results): ``H = sum C - V`` constant along the motion.
+- ``hamiltonian`` (indirect results): ``H = sum C - V`` constant along the motion;
+- ``merged`` (a team solved as independent groups on different meshes, a prioritized result):
+  the rows above are checked on the groups' or agents' own solutions, which ``solution.npz``
+  holds as stages, and this row ties the team's arrays, interpolated from them, to them.
 """
 
 from __future__ import annotations
@@ -83,7 +86,9 @@ TOLERANCES = {
     "hamiltonian": 1e-6,
     # A team solved as independent groups on different grids holds each group's knots, except
     # where two grids' nodes closer than 1e-9 T were merged: the group's motion is then read
-    # 1e-9 T away, |u| 1e-9 T off (u of order 1 to 100).
+    # 1e-9 T away, |u| 1e-9 T off (u of order 1 to 100). A prioritized team's grid samples each
+    # agent's collocation cubic, which the Magnus flow from the agent's knots meets to the
+    # order of the dynamics residual (seen: 2e-9).
     "merged": 1e-6,
 }
 
@@ -275,7 +280,7 @@ def _read_npz(source, path: Path, stage: str = "") -> _Saved:
             groups = tuple(str(name) for name in metadata["group_names"])
             method = str(metadata["method"])
             cost = _number(metadata["cost"], f"{label} metadata.cost")
-            stages = [str(name) for name in metadata.get("stages", []) if str(name).startswith(("group:", "agent:"))]
+            staged = [str(name) for name in metadata.get("stages", []) if str(name).startswith(("group:", "agent:"))]
         except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as error:
             raise VerifyError(
                 f"{label} metadata: expected agent_names, group_names, method and cost ({error})"
@@ -283,7 +288,7 @@ def _read_npz(source, path: Path, stage: str = "") -> _Saved:
         times = _array(data, "times", label, 1)
         configurations = tuple(_array(data, f"configurations_{i}", label, 3) for i in range(len(names)))
         controls = tuple(_array(data, f"controls_{i}", label, 2) for i in range(len(names)))
-        blobs = {name: _array(data, f"stage.{name}.blob", label, 1, "u").tobytes() for name in stages}
+        blobs = {name: _array(data, f"stage.{name}.blob", label, 1, "u").tobytes() for name in staged}
     stages = {name: _read_npz(io.BytesIO(blob), path, f"stage {name}:") for name, blob in blobs.items()}
     parts = tuple(stage for name, stage in stages.items() if name.startswith("group:"))
     plans = tuple(stage for name, stage in stages.items() if name.startswith("agent:") and stage.continuous)
@@ -388,21 +393,34 @@ def _load(directory: Path, scenario) -> tuple[_Team, _Saved]:
 
 # --- the group, independently ------------------------------------------------------------------
 def _expm(matrices: np.ndarray) -> np.ndarray:
-    """``exp`` of a stack of matrices ``(..., N, N)``: Taylor polynomial after scaling, then squaring."""
+    """``exp`` of a stack of matrices ``(..., N, N)``: each scaled by a power of two to a 1-norm
+    of at most 1/2, the Taylor polynomial, then as many squarings; NaN where not finite."""
     matrices = np.asarray(matrices, dtype=float)
-    norm = float(np.abs(matrices).sum(axis=-2).max()) if matrices.size else 0.0
-    if not math.isfinite(norm):
-        return np.full_like(matrices, np.nan)
-    squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
-    scaled = matrices / 2.0**squarings
-    result = np.broadcast_to(np.eye(matrices.shape[-1]), matrices.shape).copy()
-    term = result.copy()
-    for degree in range(1, TAYLOR_DEGREE + 1):
-        term = term @ scaled / degree
-        result += term
-    for _ in range(squarings):
-        result = result @ result
-    return result
+    flat = matrices.reshape(-1, *matrices.shape[-2:])
+    result = np.full_like(flat, np.nan)
+    norms = np.abs(flat).sum(axis=-2).max(axis=-1)
+    finite = np.isfinite(norms)
+    squarings = np.zeros(len(flat), dtype=int)
+    squarings[finite] = np.ceil(np.log2(np.maximum(norms[finite], 0.5) / 0.5)).astype(int)
+    for count in np.unique(squarings[finite]):
+        chosen = finite & (squarings == count)
+        scaled = flat[chosen] / 2.0**count
+        total = np.broadcast_to(np.eye(flat.shape[-1]), scaled.shape).copy()
+        term = total.copy()
+        for degree in range(1, TAYLOR_DEGREE + 1):
+            term = term @ scaled / degree
+            total += term
+        for _ in range(count):
+            total = total @ total
+        result[chosen] = total
+    return result.reshape(matrices.shape)
+
+
+def _spline(times: np.ndarray, values: np.ndarray):
+    """The not-a-knot cubic spline of knot values ``(M, m)``; NaN everywhere when one is not finite."""
+    if np.isfinite(values).all():
+        return scipy.interpolate.CubicSpline(times, values, axis=0)
+    return lambda t: np.full((*np.shape(t), values.shape[1]), np.nan)
 
 
 def _algebra_matrices(agent: _Agent, controls: np.ndarray) -> np.ndarray:
@@ -445,7 +463,7 @@ def _flows(agent: _Agent, saved: _Saved, index: int, fractions: np.ndarray) -> n
     if not saved.continuous:
         exponents = _algebra_matrices(agent, controls)[:, None] * steps[:, :, None, None]
     else:
-        spline = scipy.interpolate.CubicSpline(times, controls, axis=0)
+        spline = _spline(times, controls)
         first, second = (_algebra_matrices(agent, spline(times[:-1, None] + point * steps)) for point in GAUSS_POINTS)
         delta = steps[:, :, None, None]
         bracket = first @ second - second @ first
@@ -465,7 +483,7 @@ def _dense(team: _Team, saved: _Saved) -> tuple[np.ndarray, list[np.ndarray], li
         flow = _flows(agent, saved, index, fractions)
         configurations.append(np.concatenate([flow.reshape(-1, *flow.shape[2:]), saved.configurations[index][-1:]]))
         if saved.continuous:
-            spline = scipy.interpolate.CubicSpline(times, saved.controls[index], axis=0)
+            spline = _spline(times, saved.controls[index])
             controls.append(spline(dense_times))
         else:
             per_sample = np.repeat(saved.controls[index], SAMPLES_PER_INTERVAL, axis=0)
@@ -479,7 +497,7 @@ def _motion_at(agent: _Agent, saved: _Saved, index: int, times: np.ndarray) -> t
     knots = saved.times
     k = np.clip(np.searchsorted(knots, times, side="right") - 1, 0, len(knots) - 2)
     delta = (times - knots[k])[:, None, None]
-    spline = scipy.interpolate.CubicSpline(knots, saved.controls[index], axis=0)
+    spline = _spline(knots, saved.controls[index])
     first, second = (_algebra_matrices(agent, spline(knots[k] + point * delta[:, 0, 0])) for point in GAUSS_POINTS)
     exponents = delta / 2.0 * (first + second) + math.sqrt(3.0) / 12.0 * delta**2 * (first @ second - second @ first)
     return saved.configurations[index][k] @ _expm(exponents), spline(times)
