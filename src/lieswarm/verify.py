@@ -56,11 +56,12 @@ SAMPLES_PER_INTERVAL = 16
 
 #: The tolerances of the checks, and where each number comes from.
 TOLERANCES = {
-    # An element of SE(n)/SO(n) has RᵀR = I to rounding (1e-15). A direct result's knots are
-    # products of exponentials, on G to rounding: 1e-8 leaves room for K products. A continuous
-    # result's are the BVP's linear coordinates of the matrices: their defect grows at most at
-    # the residual bound's rate, 1e-6 per unit time (seen: 1e-10 over T = 10), so 1e-6 (1 + T).
-    "on the group": 1e-8,
+    # An element of SE(n)/SO(n) has RᵀR = I to rounding (1e-15). A direct result's knots are the
+    # NLP's linear coordinates of the matrices, each tied to the exact update of the previous
+    # one to the constraint tolerance below: their defect may grow by that much per interval,
+    # so K times it (seen: 4e-13 at K = 30). A continuous result's are the BVP's: their defect
+    # grows at most at the residual bound's rate, 1e-6 per unit time (seen: 1e-10 over T = 10),
+    # so 1e-6 (1 + T).
     "continuous on the group": 1e-6,
     # Direct: the NLP meets g_{k+1} = g_k exp(h u_k) and the goal to IPOPT's tolerance (1e-10 by
     # default, on the scaled constraint violation): 100 x the solve tolerance, at least 1e-8.
@@ -551,7 +552,7 @@ def _on_group_check(team: _Team, saved: _Saved) -> Check:
     if saved.continuous:
         tolerance = TOLERANCES["continuous on the group"] * (1.0 + team.horizon)
     else:
-        tolerance = TOLERANCES["on the group"]
+        tolerance = (len(saved.times) - 1) * _direct_tolerance(team)
     return Check("on the group", worst, tolerance, "<=", where)
 
 
