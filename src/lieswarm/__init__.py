@@ -22,6 +22,7 @@ from lieswarm.solution import Solution as Solution
 from lieswarm.solution import SolveError as SolveError
 from lieswarm.solution import Status as Status
 from lieswarm.verify import Verification as Verification
+from lieswarm.verify import VerifyError as VerifyError
 from lieswarm.verify import verify_result as verify_result
 
 __version__ = "0.1.0"
