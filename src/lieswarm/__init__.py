@@ -35,6 +35,9 @@ _SOURCES = {
     "Solution": "lieswarm.solution",
     "SolveError": "lieswarm.solution",
     "Status": "lieswarm.solution",
+    "Verification": "lieswarm.verify",
+    "VerifyError": "lieswarm.verify",
+    "verify_result": "lieswarm.verify",
 }
 
 __all__ = sorted(_SOURCES)
@@ -75,3 +78,6 @@ if TYPE_CHECKING:
     from lieswarm.solution import Solution as Solution
     from lieswarm.solution import SolveError as SolveError
     from lieswarm.solution import Status as Status
+    from lieswarm.verify import Verification as Verification
+    from lieswarm.verify import VerifyError as VerifyError
+    from lieswarm.verify import verify_result as verify_result
