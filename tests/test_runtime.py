@@ -80,3 +80,29 @@ def test_a_limit_expires_on_time():
         assert not runtime.expired()
         time.sleep(0.06)
         assert runtime.expired() and runtime.remaining() == 0.0
+
+
+def test_a_host_that_survives_a_deferred_signal_finds_no_stale_request():
+    # A notebook's SIGINT handler raises KeyboardInterrupt and the kernel goes on: the next solve
+    # must not find the interrupt flag that stopped the last one still set.
+    def host(number, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, host)
+    try:
+        with pytest.raises(KeyboardInterrupt), runtime.deferred_interrupts():
+            os.kill(os.getpid(), signal.SIGINT)
+            assert runtime.interrupt_requested()
+        assert not runtime.interrupt_requested()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def test_an_ignored_signal_stays_ignored_inside_a_deferred_block():
+    previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        with runtime.deferred_interrupts():
+            os.kill(os.getpid(), signal.SIGTERM)
+        assert not runtime.interrupt_requested()
+    finally:
+        signal.signal(signal.SIGTERM, previous)

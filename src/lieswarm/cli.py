@@ -342,7 +342,7 @@ def _command_solve(arguments) -> int:
             # lieswarm.solve (pipeline.solve, which the package exports): the file's [solver] table
             # with the options given on the command line.
             solution = solve(scenario, callback=progress if progress.enabled else None, **overrides)
-        extra = outputs.request_fields(solution, settings.method, settings.intervals)
+        extra = outputs.request_fields(solution, settings)
         try:
             staging = folder.staging()
             summary = outputs.write_outputs(

@@ -1,10 +1,11 @@
 """What every stage of a run shares: the user's interrupt and the run's time limit.
 
 **Interrupts.** :func:`handling_signals` makes SIGINT (Ctrl-C) and SIGTERM set a flag and raise
-``KeyboardInterrupt``. Native solvers (IPOPT, FATROP) run inside :func:`deferred_interrupts`:
-a signal there only sets the flag, which the solver's iteration callback reads to stop at its
-next iteration, and ``KeyboardInterrupt`` is raised when the block ends. Without this, CasADi
-catches the exception inside IPOPT, reports ``User_Requested_Stop`` and the run goes on.
+``KeyboardInterrupt``. Native solvers (IPOPT, FATROP) and the swap of an output folder run
+inside :func:`deferred_interrupts`: a signal there only sets the flag, which the solver's
+iteration callback reads to stop at its next iteration, and is delivered when the block ends.
+Without this, CasADi catches the exception inside IPOPT, reports ``User_Requested_Stop`` and the
+run goes on.
 
 **Time limit.** :func:`limit` opens a budget with an absolute deadline on ``time.perf_counter``;
 nested limits keep the tighter deadline and share one record of what the limit cut short
@@ -39,8 +40,6 @@ __all__ = [
 ]
 
 _requested = threading.Event()
-# Deferral depth of the main thread, where Python runs signal handlers.
-_deferral = {"depth": 0}
 
 
 def request_interrupt() -> None:
@@ -65,21 +64,46 @@ def raise_if_interrupted() -> None:
 
 
 @contextlib.contextmanager
-def deferred_interrupts() -> Iterator[None]:
-    """Run the block with signals only setting the interrupt flag; raise ``KeyboardInterrupt``
-    after the block when one arrived (or when the flag was already set)."""
-    _deferral["depth"] += 1
+def deferred_interrupts(numbers: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) -> Iterator[None]:
+    """Hold back the signals ``numbers`` while the block runs, then deliver those that came.
+
+    Inside, a signal only sets the interrupt flag (:func:`interrupt_requested`, which a native
+    solver's iteration callback reads to stop) and is recorded; after the block the handlers in
+    place before it are back and receive it (:func:`handling_signals`'s raises
+    ``KeyboardInterrupt``, Python's default SIGTERM ends the process). A signal that was ignored
+    stays ignored. Outside the main thread, where no handler runs, the block runs as it is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+
+    def record(number, frame) -> None:
+        caught.append(number)
+        _requested.set()
+
+    previous = {}
+    for number in numbers:
+        handler = signal.getsignal(number)
+        if handler is not None and handler is not signal.SIG_IGN:  # None: set outside Python
+            previous[number] = handler
+            signal.signal(number, record)
     try:
         yield
     finally:
-        _deferral["depth"] -= 1
-    raise_if_interrupted()
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+        if caught:
+            # The flag has stopped the solver; the handler receiving the signal decides what
+            # follows, and a host that survives it (a notebook) must not find the flag still set.
+            _requested.clear()
+        for number in dict.fromkeys(caught):
+            signal.raise_signal(number)
 
 
 def _on_signal(number, frame) -> None:
     _requested.set()
-    if _deferral["depth"] == 0:
-        raise KeyboardInterrupt(signal.Signals(number).name)
+    raise KeyboardInterrupt(signal.Signals(number).name)
 
 
 @contextlib.contextmanager

@@ -389,6 +389,10 @@ def _load(directory: Path, scenario) -> tuple[_Team, _Saved]:
             raise VerifyError(f"{path}: missing{hint}")
         team, source = _read_team(load_scenario(path), str(path)), str(path)
     _match(team, saved, source)
+    # The NLP tolerance the run used (a --tolerance on the command line is not in the scenario).
+    used = _read_json(directory / "summary.json").get("settings", {})
+    if isinstance(used, dict) and isinstance(used.get("tolerance"), (int, float)) and used["tolerance"] > 0:
+        team = dataclasses.replace(team, nlp_tolerance=float(used["tolerance"]))
     return team, saved
 
 

@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lieswarm import runtime
 from lieswarm.io import outputs
 from lieswarm.io.outputs import (
     OUTPUT_FILES,
     OutputFolder,
     OutputFolderError,
-    deferred_signals,
     replacement_refusal,
     without_timings,
     write_outputs,
@@ -161,7 +161,7 @@ def test_the_current_directory_and_its_parents_are_refused(tmp_path, monkeypatch
 
 def test_signals_wait_until_the_block_is_done_then_arrive():
     done = []
-    with pytest.raises(KeyboardInterrupt), deferred_signals():
+    with pytest.raises(KeyboardInterrupt), runtime.deferred_interrupts():
         signal.raise_signal(signal.SIGINT)
         done.append("after the signal")
     assert done == ["after the signal"]

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import ctypes
+import dataclasses
 import errno
 import functools
 import json
@@ -20,16 +21,15 @@ import os
 import re
 import secrets
 import shutil
-import signal
 import sys
-import threading
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from lieswarm import runtime
 from lieswarm.groups import GROUPS
+from lieswarm.io.scenario import SolverSettings
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import pair_windings, winding_classes
 from lieswarm.solution import Solution, jsonable
@@ -45,7 +45,6 @@ __all__ = [
     "TIMING_KEYS",
     "OutputFolder",
     "OutputFolderError",
-    "deferred_signals",
     "exchange_paths",
     "explorations_of",
     "replacement_refusal",
@@ -241,7 +240,7 @@ class OutputFolder:
         """
         staging = self.staging()
         _sync(staging)
-        with deferred_signals():
+        with runtime.deferred_interrupts():
             old = None
             if self.target.is_dir() and exchange_paths(staging, self.target):
                 old = staging
@@ -287,7 +286,7 @@ class OutputFolder:
         return self
 
     def __exit__(self, *exc) -> None:
-        with deferred_signals():
+        with runtime.deferred_interrupts():
             self.release()
 
 
@@ -322,34 +321,6 @@ def _lock(path: Path, shown: str) -> int | None:
             return handle
         # The holder removed the file as it finished: lock the one now at the path.
         os.close(handle)
-
-
-@contextlib.contextmanager
-def deferred_signals(numbers: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) -> Iterator[None]:
-    """Hold back the signals ``numbers`` while the block runs, then deliver those that came.
-
-    A signal's Python handler runs between two bytecodes of the main thread, whichever thread
-    the system gave it to; here it only records the signal, and the handlers in place before
-    the block see it once the block is done. Outside the main thread (where no handler runs)
-    the block runs as it is.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-    previous = {}
-    for number in numbers:
-        handler = signal.getsignal(number)
-        if handler is not None:  # None: installed outside Python, cannot be put back
-            previous[number] = handler
-            signal.signal(number, lambda received, frame: caught.append(received))
-    try:
-        yield
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
-        for number in dict.fromkeys(caught):
-            signal.raise_signal(number)
 
 
 #: ``renameat2`` flag and directory descriptor (linux/fs.h, fcntl.h).
@@ -413,13 +384,20 @@ def _sync_directory(directory: Path) -> None:
         os.close(handle)
 
 
-def request_fields(solution: Solution, method: str, intervals: int) -> dict[str, Any]:
-    """The summary fields that record what was asked: the grid K and the method requested.
+def request_fields(solution: Solution, settings: SolverSettings) -> dict[str, Any]:
+    """The summary fields that record what was asked: the grid K, the method requested and
+    every option the run used (``settings``: the scenario's ``[solver]`` table with the command
+    line's overrides), so that a result can be re-checked against its own tolerance.
 
     A continuous (indirect) solution's own mesh is reported beside K as ``solution_intervals``;
     ``certificate`` is null when a certificate was due but the indirect stage failed.
     """
-    extra: dict[str, Any] = {"intervals": intervals, "requested_method": method}
+    method = settings.method
+    extra: dict[str, Any] = {
+        "intervals": settings.intervals,
+        "requested_method": method,
+        "settings": dataclasses.asdict(settings),
+    }
     if solution.method != "direct" or method != "direct":
         extra["solution_intervals"] = solution.intervals
     if method != "direct" and solution.certificate is None:
