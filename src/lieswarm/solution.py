@@ -136,6 +136,10 @@ class Certificate:
     #: The direct grids ``[K, 2K]`` of ``direct_cost`` and the Richardson extrapolation (finer
     #: than the requested K when the gap alone failed there and the pair moved on).
     direct_intervals: list[int] | None = None
+    #: The gap of the direct extrapolation against the same extrapolation of the continuous
+    #: solution's own direct cost (:func:`lieswarm.solvers.certificate.sampled_direct_cost`),
+    #: measured when ``direct_indirect_gap`` alone is above its tolerance; None otherwise.
+    sampled_gap: float | None = None
 
     @property
     def certified(self) -> bool:
@@ -168,6 +172,7 @@ class Certificate:
             return (
                 f"certified: bvp residual {self.bvp_residual:.1e}, boundary {self.boundary_residual:.1e}, "
                 f"Hamiltonian drift {self.hamiltonian_drift:.1e}, direct/indirect gap {self.direct_indirect_gap:.1e}"
+                + ("" if self.sampled_gap is None else f" (against the sampled solution {self.sampled_gap:.1e})")
             )
         return "not certified: " + "; ".join(self.failures)
 

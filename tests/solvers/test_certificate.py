@@ -14,10 +14,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from lieswarm import Agent, Formation, FormationProblem
+from lieswarm.groups import SE2
 from lieswarm.solution import Status
 from lieswarm.solvers import direct, indirect
+from lieswarm.solvers.certificate import CERTIFICATE_TOLERANCES, sampled_direct_cost
 from lieswarm.solvers.euler_poincare import EulerPoincare
-from lieswarm.testing import side_stepping_unicycles
+from lieswarm.testing import free_unicycle, side_stepping_unicycles
 
 # Names of the checks, as the failure lines begin.
 FAILURE_PREFIXES = {
@@ -168,3 +171,45 @@ def test_a_direct_stage_on_the_wrong_grid_is_refused_by_name(evidence):
 def test_a_boundary_value_solve_that_did_not_converge_is_refused_by_name(evidence):
     certificate = certify(evidence, result=spoiled(evidence.result, status=1))
     assert failed_checks(certificate) == {"bvp_status"}
+
+
+def test_the_sampled_direct_cost_of_a_straight_line_is_its_energy():
+    # A free unicycle driving 2 straight ahead in T = 2: u = (0, 1) on every interval, so the
+    # direct transcription's cost of its knots is exactly ½ M₂₂ L²/T = 1 (theory §6), on any grid.
+    problem = free_unicycle([2.0, 0.0, 0.0])
+    conditions = EulerPoincare(problem)
+    _, result = indirect.refine(problem, direct.solve(problem, intervals=10), conditions=conditions)
+    for intervals in (3, 10, 64):
+        assert sampled_direct_cost(conditions, result, lambda t: None, intervals) == pytest.approx(1.0, abs=1e-9)
+
+
+def head_on_at(separation: float) -> FormationProblem:
+    """Two unicycles that start ``separation`` apart facing each other (d = 1) and swap sides."""
+    agents = [
+        Agent("a", SE2(), np.array([0.0, 0.0, 0.0]), np.array([4.0, 0.0, 0.0])),
+        Agent("b", SE2(), np.array([separation, 0.0, np.pi]), np.array([-4.0, 0.0, np.pi])),
+    ]
+    return FormationProblem(agents, 5.0, Formation.complete(["a", "b"], safety_distance=1.0))
+
+
+def test_a_pair_that_starts_just_outside_its_safety_distance_is_certified_against_the_sampled_solution():
+    # Starts 1.02 d apart (φ(0) = 0.04): the barrier's steep layer at t = 0 keeps K = 400 and
+    # 800 out of the h² regime (J(K) - J falls 2.7-3.0 times per doubling, measured), so the
+    # plain Richardson gap is 2.9e-4. Extrapolated the same way, the continuous solution's own
+    # direct cost on the same grids meets the direct one to 1.6e-6 (measured): certified.
+    problem = head_on_at(1.02)
+    coarse = direct.solve(problem, intervals=400)
+    fine = direct.solve(problem, intervals=800, warm_start=coarse)
+    conditions = EulerPoincare(problem)
+    solution, result = indirect.refine(problem, fine, conditions=conditions)
+    certificate = indirect.certify(problem, conditions, result, solution, coarse, fine)
+    tolerance = CERTIFICATE_TOLERANCES["direct_indirect_gap"]
+    assert certificate.direct_indirect_gap > 10 * tolerance
+    assert certificate.sampled_gap <= tolerance / 2
+    assert certificate.certified, certificate.failures
+    # The same solution against direct costs 1e-4 higher (relative) is still refused: the
+    # sampled form cancels the discretisation error, not a disagreement.
+    higher = [dataclasses.replace(stage, cost=stage.cost * (1 + 1e-4)) for stage in (coarse, fine)]
+    refused = indirect.certify(problem, conditions, result, solution, *higher)
+    assert failed_checks(refused) == {"direct_indirect_gap"}
+    assert refused.sampled_gap == pytest.approx(1e-4, rel=0.05)

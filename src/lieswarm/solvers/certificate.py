@@ -11,12 +11,20 @@ from collections.abc import Callable
 
 import numpy as np
 
+from lieswarm.groups.batched import batch
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.quadrature import cumulative_simpson
+from lieswarm.numerics.quadrature import cumulative_simpson, trapezoid
 from lieswarm.solution import Certificate, Solution
 from lieswarm.solvers.euler_poincare import EulerPoincare
 
-__all__ = ["CERTIFICATE_TOLERANCES", "certify", "collocation_residuals", "combined_certificate", "refined_mesh"]
+__all__ = [
+    "CERTIFICATE_TOLERANCES",
+    "certify",
+    "collocation_residuals",
+    "combined_certificate",
+    "refined_mesh",
+    "sampled_direct_cost",
+]
 
 #: What ``certified`` requires. ``bvp_residual``: solve_bvp is run at indirect.BVP_TOLERANCE (4e-7), so its
 #: largest relative residual is below 4e-7; 1e-6 leaves 2.5x room (a warm start or a custom
@@ -24,7 +32,8 @@ __all__ = ["CERTIFICATE_TOLERANCES", "certify", "collocation_residuals", "combin
 #: ``boundary_residual``: the collocation system satisfies the conditions to ~1e-12; 1e-8 is well
 #: above roundoff. ``hamiltonian_drift``: H was seen constant to 4e-11 (theory §6); a drift above
 #: 1e-6 means the trajectory is not an extremal to solver accuracy. ``direct_indirect_gap``:
-#: Richardson extrapolation of K and 2K agreed to 1e-7 (theory §6); 1e-5 allows coarser grids.
+#: Richardson extrapolation of K and 2K agreed to 1e-7 (theory §6); 1e-5 allows coarser grids. The
+#: same tolerance holds for the sampled form of the gap (:func:`sampled_direct_cost`, in :func:`certify`).
 #: ``min_margin``: every pair must stay outside its safety distance (φ > 0) along the continuous
 #: solution.
 CERTIFICATE_TOLERANCES = {
@@ -75,6 +84,28 @@ def refined_mesh(mesh: np.ndarray, factor: int = 4) -> np.ndarray:
     return np.concatenate([inner, mesh[-1:]])
 
 
+def sampled_direct_cost(conditions: EulerPoincare, result, fixed_at: Callable, intervals: int) -> float:
+    """The direct transcription's cost (theory §8) of the continuous solution ``result.sol``
+    sampled at the knots of ``intervals`` uniform intervals.
+
+    ``Σ_k h C(u_k)`` with ``u_k`` the actuated part of ``log(g_k⁻¹ g_{k+1}) / h`` of each free
+    agent, plus the trapezoid rule on the potential at the knots: what the direct method's cost
+    would be for these knots. Its difference from the continuous cost is the discretisation
+    error of the direct method on this grid, measured on the solution itself.
+    """
+    horizon = float(result.x[-1] - result.x[0])
+    times = np.linspace(float(result.x[0]), float(result.x[-1]), int(intervals) + 1)
+    step = horizon / int(intervals)
+    y = np.asarray(result.sol(times))
+    fixed = fixed_at(times)
+    kinetic = 0.0
+    for agent, path in zip(conditions.layout.agents, conditions.configurations(y), strict=True):
+        increments = batch(agent.group).between_log(path[:-1], path[1:]) / step
+        kinetic += step * float(agent.energies(increments @ agent.actuation_matrix).sum())
+    _, _, potential = conditions.hamiltonian(y, fixed)
+    return kinetic + trapezoid(potential, step)
+
+
 def certify(
     problem: FormationProblem,
     conditions: EulerPoincare,
@@ -90,6 +121,14 @@ def certify(
     With agents that follow given motions (the prioritized mode), ``H = sum C - V`` is not
     constant: ``dH/dt = -∂V/∂t``. The drift is then that of ``H(t) + ∫₀ᵗ ∂V/∂τ dτ``, the
     integral by cumulative Simpson's rule on the dense sample.
+
+    The direct/indirect gap compares the Richardson extrapolation ``(4 J(2K) - J(K)) / 3`` of
+    the direct costs with the indirect cost. Where a pair starts or ends within a few % of its
+    safety distance, the barrier's steep layer at that end keeps K and 2K out of the regime
+    where ``J(K) - J ≈ c h²`` (the error falls 2.5-3.5 times per doubling, not 4): the gap is
+    then also taken against the same extrapolation of the continuous solution's own direct cost
+    on the same grids (:func:`sampled_direct_cost`), in which that layer's discretisation error
+    cancels, and the check passes when either gap is within the tolerance.
     """
     if conditions.problem is not problem:
         raise ValueError("conditions: expected the EulerPoincare conditions of this problem, got another problem's")
@@ -108,7 +147,12 @@ def certify(
     separation = min((entry["distance"] for entry in indirect_solution.min_separation.values()), default=float("inf"))
     residual = conditions.boundary(result.y[:, 0], result.y[:, -1], problem)[0]
     extrapolated = (4.0 * fine.cost - coarse.cost) / 3.0
-    gap = abs(extrapolated - indirect_solution.cost) / max(abs(indirect_solution.cost), 1e-300)
+    scale = max(abs(indirect_solution.cost), 1e-300)
+    gap = abs(extrapolated - indirect_solution.cost) / scale
+    sampled_gap = None
+    if not gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"] and coarse.converged and fine.converged:
+        sampled = [sampled_direct_cost(conditions, result, fixed_at, stage.intervals) for stage in (coarse, fine)]
+        sampled_gap = float(abs(extrapolated - (4.0 * sampled[1] - sampled[0]) / 3.0) / scale)
     figures = {
         # The larger of the solver's own figure and the residual measured here on its solution.
         "bvp_residual": float(max(np.max(result.rms_residuals, initial=0.0), np.max(measured, initial=0.0))),
@@ -121,7 +165,10 @@ def certify(
     failures = []
     for name, value in figures.items():
         limit = CERTIFICATE_TOLERANCES[name]
-        if not (value <= limit):
+        if name == "direct_indirect_gap" and sampled_gap is not None:
+            if not (sampled_gap <= limit):
+                failures.append(f"{name} {value:.2e} > {limit:.0e} (against the sampled solution: {sampled_gap:.2e})")
+        elif not (value <= limit):
             failures.append(f"{name} {value:.2e} > {limit:.0e}")
     if not (min_margin > CERTIFICATE_TOLERANCES["min_margin"]):
         failures.append(f"min_margin {min_margin:.3e} <= 0: a pair comes closer than its safety distance")
@@ -145,6 +192,7 @@ def certify(
         direct_cost_extrapolated=float(extrapolated),
         indirect_cost=float(indirect_solution.cost),
         direct_indirect_gap=float(gap),
+        sampled_gap=sampled_gap,
         min_separation=float(separation),
         min_margin=min_margin,
         tolerances=dict(CERTIFICATE_TOLERANCES),
@@ -168,6 +216,7 @@ def combined_certificate(parts: dict[str, Solution]) -> Certificate | None:
         direct_cost_extrapolated=float(sum(c.direct_cost_extrapolated for c in certificates)),
         indirect_cost=float(sum(c.indirect_cost for c in certificates)),
         direct_indirect_gap=max(c.direct_indirect_gap for c in certificates),
+        sampled_gap=max((c.sampled_gap for c in certificates if c.sampled_gap is not None), default=None),
         min_separation=min(c.min_separation for c in certificates),
         min_margin=min(c.min_margin for c in certificates),
         tolerances=dict(certificates[0].tolerances),
