@@ -17,6 +17,7 @@ BUILDERS = {
     "side_stepping_unicycles": lambda: testing.side_stepping_unicycles(safety_distance=0.5),
     "so3_pointer_pair": testing.so3_pointer_pair,
     "se3_body_pair": testing.se3_body_pair,
+    "se3_circle_swap": lambda: testing.se3_circle_swap(4),
 }
 
 

@@ -21,6 +21,7 @@ __all__ = [
     "free_unicycle",
     "near_miss",
     "se3_body_pair",
+    "se3_circle_swap",
     "side_stepping_unicycles",
     "so3_pointer_pair",
     "three_unicycles",
@@ -41,6 +42,23 @@ def circle_swap(
         start = np.array([radius * np.cos(angle), radius * np.sin(angle), heading])
         goal = np.array([-radius * np.cos(angle), -radius * np.sin(angle), heading])
         agents.append(Agent(f"a{index + 1}", group, start, goal, metric="trace", sigma=sigma))
+    formation = Formation.complete([agent.name for agent in agents], safety_distance=safety_distance)
+    return FormationProblem(agents, horizon, formation)
+
+
+def se3_circle_swap(count: int, horizon: float = 10.0, safety_distance: float = 1.0) -> FormationProblem:
+    """:func:`circle_swap` with SE(3) bodies (three rates and a forward speed actuated, trace
+    metric) in the plane z = 0, each yawed to face the centre: a team whose boundary poses all
+    lie in one plane. Poses are ``[x, y, z, qw, qx, qy, qz]``."""
+    radius = max(3.0, 0.6 * count)
+    group = SE3()
+    agents = []
+    for index in range(count):
+        angle = 2 * np.pi * index / count
+        turn = [np.cos((angle + np.pi) / 2), 0.0, 0.0, np.sin((angle + np.pi) / 2)]
+        start = np.array([radius * np.cos(angle), radius * np.sin(angle), 0.0, *turn])
+        goal = np.array([-radius * np.cos(angle), -radius * np.sin(angle), 0.0, *turn])
+        agents.append(Agent(f"b{index + 1}", group, start, goal, metric="trace"))
     formation = Formation.complete([agent.name for agent in agents], safety_distance=safety_distance)
     return FormationProblem(agents, horizon, formation)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -19,13 +20,15 @@ from lieswarm.guesses import (
     geodesic_guess,
     guess_margins,
     lift_positions,
+    nudged_out_of_plane,
     positions_of,
     relaxed_guess,
     rerouted_guess,
     roundabout_guess,
     separate_paths,
+    symmetry_plane,
 )
-from lieswarm.testing import circle_swap, near_miss
+from lieswarm.testing import circle_swap, near_miss, se3_circle_swap
 
 
 def test_pairs_closer_than_the_safety_distance_are_pushed_apart_on_their_own_side():
@@ -645,3 +648,43 @@ def test_the_roundabout_of_a_team_with_pointing_agents_turns_only_the_planar_one
     for index in (3, 4):
         np.testing.assert_array_equal(turned[index], geodesics[index])
     assert all(not np.allclose(turned[index], geodesics[index]) for index in range(3))
+
+
+def test_a_team_in_one_plane_has_that_symmetry_plane_whichever_way_it_is_turned():
+    flat = se3_circle_swap(4)
+    normal, offset, axes = symmetry_plane(flat)
+    assert abs(normal[2]) == pytest.approx(1.0) and offset == pytest.approx(0.0, abs=1e-12)
+    assert axes == [2, 2, 2, 2]
+    # The same team carried by one rigid motion (tilted 0.7 rad about x, lifted): the plane turns with it.
+    turn = np.eye(4)
+    turn[:3, :3] = SE3().exp(np.array([0.7, 0.0, 0.0, 0.0, 0.0, 0.0]))[:3, :3]
+    turn[:3, 3] = [1.0, -2.0, 5.0]
+    agents = [dataclasses.replace(a, start=turn @ a.start, goal=turn @ a.goal) for a in flat.agents]
+    tilted = FormationProblem(agents, flat.horizon, flat.formation)
+    normal, offset, _ = symmetry_plane(tilted)
+    assert abs(normal @ turn[:3, 2]) == pytest.approx(1.0)
+    assert offset == pytest.approx(normal @ turn[:3, 3])
+    # A body pitched out of the plane, or a goal lifted off it, breaks the symmetry.
+    pitched = flat.agents[0].start @ SE3().from_pose([0.0, 0.0, 0.0, np.cos(0.1), 0.0, np.sin(0.1), 0.0])
+    lifted = flat.agents[0].goal.copy()
+    lifted[2, 3] = 0.3
+    for changed in ({"start": pitched}, {"goal": lifted}):
+        agents = [dataclasses.replace(flat.agents[0], **changed), *flat.agents[1:]]
+        assert symmetry_plane(FormationProblem(agents, flat.horizon, flat.formation)) is None
+
+
+def test_a_planar_guess_is_nudged_off_its_plane_without_bringing_any_pair_closer():
+    problem = se3_circle_swap(6)
+    times = np.linspace(0.0, problem.horizon, 21)
+    planar = geodesic_guess(problem, times).configurations
+    nudged = nudged_out_of_plane(problem, range(6), planar, times)
+    heights = np.array([path[:, 2, 3] for path in nudged])
+    assert np.all(heights[:, [0, -1]] == 0.0)
+    # 0.1 d at mid-horizon, alternating sides (OUT_OF_PLANE_NUDGE)
+    assert heights[:, 10] == pytest.approx([0.1, -0.1, 0.1, -0.1, 0.1, -0.1])
+    before, after = guess_margins(problem, planar), guess_margins(problem, nudged)
+    assert np.all(after >= before - 1e-12)
+    # Motions already off the plane, and teams that are not planar, are left alone.
+    assert nudged_out_of_plane(problem, range(6), nudged, times) is None
+    unicycles = circle_swap(3)
+    assert nudged_out_of_plane(unicycles, range(3), geodesic_guess(unicycles, times).configurations, times) is None

@@ -14,7 +14,7 @@ from lieswarm.groups import SE2
 from lieswarm.guesses import default, guess_margins
 from lieswarm.solution import Solution, SolveError, Status
 from lieswarm.solvers import direct, policies
-from lieswarm.testing import circle_swap, free_unicycle, near_miss, three_unicycles
+from lieswarm.testing import circle_swap, free_unicycle, near_miss, se3_circle_swap, three_unicycles
 
 # The NLP is solved to IPOPT tol 1e-10 on the KKT conditions; the optimal cost is then exact to
 # ~1e-10 relative, so invariances of the discrete problem should hold to 1e-8 with margin.
@@ -684,3 +684,18 @@ def test_assembled_sparse_blocks_reject_a_repeated_entry():
     blocks.add_entries(np.array([0]), np.array([0]), casadi.DM([5.0]))
     with pytest.raises(RuntimeError, match="duplicate"):
         blocks.matrix(4, 4)
+
+
+def test_six_bodies_swapping_in_one_plane_leave_it_and_converge():
+    # Six SE(3) bodies swapping across a circle in z = 0. Planar motions are invariant (the team
+    # is symmetric under the reflection through the plane), and the best planar one is a saddle:
+    # from the planar default guess IPOPT crawled in the plane to the iteration limit (1000
+    # iterations, J = 37.28 and still falling; the exploration's best planar extremal certified
+    # at J = 36.94). The guess nudged off the plane converges in 30 iterations (measured) to a
+    # 3-D motion more than 10 % cheaper.
+    problem = se3_circle_swap(6)
+    solution = direct.solve(problem, intervals=100)
+    assert solution.converged, solution.message
+    assert solution.iterations <= 100
+    assert solution.cost < 0.9 * 36.94
+    assert max(float(np.max(np.abs(path[:, 2, 3]))) for path in solution.configurations) > 0.5

@@ -17,6 +17,8 @@ from lieswarm.guesses.paths import drive_path as drive_path
 from lieswarm.guesses.paths import geodesic_guess as geodesic_guess
 from lieswarm.guesses.paths import geodesic_path as geodesic_path
 from lieswarm.guesses.paths import lift_positions as lift_positions
+from lieswarm.guesses.planar import nudged_out_of_plane as nudged_out_of_plane
+from lieswarm.guesses.planar import symmetry_plane as symmetry_plane
 from lieswarm.guesses.relaxation import RELAXATION_FLOOR as RELAXATION_FLOOR
 from lieswarm.guesses.relaxation import RELAXATION_ITERATIONS as RELAXATION_ITERATIONS
 from lieswarm.guesses.relaxation import RELAXATION_MEMORY as RELAXATION_MEMORY

@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from lieswarm.guesses import Guess, controls_from_configurations, separate_paths
+from lieswarm.guesses import Guess, controls_from_configurations, nudged_out_of_plane, separate_paths
 from lieswarm.guesses.default import RELAXED_AGENTS as RELAXED_AGENTS
 from lieswarm.guesses.default import default_guess as default_guess
 from lieswarm.guesses.default import guess_cost as guess_cost
@@ -260,6 +260,12 @@ def _solve_free(
         return finish(solution, options.throw)
     if reference is not None and any(np.shape(path)[0] != len(times) for path in [*reference, *fixed_configurations]):
         reference = None  # _solve_moving names the mismatch
+    if warm_start is None and reference is not None:
+        # A planar team of SE(3) bodies: a guess in the plane would never leave it (its best
+        # motion there is a saddle; see lieswarm.guesses.planar).
+        nudged = nudged_out_of_plane(problem, free, reference, times, fixed_configurations)
+        if nudged is not None:
+            guess, reference = Guess(nudged, guess.description), nudged
     idle = idle_agents(problem, free, reference, fixed_configurations, times) if reference is not None else []
     if (
         options.pair_rows == "auto"
