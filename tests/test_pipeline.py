@@ -12,6 +12,7 @@ from lieswarm import Agent, Formation, FormationProblem, Solution, pipeline
 from lieswarm.cli import main
 from lieswarm.groups import SE2
 from lieswarm.solvers.prioritized import restricted_problem
+from lieswarm.testing import se3_circle_swap
 
 # Independent groups add up exactly: each group's J is computed by the same code as alone.
 SAME = 1e-12
@@ -210,3 +211,12 @@ def test_a_bad_override_is_one_line_naming_the_field(overrides, message):
     with pytest.raises(ValueError, match=message) as raised:
         lieswarm.solve(lieswarm.load_scenario(EXAMPLE), **overrides)
     assert "\n" not in str(raised.value)
+
+
+@pytest.mark.slow
+def test_six_bodies_swapping_in_one_plane_are_certified_off_it():
+    # The default pipeline (exploration, K and 2K, BVP) on six SE(3) bodies in z = 0: it used to
+    # certify a planar saddle at J = 36.94 (94 s); off the plane J = 33.08 (17 s, measured).
+    solution = pipeline.solve(se3_circle_swap(6), intervals=100)
+    assert solution.certified, solution.message
+    assert solution.cost < 0.92 * 36.94

@@ -17,7 +17,7 @@ import pytest
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2
 from lieswarm.solution import Status
-from lieswarm.solvers import direct, indirect
+from lieswarm.solvers import direct, indirect, prioritized
 from lieswarm.solvers.certificate import CERTIFICATE_TOLERANCES, sampled_direct_cost
 from lieswarm.solvers.euler_poincare import EulerPoincare
 from lieswarm.testing import free_unicycle, side_stepping_unicycles
@@ -213,3 +213,15 @@ def test_a_pair_that_starts_just_outside_its_safety_distance_is_certified_agains
     refused = indirect.certify(problem, conditions, result, solution, *higher)
     assert failed_checks(refused) == {"direct_indirect_gap"}
     assert refused.sampled_gap == pytest.approx(1e-4, rel=0.05)
+
+
+def test_a_prioritized_plan_starting_just_outside_its_safety_distance_is_certified():
+    # The same pair planned one agent at a time: agent a, planned against b's continuous
+    # motion, fails the plain gap at its escalated grids (1.6e-4, measured) and meets the
+    # sampled one (2e-7): the given motion enters the sampled cost at the same knots as the
+    # direct stages see it.
+    solution = prioritized.solve(head_on_at(1.02), intervals=100)
+    assert solution.certified, solution.certificate.failures
+    certificate = solution.stages["agent:a"].certificate
+    assert certificate.direct_indirect_gap > CERTIFICATE_TOLERANCES["direct_indirect_gap"]
+    assert certificate.sampled_gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"] / 10

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 
 import casadi
@@ -10,7 +11,7 @@ import pytest
 
 from helpers import spring_class
 from lieswarm import Agent, Formation, FormationProblem
-from lieswarm.groups import SE2
+from lieswarm.groups import SE2, SE3
 from lieswarm.guesses import default, guess_margins
 from lieswarm.solution import Solution, SolveError, Status
 from lieswarm.solvers import direct, policies
@@ -699,3 +700,20 @@ def test_six_bodies_swapping_in_one_plane_leave_it_and_converge():
     assert solution.iterations <= 100
     assert solution.cost < 0.9 * 36.94
     assert max(float(np.max(np.abs(path[:, 2, 3]))) for path in solution.configurations) > 0.5
+
+
+def test_a_planar_team_turned_out_of_the_horizontal_converges_to_the_same_cost():
+    # Four bodies in z = 0, and the same team carried by one rigid motion into a tilted plane:
+    # left invariance gives one optimum; the nudge follows the plane's normal. Before it, the
+    # flat team hit a 300-iteration limit at J = 17.14 (planar); now J = 15.80 in 37 (measured).
+    flat = se3_circle_swap(4)
+    turn = np.eye(4)
+    turn[:3, :3] = SE3().exp(np.array([0.7, 0.3, 0.0, 0.0, 0.0, 0.0]))[:3, :3]
+    turn[:3, 3] = [1.0, -2.0, 5.0]
+    agents = [dataclasses.replace(a, start=turn @ a.start, goal=turn @ a.goal) for a in flat.agents]
+    tilted = FormationProblem(agents, flat.horizon, flat.formation)
+    solutions = [direct.solve(problem, intervals=100) for problem in (flat, tilted)]
+    assert all(solution.converged for solution in solutions)
+    # IPOPT's tolerance 1e-10 on a cost of order 10, with room for a different path of iterates.
+    assert solutions[1].cost == pytest.approx(solutions[0].cost, rel=1e-8)
+    assert solutions[0].cost < 16.0

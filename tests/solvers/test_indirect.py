@@ -595,3 +595,17 @@ def test_the_prioritized_cost_is_the_sum_of_the_certified_plans(example_prioriti
     # merged meshes (1e-17 apart) and missed that sum by 5e-8 to 4e-7 (relative).
     _, solution = example_prioritized
     assert abs(solution.cost - solution.certificate.indirect_cost) <= 1e-9 * solution.cost
+
+
+@pytest.mark.slow
+def test_a_pair_starting_just_outside_its_safety_distance_is_certified_from_k_100():
+    # Two unicycles 1.02 d apart head-on (K = 100): the plain Richardson gap still fails at the
+    # last escalated pair (400, 800), 2.9e-4; the sampled gap there is 1.6e-6 (measured).
+    agents = [
+        Agent("a", SE2(), np.array([0.0, 0.0, 0.0]), np.array([4.0, 0.0, 0.0])),
+        Agent("b", SE2(), np.array([1.02, 0.0, np.pi]), np.array([-4.0, 0.0, np.pi])),
+    ]
+    problem = FormationProblem(agents, 5.0, Formation.complete(["a", "b"], safety_distance=1.0))
+    solution = indirect.solve(problem, intervals=100)
+    assert solution.certified, solution.certificate.failures
+    assert solution.certificate.sampled_gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"]
