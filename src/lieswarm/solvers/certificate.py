@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from lieswarm.groups.batched import batch
+from lieswarm.guesses import controls_from_configurations
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.quadrature import cumulative_simpson, trapezoid
 from lieswarm.solution import Certificate, Solution
@@ -98,10 +98,9 @@ def sampled_direct_cost(conditions: EulerPoincare, result, fixed_at: Callable, i
     step = horizon / int(intervals)
     y = np.asarray(result.sol(times))
     fixed = fixed_at(times)
-    kinetic = 0.0
-    for agent, path in zip(conditions.layout.agents, conditions.configurations(y), strict=True):
-        increments = batch(agent.group).between_log(path[:-1], path[1:]) / step
-        kinetic += step * float(agent.energies(increments @ agent.actuation_matrix).sum())
+    agents = conditions.layout.agents
+    controls = controls_from_configurations(agents, conditions.configurations(y), step)
+    kinetic = sum(step * float(agent.energies(u).sum()) for agent, u in zip(agents, controls, strict=True))
     _, _, potential = conditions.hamiltonian(y, fixed)
     return kinetic + trapezoid(potential, step)
 

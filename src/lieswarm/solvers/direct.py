@@ -81,6 +81,8 @@ def solve(
     guess
         Initial configurations (default: :func:`~lieswarm.guesses.default.default_guess`, the
         cheapest of a few guesses in the barriers' domain). Ignored when ``warm_start`` is given.
+        A team of SE(3) bodies whose boundary poses lie in one plane has its guess nudged off
+        that plane (:func:`lieswarm.guesses.nudged_out_of_plane`: a planar guess never leaves it).
     warm_start
         A previous :class:`Solution` (any grid): its configurations, controls, costates and
         barrier multipliers start the solve. Pairs that it lets pass closer than their safety
