@@ -609,3 +609,21 @@ def test_a_pair_starting_just_outside_its_safety_distance_is_certified_from_k_10
     solution = indirect.solve(problem, intervals=100)
     assert solution.certified, solution.certificate.failures
     assert solution.certificate.sampled_gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: SO(3) pointers 1.02 d apart (d = 0.3 chord) have a barrier layer about 0.04 d / (2v) thin; "
+    "the direct costs are far from the h² regime (K = 200..1600: 5.68, 5.09, 4.82, 4.70, measured) and the "
+    "boundary-value solve from each leaves the barrier domain (left_barrier_domain); at 1.05 d it certifies",
+)
+def test_pointers_starting_just_outside_their_safety_chord_are_certified():
+    half = np.arcsin(0.306 / 2)  # pointing directions a chord of 1.02 d apart
+
+    def turn(angle):
+        return np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
+
+    agents = [Agent("b0", SO3(), turn(0.0), turn(1.2)), Agent("b1", SO3(), turn(2 * half), turn(-0.9))]
+    problem = FormationProblem(agents, 4.0, Formation.complete(["b0", "b1"], safety_distance=0.3))
+    solution = indirect.solve(problem, intervals=200)
+    assert solution.certified, solution.message
