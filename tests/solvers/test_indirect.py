@@ -595,3 +595,35 @@ def test_the_prioritized_cost_is_the_sum_of_the_certified_plans(example_prioriti
     # merged meshes (1e-17 apart) and missed that sum by 5e-8 to 4e-7 (relative).
     _, solution = example_prioritized
     assert abs(solution.cost - solution.certificate.indirect_cost) <= 1e-9 * solution.cost
+
+
+@pytest.mark.slow
+def test_a_pair_starting_just_outside_its_safety_distance_is_certified_from_k_100():
+    # Two unicycles 1.02 d apart head-on (K = 100): the plain Richardson gap still fails at the
+    # last escalated pair (400, 800), 2.9e-4; the sampled gap there is 1.6e-6 (measured).
+    agents = [
+        Agent("a", SE2(), np.array([0.0, 0.0, 0.0]), np.array([4.0, 0.0, 0.0])),
+        Agent("b", SE2(), np.array([1.02, 0.0, np.pi]), np.array([-4.0, 0.0, np.pi])),
+    ]
+    problem = FormationProblem(agents, 5.0, Formation.complete(["a", "b"], safety_distance=1.0))
+    solution = indirect.solve(problem, intervals=100)
+    assert solution.certified, solution.certificate.failures
+    assert solution.certificate.sampled_gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: SO(3) pointers 1.02 d apart (d = 0.3 chord) have a barrier layer about 0.04 d / (2v) thin; "
+    "the direct costs are far from the h² regime (K = 200..1600: 5.68, 5.09, 4.82, 4.70, measured) and the "
+    "boundary-value solve from each leaves the barrier domain (left_barrier_domain); at 1.05 d it certifies",
+)
+def test_pointers_starting_just_outside_their_safety_chord_are_certified():
+    half = np.arcsin(0.306 / 2)  # pointing directions a chord of 1.02 d apart
+
+    def turn(angle):
+        return np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
+
+    agents = [Agent("b0", SO3(), turn(0.0), turn(1.2)), Agent("b1", SO3(), turn(2 * half), turn(-0.9))]
+    problem = FormationProblem(agents, 4.0, Formation.complete(["b0", "b1"], safety_distance=0.3))
+    solution = indirect.solve(problem, intervals=200)
+    assert solution.certified, solution.message

@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from lieswarm import runtime
-from lieswarm.guesses import Guess, controls_from_configurations, separate_paths
+from lieswarm.guesses import Guess, controls_from_configurations, nudged_out_of_plane, separate_paths
 from lieswarm.guesses.default import RELAXED_AGENTS as RELAXED_AGENTS
 from lieswarm.guesses.default import default_guess as default_guess
 from lieswarm.guesses.default import guess_cost as guess_cost
@@ -82,6 +82,8 @@ def solve(
     guess
         Initial configurations (default: :func:`~lieswarm.guesses.default.default_guess`, the
         cheapest of a few guesses in the barriers' domain). Ignored when ``warm_start`` is given.
+        A team of SE(3) bodies whose boundary poses lie in one plane has its guess nudged off
+        that plane (:func:`lieswarm.guesses.nudged_out_of_plane`: a planar guess never leaves it).
     warm_start
         A previous :class:`Solution` (any grid): its configurations, controls, costates and
         barrier multipliers start the solve. Pairs that it lets pass closer than their safety
@@ -264,6 +266,12 @@ def _solve_free(
         return finish(solution, options.throw)
     if reference is not None and any(np.shape(path)[0] != len(times) for path in [*reference, *fixed_configurations]):
         reference = None  # _solve_moving names the mismatch
+    if warm_start is None and reference is not None:
+        # A planar team of SE(3) bodies: a guess in the plane would never leave it (its best
+        # motion there is a saddle; see lieswarm.guesses.planar).
+        nudged = nudged_out_of_plane(problem, free, reference, times, fixed_configurations)
+        if nudged is not None:
+            guess, reference = Guess(nudged, guess.description), nudged
     idle = idle_agents(problem, free, reference, fixed_configurations, times) if reference is not None else []
     if (
         options.pair_rows == "auto"
