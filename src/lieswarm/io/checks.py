@@ -75,9 +75,13 @@ def check_poses(
                 )
                 continue
             if normalize_quaternions and group.name in ("SO3", "SE3"):  # SE2 poses have no quaternion
-                if np.linalg.norm(values[-4:]) == 0:
+                largest = np.max(np.abs(values[-4:]))
+                if largest == 0:
                     errors.append(f"{where}: expected a nonzero quaternion")
                     continue
+                if np.isfinite(largest):
+                    # Divided by its largest entry first, its norm neither overflows (1e300) nor underflows (1e-200).
+                    values[-4:] /= largest
                 values = group.normalize_pose(values)
             reason = group.validate_pose(values)
             if reason:

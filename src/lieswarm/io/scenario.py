@@ -186,6 +186,10 @@ def load_scenario(path: str | Path, *, normalize_quaternions: bool = False) -> S
         raise ScenarioError(["expected a UTF-8 text file"], str(path)) from None
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError([f"invalid TOML: {error}"], str(path)) from None
+    except ValueError as error:  # an integer beyond Python's 4300 digits, which tomllib lets through
+        raise ScenarioError([f"invalid TOML: {str(error).split(';')[0]}"], str(path)) from None
+    except RecursionError:
+        raise ScenarioError(["invalid TOML: arrays or tables nested too deeply to read"], str(path)) from None
     return parse_scenario(data, source=str(path), normalize_quaternions=normalize_quaternions)
 
 

@@ -5,6 +5,8 @@ for what the schema rejects. What the values mean is checked afterwards (:mod:`l
 from __future__ import annotations
 
 import math
+import re
+import reprlib
 from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
@@ -35,10 +37,20 @@ class ScenarioError(ValueError):
     """An invalid scenario. ``errors`` holds one ``"field: expected ..."`` line per problem."""
 
     def __init__(self, errors: Sequence[str], source: str | None = None):
-        self.errors = list(errors)
+        self.errors = [_one_line(line) for line in errors]
         self.source = source
         prefix = f"{source}: " if source else ""
         super().__init__("\n".join(prefix + line for line in self.errors))
+
+
+#: Where ``str.splitlines`` breaks a line: none may appear inside one error line.
+_LINE_BREAKS = re.compile("[\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029]")
+
+
+def _one_line(text: str) -> str:
+    """``text`` with its line breaks escaped (as ``repr`` writes them): a name or key a user
+    wrote with a newline in it stays inside its error line."""
+    return _LINE_BREAKS.sub(lambda match: repr(match.group(0))[1:-1], text)
 
 
 class Table(BaseModel):
@@ -81,7 +93,8 @@ class SolverTable(Table):
     priority: list[str] | None = None
     explore: Annotated[int, Field(ge=0)] | None = None
     tolerance: Annotated[FiniteFloat, Field(gt=0, lt=1)] | None = None
-    max_iterations: Annotated[int, Field(ge=1)] | None = None
+    #: IPOPT's and FATROP's iteration limits are C ints: a larger one is rejected inside the solve.
+    max_iterations: Annotated[int, Field(ge=1, le=2**31 - 1)] | None = None
 
 
 class ScenarioFile(Table):
@@ -102,15 +115,21 @@ class ScenarioFile(Table):
     def _metric(cls, value):
         if value in ("trace", "identity"):
             return value
-        if (
-            isinstance(value, list)
-            and value
-            and all(
-                isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w) and w > 0 for w in value
-            )
-        ):
+        if isinstance(value, list) and value and all(_is_weight(w) for w in value):
             return [float(w) for w in value]
-        raise ValueError(f'expected "trace", "identity" or a list of positive weights [w1, ..., wm], got {value!r}')
+        raise ValueError(
+            f'expected "trace", "identity" or a list of positive weights [w1, ..., wm], got {_describe(value)}'
+        )
+
+
+def _is_weight(value: Any) -> bool:
+    """A finite positive number (an integer too large for a float is not one)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(value)) and value > 0
+    except OverflowError:
+        return False
 
 
 def read_tables(data: dict, source: str | None = None) -> ScenarioFile:
@@ -133,6 +152,9 @@ def read_tables(data: dict, source: str | None = None) -> ScenarioFile:
         raise ScenarioError(lines, source) from None
 
 
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
 def _format_location(location: Sequence[Any], *, last_is_key: bool = False) -> str:
     text = ""
     for position, part in enumerate(location):
@@ -145,12 +167,31 @@ def _format_location(location: Sequence[Any], *, last_is_key: bool = False) -> s
         ):
             continue  # union branch tags added by pydantic
         else:
-            text += ("." if text else "") + str(part)
+            # A key TOML writes bare is shown bare; others quoted (a user's `"a: b" = 1`).
+            key = str(part) if _BARE_KEY.fullmatch(str(part)) else repr(part)
+            text += ("." if text else "") + key
     return text or "(file)"
 
 
+class _ShortRepr(reprlib.Repr):
+    """``repr`` cut short: a few levels of nesting and entries, and no integer of thousands of
+    digits written out (``repr`` itself refuses those beyond 4300 digits)."""
+
+    def __init__(self):
+        super().__init__()
+        self.maxlevel, self.maxstring, self.maxother = 4, 40, 40
+
+    def repr_int(self, value: int, level: int) -> str:
+        if value.bit_length() <= 128:
+            return repr(value)
+        return f"an integer of {int(value.bit_length() * math.log10(2)) + 1} digits"
+
+
+_SHORT_REPR = _ShortRepr()
+
+
 def _describe(value: Any) -> str:
-    text = repr(value)
+    text = _SHORT_REPR.repr(value)
     return text if len(text) <= 40 else text[:37] + "..."
 
 
