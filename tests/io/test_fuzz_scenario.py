@@ -15,7 +15,9 @@ import re
 import subprocess
 import sys
 import tomllib
+import warnings
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -429,3 +431,17 @@ def test_check_in_a_subprocess_exits_2_without_a_traceback(tmp_path):
         assert run.returncode == 2, (path.read_text()[:200], err[-2000:])
         assert out == "" and "Traceback" not in err
         assert err and all(line.startswith(f"{path}: ") for line in err.splitlines())
+
+
+@pytest.mark.parametrize("quaternion", [[1e308, 1e308, 0.0, 0.0], [1e-200, 0.0, 0.0, 1e-200], [5e-324, 0.0, 0.0, 0.0]])
+def test_normalizing_rescales_quaternions_whose_norm_overflows_or_underflows(quaternion):
+    """Found by the fuzzing: the norm of [1e308, 1e308, 0, 0] overflowed (a unit quaternion of
+    zeros and a warning) and that of [1e-200, 0, 0, 1e-200] underflowed ("expected a nonzero
+    quaternion"); both are nonzero quaternions that normalise."""
+    document = {"group": "SO3", "horizon": 5.0, "agent": [{"name": "a", "start": quaternion, "goal": [1.0, 0, 0, 0]}]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        start = parse_scenario(document, normalize_quaternions=True).agent_poses[0][0]
+    direction = np.sign(quaternion)
+    # A division and a square root: a few units of roundoff.
+    np.testing.assert_allclose(start, direction / np.linalg.norm(direction), rtol=0, atol=1e-15)
