@@ -259,3 +259,50 @@ SLOW = [
 @pytest.mark.parametrize("seed, group, method, explore", SLOW, ids=[f"{g}-{m}-{e}-{s}" for s, g, m, e in SLOW])
 def test_more_random_problems_give_a_solution_or_a_clean_failure(tmp_path, seed, group, method, explore):
     solve_case(seed, group, method, explore, tmp_path)
+
+
+# --- failures the fuzzing found in the solvers, kept until they are fixed -----------------------
+def two_crossing_unicycles(**changes) -> dict:
+    document = {
+        "name": "crossing",
+        "group": "SE2",
+        "horizon": 5.0,
+        "agent": [
+            {"name": "a", "start": [0.0, 0.0, 0.0], "goal": [4.0, 0.0, 0.0]},
+            {"name": "b", "start": [4.0, 0.3, 3.14159], "goal": [0.0, 0.3, 3.14159]},
+        ],
+        "solver": {"method": "direct", "intervals": 12, "explore": 0},
+    }
+    return document | changes
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=AttributeError,
+    reason=(
+        "metric weights from about 5e307 make every default guess's cost inf; guesses.default_guess then "
+        "returns None and direct._solve_free reads None.configurations (AttributeError)"
+    ),
+)
+@pytest.mark.parametrize("method", ["direct", "indirect"])
+def test_huge_metric_weights_give_a_clean_failure(tmp_path, method):
+    document = two_crossing_unicycles(metric=[1e308, 1e308])
+    document["solver"]["method"] = method
+    scenario = load_through_a_file(document, tmp_path)
+    assert_clean_result(lieswarm.solve(scenario), scenario, tmp_path)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=OverflowError,
+    reason=(
+        "a subnormal safety distance (d = 5e-324; 1e-310 too, 1e-300 is fine) overflows "
+        "solvers.policies.tunnelling_grid's relative / (per_interval * d) to inf, and int(ceil(inf)) raises "
+        "when the default exploration picks its coarse grid (explore.search.coarse_grid)"
+    ),
+)
+def test_a_subnormal_safety_distance_gives_a_clean_failure(tmp_path):
+    document = two_crossing_unicycles(formation={"safety_distance": 5e-324})
+    del document["solver"]["explore"]  # the default exploration
+    scenario = load_through_a_file(document, tmp_path)
+    assert_clean_result(lieswarm.solve(scenario), scenario, tmp_path)
