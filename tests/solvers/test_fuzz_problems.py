@@ -276,18 +276,34 @@ def two_crossing_unicycles(**changes) -> dict:
     return document | changes
 
 
+def with_huge_sigmas(document: dict) -> dict:
+    document["formation"]["sigma"] = 1e308
+    for agent in document["agent"]:
+        agent["sigma"] = 1e308
+    return document
+
+
+INFINITE_GUESS_COSTS = {
+    "metric 1e308, direct": two_crossing_unicycles(metric=[1e308, 1e308]),
+    "metric 1e308, indirect": two_crossing_unicycles(
+        metric=[1e308, 1e308], solver={"method": "indirect", "intervals": 12, "explore": 0}
+    ),
+    # Four SO3 pointers (seed 4 of the quick sample), the default exploration.
+    "sigma 1e308, SO3, exploration": with_huge_sigmas(random_scenario(4, "SO3", "indirect", None)),
+}
+
+
 @pytest.mark.xfail(
     strict=True,
     raises=AttributeError,
     reason=(
-        "metric weights from about 5e307 make every default guess's cost inf; guesses.default_guess then "
-        "returns None and direct._solve_free reads None.configurations (AttributeError)"
+        "when every default guess's cost is inf (metric weights or sigmas near 1e308), "
+        "guesses.default_guess returns None, and direct._solve_free (None.configurations) or, with the "
+        "exploration, explore.seeds.plain_guess (None.description) raises AttributeError"
     ),
 )
-@pytest.mark.parametrize("method", ["direct", "indirect"])
-def test_huge_metric_weights_give_a_clean_failure(tmp_path, method):
-    document = two_crossing_unicycles(metric=[1e308, 1e308])
-    document["solver"]["method"] = method
+@pytest.mark.parametrize("document", INFINITE_GUESS_COSTS.values(), ids=INFINITE_GUESS_COSTS.keys())
+def test_infinite_guess_costs_give_a_clean_failure(tmp_path, document):
     scenario = load_through_a_file(document, tmp_path)
     assert_clean_result(lieswarm.solve(scenario), scenario, tmp_path)
 
