@@ -19,7 +19,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, find, given, settings
 from hypothesis import strategies as st
 
 from lieswarm import cli
@@ -320,6 +320,21 @@ def test_check_exits_0_or_2_with_one_line_per_error(tmp_path_factory, capsys, do
             assert names_a_field(field_of(line.removeprefix(f"{path}: ")), document), line
     else:
         assert out.startswith("scenario ")
+
+
+def loads(document: dict) -> bool:
+    try:
+        parse_scenario(document)
+    except ScenarioError:
+        return False
+    return True
+
+
+def test_the_generator_reaches_valid_and_invalid_documents():
+    """Both outcomes of the property are exercised: the mutations leave some documents valid."""
+    first = settings(FUZZ, phases=[Phase.generate])  # the first one found, not shrunk
+    assert loads(find(mutated_document(), loads, settings=first))
+    assert not loads(find(mutated_document(), lambda document: not loads(document), settings=first))
 
 
 def test_the_generator_writes_toml_that_reads_back():
