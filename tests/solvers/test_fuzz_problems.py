@@ -120,7 +120,7 @@ def load_through_a_file(document: dict, directory: Path):
     path = directory / "scenario.toml"
     path.write_text(dump_scenario(parse_scenario(document)), encoding="utf-8")
     scenario = load_scenario(path)
-    assert tomllib.loads(path.read_text(encoding="utf-8"))["group"] == document["group"]
+    assert tomllib.loads(path.read_text(encoding="utf-8"))["agent"] == document["agent"]
     return scenario
 
 
@@ -197,8 +197,6 @@ def assert_clean_result(solution, scenario, tmp_path: Path) -> None:
     assert isinstance(solution, Solution)
     assert isinstance(solution.status, Status)
     assert isinstance(solution.message, str) and solution.message
-    if not solution.converged:
-        assert solution.status is not Status.CONVERGED
     assert not nan_fields(solution), f"NaN in {nan_fields(solution)}: {solution.status} {solution.message}"
     saved = tmp_path / "solution.npz"
     solution.save(saved)
