@@ -320,3 +320,18 @@ def test_a_subnormal_safety_distance_gives_a_clean_failure(tmp_path):
     del document["solver"]["explore"]  # the default exploration
     scenario = load_through_a_file(document, tmp_path)
     assert_clean_result(lieswarm.solve(scenario), scenario, tmp_path)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=RuntimeError,
+    reason=(
+        "pipeline.solve_options accepts max_iterations = 2**31 (any integer >= 1), and IPOPT rejects it inside "
+        "the solve: CasADi's RuntimeError 'Invalid options were detected by Ipopt' (also a traceback from "
+        "`lieswarm solve --max-iterations 3000000000`); the scenario loader bounds it since this fuzzing"
+    ),
+)
+def test_an_iteration_limit_beyond_a_c_int_is_an_invalid_value(tmp_path):
+    scenario = load_through_a_file(two_crossing_unicycles(), tmp_path)
+    with pytest.raises(ValueError, match="max_iterations"):
+        lieswarm.solve(scenario, max_iterations=2**31)
