@@ -25,6 +25,7 @@ from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct, indirect, prioritized
 from lieswarm.solvers.certificate import combined_certificate
 from lieswarm.solvers.common import (
+    MAX_ITERATIONS,
     METHODS,
     ProgressCallback,
     check_grid_and_solver,
@@ -347,9 +348,11 @@ def check_options(problem: FormationProblem, settings: SolverSettings) -> None:
         raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     check_grid_and_solver(settings.intervals, settings.solver, settings.tolerance)
     if max_iterations is not None and (
-        isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1
+        isinstance(max_iterations, bool)
+        or not isinstance(max_iterations, (int, np.integer))
+        or not 1 <= max_iterations <= MAX_ITERATIONS
     ):
-        raise ValueError(f"max_iterations: expected an integer >= 1, got {max_iterations!r}")
+        raise ValueError(f"max_iterations: expected an integer from 1 to {MAX_ITERATIONS}, got {max_iterations!r}")
     if time_limit is not None and (
         isinstance(time_limit, bool)
         or not isinstance(time_limit, (int, float, np.integer, np.floating))

@@ -13,6 +13,8 @@ from lieswarm.solution import Solution, SolveError, Status
 
 __all__ = [
     "DEFAULT_SOLVER",
+    "MAX_INTERVALS",
+    "MAX_ITERATIONS",
     "METHODS",
     "NLP_SOLVERS",
     "IterationInfo",
@@ -45,6 +47,9 @@ DEFAULT_SOLVER = "ipopt"
 #: The finest grid accepted. The direct cost converges at O(h²) (theory §6): K = 1e5 is already
 #: about 1e-8 of the example's K = 200 error; finer grids only exhaust memory.
 MAX_INTERVALS = 100_000
+
+#: The largest NLP iteration limit: IPOPT's and FATROP's are C ints.
+MAX_ITERATIONS = 2**31 - 1
 
 
 def check_grid_and_solver(intervals, solver: str, tolerance) -> None:
