@@ -13,6 +13,7 @@ which exist only in Python, are not fuzzed here.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -21,8 +22,10 @@ import pytest
 
 import lieswarm
 from lieswarm.groups import group_by_name
+from lieswarm.io.outputs import write_outputs
 from lieswarm.io.scenario import dump_scenario, load_scenario, parse_scenario
 from lieswarm.solution import Solution, Status
+from lieswarm.verify import verify_result
 
 POSE_SIZES = {"SE2": 3, "SO3": 4, "SE3": 7}
 #: Boundary poses of every pair at least this many safety distances apart (issue 20).
@@ -181,16 +184,15 @@ def nan_strings(value, path: str = "") -> list[str]:
     return [path] if value == "nan" or (isinstance(value, float) and math.isnan(value)) else []
 
 
-def check_against_verify(solution: Solution, scenario_path: Path) -> None:
-    """THE PLACE FOR ``lieswarm verify`` (issue 20: "never ... a certified result that verify
-    rejects"). ``lieswarm.verify`` is built in parallel and does not exist yet; once it lands,
-    write the result folder (``lieswarm.io.outputs.write_outputs``, with the scenario beside it)
-    and, whenever ``solution.certified``, assert
-    ``lieswarm.verify.verify_result(directory, scenario=scenario_path).passed`` with its
-    ``verdict()`` as the message. Until then this checks only what a certificate implies here:
-    a certified result is a converged one."""
-    if solution.certified:
-        assert solution.converged, f"certified but {solution.status}"
+def check_against_verify(solution: Solution, scenario, scenario_path: Path, directory: Path) -> None:
+    """A certified result is converged and ``lieswarm verify`` accepts it (issue 20: never a
+    certified result that verify rejects)."""
+    if not solution.certified:
+        return
+    assert solution.converged, f"certified but {solution.status}"
+    write_outputs(solution, directory, scenario.name, problem=scenario.problem)
+    verification = verify_result(directory, scenario=scenario_path)
+    assert verification.passed, verification.verdict() + "\n" + verification.table()
 
 
 def assert_clean_result(solution, scenario, tmp_path: Path) -> None:
@@ -201,7 +203,7 @@ def assert_clean_result(solution, scenario, tmp_path: Path) -> None:
     saved = tmp_path / "solution.npz"
     solution.save(saved)
     assert not nan_fields(Solution.load(saved), "loaded")
-    check_against_verify(solution, tmp_path / "scenario.toml")
+    check_against_verify(solution, scenario, tmp_path / "scenario.toml", tmp_path / "result")
 
 
 def solve_case(seed: int, group: str, method: str, explore: int | None, tmp_path: Path):
@@ -291,30 +293,18 @@ INFINITE_GUESS_COSTS = {
 }
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AttributeError,
-    reason=(
-        "when every default guess's cost is inf (metric weights or sigmas near 1e308), "
-        "guesses.default_guess returns None, and direct._solve_free (None.configurations) or, with the "
-        "exploration, explore.seeds.plain_guess (None.description) raises AttributeError"
-    ),
-)
 @pytest.mark.parametrize("document", INFINITE_GUESS_COSTS.values(), ids=INFINITE_GUESS_COSTS.keys())
-def test_infinite_guess_costs_give_a_clean_failure(tmp_path, document):
-    scenario = load_through_a_file(document, tmp_path)
-    assert_clean_result(lieswarm.solve(scenario), scenario, tmp_path)
+def test_weights_that_overflow_every_cost_are_refused_naming_the_field(tmp_path, document):
+    # With weights or sigmas near 1e308 every motion's cost is inf: the loader refuses them
+    # (model.problem.LARGEST_SCALE) instead of the solvers failing on an inf guess.
+    with pytest.raises(lieswarm.ScenarioError) as refused:
+        load_through_a_file(document, tmp_path)
+    assert all(
+        re.search(r"^(agent\[\d+\]\.metric|formation\.edge\(.*\)): expected (weights|sigma) of at most 1e\+50", line)
+        for line in refused.value.errors
+    )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=OverflowError,
-    reason=(
-        "a subnormal safety distance (d = 5e-324; 1e-310 too, 1e-300 is fine) overflows "
-        "solvers.policies.tunnelling_grid's relative / (per_interval * d) to inf, and int(ceil(inf)) raises "
-        "when the default exploration picks its coarse grid (explore.search.coarse_grid)"
-    ),
-)
 def test_a_subnormal_safety_distance_gives_a_clean_failure(tmp_path):
     document = two_crossing_unicycles(formation={"safety_distance": 5e-324})
     del document["solver"]["explore"]  # the default exploration
@@ -322,15 +312,6 @@ def test_a_subnormal_safety_distance_gives_a_clean_failure(tmp_path):
     assert_clean_result(lieswarm.solve(scenario), scenario, tmp_path)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=RuntimeError,
-    reason=(
-        "pipeline.solve_options accepts max_iterations = 2**31 (any integer >= 1), and IPOPT rejects it inside "
-        "the solve: CasADi's RuntimeError 'Invalid options were detected by Ipopt' (also a traceback from "
-        "`lieswarm solve --max-iterations 3000000000`); the scenario loader bounds it since this fuzzing"
-    ),
-)
 def test_an_iteration_limit_beyond_a_c_int_is_an_invalid_value(tmp_path):
     scenario = load_through_a_file(two_crossing_unicycles(), tmp_path)
     with pytest.raises(ValueError, match="max_iterations"):

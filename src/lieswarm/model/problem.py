@@ -347,6 +347,7 @@ class FormationProblem:
                 speed = displacement / self.horizon
             if not speed <= LARGEST_SCALE and (fastest is None or not speed <= fastest[0]):
                 fastest = (speed, agent.name, displacement)
+        issues.extend(self._weights())
         if fastest is not None and not issues:
             speed, name, displacement = fastest
             issues.append(
@@ -356,6 +357,29 @@ class FormationProblem:
                     f"at most {LARGEST_SCALE:g}, got T = {self.horizon:.3g} (controls of order {speed:.3g})",
                 )
             )
+        return issues
+
+    def _weights(self) -> list[ValidationIssue]:
+        """Issues for metric weights and barrier strengths beyond :data:`LARGEST_SCALE`: the cost
+        multiplies them by squared controls (or divides by margins), which then overflow to inf,
+        and every guess, every iterate and the answer with them."""
+        issues = []
+        for index, agent in enumerate(self.agents):
+            weight = float(np.max(np.abs(agent.metric_matrix)))
+            if not weight <= LARGEST_SCALE:
+                issues.append(
+                    ValidationIssue(
+                        f"agent[{index}].metric",
+                        f"expected weights of at most {LARGEST_SCALE:g}, got {weight:.3g}: rescale the units",
+                    )
+                )
+        for item in self.interactions:
+            sigma = getattr(item.potential, "sigma", None)
+            if sigma is not None and not float(sigma) <= LARGEST_SCALE:
+                label = f"formation.edge({self.agents[item.first].name}, {self.agents[item.second].name})"
+                issues.append(
+                    ValidationIssue(label, f"expected sigma of at most {LARGEST_SCALE:g}, got {float(sigma):.3g}")
+                )
         return issues
 
     def _boundary_feasibility(self) -> list[ValidationIssue]:

@@ -12,7 +12,7 @@ from lieswarm.guesses import geodesic_guess, positions_of
 from lieswarm.model.potentials import is_collision_barrier
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.forces import evaluator_of
-from lieswarm.solvers.common import DEFAULT_SOLVER
+from lieswarm.solvers.common import DEFAULT_SOLVER, MAX_INTERVALS
 from lieswarm.solvers.nlp.settings import IPOPT
 
 __all__ = [
@@ -308,7 +308,10 @@ def tunnelling_grid(problem: FormationProblem, per_interval: float = 1.0) -> int
             continue
         relative = np.linalg.norm(np.diff(second - first, axis=0), axis=1).sum()
         distance = float(getattr(item.potential, "safety_distance", 1.0))
-        needed = max(needed, int(np.ceil(relative / (per_interval * distance))))
+        with np.errstate(over="ignore", divide="ignore"):
+            ratio = relative / (per_interval * distance)
+        # A subnormal d overflows the ratio: no grid is fine enough, which the cap says.
+        needed = max(needed, int(np.ceil(min(ratio, MAX_INTERVALS))))
     return needed
 
 
