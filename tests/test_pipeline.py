@@ -115,9 +115,10 @@ def test_arguments_of_the_wrong_type_are_named():
         direct.solve(_two_crossings_and_a_loner(), intervals=20, warm_start="run/solution.npz")
 
 
-@pytest.mark.parametrize("value", [0, -3, 2.5, True, "100"])
+@pytest.mark.parametrize("value", [0, -3, 2.5, True, "100", 2**31])
 def test_max_iterations_must_be_a_positive_integer(value):
-    with pytest.raises(ValueError, match=r"max_iterations: expected an integer >= 1, got"):
+    # IPOPT's and FATROP's limits are C ints: 2**31 is refused here, not inside the solve.
+    with pytest.raises(ValueError, match=r"max_iterations: expected an integer from 1 to 2147483647, got"):
         pipeline.solve(_two_crossings_and_a_loner(), method="direct", intervals=20, max_iterations=value)
 
 
