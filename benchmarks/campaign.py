@@ -46,7 +46,6 @@ import json
 import math
 import os
 import shutil
-import signal
 import statistics
 import subprocess
 import sys
@@ -314,14 +313,14 @@ def run_child(command: list[str], stdout: Path, stderr: Path, timeout: float) ->
     resident memory in MiB (``ru_maxrss`` of the child's rusage, from ``os.wait4``; KiB on Linux)."""
     started = time.perf_counter()
     with stdout.open("wb") as out, stderr.open("wb") as err:
-        child = subprocess.Popen(command, stdout=out, stderr=err, stdin=subprocess.DEVNULL, start_new_session=True)
+        child = subprocess.Popen(command, stdout=out, stderr=err, stdin=subprocess.DEVNULL)
         timed_out = False
         while True:
             pid, status, usage = os.wait4(child.pid, os.WNOHANG)
             if pid:
                 break
             if time.perf_counter() - started > timeout:
-                os.killpg(child.pid, signal.SIGKILL)
+                child.kill()
                 _, status, usage = os.wait4(child.pid, 0)
                 timed_out = True
                 break
@@ -412,10 +411,14 @@ def run_case(case: Case, out: Path, timeout: float, verify: bool) -> dict:
 
 
 def run_cases(cases: list[Case], out: Path, workers: int, timeout: float) -> list[dict]:
-    """Every case's record, solved ``workers`` at a time, in index order; progress on stderr."""
+    """Every case's record, solved ``workers`` at a time, in index order; progress on stderr.
+
+    The children share the terminal's process group, so Ctrl-C stops the running solves too; the
+    cases not yet started are then cancelled and the interrupt propagates."""
     verify = verify_available()
     records = []
-    with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=workers)
+    try:
         futures = [pool.submit(run_case, case, out, timeout, verify) for case in cases]
         for done, future in enumerate(concurrent.futures.as_completed(futures), start=1):
             record = future.result()
@@ -427,6 +430,8 @@ def run_cases(cases: list[Case], out: Path, workers: int, timeout: float) -> lis
                 file=sys.stderr,
                 flush=True,
             )
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     return sorted(records, key=lambda record: record["index"])
 
 
@@ -520,7 +525,12 @@ def main() -> int:
     arguments.out.mkdir(parents=True, exist_ok=True)
     results = arguments.out / "results.jsonl"
     merged = load_records(results) if arguments.only is not None else {}
-    for record in run_cases(cases, arguments.out, arguments.workers, arguments.timeout):
+    try:
+        finished = run_cases(cases, arguments.out, arguments.workers, arguments.timeout)
+    except KeyboardInterrupt:
+        print("campaign: interrupted (nothing written to results.jsonl)", file=sys.stderr)
+        return 130
+    for record in finished:
         merged[record["index"]] = record
     records = [merged[index] for index in sorted(merged)]
     results.write_text("".join(json.dumps(record) + "\n" for record in records))
