@@ -17,7 +17,8 @@ child's peak resident memory (``ru_maxrss`` of the child's own rusage, from ``os
 solver runs in that one process), whether stderr holds a "Traceback", and whether ``summary.json``
 or ``trajectory.csv`` holds a NaN. A solve over ``--timeout`` seconds is killed and counts as a
 failure "timed out". When ``python -m lieswarm verify --help`` exits 0, ``lieswarm verify DIR``
-re-checks every certified result and its verdict is recorded; otherwise "verify: not available".
+re-checks every certified result (given ``--scenario FILE`` when the result folder holds no
+``scenario.toml``) and its verdict is recorded; otherwise "verify: not available".
 
 Outputs in ``--out``: ``scenarios/NNN.toml``, ``runs/NNN/`` (the solver's folders, stdout and
 stderr), ``results.jsonl`` (one record per scenario) and ``summary.md`` (the report).
@@ -340,6 +341,12 @@ def verify_available() -> bool:
     return done.returncode == 0
 
 
+def verify_command(result: Path, scenario: Path) -> list[str]:
+    """``lieswarm verify RESULT``, given the scenario file when ``RESULT`` holds no copy of its own."""
+    command = lieswarm_command("verify", str(result))
+    return command if (result / "scenario.toml").exists() else [*command, "--scenario", str(scenario)]
+
+
 def read_outputs(run_dir: Path) -> dict:
     """What a finished solve left in ``run_dir``: status, certificate, cost, NaN and traceback flags."""
     record: dict = {"status": None, "message": None, "certified": False, "cost": None, "failures": []}
@@ -397,7 +404,7 @@ def run_case(case: Case, out: Path, timeout: float, verify: bool) -> dict:
     record.update(exit_code=exit_code, wall_s=wall, peak_memory_mib=memory, **read_outputs(run_dir))
     record["verify"] = "not available"
     if verify and record["certified"]:
-        command = lieswarm_command("verify", str(run_dir / "out"))
+        command = verify_command(run_dir / "out", scenario)
         try:
             done = subprocess.run(command, capture_output=True, text=True, check=False, timeout=timeout)
         except subprocess.TimeoutExpired:

@@ -138,6 +138,15 @@ def test_the_records_of_runs_that_went_well_or_badly(tmp_path):
     assert "1 / 7 certified" in report and "Failures (6):" in report and "timed out after 600 s" in report
 
 
+def test_verify_is_given_the_scenario_only_when_the_result_lacks_its_copy(tmp_path):
+    scenario = tmp_path / "007.toml"
+    assert (
+        campaign.verify_command(tmp_path, scenario)[-3:] == ["verify", str(tmp_path), "--scenario", str(scenario)][-3:]
+    )
+    (tmp_path / "scenario.toml").write_text("")
+    assert campaign.verify_command(tmp_path, scenario)[-2:] == ["verify", str(tmp_path)]
+
+
 def test_the_child_is_killed_at_its_timeout(tmp_path):
     command = [sys.executable, "-c", "import time; time.sleep(60)"]
     exit_code, wall, memory = campaign.run_child(command, tmp_path / "out.txt", tmp_path / "err.txt", timeout=0.5)
