@@ -140,9 +140,8 @@ def test_the_records_of_runs_that_went_well_or_badly(tmp_path):
 
 def test_verify_is_given_the_scenario_only_when_the_result_lacks_its_copy(tmp_path):
     scenario = tmp_path / "007.toml"
-    assert (
-        campaign.verify_command(tmp_path, scenario)[-3:] == ["verify", str(tmp_path), "--scenario", str(scenario)][-3:]
-    )
+    expected = ["verify", str(tmp_path), "--scenario", str(scenario)]
+    assert campaign.verify_command(tmp_path, scenario)[-4:] == expected
     (tmp_path / "scenario.toml").write_text("")
     assert campaign.verify_command(tmp_path, scenario)[-2:] == ["verify", str(tmp_path)]
 
