@@ -2,9 +2,10 @@
 
 Generator: scenario ``i`` of seed ``s`` is drawn from ``numpy.random.default_rng([s, i])`` alone, so
 ``--count 20`` gives the first 20 scenarios of the 200 and ``--only 17`` redraws exactly scenario 17.
-Of every 20 consecutive indices, 14 are SE(2) teams of 2 to 8 unicycles (random boxes, crossings through the centre and
-swaps of places; random headings; trace or identity metric), 3 SE(3) teams of 2 to 4 (three body
-rates and a forward speed) and 3 SO(3) teams of 2 to 4 pointing agents. Every scenario has a σ
+Of every 20 consecutive indices, 14 are SE(2) teams of 2 to 8 unicycles (random boxes, crossings
+through the centre and swaps of places; random headings; trace or identity metric), 3 SE(3) teams
+of 2 to 4 (three body rates and a forward speed) and 3 SO(3) teams of 2 to 4 pointing agents. Every
+scenario asks for K = 100 intervals (its ``[solver]`` table) and has a σ
 per agent from 0.2 to 5 (log-uniform), T from 5 to 20, and starts and goals at least 1.5 d apart
 pairwise (d the safety distance; for SO(3) the chord between pointing directions). A quarter of the
 teams interact only along a random set of edges (some overriding d, never above the team's, or σ);
@@ -33,8 +34,8 @@ Usage::
     python benchmarks/campaign.py --ci --check              # the 20-scenario version .ci/run runs
     python benchmarks/campaign.py --out DIR --only 17 42    # rerun two cases, merged into DIR
 
-``--ci`` runs 20 scenarios of the same generator (seed 20), the first 20 indices whose team has at
-most 4 agents, on their own K (the file's ``intervals``), so that it fits a CI budget of 6 minutes.
+``--ci`` runs 20 scenarios of the same generator and seed: the first 20 indices whose team has at
+most 4 agents (about 3 minutes on the 2-core machine, against a CI budget of 6).
 """
 
 from __future__ import annotations
