@@ -5,7 +5,7 @@ Generator: scenario ``i`` of seed ``s`` is drawn from ``numpy.random.default_rng
 Of every 20 consecutive indices, 14 are SE(2) teams of 2 to 8 unicycles (random boxes, crossings
 through the centre and swaps of places; random headings; trace or identity metric), 3 SE(3) teams
 of 2 to 4 (three body rates and a forward speed) and 3 SO(3) teams of 2 to 4 pointing agents. Every
-scenario asks for K = 100 intervals (its ``[solver]`` table) and has a σ
+scenario asks for K = 200 intervals, the default (its ``[solver]`` table says so), and has a σ
 per agent from 0.2 to 5 (log-uniform), T from 5 to 20, and starts and goals at least 1.5 d apart
 pairwise (d the safety distance; for SO(3) the chord between pointing directions). A quarter of the
 teams interact only along a random set of edges (some overriding d, never above the team's, or σ);
@@ -65,7 +65,8 @@ CI_MAX_TEAM = 4
 CERTIFIED_TARGET = 0.98
 # Boundary poses at least this many safety distances apart, pairwise (the 1.5 d).
 SEPARATION_FACTOR = 1.5
-INTERVALS = 100
+# K of every scenario: the command line's default, as a user leaves it.
+INTERVALS = 200
 POLL_S = 0.05
 # Of every 20 consecutive indices, these are SE(3) and SO(3) (15 % each), the other 14 SE(2).
 GROUP_SLOTS = {2: "SE3", 9: "SE3", 15: "SE3", 5: "SO3", 12: "SO3", 18: "SO3"}
