@@ -688,3 +688,30 @@ def test_a_planar_guess_is_nudged_off_its_plane_without_bringing_any_pair_closer
     assert nudged_out_of_plane(problem, range(6), nudged, times) is None
     unicycles = circle_swap(3)
     assert nudged_out_of_plane(unicycles, range(3), geodesic_guess(unicycles, times).configurations, times) is None
+
+
+def test_a_real_interrupt_during_the_relaxation_stops_it(monkeypatch):
+    # SIGINT sent to this process at the third evaluation of the relaxation's objective (inside
+    # scipy's L-BFGS-B): KeyboardInterrupt comes out of relaxed_guess, not a half-relaxed guess.
+    import os
+    import signal
+
+    from lieswarm import runtime
+    from lieswarm.guesses.relaxation import PointMassRelaxation
+
+    original = PointMassRelaxation.value_and_gradient
+    calls = []
+
+    def interrupted(self, x):
+        calls.append(1)
+        if len(calls) == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+        return original(self, x)
+
+    monkeypatch.setattr(PointMassRelaxation, "value_and_gradient", interrupted)
+    problem = _swap(16)
+    times = np.linspace(0.0, problem.horizon, 41)
+    base = roundabout_guess(problem, times, 1, 0.7)
+    with runtime.handling_signals(signal.SIGINT), pytest.raises(KeyboardInterrupt):
+        relaxed_guess(problem, times, base)
+    assert len(calls) == 3
