@@ -21,8 +21,9 @@ ROOT = Path(__file__).resolve().parents[2]
 def casadi_openblas_threads() -> int:
     """The thread count of the OpenBLAS that IPOPT's MUMPS uses, read independently of blas.py."""
     path = os.path.join(os.path.dirname(casadi.__file__), "libcasadi-tp-openblas.so.0")
-    if not glob.glob(path):
-        pytest.skip("this CasADi build bundles no OpenBLAS under the name MUMPS links to")
+    # CasADi's wheels bundle it under this name (MUMPS's soname); a build without it would leave
+    # IPOPT's linear algebra unpinned, and the same-answer claim unproven: fail, not skip.
+    assert glob.glob(path), f"no {path}: pinned_blas_threads cannot reach IPOPT's OpenBLAS in this CasADi build"
     library = ctypes.CDLL(path)
     library.openblas_get_num_threads.restype = ctypes.c_int
     return library.openblas_get_num_threads()
