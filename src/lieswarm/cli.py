@@ -21,6 +21,7 @@ from rich.live import Live
 from rich.table import Table
 
 from lieswarm import animation, plotting, runtime
+from lieswarm.explore import search as explore_search
 from lieswarm.io import outputs
 from lieswarm.io.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
 from lieswarm.model.problem import ProblemError
@@ -417,6 +418,12 @@ def _print_result(arguments, scenario: Scenario, settings, solution, summary: di
                 else ""
             )
             + (", its search cut short by --time-limit" if exploration.cut_short else "")
+            + (
+                f", its search stopped at its price ({explore_search.DEFAULT_PRICE:g} single solves; "
+                "--explore N explores further)"
+                if exploration.budget_spent
+                else ""
+            )
         )
         # The table's header alone says nothing when no guess converged.
         for line in exploration.table().splitlines()[: 1 + 10] if exploration.optima else []:

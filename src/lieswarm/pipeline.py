@@ -183,9 +183,17 @@ def _solve_problem(problem: FormationProblem, settings: SolverSettings, callback
     if count is None:
         count = exploration_module.default_exploration(problem) if method != "prioritized" else 0
         refine_within = exploration_module.DEFAULT_REFINE_WITHIN
-    warm = None
+    warm = single = None
     if count and count > 1 and method != "prioritized":
-        exploration = _explore(problem, settings, callback, count, refine_within)
+        priced: dict[str, Any] = {}
+        if settings.explore is None:
+            # The built-in exploration is priced in single solves: the single solve comes first,
+            # timed, and is one of the exploration's optima.
+            before = time.perf_counter()
+            single = direct.solve(problem, **options)
+            unit = time.perf_counter() - before
+            priced = {"known": single, "budget": (exploration_module.DEFAULT_PRICE - 1) * unit, "reserve": unit}
+        exploration = _explore(problem, settings, callback, count, refine_within, priced)
         if exploration.best is not None:
             warm = exploration.best.solution
         elif exploration.optima and runtime.expired():
@@ -200,7 +208,7 @@ def _solve_problem(problem: FormationProblem, settings: SolverSettings, callback
             "converged on its grid, not certified",
         )
     elif method == "direct":
-        solution = warm if warm is not None else direct.solve(problem, **options)
+        solution = warm if warm is not None else single if single is not None else direct.solve(problem, **options)
     elif method == "indirect":
         if warm is not None and warm.method == "direct" and warm.converged and warm.intervals == intervals:
             # The exploration's best is the direct solve of this problem on this grid: reuse it.
@@ -215,12 +223,13 @@ def _solve_problem(problem: FormationProblem, settings: SolverSettings, callback
     return solution
 
 
-def _explore(problem: FormationProblem, settings: SolverSettings, callback, count: int, refine_within):
+def _explore(problem: FormationProblem, settings: SolverSettings, callback, count: int, refine_within, priced: dict):
     """The exploration of :func:`solve`, its coarse search given :data:`EXPLORE_SHARE` of the time left.
 
     The built-in exploration (``settings.explore`` None) starts from the plain solve's guess and
-    stops at the distinct side assignments and roundabouts; an explicit count is filled up with
-    further guesses.
+    stops at the distinct side assignments and roundabouts, within its price (``priced``: the
+    single solve, the budget and the reserve of :func:`lieswarm.explore.explore`); an explicit
+    count is filled up with further guesses.
     """
     left = runtime.remaining()
     return exploration_module.explore(
@@ -233,6 +242,7 @@ def _explore(problem: FormationProblem, settings: SolverSettings, callback, coun
         builtin=settings.explore is None,
         max_iterations=None if settings.max_iterations is None else int(settings.max_iterations),
         search_time_limit=None if left is None else EXPLORE_SHARE * left,
+        **priced,
         **({"tolerance": settings.tolerance} if settings.tolerance is not None else {}),
     )
 

@@ -11,6 +11,7 @@ from lieswarm.explore.patterns import side_patterns as side_patterns
 from lieswarm.explore.patterns import solution_sides as solution_sides
 from lieswarm.explore.results import Exploration as Exploration
 from lieswarm.explore.results import Optimum as Optimum
+from lieswarm.explore.search import DEFAULT_PRICE as DEFAULT_PRICE
 from lieswarm.explore.search import DEFAULT_REFINE_WITHIN as DEFAULT_REFINE_WITHIN
 from lieswarm.explore.search import EXPLORE_MAX_ITERATIONS as EXPLORE_MAX_ITERATIONS
 from lieswarm.explore.search import EXPLORE_TIME_FLOOR as EXPLORE_TIME_FLOOR
@@ -30,6 +31,7 @@ from lieswarm.explore.seeds import RANDOM_TRIES as RANDOM_TRIES
 from lieswarm.explore.seeds import SEED as SEED
 from lieswarm.explore.seeds import default_exploration as default_exploration
 from lieswarm.explore.seeds import exploration_guesses as exploration_guesses
+from lieswarm.explore.seeds import iter_exploration_guesses as iter_exploration_guesses
 from lieswarm.explore.seeds import plain_guess as plain_guess
 from lieswarm.explore.seeds import sided_guess as sided_guess
 from lieswarm.explore.seeds import single_solve_guess as single_solve_guess

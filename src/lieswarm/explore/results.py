@@ -59,6 +59,9 @@ class Exploration:
     timed_out: int = 0
     #: Whether the search stopped at its time limit (``search_time_limit``) before its budget.
     cut_short: bool = False
+    #: Whether the search stopped at its price (``budget``): a complete run, whose answer is the
+    #: cheapest class found so far (ask for more with an explicit ``count``).
+    budget_spent: bool = False
 
     @property
     def best(self) -> Optimum | None:

@@ -20,16 +20,19 @@ not polished yet, every conflicting pair is flipped on the optimum's own motion
 cheapest new classes by guess cost are solved, until :data:`POLISH_PATIENCE` solves in a row bring no
 cheaper optimum (at most :data:`POLISH_LIMIT` solves). Its solves come on top of ``count``.
 
-Everything is seeded, so a run gives the same table every time, with one exception: a coarse
-solve given up at its time limit (:data:`EXPLORE_TIME_PACE`; ``Exploration.timed_out`` counts
-them, and the command line says so) is a failed guess on a loaded machine that a faster one
-might have finished.
+Everything is seeded, so a run gives the same table every time, with two exceptions, both of
+which the command line reports: a coarse solve given up at its time limit
+(:data:`EXPLORE_TIME_PACE`; ``Exploration.timed_out`` counts them) is a failed guess on a loaded
+machine that a faster one might have finished; and a search that spent its ``budget``
+(``Exploration.budget_spent``: the built-in exploration of :func:`lieswarm.solve` is priced in
+single solves, :data:`DEFAULT_PRICE`) may stop a guess earlier or later on another machine.
 """
 
 from __future__ import annotations
 
+import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,6 +44,7 @@ from lieswarm.explore.results import Exploration, Optimum
 from lieswarm.explore.seeds import (
     default_exploration,
     exploration_guesses,
+    iter_exploration_guesses,
     plain_guess,
     sided_guess,
     single_solve_guess,
@@ -61,6 +65,7 @@ from lieswarm.solvers import direct
 from lieswarm.solvers.common import DEFAULT_SOLVER, ProgressCallback
 
 __all__ = [
+    "DEFAULT_PRICE",
     "DEFAULT_REFINE_WITHIN",
     "EXPLORE_MAX_ITERATIONS",
     "EXPLORE_TIME_FLOOR",
@@ -112,6 +117,12 @@ EXPLORE_TIME_FLOOR = 1.0
 POLISH_PER_BASE = 2
 POLISH_PATIENCE = 8
 POLISH_LIMIT = 32
+#: The built-in exploration's price, in single solves: :func:`lieswarm.solve` times its single
+#: solve first, and its exploration then gets ``DEFAULT_PRICE - 1`` of them (``budget``), one
+#: of which is kept for refining the cheapest class (``reserve``). The issue's bound is 8x a
+#: single solve on every benchmark case, with a median of at most 4x: 4 leaves room for a
+#: refinement or a last coarse solve that overruns, and for the noise of a loaded machine.
+DEFAULT_PRICE = 4.0
 #: L-BFGS iterations for a polishing candidate's relaxation: on the 10-agent circle swap's 45
 #: flips the candidates' ranking by guess cost after 60 iterations has a Spearman correlation
 #: of 0.999 with the ranking after a full relaxation (0.90 after 30), at 60 % of its time.
@@ -133,12 +144,19 @@ class ExploreOptions:
     builtin: bool = False
     max_iterations: int | None = None
     search_time_limit: float | None = None
+    known: Solution | None = None
+    budget: float | None = None
+    reserve: float = 0.0
 
     def __post_init__(self):
         if self.count < 1:
             raise ValueError(f"count: expected at least 1 guess, got {self.count}")
-        if self.search_time_limit is not None and not self.search_time_limit >= 0:
-            raise ValueError(f"search_time_limit: expected seconds >= 0, got {self.search_time_limit!r}")
+        for name in ("search_time_limit", "budget"):
+            value = getattr(self, name)
+            if value is not None and not value >= 0:
+                raise ValueError(f"{name}: expected seconds >= 0, got {value!r}")
+        if not self.reserve >= 0:
+            raise ValueError(f"reserve: expected seconds >= 0, got {self.reserve!r}")
 
 
 def explore(
@@ -183,6 +201,16 @@ def explore(
         Seconds the coarse search may take (default: no limit): past them no further guess is
         solved and the optima found so far are refined (``Exploration.cut_short``). The
         refinement itself runs under the caller's :func:`lieswarm.runtime.limit`, if any.
+    known
+        A solution of ``problem`` on ``intervals`` found before (the single solve of
+        :func:`lieswarm.solve`): it is one of the optima, its class is not refined again, and
+        the plain solve's own guess is not solved on the coarse grid (``known`` stands for it).
+    budget, reserve
+        The exploration's price, in seconds (default: none): the search starts no guess past
+        ``budget - reserve`` (``Exploration.budget_spent``), and past ``budget`` no class but
+        the cheapest is refined. :func:`lieswarm.solve`'s built-in exploration gets
+        :data:`DEFAULT_PRICE` single solves. Unlike ``search_time_limit``, a spent budget is
+        not a cut: the search's best so far is the answer of a complete run.
 
     Returns
     -------
@@ -232,13 +260,21 @@ class Search:
         self.prefix = 0 if options.builtin else default_exploration(problem)
         self.plain = plain_guess(problem, self.times)
         # The single solve's own start, when it is another guess than the plain one on this grid.
-        self.single_start = single_solve_guess(problem, options.intervals, self.times, options.solver, built=self.plain)
+        self.single_start = (
+            None
+            if options.known is not None
+            else single_solve_guess(problem, options.intervals, self.times, options.solver, built=self.plain)
+        )
+        self.known_class = None if options.known is None else signature(problem, options.known)
         self.memo: dict = {}
         self.pairs = conflicting_pairs(problem, self.times)
         self.full_budget = {} if options.max_iterations is None else {"max_iterations": options.max_iterations}
         self.coarse_cap = min(EXPLORE_MAX_ITERATIONS, options.max_iterations or EXPLORE_MAX_ITERATIONS)
         solved = self.seeded(options.count) if options.builtin else None
-        self.guesses = exploration_guesses(
+        # The built-in exploration plans each guess when it comes to solve it (its price may be
+        # spent before the last); an explicit count lists them all first.
+        build = iter_exploration_guesses if options.builtin else exploration_guesses
+        self.guesses = build(
             problem, self.times, options.count, builtin=options.builtin, plain=self.plain, memo=self.memo, solved=solved
         )
         self.by_class: dict[tuple[int, ...], Optimum] = {}
@@ -247,6 +283,11 @@ class Search:
         #: The clock's time past which the search solves no further guess, or None.
         self.search_ends = None if limit is None else self.started + limit
         self.cut_short = False
+        budget = options.budget
+        #: The clock's times past which no guess starts, and no class but the cheapest is refined.
+        self.budget_ends = None if budget is None else self.started + max(budget - options.reserve, 0.0)
+        self.refine_ends = None if budget is None else self.started + budget
+        self.budget_spent = False
         self.attempted: list[str] = []
         #: Seconds per iteration of the converged coarse solves (they set the time limits).
         self.paces: list[float] = []
@@ -284,6 +325,8 @@ class Search:
         except _SearchSpent:
             self.cut_short = True
             runtime.record_cut(f"the exploration's search, after {self.tried} guesses")
+        except _BudgetSpent:
+            self.budget_spent = True
         explored = self.clock() - self.started
         optima = self.refine()
         finished = self.clock()
@@ -296,6 +339,7 @@ class Search:
             polished=self.polished,
             timed_out=self.timed_out,
             cut_short=self.cut_short,
+            budget_spent=self.budget_spent,
             timings={
                 "explore_s": explored,
                 "refine_s": finished - self.started - explored,
@@ -325,19 +369,22 @@ class Search:
         # The built-in default never ends above a single solve: it also starts where one does
         # (and from the plain guess on this grid, another candidate of the same list).
         for guess in (self.plain, self.single_start):
-            if guess.description not in self.attempted:
+            if guess is not None and guess.description not in self.attempted:
                 self.attempt(guess)
         extra = self.polish_after(count if builtin else self.prefix)
         if not builtin:
             self.phase([guess for guess in self.guesses if guess.description not in self.attempted], count, extra)
             self.polish_after(count)
 
-    def phase(self, listed: list[Guess], limit: int, extra: int = 0) -> None:
+    def phase(self, listed: Iterable[Guess], limit: int, extra: int = 0) -> None:
         """The seeds, then (with many conflicting pairs) a local search over classes that flips
         one pair's side at a time; ``extra`` solves already made by a polish do not count."""
         solved = self.seeded(limit)
-        for guess in listed if solved is None else listed[:solved]:
-            if self.tried >= limit + extra:
+        pending = iter(listed) if solved is None else itertools.islice(listed, solved)
+        while self.tried < limit + extra:
+            self.check_budget()
+            guess = next(pending, None)
+            if guess is None:
                 break
             self.attempt(guess)
         if solved is not None:
@@ -364,6 +411,7 @@ class Search:
         problem, options = self.problem, self.options
         if not inside_domain(problem, guess.configurations):
             return None
+        self.check_budget()
         left = None if self.search_ends is None else self.search_ends - self.clock()
         if left is not None and left <= 0:
             raise _SearchSpent
@@ -396,6 +444,13 @@ class Search:
         self.record(guess, solution)
         return solution
 
+    def check_budget(self) -> None:
+        """Raise :class:`_BudgetSpent` when the search's share of ``budget`` is spent (checked
+        before each guess is solved, and before the guesses of a local-search or polish step
+        are planned, which can cost as much as the solves)."""
+        if self.budget_ends is not None and self.clock() >= self.budget_ends:
+            raise _BudgetSpent
+
     def record(self, guess: Guess, solution: Solution) -> None:
         """Count a converged coarse solve, its pace, and its optimum when its class is new or cheaper."""
         self.converged += 1
@@ -426,6 +481,7 @@ class Search:
         for pair in pairs_by_closeness(problem, base.solution.configurations, pairs):
             if self.tried >= limit:
                 break
+            self.check_budget()
             pattern = dict(sides)
             pattern[pair] = -pattern[pair]
             candidate = sided_guess(
@@ -450,6 +506,7 @@ class Search:
             if self.tried - last_gain >= POLISH_PATIENCE or self.polish_solves >= POLISH_LIMIT:
                 break
             self.visited.update(self.by_class)
+            self.check_budget()
             base = _next_base(self.by_class.values(), self.polished, self.polished_costs)
             if base is None:
                 break
@@ -525,6 +582,8 @@ class Search:
             if not note and runtime.expired():
                 note = "not refined: the time limit was reached"
                 runtime.record_cut("the refinement of the exploration's other classes")
+            if not note and kept and self.refine_ends is not None and self.clock() >= self.refine_ends:
+                note = "not refined: the exploration's budget was spent"
             if note:
                 optimum.note = note
                 unrefined.append(optimum)
@@ -541,18 +600,28 @@ class Search:
             if options.refine_within is not None and len(kept) == 1 and options.intervals != self.coarse:
                 shift = abs(solution.cost - optimum.cost) / max(abs(solution.cost), 1e-300)
                 margin = min(options.refine_within, max(REFINE_FLOOR, REFINE_SAFETY * shift))
-            solution.stats["guess"] = optimum.guess
+            guess = optimum.guess
+            if solution is options.known:
+                guess = f"the single solve (and {guess})"
+            else:
+                solution.stats["guess"] = guess
             key = signature(self.problem, solution)
             if key not in refined or solution.cost < refined[key].solution.cost:
-                refined[key] = Optimum(
-                    solution, pair_windings(self.problem, solution), key, optimum.guess, optimum.found
-                )
+                refined[key] = Optimum(solution, pair_windings(self.problem, solution), key, guess, optimum.found)
+        known = options.known
+        if known is not None and known.converged and self.known_class not in refined:
+            refined[self.known_class] = Optimum(
+                known, pair_windings(self.problem, known), self.known_class, "the single solve", 0
+            )
         optima = _ranked(refined.values())
         return optima + [item for item in unrefined if item.classes not in refined]
 
     def refined_solution(self, optimum: Optimum) -> Solution:
-        """``optimum`` solved on the requested grid, warm-started from its coarse solution."""
+        """``optimum`` solved on the requested grid, warm-started from its coarse solution (the
+        ``known`` solution when it is of the same class)."""
         options = self.options
+        if options.known is not None and options.known.converged and optimum.classes == self.known_class:
+            return options.known
         if options.intervals == self.coarse:
             return optimum.solution
         return direct.solve_subset(
@@ -568,6 +637,10 @@ class Search:
 
 class _SearchSpent(Exception):
     """The search's time (``search_time_limit``) is spent: no further guess is solved."""
+
+
+class _BudgetSpent(Exception):
+    """The search's share of its ``budget`` is spent: no further guess is solved."""
 
 
 def _coarse_note(optimum: Optimum, kept: list[Optimum], margin: float) -> str:

@@ -20,7 +20,7 @@
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 
@@ -54,6 +54,7 @@ __all__ = [
     "SEED",
     "default_exploration",
     "exploration_guesses",
+    "iter_exploration_guesses",
     "plain_guess",
     "sided_guess",
     "single_solve_guess",
@@ -153,27 +154,41 @@ def exploration_guesses(
     ``solved``: only that many of the guesses will be solved (the rest of the budget goes to a
     local search), so no more side assignments are planned (each costs a dynamic program).
     """
+    return list(iter_exploration_guesses(problem, times, count, seed, builtin, plain, memo, solved))
+
+
+def iter_exploration_guesses(
+    problem: FormationProblem,
+    times: np.ndarray,
+    count: int,
+    seed: int = SEED,
+    builtin: bool = False,
+    plain: Guess | None = None,
+    memo: dict | None = None,
+    solved: int | None = None,
+) -> Iterator[Guess]:
+    """The guesses of :func:`exploration_guesses` (same arguments), each built when it is asked
+    for: a search that stops early (its price spent) does not plan the guesses it never solves."""
     rng = np.random.default_rng(seed)
     seeds = _SeedList(problem, times, memo)
     pairs = seeds.pairs
     budget = count if len(pairs) >= 2 and 2 ** len(pairs) >= count else (max(count - 2, 1) if count >= 4 else count)
     natural = natural_sides(problem, pairs) if pairs and 2 ** len(pairs) > budget else None
-    seeds.add_side_assignments(budget, budget if solved is None else min(budget, solved), natural, rng)
-    seeds.add_plain_and_roundabouts(count, plain)
+    yield from seeds.add_side_assignments(budget, budget if solved is None else min(budget, solved), natural, rng)
+    yield from seeds.add_plain_and_roundabouts(count, plain)
     if builtin:
-        return seeds.guesses[:count]
+        return
     if count >= 8:
-        seeds.add_prioritized(count)
-    seeds.add_random(count, rng)
-    return seeds.guesses[:count]
+        yield from seeds.add_prioritized(count)
+    yield from seeds.add_random(count, rng)
 
 
 class _SeedList:
-    """The list :func:`exploration_guesses` grows: its guesses and the classes they cover.
+    """The list :func:`iter_exploration_guesses` grows: its guesses and the classes they cover.
 
     Only guesses inside the barriers' domain are listed: one that meets another agent (e.g. a
     detour that found no way around agents crossing one point together) cannot start a solve,
-    and the next guess takes its place.
+    and the next guess takes its place. Each ``add_`` method yields the guesses it appends.
     """
 
     def __init__(self, problem: FormationProblem, times: np.ndarray, memo: dict | None):
@@ -188,21 +203,26 @@ class _SeedList:
     def inside(self, guess: Guess) -> bool:
         return inside_domain(self.problem, guess.configurations)
 
-    def add_side_assignments(self, budget: int, limit: int, natural: tuple[dict, dict] | None, rng) -> None:
+    def append(self, guess: Guess) -> Guess:
+        self.guesses.append(guess)
+        return guess
+
+    def add_side_assignments(self, budget: int, limit: int, natural: tuple[dict, dict] | None, rng) -> Iterator[Guess]:
         """Detour guesses of the side assignments, up to ``limit`` guesses of ``budget`` assignments."""
         if natural is None:
-            self.take((list(pattern.values()) for pattern in side_patterns(self.pairs, budget, rng)), limit, natural)
+            patterns = (list(pattern.values()) for pattern in side_patterns(self.pairs, budget, rng))
+            yield from self.take(patterns, limit, natural)
             return
         # Half of the budget from the price order (ranked_patterns), counted in guesses: an
         # assignment whose guess reproduces a covered class gives its place to the next one in
         # price order, not to all-left or all-right (a 4-agent crossing's cheapest class is the
         # fifth assignment in price order, and the second only repeated the first's class).
         ranked = ranked_patterns(self.pairs, budget, rng, natural)
-        self.take(ranked, min(limit, -(-budget // 2)), natural)
+        yield from self.take(ranked, min(limit, -(-budget // 2)), natural)
         filler = filler_patterns(len(self.pairs), set(self.consumed), rng)
-        self.take(itertools.islice(filler, budget), limit, natural)
+        yield from self.take(itertools.islice(filler, budget), limit, natural)
 
-    def take(self, patterns, until: int, natural: tuple[dict, dict] | None) -> None:
+    def take(self, patterns, until: int, natural: tuple[dict, dict] | None) -> Iterator[Guess]:
         """The guesses of ``patterns`` (lists of ±1) that land in new classes, until ``until`` are listed."""
         problem = self.problem
         for values in patterns:
@@ -217,9 +237,9 @@ class _SeedList:
                 if not guess.description.startswith("roundabout"):
                     guess.description = f"detour sides {label}"
                 self.seen.add(signature_of(problem, guess.configurations))
-                self.guesses.append(guess)
+                yield self.append(guess)
 
-    def add_plain_and_roundabouts(self, count: int, plain: Guess | None) -> None:
+    def add_plain_and_roundabouts(self, count: int, plain: Guess | None) -> Iterator[Guess]:
         """The plain solve's own guess, where its class is not covered yet (a side assignment can
         be unreachable by the detours, and then only this guess starts in the class), then the two
         roundabouts."""
@@ -229,7 +249,7 @@ class _SeedList:
             key = signature_of(problem, plain.configurations)
             if key not in self.seen and self.inside(plain):
                 self.seen.add(key)
-                self.guesses.append(plain)
+                yield self.append(plain)
         for direction in (+1, -1):
             if len(self.guesses) < count:
                 guess = roundabout_guess(problem, self.times, direction, 0.7)
@@ -237,9 +257,9 @@ class _SeedList:
                 key = signature_of(problem, guess.configurations)
                 if (key not in self.seen or len(self.pairs) < 2) and self.inside(guess):
                     self.seen.add(key)
-                    self.guesses.append(guess)
+                    yield self.append(guess)
 
-    def add_prioritized(self, count: int) -> None:
+    def add_prioritized(self, count: int) -> Iterator[Guess]:
         """Prioritized plans (theory §7), the last agent first and the first agent first."""
         problem = self.problem
         everyone = list(range(problem.size))
@@ -250,15 +270,15 @@ class _SeedList:
             if len(plans) == problem.size and all(plan.converged for plan in plans):
                 combined = prioritized.combine(problem, plans, used)
                 names = ",".join(problem.agents[index].name for index in used)
-                self.guesses.append(Guess(combined.configurations, f"prioritized(order={names})"))
+                yield self.append(Guess(combined.configurations, f"prioritized(order={names})"))
 
-    def add_random(self, count: int, rng: np.random.Generator) -> None:
+    def add_random(self, count: int, rng: np.random.Generator) -> Iterator[Guess]:
         """Random guesses up to ``count``; a few tries per place, since some may meet another agent."""
         number = 1
         while len(self.guesses) < count and number <= RANDOM_TRIES * count:
             guess = _random_guess(self.problem, self.times, rng, number)
             if self.inside(guess):
-                self.guesses.append(guess)
+                yield self.append(guess)
             number += 1
 
 
