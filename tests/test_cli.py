@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from lieswarm import cli
 from lieswarm.cli import main
 from lieswarm.io import outputs
 from lieswarm.io.outputs import OUTPUT_FILES
@@ -68,6 +69,43 @@ def test_solve_indirect_prints_the_certificate_verdict(tmp_path, capsys):
     ):
         assert key in certificate
     assert certificate["certified"] is True
+
+
+def test_the_exploration_table_has_one_line_per_optimum_naming_the_pairs_it_flips(tmp_path, capsys):
+    out = tmp_path / "run"
+    crossing = EXAMPLE.parent / "three_agent_crossing.toml"
+    assert main(["solve", str(crossing), "--method", "direct", "--intervals", "30", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    summary = json.loads((out / "summary.json").read_text())
+    alternatives = json.loads((out / "alternatives.json").read_text())
+    header = next(index for index, line in enumerate(printed) if line.split()[:2] == ["rank", "cost"])
+    table = printed[header : next(index for index, line in enumerate(printed) if "wrote" in line)]
+    assert all(len(line) <= 100 for line in table)
+    rows = [line for line in table[1:] if line.split()[0].isdigit()]
+    assert len(rows) == 1 + len(alternatives) == summary["exploration"]["distinct_optima"] >= 3
+    assert rows[0].split()[:5] == ["1", f"{summary['cost']:.10g}", "30", "converged", "reference"]
+    chosen = summary["windings"]
+    for row, alternative in zip(rows[1:], alternatives, strict=True):
+        assert row.split()[1] == f"{alternative['cost']:.10g}"
+        # No pair goes round another here: a class that differs passes on the other side.
+        windings = alternative["windings"]
+        assert all(abs(value) < 1 for value in [*windings.values(), *chosen.values()])
+        flipped = [label for label in chosen if (windings[label] > 0) != (chosen[label] > 0)]
+        assert flipped, "distinct optima differ in some pair"
+        noun = "pair" if len(flipped) == 1 else "pairs"
+        assert f"{len(flipped)} {noun} flipped: {', '.join(flipped)}" in row
+
+
+def test_the_exploration_table_shows_the_cheapest_optima_and_counts_the_rest(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cli, "TABLE_ROWS", 2)
+    out = tmp_path / "run"
+    crossing = EXAMPLE.parent / "three_agent_crossing.toml"
+    assert main(["solve", str(crossing), "--method", "direct", "--intervals", "30", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    alternatives = json.loads((out / "alternatives.json").read_text())
+    header = next(index for index, line in enumerate(printed) if line.split()[:2] == ["rank", "cost"])
+    assert [line.split()[0] for line in printed[header + 1 : header + 3]] == ["1", "2"]
+    assert printed[header + 3] == f"  ... {len(alternatives) - 1} more in alternatives.json"
 
 
 @pytest.mark.slow

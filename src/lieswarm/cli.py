@@ -21,6 +21,7 @@ from rich.live import Live
 from rich.table import Table
 
 from lieswarm import animation, plotting, runtime
+from lieswarm.explore.results import TABLE_WIDTH
 from lieswarm.io import outputs
 from lieswarm.io.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
 from lieswarm.model.problem import ProblemError
@@ -33,6 +34,8 @@ EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_INVALID = 2
 EXIT_INTERRUPTED = 130
+#: The exploration table shows the cheapest optima only; alternatives.json has them all.
+TABLE_ROWS = 10
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -419,8 +422,11 @@ def _print_result(arguments, scenario: Scenario, settings, solution, summary: di
             + (", its search cut short by --time-limit" if exploration.cut_short else "")
         )
         # The table's header alone says nothing when no guess converged.
-        for line in exploration.table().splitlines()[: 1 + 10] if exploration.optima else []:
-            print("  " + line)
+        if exploration.optima:
+            for line in exploration.table(rows=TABLE_ROWS, width=TABLE_WIDTH - 2).splitlines():
+                print("  " + line)
+        if len(exploration.optima) > TABLE_ROWS:
+            print(f"  ... {len(exploration.optima) - TABLE_ROWS} more in alternatives.json")
     if not solution.converged:
         print(f"  {solution.message}")
     written = "summary.json, trajectory.csv, solution.npz, scenario.toml" + (

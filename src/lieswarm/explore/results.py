@@ -6,9 +6,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lieswarm.numerics.windings import class_difference
 from lieswarm.solution import Solution
 
-__all__ = ["Exploration", "Optimum"]
+__all__ = ["TABLE_PAIRS", "TABLE_WIDTH", "Exploration", "Optimum"]
+
+#: The exploration table's width in columns: one optimum per line in a 100-column terminal.
+TABLE_WIDTH = 100
+#: The most pairs the table names in each part of a class difference ("... and 4 more").
+TABLE_PAIRS = 6
+_DIFFERENCE_HEADER = "class against rank 1"
+#: A guess column narrower than this would show too little of the guess to tell guesses apart:
+#: it is left out.
+_GUESS_ROOM = 12
 
 
 @dataclass
@@ -67,12 +77,37 @@ class Exploration:
         answer: their motion was not checked between the requested grid's knots."""
         return next((optimum for optimum in self.optima if not optimum.note), None)
 
-    def table(self) -> str:
+    def table(self, *, rows: int | None = None, width: int = TABLE_WIDTH) -> str:
+        """The optima, one line each: rank, cost, grid K, status, how the class differs from rank
+        1's (:func:`~lieswarm.numerics.windings.class_difference`), then the guess that found it
+        and the note, cut to fit ``width`` columns. ``rows`` shows the first ``rows`` optima only
+        (all by default). The windings themselves are each optimum's ``windings``
+        (``alternatives.json``)."""
+        shown = self.optima if rows is None else self.optima[:rows]
+        header = ("rank", "cost", "K", "status")
+        cells = [
+            (str(rank), f"{optimum.cost:.10g}", str(optimum.solution.intervals), optimum.solution.status.value)
+            for rank, optimum in enumerate(shown, 1)
+        ]
+        widths = [max(len(row[column]) for row in [header, *cells]) for column in range(len(header))]
+
+        def prefix(row: tuple[str, ...]) -> str:
+            rank, cost, intervals, status = row
+            return f"{rank:>{widths[0]}}  {cost:>{widths[1]}}  {intervals:>{widths[2]}}  {status:<{widths[3]}}  "
+
+        room = width - len(prefix(header))
+        differences = [
+            "reference" if rank == 1 else _fitted_difference(optimum.windings, shown[0].windings, room)
+            for rank, optimum in enumerate(shown, 1)
+        ]
+        difference_width = max(len(text) for text in [_DIFFERENCE_HEADER, *differences])
+        # The guess and note are provenance (alternatives.json has them whole): they get the room left.
+        guess_room = room - difference_width - 2
+        lines = [_row(prefix(header), _DIFFERENCE_HEADER, difference_width, "guess [note]", guess_room)]
         # K tells refined optima from those left on the coarse grid (their costs carry the
         # coarse grid's discretisation error, so they only rank among themselves).
-        lines = [f"{'rank':>4}  {'cost':>16}  {'K':>4}  {'status':<14} windings (turns per pair)   guess"]
-        refined_intervals = self.optima[0].solution.intervals if self.optima else None
-        for rank, optimum in enumerate(self.optima, 1):
+        refined_intervals = shown[0].solution.intervals if shown else None
+        for rank, (optimum, row, difference) in enumerate(zip(shown, cells, differences, strict=True), 1):
             if optimum.solution.intervals != refined_intervals and rank > 1:
                 if refined_intervals is not None:
                     lines.append(
@@ -80,10 +115,25 @@ class Exploration:
                         "comparable only among themselves"
                     )
                 refined_intervals = None
-            windings = " ".join("  n/a" if np.isnan(value) else f"{value:+.2f}" for value in optimum.windings.values())
-            lines.append(
-                f"{rank:>4}  {optimum.cost:16.10g}  {optimum.solution.intervals:>4}  "
-                f"{optimum.solution.status.value:<14} {windings:<27} {optimum.guess}"
-                + (f"  [{optimum.note}]" if optimum.note else "")
-            )
+            provenance = optimum.guess + (f" [{optimum.note}]" if optimum.note else "")
+            lines.append(_row(prefix(row), difference, difference_width, provenance, guess_room))
         return "\n".join(lines)
+
+
+def _fitted_difference(windings: dict[str, float], reference: dict[str, float], room: int) -> str:
+    """:func:`class_difference` naming at most :data:`TABLE_PAIRS` pairs per part, fewer when
+    the text would not fit ``room`` columns (at least one)."""
+    for limit in range(TABLE_PAIRS, 1, -1):
+        text = class_difference(windings, reference, limit=limit)
+        if len(text) <= room:
+            return text
+    return class_difference(windings, reference, limit=1)
+
+
+def _row(prefix: str, difference: str, difference_width: int, provenance: str, room: int) -> str:
+    """One line of the table; ``provenance`` cut to ``room`` columns, left out below :data:`_GUESS_ROOM`."""
+    if room < _GUESS_ROOM:
+        return (prefix + difference).rstrip()
+    if len(provenance) > room:
+        provenance = provenance[: room - 1] + "…"
+    return (prefix + f"{difference:<{difference_width}}  " + provenance).rstrip()

@@ -12,14 +12,14 @@ direction over the motion (``docs/theory.md``).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution
 
-__all__ = ["pair_windings", "signature", "signature_of", "winding_classes", "winding_plane"]
+__all__ = ["class_difference", "pair_windings", "signature", "signature_of", "winding_classes", "winding_plane"]
 
 # Boundary relative vectors at (numerically) opposite directions: w₀ is then taken as +½, so
 # that "pass left" (w = +½) and "pass right" (w = −½) land in classes 0 and −1.
@@ -131,3 +131,78 @@ def _full_configurations(problem: FormationProblem, solution: Solution) -> list[
     if solution.agent_names != problem.names:
         raise ValueError(f"solution: expected agents {problem.names}, got {solution.agent_names}")
     return solution.configurations
+
+
+#: A winding this close to a whole turn counts as one. Start and goal fix each pair's winding up
+#: to an integer, so two solutions' windings differ by a whole number of turns to the accuracy of
+#: their boundary poses (the NLP tolerance, 1e-8, or better): 1e-6 turns sits well above that and
+#: far below any winding a motion has. A pair whose boundary relative vectors point the same way
+#: (w₀ = 0) thus has one class that passes, w = 0, and loops in the others, w = ±1.
+_WHOLE_TURN_TOLERANCE = 1e-6
+
+
+def _passes(winding: float) -> bool:
+    """Whether a pair with this winding passes without looping: under a whole turn either way."""
+    return abs(winding) < 1.0 - _WHOLE_TURN_TOLERANCE
+
+
+def _listed(items: list[str], limit: int) -> str:
+    if len(items) <= limit:
+        return ", ".join(items)
+    return ", ".join(items[:limit]) + f" and {len(items) - limit} more"
+
+
+def class_difference(windings: Mapping[str, float], reference: Mapping[str, float], *, limit: int = 6) -> str:
+    """How the homotopy class of ``windings`` differs from that of ``reference``, in words.
+
+    A pair whose windings differ by one turn and that passes without looping in both (``|w| < 1``:
+    they go round each other on opposite sides) is *flipped*; any other change of class is told
+    in whole turns of its relative vector, counterclockwise positive. For example
+    ``"3 pairs flipped: a1-a4, a2-a4, a4-a7; a1-a2 +1 turn"``, or ``"same class"``.
+
+    Parameters
+    ----------
+    windings, reference : Mapping[str, float]
+        The winding (turns) of every pair, keyed ``"a-b"`` as :func:`pair_windings` gives them
+        (NaN where undefined), for the same pairs. The text lists pairs in ``reference``'s order.
+    limit : int
+        Names at most this many pairs in each part of the text; the rest are counted
+        (``"... and 4 more"``).
+
+    Returns
+    -------
+    str
+        One line: the flipped pairs, then the pairs whose winding changed by whole turns, then
+        the pairs whose winding is undefined in one of the two; ``"same class"`` when none.
+
+    Raises
+    ------
+    ValueError
+        When the two hold different pairs, or ``limit`` is below 1.
+    """
+    if limit < 1:
+        raise ValueError(f"limit: expected at least 1, got {limit}")
+    if set(windings) != set(reference):
+        raise ValueError(f"windings: expected the pairs {list(reference)}, got {list(windings)}")
+    flipped, turned, undefined = [], [], []
+    for label, before in reference.items():
+        after = windings[label]
+        if np.isnan(before) or np.isnan(after):
+            if not (np.isnan(before) and np.isnan(after)):
+                undefined.append(label)
+            continue
+        turns = int(np.rint(after - before))
+        if turns == 0:
+            continue
+        if abs(turns) == 1 and _passes(after) and _passes(before):
+            flipped.append(label)
+        else:
+            turned.append(f"{label} {turns:+d} turn{'' if abs(turns) == 1 else 's'}")
+    parts = []
+    if flipped:
+        parts.append(f"{len(flipped)} pair{'' if len(flipped) == 1 else 's'} flipped: {_listed(flipped, limit)}")
+    if turned:
+        parts.append(_listed(turned, limit))
+    if undefined:
+        parts.append(f"winding undefined in one: {_listed(undefined, limit)}")
+    return "; ".join(parts) or "same class"
