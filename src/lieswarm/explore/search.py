@@ -617,11 +617,19 @@ class Search:
         return optima + [item for item in unrefined if item.classes not in refined]
 
     def refined_solution(self, optimum: Optimum) -> Solution:
-        """``optimum`` solved on the requested grid, warm-started from its coarse solution (the
-        ``known`` solution when it is of the same class)."""
-        options = self.options
-        if options.known is not None and options.known.converged and optimum.classes == self.known_class:
-            return options.known
+        """``optimum`` solved on the requested grid, warm-started from its coarse solution; the
+        ``known`` solution instead when it is of the same class and not clearly dearer."""
+        options, known = self.options, self.options.known
+        # A class can hold more than one extremal (two parked agents: staying put, J = 4, or
+        # stepping aside, J = 2.27): the known one stands for the class only within the coarse
+        # grid's error of this optimum's cost.
+        if (
+            known is not None
+            and known.converged
+            and optimum.classes == self.known_class
+            and known.cost <= optimum.cost * (1 + REFINE_FLOOR)
+        ):
+            return known
         if options.intervals == self.coarse:
             return optimum.solution
         return direct.solve_subset(
