@@ -88,7 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--explore",
         type=_positive_int(0),
         metavar="N",
-        help="solve from N initial guesses and keep the cheapest local optimum (0 turns the default exploration off)",
+        help="solve from N initial guesses and keep the cheapest local optimum (0 turns the default exploration off; "
+        "with --method prioritized: plan in N priority orders, 0 plans each agent from one guess)",
     )
     solve.add_argument(
         "--time-limit",
@@ -343,6 +344,7 @@ def _command_solve(arguments) -> int:
             # with the options given on the command line.
             solution = solve(scenario, callback=progress if progress.enabled else None, **overrides)
         extra = outputs.request_fields(solution, settings)
+        extra.update({key: solution.stats[key] for key in PRIORITIZED_FIELDS if key in solution.stats})
         try:
             staging = folder.staging()
             summary = outputs.write_outputs(
@@ -406,6 +408,8 @@ def _print_result(arguments, scenario: Scenario, settings, solution, summary: di
                 f"{'+'.join(entry['agents'])} (J = {entry['cost']:.10g}, {entry['status']})" for entry in groups
             )
         )
+    for line in _prioritized_lines(solution):
+        print(line)
     explorations = outputs.explorations_of(solution)
     for label, exploration in explorations:
         print(
@@ -431,6 +435,34 @@ def _print_result(arguments, scenario: Scenario, settings, solution, summary: di
     if arguments.animate:
         written += ", animation.gif"
     print(f"  wrote {out}/{written}")
+
+
+#: The prioritized method's reports that ``summary.json`` carries: the side search's (per agent,
+#: the sides tried and won) and, with ``--explore N``, the planning orders tried.
+PRIORITIZED_FIELDS = ("sides", "side_search", "orders")
+
+
+def _prioritized_lines(solution) -> list[str]:
+    """The side choices and the orders tried of a prioritized result, one line each."""
+    lines = []
+    sides = solution.stats.get("sides")
+    if sides:
+        won = [
+            f"{name} passes " + ", ".join(f"{other} {'L' if side > 0 else 'R'}" for other, side in chosen.items())
+            for name, chosen in sides.items()
+            if chosen
+        ]
+        lines.append("  side search: " + ("; ".join(won) if won else "every agent kept its default detour"))
+    orders = solution.stats.get("orders")
+    if orders:
+        lines.append(f"  tried {len(orders)} priority orders:")
+        lines += [
+            f"    {','.join(entry['order'])}: J = {entry['cost']:.10g} ({entry['status']}"
+            + (", certified)" if entry["certified"] else ", not certified)")
+            + ("  <- returned" if entry["order"] == solution.stats.get("order") else "")
+            for entry in orders
+        ]
+    return lines
 
 
 def _command_equations(arguments) -> int:

@@ -8,6 +8,7 @@ overrides of either; :func:`solve_options` is the one place where the two are me
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import signal
 import time
@@ -112,7 +113,8 @@ def solve(
         ``method`` (default ``"indirect"``), ``intervals`` (200), ``solver`` (``"ipopt"``),
         ``tolerance`` (1e-10), ``priority`` (agent names in planning order; default: the last
         agent first), ``explore`` (the number of initial guesses; default: the small built-in
-        exploration), ``max_iterations`` (the NLP iterations of each direct solve, default
+        exploration; for ``prioritized``, the number of planning orders tried, each with the
+        side search, and 0 for one detour guess per agent), ``max_iterations`` (the NLP iterations of each direct solve, default
         1000; an exploration's coarse solves keep their own smaller cap, see
         :func:`lieswarm.explore.explore`) and ``time_limit`` (seconds for the whole solve;
         default none). They override the scenario's values.
@@ -208,11 +210,40 @@ def _solve_problem(problem: FormationProblem, settings: SolverSettings, callback
         else:
             solution = indirect.solve(problem, warm_start=warm, **options)
     else:
-        order = list(settings.priority) if settings.priority is not None else None
-        solution = prioritized.solve(problem, order=order, **options)
+        solution = _solve_prioritized(problem, settings, options)
     solution.timings["wall_s"] = time.perf_counter() - started
     solution.exploration = exploration
     return solution
+
+
+def _solve_prioritized(problem: FormationProblem, settings: SolverSettings, options: dict) -> Solution:
+    """The prioritized method: ``explore`` 0 plans each agent from its default detour guess;
+    unset or 1 adds the side search (:func:`lieswarm.solvers.prioritized.search_sides`), in the
+    ``priority`` order; N ≥ 2 runs it in up to N orders (:func:`prioritized_orders`) and keeps
+    the cheapest certified result (:func:`lieswarm.solvers.prioritized.solve_orders`)."""
+    order = planning_order(problem, settings.priority, field="priority")
+    if settings.explore is not None and settings.explore >= 2:
+        return prioritized.solve_orders(problem, prioritized_orders(order, settings.explore), **options)
+    return prioritized.solve(problem, order=order, sides=settings.explore != 0, **options)
+
+
+def prioritized_orders(first: list[int], count: int) -> list[list[int]]:
+    """Up to ``count`` distinct planning orders of ``len(first)`` agents: ``first``, then the
+    orders the exploration's detour guesses plan in (:func:`lieswarm.explore.planning_orders`:
+    the last agent first, the first agent first, the latter's rotations), then the other
+    permutations in lexicographic order."""
+    orders: list[list[int]] = []
+    candidates = itertools.chain(
+        [first],
+        exploration_module.planning_orders(len(first)),
+        map(list, itertools.permutations(range(len(first)))),
+    )
+    for order in candidates:
+        if len(orders) >= count:
+            break
+        if order not in orders:
+            orders.append(order)
+    return orders
 
 
 def _explore(problem: FormationProblem, settings: SolverSettings, callback, count: int, refine_within):
@@ -360,13 +391,7 @@ def check_options(problem: FormationProblem, settings: SolverSettings) -> None:
         or time_limit <= 0
     ):
         raise ValueError(f"time_limit: expected a finite number of seconds > 0, got {time_limit!r}")
-    if explore is not None:
-        if isinstance(explore, bool) or not isinstance(explore, (int, np.integer)) or explore < 0:
-            raise ValueError(f"explore: expected an integer >= 0 (0: no exploration), got {explore!r}")
-        if method == "prioritized" and explore > 0:
-            raise ValueError(
-                "explore: the prioritized method plans the agents one at a time and does not explore; "
-                "explore with the direct or indirect method, or set explore to 0"
-            )
+    if explore is not None and (isinstance(explore, bool) or not isinstance(explore, (int, np.integer)) or explore < 0):
+        raise ValueError(f"explore: expected an integer >= 0 (0: no exploration), got {explore!r}")
     if priority is not None:
         planning_order(problem, priority, field="priority")

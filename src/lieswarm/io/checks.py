@@ -169,9 +169,4 @@ def check_solver(table: ScenarioFile, names: dict[str, int]) -> tuple[tuple[str,
             errors.append(f"solver.priority: names unknown agent {unknown[0]!r}; agents are {list(names)}")
         elif sorted(priority) != sorted(names):
             errors.append(f"solver.priority: expected every agent exactly once, got {list(priority)}")
-    if table.solver.method == "prioritized" and table.solver.explore:
-        errors.append(
-            f'solver.explore: expected 0 or no value with method = "prioritized" (it plans the agents one at a '
-            f"time and does not explore), got {table.solver.explore}"
-        )
     return priority, errors

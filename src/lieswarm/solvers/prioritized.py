@@ -11,16 +11,21 @@ the cooperative solve, because every later agent is planned around motions that 
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
+from lieswarm import runtime
+from lieswarm.guesses import Guess, conflicting_pairs, detour_guess, inside_domain
 from lieswarm.model.formation import Formation
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.forces import evaluator_of
 from lieswarm.numerics.layout import matrices_of
 from lieswarm.numerics.quadrature import energies_by_simpson, simpson, trapezoid
+from lieswarm.numerics.windings import signature_of
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
 from lieswarm.solvers.certificate import combined_certificate, refined_mesh
@@ -35,7 +40,20 @@ from lieswarm.solvers.common import (
 )
 from lieswarm.solvers.indirect import GivenMotions, refine_and_certify
 
-__all__ = ["plan", "restricted_problem", "solve"]
+__all__ = [
+    "COST_TIE",
+    "SAME_OPTIMUM",
+    "SIDE_AGENTS",
+    "AgentPlanner",
+    "cheapest",
+    "plan",
+    "plan_agent",
+    "restricted_problem",
+    "search_sides",
+    "side_assignments",
+    "solve",
+    "solve_orders",
+]
 
 
 def restricted_problem(problem: FormationProblem, indices: Sequence[int]) -> FormationProblem:
@@ -218,71 +236,268 @@ def _planned_motions(problem: FormationProblem, refined: dict[int, Solution], ot
     return knots, given
 
 
+#: The side search gives a side to at most this many of the planned agents whose geodesics meet
+#: the agent's (:func:`lieswarm.guesses.conflicting_pairs`), the first planned first, and tries
+#: every combination: 2**3 = 8 sided guesses besides the unconstrained one. Each guess costs a
+#: direct solve and each distinct optimum a certified refinement, so every side doubles the
+#: price; on a circle swap, where every pair meets at the centre, the last of 10 agents would
+#: have 2**9 = 512. The other conflicting agents are still cleared, on the side the detour
+#: finds cheapest.
+SIDE_AGENTS = 3
+
+#: Two direct optima of one agent in one class whose costs agree to this (relative) are one
+#: optimum reached from two guesses: on the three-unicycle swap such a pair agrees to 3e-10
+#: (the NLP tolerance 1e-10 on its scale), while distinct optima differ by percents.
+SAME_OPTIMUM = 1e-7
+
+
+def side_assignments(problem: FormationProblem, index: int, planned: Sequence[int]) -> list[dict[int, int]]:
+    """The side assignments the side search tries for agent ``index``: ``{planned agent: ±1}``
+    over the first :data:`SIDE_AGENTS` agents of ``planned`` (in planning order) whose geodesics
+    meet ``index``'s, every combination, in binary order (+1 before -1, the first agent's side
+    changing slowest). The side is that of :func:`lieswarm.guesses.detour_guess`'s
+    ``pair_sides``: the sign of ``Δv × Δ`` at the pair's closest approach. Empty when no planned
+    agent meets it."""
+    times = np.linspace(0.0, problem.horizon, 201)
+    pairs = set(conflicting_pairs(problem, times))
+    meeting = [member for member in planned if tuple(sorted((index, member))) in pairs][:SIDE_AGENTS]
+    if not meeting:
+        return []
+    return [dict(zip(meeting, signs, strict=True)) for signs in itertools.product((1, -1), repeat=len(meeting))]
+
+
+class AgentPlanner:
+    """Agent ``index`` planned against the ``refined`` plans (continuous solutions, by agent
+    index) of the agents planned before it.
+
+    Its direct solves at ``K`` and ``2K`` see the planned agents sampled at the grid's knots,
+    and its boundary-value problem sees them at any time. ``settings``: ``solver``,
+    ``tolerance``, ``callback`` and ``max_iterations`` of the direct solves; ``started``: the
+    ``time.perf_counter()`` of the whole solve.
+    """
+
+    def __init__(self, problem: FormationProblem, index: int, refined: dict[int, Solution], settings: dict, started):
+        members = sorted([*refined, index])
+        self.problem, self.index, self.members = problem, index, members
+        self.sub = restricted_problem(problem, members)
+        self.position = members.index(index)
+        self.others = [member for member in members if member != index]
+        self.knots, self.given = _planned_motions(problem, refined, self.others, self.position)
+        self.name = problem.agents[index].name
+        self.settings, self.started = settings, started
+
+    def on_grid(self, count: int, warm: Solution | None = None, guess: Guess | None = None) -> Solution:
+        """The direct solve on ``count`` intervals, from ``warm`` or ``guess`` (the agent's path,
+        or the restricted problem's paths of every agent; default: the direct solver's default
+        guess, a detour around the planned agents)."""
+        fixed = self.knots(count)
+        if guess is not None and len(guess.configurations) > 1:
+            guess = Guess([guess.configurations[self.position]], guess.description)
+        return agent_solve(
+            self.sub, self.position, fixed, self.name, intervals=count, warm_start=warm, guess=guess, **self.settings
+        )
+
+    def finer(self, previous: Solution) -> Solution:
+        """The Richardson pair's solve on twice ``previous``'s grid, warm-started from it."""
+        return self.on_grid(2 * previous.intervals, previous)
+
+    def sided_guess(self, sides: dict[int, int], intervals: int) -> Guess:
+        """The detour guess that passes each planned agent of ``sides`` (agent index: ±1, as in
+        :func:`side_assignments`) on that side, the planned agents fixed, on ``intervals``."""
+        times = np.linspace(0.0, self.problem.horizon, intervals + 1)
+        positions = [position for position in range(len(self.members)) if position != self.position]
+        fixed = dict(zip(positions, self.knots(intervals), strict=True))
+        pair_sides = {tuple(sorted((self.position, self.members.index(other)))): side for other, side in sides.items()}
+        return detour_guess(self.sub, times, order=[self.position], fixed=fixed, pair_sides=pair_sides)
+
+    def configurations(self, solution: Solution) -> list[np.ndarray]:
+        """The restricted problem's configurations ``(K+1, N, N)`` per agent: the planned agents
+        at the knots of ``solution``'s grid, the agent as ``solution`` has it."""
+        others = iter(self.knots(solution.intervals))
+        return [
+            solution.configurations[0] if position == self.position else next(others)
+            for position in range(len(self.members))
+        ]
+
+    def certify(self, coarse: Solution) -> Solution:
+        """The converged direct plan ``coarse``, solved again on 2K, refined indirectly and
+        certified; a failed solve comes back with a message naming the agent."""
+        fine = self.finer(coarse)
+        if not fine.converged:
+            return self.failed(fine)
+        solution = refine_and_certify(self.sub, coarse, fine, self.started, given=self.given, finer=self.finer)
+        if solution.interpolant is None:
+            solution.message = f"agent {self.name!r}: {solution.message} (the result holds this agent's plan only)"
+        return solution
+
+    def failed(self, solution: Solution) -> Solution:
+        solution.message = (
+            f"planning agent {self.name!r} failed: {solution.message} (the result holds this agent's last iterate only)"
+        )
+        return solution
+
+
+def plan_agent(
+    problem: FormationProblem,
+    index: int,
+    refined: dict[int, Solution],
+    sides: dict[int, int] | None = None,
+    *,
+    intervals: int = 200,
+    **settings,
+) -> Solution:
+    """Agent ``index`` planned against the continuous plans ``refined`` (by agent index) of the
+    agents planned before it, from the detour guess that passes each agent of ``sides`` (agent
+    index: ±1, see :func:`side_assignments`) on that side, or from the default guess (``sides``
+    None): the direct solves on ``intervals`` and twice as many, the indirect refinement and the
+    certificate. ``settings``: ``solver``, ``tolerance``, ``callback``, ``max_iterations``.
+
+    The solution covers ``index`` and the agents of ``refined``
+    (:func:`restricted_problem`), its ``cost`` is ``∫ C_i + sum_j V_ij``, and it is certified
+    when its certificate passes; a failed solve is returned with its status.
+    """
+    planner = AgentPlanner(problem, index, refined, settings, time.perf_counter())
+    guess = None if sides is None else planner.sided_guess(sides, intervals)
+    coarse = planner.on_grid(intervals, guess=guess)
+    return planner.certify(coarse) if coarse.converged else planner.failed(coarse)
+
+
+def search_sides(planner: AgentPlanner, assignments: list[dict[int, int]], intervals: int) -> tuple[Solution, list]:
+    """The cheapest certified plan of ``planner``'s agent from the default guess and the sided
+    guesses of ``assignments``, and the report of each (``sides``: planned agent's name: ±1,
+    empty for the default guess; ``cost``, ``status`` and ``certified`` of its plan, or
+    ``skipped`` and why; ``chosen`` on the one returned).
+
+    A sided guess outside the barriers' domain, or in the class of a guess tried already, is
+    skipped; so is a direct optimum (on ``intervals``) in the class and at the cost (to
+    :data:`SAME_OPTIMUM` relative) of one certified already. With no certified plan, the first plan in the list
+    with a continuous solution is returned, else the default guess's failure.
+    """
+    sub, names = planner.sub, planner.problem.names
+    tried_classes: set = set()
+    optima: list[tuple[tuple, float]] = []
+    reports, plans = [], []
+    if assignments:
+        default = planner.sided_guess({}, intervals)
+        if inside_domain(sub, default.configurations):
+            tried_classes.add(signature_of(sub, default.configurations))
+    for sides in [None, *assignments]:
+        report: dict[str, Any] = {"sides": {names[other]: side for other, side in (sides or {}).items()}}
+        reports.append(report)
+        guess = None
+        if sides is not None:
+            guess = planner.sided_guess(sides, intervals)
+            key = signature_of(sub, guess.configurations)
+            if not inside_domain(sub, guess.configurations) or key in tried_classes:
+                report["skipped"] = "outside the domain" if key not in tried_classes else "class tried already"
+                continue
+            tried_classes.add(key)
+        coarse = planner.on_grid(intervals, guess=guess)
+        if coarse.converged:
+            key = signature_of(sub, planner.configurations(coarse))
+            if any(key == seen and abs(coarse.cost - cost) <= SAME_OPTIMUM * abs(cost) for seen, cost in optima):
+                report["skipped"] = "optimum found already"
+                continue
+            optima.append((key, coarse.cost))
+        plan = planner.certify(coarse) if coarse.converged else planner.failed(coarse)
+        report.update(cost=plan.cost, status=plan.status.value, certified=plan.certified)
+        plans.append((report, plan))
+    certified = [(report, plan) for report, plan in plans if plan.certified]
+    if certified:
+        report, plan = cheapest(certified, lambda entry: entry[1].cost)
+    else:
+        report, plan = next(((r, p) for r, p in plans if p.interpolant is not None), plans[0])
+    report["chosen"] = True
+    return plan, reports
+
+
 def solve(
     problem: FormationProblem,
     *,
     order: Sequence[int] | None = None,
+    sides: bool = True,
     intervals: int = 200,
-    solver: str = DEFAULT_SOLVER,
-    tolerance: float = direct.DEFAULT_TOLERANCE,
     callback: ProgressCallback | None = None,
     throw: bool = False,
-    max_iterations: int = 1000,
+    **settings,
 ) -> Solution:
     """The prioritized mode (theory §7), each agent solved directly, refined indirectly, certified.
 
     Agent ``i`` is planned against the continuous (indirect) motions of the agents planned
-    before it: its direct solves at ``K`` and ``2K`` see them sampled at their knots, and its
-    boundary-value problem sees them at any time. The result is the combined motion with the
-    full cost ``J`` of theory §4 (by Simpson's rule on a dense sample of the continuous
-    solutions), one certificate per agent in ``stages``, and a combined certificate holding
-    the worst figure of each kind; ``certified`` needs every agent's. ``max_iterations`` bounds
-    each direct solve's NLP iterations.
+    before it (:class:`AgentPlanner`). With ``sides``, its plan tries passing each planned agent
+    whose geodesic meets its own on either side (:func:`side_assignments`, at most
+    :data:`SIDE_AGENTS` of them) besides the default detour, and keeps the cheapest certified
+    plan (:func:`search_sides`); ``stats["side_search"]`` says per agent what was tried and
+    ``stats["sides"]`` which sides won (empty: the default guess). The result is the combined
+    motion with the full cost ``J`` of theory §4 (by Simpson's rule on a dense sample of the
+    continuous solutions), one certificate per agent in ``stages``, and a combined certificate
+    holding the worst figure of each kind; ``certified`` needs every agent's. ``settings``:
+    ``solver``, ``tolerance`` and ``max_iterations`` (each direct solve's NLP iterations).
     """
     problem.check()
     started = time.perf_counter()
     order = planning_order(problem, order)
-    planned: list[int] = []
     refined: dict[int, Solution] = {}
     stages: dict[str, Solution] = {}
-    settings = {"solver": solver, "tolerance": tolerance, "callback": callback, "max_iterations": max_iterations}
+    searches: dict[str, list] = {}
+    settings = {"solver": DEFAULT_SOLVER, "tolerance": direct.DEFAULT_TOLERANCE, "max_iterations": 1000, **settings}
+    settings["callback"] = callback
     for index in order:
-        members = sorted([*planned, index])
-        sub = restricted_problem(problem, members)
-        position = members.index(index)
-        others = [member for member in members if member != index]
-        knots, given = _planned_motions(problem, refined, others, position)
-        name = problem.agents[index].name
-
-        def on_grid(count, warm=None, sub=sub, position=position, knots=knots, name=name):
-            # The planned agents sampled at the grid's knots.
-            return agent_solve(sub, position, knots(count), name, intervals=count, warm_start=warm, **settings)
-
-        def finer(previous, on_grid=on_grid):
-            # The Richardson pair on twice the grid.
-            return on_grid(2 * previous.intervals, previous)
-
-        coarse = on_grid(intervals)
-        if coarse.converged:
-            fine = finer(coarse)
-        if not coarse.converged or not fine.converged:
-            failed = coarse if not coarse.converged else fine
-            failed.message = (
-                f"planning agent {name!r} failed: {failed.message} (the result holds this agent's last iterate only)"
-            )
-            return finish(failed, throw)
-        agent_solution = refine_and_certify(sub, coarse, fine, started, given=given, finer=finer)
-        stages[f"agent:{name}"] = agent_solution
+        planner = AgentPlanner(problem, index, refined, settings, started)
+        assignments = side_assignments(problem, index, list(refined)) if sides else []
+        agent_solution, searches[planner.name] = search_sides(planner, assignments, intervals)
         if agent_solution.interpolant is None:
-            agent_solution.message = (
-                f"agent {name!r}: {agent_solution.message} (the result holds this agent's plan only)"
-            )
             return finish(agent_solution, throw)
+        stages[f"agent:{planner.name}"] = agent_solution
         refined[index] = agent_solution
-        planned.append(index)
     solution = _combine_continuous(problem, refined, order, intervals, stages)
+    if sides:
+        solution.stats["side_search"] = searches
+        solution.stats["sides"] = {
+            name: next(report["sides"] for report in reports if report.get("chosen"))
+            for name, reports in searches.items()
+        }
     solution.timings = {"total_s": time.perf_counter() - started}
     return finish(solution, throw)
+
+
+#: Costs this close (relative) are ties, won by the first: one motion's cost summed in another
+#: order (a symmetric team planned in a rotated order) differs in its last digits only.
+COST_TIE = 1e-12
+
+
+def cheapest(items: Sequence, cost) -> Any:
+    """The first of ``items`` whose ``cost(item)`` is the smallest, up to :data:`COST_TIE`."""
+    lowest = min(cost(item) for item in items)
+    return next(item for item in items if cost(item) <= lowest + COST_TIE * abs(lowest))
+
+
+def solve_orders(
+    problem: FormationProblem, orders: Sequence[Sequence[int]], *, throw: bool = False, **options
+) -> Solution:
+    """:func:`solve` in each of ``orders`` in turn (``options`` as there); the cheapest
+    certified result is returned (the first of equal costs; with none certified, the
+    cheapest converged one, else the first order's), with ``stats["orders"]``: per order tried,
+    its agents' names, ``cost``, ``status`` and ``certified``. Orders after the first are not
+    started once the run's time limit is spent (:func:`lieswarm.runtime.expired`)."""
+    results = []
+    for order in orders:
+        if results and runtime.expired():
+            break
+        results.append(solve(problem, order=order, throw=False, **options))
+    certified = [result for result in results if result.certified]
+    converged = [result for result in results if result.converged]
+    best = cheapest(certified or converged or results[:1], lambda result: result.cost)
+    best.stats["orders"] = [
+        {
+            "order": [problem.agents[index].name for index in planning_order(problem, order)],
+            "cost": result.cost,
+            "status": result.status.value,
+            "certified": result.certified,
+        }
+        for order, result in zip(orders, results, strict=False)
+    ]
+    return finish(best, throw)
 
 
 def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
