@@ -321,24 +321,42 @@ def test_outputs_of_a_failed_prioritized_plan_hold_the_agents_it_planned(tmp_pat
     assert len(rows) == 1 + 21 and all(",a3," in row for row in rows[1:])
 
 
-def test_exploring_a_prioritized_solve_from_the_command_line_exits_2(tmp_path, capsys):
+def test_a_prioritized_solve_with_explore_2_reports_two_priority_orders(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["solve", str(EXAMPLE), "--method", "prioritized", "--explore", "2", "--out", str(out)]) == 2
+    arguments = ["solve", str(EXAMPLE), "--method", "prioritized", "--explore", "2", "--intervals", "40"]
+    assert main([*arguments, "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    orders = summary["orders"]
+    # The default order (the last agent first), then the first agent first (explore.planning_orders).
+    assert [entry["order"] for entry in orders] == [["a3", "a2", "a1"], ["a1", "a2", "a3"]]
+    assert all(entry["certified"] for entry in orders) and summary["certificate"]["certified"]
+    assert summary["cost"] == min(entry["cost"] for entry in orders)
+    assert "tried 2 priority orders:" in printed and printed.count("<- returned") == 1
+    assert set(summary["sides"]) == {"a1", "a2", "a3"} and set(summary["side_search"]) == {"a1", "a2", "a3"}
+
+
+@pytest.mark.parametrize(
+    ("option", "expected"),
+    [
+        (["--explore", "-1"], "lieswarm solve: error: argument --explore: expected an integer >= 0, got -1"),
+        (["--explore", "two"], "lieswarm solve: error: argument --explore: expected an integer >= 0, got 'two'"),
+    ],
+)
+def test_a_prioritized_solve_with_a_bad_explore_gets_one_line(tmp_path, capsys, option, expected):
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as caught:
+        main(["solve", str(EXAMPLE), "--method", "prioritized", *option, "--out", str(out)])
     error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and error[0].startswith("--explore: the prioritized method") and not out.exists()
+    assert caught.value.code == 2 and len(error) == 1 and error[0].startswith(expected) and not out.exists()
 
 
-def test_an_explore_from_the_file_with_a_prioritized_method_names_the_files_field(tmp_path, capsys):
+def test_an_explore_from_the_file_with_a_prioritized_method_is_a_number_of_orders(tmp_path, capsys):
     scenario = tmp_path / "explores.toml"
-    scenario.write_text(EXAMPLE.read_text().replace('method = "indirect"', 'method = "indirect"\nexplore = 4'))
+    scenario.write_text(EXAMPLE.read_text().replace('method = "indirect"', 'method = "indirect"\nexplore = 2'))
     out = tmp_path / "run"
-    assert main(["solve", str(scenario), "--method", "prioritized", "--out", str(out)]) == 2
-    error = capsys.readouterr().err.strip().splitlines()
-    assert (
-        len(error) == 1
-        and error[0].startswith(f"{scenario}: solver.explore: the prioritized method")
-        and not out.exists()
-    )
+    assert main(["solve", str(scenario), "--method", "prioritized", "--intervals", "40", "--out", str(out)]) == 0
+    assert len(json.loads((out / "summary.json").read_text())["orders"]) == 2
 
 
 def test_headings_that_look_like_degrees_are_warned_about(tmp_path, capsys):

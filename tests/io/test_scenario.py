@@ -972,11 +972,8 @@ def test_subprocess_check_reports_one_line_per_error(tmp_path):
     ]
 
 
-def test_exploring_with_the_prioritized_method_is_an_error(tmp_path):
+def test_the_prioritized_method_may_explore_priority_orders(tmp_path):
+    # explore = N asks the prioritized method for N planning orders.
     text = SE2_FULL.replace("@GRAPH@", "complete").replace("explore = 0", "explore = 3")
-    with pytest.raises(ScenarioError) as caught:
-        load_scenario(write(tmp_path, text))
-    assert any(
-        line.startswith('solver.explore: expected 0 or no value with method = "prioritized"')
-        for line in caught.value.errors
-    )
+    scenario = load_scenario(write(tmp_path, text))
+    assert scenario.solver.method == "prioritized" and scenario.solver.explore == 3
