@@ -12,7 +12,7 @@ from lieswarm import Agent, Formation, FormationProblem, Solution, pipeline
 from lieswarm.cli import main
 from lieswarm.groups import SE2
 from lieswarm.solvers.prioritized import restricted_problem
-from lieswarm.testing import se3_circle_swap
+from lieswarm.testing import se3_circle_swap, three_unicycles
 
 # Independent groups add up exactly: each group's J is computed by the same code as alone.
 SAME = 1e-12
@@ -203,6 +203,7 @@ def test_solve_takes_a_scenario_with_its_solver_table_and_keyword_overrides():
         ({"interval": 20}, r"^interval: unknown option; expected one of method, intervals, "),
         ({"method": "shooting"}, r"^method: expected one of direct, indirect, prioritized, got 'shooting'$"),
         ({"explore": -1}, r"^explore: expected an integer >= 0"),
+        ({"explore": -1, "method": "prioritized"}, r"^explore: expected an integer >= 0"),
         ({"priority": ["a1", "zz", "a3"]}, r"^priority: names unknown agent 'zz'"),
     ],
 )
@@ -212,6 +213,34 @@ def test_a_bad_override_is_one_line_naming_the_field(overrides, message):
     with pytest.raises(ValueError, match=message) as raised:
         lieswarm.solve(lieswarm.load_scenario(EXAMPLE), **overrides)
     assert "\n" not in str(raised.value)
+
+
+def test_prioritized_orders_start_with_the_given_one_and_never_repeat():
+    assert pipeline.prioritized_orders([2, 1, 0], 10) == [
+        [2, 1, 0],
+        [0, 1, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [0, 2, 1],
+        [1, 0, 2],
+    ]
+    assert pipeline.prioritized_orders([0, 2, 1], 2) == [[0, 2, 1], [2, 1, 0]]
+    assert pipeline.prioritized_orders([0], 3) == [[0]]
+
+
+@pytest.mark.slow
+def test_explore_tells_the_prioritized_method_how_much_to_search():
+    # 0: one detour guess per agent (no side search); unset: the side search in one order;
+    # N >= 2: N orders, each with the side search (the given one first, then explore.planning_orders).
+    problem = three_unicycles()
+    single = pipeline.solve(problem, method="prioritized", intervals=20, explore=0)
+    searched = pipeline.solve(problem, method="prioritized", intervals=20)
+    ordered = pipeline.solve(problem, method="prioritized", intervals=20, explore=2, priority=["a1", "a2", "a3"])
+    assert "sides" not in single.stats and "orders" not in single.stats
+    assert set(searched.stats["sides"]) == {"a1", "a2", "a3"} and "orders" not in searched.stats
+    assert searched.cost <= single.cost * (1 + 1e-8) and searched.certified
+    assert [entry["order"] for entry in ordered.stats["orders"]] == [["a1", "a2", "a3"], ["a3", "a2", "a1"]]
+    assert ordered.cost == min(entry["cost"] for entry in ordered.stats["orders"]) and ordered.certified
 
 
 @pytest.mark.slow
