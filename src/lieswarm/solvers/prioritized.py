@@ -370,7 +370,8 @@ def search_sides(planner: AgentPlanner, assignments: list[dict[int, int]], inter
 
     A sided guess outside the barriers' domain, or in the class of a guess tried already, is
     skipped; so is a direct optimum (on ``intervals``) in the class and at the cost (to
-    :data:`SAME_OPTIMUM` relative) of one certified already. With no certified plan, the first plan in the list
+    :data:`SAME_OPTIMUM` relative) of one certified already, and every sided guess once the
+    run's time limit is spent (:func:`lieswarm.runtime.expired`). With no certified plan, the first plan in the list
     with a continuous solution is returned, else the default guess's failure.
     """
     sub, names = planner.sub, planner.problem.names
@@ -385,6 +386,10 @@ def search_sides(planner: AgentPlanner, assignments: list[dict[int, int]], inter
         report: dict[str, Any] = {"sides": {names[other]: side for other, side in (sides or {}).items()}}
         reports.append(report)
         guess = None
+        if sides is not None and runtime.expired():
+            report["skipped"] = "time limit"
+            runtime.record_cut(f"the side search of agent {planner.name!r}")
+            continue
         if sides is not None:
             guess = planner.sided_guess(sides, intervals)
             key = signature_of(sub, guess.configurations)
@@ -483,6 +488,7 @@ def solve_orders(
     results = []
     for order in orders:
         if results and runtime.expired():
+            runtime.record_cut(f"the priority orders after the first {len(results)}")
             break
         results.append(solve(problem, order=order, throw=False, **options))
     certified = [result for result in results if result.certified]
