@@ -26,11 +26,7 @@ def by_hand(problem, index, refined, sides, intervals):
     return prioritized.plan_agent(problem, index, refined, sides, intervals=intervals)
 
 
-@pytest.mark.parametrize(
-    "case",
-    # The crossing takes 10 s: its agents' detours are dearer to solve.
-    ["three_unicycles", pytest.param("three_agent_crossing", marks=pytest.mark.slow)],
-)
+@pytest.mark.parametrize("case", sorted(CASES))
 def test_the_side_search_is_the_cheapest_plan_over_every_side_and_no_dearer_than_one_guess(case):
     problem, intervals = CASES[case](), 40
     single = prioritized.solve(problem, intervals=intervals, sides=False)
@@ -76,6 +72,13 @@ def test_the_side_search_finds_the_cheaper_plan_of_the_three_unicycle_swap():
         {"a3": -1, "a2": -1},
     ]
     assert sum(bool(report.get("chosen")) for report in reports) == 1
+    # The plan 4x dearer on K is not certified; every plan within 2 % of the cheapest on K is.
+    cheapest_direct = min(report["direct_cost"] for report in reports if "direct_cost" in report)
+    for report in reports:
+        if "direct_cost" in report:
+            within = report["direct_cost"] <= cheapest_direct * (1 + prioritized.CERTIFY_WITHIN)
+            assert ("certified" in report) == within and report.get("certified", within) == within
+    assert reports[2]["skipped"].startswith("direct cost more than 2% above the cheapest")
 
 
 def test_the_side_assignments_cover_the_first_planned_agents_met_up_to_the_cap():

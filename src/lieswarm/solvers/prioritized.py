@@ -41,11 +41,13 @@ from lieswarm.solvers.common import (
 from lieswarm.solvers.indirect import GivenMotions, refine_and_certify
 
 __all__ = [
+    "CERTIFY_WITHIN",
     "COST_TIE",
     "SAME_OPTIMUM",
     "SIDE_AGENTS",
     "AgentPlanner",
     "cheapest",
+    "direct_candidates",
     "plan",
     "plan_agent",
     "restricted_problem",
@@ -245,9 +247,17 @@ def _planned_motions(problem: FormationProblem, refined: dict[int, Solution], ot
 #: finds cheapest.
 SIDE_AGENTS = 3
 
-#: Two direct optima of one agent in one class whose costs agree to this (relative) are one
-#: optimum reached from two guesses: on the three-unicycle swap such a pair agrees to 3e-10
-#: (the NLP tolerance 1e-10 on its scale), while distinct optima differ by percents.
+#: A direct optimum of an agent on K is certified only when its cost is within this (relative)
+#: of the agent's cheapest direct optimum, or when no plan that is has been certified: a direct
+#: cost on K differs from its certified cost by at most 0.08 % on the examples from K = 20 on
+#: (measured), so a plan 2 % dearer on K is not the cheapest certified one, and certifying it
+#: (the 2K solve and the boundary-value problem) is most of a plan's price.
+CERTIFY_WITHIN = 0.02
+
+#: Two direct optima of one agent whose costs agree to this (relative) are one optimum reached
+#: from two guesses (on the three-unicycle swap such a pair agrees to 1e-14 on K; their
+#: windings need not, when a pair starts and ends head-on), or mirror images, which leave
+#: nothing to choose between them; distinct optima differ by percents.
 SAME_OPTIMUM = 1e-7
 
 
@@ -310,15 +320,6 @@ class AgentPlanner:
         pair_sides = {tuple(sorted((self.position, self.members.index(other)))): side for other, side in sides.items()}
         return detour_guess(self.sub, times, order=[self.position], fixed=fixed, pair_sides=pair_sides)
 
-    def configurations(self, solution: Solution) -> list[np.ndarray]:
-        """The restricted problem's configurations ``(K+1, N, N)`` per agent: the planned agents
-        at the knots of ``solution``'s grid, the agent as ``solution`` has it."""
-        others = iter(self.knots(solution.intervals))
-        return [
-            solution.configurations[0] if position == self.position else next(others)
-            for position in range(len(self.members))
-        ]
-
     def certify(self, coarse: Solution) -> Solution:
         """The converged direct plan ``coarse``, solved again on 2K, refined indirectly and
         certified; a failed solve comes back with a message naming the agent."""
@@ -362,29 +363,28 @@ def plan_agent(
     return planner.certify(coarse) if coarse.converged else planner.failed(coarse)
 
 
-def search_sides(planner: AgentPlanner, assignments: list[dict[int, int]], intervals: int) -> tuple[Solution, list]:
-    """The cheapest certified plan of ``planner``'s agent from the default guess and the sided
-    guesses of ``assignments``, and the report of each (``sides``: planned agent's name: ±1,
-    empty for the default guess; ``cost``, ``status`` and ``certified`` of its plan, or
-    ``skipped`` and why; ``chosen`` on the one returned).
+def direct_candidates(planner: AgentPlanner, assignments: list[dict[int, int]], intervals: int) -> list[tuple]:
+    """The direct solves on ``intervals`` of ``planner``'s agent from the default guess and the
+    sided guesses of ``assignments``: one ``(report, solution or None)`` each, ``report``
+    holding its ``sides`` (planned agent's name: ±1; empty for the default guess) and, where the
+    guess was not solved or its optimum is not new, ``skipped`` and why.
 
     A sided guess outside the barriers' domain, or in the class of a guess tried already, is
-    skipped; so is a direct optimum (on ``intervals``) in the class and at the cost (to
-    :data:`SAME_OPTIMUM` relative) of one certified already, and every sided guess once the
-    run's time limit is spent (:func:`lieswarm.runtime.expired`). With no certified plan, the first plan in the list
-    with a continuous solution is returned, else the default guess's failure.
+    skipped; so is a direct optimum at the cost (to :data:`SAME_OPTIMUM` relative) of one found
+    already, and every sided guess once the run's time limit is spent
+    (:func:`lieswarm.runtime.expired`).
     """
     sub, names = planner.sub, planner.problem.names
     tried_classes: set = set()
-    optima: list[tuple[tuple, float]] = []
-    reports, plans = [], []
+    optima: list[float] = []
+    candidates = []
     if assignments:
         default = planner.sided_guess({}, intervals)
         if inside_domain(sub, default.configurations):
             tried_classes.add(signature_of(sub, default.configurations))
     for sides in [None, *assignments]:
         report: dict[str, Any] = {"sides": {names[other]: side for other, side in (sides or {}).items()}}
-        reports.append(report)
+        candidates.append((report, None))
         guess = None
         if sides is not None and runtime.expired():
             report["skipped"] = "time limit"
@@ -398,22 +398,51 @@ def search_sides(planner: AgentPlanner, assignments: list[dict[int, int]], inter
                 continue
             tried_classes.add(key)
         coarse = planner.on_grid(intervals, guess=guess)
+        report["direct_cost"] = coarse.cost
         if coarse.converged:
-            key = signature_of(sub, planner.configurations(coarse))
-            if any(key == seen and abs(coarse.cost - cost) <= SAME_OPTIMUM * abs(cost) for seen, cost in optima):
+            if any(abs(coarse.cost - cost) <= SAME_OPTIMUM * abs(cost) for cost in optima):
                 report["skipped"] = "optimum found already"
                 continue
-            optima.append((key, coarse.cost))
-        plan = planner.certify(coarse) if coarse.converged else planner.failed(coarse)
+            optima.append(coarse.cost)
+        candidates[-1] = (report, coarse)
+    return candidates
+
+
+def search_sides(planner: AgentPlanner, assignments: list[dict[int, int]], intervals: int) -> tuple[Solution, list]:
+    """The cheapest certified plan of ``planner``'s agent from the default guess and the sided
+    guesses of ``assignments`` (:func:`direct_candidates`), and the report of each: its
+    ``sides``, ``direct_cost`` on ``intervals``, and its plan's ``cost``, ``status`` and
+    ``certified``, or ``skipped`` and why; ``chosen`` on the one returned.
+
+    The direct optima are certified cheapest first, those within :data:`CERTIFY_WITHIN` of the
+    cheapest, then the others in turn until one is certified. With no certified plan, the first
+    plan in the list with a continuous solution is returned, else the default guess's failure.
+    """
+    candidates = direct_candidates(planner, assignments, intervals)
+    solved = [(report, coarse) for report, coarse in candidates if coarse is not None]
+    converged = sorted(
+        ((report, coarse) for report, coarse in solved if coarse.converged), key=lambda entry: entry[1].cost
+    )
+    plans = {}
+    for report, coarse in converged:
+        within = coarse.cost <= converged[0][1].cost * (1 + CERTIFY_WITHIN)
+        if not within and any(plan.certified for plan in plans.values()):
+            report["skipped"] = f"direct cost more than {CERTIFY_WITHIN:.0%} above the cheapest"
+            continue
+        plans[id(report)] = planner.certify(coarse)
+    for report, coarse in solved:
+        if not coarse.converged:
+            plans[id(report)] = planner.failed(coarse)
+    ranked = [(report, plans[id(report)]) for report, _ in solved if id(report) in plans]
+    for report, plan in ranked:
         report.update(cost=plan.cost, status=plan.status.value, certified=plan.certified)
-        plans.append((report, plan))
-    certified = [(report, plan) for report, plan in plans if plan.certified]
+    certified = [(report, plan) for report, plan in ranked if plan.certified]
     if certified:
         report, plan = cheapest(certified, lambda entry: entry[1].cost)
     else:
-        report, plan = next(((r, p) for r, p in plans if p.interpolant is not None), plans[0])
+        report, plan = next(((r, p) for r, p in ranked if p.interpolant is not None), ranked[0])
     report["chosen"] = True
-    return plan, reports
+    return plan, [report for report, _ in candidates]
 
 
 def solve(
