@@ -4,6 +4,10 @@ Agent ``i`` minimises ``∫ C_i + sum_{j planned} V_ij`` with the already planne
 ``g_j(t)`` held fixed, so its necessary conditions are ``μ̇_i = ad*_{u_i} μ_i + sum_j F_ij``. The
 first agent planned is free and satisfies the paper's free-agent equations exactly.
 
+Each agent keeps the cheapest of its certified plans from its default detour and from detours
+that pass the planned agents it meets on either side (:func:`search_sides`); the whole plan can
+be repeated in several priority orders (:func:`solve_orders`).
+
 The combined motion solves a restricted problem: its full cost ``J`` (theory §4) is never
 below the cooperative optimum of the same homotopy class, and it is a robust initial guess for
 the cooperative solve, because every later agent is planned around motions that already exist.
@@ -354,8 +358,9 @@ def plan_agent(
     certificate. ``settings``: ``solver``, ``tolerance``, ``callback``, ``max_iterations``.
 
     The solution covers ``index`` and the agents of ``refined``
-    (:func:`restricted_problem`), its ``cost`` is ``∫ C_i + sum_j V_ij``, and it is certified
-    when its certificate passes; a failed solve is returned with its status.
+    (:func:`restricted_problem`), its ``cost`` is the agent's own (the module's first
+    paragraph), and it is certified when its certificate passes; a failed solve is returned
+    with its status.
     """
     planner = AgentPlanner(problem, index, refined, settings, time.perf_counter())
     guess = None if sides is None else planner.sided_guess(sides, intervals)
