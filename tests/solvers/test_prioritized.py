@@ -57,12 +57,13 @@ def test_the_side_search_is_the_cheapest_plan_over_every_side_and_no_dearer_than
 
 
 def test_the_side_search_finds_the_cheaper_plan_of_the_three_unicycle_swap():
-    # One detour guess per agent gives 12.2726 (K = 200); a1 passing a3 and a2 on the sides
-    # (-1, +1) saves 0.74 % (the figures of docs/usage.md, from this solve at K = 200).
+    # One detour guess per agent certifies 12.2726 (K = 200, the figure); the side
+    # search certifies 12.1816 (measured: a1 passes a3 and a2 on the sides -1, +1), 0.74 %
+    # lower. Bound at 0.5 %: the detour guesses may change, the gain should not vanish.
     problem = three_unicycles()
     solution = prioritized.solve(problem, intervals=200)
-    assert solution.certified and solution.cost == pytest.approx(12.18163093, rel=1e-8)
-    assert solution.stats["sides"] == {"a3": {}, "a2": {}, "a1": {"a3": -1, "a2": 1}}
+    assert solution.certified and solution.cost < 12.2726 * (1 - 0.005)
+    assert solution.stats["sides"]["a3"] == {} and solution.stats["sides"]["a1"] != {}
     reports = solution.stats["side_search"]["a1"]
     assert [report["sides"] for report in reports] == [
         {},
@@ -72,13 +73,13 @@ def test_the_side_search_finds_the_cheaper_plan_of_the_three_unicycle_swap():
         {"a3": -1, "a2": -1},
     ]
     assert sum(bool(report.get("chosen")) for report in reports) == 1
-    # The plan 4x dearer on K is not certified; every plan within 2 % of the cheapest on K is.
+    # Every plan within 2 % of the cheapest on K is certified, and no dearer one (one is).
     cheapest_direct = min(report["direct_cost"] for report in reports if "direct_cost" in report)
     for report in reports:
-        if "direct_cost" in report:
+        if "direct_cost" in report and report.get("skipped") != "optimum found already":
             within = report["direct_cost"] <= cheapest_direct * (1 + prioritized.CERTIFY_WITHIN)
-            assert ("certified" in report) == within and report.get("certified", within) == within
-    assert reports[2]["skipped"].startswith("direct cost more than 2% above the cheapest")
+            assert report.get("certified", False) == within
+    assert any(report.get("skipped", "").startswith("direct cost more than 2%") for report in reports)
 
 
 def test_the_side_assignments_cover_the_first_planned_agents_met_up_to_the_cap():
