@@ -190,11 +190,12 @@ def _solve_problem(problem: FormationProblem, settings: SolverSettings, callback
         priced: dict[str, Any] = {}
         if settings.explore is None:
             # The built-in exploration is priced in single solves: the single solve comes first,
-            # timed, and is one of the exploration's optima.
-            before = time.perf_counter()
+            # its work measured (runtime.work: counted, the same on every run), and it is one of
+            # the exploration's optima.
+            before = runtime.work()
             single = direct.solve(problem, **options)
-            unit = time.perf_counter() - before
-            priced = {"known": single, "budget": (exploration_module.DEFAULT_PRICE - 1) * unit, "reserve": unit}
+            unit = runtime.work() - before
+            priced = {"known": single, "budget": (exploration_module.search.DEFAULT_PRICE - 1) * unit, "reserve": unit}
         exploration = _explore(problem, settings, callback, count, refine_within, priced)
         if exploration.best is not None:
             warm = exploration.best.solution

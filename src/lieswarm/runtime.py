@@ -10,6 +10,12 @@ run goes on.
 **Time limit.** :func:`limit` opens a budget with an absolute deadline on ``time.perf_counter``;
 nested limits keep the tighter deadline and share one record of what the limit cut short
 (:func:`record_cut`, :func:`cuts`), from which the caller builds its status and message.
+
+**Work.** :func:`work` is a clock that runs on counted work instead of time: the NLP solves, the
+planning of detours and the relaxations :func:`charge` it with what their operations cost on
+the reference machine (modelled seconds; each charge's model sits beside its operation). A
+budget measured on it stops at the same step on every run and every machine, which a budget
+on the wall clock cannot (the built-in exploration's price, :mod:`lieswarm.explore.search`).
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from dataclasses import dataclass, field
 
 __all__ = [
     "Budget",
+    "charge",
     "clear_interrupt",
     "current_budget",
     "cuts",
@@ -37,6 +44,7 @@ __all__ = [
     "record_cut",
     "remaining",
     "request_interrupt",
+    "work",
 ]
 
 _requested = threading.Event()
@@ -201,3 +209,26 @@ def record_cut(what: str) -> None:
 def cuts() -> list[str]:
     """What the current budget's limit cut short, in order."""
     return list(_BUDGET.get().cut)
+
+
+class _WorkMeter:
+    """The modelled seconds charged so far in this process (:func:`charge`, :func:`work`)."""
+
+    def __init__(self):
+        self.total = 0.0
+        self.lock = threading.Lock()
+
+
+_METER = _WorkMeter()
+
+
+def charge(seconds: float) -> None:
+    """Add ``seconds`` of modelled work (see the module docstring) to :func:`work`."""
+    with _METER.lock:
+        _METER.total += seconds
+
+
+def work() -> float:
+    """The modelled seconds of work charged so far in this process: a monotone clock that
+    measures counted operations, the same on every run of the same computation."""
+    return _METER.total

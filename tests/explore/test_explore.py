@@ -323,11 +323,12 @@ def test_exploration_solves_are_capped_but_the_plain_guess_keeps_the_full_budget
     problem = crossing()
     single = pipeline.solve(problem, method="direct", intervals=40, explore=0)
     monkeypatch.setattr(exploring, "EXPLORE_MAX_ITERATIONS", 1)
+    # A price that does not bind, so that the search reaches the plain guess after the failures.
+    monkeypatch.setattr(exploring, "DEFAULT_PRICE", 1000.0)
     default = pipeline.solve(problem, method="direct", intervals=40)
-    # The plain guess and the single solve's own start (built on its starting grid, 40 here
-    # against the exploration's 12) keep the full budget; nothing else converges.
-    assert direct.starting_grid(problem, 40) != default.exploration.coarse_intervals
-    assert default.exploration.tried >= 3 and default.exploration.converged == 2
+    # The single solve comes first, uncapped, and is one of the optima; of the coarse solves
+    # the plain guess's keeps the full budget, and nothing else converges.
+    assert default.exploration.tried >= 3 and default.exploration.converged == 1
     assert default.converged and default.cost == pytest.approx(single.cost, rel=SAME_COST)
     explicit = explore(problem, count=4, intervals=40)
     assert explicit.converged <= 1  # only a plain-guess solve, if it is among the four
@@ -342,7 +343,10 @@ def test_a_grid_under_12_intervals_is_explored_on_12():
     broad = explore(problem, count=16, intervals=10)
     assert default.exploration.coarse_intervals == 12 and default.intervals == 10 and default.converged
     assert default.cost <= broad.best.cost * (1 + SAME_COST)
-    assert len({optimum.classes for optimum in default.exploration.optima}) >= 4
+    # The side assignments hold on 12: eight guesses (unpriced) reach at least four classes.
+    eight = explore(problem, count=8, intervals=10)
+    assert eight.coarse_intervals == 12
+    assert len({optimum.classes for optimum in eight.optima}) >= 4
 
 
 @pytest.mark.slow

@@ -20,12 +20,15 @@ not polished yet, every conflicting pair is flipped on the optimum's own motion
 cheapest new classes by guess cost are solved, until :data:`POLISH_PATIENCE` solves in a row bring no
 cheaper optimum (at most :data:`POLISH_LIMIT` solves). Its solves come on top of ``count``.
 
-Everything is seeded, so a run gives the same table every time, with two exceptions, both of
-which the command line reports: a coarse solve given up at its time limit
-(:data:`EXPLORE_TIME_PACE`; ``Exploration.timed_out`` counts them) is a failed guess on a loaded
-machine that a faster one might have finished; and a search that spent its ``budget``
-(``Exploration.budget_spent``: the built-in exploration of :func:`lieswarm.solve` is priced in
-single solves, :data:`DEFAULT_PRICE`) may stop a guess earlier or later on another machine.
+The built-in exploration of :func:`lieswarm.solve` has a price (:data:`DEFAULT_PRICE`, in
+single solves): its ``budget`` is measured on the work clock :func:`lieswarm.runtime.work`, which
+counts the solves' iterations and the guesses' planning, not seconds, so that a priced search
+stops at the same guess on every run and machine (``Exploration.budget_spent``).
+
+Everything is seeded, so a run gives the same table every time, with one exception: a coarse
+solve given up at its time limit (:data:`EXPLORE_TIME_PACE`; ``Exploration.timed_out`` counts
+them, and the command line says so) is a failed guess on a loaded machine that a faster one
+might have finished.
 """
 
 from __future__ import annotations
@@ -74,6 +77,7 @@ __all__ = [
     "POLISH_PATIENCE",
     "POLISH_PER_BASE",
     "POLISH_RELAXATION_ITERATIONS",
+    "REFINED_PAST_BUDGET",
     "REFINE_FLOOR",
     "REFINE_SAFETY",
     "ExploreOptions",
@@ -117,12 +121,17 @@ EXPLORE_TIME_FLOOR = 1.0
 POLISH_PER_BASE = 2
 POLISH_PATIENCE = 8
 POLISH_LIMIT = 32
-#: The built-in exploration's price, in single solves: :func:`lieswarm.solve` times its single
-#: solve first, and its exploration then gets ``DEFAULT_PRICE - 1`` of them (``budget``), one
-#: of which is kept for refining the cheapest class (``reserve``). The issue's bound is 8x a
+#: The built-in exploration's price, in single solves: :func:`lieswarm.solve` measures its single
+#: solve's work first (:func:`lieswarm.runtime.work`), and its exploration then gets
+#: ``DEFAULT_PRICE - 1`` of them (``budget``), one of which is kept for refining the cheapest
+#: class (``reserve``). The issue's bound is 8x a
 #: single solve on every benchmark case, with a median of at most 4x: 4 leaves room for a
 #: refinement or a last coarse solve that overruns, and for the noise of a loaded machine.
 DEFAULT_PRICE = 4.0
+#: Classes refined even past the budget: the cheapest two on the coarse grid (mirror images
+#: aside). The coarse grid's ranking of classes within a few per cent is not reliable: on a
+#: four-agent crossing the cheapest coarse class refines 0.27 % above the second.
+REFINED_PAST_BUDGET = 2
 #: L-BFGS iterations for a polishing candidate's relaxation: on the 10-agent circle swap's 45
 #: flips the candidates' ranking by guess cost after 60 iterations has a Spearman correlation
 #: of 0.999 with the ranking after a full relaxation (0.90 after 30), at 60 % of its time.
@@ -206,7 +215,8 @@ def explore(
         :func:`lieswarm.solve`): it is one of the optima, its class is not refined again, and
         the plain solve's own guess is not solved on the coarse grid (``known`` stands for it).
     budget, reserve
-        The exploration's price, in seconds (default: none): the search starts no guess past
+        The exploration's price, in modelled seconds of the work clock
+        :func:`lieswarm.runtime.work` (default: none): the search starts no guess past
         ``budget - reserve`` (``Exploration.budget_spent``), and past ``budget`` no class but
         the cheapest is refined. :func:`lieswarm.solve`'s built-in exploration gets
         :data:`DEFAULT_PRICE` single solves. Unlike ``search_time_limit``, a spent budget is
@@ -244,16 +254,25 @@ class Search:
     """One exploration: its coarse grid and seeds, the optima found per class, and its counters.
 
     Constructing it prepares the grid and the seeds (and starts its clock); :meth:`run` solves
-    and refines. ``clock`` gives the seconds the exploration's timings are measured in; the
-    NLP solver calls' own time limits (:data:`EXPLORE_TIME_PACE`) run on the direct solver's.
+    and refines. ``clock`` gives the seconds the exploration's timings and its
+    ``search_time_limit`` are measured in; the NLP solver calls' own time limits
+    (:data:`EXPLORE_TIME_PACE`) run on the direct solver's. ``meter`` is the work clock its
+    ``budget`` is measured on (:func:`lieswarm.runtime.work`: counted work, so that a priced
+    search stops at the same guess on every run).
     """
 
     def __init__(
-        self, problem: FormationProblem, options: ExploreOptions, clock: Callable[[], float] = time.perf_counter
+        self,
+        problem: FormationProblem,
+        options: ExploreOptions,
+        clock: Callable[[], float] = time.perf_counter,
+        meter: Callable[[], float] = runtime.work,
     ):
         problem.check()
-        self.problem, self.options, self.clock = problem, options, clock
+        self.problem, self.options, self.clock, self.meter = problem, options, clock, meter
         self.started = clock()
+        #: The work clock's reading at the start: ``budget`` is measured on ``meter``.
+        self.metered = meter()
         self.coarse = coarse_grid(problem, options.intervals, options.coarse_intervals)
         self.times = np.linspace(0.0, problem.horizon, self.coarse + 1)
         #: The built-in exploration's budget, which an explicit count above it replays first.
@@ -284,9 +303,9 @@ class Search:
         self.search_ends = None if limit is None else self.started + limit
         self.cut_short = False
         budget = options.budget
-        #: The clock's times past which no guess starts, and no class but the cheapest is refined.
-        self.budget_ends = None if budget is None else self.started + max(budget - options.reserve, 0.0)
-        self.refine_ends = None if budget is None else self.started + budget
+        #: The work clock's readings past which no guess starts, and no class but the cheapest is refined.
+        self.budget_ends = None if budget is None else self.metered + max(budget - options.reserve, 0.0)
+        self.refine_ends = None if budget is None else self.metered + budget
         self.budget_spent = False
         self.attempted: list[str] = []
         #: Seconds per iteration of the converged coarse solves (they set the time limits).
@@ -448,7 +467,7 @@ class Search:
         """Raise :class:`_BudgetSpent` when the search's share of ``budget`` is spent (checked
         before each guess is solved, and before the guesses of a local-search or polish step
         are planned, which can cost as much as the solves)."""
-        if self.budget_ends is not None and self.clock() >= self.budget_ends:
+        if self.budget_ends is not None and self.meter() >= self.budget_ends:
             raise _BudgetSpent
 
     def record(self, guess: Guess, solution: Solution) -> None:
@@ -582,7 +601,12 @@ class Search:
             if not note and runtime.expired():
                 note = "not refined: the time limit was reached"
                 runtime.record_cut("the refinement of the exploration's other classes")
-            if not note and kept and self.refine_ends is not None and self.clock() >= self.refine_ends:
+            if (
+                not note
+                and len(kept) >= REFINED_PAST_BUDGET
+                and self.refine_ends is not None
+                and self.meter() >= self.refine_ends
+            ):
                 note = "not refined: the exploration's budget was spent"
             if note:
                 optimum.note = note

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from lieswarm import runtime
 from lieswarm.groups import SO3
 from lieswarm.groups.batched import batch
 from lieswarm.guesses.guess import CLEARANCE, Guess, inside_domain, pair_safety_distances, positions_of
@@ -23,7 +24,7 @@ from lieswarm.guesses.paths import geodesic_guess, lift_positions, perpendicular
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import winding_plane
 
-__all__ = ["PLANNING_INTERVALS", "detour_guess"]
+__all__ = ["CLEARING_WORK_PER_CALL", "CLEARING_WORK_PER_STEP", "PLANNING_INTERVALS", "detour_guess"]
 
 
 def detour_guess(
@@ -91,6 +92,11 @@ def detour_guess(
 
 #: Detours that meet another agent on a coarser grid are planned again on one this fine.
 PLANNING_INTERVALS = 40
+#: The work one pass of clearing an agent charges to :func:`lieswarm.runtime.work` (modelled
+#: seconds): per pass, and per grid interval per agent it clears. Fitted on 2051 passes of the
+#: optima benchmark's crossings and circle swaps (2 cores, 2026-12-20).
+CLEARING_WORK_PER_CALL = 3.2e-3
+CLEARING_WORK_PER_STEP = 6.9e-5
 
 
 def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo=None) -> Guess:
@@ -207,6 +213,7 @@ def _clear_agent(
 def _clear_agent_once(positions, others, times, default_side, cross_offsets, along_offsets, on_sphere):
     """One dynamic-programming pass of :func:`_clear_agent`."""
     count = len(times)
+    runtime.charge(CLEARING_WORK_PER_CALL + CLEARING_WORK_PER_STEP * (count - 1) * len(others))
     length = float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
     largest = max(entry[1] for entry in others)
     tangents, normals = _frames(positions, times, on_sphere)

@@ -8,6 +8,7 @@ import numpy as np
 import scipy.optimize
 import scipy.sparse
 
+from lieswarm import runtime
 from lieswarm.groups import SE2, SE3
 from lieswarm.guesses.guess import Guess, agent_energies, guess_margins, positions_of
 from lieswarm.guesses.paths import lift_positions
@@ -16,6 +17,7 @@ from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.blas import one_blas_thread
 
 __all__ = [
+    "EVALUATION_WORK",
     "RELAXATION_FLOOR",
     "RELAXATION_ITERATIONS",
     "RELAXATION_MEMORY",
@@ -36,6 +38,10 @@ RELAXATION_TOLERANCE = 2.2e-9
 #: σ = 1e-2) the minimum can lie in the continued region or outside the domain, and then the
 #: domain check and the cost check of :func:`~lieswarm.solvers.direct.default_guess` decide.
 RELAXATION_FLOOR = 0.05
+#: The work one evaluation of the surrogate charges to :func:`lieswarm.runtime.work` (modelled
+#: seconds): the median of 100674 evaluations in the optima benchmark's crossings and circle
+#: swaps (2 cores, 2026-12-20), whose time hardly depends on their size.
+EVALUATION_WORK = 2e-4
 #: Agents whose path in the base guess is shorter than this fraction of the smallest safety
 #: distance stay where they are.
 RELAXATION_STILL = 0.1
@@ -183,6 +189,7 @@ class PointMassRelaxation:
 
     def value_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """The surrogate's value and its gradient (shaped like ``x``) at ``x``."""
+        runtime.charge(EVALUATION_WORK)
         current = self._place(x)
         dimension, _, count = current.shape
         h = self.h

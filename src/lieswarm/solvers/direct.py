@@ -57,7 +57,15 @@ from lieswarm.solvers.policies import local_frame as local_frame
 from lieswarm.solvers.policies import starting_grid as starting_grid
 from lieswarm.solvers.policies import tunnelling_grid as tunnelling_grid
 
-__all__ = ["DirectTranscription", "solve", "solve_subset"]
+__all__ = ["SOLVE_WORK_PER_CALL", "SOLVE_WORK_PER_ITERATION", "DirectTranscription", "solve", "solve_subset"]
+
+
+#: The work an NLP solve charges to :func:`lieswarm.runtime.work` (modelled seconds): per call,
+#: and per iteration per grid interval per agent and barrier pair. Fitted on 528 direct solves of
+#: 2 to 6 unicycles at K = 12 to 200 (the optima benchmark's crossings and circle swaps, 2 cores,
+#: 2026-12-20): the model is within 30 % of the measured time on half of them.
+SOLVE_WORK_PER_CALL = 0.05
+SOLVE_WORK_PER_ITERATION = 5.4e-5
 
 
 def solve(
@@ -499,7 +507,11 @@ def _solve_once(
     if warm_start is not None:
         lam_g0 = _warm_multipliers(transcription, layout, local_problem, states, local_fixed, warm_start, times)
     solve_started = time.perf_counter()
-    result = _call_nlp(transcription, local_problem, local_fixed, w0, lam_g0, options)
+    try:
+        result = _call_nlp(transcription, local_problem, local_fixed, w0, lam_g0, options)
+    finally:
+        size = intervals * (len(agents) + len(bound.all_barriers))
+        runtime.charge(SOLVE_WORK_PER_CALL + SOLVE_WORK_PER_ITERATION * size * transcription.progress.iteration)
     solve_time = time.perf_counter() - solve_started
     stats = transcription.nlp.stats()
     return_status = stats.get("return_status", "unknown")
