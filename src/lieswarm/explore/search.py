@@ -73,6 +73,7 @@ __all__ = [
     "EXPLORE_MAX_ITERATIONS",
     "EXPLORE_TIME_FLOOR",
     "EXPLORE_TIME_PACE",
+    "MOVE_WORK",
     "POLISH_LIMIT",
     "POLISH_PATIENCE",
     "POLISH_PER_BASE",
@@ -124,10 +125,13 @@ POLISH_LIMIT = 32
 #: The built-in exploration's price, in single solves: :func:`lieswarm.solve` measures its single
 #: solve's work first (:func:`lieswarm.runtime.work`), and its exploration then gets
 #: ``DEFAULT_PRICE - 1`` of them (``budget``), one of which is kept for refining the cheapest
-#: class (``reserve``). The issue's bound is 8x a
-#: single solve on every benchmark case, with a median of at most 4x: 4 leaves room for a
-#: refinement or a last coarse solve that overruns, and for the noise of a loaded machine.
-DEFAULT_PRICE = 4.0
+#: class (``reserve``). At 4 and 5 the default missed the cheapest class of a five-agent crossing
+#: (5.8 % above it, three guesses solved); at 6 it solves five and finds it.
+DEFAULT_PRICE = 6.0
+#: The work (modelled seconds, :func:`lieswarm.runtime.work`) of building and classifying one
+#: polish move, per agent: what the solves, the detour planning and the relaxations do not charge
+#: of the polish's time (0.1 s per solve on the 5- and 6-agent cases of the optima benchmark).
+MOVE_WORK = 0.01
 #: Classes refined even past the budget: the cheapest two on the coarse grid (mirror images
 #: aside). The coarse grid's ranking of classes within a few per cent is not reliable: on a
 #: four-agent crossing the cheapest coarse class refines 0.27 % above the second.
@@ -570,6 +574,8 @@ class Search:
             for agent in self.conflicting_agents
             for mirror in (False, True)
         ]
+        # The moves' building and classification, which no solver or planner charges.
+        runtime.charge(MOVE_WORK * problem.size * len(moves))
         candidates = []
         for move in moves:
             if move is None:

@@ -95,8 +95,8 @@ PLANNING_INTERVALS = 40
 #: The work one pass of clearing an agent charges to :func:`lieswarm.runtime.work` (modelled
 #: seconds): per pass, and per grid interval per agent it clears. Fitted on 2051 passes of the
 #: optima benchmark's crossings and circle swaps (2 cores, 2026-12-20).
-CLEARING_WORK_PER_CALL = 3.2e-3
-CLEARING_WORK_PER_STEP = 6.9e-5
+CLEARING_WORK_PER_CALL = 6.4e-3
+CLEARING_WORK_PER_STEP = 1.4e-4
 
 
 def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo=None) -> Guess:

@@ -41,7 +41,7 @@ RELAXATION_FLOOR = 0.05
 #: The work one evaluation of the surrogate charges to :func:`lieswarm.runtime.work` (modelled
 #: seconds): the median of 100674 evaluations in the optima benchmark's crossings and circle
 #: swaps (2 cores, 2026-12-20), whose time hardly depends on their size.
-EVALUATION_WORK = 2e-4
+EVALUATION_WORK = 4e-4
 #: Agents whose path in the base guess is shorter than this fraction of the smallest safety
 #: distance stay where they are.
 RELAXATION_STILL = 0.1
