@@ -17,7 +17,7 @@ import pytest
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2
 from lieswarm.solution import Status
-from lieswarm.solvers import direct, indirect, prioritized
+from lieswarm.solvers import direct, indirect, policies, prioritized
 from lieswarm.solvers.certificate import CERTIFICATE_TOLERANCES, sampled_direct_cost
 from lieswarm.solvers.euler_poincare import EulerPoincare
 from lieswarm.testing import free_unicycle, side_stepping_unicycles
@@ -192,11 +192,13 @@ def head_on_at(separation: float) -> FormationProblem:
     return FormationProblem(agents, 5.0, Formation.complete(["a", "b"], safety_distance=1.0))
 
 
-def test_a_pair_that_starts_just_outside_its_safety_distance_is_certified_against_the_sampled_solution():
-    # Starts 1.02 d apart (φ(0) = 0.04): the barrier's steep layer at t = 0 keeps K = 400 and
+def test_a_pair_that_starts_just_outside_its_safety_distance_is_certified_against_the_sampled_solution(monkeypatch):
+    # Starts 1.02 d apart (φ(0) = 0.04), on uniform grids (the graded grid that the direct
+    # method gives such a pair turned off): the barrier's steep layer at t = 0 keeps K = 400 and
     # 800 out of the h² regime (J(K) - J falls 2.7-3.0 times per doubling, measured), so the
     # plain Richardson gap is 2.9e-4. Extrapolated the same way, the continuous solution's own
     # direct cost on the same grids meets the direct one to 1.6e-6 (measured): certified.
+    monkeypatch.setattr(policies, "GRADED_MARGIN", 0.0)
     problem = head_on_at(1.02)
     coarse = direct.solve(problem, intervals=400)
     fine = direct.solve(problem, intervals=800, warm_start=coarse)
@@ -209,6 +211,26 @@ def test_a_pair_that_starts_just_outside_its_safety_distance_is_certified_agains
     assert certificate.certified, certificate.failures
     # The same solution against direct costs 1e-4 higher (relative) is still refused: the
     # sampled form cancels the discretisation error, not a disagreement.
+    higher = [dataclasses.replace(stage, cost=stage.cost * (1 + 1e-4)) for stage in (coarse, fine)]
+    refused = indirect.certify(problem, conditions, result, solution, *higher)
+    assert failed_checks(refused) == {"direct_indirect_gap"}
+    assert refused.sampled_gap == pytest.approx(1e-4, rel=0.05)
+
+
+def test_the_graded_grid_brings_a_pair_starting_just_outside_its_safety_distance_into_the_h2_regime():
+    # The same pair on the graded grid that the direct method now gives it: the plain
+    # Richardson gap at K = 100, 200 is 8.5e-7 (measured; 2.9e-4 at 400, 800 on uniform grids),
+    # so the sampled form is not needed. The sampled direct cost is taken on the stages' own
+    # (graded) knots: against direct costs 1e-4 higher it still measures that 1e-4.
+    problem = head_on_at(1.02)
+    coarse = direct.solve(problem, intervals=100)
+    fine = direct.solve(problem, intervals=200, warm_start=coarse)
+    assert np.diff(coarse.times)[0] < 0.02 * problem.horizon / 100  # graded: end steps of 1 % of T/K
+    conditions = EulerPoincare(problem)
+    solution, result = indirect.refine(problem, fine, conditions=conditions)
+    certificate = indirect.certify(problem, conditions, result, solution, coarse, fine)
+    assert certificate.direct_indirect_gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"] / 5
+    assert certificate.certified, certificate.failures
     higher = [dataclasses.replace(stage, cost=stage.cost * (1 + 1e-4)) for stage in (coarse, fine)]
     refused = indirect.certify(problem, conditions, result, solution, *higher)
     assert failed_checks(refused) == {"direct_indirect_gap"}

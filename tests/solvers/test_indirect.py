@@ -597,28 +597,29 @@ def test_the_prioritized_cost_is_the_sum_of_the_certified_plans(example_prioriti
     assert abs(solution.cost - solution.certificate.indirect_cost) <= 1e-9 * solution.cost
 
 
-@pytest.mark.slow
-def test_a_pair_starting_just_outside_its_safety_distance_is_certified_from_k_100():
-    # Two unicycles 1.02 d apart head-on (K = 100): the plain Richardson gap still fails at the
-    # last escalated pair (400, 800), 2.9e-4; the sampled gap there is 1.6e-6 (measured).
+@pytest.mark.parametrize("separation", [1.02, 1.005])
+def test_a_pair_starting_just_outside_its_safety_distance_is_certified_at_k_100(separation):
+    # Two unicycles 1.02 d and 1.005 d apart head-on (K = 100), on the graded grid: the plain
+    # Richardson gap of the first pair (100, 200) is 8.5e-7 and 6.0e-6 (measured). On uniform
+    # grids 1.02 d needed the escalation to (400, 800) and the sampled gap (the plain one was
+    # 2.9e-4 there), and 1.005 d was not certified (sampled gap 2.4e-5 at 800, 1600).
     agents = [
         Agent("a", SE2(), np.array([0.0, 0.0, 0.0]), np.array([4.0, 0.0, 0.0])),
-        Agent("b", SE2(), np.array([1.02, 0.0, np.pi]), np.array([-4.0, 0.0, np.pi])),
+        Agent("b", SE2(), np.array([separation, 0.0, np.pi]), np.array([-4.0, 0.0, np.pi])),
     ]
     problem = FormationProblem(agents, 5.0, Formation.complete(["a", "b"], safety_distance=1.0))
     solution = indirect.solve(problem, intervals=100)
     assert solution.certified, solution.certificate.failures
-    assert solution.certificate.sampled_gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"]
+    assert solution.stats["richardson_intervals"] == [100, 200]
+    assert solution.certificate.direct_indirect_gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: SO(3) pointers 1.02 d apart (d = 0.3 chord) have a barrier layer about 0.04 d / (2v) thin; "
-    "the direct costs are far from the h² regime (K = 200..1600: 5.68, 5.09, 4.82, 4.70, measured) and the "
-    "boundary-value solve from each leaves the barrier domain (left_barrier_domain); at 1.05 d it certifies",
-)
 def test_pointers_starting_just_outside_their_safety_chord_are_certified():
-    half = np.arcsin(0.306 / 2)  # pointing directions a chord of 1.02 d apart
+    # SO(3) pointers a chord of 1.02 d apart (d = 0.3): V(0) = 137, a barrier layer about 1e-4 T
+    # thin. On uniform grids the direct costs were 5.68, 5.09, 4.82, 4.70 at K = 200 .. 1600 and
+    # every boundary-value solve left the barrier's domain; on the graded grid they are 4.62350
+    # and 4.62155 at K = 200, 400 (plain Richardson gap 1.6e-6, measured).
+    half = np.arcsin(0.306 / 2)
 
     def turn(angle):
         return np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
@@ -627,3 +628,8 @@ def test_pointers_starting_just_outside_their_safety_chord_are_certified():
     problem = FormationProblem(agents, 4.0, Formation.complete(["b0", "b1"], safety_distance=0.3))
     solution = indirect.solve(problem, intervals=200)
     assert solution.certified, solution.message
+    assert solution.stats["richardson_intervals"] == [200, 400]
+    # J from an independent start: solve_bvp on the whole uniform K = 400 direct grid (5.09, far
+    # from J) converged to 4.620890515970 (measured); the two extremals agree to 2e-12, so 1e-9
+    # (relative) is the collocation's own accuracy (BVP_TOLERANCE 4e-7 keeps J within ~1e-10).
+    assert solution.cost == pytest.approx(4.620890515970, rel=1e-9)

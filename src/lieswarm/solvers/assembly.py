@@ -12,7 +12,7 @@ import numpy as np
 from lieswarm.groups.batched import batch
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.forces import evaluator_of
-from lieswarm.numerics.quadrature import trapezoid
+from lieswarm.numerics.quadrature import trapezoid_increments
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers.common import boundary_residual_of, poses_of, safety_stats, separation_report
 from lieswarm.solvers.nlp.transcription import Bound
@@ -63,7 +63,7 @@ def knot_solution(stage: str, agents: Sequence, times: np.ndarray, motion: Motio
     """A :class:`Solution` of ``motion`` on the knots ``times`` ``(K+1,)``: controls at the
     midpoints, costates and barrier multipliers at knots 1..K (the latter stored ``(n_barrier,
     K+1)`` with a zero column at knot 0); ``fields`` holds the others (energies, potential, ...)."""
-    h = times[1] - times[0]
+    steps = np.diff(times)
     knots_multipliers = None
     barrier_multipliers = motion.barrier_multipliers
     if barrier_multipliers is not None and barrier_multipliers.size:
@@ -75,7 +75,7 @@ def knot_solution(stage: str, agents: Sequence, times: np.ndarray, motion: Motio
         times=times,
         configurations=motion.configurations,
         poses=poses_of(agents, motion.configurations),
-        control_times=times[:-1] + 0.5 * h,
+        control_times=times[:-1] + 0.5 * steps,
         controls=motion.controls,
         costate_times=times[1:],
         costates=motion.costates,
@@ -103,14 +103,15 @@ def assemble(
     numerical error when the cost is not finite, a pair is inside its safety distance at a knot
     or the constraint residual is too large."""
     configurations, controls, cost, status = motion.configurations, motion.controls, motion.cost, motion.status
-    h = times[1] - times[0]
+    steps = np.diff(times)
     agents = bound.layout.agents
     everyone = merge_paths(problem, bound.free, configurations, bound.fixed, fixed_configurations)
     energies = {
-        agent.name: float(h * agent.energies(control).sum()) for agent, control in zip(agents, controls, strict=True)
+        agent.name: float((steps * agent.energies(control)).sum())
+        for agent, control in zip(agents, controls, strict=True)
     }
     potential = trapezoid_potential(problem, bound.interactions, everyone, times)
-    residual = max(boundary_residual_of(agents, configurations), dynamics_gap(agents, configurations, controls, h))
+    residual = max(boundary_residual_of(agents, configurations), dynamics_gap(agents, configurations, controls, steps))
     message = status.message
     if status is Status.CONVERGED:
         margins = evaluator_of(problem).margins(everyone, bound.all_barriers)
@@ -144,14 +145,16 @@ def assemble(
 def trapezoid_potential(
     problem: FormationProblem, interactions, everyone: Sequence[np.ndarray], times: np.ndarray
 ) -> float:
-    """The trapezoid rule on the knots ``times`` ``(K+1,)`` of the potential of ``interactions``
-    (the NLP's own), ``everyone`` holding every agent's ``(K+1, N, N)``."""
-    return trapezoid(evaluator_of(problem).potential(everyone, interactions), times[1] - times[0])
+    """The trapezoid rule on the knots ``times`` ``(K+1,)`` (any spacing) of the potential of
+    ``interactions`` (the NLP's own), ``everyone`` holding every agent's ``(K+1, N, N)``."""
+    values = evaluator_of(problem).potential(everyone, interactions)
+    return float(trapezoid_increments(values, np.diff(times)).sum())
 
 
 def dynamics_gap(agents, configurations, controls, h) -> float:
-    """Largest entry of ``g_k exp(h u_k) - g_{k+1}`` over the knots."""
+    """Largest entry of ``g_k exp(h_k u_k) - g_{k+1}`` over the knots (``h``: one step, or ``(K,)``)."""
     worst = 0.0
+    h = np.reshape(np.asarray(h, dtype=float), (-1, 1))
     for agent, path, control in zip(agents, configurations, controls, strict=True):
         steps = batch(agent.group).exp(h * control @ agent.actuation_matrix.T)
         predicted = np.einsum("kij,kjl->kil", path[:-1], steps)
@@ -181,7 +184,7 @@ def check_between_knots(
     if not barriers:
         return
     times = solution.times
-    h = times[1] - times[0]
+    h = np.diff(times)[:, None]
     fractions = np.arange(1, BETWEEN_KNOTS_SAMPLES) / BETWEEN_KNOTS_SAMPLES
     count = len(times) - 1
     sampled: list = [None] * problem.size
@@ -198,7 +201,7 @@ def check_between_knots(
             np.repeat(path[1:], len(fractions), axis=0),
             np.tile(fractions, count),
         )
-    moments = np.repeat(times[:-1], len(fractions)) + np.tile(fractions, count) * h
+    moments = np.repeat(times[:-1], len(fractions)) + np.tile(fractions, count) * np.repeat(h[:, 0], len(fractions))
     # The knots' report (summary.json's min_separation, as issue 3 defines it) and the motion's
     # own minimum over knots and these samples, which can be smaller.
     along = dict(solution.min_separation)

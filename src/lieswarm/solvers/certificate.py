@@ -13,7 +13,7 @@ import numpy as np
 
 from lieswarm.guesses import controls_from_configurations
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.quadrature import cumulative_simpson, trapezoid
+from lieswarm.numerics.quadrature import cumulative_simpson, trapezoid_increments
 from lieswarm.solution import Certificate, Solution
 from lieswarm.solvers.euler_poincare import EulerPoincare
 
@@ -51,8 +51,12 @@ CERTIFICATE_TOLERANCES = {
 #: solution meets the equations exactly, carry the rest of the rule: 1/20 each).
 RESIDUAL_POINTS = (0.5, 0.5 - 0.5 * (3.0 / 7.0) ** 0.5, 0.5 + 0.5 * (3.0 / 7.0) ** 0.5)
 RESIDUAL_WEIGHTS = (16.0 / 45.0, 49.0 / 180.0, 49.0 / 180.0)
-#: The central difference that gives y' of the checked solution, as a fraction of each interval:
-#: truncation ~(1e-4 h)² |y‴| and rounding ~1e-16 |y| / (1e-4 h), both far below 1e-6.
+#: The central difference that gives y' of a checked solution without ``derivative()``, as a
+#: fraction of each interval: truncation ~(1e-4 h)² |y‴| and rounding ~1e-16 |y| / (1e-4 h), far
+#: below 1e-6 unless the interval is tiny (solve_bvp's intervals in the barrier's layer of pointers
+#: starting 1.02 d apart are 6.7e-7 long: rounding there reached 2.5e-6, the exact derivative's
+#: residual on the same intervals is below 4e-7). Interpolants with ``derivative()`` (solve_bvp's
+#: piecewise cubic) give y' exactly.
 DIFFERENCE_STEP = 1e-4
 
 
@@ -60,16 +64,21 @@ def collocation_residuals(conditions: EulerPoincare, result, fixed_at: Callable)
     """The RMS relative residual ``|y' − f(y)| / (1 + |f(y)|)`` of the solution ``result.sol`` on
     each interval of its mesh ``result.x`` ``(M,)``: ``(M − 1,)``.
 
-    The equations are evaluated here on the very solution that is certified, with ``y'`` by
-    central differences, so the check does not rest on the collocation solver's own report.
+    The equations are evaluated here on the very solution that is certified, with ``y'`` the
+    derivative of that solution (by central differences when it has no ``derivative()``), so
+    the check does not rest on the collocation solver's own report.
     """
     mesh = np.asarray(result.x, dtype=float)
     h = np.diff(mesh)
     squares = np.zeros(len(h))
+    rate_of = result.sol.derivative() if hasattr(result.sol, "derivative") else None
     for fraction, weight in zip(RESIDUAL_POINTS, RESIDUAL_WEIGHTS, strict=True):
         times = mesh[:-1] + fraction * h
-        step = DIFFERENCE_STEP * h
-        slope = (np.asarray(result.sol(times + step)) - np.asarray(result.sol(times - step))) / (2.0 * step)
+        if rate_of is not None:
+            slope = np.asarray(rate_of(times))
+        else:
+            step = DIFFERENCE_STEP * h
+            slope = (np.asarray(result.sol(times + step)) - np.asarray(result.sol(times - step))) / (2.0 * step)
         rates, _ = conditions.evaluate(np.asarray(result.sol(times)), fixed_at(times))
         relative = (slope - rates) / (1.0 + np.abs(rates))
         squares += weight * np.sum(relative**2, axis=0)
@@ -84,25 +93,28 @@ def refined_mesh(mesh: np.ndarray, factor: int = 4) -> np.ndarray:
     return np.concatenate([inner, mesh[-1:]])
 
 
-def sampled_direct_cost(conditions: EulerPoincare, result, fixed_at: Callable, intervals: int) -> float:
+def sampled_direct_cost(
+    conditions: EulerPoincare, result, fixed_at: Callable, intervals: int, times: np.ndarray | None = None
+) -> float:
     """The direct transcription's cost (theory §8) of the continuous solution ``result.sol``
-    sampled at the knots of ``intervals`` uniform intervals.
+    sampled at the knots ``times`` ``(K+1,)`` of a direct stage (default: ``intervals`` uniform
+    intervals).
 
-    ``Σ_k h C(u_k)`` with ``u_k`` the actuated part of ``log(g_k⁻¹ g_{k+1}) / h`` of each free
+    ``Σ_k h_k C(u_k)`` with ``u_k`` the actuated part of ``log(g_k⁻¹ g_{k+1}) / h_k`` of each free
     agent, plus the trapezoid rule on the potential at the knots: what the direct method's cost
     would be for these knots. Its difference from the continuous cost is the discretisation
     error of the direct method on this grid, measured on the solution itself.
     """
-    horizon = float(result.x[-1] - result.x[0])
-    times = np.linspace(float(result.x[0]), float(result.x[-1]), int(intervals) + 1)
-    step = horizon / int(intervals)
+    if times is None:
+        times = np.linspace(float(result.x[0]), float(result.x[-1]), int(intervals) + 1)
+    steps = np.diff(times)
     y = np.asarray(result.sol(times))
     fixed = fixed_at(times)
     agents = conditions.layout.agents
-    controls = controls_from_configurations(agents, conditions.configurations(y), step)
-    kinetic = sum(step * float(agent.energies(u).sum()) for agent, u in zip(agents, controls, strict=True))
+    controls = controls_from_configurations(agents, conditions.configurations(y), steps[:, None])
+    kinetic = sum(float((steps * agent.energies(u)).sum()) for agent, u in zip(agents, controls, strict=True))
     _, _, potential = conditions.hamiltonian(y, fixed)
-    return kinetic + trapezoid(potential, step)
+    return kinetic + float(trapezoid_increments(potential, steps).sum())
 
 
 def certify(
@@ -150,7 +162,9 @@ def certify(
     gap = abs(extrapolated - indirect_solution.cost) / scale
     sampled_gap = None
     if not gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"] and coarse.converged and fine.converged:
-        sampled = [sampled_direct_cost(conditions, result, fixed_at, stage.intervals) for stage in (coarse, fine)]
+        sampled = [
+            sampled_direct_cost(conditions, result, fixed_at, stage.intervals, stage.times) for stage in (coarse, fine)
+        ]
         sampled_gap = float(abs(extrapolated - (4.0 * sampled[1] - sampled[0]) / 3.0) / scale)
     figures = {
         # The larger of the solver's own figure and the residual measured here on its solution.

@@ -19,6 +19,7 @@ __all__ = [
     "NLP_SOLVERS",
     "IterationInfo",
     "finish",
+    "knot_fractions",
     "merged_times",
     "safety_stats",
     "separation_report",
@@ -50,6 +51,25 @@ MAX_INTERVALS = 100_000
 
 #: The largest NLP iteration limit: IPOPT's and FATROP's are C ints.
 MAX_ITERATIONS = 2**31 - 1
+
+
+def knot_fractions(intervals: int, grading: float = 0.0) -> np.ndarray:
+    """The direct method's knots ``t_k / T`` ``(K+1,)``: ``s - grading sin(2πs) / (2π)`` at
+    ``s = k / K``.
+
+    ``grading = 0`` is the uniform grid. With ``0 < grading < 1`` the steps shrink towards both
+    ends to ``(1 - grading) T / K`` (and grow to ``(1 + grading) T / K`` at mid-horizon): the
+    barrier's layer at an end where a pair starts or stops just outside its safety distance
+    is then resolved by a fixed number of intervals, whatever ``K``. The map does not depend on
+    ``K``, so the grids on ``K`` and ``2K`` intervals are one smooth map of uniform ones and the
+    cost still converges at ``O(1/K²)`` (the Richardson extrapolation of theory §6 holds).
+    """
+    s = np.linspace(0.0, 1.0, int(intervals) + 1)
+    if not grading:
+        return s
+    fractions = s - grading * np.sin(2.0 * np.pi * s) / (2.0 * np.pi)
+    fractions[0], fractions[-1] = 0.0, 1.0
+    return fractions
 
 
 def check_grid_and_solver(intervals, solver: str, tolerance) -> None:

@@ -24,11 +24,11 @@ from lieswarm.guesses.default import resample_guess as resample_guess
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.forces import evaluator_of
 from lieswarm.numerics.layout import StateLayout
-from lieswarm.numerics.resampling import interpolate_rows
+from lieswarm.numerics.resampling import interpolate_configurations, interpolate_rows
 from lieswarm.numerics.resampling import resample_configurations as resample_configurations
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers.assembly import Motion, assemble, check_between_knots, with_idle
-from lieswarm.solvers.common import check_grid_and_solver, finish
+from lieswarm.solvers.common import check_grid_and_solver, finish, knot_fractions
 from lieswarm.solvers.nlp.cache import clear_cache as clear_cache
 from lieswarm.solvers.nlp.cache import transcription_for
 from lieswarm.solvers.nlp.multipliers import costate_to_multipliers, multipliers_to_costate
@@ -42,6 +42,7 @@ from lieswarm.solvers.options import SOLVE_SETTINGS, SUBSET_SETTINGS, DirectOpti
 from lieswarm.solvers.policies import DISTANT_FACTOR as DISTANT_FACTOR
 from lieswarm.solvers.policies import IDLE_GAIN as IDLE_GAIN
 from lieswarm.solvers.policies import (
+    boundary_grading,
     coarse_grid,
     collides,
     entry_count,
@@ -118,6 +119,12 @@ def solve(
         closer than ``d`` between its knots are pushed apart on ``K`` before the fine solve
         starts. A failed coarse solve falls back to solving on ``K`` directly.
 
+    The knots are equally spaced, unless a pair starts or ends within a few % of its safety
+    distance (:func:`~lieswarm.solvers.policies.boundary_grading`): the grid is then graded
+    towards both ends (:func:`~lieswarm.solvers.common.knot_fractions`), where the barrier's
+    layer is, on every grid of the solve (coarse, ``K``, and the indirect method's ``2K``).
+    Guesses are still given on equal intervals; they are taken onto the graded knots.
+
     Returns
     -------
     Solution
@@ -183,7 +190,8 @@ def solve_subset(
     ``fixed_configurations`` holds ``(K+1, N, N)`` per agent not in ``free`` (in agent order),
     sampled at the knots. Only interactions involving a free agent enter the NLP; the
     solution lists the free agents, and its ``potential`` is the trapezoid of those
-    interactions. :func:`solve` is the case ``free = all``.
+    interactions. :func:`solve` is the case ``free = all``. The grid is graded as in
+    :func:`solve` for a whole team, and uniform with given motions.
 
     ``pair_rows``: ``"all"`` gives every pair-knot its inequality row φ ≥ ε; ``"near"`` only the
     pair-knots within :data:`~lieswarm.solvers.policies.NEAR_FACTOR` safety distances in the
@@ -239,6 +247,9 @@ def _solve_free(
             f"fixed_configurations: expected {len(fixed)} paths (the agents not in free), "
             f"got {len(fixed_configurations)}"
         )
+    # A whole team's grid is graded where a pair starts or ends just outside its safety
+    # distance; with given motions (at equal intervals) it stays uniform.
+    options = replace(options, grading=0.0 if fixed_configurations else boundary_grading(problem))
     times = np.linspace(0.0, problem.horizon, int(intervals) + 1)
     if warm_start is not None:
         if warm_start.agent_names != [problem.agents[index].name for index in free]:
@@ -322,6 +333,8 @@ def _solve_with_idle(
         )
         sub_warm = None if warm_start is None else _restricted(warm_start, positions)
         part = _solve_moving(problem, moving, [given[index] for index in held], sub_guess, sub_warm, options)
+        # The held paths rest, so they are the same on the part's (possibly graded) knots.
+        times = part.times
     else:
         part = None
     solution = with_idle(problem, part, free, idle, given, times, options.stage, started)
@@ -376,7 +389,10 @@ def _solve_moving(
     if warm_start is not None:
         _check_warm_start(problem, free, warm_start)
     pair_rows, derivatives = resolved_rows(options.pair_rows, options.derivatives, len(free), options.solver)
-    options = replace(options, pair_rows=pair_rows, derivatives=derivatives, intervals=int(options.intervals))
+    grading = 0.0 if derivatives == "pairwise" else options.grading  # pairwise grids are uniform
+    options = replace(
+        options, pair_rows=pair_rows, derivatives=derivatives, intervals=int(options.intervals), grading=grading
+    )
     started = time.perf_counter()
     intervals = options.intervals
     times = np.linspace(0.0, problem.horizon, intervals + 1)
@@ -466,7 +482,7 @@ def _solve_once(
     ``hessian`` (None: all); the solution and the time spent building the NLP."""
     started = time.perf_counter()
     intervals, solver = options.intervals, options.solver
-    times = np.linspace(0.0, problem.horizon, intervals + 1)
+    times = problem.horizon * knot_fractions(intervals, options.grading)
     warm = warm_start is not None and solver == IPOPT
     transcription, built = transcription_for(
         problem, options, warm=warm, free=free, selection=hessian, row_selection=selection
@@ -474,7 +490,7 @@ def _solve_once(
     bound = transcription.bind(problem)
     layout = bound.layout
     agents = layout.agents
-    h = problem.horizon / intervals
+    steps = np.diff(times)
     configurations, controls, description, meets = _starting_motion(
         problem, bound, times, guess, warm_start, fixed_configurations
     )
@@ -518,7 +534,7 @@ def _solve_once(
     motion = Motion(
         configurations,
         [stacked_controls[:, layout.control_slices[i]] for i in range(len(agents))],
-        multipliers_to_costate(layout, states, gap_multipliers, forces, h),
+        multipliers_to_costate(layout, states, gap_multipliers, forces, steps),
         barrier_multipliers,
         float(result["f"]),
         status,
@@ -589,17 +605,24 @@ def _call_nlp(
 
 def _starting_motion(problem, bound, times, guess, warm_start, fixed_configurations) -> tuple:
     """The free agents' configurations and controls to start from (the warm start resampled,
-    or the guess), its description, and whether a pair still meets at an inner knot."""
+    or the guess, given on equal intervals, taken onto the knots ``times``), its description,
+    and whether a pair still meets at an inner knot."""
     agents = bound.layout.agents
-    h = problem.horizon / (len(times) - 1)
+    steps = np.diff(times)
     if warm_start is not None:
         configurations = resample_configurations(agents, warm_start, times)
-        midpoints = times[:-1] + 0.5 * h
+        midpoints = times[:-1] + 0.5 * steps
         controls = [interpolate_rows(warm_start.control_times, u, midpoints) for u in warm_start.controls]
         description = f"warm start ({warm_start.method}, K={warm_start.intervals})"
     else:
         configurations = list(guess.configurations)
-        controls = controls_from_configurations(agents, configurations, h)
+        uniform = np.linspace(0.0, problem.horizon, len(times))
+        if not np.array_equal(uniform, times):
+            configurations = [
+                interpolate_configurations(agent.group, uniform, path, times)
+                for agent, path in zip(agents, configurations, strict=True)
+            ]
+        controls = controls_from_configurations(agents, configurations, steps[:, None])
         description = guess.description
     everyone = merge_paths(problem, bound.free, configurations, bound.fixed, fixed_configurations)
     margins = evaluator_of(problem).margins(everyone, bound.all_barriers)
@@ -629,15 +652,16 @@ def _warm_multipliers(
     multipliers, taken onto this grid (``states`` ``(K+1, nx)``: the starting point in ``layout``)."""
     agents = layout.agents
     intervals = len(times) - 1
-    h = problem.horizon / intervals
+    steps = np.diff(times)[:, None]  # the interval ending at each knot 1..K
     costates = [interpolate_rows(warm_start.costate_times, mu, times[1:]) for mu in warm_start.costates]
     forces = transcription.knot_forces(problem, states, fixed_configurations)
     offsets = np.cumsum([0] + [agent.group.dimension for agent in agents])
-    costates = [mu - 0.5 * h * forces[1:, offsets[i] : offsets[i + 1]] for i, mu in enumerate(costates)]
+    costates = [mu - 0.5 * steps * forces[1:, offsets[i] : offsets[i + 1]] for i, mu in enumerate(costates)]
     gap_multipliers = costate_to_multipliers(layout, states[1:], costates)
     barrier_multipliers = np.zeros((intervals, transcription.nb))
     if warm_start.barrier_multipliers is not None and transcription.nb == warm_start.barrier_multipliers.shape[0]:
-        scale = h / (warm_start.times[1] - warm_start.times[0])
-        old = warm_start.barrier_multipliers.T  # (M_old, n_barrier) at knots
-        barrier_multipliers = interpolate_rows(warm_start.times, old, times[1:]) * scale
+        # The multipliers of φ ≥ ε scale with the step at their knot.
+        old_steps = np.diff(warm_start.times)
+        old = warm_start.barrier_multipliers.T[1:] / old_steps[:, None]  # (M_old - 1, n_barrier) at knots 1..
+        barrier_multipliers = interpolate_rows(warm_start.times[1:], old, times[1:]) * steps
     return transcription.join_multipliers(gap_multipliers, barrier_multipliers)

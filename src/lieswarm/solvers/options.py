@@ -33,6 +33,10 @@ class DirectOptions:
         The solution's ``method`` label (and the callback's stage).
     between_knots
         Check the motion between the knots for collisions after convergence.
+    grading
+        The grid's grading (:func:`~lieswarm.solvers.common.knot_fractions`; 0: uniform), set by
+        :func:`lieswarm.solvers.direct.solve` from the problem
+        (:func:`~lieswarm.solvers.policies.boundary_grading`).
     """
 
     intervals: int = 200
@@ -46,6 +50,7 @@ class DirectOptions:
     solver_options: dict | None = None
     stage: str = "direct"
     between_knots: bool = True
+    grading: float = 0.0
 
 
 #: The settings :func:`lieswarm.solvers.direct.solve` takes as keywords.

@@ -20,11 +20,14 @@ __all__ = [
     "COARSE_RELATIVE_MOTION",
     "DISTANT_FACTOR",
     "EXACT_HESSIAN_AGENTS",
+    "GRADED_MARGIN",
+    "GRADING",
     "HESSIAN_FACTOR",
     "IDLE_GAIN",
     "LOCAL_FRAME_RATIO",
     "NEAR_CHECK_FACTOR",
     "NEAR_FACTOR",
+    "boundary_grading",
     "coarse_grid",
     "collides",
     "entry_count",
@@ -313,6 +316,31 @@ def tunnelling_grid(problem: FormationProblem, per_interval: float = 1.0) -> int
         # A subnormal d overflows the ratio: no grid is fine enough, which the cap says.
         needed = max(needed, int(np.ceil(min(ratio, MAX_INTERVALS))))
     return needed
+
+
+#: A pair whose margin φ/d² at its start or its goal is below this (closer than about 1.049 d)
+#: gets the graded grid (:func:`boundary_grading`). Its barrier σ/(2φ) then has a layer at that
+#: end far thinner than T/K: SO(3) pointers a chord of 1.02 d apart (d = 0.3, margin 0.0404) cost
+#: 5.68, 5.09, 4.82, 4.70 at K = 200 .. 1600 on uniform grids against J = 4.6209, the error
+#: falling about 2.2 times per doubling instead of 4; at 1.05 d (margin 0.1025) the uniform grid
+#: certifies.
+GRADED_MARGIN = 0.1
+#: The grading of :func:`lieswarm.solvers.common.knot_fractions` then used: end steps a hundredth
+#: of T/K. On those pointers the sampled direct cost of the continuous solution errs by 1.0e-2,
+#: 2.6e-3, 6.6e-4, 1.6e-4 at K = 100 .. 800 (ratios 3.94, 3.97, 3.99: the h² regime from K = 100),
+#: against 1.06 at K = 200 uniform; at 0.9 the ratios are still 2.7 to 3.3 (measured).
+GRADING = 0.99
+
+
+def boundary_grading(problem: FormationProblem) -> float:
+    """The grading of the direct method's grid for ``problem``: :data:`GRADING` when a barrier
+    pair starts or ends with a margin ``φ/d²`` below :data:`GRADED_MARGIN`, else 0 (uniform)."""
+    evaluator = evaluator_of(problem)
+    if not evaluator.barriers:
+        return 0.0
+    margins = evaluator.margins([np.stack([agent.start, agent.goal]) for agent in problem.agents])  # (n, 2)
+    distances = np.array([float(getattr(item.potential, "safety_distance", 1.0)) for item in evaluator.barriers])
+    return GRADING if float((margins / distances[:, None] ** 2).min()) < GRADED_MARGIN else 0.0
 
 
 #: Mesh sequencing's coarse grid lets a pair move up to this many safety distances relative to

@@ -27,6 +27,7 @@ class _Key:
     solver: str
     derivatives: str
     settings: tuple
+    grading: float = 0.0
 
 
 _CACHE: OrderedDict[_Key, Transcription] = OrderedDict()
@@ -55,17 +56,26 @@ def transcription_for(
     intervals, solver, derivatives = options.intervals, options.solver, options.derivatives
     settings = NlpSettings(options.tolerance, options.max_iterations, warm, options.solver_options)
     key = _Key(
-        (problem.structure_key(), free, selection, row_selection), intervals, solver, derivatives, settings.key()
+        (problem.structure_key(), free, selection, row_selection),
+        intervals,
+        solver,
+        derivatives,
+        settings.key(),
+        float(options.grading),
     )
     if derivatives == "pairwise" and solver != IPOPT:
         raise ValueError("derivatives: 'pairwise' works with the ipopt solver only")
+    if derivatives == "pairwise" and options.grading:
+        raise ValueError("grading: the pairwise transcription has uniform grids only")
 
     def build() -> Transcription:
         if derivatives == "pairwise":
             return PairwiseTranscription(
                 problem, intervals, settings=settings, free=free, selection=selection, row_selection=row_selection
             )
-        return DirectTranscription(problem, intervals, solver, derivatives=derivatives, settings=settings, free=free)
+        return DirectTranscription(
+            problem, intervals, solver, derivatives=derivatives, settings=settings, free=free, grading=options.grading
+        )
 
     return remember(_CACHE, key, build)
 

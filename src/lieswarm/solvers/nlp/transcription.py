@@ -1,10 +1,11 @@
 """The exact Lie-group transcription of the direct method (theory §8), as a sparse NLP.
 
-With ``K`` intervals and ``h = T/K``:
+With ``K`` intervals of steps ``h_k`` (``h = T/K``, or the graded grid of
+:func:`~lieswarm.solvers.common.knot_fractions`):
 
 * configurations ``g_k`` at the knots and constant controls ``u_k`` on the intervals;
-* the exact update ``g_{k+1} = g_k exp(h u_k)`` (closed-form exp), as equality constraints;
-* cost ``sum_k h C(u_k)`` plus the trapezoid rule on the pair potentials at the knots;
+* the exact update ``g_{k+1} = g_k exp(h_k u_k)`` (closed-form exp), as equality constraints;
+* cost ``sum_k h_k C(u_k)`` plus the trapezoid rule on the pair potentials at the knots;
 * ``g_0`` fixed, ``log(g_goal^{-1} g_K) = 0`` (one equation per degree of freedom);
 * ``φ_ij ≥ ε`` at every free knot, alongside the barrier, whose value is +inf outside
   ``φ > 0`` so that IPOPT's line search never accepts a point outside the domain.
@@ -28,7 +29,7 @@ import numpy as np
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.forces import left_trivialised_force
 from lieswarm.numerics.layout import StateLayout
-from lieswarm.solvers.common import DEFAULT_SOLVER, check_grid_and_solver
+from lieswarm.solvers.common import DEFAULT_SOLVER, check_grid_and_solver, knot_fractions
 from lieswarm.solvers.nlp.progress import Progress
 from lieswarm.solvers.nlp.settings import FATROP, IPOPT, NlpSettings, build_nlp
 
@@ -178,6 +179,9 @@ class Transcription:
     constrained
         Positions, among the free agents' barrier interactions, of those that also get the
         inequality ``φ ≥ ε`` (default: all).
+    grading
+        The grid (:func:`~lieswarm.solvers.common.knot_fractions`; 0: uniform). Its steps are
+        ``h_k = h s_k`` with ``h = T/K`` the parameter and the scales ``s_k`` ``(K,)`` fixed here.
 
     Notes
     -----
@@ -197,9 +201,12 @@ class Transcription:
         tolerance: float,
         free: Sequence[int] | None = None,
         constrained: Sequence[int] | None = None,
+        grading: float = 0.0,
     ):
         self.intervals = K = intervals
         self.tolerance = tolerance
+        self.grading = float(grading)
+        self.scales = np.diff(knot_fractions(K, grading)) * K
         self.free = tuple(range(problem.size)) if free is None else tuple(free)
         self.fixed = problem.others(self.free)
         self.layout = layout = StateLayout(problem, self.free)
@@ -378,13 +385,16 @@ class DirectTranscription(Transcription):
         settings: NlpSettings | None = None,
         free: Sequence[int] | None = None,
         constrained: Sequence[int] | None = None,
+        grading: float = 0.0,
     ):
         settings = NlpSettings() if settings is None else settings
         check_grid_and_solver(intervals, solver, settings.tolerance)
         if derivatives not in ("structured", "automatic"):
             raise ValueError(f"derivatives: expected 'structured' or 'automatic', got {derivatives!r}")
         started = time.perf_counter()
-        super().__init__(problem, intervals, tolerance=settings.tolerance, free=free, constrained=constrained)
+        super().__init__(
+            problem, intervals, tolerance=settings.tolerance, free=free, constrained=constrained, grading=grading
+        )
         K, nx, nb = intervals, self.nx, self.nb
         self.solver_name = solver
         self.start_as_constraint = solver == FATROP
@@ -404,8 +414,8 @@ class DirectTranscription(Transcription):
         p = casadi.MX.sym("p", self.parameter_count)
         Z, state_last = self.split(w)
         pg, fixed_head, fixed_last = self.split_parameters(p)
-        predicted, costs, margins = stage.map(K, "serial")(Z, self._weights(), pg, fixed_head)
-        terminal_cost, terminal_margin, residual = terminal(state_last, pg, fixed_last)
+        predicted, costs, margins = stage.map(K, "serial")(Z, self._weights(), self._scales(), pg, fixed_head)
+        terminal_cost, terminal_margin, residual = terminal(state_last, self._terminal_weight(), pg, fixed_last)
         g = self._stacked_constraints(Z, state_last, p, predicted, margins, terminal_margin, residual)
         f = casadi.sum2(costs) + terminal_cost
 
@@ -427,27 +437,35 @@ class DirectTranscription(Transcription):
         self.build_time = time.perf_counter() - started
 
     def _weights(self) -> casadi.DM:
-        # Trapezoid weights of V at knots 0..K-1 (knot K is in the terminal function).
-        weights = casadi.DM.ones(1, self.intervals)
-        weights[0] = 0.5
-        return weights
+        # Trapezoid weights of V at knots 0..K-1, in units of h (knot K is in the terminal function).
+        scales = self.scales
+        return casadi.DM(0.5 * (np.concatenate([[0.0], scales[:-1]]) + scales)[None, :])
+
+    def _scales(self) -> casadi.DM:
+        # The steps h_k / h of the intervals 0..K-1.
+        return casadi.DM(self.scales[None, :])
+
+    def _terminal_weight(self) -> float:
+        return 0.5 * float(self.scales[-1])
 
     def _start_parameter(self, p):
         return p[self.global_parameter_count - self.nx : self.global_parameter_count]
 
     def _stage_functions(self, problem: FormationProblem):
-        """The stage function ``(z, weight, p, fixed) -> (x_next, cost, margin)``, the terminal
-        one ``(x_K, p, fixed) -> (cost, margin, residual)`` and the knot forces."""
+        """The stage function ``(z, weight, scale, p, fixed) -> (x_next, cost, margin)``, the
+        terminal one ``(x_K, weight, p, fixed) -> (cost, margin, residual)`` and the knot forces
+        (``weight``: the knot's trapezoid weight and ``scale``: the interval's step, in units of h)."""
         layout = self.layout
         nx, nb = self.nx, self.nb
         z, x, u, p, fixed_state = self.symbols()
         weight = casadi.SX.sym("weight")
+        scale = casadi.SX.sym("scale")
         h = p[0]
         offset = 1 + nx + self.n_potential_parameters
         floors = p[offset : offset + nb]
 
         free_configurations = layout.matrices(x)
-        x_next, kinetic = dynamics(layout, free_configurations, u, h)
+        x_next, kinetic = dynamics(layout, free_configurations, u, h * scale)
         configurations = self.configurations_of(problem, free_configurations, fixed_state)
         total = 0
         margins = []
@@ -466,16 +484,16 @@ class DirectTranscription(Transcription):
         force_function = knot_force_function(layout, x, p, fixed_state, free_configurations, total)
         stage = casadi.Function(
             "stage",
-            [z, weight, p, fixed_state],
-            [x_next, h * kinetic + weight * h * total, margin_vector],
-            ["z", "weight", "p", "fixed"],
+            [z, weight, scale, p, fixed_state],
+            [x_next, scale * h * kinetic + weight * h * total, margin_vector],
+            ["z", "weight", "scale", "p", "fixed"],
             ["x_next", "cost", "margin"],
         )
         terminal = casadi.Function(
             "terminal",
-            [x, p, fixed_state],
-            [0.5 * h * total, margin_vector, goal_residual(layout, free_configurations, p[1 : 1 + nx])],
-            ["x", "p", "fixed"],
+            [x, weight, p, fixed_state],
+            [weight * h * total, margin_vector, goal_residual(layout, free_configurations, p[1 : 1 + nx])],
+            ["x", "weight", "p", "fixed"],
             ["cost", "margin", "residual"],
         )
         return stage, terminal, force_function
@@ -492,6 +510,7 @@ class DirectTranscription(Transcription):
         z = casadi.SX.sym("z", nz)
         xK = casadi.SX.sym("x", nx)
         weight = casadi.SX.sym("weight")
+        scale = casadi.SX.sym("scale")
         p = casadi.SX.sym("p", self.global_parameter_count)
         fixed = casadi.SX.sym("fixed", self.n_fixed)
         lam_f = casadi.SX.sym("lam_f")
@@ -499,19 +518,21 @@ class DirectTranscription(Transcription):
         lam_margin = casadi.SX.sym("lam_margin", nb)
         lam_residual = casadi.SX.sym("lam_residual", nr)
 
-        x_next, cost, margin = stage(z, weight, p, fixed)
-        term_cost, term_margin, term_residual = terminal(xK, p, fixed)
-        stage_grad = casadi.Function("stage_grad", [z, weight, p, fixed], [cost, casadi.gradient(cost, z)])
+        x_next, cost, margin = stage(z, weight, scale, p, fixed)
+        term_cost, term_margin, term_residual = terminal(xK, weight, p, fixed)
+        stage_grad = casadi.Function("stage_grad", [z, weight, scale, p, fixed], [cost, casadi.gradient(cost, z)])
         jac_F = casadi.jacobian(x_next, z)
         jac_margin = casadi.jacobian(margin, z[:nx])
-        stage_jac = casadi.Function("stage_jac", [z, p, fixed], [jac_F, jac_margin])
+        stage_jac = casadi.Function("stage_jac", [z, scale, p, fixed], [jac_F, jac_margin])
         stage_lagrangian = lam_f * cost - casadi.dot(lam_gap, x_next) + casadi.dot(lam_margin, margin)
         stage_hess = casadi.Function(
             "stage_hess",
-            [z, weight, p, fixed, lam_f, lam_gap, lam_margin],
+            [z, weight, scale, p, fixed, lam_f, lam_gap, lam_margin],
             [casadi.triu(casadi.hessian(stage_lagrangian, z)[0])],
         )
-        terminal_grad = casadi.Function("terminal_grad", [xK, p, fixed], [term_cost, casadi.gradient(term_cost, xK)])
+        terminal_grad = casadi.Function(
+            "terminal_grad", [xK, weight, p, fixed], [term_cost, casadi.gradient(term_cost, xK)]
+        )
         terminal_jac = casadi.Function(
             "terminal_jac", [xK, p, fixed], [casadi.jacobian(term_margin, xK), casadi.jacobian(term_residual, xK)]
         )
@@ -520,7 +541,7 @@ class DirectTranscription(Transcription):
         )
         terminal_hess = casadi.Function(
             "terminal_hess",
-            [xK, p, fixed, lam_f, lam_margin, lam_residual],
+            [xK, weight, p, fixed, lam_f, lam_margin, lam_residual],
             [casadi.triu(casadi.hessian(terminal_lagrangian, xK)[0])],
         )
         return stage_grad, stage_jac, stage_hess, terminal_grad, terminal_jac, terminal_hess
@@ -563,15 +584,15 @@ class DirectTranscription(Transcription):
     def _gradient(self, stage_grad, terminal_grad, knots: tuple) -> tuple:
         """The cost and its gradient."""
         Z, state_last, pg, fixed_head, fixed_last = knots
-        costs, gradients = stage_grad.map(self.intervals, "serial")(Z, self._weights(), pg, fixed_head)
-        t_cost, t_gradient = terminal_grad(state_last, pg, fixed_last)
+        costs, gradients = stage_grad.map(self.intervals, "serial")(Z, self._weights(), self._scales(), pg, fixed_head)
+        t_cost, t_gradient = terminal_grad(state_last, self._terminal_weight(), pg, fixed_last)
         return casadi.sum2(costs) + t_cost, casadi.vertcat(casadi.vec(gradients), t_gradient)
 
     def _jacobian(self, stage_jac, terminal_jac, knots: tuple):
         """The constraint Jacobian: every block's nonzeros stacked, then permuted into CCS order."""
         K, nx, nz, nb = self.intervals, self.nx, self.nz, self.nb
         Z, state_last, pg, fixed_head, fixed_last = knots
-        jac_Fs, jac_margins = stage_jac.map(K, "serial")(Z, pg, fixed_head)
+        jac_Fs, jac_margins = stage_jac.map(K, "serial")(Z, self._scales(), pg, fixed_head)
         t_jac_margin, t_jac_residual = terminal_jac(state_last, pg, fixed_last)
         gap_rows = [0] + [self._first_rows + (k - 1) * self._row_block for k in range(1, K)]
         blocks = Triplets()
@@ -596,9 +617,12 @@ class DirectTranscription(Transcription):
         K, nz = self.intervals, self.nz
         Z, state_last, pg, fixed_head, fixed_last = knots
         lam_gap_stage, lam_margin_stage, lam_margin_terminal, lam_residual_terminal = self._multiplier_blocks(lam_g)
-        weights = self._weights()
-        hessians = stage_hess.map(K, "serial")(Z, weights, pg, fixed_head, lam_f, lam_gap_stage, lam_margin_stage)
-        t_hessian = terminal_hess(state_last, pg, fixed_last, lam_f, lam_margin_terminal, lam_residual_terminal)
+        hessians = stage_hess.map(K, "serial")(
+            Z, self._weights(), self._scales(), pg, fixed_head, lam_f, lam_gap_stage, lam_margin_stage
+        )
+        t_hessian = terminal_hess(
+            state_last, self._terminal_weight(), pg, fixed_last, lam_f, lam_margin_terminal, lam_residual_terminal
+        )
         blocks = Triplets()
         blocks.add(hessians.nz[:], stage_hess.sparsity_out(0), [k * nz for k in range(K)], [k * nz for k in range(K)])
         blocks.add(t_hessian.nz[:], terminal_hess.sparsity_out(0), [K * nz], [K * nz])
@@ -607,8 +631,8 @@ class DirectTranscription(Transcription):
     def _constraints_of(self, w, p, stage, terminal):
         Z, state_last = self.split(w)
         pg, fixed_head, fixed_last = self.split_parameters(p)
-        predicted, _, margins = stage.map(self.intervals, "serial")(Z, self._weights(), pg, fixed_head)
-        _, terminal_margin, residual = terminal(state_last, pg, fixed_last)
+        predicted, _, margins = stage.map(self.intervals, "serial")(Z, self._weights(), self._scales(), pg, fixed_head)
+        _, terminal_margin, residual = terminal(state_last, self._terminal_weight(), pg, fixed_last)
         return self._stacked_constraints(Z, state_last, p, predicted, margins, terminal_margin, residual)
 
     def _stacked_constraints(self, Z, state_last, p, predicted, margins, terminal_margin, residual):
