@@ -11,10 +11,11 @@ import pytest
 
 from helpers import spring_class
 from lieswarm import Agent, Formation, FormationProblem
-from lieswarm.groups import SE2, SE3
+from lieswarm.groups import SE2, SE3, SO3
 from lieswarm.guesses import default, guess_margins
 from lieswarm.solution import Solution, SolveError, Status
 from lieswarm.solvers import direct, policies
+from lieswarm.solvers.common import knot_fractions
 from lieswarm.testing import circle_swap, free_unicycle, near_miss, se3_circle_swap, three_unicycles
 
 # The NLP is solved to IPOPT tol 1e-10 on the KKT conditions; the optimal cost is then exact to
@@ -717,3 +718,53 @@ def test_a_planar_team_turned_out_of_the_horizontal_converges_to_the_same_cost()
     # IPOPT's tolerance 1e-10 on a cost of order 10, with room for a different path of iterates.
     assert solutions[1].cost == pytest.approx(solutions[0].cost, rel=1e-8)
     assert solutions[0].cost < 16.0
+
+
+def test_knot_fractions_are_uniform_or_graded_towards_both_ends_and_nest_on_doubling():
+    assert np.array_equal(knot_fractions(8), np.linspace(0.0, 1.0, 9))
+    graded = knot_fractions(200, 0.99)
+    steps = np.diff(graded)
+    assert graded[0] == 0.0 and graded[-1] == 1.0 and np.all(steps > 0)
+    # End steps (1 - c) / K plus the sine's cubic term c (2π)² / (6 K³); the next term is
+    # c (2π)⁴ / (120 K⁵), 1e-5 of the step here.
+    end = 0.01 / 200 + 0.99 * (2 * np.pi) ** 2 / (6 * 200**3)
+    assert steps[0] == pytest.approx(end, rel=1e-4) and steps[-1] == pytest.approx(steps[0], rel=1e-9)
+    assert steps.max() == pytest.approx(1.99 / 200, rel=1e-3)
+    # One map of s = k/K on every grid: the 2K grid holds every knot of the K grid (Richardson).
+    assert np.allclose(knot_fractions(400, 0.99)[::2], graded, rtol=0.0, atol=1e-15)
+
+
+def pointers(separation: float, goals=(1.2, -0.9)) -> FormationProblem:
+    """Two SO(3) pointers whose pointing directions start a chord of ``separation`` d apart (d = 0.3)."""
+
+    def turn(angle):
+        return np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
+
+    start = 2 * np.arcsin(0.3 * separation / 2)
+    agents = [Agent("b0", SO3(), turn(0.0), turn(goals[0])), Agent("b1", SO3(), turn(start), turn(goals[1]))]
+    return FormationProblem(agents, 4.0, Formation.complete(["b0", "b1"], safety_distance=0.3))
+
+
+def test_the_grid_is_graded_only_for_a_pair_that_starts_or_ends_just_outside_its_safety_distance():
+    assert policies.boundary_grading(pointers(1.02)) == policies.GRADING
+    assert policies.boundary_grading(pointers(1.05)) == 0.0
+    # Close at the goals instead of the starts (the pointers end a chord of 1.02 d apart).
+    end = 2 * np.arcsin(0.3 * 1.02 / 2)
+    assert policies.boundary_grading(pointers(1.5, goals=(0.5, 0.5 + end))) == policies.GRADING
+    assert policies.boundary_grading(three_unicycles()) == 0.0
+    solution = direct.solve(pointers(1.02), intervals=40)
+    assert solution.converged
+    assert np.allclose(solution.times, 4.0 * knot_fractions(40, policies.GRADING), rtol=0.0, atol=1e-12)
+
+
+def test_the_graded_grid_converges_at_order_two_through_the_barrier_layer():
+    # Pointers starting 1.02 d apart: on uniform grids J(K) - J fell about 2.2 times per
+    # doubling (K = 200 .. 1600, measured); on the graded grid the differences fall about 4 times.
+    problem = pointers(1.02)
+    solutions = [direct.solve(problem, intervals=50)]
+    for intervals in (100, 200):
+        solutions.append(direct.solve(problem, intervals=intervals, warm_start=solutions[-1]))
+    assert all(solution.converged for solution in solutions)
+    differences = np.abs(np.diff([solution.cost for solution in solutions]))
+    # h²: a ratio of 4; above 3.5 leaves room for the next order at K = 50 .. 200.
+    assert differences[0] / differences[1] > 3.5
