@@ -20,6 +20,7 @@ __all__ = [
     "IterationInfo",
     "finish",
     "knot_fractions",
+    "knot_times",
     "merged_times",
     "safety_stats",
     "separation_report",
@@ -70,6 +71,14 @@ def knot_fractions(intervals: int, grading: float = 0.0) -> np.ndarray:
     fractions = s - grading * np.sin(2.0 * np.pi * s) / (2.0 * np.pi)
     fractions[0], fractions[-1] = 0.0, 1.0
     return fractions
+
+
+def knot_times(horizon: float, intervals: int, grading: float = 0.0) -> np.ndarray:
+    """The knots ``(K+1,)`` on ``[0, horizon]`` of :func:`knot_fractions` (the uniform grid exactly
+    as ``np.linspace(0, horizon, K + 1)``)."""
+    if not grading:
+        return np.linspace(0.0, horizon, int(intervals) + 1)
+    return horizon * knot_fractions(intervals, grading)
 
 
 def check_grid_and_solver(intervals, solver: str, tolerance) -> None:

@@ -28,7 +28,7 @@ from lieswarm.numerics.resampling import interpolate_configurations, interpolate
 from lieswarm.numerics.resampling import resample_configurations as resample_configurations
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers.assembly import Motion, assemble, check_between_knots, with_idle
-from lieswarm.solvers.common import check_grid_and_solver, finish, knot_fractions
+from lieswarm.solvers.common import check_grid_and_solver, finish, knot_times
 from lieswarm.solvers.nlp.cache import clear_cache as clear_cache
 from lieswarm.solvers.nlp.cache import transcription_for
 from lieswarm.solvers.nlp.multipliers import costate_to_multipliers, multipliers_to_costate
@@ -482,7 +482,7 @@ def _solve_once(
     ``hessian`` (None: all); the solution and the time spent building the NLP."""
     started = time.perf_counter()
     intervals, solver = options.intervals, options.solver
-    times = problem.horizon * knot_fractions(intervals, options.grading)
+    times = knot_times(problem.horizon, intervals, options.grading)
     warm = warm_start is not None and solver == IPOPT
     transcription, built = transcription_for(
         problem, options, warm=warm, free=free, selection=hessian, row_selection=selection
@@ -660,8 +660,9 @@ def _warm_multipliers(
     gap_multipliers = costate_to_multipliers(layout, states[1:], costates)
     barrier_multipliers = np.zeros((intervals, transcription.nb))
     if warm_start.barrier_multipliers is not None and transcription.nb == warm_start.barrier_multipliers.shape[0]:
-        # The multipliers of φ ≥ ε scale with the step at their knot.
+        # The multipliers of φ ≥ ε scale with the step ending at their knot.
         old_steps = np.diff(warm_start.times)
-        old = warm_start.barrier_multipliers.T[1:] / old_steps[:, None]  # (M_old - 1, n_barrier) at knots 1..
-        barrier_multipliers = interpolate_rows(warm_start.times[1:], old, times[1:]) * steps
+        old = warm_start.barrier_multipliers.T  # (M_old, n_barrier) at knots
+        densities = old / np.concatenate([old_steps[:1], old_steps])[:, None]
+        barrier_multipliers = interpolate_rows(warm_start.times, densities, times[1:]) * steps
     return transcription.join_multipliers(gap_multipliers, barrier_multipliers)

@@ -339,8 +339,11 @@ def boundary_grading(problem: FormationProblem) -> float:
     if not evaluator.barriers:
         return 0.0
     margins = evaluator.margins([np.stack([agent.start, agent.goal]) for agent in problem.agents])  # (n, 2)
-    distances = np.array([float(getattr(item.potential, "safety_distance", 1.0)) for item in evaluator.barriers])
-    return GRADING if float((margins / distances[:, None] ** 2).min()) < GRADED_MARGIN else 0.0
+    squares = np.array([float(getattr(item.potential, "safety_distance", 1.0)) for item in evaluator.barriers]) ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # A zero (or underflowing) d has no layer: its margin counts as infinite.
+        relative = np.where(squares[:, None] > 0, margins / squares[:, None], np.inf)
+    return GRADING if float(relative.min()) < GRADED_MARGIN else 0.0
 
 
 #: Mesh sequencing's coarse grid lets a pair move up to this many safety distances relative to

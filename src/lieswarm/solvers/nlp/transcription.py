@@ -206,7 +206,8 @@ class Transcription:
         self.intervals = K = intervals
         self.tolerance = tolerance
         self.grading = float(grading)
-        self.scales = np.diff(knot_fractions(K, grading)) * K
+        # Exact ones on the uniform grid (not the rounded steps of a linspace).
+        self.scales = np.diff(knot_fractions(K, grading)) * K if grading else np.ones(K)
         self.free = tuple(range(problem.size)) if free is None else tuple(free)
         self.fixed = problem.others(self.free)
         self.layout = layout = StateLayout(problem, self.free)
