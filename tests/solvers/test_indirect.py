@@ -13,7 +13,7 @@ from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2, SE3, SO3
 from lieswarm.numerics import equations
 from lieswarm.solution import Status
-from lieswarm.solvers import direct, indirect, prioritized
+from lieswarm.solvers import direct, indirect, policies, prioritized
 from lieswarm.solvers.certificate import CERTIFICATE_TOLERANCES, certify
 from lieswarm.solvers.euler_poincare import EulerPoincare
 from lieswarm.testing import free_unicycle, three_unicycles
@@ -614,22 +614,42 @@ def test_a_pair_starting_just_outside_its_safety_distance_is_certified_at_k_100(
     assert solution.certificate.direct_indirect_gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"]
 
 
-def test_pointers_starting_just_outside_their_safety_chord_are_certified():
-    # SO(3) pointers a chord of 1.02 d apart (d = 0.3): V(0) = 137, a barrier layer about 1e-4 T
-    # thin. On uniform grids the direct costs were 5.68, 5.09, 4.82, 4.70 at K = 200 .. 1600 and
-    # every boundary-value solve left the barrier's domain; on the graded grid they are 4.62350
-    # and 4.62155 at K = 200, 400 (plain Richardson gap 1.6e-6, measured).
+def pointers_just_outside_their_safety_chord() -> FormationProblem:
+    """SO(3) pointers whose pointing directions start a chord of 1.02 d apart (d = 0.3): V(0) = 137,
+    a barrier layer about 1e-4 T thin."""
     half = np.arcsin(0.306 / 2)
 
     def turn(angle):
         return np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
 
     agents = [Agent("b0", SO3(), turn(0.0), turn(1.2)), Agent("b1", SO3(), turn(2 * half), turn(-0.9))]
-    problem = FormationProblem(agents, 4.0, Formation.complete(["b0", "b1"], safety_distance=0.3))
-    solution = indirect.solve(problem, intervals=200)
+    return FormationProblem(agents, 4.0, Formation.complete(["b0", "b1"], safety_distance=0.3))
+
+
+#: Their J, from solve_bvp on the whole uniform K = 400 direct grid (whose cost, 5.09, is far from
+#: it; measured). The graded pipeline's extremal meets it to 2e-12, so 1e-9 (relative) is the
+#: collocation's own accuracy (BVP_TOLERANCE 4e-7 keeps J within ~1e-10).
+POINTERS_COST = 4.620890515970
+
+
+def test_pointers_starting_just_outside_their_safety_chord_are_certified():
+    # On uniform grids the direct costs were 5.68, 5.09, 4.82, 4.70 at K = 200 .. 1600 and every
+    # boundary-value solve left the barrier's domain; on the graded grid they are 4.62350 and
+    # 4.62155 at K = 200, 400 (plain Richardson gap 1.6e-6, measured).
+    solution = indirect.solve(pointers_just_outside_their_safety_chord(), intervals=200)
     assert solution.certified, solution.message
     assert solution.stats["richardson_intervals"] == [200, 400]
-    # J from an independent start: solve_bvp on the whole uniform K = 400 direct grid (5.09, far
-    # from J) converged to 4.620890515970 (measured); the two extremals agree to 2e-12, so 1e-9
-    # (relative) is the collocation's own accuracy (BVP_TOLERANCE 4e-7 keeps J within ~1e-10).
-    assert solution.cost == pytest.approx(4.620890515970, rel=1e-9)
+    assert solution.cost == pytest.approx(POINTERS_COST, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_a_first_round_that_misplaces_a_thin_barrier_layer_starts_again_from_the_whole_grid(monkeypatch):
+    # On uniform grids (the graded grid turned off) the first collocation round on 50 of the 400
+    # knots misplaces the pointers' layer, and the mesh it predicts starts outside the barrier's
+    # domain (the solve ended left_barrier_domain). From the whole direct grid solve_bvp converges
+    # to J; the uniform direct stages cannot certify it (plain gap 7.9e-3 at 800, 1600).
+    monkeypatch.setattr(policies, "GRADED_MARGIN", 0.0)
+    solution = indirect.solve(pointers_just_outside_their_safety_chord(), intervals=200)
+    assert solution.method == "indirect" and solution.status is Status.NOT_CERTIFIED
+    assert solution.stats["predicted_mesh_nodes"] == 0
+    assert solution.cost == pytest.approx(POINTERS_COST, rel=1e-9)

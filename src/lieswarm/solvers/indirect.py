@@ -274,7 +274,17 @@ def _collocate(problem, conditions, y0, mesh, fixed_at, options: CollocationOpti
             predicted = predicted_mesh(result.x, result.rms_residuals, tolerance)
             if len(predicted) <= max_nodes:
                 predicted_nodes = len(predicted)
-                result = collocate(predicted, result.sol(predicted), max_nodes)
+                try:
+                    result = collocate(predicted, result.sol(predicted), max_nodes)
+                except _LeftDomain:
+                    if stride == 1:
+                        raise
+                    # A subset's solution can misplace a barrier layer thinner than its
+                    # intervals (SO(3) pointers 1.02 d apart on a uniform grid): the mesh it
+                    # predicts then starts outside the domain. The whole direct grid, with
+                    # solve_bvp's own refinement, starts again.
+                    predicted_nodes = 0
+                    result = collocate(mesh, y0, max_nodes)
             else:
                 result = collocate(result.x, result.y, max_nodes)
             result.niter = int(result.niter) + first_rounds
