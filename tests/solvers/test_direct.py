@@ -9,14 +9,17 @@ import casadi
 import numpy as np
 import pytest
 
+import lieswarm
 from helpers import spring_class
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2, SE3, SO3
 from lieswarm.guesses import default, guess_margins
+from lieswarm.io.outputs import write_outputs
 from lieswarm.solution import Solution, SolveError, Status
 from lieswarm.solvers import direct, policies
 from lieswarm.solvers.common import knot_fractions
 from lieswarm.testing import circle_swap, free_unicycle, near_miss, se3_circle_swap, three_unicycles
+from lieswarm.verify import verify_result
 
 # The NLP is solved to IPOPT tol 1e-10 on the KKT conditions; the optimal cost is then exact to
 # ~1e-10 relative, so invariances of the discrete problem should hold to 1e-8 with margin.
@@ -768,3 +771,27 @@ def test_the_graded_grid_converges_at_order_two_through_the_barrier_layer():
     differences = np.abs(np.diff([solution.cost for solution in solutions]))
     # h²: a ratio of 4; above 3.5 leaves room for the next order at K = 50 .. 200.
     assert differences[0] / differences[1] > 3.5
+
+
+def test_a_graded_direct_result_is_accepted_by_verify(tmp_path):
+    # verify shares no code with the solvers: it re-checks g_{k+1} = g_k exp(h_k u_k) and
+    # J = Σ h_k C(u_k) + trapezoid of V on the saved knots, whatever their spacing.
+    source = tmp_path / "pointers.toml"
+
+    def turn(angle):
+        return [float(np.cos(angle / 2)), 0.0, 0.0, float(np.sin(angle / 2))]
+
+    start = 2 * np.arcsin(0.3 * 1.02 / 2)
+    source.write_text(
+        'name = "pointers"\ngroup = "SO3"\nhorizon = 4.0\n[formation]\nsafety_distance = 0.3\n'
+        f'[[agent]]\nname = "b0"\nstart = {turn(0.0)}\ngoal = {turn(1.2)}\n'
+        f'[[agent]]\nname = "b1"\nstart = {turn(start)}\ngoal = {turn(-0.9)}\n'
+    )
+    scenario = lieswarm.load_scenario(source)
+    assert policies.boundary_grading(scenario.problem) == policies.GRADING  # starts a chord of 1.02 d apart
+    solution = lieswarm.solve(scenario, method="direct", intervals=40, explore=0)
+    assert solution.converged and np.ptp(np.diff(solution.times)) > 0.5 * solution.times[-1] / 40
+    folder = tmp_path / "result"
+    write_outputs(solution, folder, scenario.name, problem=scenario.problem)
+    verification = verify_result(folder, scenario=source)
+    assert verification.passed, verification.failures
