@@ -762,7 +762,8 @@ def test_the_grid_is_graded_only_for_a_pair_that_starts_or_ends_just_outside_its
 
 def test_the_graded_grid_converges_at_order_two_through_the_barrier_layer():
     # Pointers starting 1.02 d apart: on uniform grids J(K) - J fell about 2.2 times per
-    # doubling (K = 200 .. 1600, measured); on the graded grid the differences fall about 4 times.
+    # doubling (K = 200 .. 1600, measured); on the graded grid the differences fall 3.99 times
+    # from (50, 100) to (100, 200) and 3.92 times on to (200, 400) (measured).
     problem = pointers(1.02)
     solutions = [direct.solve(problem, intervals=50)]
     for intervals in (100, 200):
