@@ -356,8 +356,12 @@ COARSE_RELATIVE_MOTION = 1.5
 
 
 def coarse_grid(problem: FormationProblem, intervals: int) -> int:
-    """The coarse grid of mesh sequencing (see :func:`lieswarm.solvers.direct.solve`), 0 for none."""
-    coarse = max(intervals // 4, tunnelling_grid(problem, COARSE_RELATIVE_MOTION), 10)
+    """The coarse grid of mesh sequencing (see :func:`lieswarm.solvers.direct.solve`), 0 for none.
+
+    A graded grid's longest steps are ``1 + grading`` times T/K (at mid-horizon): its coarse
+    grid has that many times the intervals the motion per interval asks for."""
+    motion = COARSE_RELATIVE_MOTION / (1.0 + boundary_grading(problem))
+    coarse = max(intervals // 4, tunnelling_grid(problem, motion), 10)
     return coarse if coarse <= (2 * intervals) // 3 else 0
 
 
