@@ -506,8 +506,9 @@ def test_a_run_into_a_folder_another_run_holds_is_refused_before_solving(tmp_pat
 
 @pytest.mark.slow
 def test_two_runs_of_one_scenario_give_the_same_bytes_with_the_exploration_on(tmp_path):
-    # The default exploration (8 guesses on the coarse grid) and the indirect method with its
-    # certificate; only summary.json's clock readings (outputs.TIMING_KEYS) may differ.
+    # The default exploration (priced on the work clock, so it stops at the same guess on both
+    # runs) and the indirect method with its certificate; only summary.json's clock readings
+    # (outputs.TIMING_KEYS) may differ.
     folders = [tmp_path / "first", tmp_path / "second"]
     for folder in folders:
         process = lieswarm_process("solve", str(EXAMPLE), "--intervals", "40", "--quiet", "--out", str(folder))
@@ -517,7 +518,7 @@ def test_two_runs_of_one_scenario_give_the_same_bytes_with_the_exploration_on(tm
     for name in ("trajectory.csv", "solution.npz", "alternatives.json", "scenario.toml"):
         assert first[name] == second[name], name
     summaries = [json.loads(files["summary.json"]) for files in (first, second)]
-    assert summaries[0]["certificate"]["certified"] and summaries[0]["exploration"]["guesses"] == 8
+    assert summaries[0]["certificate"]["certified"] and summaries[0]["exploration"]["guesses"] >= 2
     assert outputs.without_timings(summaries[0]) == outputs.without_timings(summaries[1])
 
 

@@ -447,6 +447,7 @@ def write_outputs(
             "guesses": exploration.tried,
             "converged": exploration.converged,
             "timed_out": exploration.timed_out,
+            "budget_spent": exploration.budget_spent,
             "distinct_optima": len(exploration.optima),
             "coarse_intervals": exploration.coarse_intervals,
             "time_s": exploration.timings.get("total_s"),

@@ -523,11 +523,8 @@ def _solve_once(
     if warm_start is not None:
         lam_g0 = _warm_multipliers(transcription, layout, local_problem, states, local_fixed, warm_start, times)
     solve_started = time.perf_counter()
-    try:
-        result = _call_nlp(transcription, local_problem, local_fixed, w0, lam_g0, options)
-    finally:
-        size = intervals * (len(agents) + len(bound.all_barriers))
-        runtime.charge(SOLVE_WORK_PER_CALL + SOLVE_WORK_PER_ITERATION * size * transcription.progress.iteration)
+    size = intervals * (len(agents) + len(bound.all_barriers))
+    result = _call_nlp(transcription, local_problem, local_fixed, w0, lam_g0, options, size)
     solve_time = time.perf_counter() - solve_started
     stats = transcription.nlp.stats()
     return_status = stats.get("return_status", "unknown")
@@ -595,20 +592,25 @@ def _call_nlp(
     w0: np.ndarray,
     lam_g0: np.ndarray,
     options: DirectOptions,
+    size: int,
 ) -> dict:
-    """The NLP solver's result from ``w0`` and ``lam_g0``, its iterations reported to ``options.callback``."""
+    """The NLP solver's result from ``w0`` and ``lam_g0``, its iterations reported to ``options.callback``
+    and charged to the work clock (``size``: grid intervals times agents and barrier pairs)."""
     lbx, ubx, lbg, ubg = transcription.bounds(problem)
     progress = transcription.progress
-    with progress.watching(options.callback, (lbg, ubg), options.stage):
-        result = transcription.nlp(
-            x0=w0,
-            p=transcription.parameters(problem, fixed_configurations),
-            lbx=lbx,
-            ubx=ubx,
-            lbg=lbg,
-            ubg=ubg,
-            lam_g0=lam_g0,
-        )
+    try:
+        with progress.watching(options.callback, (lbg, ubg), options.stage):
+            result = transcription.nlp(
+                x0=w0,
+                p=transcription.parameters(problem, fixed_configurations),
+                lbx=lbx,
+                ubx=ubx,
+                lbg=lbg,
+                ubg=ubg,
+                lam_g0=lam_g0,
+            )
+    finally:
+        runtime.charge(SOLVE_WORK_PER_CALL + SOLVE_WORK_PER_ITERATION * size * progress.iteration)
     if transcription.nlp.stats().get("return_status") == "User_Requested_Stop" and not progress.limit_reached:
         # Python's own SIGINT handler raised inside IPOPT, which CasADi reports as a status.
         raise KeyboardInterrupt("interrupted")
