@@ -1,40 +1,79 @@
-"""How often the default and ``--explore 8`` reach the cheapest optimum (issue 5).
+"""How often the default and ``--explore 16`` reach the cheapest optimum (issues 5 and 21).
 
-30 random scenarios (2 to 5 SE(2) agents, seeded) plus the circle swaps with N = 6 and 10. For
-each, the best cost of three broad searches (``explore(count=64)``, with and without its local
-search over classes, and with it on a 30-interval exploration grid), then the cost of the default
-``solve`` (its small built-in exploration), of ``explore(count=8)`` and of a single solve
-(``explore=0``), with their times. A method "reaches" the best when its cost is within 1e-6
-(relative) of it.
+The cases of a seed (at least 60): 30 random crossings of 2 to 5 SE(2) agents and the circle swaps
+with N = 6 and 10 (the benchmark of issue 5), and 28 teams of the campaign's generator
+(``benchmarks/campaign.py``, ``default_rng([seed, index])``): 20 SE(2) crossings and swaps of 3 to
+6 agents, 4 SE(3) and 4 SO(3) teams of 2 to 4, with random headings, trace or identity metrics, σ
+from 0.2 to 5, random T and a quarter on a random graph.
+
+The reference of each case is the best of two searches:
+
+- **independent** (``benchmarks/reference.py``): 64 starts from random smooth perturbations of the
+  agents' straight paths, each solved by ``lieswarm.solvers.direct.solve``; it shares no code with
+  the exploration or the guess builders;
+- **broad**: ``explore(count=64)`` with its local search (``broad``), without it (``diverse``) and on
+  a 30-interval exploration grid (``fine``); ``--searches`` picks which.
+
+"found by" says which of the two reached the reference (within 1e-6 relative): ``independent``,
+``broad`` or ``both``. References are stored per seed in
+``benchmarks/_out/optima-reference-seed{S}.json`` with a fingerprint of each problem (and of the
+reference settings), written after every case; ``--reuse-reference`` takes the stored ones whose
+fingerprint matches and computes only the others (so an interrupted run resumes).
+
+Then, on the current code, K = 60, method "direct": the default ``solve`` (its built-in
+exploration), ``explore=16`` and a single solve (``explore=0``), with their times; a method
+"reaches" the reference when it converged within 1e-6 (relative) of it. Each miss gets its gap
+and the pairs whose winding class differs from the reference's. Results per seed go to
+``benchmarks/_out/optima-seed{S}.json``; ``--markdown`` prints the tables of the seeds given
+from those files (nothing is solved).
 
 Usage::
 
-    python benchmarks/optima.py [--intervals 60] [--broad 64] [--fine-grid 30] [--seed 7] [--scenarios 30]
+    python benchmarks/optima.py --seeds 7 8 9 --references-only        # the references (hours)
+    python benchmarks/optima.py --seeds 7 8 9 --reuse-reference         # measure on stored references
+    python benchmarks/optima.py --seeds 7 8 9 --markdown                # the report for RESULTS.md
+    python benchmarks/optima.py --seeds 7 --reuse-reference --only "random 3" "circle swap N=6"
 
-``--seed`` draws another set of random scenarios (the figures in RESULTS.md are for seed 7
-unless they say otherwise).
+Targets: the default reaches the reference on at least 95 % of the cases and is never more than
+2 % above it; ``--explore 16`` on at least 98 %; the default at most 8× a single solve on every
+case, 4× at the median.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import statistics
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import campaign
+import reference
 from lieswarm import Agent, Formation, FormationProblem, pipeline
 from lieswarm.explore import explore
 from lieswarm.groups import SE2
+from lieswarm.io.scenario import parse_scenario
+from lieswarm.numerics.windings import winding_classes
 from lieswarm.testing import circle_swap
 
 SEED = 7
 TOLERANCE = 1e-6
+OUT = Path(__file__).resolve().parent / "_out"
+# The wider benchmark's campaign teams per seed: SE(2) crossings and swaps of 3 to 6, SE(3), SO(3).
+WIDE = {"SE2": 20, "SE3": 4, "SO3": 4}
+WIDE_SE2_SIZES = range(3, 7)
+SEARCHES = ("broad", "diverse", "fine")
+TARGETS = {"default_reach": 0.95, "default_gap": 0.02, "explore16_reach": 0.98, "ratio_max": 8.0, "ratio_median": 4.0}
+
+
+# ---------------------------------------------------------------- the cases
 
 
 def random_scenario(rng: np.random.Generator, number: int) -> FormationProblem:
@@ -70,93 +109,393 @@ def random_scenario(rng: np.random.Generator, number: int) -> FormationProblem:
                 return problem
 
 
+def wide_cases(seed: int) -> list[tuple[str, FormationProblem]]:
+    """The campaign's teams of ``seed`` that the wider benchmark takes (:data:`WIDE`), in index order."""
+    wanted = dict(WIDE)
+    chosen = []
+    index = 0
+    while any(wanted.values()):
+        case = campaign.generate_case(seed, index)
+        index += 1
+        if not wanted[case.group] or (case.group == "SE2" and (case.kind == "box" or case.size not in WIDE_SE2_SIZES)):
+            continue
+        wanted[case.group] -= 1
+        problem = parse_scenario(tomllib.loads(case.text), source=f"campaign {case.name}").problem
+        chosen.append((f"campaign {case.name} {case.group} {case.kind}", problem))
+    return chosen
+
+
+def benchmark_cases(seed: int, scenarios: int = 30) -> list[tuple[str, FormationProblem]]:
+    """Every case of ``seed``: the random crossings, the circle swaps, the campaign's teams."""
+    rng = np.random.default_rng(seed)
+    cases = [(f"random {k + 1}", random_scenario(rng, k + 1)) for k in range(scenarios)]
+    cases += [("circle swap N=6", circle_swap(6)), ("circle swap N=10", circle_swap(10))]
+    return cases + wide_cases(seed)
+
+
+def fingerprint(problem: FormationProblem, settings: dict) -> str:
+    """A hash of everything the reference depends on: the problem's numbers and the reference settings."""
+    description = {
+        "settings": settings,
+        "horizon": problem.horizon,
+        "agents": [
+            {
+                "name": agent.name,
+                "group": agent.group.name,
+                "actuated": list(agent.actuated),
+                "metric": np.round(agent.metric_matrix, 12).tolist(),
+                "sigma": agent.sigma,
+                "start": np.round(np.asarray(agent.start, dtype=float), 12).tolist(),
+                "goal": np.round(np.asarray(agent.goal, dtype=float), 12).tolist(),
+            }
+            for agent in problem.agents
+        ],
+        "interactions": [
+            [item.first, item.second, type(item.potential).__name__, item.potential.parameters().tolist()]
+            for item in problem.interactions
+        ],
+    }
+    return hashlib.sha256(json.dumps(description, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def group_label(problem: FormationProblem) -> str:
+    return "/".join(sorted({agent.group.name for agent in problem.agents}))
+
+
+# ---------------------------------------------------------------- the references
+
+
 def timed(function, *arguments, **keywords):
     started = time.perf_counter()
     value = function(*arguments, **keywords)
     return value, time.perf_counter() - started
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--intervals", type=int, default=60)
-    parser.add_argument("--broad", type=int, default=64)
-    parser.add_argument("--fine-grid", type=int, default=30)
-    parser.add_argument("--scenarios", type=int, default=30)
-    parser.add_argument("--seed", type=int, default=SEED)
-    parser.add_argument("--output", default="optima.json", help="file name in benchmarks/_out/")
-    arguments = parser.parse_args()
-    rng = np.random.default_rng(arguments.seed)
-    cases = [(f"random {k + 1}", random_scenario(rng, k + 1)) for k in range(arguments.scenarios)]
-    cases += [("circle swap N=6", circle_swap(6)), ("circle swap N=10", circle_swap(10))]
+def broad_searches(problem: FormationProblem, arguments) -> dict:
+    """The exploration's broad searches chosen by ``--searches``: their best costs, classes and times."""
     K = arguments.intervals
-    rows = []
+    variants = {
+        "broad": {},
+        "diverse": {"local_search": False},
+        "fine": {"coarse_intervals": min(K, arguments.fine_grid)},
+    }
+    results, optima, best = {}, set(), None
+    for name in arguments.searches:
+        search, seconds = timed(explore, problem, count=arguments.broad, intervals=K, **variants[name])
+        optima |= {optimum.classes for optimum in search.optima}
+        found = search.best
+        results[name] = {"best": found.cost if found else None, "time_s": seconds, "distinct": len(search.optima)}
+        if found is not None and (best is None or found.cost < best.cost):
+            best = found
+    return {
+        "best": best.cost if best else None,
+        "classes": winding_classes(problem, best.solution) if best else {},
+        "distinct": len(optima),
+        "searches": results,
+        "time_s": sum(item["time_s"] for item in results.values()),
+    }
+
+
+def found_by(independent: float | None, broad: float | None) -> tuple[float, str]:
+    """The reference cost and which search reached it (within :data:`TOLERANCE`)."""
+    costs = {"independent": independent, "broad": broad}
+    present = {name: cost for name, cost in costs.items() if cost is not None and np.isfinite(cost)}
+    if not present:
+        return float("nan"), "none"
+    best = min(present.values())
+    reached = [name for name, cost in present.items() if cost <= best * (1 + TOLERANCE)]
+    return best, "both" if len(reached) == 2 else reached[0]
+
+
+def reference_record(name: str, problem: FormationProblem, arguments, settings: dict) -> dict:
+    """The reference of one case (see the module's docstring), as stored in the cache."""
+    search, _ = reference.independent_search(
+        problem, name, seed=arguments.seed, starts=arguments.starts, intervals=arguments.intervals
+    )
+    broad = broad_searches(problem, arguments)
+    independent_best = search.best_cost if np.isfinite(search.best_cost) else None
+    best, finder = found_by(independent_best, broad["best"])
+    return {
+        "case": name,
+        "fingerprint": fingerprint(problem, settings),
+        "group": group_label(problem),
+        "agents": problem.size,
+        "best": best,
+        "found_by": finder,
+        "independent": {
+            "best": independent_best,
+            "classes": search.best_classes,
+            "best_start": search.best_start,
+            "converged": search.converged,
+            "skipped": search.skipped,
+            "redraws": search.redraws,
+            "distinct": search.distinct,
+            "time_s": search.time_s,
+        },
+        "broad": broad,
+        "classes": search.best_classes if finder == "independent" else broad["classes"],
+    }
+
+
+def reference_settings(arguments) -> dict:
+    return {
+        "intervals": arguments.intervals,
+        "starts": arguments.starts,
+        "broad": arguments.broad,
+        "searches": list(arguments.searches),
+        "fine_grid": arguments.fine_grid,
+        "generator": reference.GENERATOR,
+    }
+
+
+def reference_path(out: Path, seed: int) -> Path:
+    return out / f"optima-reference-seed{seed}.json"
+
+
+def load_references(out: Path, seed: int) -> dict:
+    path = reference_path(out, seed)
+    return json.loads(path.read_text())["cases"] if path.exists() else {}
+
+
+def save_references(out: Path, seed: int, records: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    document = {"seed": seed, "cases": records}
+    temporary = reference_path(out, seed).with_suffix(".tmp")
+    temporary.write_text(json.dumps(document, indent=2, default=float))
+    temporary.replace(reference_path(out, seed))
+
+
+def references(cases, arguments) -> dict:
+    """The reference of every case: the stored one when ``--reuse-reference`` and its fingerprint
+    matches, else computed (and stored at once)."""
+    settings = reference_settings(arguments)
+    stored = load_references(arguments.out, arguments.seed)
+    records = dict(stored)
     for name, problem in cases:
-        # The reference: the cheaper of two broad searches, one with the local search over
-        # classes and one that solves every guess of its list (side assignments in price order,
-        # then all-left, all-right and random ones, prioritized plans, random perturbations). A
-        # single broad search is a weaker reference than it looks: on random 18 and the N = 6
-        # circle swap one of the two missed the other's best in some versions of the code.
-        broad, broad_s = timed(explore, problem, count=arguments.broad, intervals=K)
-        diverse, diverse_s = timed(explore, problem, count=arguments.broad, intervals=K, local_search=False)
-        # And the first on a finer exploration grid (30 intervals, half of K = 60, against the
-        # 12-24 of the rule): the coarse grid shapes which optimum a guess falls into, and on it
-        # the circle swaps reach optima 2 % (N = 6) and 0.2 % (N = 10) below the other two's.
-        fine, fine_s = timed(
-            explore, problem, count=arguments.broad, intervals=K, coarse_intervals=min(K, arguments.fine_grid)
-        )
-        searches = (broad, diverse, fine)
-        costs = [search.best.cost for search in searches if search.best is not None]
-        best = min(costs) if costs else float("nan")
-        default, default_s = timed(pipeline.solve, problem, method="direct", intervals=K)
-        eight, eight_s = timed(pipeline.solve, problem, method="direct", intervals=K, explore=8)
-        single, single_s = timed(pipeline.solve, problem, method="direct", intervals=K, explore=0)
-
-        def reaches(solution, best=best):
-            return bool(solution.converged and solution.cost <= best * (1 + TOLERANCE))
-
-        row = {
-            "case": name,
-            "agents": problem.size,
-            "best": best,
-            "distinct_optima": len({optimum.classes for search in searches for optimum in search.optima}),
-            "broad_s": broad_s,
-            "diverse_s": diverse_s,
-            "fine_s": fine_s,
-            "broad_best": broad.best.cost if broad.best else None,
-            "diverse_best": diverse.best.cost if diverse.best else None,
-            "fine_best": fine.best.cost if fine.best else None,
-            "default": {"cost": default.cost, "reaches": reaches(default), "time_s": default_s},
-            "explore8": {"cost": eight.cost, "reaches": reaches(eight), "time_s": eight_s},
-            "single": {"cost": single.cost, "reaches": reaches(single), "time_s": single_s},
-        }
-        rows.append(row)
+        cached = stored.get(name)
+        if arguments.reuse_reference and cached and cached["fingerprint"] == fingerprint(problem, settings):
+            continue
+        if arguments.reuse_reference and cached:
+            print(f"{name}: stored reference is stale (fingerprint), recomputing", flush=True)
+        record = reference_record(name, problem, arguments, settings)
+        records[name] = record
+        save_references(arguments.out, arguments.seed, records)
+        write_blind_spots(arguments.out)
         print(
-            f"{name:>18} N={problem.size} optima={row['distinct_optima']:3d} best={best:.8g}  "
-            f"default {'ok ' if row['default']['reaches'] else 'MISS'} ({default_s:.2f} s)  "
-            f"explore8 {'ok ' if row['explore8']['reaches'] else 'MISS'} ({eight_s:.2f} s)  "
-            f"single {'ok ' if row['single']['reaches'] else 'miss'} ({single_s:.2f} s)",
+            f"reference {name:>34} N={problem.size} best={record['best']:.8g} by {record['found_by']:<11} "
+            f"independent {record['independent']['best']} broad {record['broad']['best']} "
+            f"({record['independent']['time_s']:.0f} s + {record['broad']['time_s']:.0f} s)",
             flush=True,
         )
-    summary = {
-        "cases": len(rows),
-        "seed": arguments.seed,
-        "default_fraction": sum(r["default"]["reaches"] for r in rows) / len(rows),
-        "explore8_fraction": sum(r["explore8"]["reaches"] for r in rows) / len(rows),
-        "single_fraction": sum(r["single"]["reaches"] for r in rows) / len(rows),
-        "median_time_s": {
-            "default": statistics.median(r["default"]["time_s"] for r in rows),
-            "explore8": statistics.median(r["explore8"]["time_s"] for r in rows),
-            "single": statistics.median(r["single"]["time_s"] for r in rows),
-        },
-        "median_time_ratio_to_single": {
-            "default": statistics.median(r["default"]["time_s"] / r["single"]["time_s"] for r in rows),
-            "explore8": statistics.median(r["explore8"]["time_s"] / r["single"]["time_s"] for r in rows),
-        },
+    return records
+
+
+# ---------------------------------------------------------------- the measurement
+
+
+def class_difference(reference_classes: dict, classes: dict) -> str:
+    """The pairs whose winding class differs, e.g. ``"2 pairs differ: a1-a2 0→-1, a2-a3 -1→0"``."""
+    changed = [
+        f"{label} {reference_classes[label]}→{classes.get(label)}"
+        for label in reference_classes
+        if classes.get(label) != reference_classes[label]
+    ]
+    if not changed:
+        return "same winding classes (another optimum of the class)"
+    return f"{len(changed)} pair{'s' if len(changed) > 1 else ''} differ (reference→found): " + ", ".join(changed)
+
+
+def measured(problem: FormationProblem, solution, seconds: float, record: dict) -> dict:
+    best = record["best"]
+    reaches = bool(solution.converged and solution.cost <= best * (1 + TOLERANCE))
+    entry = {"cost": float(solution.cost), "converged": bool(solution.converged), "reaches": reaches, "time_s": seconds}
+    if solution.converged and solution.cost < best * (1 - TOLERANCE):
+        entry["below_reference"] = float(1.0 - solution.cost / best)
+    if solution.converged and not reaches:
+        entry["gap"] = float(solution.cost / best - 1.0)
+        entry["reason"] = class_difference(record["classes"], winding_classes(problem, solution))
+    elif not solution.converged:
+        entry["reason"] = f"not converged: {solution.status.value}"
+    return entry
+
+
+def measure(name: str, problem: FormationProblem, record: dict, intervals: int) -> dict:
+    """The default, ``explore=16`` and the single solve on one case, against its reference."""
+    default, default_s = timed(pipeline.solve, problem, method="direct", intervals=intervals)
+    sixteen, sixteen_s = timed(pipeline.solve, problem, method="direct", intervals=intervals, explore=16)
+    single, single_s = timed(pipeline.solve, problem, method="direct", intervals=intervals, explore=0)
+    return {
+        "case": name,
+        "group": record["group"],
+        "agents": problem.size,
+        "best": record["best"],
+        "found_by": record["found_by"],
+        "independent_best": record["independent"]["best"],
+        "broad_best": record["broad"]["best"],
+        "distinct_optima": {"independent": record["independent"]["distinct"], "broad": record["broad"]["distinct"]},
+        "default": measured(problem, default, default_s, record),
+        "explore16": measured(problem, sixteen, sixteen_s, record),
+        "single": measured(problem, single, single_s, record),
+        "default_ratio": default_s / single_s,
+        "explore16_ratio": sixteen_s / single_s,
     }
+
+
+def summary_of(rows: list[dict]) -> dict:
+    count = len(rows)
+    gaps = [row["default"].get("gap", 0.0) for row in rows]
+    ratios = [row["default_ratio"] for row in rows]
+    return {
+        "cases": count,
+        "default_reach": sum(row["default"]["reaches"] for row in rows) / count,
+        "default_max_gap": max(gaps),
+        "explore16_reach": sum(row["explore16"]["reaches"] for row in rows) / count,
+        "single_reach": sum(row["single"]["reaches"] for row in rows) / count,
+        "default_ratio_median": statistics.median(ratios),
+        "default_ratio_max": max(ratios),
+        "found_by": {key: sum(row["found_by"] == key for row in rows) for key in ("independent", "broad", "both")},
+    }
+
+
+def results_path(out: Path, seed: int) -> Path:
+    return out / f"optima-seed{seed}.json"
+
+
+def run_seed(arguments) -> None:
+    cases = benchmark_cases(arguments.seed, arguments.scenarios)
+    if arguments.only:
+        unknown = sorted(set(arguments.only) - {name for name, _ in cases})
+        if unknown:
+            sys.exit(f"--only: no case named {unknown[0]!r}")
+        cases = [(name, problem) for name, problem in cases if name in arguments.only]
+    records = references(cases, arguments)
+    if arguments.references_only:
+        return
+    rows = []
+    for name, problem in cases:
+        row = measure(name, problem, records[name], arguments.intervals)
+        rows.append(row)
+        print(
+            f"{name:>34} N={problem.size} best={row['best']:.8g} ({row['found_by']})  "
+            f"default {'ok ' if row['default']['reaches'] else 'MISS'} ({row['default']['time_s']:.2f} s, "
+            f"{row['default_ratio']:.1f}x)  explore16 {'ok ' if row['explore16']['reaches'] else 'MISS'} "
+            f"({row['explore16']['time_s']:.2f} s)  single {'ok ' if row['single']['reaches'] else 'miss'} "
+            f"({row['single']['time_s']:.2f} s)",
+            flush=True,
+        )
+    summary = {"seed": arguments.seed, "intervals": arguments.intervals, **summary_of(rows)}
     print(json.dumps(summary, indent=2))
-    out = Path(__file__).resolve().parent / "_out"
-    out.mkdir(exist_ok=True)
-    (out / arguments.output).write_text(json.dumps({"summary": summary, "rows": rows}, indent=2, default=float))
+    arguments.out.mkdir(parents=True, exist_ok=True)
+    path = (
+        results_path(arguments.out, arguments.seed)
+        if not arguments.only
+        else arguments.out / f"optima-seed{arguments.seed}-only.json"
+    )
+    path.write_text(json.dumps({"summary": summary, "rows": rows}, indent=2, default=float))
+
+
+# ---------------------------------------------------------------- the reports
+
+
+def percent(value: float) -> str:
+    return f"{100 * value:.1f} %"
+
+
+def markdown(out: Path, seeds: list[int]) -> str:
+    """The tables for RESULTS.md from ``optima-seed{S}.json`` of each seed."""
+    lines = [
+        "| seed | cases | default reaches | max gap | `--explore 16` reaches | price median | price max | "
+        "reference found by (independent / broad / both) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    misses = []
+    for seed in seeds:
+        path = results_path(out, seed)
+        if not path.exists():
+            lines.append(f"| {seed} | not measured | | | | | | |")
+            continue
+        document = json.loads(path.read_text())
+        summary, rows = document["summary"], document["rows"]
+        by = summary["found_by"]
+        lines.append(
+            f"| {seed} | {summary['cases']} | {percent(summary['default_reach'])} | "
+            f"{percent(summary['default_max_gap'])} | {percent(summary['explore16_reach'])} | "
+            f"{summary['default_ratio_median']:.1f}× | {summary['default_ratio_max']:.1f}× | "
+            f"{by['independent']} / {by['broad']} / {by['both']} |"
+        )
+        for row in rows:
+            for method in ("default", "explore16"):
+                entry = row[method]
+                if not entry["reaches"]:
+                    gap = f"+{percent(entry['gap'])}" if "gap" in entry else "—"
+                    misses.append(
+                        f"- seed {seed}, {row['case']} ({row['group']}, {row['agents']} agents), {method}: "
+                        f"{entry['cost']:.6g} against {row['best']:.6g} ({gap}; reference by {row['found_by']}): "
+                        f"{entry.get('reason', '')}"
+                    )
+    targets = (
+        f"Targets: default reaches ≥ {percent(TARGETS['default_reach'])} and never > "
+        f"{percent(TARGETS['default_gap'])} above; `--explore 16` ≥ {percent(TARGETS['explore16_reach'])}; "
+        f"default ≤ {TARGETS['ratio_max']:g}× a single solve on every case, median ≤ {TARGETS['ratio_median']:g}×."
+    )
+    lines += ["", targets, "", f"Misses ({len(misses)}):" if misses else "No misses.", "", *misses]
+    return "\n".join(lines) + "\n"
+
+
+def blind_spots(out: Path) -> str:
+    """The cases where the independent search beat the broad exploration, from every stored reference."""
+    lines = [
+        "# Blind spots of the exploration",
+        "",
+        "Cases where the independent multi-start search (benchmarks/reference.py) found a cheaper optimum",
+        "than the broad searches (explore(count=64) variants), from benchmarks/_out/optima-reference-seed*.json.",
+        "",
+    ]
+    found = 0
+    for path in sorted(out.glob("optima-reference-seed*.json")):
+        document = json.loads(path.read_text())
+        for record in document["cases"].values():
+            independent, broad = record["independent"]["best"], record["broad"]["best"]
+            if independent is None or (broad is not None and independent >= broad * (1 - TOLERANCE)):
+                continue
+            found += 1
+            gap = f"broad {percent(broad / independent - 1)} above" if broad else "broad found nothing"
+            difference = class_difference(record["independent"]["classes"], record["broad"]["classes"])
+            lines.append(
+                f"- seed {document['seed']}, {record['case']} ({record['group']}, {record['agents']} agents): "
+                f"independent {independent:.8g} (start {record['independent']['best_start']}), "
+                f"broad {broad if broad is None else f'{broad:.8g}'} ({gap}); {difference}"
+            )
+    total = sum(len(json.loads(p.read_text())["cases"]) for p in out.glob("optima-reference-seed*.json"))
+    lines.insert(5, f"{found} of {total} cases so far.\n")
+    return "\n".join(lines) + "\n"
+
+
+def write_blind_spots(out: Path) -> None:
+    (out / "blind-spots.md").write_text(blind_spots(out))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[SEED])
+    parser.add_argument("--intervals", type=int, default=60)
+    parser.add_argument("--starts", type=int, default=reference.STARTS, help="independent starts per case")
+    parser.add_argument("--broad", type=int, default=64, help="guesses of each broad search")
+    parser.add_argument("--searches", nargs="+", choices=SEARCHES, default=list(SEARCHES))
+    parser.add_argument("--fine-grid", type=int, default=30)
+    parser.add_argument("--scenarios", type=int, default=30)
+    parser.add_argument("--reuse-reference", action="store_true", help="take stored references that still match")
+    parser.add_argument("--references-only", action="store_true", help="compute and store the references only")
+    parser.add_argument("--only", nargs="+", metavar="CASE", help="these cases only (results to *-only.json)")
+    parser.add_argument("--out", type=Path, default=OUT, help="folder of the caches and results")
+    parser.add_argument("--markdown", action="store_true", help="print the report from the stored results")
+    arguments = parser.parse_args()
+    if arguments.markdown:
+        print(markdown(arguments.out, arguments.seeds), end="")
+        return
+    for seed in arguments.seeds:
+        arguments.seed = seed
+        run_seed(arguments)
 
 
 if __name__ == "__main__":
