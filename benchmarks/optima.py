@@ -33,6 +33,7 @@ Usage::
     python benchmarks/optima.py --seeds 7 8 9 --reuse-reference         # measure on stored references
     python benchmarks/optima.py --seeds 7 8 9 --markdown                # the report for RESULTS.md
     python benchmarks/optima.py --seeds 7 --reuse-reference --only "random 3" "circle swap N=6"
+    python benchmarks/optima.py --seeds 8 9 --reuse-reference --stored-only   # cases with a reference only
 
 Targets: the default reaches the reference on at least 95 % of the cases and is never more than
 2 % above it; ``--explore 16`` on at least 98 %; the default at most 8× a single solve on every
@@ -275,6 +276,10 @@ def references(cases, arguments) -> dict:
         cached = stored.get(name)
         if arguments.reuse_reference and cached and cached["fingerprint"] == fingerprint(problem, settings):
             continue
+        if arguments.stored_only:
+            records.pop(name, None)
+            print(f"{name}: no matching stored reference, skipped (--stored-only)", flush=True)
+            continue
         if arguments.reuse_reference and cached:
             print(f"{name}: stored reference is stale (fingerprint), recomputing", flush=True)
         record = reference_record(name, problem, arguments, settings)
@@ -371,6 +376,7 @@ def run_seed(arguments) -> None:
     records = references(cases, arguments)
     if arguments.references_only:
         return
+    cases = [(name, problem) for name, problem in cases if name in records]
     rows = []
     for name, problem in cases:
         row = measure(name, problem, records[name], arguments.intervals)
@@ -408,7 +414,7 @@ def markdown(out: Path, seeds: list[int]) -> str:
         "reference found by (independent / broad / both) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    misses = []
+    misses, expensive = [], []
     for seed in seeds:
         path = results_path(out, seed)
         if not path.exists():
@@ -424,6 +430,11 @@ def markdown(out: Path, seeds: list[int]) -> str:
             f"{by['independent']} / {by['broad']} / {by['both']} |"
         )
         for row in rows:
+            if row["default_ratio"] > TARGETS["ratio_max"]:
+                expensive.append(
+                    f"- seed {seed}, {row['case']} ({row['agents']} agents): {row['default']['time_s']:.2f} s against "
+                    f"{row['single']['time_s']:.2f} s ({row['default_ratio']:.1f}×)"
+                )
             for method in ("default", "explore16"):
                 entry = row[method]
                 if not entry["reaches"]:
@@ -439,6 +450,8 @@ def markdown(out: Path, seeds: list[int]) -> str:
         f"default ≤ {TARGETS['ratio_max']:g}× a single solve on every case, median ≤ {TARGETS['ratio_median']:g}×."
     )
     lines += ["", targets, "", f"Misses ({len(misses)}):" if misses else "No misses.", "", *misses]
+    bound = f"{TARGETS['ratio_max']:g}× a single solve"
+    lines += ["", f"Over {bound} ({len(expensive)}):" if expensive else f"None over {bound}.", "", *expensive]
     return "\n".join(lines) + "\n"
 
 
@@ -486,6 +499,9 @@ def main() -> None:
     parser.add_argument("--scenarios", type=int, default=30)
     parser.add_argument("--reuse-reference", action="store_true", help="take stored references that still match")
     parser.add_argument("--references-only", action="store_true", help="compute and store the references only")
+    parser.add_argument(
+        "--stored-only", action="store_true", help="with --reuse-reference: skip cases without a matching reference"
+    )
     parser.add_argument("--only", nargs="+", metavar="CASE", help="these cases only (results to *-only.json)")
     parser.add_argument("--out", type=Path, default=OUT, help="folder of the caches and results")
     parser.add_argument("--markdown", action="store_true", help="print the report from the stored results")
