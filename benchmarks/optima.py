@@ -32,6 +32,7 @@ Usage::
     python benchmarks/optima.py --seeds 7 8 9 --references-only        # the references (hours)
     python benchmarks/optima.py --seeds 7 8 9 --reuse-reference         # measure on stored references
     python benchmarks/optima.py --seeds 7 8 9 --markdown                # the report for RESULTS.md
+    python benchmarks/optima.py --blind-spots          # where the independent search beat the broad one
     python benchmarks/optima.py --seeds 7 --reuse-reference --only "random 3" "circle swap N=6"
     python benchmarks/optima.py --seeds 8 9 --reuse-reference --stored-only   # cases with a reference only
 
@@ -285,7 +286,7 @@ def references(cases, arguments) -> dict:
         record = reference_record(name, problem, arguments, settings)
         records[name] = record
         save_references(arguments.out, arguments.seed, records)
-        write_blind_spots(arguments.out)
+        write_blind_spots(arguments.out, arguments.intervals)
         print(
             f"reference {name:>34} N={problem.size} best={record['best']:.8g} by {record['found_by']:<11} "
             f"independent {record['independent']['best']} broad {record['broad']['best']} "
@@ -455,7 +456,17 @@ def markdown(out: Path, seeds: list[int]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def blind_spots(out: Path) -> str:
+def winning_draws(seed: int, record: dict, intervals: int) -> str:
+    """What the independent start that found the case's best drew, agent by agent."""
+    problems = dict(benchmark_cases(seed))
+    problem = problems.get(record["case"])
+    if problem is None or record["independent"]["best_start"] < 0:
+        return ""
+    drawn = reference.describe_start(problem, seed, record["case"], record["independent"]["best_start"], intervals + 1)
+    return "; ".join(f"{name}: {text}" for name, text in drawn.items())
+
+
+def blind_spots(out: Path, intervals: int = 60) -> str:
     """The cases where the independent search beat the broad exploration, from every stored reference."""
     lines = [
         "# Blind spots of the exploration",
@@ -479,13 +490,14 @@ def blind_spots(out: Path) -> str:
                 f"independent {independent:.8g} (start {record['independent']['best_start']}), "
                 f"broad {broad if broad is None else f'{broad:.8g}'} ({gap}); {difference}"
             )
+            lines.append(f"  - the winning start drew: {winning_draws(document['seed'], record, intervals)}")
     total = sum(len(json.loads(p.read_text())["cases"]) for p in out.glob("optima-reference-seed*.json"))
     lines.insert(5, f"{found} of {total} cases so far.\n")
     return "\n".join(lines) + "\n"
 
 
-def write_blind_spots(out: Path) -> None:
-    (out / "blind-spots.md").write_text(blind_spots(out))
+def write_blind_spots(out: Path, intervals: int = 60) -> None:
+    (out / "blind-spots.md").write_text(blind_spots(out, intervals))
 
 
 def main() -> None:
@@ -504,8 +516,13 @@ def main() -> None:
     )
     parser.add_argument("--only", nargs="+", metavar="CASE", help="these cases only (results to *-only.json)")
     parser.add_argument("--out", type=Path, default=OUT, help="folder of the caches and results")
+    parser.add_argument("--blind-spots", action="store_true", help="rewrite _out/blind-spots.md from the references")
     parser.add_argument("--markdown", action="store_true", help="print the report from the stored results")
     arguments = parser.parse_args()
+    if arguments.blind_spots:
+        write_blind_spots(arguments.out, arguments.intervals)
+        print((arguments.out / "blind-spots.md").read_text(), end="")
+        return
     if arguments.markdown:
         print(markdown(arguments.out, arguments.seeds), end="")
         return

@@ -43,6 +43,7 @@ __all__ = [
     "Search",
     "Start",
     "agent_path",
+    "describe_start",
     "draw_agent",
     "draw_start",
     "independent_search",
@@ -355,6 +356,27 @@ def draw_start(problem: FormationProblem, rng: np.random.Generator, knots: int) 
 def start_rng(seed: int, name: str, start: int) -> np.random.Generator:
     """The generator of start ``start`` of case ``name``: ``default_rng([seed, crc32(name), start])``."""
     return np.random.default_rng([seed, zlib.crc32(name.encode()), start])
+
+
+def describe_draw(draw: AgentDraw, scale: float) -> str:
+    """``draw`` in words, e.g. ``"long way, tangent headings, moves in 0.12-0.85, bumps +1.3d@0.40"``."""
+    parts = ["long way" if draw.long_way else "short way"]
+    if draw.tangent:
+        parts.append("tangent headings")
+    if draw.window != (0.0, 1.0):
+        parts.append(f"moves in {draw.window[0]:.2f}-{draw.window[1]:.2f}")
+    if draw.bumps:
+        parts.append("bumps " + " ".join(f"{a / scale:+.2f}d@{c:.2f}" for a, c, _ in draw.bumps))
+    return ", ".join(parts)
+
+
+def describe_start(problem: FormationProblem, seed: int, name: str, start: int, knots: int) -> dict[str, str]:
+    """What start ``start`` of case ``name`` drew, per agent name (redrawn from its seed)."""
+    drawn = draw_start(problem, start_rng(seed, name, start), knots)
+    return {
+        agent.name: describe_draw(draw, agent_scale(problem, index))
+        for index, (agent, draw) in enumerate(zip(problem.agents, drawn.draws, strict=True))
+    }
 
 
 # ---------------------------------------------------------------- the search
