@@ -308,7 +308,8 @@ def class_difference(reference_classes: dict, classes: dict) -> str:
     ]
     if not changed:
         return "same winding classes (another optimum of the class)"
-    return f"{len(changed)} pair{'s' if len(changed) > 1 else ''} differ (reference→found): " + ", ".join(changed)
+    verb = "pairs differ" if len(changed) > 1 else "pair differs"
+    return f"{len(changed)} {verb} (reference→found): " + ", ".join(changed)
 
 
 def measured(problem: FormationProblem, solution, seconds: float, record: dict) -> dict:

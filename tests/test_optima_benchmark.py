@@ -171,3 +171,23 @@ def test_bookkeeping_of_the_benchmark():
     assert optima.fingerprint(problem, settings) == optima.fingerprint(circle_swap(4), settings)
     assert optima.fingerprint(problem, settings) != optima.fingerprint(circle_swap(4, horizon=11.0), settings)
     assert optima.fingerprint(problem, settings) != optima.fingerprint(problem, {"starts": 32})
+
+
+def test_blind_spots_name_the_case_the_gap_and_the_pairs(tmp_path):
+    optima = load("optima")
+    record = {
+        "case": "random 1",
+        "group": "SE2",
+        "agents": 5,
+        "independent": {"best": 23.5, "best_start": 3, "classes": {"a-b": -1, "a-c": 0}},
+        "broad": {"best": 26.45, "classes": {"a-b": 0, "a-c": 0}},
+    }
+    (tmp_path / "optima-reference-seed7.json").write_text(optima.json.dumps({"seed": 7, "cases": {"random 1": record}}))
+    text = optima.blind_spots(tmp_path)
+    assert "1 of 1 cases so far." in text
+    assert "seed 7, random 1 (SE2, 5 agents): independent 23.5 (start 3), broad 26.45 (broad 12.6 % above)" in text
+    assert "1 pair differs (reference→found): a-b -1→0" in text
+    # The winning start redrawn from its seed: one description per agent of the case.
+    assert text.count("short way") + text.count("long way") == 5
+    draw = reference.AgentDraw((0.1, 0.0, 0.0), (0.2, 0.9), ((-1.5, 0.4, 0.2),), (np.zeros(2),), True, True)
+    assert reference.describe_draw(draw, 0.5) == "long way, tangent headings, moves in 0.20-0.90, bumps -3.00d@0.40"
