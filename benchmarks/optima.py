@@ -192,6 +192,7 @@ def broad_searches(problem: FormationProblem, arguments) -> dict:
     return {
         "best": best.cost if best else None,
         "classes": winding_classes(problem, best.solution) if best else {},
+        "rotations": rotation_classes(problem, best.solution) if best else {},
         "distinct": len(optima),
         "searches": results,
         "time_s": sum(item["time_s"] for item in results.values()),
@@ -211,12 +212,13 @@ def found_by(independent: float | None, broad: float | None) -> tuple[float, str
 
 def reference_record(name: str, problem: FormationProblem, arguments, settings: dict) -> dict:
     """The reference of one case (see the module's docstring), as stored in the cache."""
-    search, _ = reference.independent_search(
+    search, solution = reference.independent_search(
         problem, name, seed=arguments.seed, starts=arguments.starts, intervals=arguments.intervals
     )
     broad = broad_searches(problem, arguments)
     independent_best = search.best_cost if np.isfinite(search.best_cost) else None
     best, finder = found_by(independent_best, broad["best"])
+    search_rotations = rotation_classes(problem, solution) if solution is not None else {}
     return {
         "case": name,
         "fingerprint": fingerprint(problem, settings),
@@ -227,6 +229,7 @@ def reference_record(name: str, problem: FormationProblem, arguments, settings: 
         "independent": {
             "best": independent_best,
             "classes": search.best_classes,
+            "rotations": search_rotations,
             "best_start": search.best_start,
             "converged": search.converged,
             "skipped": search.skipped,
@@ -236,6 +239,7 @@ def reference_record(name: str, problem: FormationProblem, arguments, settings: 
         },
         "broad": broad,
         "classes": search.best_classes if finder == "independent" else broad["classes"],
+        "rotations": search_rotations if finder == "independent" else broad["rotations"],
     }
 
 
@@ -299,8 +303,55 @@ def references(cases, arguments) -> dict:
 # ---------------------------------------------------------------- the measurement
 
 
-def class_difference(reference_classes: dict, classes: dict) -> str:
-    """The pairs whose winding class differs, e.g. ``"2 pairs differ: a1-a2 0→-1, a2-a3 -1→0"``."""
+def rotation_classes(problem: FormationProblem, solution) -> dict[str, int]:
+    """Each agent's rotation class, which the pair windings do not see: SE(2), the integer
+    ``n`` of the heading's net turn ``Δθ + 2π n`` (``Δθ ∈ (-π, π]`` the boundary turn: 0 the short
+    way, ±1 once more round); SO(3) and SE(3), 0 when the continuous quaternion lift of the
+    rotation ends where the short way's does, 1 when it ends at the other sign (π₁(SO(3)) = ℤ₂)."""
+    classes = {}
+    for agent, path in zip(problem.agents, solution.configurations, strict=True):
+        if agent.group.name == "SE2":
+            headings = np.unwrap(np.arctan2(path[:, 1, 0], path[:, 0, 0]))
+            wrapped = reference.rotation_increment(agent.group, path[0], path[-1], long_way=False)[0]
+            classes[agent.name] = round((headings[-1] - headings[0] - wrapped) / (2 * np.pi))
+        elif agent.group.name in ("SO3", "SE3"):
+            increment = reference.rotation_increment(agent.group, path[0], path[-1], long_way=False)
+            short = reference.rotations(reference.ROTATIONS, path[0], increment, np.linspace(0.0, 1.0, 33))
+            ends = [lifted(rotations)[-1] for rotations in (path[:, :3, :3], short)]
+            classes[agent.name] = 0 if ends[0] @ ends[1] > 0 else 1
+    return classes
+
+
+def lifted(rotations: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(M, 4)`` of rotations ``(M, 3, 3)``, signs chosen to vary continuously."""
+    quaternions = np.array([np.asarray(reference.ROTATIONS.to_pose(r), dtype=float) for r in rotations])
+    for k in range(1, len(quaternions)):
+        if quaternions[k] @ quaternions[k - 1] < 0:
+            quaternions[k] = -quaternions[k]
+    return quaternions
+
+
+def class_difference(
+    reference_classes: dict, classes: dict, reference_rotations: dict | None = None, rotations: dict | None = None
+) -> str:
+    """The pairs whose winding class differs, e.g. ``"2 pairs differ: a1-a2 0→-1, a2-a3 -1→0"``,
+    and the agents whose rotation class (:func:`rotation_classes`) differs, when both are given."""
+    text = pair_difference(reference_classes, classes)
+    if reference_rotations and rotations:
+        turned = [
+            f"{name} {value}→{rotations.get(name)}"
+            for name, value in reference_rotations.items()
+            if rotations.get(name) != value
+        ]
+        if turned:
+            verb = "agents turn" if len(turned) > 1 else "agent turns"
+            text = text.replace(" (another optimum of the class)", "")
+            text += f"; {len(turned)} {verb} another way (rotation class, reference→found): " + ", ".join(turned)
+    return text
+
+
+def pair_difference(reference_classes: dict, classes: dict) -> str:
+    """The pairs whose winding class differs."""
     changed = [
         f"{label} {reference_classes[label]}→{classes.get(label)}"
         for label in reference_classes
@@ -320,7 +371,12 @@ def measured(problem: FormationProblem, solution, seconds: float, record: dict) 
         entry["below_reference"] = float(1.0 - solution.cost / best)
     if solution.converged and not reaches:
         entry["gap"] = float(solution.cost / best - 1.0)
-        entry["reason"] = class_difference(record["classes"], winding_classes(problem, solution))
+        entry["reason"] = class_difference(
+            record["classes"],
+            winding_classes(problem, solution),
+            record.get("rotations"),
+            rotation_classes(problem, solution),
+        )
     elif not solution.converged:
         entry["reason"] = f"not converged: {solution.status.value}"
     return entry
@@ -485,7 +541,12 @@ def blind_spots(out: Path, intervals: int = 60) -> str:
                 continue
             found += 1
             gap = f"broad {percent(broad / independent - 1)} above" if broad else "broad found nothing"
-            difference = class_difference(record["independent"]["classes"], record["broad"]["classes"])
+            difference = class_difference(
+                record["independent"]["classes"],
+                record["broad"]["classes"],
+                record["independent"].get("rotations"),
+                record["broad"].get("rotations"),
+            )
             lines.append(
                 f"- seed {document['seed']}, {record['case']} ({record['group']}, {record['agents']} agents): "
                 f"independent {independent:.8g} (start {record['independent']['best_start']}), "

@@ -7,6 +7,7 @@ import ast
 import importlib.util
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -191,3 +192,17 @@ def test_blind_spots_name_the_case_the_gap_and_the_pairs(tmp_path):
     assert text.count("short way") + text.count("long way") == 5
     draw = reference.AgentDraw((0.1, 0.0, 0.0), (0.2, 0.9), ((-1.5, 0.4, 0.2),), (np.zeros(2),), True, True)
     assert reference.describe_draw(draw, 0.5) == "long way, tangent headings, moves in 0.20-0.90, bumps -3.00d@0.40"
+
+
+@pytest.mark.parametrize(("group", "long_class"), [("SE2", -1), ("SE3", 1), ("SO3", 1)])
+def test_rotation_classes_tell_the_long_way_round_from_the_short(group, long_class):
+    optima = load("optima")
+    problem = TEAMS[group]
+    for long_way, expected in ((False, 0), (True, long_class)):
+        draw = reference.AgentDraw((0.0, 0.0, 0.0), (0.0, 1.0), (), (), long_way, False)
+        paths = [reference.agent_path(problem, index, draw, KNOTS) for index in range(problem.size)]
+        classes = optima.rotation_classes(problem, SimpleNamespace(configurations=paths))
+        # SE(2): the circle swap keeps its heading, so the long way is one full turn (class -1).
+        assert classes == dict.fromkeys(problem.names, expected)
+    text = optima.class_difference({"a-b": 0}, {"a-b": 0}, {"a": 0, "b": 1}, {"a": 0, "b": 0})
+    assert text == "same winding classes; 1 agent turns another way (rotation class, reference→found): b 1→0"
