@@ -524,7 +524,8 @@ def winning_draws(seed: int, record: dict, intervals: int) -> str:
 
 
 def blind_spots(out: Path, intervals: int = 60) -> str:
-    """The cases where the independent search beat the broad exploration, from every stored reference."""
+    """The cases where the independent search beat the broad exploration, from every stored reference
+    (then ``blind-spots-notes.md`` of ``out``, the diagnosis written by hand, when it exists)."""
     lines = [
         "# Blind spots of the exploration",
         "",
@@ -555,6 +556,9 @@ def blind_spots(out: Path, intervals: int = 60) -> str:
             lines.append(f"  - the winning start drew: {winning_draws(document['seed'], record, intervals)}")
     total = sum(len(json.loads(p.read_text())["cases"]) for p in out.glob("optima-reference-seed*.json"))
     lines.insert(5, f"{found} of {total} cases so far.\n")
+    notes = out / "blind-spots-notes.md"
+    if notes.exists():
+        lines += ["", notes.read_text().rstrip()]
     return "\n".join(lines) + "\n"
 
 
