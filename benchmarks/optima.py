@@ -12,7 +12,8 @@ The reference of each case is the best of two searches:
   agents' straight paths, each solved by ``lieswarm.solvers.direct.solve``; it shares no code with
   the exploration or the guess builders;
 - **broad**: ``explore(count=64)`` with its local search (``broad``), without it (``diverse``) and on
-  a 30-interval exploration grid (``fine``); ``--searches`` picks which.
+  a 30-interval exploration grid (``fine``); ``--searches`` picks which (default ``broad`` alone,
+  the one the stored references used: a reference is reused only under the settings it was made with).
 
 "found by" says which of the two reached the reference (within 1e-6 relative): ``independent``,
 ``broad`` or ``both``. References are stored per seed in
@@ -72,6 +73,9 @@ OUT = Path(__file__).resolve().parent / "_out"
 WIDE = {"SE2": 20, "SE3": 4, "SO3": 4}
 WIDE_SE2_SIZES = range(3, 7)
 SEARCHES = ("broad", "diverse", "fine")
+# The stored references use the first alone: on seed 7 it took 27 s a case on average and the 64
+# independent starts 31 s (the shared 2-core machine), about 50 min a seed for both.
+DEFAULT_SEARCHES = ("broad",)
 TARGETS = {"default_reach": 0.95, "default_gap": 0.02, "explore16_reach": 0.98, "ratio_max": 8.0, "ratio_median": 4.0}
 
 
@@ -572,7 +576,13 @@ def main() -> None:
     parser.add_argument("--intervals", type=int, default=60)
     parser.add_argument("--starts", type=int, default=reference.STARTS, help="independent starts per case")
     parser.add_argument("--broad", type=int, default=64, help="guesses of each broad search")
-    parser.add_argument("--searches", nargs="+", choices=SEARCHES, default=list(SEARCHES))
+    parser.add_argument(
+        "--searches",
+        nargs="+",
+        choices=SEARCHES,
+        default=list(DEFAULT_SEARCHES),
+        help="broad searches (default: broad)",
+    )
     parser.add_argument("--fine-grid", type=int, default=30)
     parser.add_argument("--scenarios", type=int, default=30)
     parser.add_argument("--reuse-reference", action="store_true", help="take stored references that still match")
