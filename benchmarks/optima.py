@@ -247,6 +247,24 @@ def reference_record(name: str, problem: FormationProblem, arguments, settings: 
     }
 
 
+def backfill_rotations(name: str, problem: FormationProblem, record: dict, arguments) -> bool:
+    """Add the rotation classes to a reference stored without them, when the independent search
+    reached it: its best start is solved again (one solve) and taken only if it lands on the
+    stored cost (within :data:`TOLERANCE`). Returns whether ``record`` changed."""
+    independent = record["independent"]
+    if record["found_by"] not in ("independent", "both") or independent["best_start"] < 0:
+        return False
+    start = reference.draw_start(
+        problem, reference.start_rng(arguments.seed, name, independent["best_start"]), arguments.intervals + 1
+    )
+    guess = reference.Guess(start.configurations, f"independent start {independent['best_start']}")
+    solution = reference.solve(problem, guess=guess, intervals=arguments.intervals)
+    if not solution.converged or abs(solution.cost - independent["best"]) > TOLERANCE * abs(independent["best"]):
+        return False
+    independent["rotations"] = record["rotations"] = rotation_classes(problem, solution)
+    return True
+
+
 def reference_settings(arguments) -> dict:
     return {
         "intervals": arguments.intervals,
@@ -284,6 +302,8 @@ def references(cases, arguments) -> dict:
     for name, problem in cases:
         cached = stored.get(name)
         if arguments.reuse_reference and cached and cached["fingerprint"] == fingerprint(problem, settings):
+            if "rotations" not in cached and backfill_rotations(name, problem, cached, arguments):
+                save_references(arguments.out, arguments.seed, records)
             continue
         if arguments.stored_only:
             records.pop(name, None)

@@ -206,3 +206,19 @@ def test_rotation_classes_tell_the_long_way_round_from_the_short(group, long_cla
         assert classes == dict.fromkeys(problem.names, expected)
     text = optima.class_difference({"a-b": 0}, {"a-b": 0}, {"a": 0, "b": 1}, {"a": 0, "b": 0})
     assert text == "same winding classes; 1 agent turns another way (rotation class, reference→found): b 1→0"
+
+
+def test_a_stored_reference_gets_its_rotation_classes_back_from_its_best_start():
+    optima = load("optima")
+    problem = circle_swap(2)
+    arguments = SimpleNamespace(seed=7, intervals=12)
+    start = reference.draw_start(problem, reference.start_rng(7, "pair", 0), 13)
+    solution = reference.solve(problem, guess=reference.Guess(start.configurations, "start 0"), intervals=12)
+    assert solution.converged
+    record = {"found_by": "both", "independent": {"best": solution.cost, "best_start": 0}}
+    assert optima.backfill_rotations("pair", problem, record, arguments)
+    assert record["rotations"] == record["independent"]["rotations"] == optima.rotation_classes(problem, solution)
+    # A stored cost the start does not land on (another code, another start) is left alone.
+    stale = {"found_by": "both", "independent": {"best": solution.cost * 1.01, "best_start": 0}}
+    assert not optima.backfill_rotations("pair", problem, stale, arguments)
+    assert "rotations" not in stale
