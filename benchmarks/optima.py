@@ -24,7 +24,8 @@ fingerprint matches and computes only the others (so an interrupted run resumes)
 Then, on the current code, K = 60, method "direct": the default ``solve`` (its built-in
 exploration), ``explore=16`` and a single solve (``explore=0``), with their times; a method
 "reaches" the reference when it converged within 1e-6 (relative) of it. Each miss gets its gap
-and the pairs whose winding class differs from the reference's. Results per seed go to
+and the pairs whose winding class differs from the reference's, and the agents whose rotation
+class (:func:`rotation_classes`: turning the other way round) differs. Results per seed go to
 ``benchmarks/_out/optima-seed{S}.json``; ``--markdown`` prints the tables of the seeds given
 from those files (nothing is solved).
 
