@@ -64,11 +64,13 @@ def test_default_reaches_the_cheapest_optimum_of_a_broad_search():
     assert default.cost == pytest.approx(broad.best.cost, rel=SAME_COST)
 
 
-def test_one_agent_has_one_class_and_exploring_does_not_change_the_answer():
+def test_one_agent_has_no_pair_class_only_its_turn_and_exploring_does_not_change_the_answer():
     agent = Agent("solo", SE2(), np.zeros(3), np.array([2.0, 1.0, 0.3]))
     problem = FormationProblem([agent], 2.0, Formation.empty(["solo"]))
     exploration = explore(problem, count=6, intervals=40)
-    assert len(exploration.optima) == 1
+    # No pairs: the optima differ only in the agent's rotation class (the short way, 0, and the
+    # agent turned the other way, -1: its heading's boundary turn is +0.3).
+    assert [optimum.rotations["solo"] for optimum in exploration.optima] == [0, -1]
     plain = direct.solve(problem, intervals=40)
     assert exploration.best.cost == pytest.approx(plain.cost, rel=SAME_COST)
 

@@ -227,7 +227,10 @@ def test_a_flipped_pair_passes_on_the_other_side_and_back(case):
     base = detour_guess(problem, times, pair_sides={(0, 1): 1})
     once = flipped_guess(problem, times, base, (0, 1), 1.0)
     twice = flipped_guess(problem, times, once, (0, 1), 1.0)
-    classes = [signature_of(problem, guess.configurations) for guess in (base, once, twice)]
+    # The pairs' part of the class key: the flip re-lifts the headings from the moved paths, and
+    # the twice-bent path's tangent may turn the unicycle once round (its rotation class).
+    pairs = len(problem.distance_pairs)
+    classes = [signature_of(problem, guess.configurations)[:pairs] for guess in (base, once, twice)]
     assert classes[0] != classes[1] and classes[2] == classes[0]
     for guess in (once, twice):
         # A lone pair's flip keeps it apart: half the bump's height is reached where the pair's

@@ -27,12 +27,16 @@ class Optimum:
 
     solution: Solution
     windings: dict[str, float]
+    #: The class key (:func:`~lieswarm.numerics.windings.signature`): the pairs' winding
+    #: classes in pair order, then the agents' rotation classes in agent order.
     classes: tuple[int, ...]
     guess: str
     #: Position of the guess that found it: it breaks exact cost ties (mirror images).
     found: int = 0
     #: Why it was not refined, when it was not.
     note: str = ""
+    #: Each agent's rotation class (:func:`~lieswarm.numerics.windings.rotation_classes`), by name.
+    rotations: dict[str, int] = field(default_factory=dict)
 
     @property
     def cost(self) -> float:
@@ -42,7 +46,8 @@ class Optimum:
         return {
             "cost": self.solution.cost,
             "windings": {label: None if np.isnan(value) else value for label, value in self.windings.items()},
-            "classes": list(self.classes),
+            "classes": list(self.classes[: len(self.windings)]),
+            "rotations": dict(self.rotations),
             "status": self.solution.status.value,
             "intervals": self.solution.intervals,
             # Not refined: its cost is on the coarse grid, comparable only with other coarse costs.
@@ -100,7 +105,7 @@ class Exploration:
 
         room = width - len(prefix(header))
         differences = [
-            "reference" if rank == 1 else _fitted_difference(optimum.windings, shown[0].windings, room)
+            "reference" if rank == 1 else _fitted_difference(optimum, shown[0], room)
             for rank, optimum in enumerate(shown, 1)
         ]
         difference_width = max(len(text) for text in [_DIFFERENCE_HEADER, *differences])
@@ -123,14 +128,26 @@ class Exploration:
         return "\n".join(lines)
 
 
-def _fitted_difference(windings: dict[str, float], reference: dict[str, float], room: int) -> str:
-    """:func:`class_difference` naming at most :data:`TABLE_PAIRS` pairs per part, fewer when
-    the text would not fit ``room`` columns (at least one)."""
+def _fitted_difference(optimum: Optimum, reference: Optimum, room: int) -> str:
+    """:func:`class_difference` of the two optima (windings and rotation classes) naming at most
+    :data:`TABLE_PAIRS` pairs per part, fewer when the text would not fit ``room`` columns (at
+    least one)."""
+
+    def text(limit: int) -> str:
+        return class_difference(
+            optimum.windings,
+            reference.windings,
+            limit=limit,
+            rotations=optimum.rotations,
+            reference_rotations=reference.rotations,
+        )
+
     for limit in range(TABLE_PAIRS, 1, -1):
-        text = class_difference(windings, reference, limit=limit)
-        if len(text) <= room:
-            return text
-    return class_difference(windings, reference, limit=1)
+        fitted = text(limit)
+        if len(fitted) <= room:
+            return fitted
+    return text(1)
+    return text
 
 
 def _row(prefix: str, difference: str, difference_width: int, provenance: str, room: int) -> str:

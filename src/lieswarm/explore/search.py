@@ -60,9 +60,10 @@ from lieswarm.guesses import (
     pair_safety_distances,
     relaxed_guess,
     rerouted_guess,
+    turned_guess,
 )
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.windings import pair_windings, signature, signature_of
+from lieswarm.numerics.windings import pair_windings, rotation_classes, signature, signature_of
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
 from lieswarm.solvers.common import DEFAULT_SOLVER, ProgressCallback
@@ -81,6 +82,7 @@ __all__ = [
     "REFINED_PAST_BUDGET",
     "REFINE_FLOOR",
     "REFINE_SAFETY",
+    "TURNS_PER_BASE",
     "ExploreOptions",
     "Search",
     "coarse_grid",
@@ -120,6 +122,11 @@ EXPLORE_TIME_FLOOR = 1.0
 #: 32 benchmark scenarios two classes per optimum and a patience of 8 reach every best class
 #: known; one or three classes per optimum miss some.
 POLISH_PER_BASE = 2
+#: After those, the polish solves the cheapest (by guess cost) of the base's conflicting agents
+#: turned the other way (:func:`~lieswarm.guesses.turned_guess`): the rotation classes the
+#: flips and reroutes never change. On the campaign's four-unicycle swap (019 of seed 7) the
+#: cheapest optimum known has two agents turned the other way, one turn from each of two bases.
+TURNS_PER_BASE = 1
 POLISH_PATIENCE = 8
 POLISH_LIMIT = 32
 #: The built-in exploration's price, in single solves: :func:`lieswarm.solve` measures its single
@@ -483,9 +490,7 @@ class Search:
         self.paces.append(max(spent, 0.0) / max(solution.iterations, 1))
         key = signature(self.problem, solution)
         if key not in self.by_class or solution.cost < self.by_class[key].solution.cost:
-            self.by_class[key] = Optimum(
-                solution, pair_windings(self.problem, solution), key, guess.description, self.tried
-            )
+            self.by_class[key] = _optimum(self.problem, solution, key, guess.description, self.tried)
 
     def flip_search(self, limit: int) -> None:
         """Best first: flip the pairs of the cheapest optimum not expanded yet, closest pairs
@@ -536,35 +541,40 @@ class Search:
             best, last_gain = self.polish_base(base, best, last_gain)
 
     def polish_base(self, base: Optimum, best: float, last_gain: int) -> tuple[float, int]:
-        """Solve the :data:`POLISH_PER_BASE` cheapest new classes of ``base``'s moves; returns the
+        """Solve the :data:`POLISH_PER_BASE` cheapest new classes of ``base``'s flips and reroutes,
+        then the :data:`TURNS_PER_BASE` cheapest of its agents turned the other way; returns the
         best cost so far and the solve count at the last gain."""
         taken: set[tuple[int, ...]] = set()
-        for _, _, key, option in self.polish_candidates(base):
-            if (
-                len(taken) >= POLISH_PER_BASE
-                or self.tried - last_gain >= POLISH_PATIENCE
-                or self.polish_solves >= POLISH_LIMIT
-            ):
-                break
-            if key in taken:
-                continue
-            taken.add(key)
-            self.visited.add(key)
-            option.description = f"polish: {option.description}"
-            before = self.tried
-            solution = self.attempt(option)
-            self.polish_solves += self.tried - before
-            if solution is not None and solution.cost < best * (1 - 1e-9):
-                best, last_gain = solution.cost, self.tried
+        moves, turns = self.polish_candidates(base)
+        for candidates, allowed in ((moves, POLISH_PER_BASE), (turns, TURNS_PER_BASE)):
+            solved = 0
+            for _, _, key, option in candidates:
+                if solved >= allowed or self.tried - last_gain >= POLISH_PATIENCE or self.polish_solves >= POLISH_LIMIT:
+                    break
+                if key in taken or key in self.visited:
+                    continue
+                taken.add(key)
+                self.visited.add(key)
+                solved += 1
+                option.description = f"polish: {option.description}"
+                before = self.tried
+                solution = self.attempt(option)
+                self.polish_solves += self.tried - before
+                if solution is not None and solution.cost < best * (1 - 1e-9):
+                    best, last_gain = solution.cost, self.tried
         return best, last_gain
 
-    def polish_candidates(self, base: Optimum) -> list[tuple[float, int, tuple[int, ...], Guess]]:
-        """Candidates ``(guess cost, order, class, guess)`` of new classes, cheapest first.
+    def polish_candidates(self, base: Optimum) -> tuple[list, list]:
+        """Candidates ``(guess cost, order, class, guess)`` of new classes, cheapest first: those
+        of the flips and reroutes, and those of the agents turned the other way.
 
         Each conflicting pair flipped on the base optimum, each agent of those pairs straightened
         and mirrored, and each of those moves relaxed, unless the move is inside the domain in a
         class already visited (its relaxation almost always stays there, in 1-6 % of such flips
-        it leaves: not worth the relaxations of the others).
+        it leaves: not worth the relaxations of the others). Apart, each agent of those pairs
+        turned the other way (:func:`~lieswarm.guesses.turned_guess`; the positions do not move,
+        so it is not relaxed): a turned guess spins its agent in place, its guess cost is above
+        the flips' and would never rank among them, while its solve often lands below the base.
         """
         problem, times = self.problem, self.times
         start = Guess(base.solution.configurations, f"#{base.found}")
@@ -574,8 +584,9 @@ class Search:
             for agent in self.conflicting_agents
             for mirror in (False, True)
         ]
+        turns = [turned_guess(problem, times, start, agent) for agent in self.conflicting_agents]
         # The moves' building and classification, which no solver or planner charges.
-        runtime.charge(MOVE_WORK * problem.size * len(moves))
+        runtime.charge(MOVE_WORK * problem.size * (len(moves) + len(turns)))
         candidates = []
         for move in moves:
             if move is None:
@@ -592,7 +603,13 @@ class Search:
             for key, option in options:
                 if key not in self.visited:
                     candidates.append((direct.guess_cost(problem, option.configurations), len(candidates), key, option))
-        return sorted(candidates, key=lambda item: item[:2])
+        turned = []
+        for move in turns:
+            if move is not None and inside_domain(problem, move.configurations):
+                key = signature_of(problem, move.configurations)
+                if key not in self.visited:
+                    turned.append((direct.guess_cost(problem, move.configurations), len(turned), key, move))
+        return sorted(candidates, key=lambda item: item[:2]), sorted(turned, key=lambda item: item[:2])
 
     def refine(self) -> list[Optimum]:
         """The distinct optima solved on the requested grid, sorted by cost, then those left on
@@ -637,12 +654,10 @@ class Search:
                 solution.stats["guess"] = guess
             key = signature(self.problem, solution)
             if key not in refined or solution.cost < refined[key].solution.cost:
-                refined[key] = Optimum(solution, pair_windings(self.problem, solution), key, guess, optimum.found)
+                refined[key] = _optimum(self.problem, solution, key, guess, optimum.found)
         known = options.known
         if known is not None and known.converged and self.known_class not in refined:
-            refined[self.known_class] = Optimum(
-                known, pair_windings(self.problem, known), self.known_class, "the single solve", 0
-            )
+            refined[self.known_class] = _optimum(self.problem, known, self.known_class, "the single solve", 0)
         optima = _ranked(refined.values())
         return optima + [item for item in unrefined if item.classes not in refined]
 
@@ -679,6 +694,12 @@ class _SearchSpent(Exception):
 
 class _BudgetSpent(Exception):
     """The search's share of its ``budget`` is spent: no further guess is solved."""
+
+
+def _optimum(problem: FormationProblem, solution: Solution, key: tuple[int, ...], guess: str, found: int) -> Optimum:
+    """The optimum of ``solution``, its class ``key``, windings and rotation classes."""
+    rotations = rotation_classes(problem, solution.configurations)
+    return Optimum(solution, pair_windings(problem, solution), key, guess, found, rotations=rotations)
 
 
 def _coarse_note(optimum: Optimum, kept: list[Optimum], margin: float) -> str:

@@ -12,8 +12,11 @@
 2. the plain solve's own guess (the cheapest of the detours and roundabouts) when it starts in
    a class not covered yet, then the roundabout: the whole team turning around its centre,
    both ways;
-3. prioritized plans (theory §7) in two orders, when at least 8 guesses are asked for;
-4. seeded random perturbations: random planning orders and sides, and random lateral bumps of
+3. the plain solve's guess with one agent turned the other way
+   (:func:`~lieswarm.guesses.turned_guess`), the :data:`TURNED_SEEDS` cheapest by guess cost
+   (not in the built-in exploration);
+4. prioritized plans (theory §7) in two orders, when at least 8 guesses are asked for;
+5. seeded random perturbations: random planning orders and sides, and random lateral bumps of
    the base paths before they are cleared.
 """
 
@@ -42,6 +45,7 @@ from lieswarm.guesses import (
     lift_positions,
     positions_of,
     roundabout_guess,
+    turned_guess,
 )
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import signature_of
@@ -52,6 +56,7 @@ __all__ = [
     "PATTERN_ORDERS",
     "RANDOM_TRIES",
     "SEED",
+    "TURNED_SEEDS",
     "default_exploration",
     "exploration_guesses",
     "iter_exploration_guesses",
@@ -69,6 +74,11 @@ RANDOM_TRIES = 4
 #: first agent first and two rotations: on some 4-agent crossings the cheapest class's
 #: assignment is reachable only in the first rotation.
 PATTERN_ORDERS = 4
+#: Seeds of the plain guess with one agent turned the other way, the cheapest by guess cost: an
+#: agent's rotation class is a class of its own that no side assignment changes (on the
+#: campaign's four-unicycle swap 019 of seed 7 the cheapest optimum known has two agents
+#: turned). Two, so that the side assignments and roundabouts keep their places in small budgets.
+TURNED_SEEDS = 2
 
 
 def default_exploration(problem: FormationProblem) -> int:
@@ -178,6 +188,7 @@ def iter_exploration_guesses(
     yield from seeds.add_plain_and_roundabouts(count, plain)
     if builtin:
         return
+    yield from seeds.add_turned(count, plain)
     if count >= 8:
         yield from seeds.add_prioritized(count)
     yield from seeds.add_random(count, rng)
@@ -258,6 +269,28 @@ class _SeedList:
                 if (key not in self.seen or len(self.pairs) < 2) and self.inside(guess):
                     self.seen.add(key)
                     yield self.append(guess)
+
+    def add_turned(self, count: int, plain: Guess | None) -> Iterator[Guess]:
+        """The plain solve's guess with one agent turned the other way, the :data:`TURNED_SEEDS`
+        cheapest by guess cost in classes not covered yet."""
+        problem = self.problem
+        plain = plain if plain is not None else plain_guess(problem, self.times)
+        ranked = []
+        for agent in range(problem.size):
+            guess = turned_guess(problem, self.times, plain, agent)
+            if guess is not None and self.inside(guess):
+                # Not "default: ...": only the plain solve's own guess gets the full solve budget.
+                guess.description = f"plain guess, {problem.agents[agent].name} turned the other way"
+                ranked.append((direct.guess_cost(problem, guess.configurations), agent, guess))
+        taken = 0
+        for _, _, guess in sorted(ranked, key=lambda item: item[:2]):
+            if len(self.guesses) >= count or taken >= TURNED_SEEDS:
+                break
+            key = signature_of(problem, guess.configurations)
+            if key not in self.seen:
+                self.seen.add(key)
+                taken += 1
+                yield self.append(guess)
 
     def add_prioritized(self, count: int) -> Iterator[Guess]:
         """Prioritized plans (theory §7), the last agent first and the first agent first."""

@@ -12,6 +12,7 @@ from lieswarm.guesses.guess import pair_safety_distances as pair_safety_distance
 from lieswarm.guesses.guess import positions_of as positions_of
 from lieswarm.guesses.moves import flipped_guess as flipped_guess
 from lieswarm.guesses.moves import rerouted_guess as rerouted_guess
+from lieswarm.guesses.moves import turned_guess as turned_guess
 from lieswarm.guesses.paths import conflicting_pairs as conflicting_pairs
 from lieswarm.guesses.paths import drive_path as drive_path
 from lieswarm.guesses.paths import geodesic_guess as geodesic_guess

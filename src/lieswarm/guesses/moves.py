@@ -1,4 +1,5 @@
-"""Moves of a motion into a neighbouring class: one pair flipped, or one agent rerouted.
+"""Moves of a motion into a neighbouring class: one pair flipped, one agent rerouted, or one
+agent turned the other way.
 
 The exploration's polish makes these moves on the optima themselves
 (:mod:`lieswarm.explore.search`); neither keeps the guess inside the barriers' domain.
@@ -11,9 +12,9 @@ import numpy as np
 from lieswarm.guesses.guess import CLEARANCE, Guess, positions_of
 from lieswarm.guesses.paths import lift_positions, perpendicular, straight_path, velocities
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.windings import winding_plane
+from lieswarm.numerics.windings import quaternion_lift, winding_plane
 
-__all__ = ["flipped_guess", "rerouted_guess"]
+__all__ = ["flipped_guess", "rerouted_guess", "turned_guess"]
 
 
 def flipped_guess(
@@ -130,6 +131,92 @@ def rerouted_guess(
     configurations = list(base.configurations)
     configurations[agent] = lift_positions(member.group, base.configurations[agent], new_positions, times)
     return Guess(configurations, f"{base.description}, {member.name} {'mirrored' if mirror else 'straightened'}")
+
+
+def turned_guess(
+    problem: FormationProblem, times: np.ndarray, base: Guess, agent: int, direction: int | None = None
+) -> Guess | None:
+    """``base`` with one agent's rotation turned once more round: its rotation class
+    (:func:`~lieswarm.numerics.windings.rotation_classes`) changes by one.
+
+    The agent's configurations ``g(t)`` become ``g(t) exp(2π d s(t) â)``, a rotation in its body
+    frame by ``2π d s(t)`` about the axis ``a`` of its motion's own net turn, with the ramp
+    ``s(τ) = τ − sin(2πτ) / 2π`` (``τ = t / T``: 0 to 1, level at both ends) and ``d = ±1``.
+    Positions do not change (the guess stays inside the barriers' domain where ``base`` is),
+    nor do start and goal, since a whole turn ends where it starts. On SE(2) ``a`` is the plane's
+    normal: the heading becomes ``θ(t) + 2π d s(t)`` and the class moves by ``d``. On SO(3) and
+    SE(3) (rotation block) ``a`` is the axis of ``q(0)⁻¹ q(T) = (cos φ/2, sin φ/2 a)``,
+    ``φ ∈ [0, 2π]``, with ``q`` the motion's quaternion lift: a whole turn negates the lift's end
+    (``exp`` of a 2π rotation is the quaternion −1), and the motion's net turn ``φ`` becomes
+    ``φ + 2π d`` about ``a`` (from the short way ``θ`` to the long way ``θ − 2π`` for ``d = −1``).
+
+    Parameters
+    ----------
+    times, base
+        As for :func:`flipped_guess`.
+    agent
+        The agent's index.
+    direction
+        ``d``: +1 counterclockwise about ``a``, −1 clockwise; None (default) turns the agent the
+        other way, against its motion's net turn (SE(2): ``d = −sign(Δθ_path)``, +1 when the
+        heading ends where it started; SO(3), SE(3): ``d = −1``).
+
+    Returns
+    -------
+    Guess or None
+        None for other groups than SE(2), SO(3) and SE(3), grids of fewer than three knots, and
+        rotations whose net turn has no axis (``|sin φ/2| < 1e-6``: the agent ends at its start
+        rotation, and its long way is a whole turn about any axis).
+    """
+    member = problem.agents[agent]
+    name = member.group.name
+    if len(times) < 3 or name not in ("SE2", "SO3", "SE3"):
+        return None
+    path = np.asarray(base.configurations[agent], dtype=float)
+    if name == "SE2":
+        net = float(np.sum(np.diff(np.unwrap(np.arctan2(path[:, 1, 0], path[:, 0, 0])))))
+        axis = np.array([0.0, 0.0, 1.0])
+        sense = direction if direction is not None else (-1 if net > 0 else 1)
+    else:
+        lift = quaternion_lift(path[:, :3, :3])
+        relative = _quaternion_product(lift[0] * np.array([1.0, -1.0, -1.0, -1.0]), lift[-1])
+        size = float(np.linalg.norm(relative[1:]))
+        if size < 1e-6:
+            return None
+        axis = relative[1:] / size
+        sense = direction if direction is not None else -1
+    if sense not in (-1, 1):
+        raise ValueError(f"direction: expected +1 or -1, got {direction!r}")
+    fraction = (times - times[0]) / (times[-1] - times[0])
+    angles = 2 * np.pi * sense * (fraction - np.sin(2 * np.pi * fraction) / (2 * np.pi))
+    turns = np.array([_rotation(axis * angle) for angle in angles])  # (M, 3, 3)
+    size = path.shape[1]
+    extra = np.tile(np.eye(size), (len(times), 1, 1))
+    if name == "SE2":
+        extra[:, :2, :2] = turns[:, :2, :2]
+    else:
+        extra[:, :3, :3] = turns
+    configurations = list(base.configurations)
+    configurations[agent] = path @ extra
+    way = "the other way" if direction is None else f"once round {'+' if sense > 0 else '-'}"
+    return Guess(configurations, f"{base.description}, {member.name} turned {way}")
+
+
+def _rotation(vector: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula: the rotation ``(3, 3)`` by ``|vector|`` about ``vector``."""
+    angle = float(np.linalg.norm(vector))
+    if angle == 0.0:
+        return np.eye(3)
+    x, y, z = vector / angle
+    hat = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + np.sin(angle) * hat + (1.0 - np.cos(angle)) * hat @ hat
+
+
+def _quaternion_product(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """The Hamilton product of quaternions ``[w, x, y, z]``."""
+    w1, v1 = first[0], first[1:]
+    w2, v2 = second[0], second[1:]
+    return np.concatenate([[w1 * w2 - v1 @ v2], w1 * v2 + w2 * v1 + np.cross(v1, v2)])
 
 
 def _bump(times: np.ndarray, center: float, width: float) -> np.ndarray:

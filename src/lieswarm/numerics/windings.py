@@ -8,6 +8,9 @@ optima that pass left from those that pass right, or that loop around once more.
 Positions are planar for SE(2); SE(3) uses the projection on the x-y plane; SO(3) pointing
 agents use their pointing directions projected on the plane normal to the pair's mean pointing
 direction over the motion (``docs/theory.md``).
+
+The pair windings do not see an agent that turns the other way: each agent also has a rotation
+class (:func:`rotation_classes`), and the class key (:func:`signature`) holds both.
 """
 
 from __future__ import annotations
@@ -16,10 +19,20 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from lieswarm.groups import SO3
 from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution
 
-__all__ = ["class_difference", "pair_windings", "signature", "signature_of", "winding_classes", "winding_plane"]
+__all__ = [
+    "class_difference",
+    "pair_windings",
+    "quaternion_lift",
+    "rotation_classes",
+    "signature",
+    "signature_of",
+    "winding_classes",
+    "winding_plane",
+]
 
 # Boundary relative vectors at (numerically) opposite directions: w₀ is then taken as +½, so
 # that "pass left" (w = +½) and "pass right" (w = −½) land in classes 0 and −1.
@@ -117,14 +130,76 @@ def winding_classes(problem: FormationProblem, solution: Solution) -> dict[str, 
     return _classes(problem, _full_configurations(problem, solution))
 
 
+def rotation_classes(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> dict[str, int]:
+    """Each agent's rotation class, keyed by name: which way its rotation reaches the goal.
+
+    Start and goal fix an agent's rotation up to its class, which the pair windings do not see
+    (an agent turning the other way passes every other agent on the same sides):
+
+    - SE(2): the integer ``round((Δθ_path − Δθ_boundary) / 2π)``, with ``Δθ_path`` the unwrapped
+      heading change along the motion and ``Δθ_boundary ∈ (−π, π]`` the turn between start and
+      goal headings: 0 the short way, −1 or +1 once round the other way or once more round.
+    - SO(3) and SE(3) (the rotation block): 0 when the continuous quaternion lift ``q(t)`` of the
+      motion ends on the side of the short way's end, ``q(T) · q_goal ≥ 0`` with ``q_goal`` the
+      goal's quaternion signed so that ``q(0) · q_goal ≥ 0``; 1 when it ends at ``−q_goal`` (the
+      long way round: π₁(SO(3)) = ℤ₂).
+    - Custom groups: 0 (no rotation class).
+
+    Parameters
+    ----------
+    configurations
+        One ``(M, n, n)`` array per agent, in the problem's agent order.
+    """
+    classes = {}
+    for agent, path in zip(problem.agents, configurations, strict=True):
+        path = np.asarray(path, dtype=float)
+        name = agent.group.name
+        if name == "SE2":
+            headings = np.unwrap(np.arctan2(path[:, 1, 0], path[:, 0, 0]))
+            boundary = _wrapped(headings[-1] - headings[0])
+            classes[agent.name] = int(np.rint((headings[-1] - headings[0] - boundary) / (2 * np.pi)))
+        elif name in ("SO3", "SE3"):
+            lift = quaternion_lift(path[:, :3, :3])
+            classes[agent.name] = 0 if lift[-1] @ _short_end(lift[0], path[-1, :3, :3]) >= 0 else 1
+        else:
+            classes[agent.name] = 0
+    return classes
+
+
 def signature(problem: FormationProblem, solution: Solution) -> tuple[int, ...]:
-    """The classes of all pairs in pair order: equal signatures, same homotopy class."""
-    return tuple(winding_classes(problem, solution).values())
+    """The class key: the classes of all pairs in pair order, then every agent's rotation class
+    (:func:`rotation_classes`) in agent order. Equal signatures, same homotopy class."""
+    return signature_of(problem, _full_configurations(problem, solution))
 
 
 def signature_of(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> tuple[int, ...]:
     """:func:`signature` of trajectories given as one ``(M, N, N)`` array per agent."""
-    return tuple(_classes(problem, configurations).values())
+    pairs = tuple(_classes(problem, configurations).values())
+    return pairs + tuple(rotation_classes(problem, configurations).values())
+
+
+_QUATERNIONS = SO3()
+
+
+def quaternion_lift(rotations: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(M, 4)`` ``[w, x, y, z]`` of rotations ``(M, 3, 3)``, each sign chosen
+    to continue the previous one (the first with ``w ≥ 0``): the motion's continuous lift."""
+    lift = np.array([np.asarray(_QUATERNIONS.to_pose(rotation), dtype=float) for rotation in rotations])
+    for k in range(1, len(lift)):
+        if lift[k] @ lift[k - 1] < 0:
+            lift[k] = -lift[k]
+    return lift
+
+
+def _short_end(start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """The goal rotation's quaternion on the side of ``start`` (the short way's end)."""
+    end = np.asarray(_QUATERNIONS.to_pose(goal), dtype=float)
+    return end if end @ start >= 0 else -end
+
+
+def _wrapped(angle: float) -> float:
+    """``angle`` taken into ``(−π, π]``."""
+    return float(np.pi - (np.pi - angle) % (2 * np.pi))
 
 
 def _full_configurations(problem: FormationProblem, solution: Solution) -> list[np.ndarray]:
@@ -152,13 +227,22 @@ def _listed(items: list[str], limit: int) -> str:
     return ", ".join(items[:limit]) + f" and {len(items) - limit} more"
 
 
-def class_difference(windings: Mapping[str, float], reference: Mapping[str, float], *, limit: int = 6) -> str:
+def class_difference(
+    windings: Mapping[str, float],
+    reference: Mapping[str, float],
+    *,
+    limit: int = 6,
+    rotations: Mapping[str, int] | None = None,
+    reference_rotations: Mapping[str, int] | None = None,
+) -> str:
     """How the homotopy class of ``windings`` differs from that of ``reference``, in words.
 
     A pair whose windings differ by one turn and that passes without looping in both (``|w| < 1``:
     they go round each other on opposite sides) is *flipped*; any other change of class is told
     in whole turns of its relative vector, counterclockwise positive. For example
-    ``"3 pairs flipped: a1-a4, a2-a4, a4-a7; a1-a2 +1 turn"``, or ``"same class"``.
+    ``"3 pairs flipped: a1-a4, a2-a4, a4-a7; a1-a2 +1 turn"``, or ``"same class"``. An agent
+    whose rotation class (:func:`rotation_classes`) differs by one *turns the other way*
+    (``"a2 turns the other way"``); by more, its whole turns are counted (``"a2 +2 turns round"``).
 
     Parameters
     ----------
@@ -166,14 +250,18 @@ def class_difference(windings: Mapping[str, float], reference: Mapping[str, floa
         The winding (turns) of every pair, keyed ``"a-b"`` as :func:`pair_windings` gives them
         (NaN where undefined), for the same pairs. The text lists pairs in ``reference``'s order.
     limit : int
-        Names at most this many pairs in each part of the text; the rest are counted
-        (``"... and 4 more"``).
+        Names at most this many pairs (or agents) in each part of the text; the rest are
+        counted (``"... and 4 more"``).
+    rotations, reference_rotations : Mapping[str, int], optional
+        Every agent's rotation class, keyed by name, for both (agents missing from either are
+        not compared); without them the text tells the pairs only.
 
     Returns
     -------
     str
         One line: the flipped pairs, then the pairs whose winding changed by whole turns, then
-        the pairs whose winding is undefined in one of the two; ``"same class"`` when none.
+        the pairs whose winding is undefined in one of the two, then the agents that turn the
+        other way or round more; ``"same class"`` when none.
 
     Raises
     ------
@@ -205,4 +293,24 @@ def class_difference(windings: Mapping[str, float], reference: Mapping[str, floa
         parts.append(_listed(turned, limit))
     if undefined:
         parts.append(f"winding undefined in one: {_listed(undefined, limit)}")
+    parts += _rotation_parts(rotations or {}, reference_rotations or {}, limit)
     return "; ".join(parts) or "same class"
+
+
+def _rotation_parts(rotations: Mapping[str, int], reference: Mapping[str, int], limit: int) -> list[str]:
+    """The agents that turn the other way, then those turning whole turns more, in words."""
+    other_way, rounds = [], []
+    for name, before in reference.items():
+        if name not in rotations or rotations[name] == before:
+            continue
+        turns = rotations[name] - before
+        if abs(turns) == 1:
+            other_way.append(name)
+        else:
+            rounds.append(f"{name} {turns:+d} turns round")
+    parts = []
+    if other_way:
+        parts.append(f"{_listed(other_way, limit)} turn{'s' if len(other_way) == 1 else ''} the other way")
+    if rounds:
+        parts.append(_listed(rounds, limit))
+    return parts
