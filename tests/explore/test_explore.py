@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import tomllib
 
 import numpy as np
 import pytest
@@ -13,8 +14,9 @@ from hypothesis import strategies as st
 from helpers import EXAMPLES
 from lieswarm import Agent, Formation, FormationProblem, load_scenario, pipeline
 from lieswarm.cli import main
-from lieswarm.explore import explore
+from lieswarm.explore import explore, search, seeds
 from lieswarm.groups import SE2, SO3
+from lieswarm.io.scenario import parse_scenario
 from lieswarm.numerics.windings import pair_windings, winding_classes
 from lieswarm.solvers import direct
 from lieswarm.solvers.nlp import progress
@@ -723,3 +725,81 @@ def test_solves_given_up_at_their_time_limit_are_counted_and_reported(tmp_path, 
     given_up = summary["exploration"]["timed_out"]
     assert given_up >= 1 and summary["exploration"]["converged"] + given_up <= summary["exploration"]["guesses"]
     assert f", {given_up} given up at their time limit" in capsys.readouterr().out
+
+
+# The campaign's four-unicycle swap 019 of seed 7 (benchmarks/campaign.py, generate_case(7, 19)),
+# whose cheapest optimum known (the independent multi-start reference of issue 21, 8.4294541 at
+# K = 60) has a0 and a1 turned the other way, in the pair class of the plain solve's optimum.
+CAMPAIGN_019 = """
+# Campaign scenario 19 of seed 7: SE2, 4 agents, swap, graph edges.
+name = "campaign-019"
+group = "SE2"
+horizon = 14.775911131279342
+metric = "identity"
+
+[formation]
+graph = "edges"
+safety_distance = 0.6856376909795163
+
+[[agent]]
+name = "a0"
+start = [0.458111834958854, 0.35572359302968004, 0.21317398386362507]
+goal = [-0.20821849781739532, -1.6962480580489812, 2.0467576980263242]
+sigma = 0.6912602480386518
+
+[[agent]]
+name = "a1"
+start = [-0.9074930599264885, 1.6749518189927317, -1.990724371326222]
+goal = [0.458111834958854, 0.35572359302968004, 1.0968912551243601]
+sigma = 1.3886832077474576
+
+[[agent]]
+name = "a2"
+start = [-1.36269729683345, -0.29642097791983346, 0.005674820596215824]
+goal = [-0.9074930599264885, 1.6749518189927317, -0.6265461833440944]
+sigma = 1.3877790913656234
+
+[[agent]]
+name = "a3"
+start = [-0.20821849781739532, -1.6962480580489812, 0.20397918538555704]
+goal = [-1.36269729683345, -0.29642097791983346, -1.531021568486311]
+sigma = 0.6455455037496598
+
+[[edge]]
+agents = ["a0", "a1"]
+safety_distance = 0.5087421739604806
+
+[[edge]]
+agents = ["a0", "a2"]
+
+[[edge]]
+agents = ["a0", "a3"]
+
+[[edge]]
+agents = ["a1", "a2"]
+
+[[edge]]
+agents = ["a1", "a3"]
+"""
+#: The independent reference's optimum of CAMPAIGN_019 at K = 60, to the 8 digits it was recorded
+#: with (benchmarks/_out/optima-reference-seed7.json).
+CAMPAIGN_019_REFERENCE = 8.4294541
+
+
+@pytest.mark.slow
+def test_turning_agents_the_other_way_reaches_the_swap_class_the_other_families_could_not(monkeypatch):
+    problem = parse_scenario(tomllib.loads(CAMPAIGN_019), source="campaign 019").problem
+    result = explore(problem, count=16, intervals=60)
+    best = result.best
+    assert best.cost == pytest.approx(CAMPAIGN_019_REFERENCE, rel=1e-7)
+    assert best.rotations == {"a0": -1, "a1": -1, "a2": 0, "a3": 0}
+    # Every optimum with every agent the short way is dearer by more than 6 %.
+    short_way = [item.cost for item in result.optima if not any(item.rotations.values())]
+    assert min(short_way) > 1.06 * best.cost
+    # Without the turned moves (seeds and polish) the same search ends 3.8 % above, at 8.7514
+    # (only a0 turned, which a flip reaches once the class key keeps it apart); before the
+    # rotation classes it ended at 8.9798, every agent the short way. Above by the issue's 2 %.
+    monkeypatch.setattr(search, "turned_guess", lambda *arguments, **keywords: None)
+    monkeypatch.setattr(seeds, "turned_guess", lambda *arguments, **keywords: None)
+    without = explore(problem, count=16, intervals=60)
+    assert without.best.cost > 1.02 * best.cost

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from lieswarm import Agent, Formation, FormationProblem
-from lieswarm.groups import SE2, SE3
+from lieswarm.groups import SE2, SE3, SO3
 from lieswarm.guesses import (
     RELAXATION_FLOOR,
     Guess,
@@ -27,8 +27,10 @@ from lieswarm.guesses import (
     roundabout_guess,
     separate_paths,
     symmetry_plane,
+    turned_guess,
 )
-from lieswarm.testing import circle_swap, near_miss, se3_circle_swap
+from lieswarm.numerics.windings import rotation_classes
+from lieswarm.testing import circle_swap, near_miss, se3_circle_swap, so3_pointer_pair
 
 
 def test_pairs_closer_than_the_safety_distance_are_pushed_apart_on_their_own_side():
@@ -718,3 +720,54 @@ def test_a_real_interrupt_during_the_relaxation_stops_it(monkeypatch):
     with runtime.handling_signals(signal.SIGINT), pytest.raises(KeyboardInterrupt):
         relaxed_guess(problem, times, base)
     assert len(calls) == 3
+
+
+@pytest.mark.parametrize("case", ["unicycles", "bodies", "pointers"])
+def test_an_agent_turned_the_other_way_is_in_the_next_rotation_class_with_the_same_ends(case):
+    # The move "agent i turns the other way" (issue 21): a whole extra turn in its body frame.
+    problem = {"unicycles": circle_swap(3), "bodies": se3_circle_swap(2), "pointers": so3_pointer_pair()}[case]
+    times = np.linspace(0.0, problem.horizon, 31)
+    base = geodesic_guess(problem, times)
+    if case == "bodies":
+        # The swap's bodies keep their attitude (no axis to turn about): body 1 yaws by 1 rad.
+        yaw = [
+            np.block([[SO3().exp(np.array([0.0, 0.0, angle])), np.zeros((3, 1))], [np.zeros((1, 3)), 1.0]])
+            for angle in np.linspace(0.0, 1.0, len(times))
+        ]
+        base.configurations[1] = base.configurations[1] @ np.stack(yaw)
+    before = rotation_classes(problem, base.configurations)
+    agent = problem.agents[1].name
+    turned = turned_guess(problem, times, base, 1)
+    after = rotation_classes(problem, turned.configurations)
+    # SE(2): the heading moves one class against its own turn (the circle swap's unicycles keep
+    # their headings: counterclockwise, +1); SO(3) and SE(3): the lift's sign.
+    expected = before[agent] + 1 if case == "unicycles" else 1 - before[agent]
+    assert after == {**before, agent: expected}
+    # Start and goal kept to rounding (a 2pi turn by Rodrigues' formula), the others untouched.
+    for index, (old, new) in enumerate(zip(base.configurations, turned.configurations, strict=True)):
+        assert np.allclose(new[[0, -1]], old[[0, -1]], atol=1e-12)
+        if index != 1:
+            assert new is old
+    if case != "pointers":
+        # Translations: the positions do not move (the pointers' pointing directions do).
+        assert np.allclose(
+            positions_of(problem, turned.configurations)[1], positions_of(problem, base.configurations)[1]
+        )
+    # The other direction on SE(2) is the class below; turning back returns to the base class.
+    if case == "unicycles":
+        clockwise = turned_guess(problem, times, base, 1, direction=-1)
+        assert rotation_classes(problem, clockwise.configurations)[agent] == before[agent] - 1
+    back = turned_guess(problem, times, turned, 1)
+    assert rotation_classes(problem, back.configurations) == before
+
+
+def test_an_agent_that_does_not_rotate_or_a_custom_group_is_not_turned():
+    problem = near_miss(0.2)
+    times = np.linspace(0.0, problem.horizon, 31)
+    base = geodesic_guess(problem, times)
+    pointers = so3_pointer_pair()
+    still = Guess([np.stack([np.eye(3)] * 31)] * 2, "still")
+    assert turned_guess(pointers, times, still, 0) is None
+    assert turned_guess(problem, times[:2], Guess([c[:2] for c in base.configurations], "short"), 0) is None
+    with pytest.raises(ValueError, match="direction"):
+        turned_guess(problem, times, base, 0, direction=2)

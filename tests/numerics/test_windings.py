@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from lieswarm import Agent, Formation, FormationProblem
-from lieswarm.groups import SE2
-from lieswarm.numerics.windings import class_difference, pair_windings, winding_classes
+from lieswarm.groups import SE2, SO3
+from lieswarm.numerics.windings import class_difference, pair_windings, rotation_classes, winding_classes
 
 # Windings of trajectories whose angles are known in closed form, measured by unwrapping
 # atan2 on a fine sample: agreement to rounding.
@@ -127,3 +127,54 @@ def test_windings_of_other_pairs_or_a_limit_below_one_are_refused():
         class_difference({"a-b": 0.5}, {"a-c": 0.5})
     with pytest.raises(ValueError, match="limit: expected at least 1"):
         class_difference({"a-b": 0.5}, {"a-b": 0.5}, limit=0)
+
+
+# Rotation classes (issue 21): which way each agent's rotation reaches its goal.
+
+
+def test_the_rotation_classes_of_the_constructed_team_are_the_ones_computed_by_hand():
+    # b's heading is its angle on the circle + pi/2: from pi/2 it turns +pi (left), -pi (right)
+    # or +3pi (loop). The boundary turn is pi (a half turn counts as +pi, as for the windings),
+    # so the classes are 0, round(-2pi / 2pi) = -1 and round(2pi / 2pi) = +1; a and c never turn.
+    for angles, turned in ((LEFT, 0), (RIGHT, -1), (LOOP, 1)):
+        problem, motion = team(angles)
+        assert rotation_classes(problem, motion.configurations) == {"a": 0, "b": turned, "c": 0}
+
+
+def test_an_se2_agent_turning_once_more_round_is_in_the_next_rotation_class():
+    problem, motion = team(LEFT)
+    group = SE2()
+    # a stays at the origin and turns its heading from 0 to 0.5 rad: directly (class 0), the
+    # other way round (0.5 - 2pi: class -1), or once more round (0.5 + 2pi: class +1).
+    for total, expected in ((0.5, 0), (0.5 - 2 * np.pi, -1), (0.5 + 2 * np.pi, 1), (0.5 - 4 * np.pi, -2)):
+        headings = np.linspace(0.0, total, SAMPLES)
+        motion.configurations[0] = np.stack([group.from_pose([0.0, 0.0, heading]) for heading in headings])
+        assert rotation_classes(problem, motion.configurations)["a"] == expected
+
+
+def test_an_so3_agent_the_long_way_round_has_the_other_rotation_class():
+    group = SO3()
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    agents = [Agent(name, group, [1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]) for name in ("p", "q")]
+    problem = FormationProblem(agents, 1.0, Formation.empty(["p", "q"]))
+    # p turns 1 rad about the axis: the short way (lift ends at +q_goal), the long way (1 - 2pi:
+    # the lift ends at -q_goal), or twice the long way (1 - 4pi: back at +q_goal). q stays put.
+    for total, expected in ((1.0, 0), (1.0 - 2 * np.pi, 1), (1.0 + 2 * np.pi, 1), (1.0 - 4 * np.pi, 0)):
+        rotations = np.stack([group.exp(axis * angle) for angle in np.linspace(0.0, total, SAMPLES)])
+        still = np.stack([np.eye(3)] * SAMPLES)
+        assert rotation_classes(problem, [rotations, still]) == {"p": expected, "q": 0}
+
+
+def test_an_agent_turning_the_other_way_is_told_after_the_pairs():
+    windings = {"a-b": 0.5, "a-c": 0.1}
+    assert class_difference(windings, windings, rotations={"a": -1, "b": 0}, reference_rotations={"a": 0, "b": 0}) == (
+        "a turns the other way"
+    )
+    both = class_difference(
+        {"a-b": -0.5, "a-c": 0.1}, windings, rotations={"a": 1, "b": 2}, reference_rotations={"a": 0, "b": 0}
+    )
+    assert both == "1 pair flipped: a-b; a turns the other way; b +2 turns round"
+    several = class_difference(windings, windings, rotations={"a": 1, "b": 1}, reference_rotations={"a": 0, "b": 0})
+    assert several == "a, b turn the other way"
+    # Without rotation classes, or with the same ones, only the pairs are told.
+    assert class_difference(windings, windings, rotations={"a": 1}) == "same class"
