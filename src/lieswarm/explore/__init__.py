@@ -22,6 +22,7 @@ from lieswarm.explore.search import POLISH_PER_BASE as POLISH_PER_BASE
 from lieswarm.explore.search import POLISH_RELAXATION_ITERATIONS as POLISH_RELAXATION_ITERATIONS
 from lieswarm.explore.search import REFINE_FLOOR as REFINE_FLOOR
 from lieswarm.explore.search import REFINE_SAFETY as REFINE_SAFETY
+from lieswarm.explore.search import TURNS_PER_BASE as TURNS_PER_BASE
 from lieswarm.explore.search import ExploreOptions as ExploreOptions
 from lieswarm.explore.search import Search as Search
 from lieswarm.explore.search import coarse_grid as coarse_grid
@@ -29,6 +30,7 @@ from lieswarm.explore.search import explore as explore
 from lieswarm.explore.seeds import PATTERN_ORDERS as PATTERN_ORDERS
 from lieswarm.explore.seeds import RANDOM_TRIES as RANDOM_TRIES
 from lieswarm.explore.seeds import SEED as SEED
+from lieswarm.explore.seeds import TURNED_SEEDS as TURNED_SEEDS
 from lieswarm.explore.seeds import default_exploration as default_exploration
 from lieswarm.explore.seeds import exploration_guesses as exploration_guesses
 from lieswarm.explore.seeds import iter_exploration_guesses as iter_exploration_guesses

@@ -4,7 +4,7 @@ A certificate proves that an answer is an extremal, not that it is the best: tea
 have many local optima (each pair passes left or right, the team turns one way or the other).
 :func:`explore` solves the direct problem from a deterministic list of initial guesses that
 cover those classes (:mod:`lieswarm.explore.seeds`), on a coarse grid; keeps one optimum per
-winding class (:mod:`lieswarm.numerics.windings`); refines the distinct ones at the requested
+class, the pairs' windings and the agents' rotations (:mod:`lieswarm.numerics.windings`); refines the distinct ones at the requested
 grid; and returns them sorted by cost. The cheapest is then the answer (certified by the
 indirect method when asked).
 
@@ -17,7 +17,9 @@ the team and are not expanded. A polish follows (same conditions): from the chea
 not polished yet, every conflicting pair is flipped on the optimum's own motion
 (:func:`~lieswarm.guesses.flipped_guess`) and every agent of those pairs straightened and mirrored
 (:func:`~lieswarm.guesses.rerouted_guess`), each move also relaxed (point masses), and the
-cheapest new classes by guess cost are solved, until :data:`POLISH_PATIENCE` solves in a row bring no
+cheapest new classes by guess cost are solved, then the cheapest of those agents turned the
+other way (:func:`~lieswarm.guesses.turned_guess`, a class of its own:
+:func:`~lieswarm.numerics.windings.rotation_classes`), until :data:`POLISH_PATIENCE` solves in a row bring no
 cheaper optimum (at most :data:`POLISH_LIMIT` solves). Its solves come on top of ``count``.
 
 The built-in exploration of :func:`lieswarm.solve` has a price (:data:`DEFAULT_PRICE`, in
