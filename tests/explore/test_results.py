@@ -72,3 +72,18 @@ def test_a_long_difference_names_fewer_pairs_to_fit_and_leaves_the_guess_out():
 def test_an_exploration_without_optima_is_its_header():
     assert exploration().table().splitlines()[0].split()[:4] == ["rank", "cost", "K", "status"]
     assert len(exploration().table().splitlines()) == 1
+
+
+def test_an_agent_turned_the_other_way_is_told_and_its_rotation_class_saved():
+    agents = [f"a{i}" for i in range(1, 11)]
+    base = optimum(110.5491718, set())
+    base.rotations = dict.fromkeys(agents, 0)
+    turned = optimum(110.7020955, {"a2-a3"})
+    turned.rotations = {**base.rotations, "a4": -1}
+    turned.classes += tuple(turned.rotations.values())
+    second = exploration(base, turned).table().splitlines()[2]
+    assert "1 pair flipped: a2-a3; a4 turns the other way " in second
+    saved = turned.to_dict()
+    # alternatives.json: the pairs' classes, and the agents' rotation classes by name apart.
+    assert saved["classes"] == [-1 if label == "a2-a3" else 0 for label in LABELS]
+    assert saved["rotations"] == turned.rotations
