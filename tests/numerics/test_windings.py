@@ -9,7 +9,13 @@ import pytest
 
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2, SO3
-from lieswarm.numerics.windings import class_difference, pair_windings, rotation_classes, winding_classes
+from lieswarm.numerics.windings import (
+    class_difference,
+    pair_windings,
+    rotation_angles,
+    rotation_classes,
+    winding_classes,
+)
 
 # Windings of trajectories whose angles are known in closed form, measured by unwrapping
 # atan2 on a fine sample: agreement to rounding.
@@ -178,3 +184,19 @@ def test_an_agent_turning_the_other_way_is_told_after_the_pairs():
     assert several == "a, b turn the other way"
     # Without rotation classes, or with the same ones, only the pairs are told.
     assert class_difference(windings, windings, rotations={"a": 1}) == "same class"
+
+
+def test_the_rotation_angle_is_the_turn_along_the_motion_the_long_way_included():
+    group = SO3()
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    agents = [Agent("p", group, [1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0])]
+    problem = FormationProblem(agents, 1.0, Formation.empty(["p"]))
+    # 1 rad the short way, 2pi - 1 the long way (about the opposite axis): the angle of
+    # q(0)^-1 q(T) in [0, 2pi], to the rounding of the quaternions (1e-12).
+    for total in (1.0, 1.0 - 2 * np.pi):
+        rotations = np.stack([group.exp(axis * angle) for angle in np.linspace(0.0, total, SAMPLES)])
+        assert rotation_angles(problem, [rotations])["p"] == pytest.approx(abs(total), abs=1e-12)
+    # SE(2): the unwrapped heading change of b (left: pi, loop: 3pi), and 0 for a, which never turns.
+    for angles, turn in ((LEFT, np.pi), (LOOP, 3 * np.pi)):
+        problem, motion = team(angles)
+        assert rotation_angles(problem, motion.configurations) == pytest.approx({"a": 0.0, "b": turn, "c": 0.0})

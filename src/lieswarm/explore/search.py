@@ -65,7 +65,7 @@ from lieswarm.guesses import (
     turned_guess,
 )
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.windings import pair_windings, rotation_classes, signature, signature_of
+from lieswarm.numerics.windings import pair_windings, rotation_angles, rotation_classes, signature, signature_of
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
 from lieswarm.solvers.common import DEFAULT_SOLVER, ProgressCallback
@@ -575,8 +575,13 @@ class Search:
         class already visited (its relaxation almost always stays there, in 1-6 % of such flips
         it leaves: not worth the relaxations of the others). Apart, each agent of those pairs
         turned the other way (:func:`~lieswarm.guesses.turned_guess`; the positions do not move,
-        so it is not relaxed): a turned guess spins its agent in place, its guess cost is above
-        the flips' and would never rank among them, while its solve often lands below the base.
+        so it is not relaxed), ranked by how far the agent then turns
+        (:func:`~lieswarm.numerics.windings.rotation_angles`, the least first: an agent whose
+        short way is nearly a half turn loses least by going the other way). A turned guess
+        spins its agent on its path: its guess cost would not rank among the flips', and among
+        turned guesses it ranks them worse than the angle (on the campaign's six-unicycle swap,
+        067 of seed 7, the one turn that lowers the cheapest optimum, a5 at 3.12 rad, is fourth
+        by guess cost and first by angle).
         """
         problem, times = self.problem, self.times
         start = Guess(base.solution.configurations, f"#{base.found}")
@@ -606,11 +611,12 @@ class Search:
                 if key not in self.visited:
                     candidates.append((direct.guess_cost(problem, option.configurations), len(candidates), key, option))
         turned = []
-        for move in turns:
+        for agent, move in zip(self.conflicting_agents, turns, strict=True):
             if move is not None and inside_domain(problem, move.configurations):
                 key = signature_of(problem, move.configurations)
                 if key not in self.visited:
-                    turned.append((direct.guess_cost(problem, move.configurations), len(turned), key, move))
+                    angle = rotation_angles(problem, move.configurations)[problem.agents[agent].name]
+                    turned.append((angle, len(turned), key, move))
         return sorted(candidates, key=lambda item: item[:2]), sorted(turned, key=lambda item: item[:2])
 
     def refine(self) -> list[Optimum]:

@@ -13,8 +13,8 @@
    a class not covered yet, then the roundabout: the whole team turning around its centre,
    both ways;
 3. the plain solve's guess with one agent turned the other way
-   (:func:`~lieswarm.guesses.turned_guess`), the :data:`TURNED_SEEDS` cheapest by guess cost
-   (not in the built-in exploration);
+   (:func:`~lieswarm.guesses.turned_guess`), the :data:`TURNED_SEEDS` whose agents then turn
+   least (not in the built-in exploration);
 4. prioritized plans (theory §7) in two orders, when at least 8 guesses are asked for;
 5. seeded random perturbations: random planning orders and sides, and random lateral bumps of
    the base paths before they are cleared.
@@ -48,7 +48,7 @@ from lieswarm.guesses import (
     turned_guess,
 )
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.windings import signature_of
+from lieswarm.numerics.windings import rotation_angles, signature_of
 from lieswarm.solvers import direct, prioritized
 from lieswarm.solvers.common import DEFAULT_SOLVER
 
@@ -74,7 +74,7 @@ RANDOM_TRIES = 4
 #: first agent first and two rotations: on some 4-agent crossings the cheapest class's
 #: assignment is reachable only in the first rotation.
 PATTERN_ORDERS = 4
-#: Seeds of the plain guess with one agent turned the other way, the cheapest by guess cost: an
+#: Seeds of the plain guess with one agent turned the other way, those turning least then: an
 #: agent's rotation class is a class of its own that no side assignment changes (on the
 #: campaign's four-unicycle swap 019 of seed 7 the cheapest optimum known has two agents
 #: turned). Two, so that the side assignments and roundabouts keep their places in small budgets.
@@ -271,17 +271,20 @@ class _SeedList:
                     yield self.append(guess)
 
     def add_turned(self, count: int, plain: Guess | None) -> Iterator[Guess]:
-        """The plain solve's guess with one agent turned the other way, the :data:`TURNED_SEEDS`
-        cheapest by guess cost in classes not covered yet."""
+        """The plain solve's guess with one agent turned the other way, in classes not covered
+        yet: the :data:`TURNED_SEEDS` whose agents then turn least
+        (:func:`~lieswarm.numerics.windings.rotation_angles`: those whose short way is the
+        longest, as in the polish)."""
         problem = self.problem
         plain = plain if plain is not None else plain_guess(problem, self.times)
         ranked = []
         for agent in range(problem.size):
             guess = turned_guess(problem, self.times, plain, agent)
             if guess is not None and self.inside(guess):
+                name = problem.agents[agent].name
                 # Not "default: ...": only the plain solve's own guess gets the full solve budget.
-                guess.description = f"plain guess, {problem.agents[agent].name} turned the other way"
-                ranked.append((direct.guess_cost(problem, guess.configurations), agent, guess))
+                guess.description = f"plain guess, {name} turned the other way"
+                ranked.append((rotation_angles(problem, guess.configurations)[name], agent, guess))
         taken = 0
         for _, _, guess in sorted(ranked, key=lambda item: item[:2]):
             if len(self.guesses) >= count or taken >= TURNED_SEEDS:

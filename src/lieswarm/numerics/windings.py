@@ -27,6 +27,7 @@ __all__ = [
     "class_difference",
     "pair_windings",
     "quaternion_lift",
+    "rotation_angles",
     "rotation_classes",
     "signature",
     "signature_of",
@@ -155,15 +156,48 @@ def rotation_classes(problem: FormationProblem, configurations: Sequence[np.ndar
         path = np.asarray(path, dtype=float)
         name = agent.group.name
         if name == "SE2":
-            headings = np.unwrap(np.arctan2(path[:, 1, 0], path[:, 0, 0]))
-            boundary = _wrapped(headings[-1] - headings[0])
-            classes[agent.name] = int(np.rint((headings[-1] - headings[0] - boundary) / (2 * np.pi)))
+            turn = _heading_turn(path)
+            classes[agent.name] = int(np.rint((turn - _wrapped(turn)) / (2 * np.pi)))
         elif name in ("SO3", "SE3"):
             lift = quaternion_lift(path[:, :3, :3])
             classes[agent.name] = 0 if lift[-1] @ _short_end(lift[0], path[-1, :3, :3]) >= 0 else 1
         else:
             classes[agent.name] = 0
     return classes
+
+
+def rotation_angles(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> dict[str, float]:
+    """How far each agent turns along its motion, in radians, keyed by name: SE(2) the unwrapped
+    heading change ``|Δθ_path|``; SO(3) and SE(3) the angle ``φ ∈ [0, 2π]`` of
+    ``q(0)⁻¹ q(T) = (cos φ/2, sin φ/2 a)``, ``q`` the continuous quaternion lift (a rotation
+    the long way round turns ``2π − θ`` where the short way turns ``θ``); custom groups 0.
+
+    Parameters
+    ----------
+    configurations
+        One ``(M, n, n)`` array per agent, in the problem's agent order.
+    """
+    angles = {}
+    for agent, path in zip(problem.agents, configurations, strict=True):
+        path = np.asarray(path, dtype=float)
+        name = agent.group.name
+        if name == "SE2":
+            angles[agent.name] = abs(_heading_turn(path))
+        elif name in ("SO3", "SE3"):
+            lift = quaternion_lift(path[:, :3, :3])
+            # The scalar and vector parts of q(0)⁻¹ q(T).
+            scalar = float(lift[0] @ lift[-1])
+            vector = lift[0][0] * lift[-1][1:] - lift[-1][0] * lift[0][1:] - np.cross(lift[0][1:], lift[-1][1:])
+            angles[agent.name] = 2.0 * float(np.arctan2(np.linalg.norm(vector), scalar))
+        else:
+            angles[agent.name] = 0.0
+    return angles
+
+
+def _heading_turn(path: np.ndarray) -> float:
+    """The unwrapped heading change ``Δθ_path`` of an SE(2) motion ``(M, 3, 3)``."""
+    headings = np.unwrap(np.arctan2(path[:, 1, 0], path[:, 0, 0]))
+    return float(headings[-1] - headings[0])
 
 
 def signature(problem: FormationProblem, solution: Solution) -> tuple[int, ...]:
