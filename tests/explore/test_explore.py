@@ -84,7 +84,12 @@ def test_windings_of_a_swap_are_half_turns_of_opposite_sign_for_the_two_classes(
     for optimum in exploration.optima:
         for value in optimum.windings.values():
             assert abs(abs(value) - 0.5) < 1e-10  # goals = -starts: one side swap is w = ±1/2 (1e-15 seen)
-    classes = {tuple(winding_classes(problem, optimum.solution).values()) for optimum in exploration.optima}
+    # One optimum per class: pair classes and rotation classes (an agent turned the other way is
+    # another optimum of the same pair classes).
+    classes = {
+        (tuple(winding_classes(problem, optimum.solution).values()), tuple(optimum.rotations.values()))
+        for optimum in exploration.optima
+    }
     assert len(classes) == len(exploration.optima)
 
 
@@ -654,11 +659,12 @@ def test_the_polish_finds_a_cheaper_class_than_the_planned_local_search(monkeypa
     assert polished.best.cost < planned.best.cost * (1 - 0.01)
     assert polished.best.guess.startswith("polish: ")
     assert polished.best.classes not in {optimum.classes for optimum in planned.optima}
-    # The polish stops after POLISH_PATIENCE solves without a cheaper optimum: the cheapest
-    # coarse optimum was found at most that many solves before the end (its refined cost may
-    # rank another class first only by the refinement's own change, well under 1 %).
+    # The polish stops after POLISH_PATIENCE flips and reroutes without a cheaper optimum (the
+    # turns, at most TURNS_PER_BASE per base polished, do not count): the cheapest coarse optimum
+    # was found at most that many solves before the end (its refined cost may rank another class
+    # first only by the refinement's own change, well under 1 %).
     coarse_best = min(optimum.found for optimum in polished.optima if optimum.guess == polished.best.guess)
-    assert polished.tried - coarse_best <= patience
+    assert polished.tried - coarse_best <= patience + exploration.TURNS_PER_BASE * len(polished.polished)
     assert len(polished.polished) == len(set(polished.polished)) >= 2
     # Its agent moves take part: one of the classes found comes from a mirrored or straightened
     # agent (here r3 mirrored).

@@ -544,8 +544,9 @@ class Search:
 
     def polish_base(self, base: Optimum, best: float, last_gain: int) -> tuple[float, int]:
         """Solve the :data:`POLISH_PER_BASE` cheapest new classes of ``base``'s flips and reroutes,
-        then the :data:`TURNS_PER_BASE` cheapest of its agents turned the other way; returns the
-        best cost so far and the solve count at the last gain."""
+        then the :data:`TURNS_PER_BASE` first of its agents turned the other way; returns the
+        best cost so far and the solve count at the last gain (moved on by the turns that gained
+        nothing: they do not count against :data:`POLISH_PATIENCE`)."""
         taken: set[tuple[int, ...]] = set()
         moves, turns = self.polish_candidates(base)
         for candidates, allowed in ((moves, POLISH_PER_BASE), (turns, TURNS_PER_BASE)):
@@ -564,6 +565,11 @@ class Search:
                 self.polish_solves += self.tried - before
                 if solution is not None and solution.cost < best * (1 - 1e-9):
                     best, last_gain = solution.cost, self.tried
+                elif candidates is turns:
+                    # A turn that gains nothing does not spend the flips' patience (POLISH_LIMIT
+                    # still counts it): on a five-agent crossing two such turns ended the polish
+                    # before the flip that reaches the cheapest class (2.4 % lower).
+                    last_gain += self.tried - before
         return best, last_gain
 
     def polish_candidates(self, base: Optimum) -> tuple[list, list]:
@@ -594,19 +600,28 @@ class Search:
         turns = [turned_guess(problem, times, start, agent) for agent in self.conflicting_agents]
         # The moves' building and classification, which no solver or planner charges.
         runtime.charge(MOVE_WORK * problem.size * (len(moves) + len(turns)))
+        # A flip or reroute changes pair classes; the headings it re-lifts from the moved paths
+        # can turn an agent on paper (a bent path's tangent) where its solve returns to the
+        # base's rotation: its class is the moved pairs' with the base's rotations, so that such
+        # moves do not pass for new classes and crowd out the others.
+        pairs = len(base.windings)
+
+        def moved_class(configurations) -> tuple[int, ...]:
+            return signature_of(problem, configurations)[:pairs] + base.classes[pairs:]
+
         candidates = []
         for move in moves:
             if move is None:
                 continue
             options = []
             if inside_domain(problem, move.configurations):
-                key = signature_of(problem, move.configurations)
+                key = moved_class(move.configurations)
                 if key in self.visited:
                     continue
                 options.append((key, move))
             relaxed = relaxed_guess(problem, times, move, max_iterations=POLISH_RELAXATION_ITERATIONS)
             if relaxed is not None:
-                options.append((signature_of(problem, relaxed.configurations), relaxed))
+                options.append((moved_class(relaxed.configurations), relaxed))
             for key, option in options:
                 if key not in self.visited:
                     candidates.append((direct.guess_cost(problem, option.configurations), len(candidates), key, option))
