@@ -802,10 +802,10 @@ def test_turning_agents_the_other_way_reaches_the_swap_class_the_other_families_
     # Every optimum with every agent the short way is dearer by more than 6 %.
     short_way = [item.cost for item in result.optima if not any(item.rotations.values())]
     assert min(short_way) > 1.06 * best.cost
-    # Without the turned moves (seeds and polish) the same search ends 3.8 % above, at 8.7514
-    # (only a0 turned, which a flip reaches once the class key keeps it apart); before the
-    # rotation classes it ended at 8.9798, every agent the short way. Above by the 2 %.
+    # Without the turned moves (seeds and polish) the same search ends 6.5 % above, at 8.9798
+    # (every agent the short way), where it ended before the rotation classes: no flip or reroute
+    # turns an agent the other way.
     monkeypatch.setattr(search, "turned_guess", lambda *arguments, **keywords: None)
     monkeypatch.setattr(seeds, "turned_guess", lambda *arguments, **keywords: None)
     without = explore(problem, count=16, intervals=60)
-    assert without.best.cost > 1.02 * best.cost
+    assert without.best.cost > 1.06 * best.cost
