@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import tomllib
 
 import numpy as np
 import pytest
@@ -13,8 +14,9 @@ from hypothesis import strategies as st
 from helpers import EXAMPLES
 from lieswarm import Agent, Formation, FormationProblem, load_scenario, pipeline
 from lieswarm.cli import main
-from lieswarm.explore import explore
+from lieswarm.explore import explore, search, seeds
 from lieswarm.groups import SE2, SO3
+from lieswarm.io.scenario import parse_scenario
 from lieswarm.numerics.windings import pair_windings, winding_classes
 from lieswarm.solvers import direct
 from lieswarm.solvers.nlp import progress
@@ -64,11 +66,13 @@ def test_default_reaches_the_cheapest_optimum_of_a_broad_search():
     assert default.cost == pytest.approx(broad.best.cost, rel=SAME_COST)
 
 
-def test_one_agent_has_one_class_and_exploring_does_not_change_the_answer():
+def test_one_agent_has_no_pair_class_only_its_turn_and_exploring_does_not_change_the_answer():
     agent = Agent("solo", SE2(), np.zeros(3), np.array([2.0, 1.0, 0.3]))
     problem = FormationProblem([agent], 2.0, Formation.empty(["solo"]))
     exploration = explore(problem, count=6, intervals=40)
-    assert len(exploration.optima) == 1
+    # No pairs: the optima differ only in the agent's rotation class (the short way, 0, and the
+    # agent turned the other way, -1: its heading's boundary turn is +0.3).
+    assert [optimum.rotations["solo"] for optimum in exploration.optima] == [0, -1]
     plain = direct.solve(problem, intervals=40)
     assert exploration.best.cost == pytest.approx(plain.cost, rel=SAME_COST)
 
@@ -80,7 +84,12 @@ def test_windings_of_a_swap_are_half_turns_of_opposite_sign_for_the_two_classes(
     for optimum in exploration.optima:
         for value in optimum.windings.values():
             assert abs(abs(value) - 0.5) < 1e-10  # goals = -starts: one side swap is w = ±1/2 (1e-15 seen)
-    classes = {tuple(winding_classes(problem, optimum.solution).values()) for optimum in exploration.optima}
+    # One optimum per class: pair classes and rotation classes (an agent turned the other way is
+    # another optimum of the same pair classes).
+    classes = {
+        (tuple(winding_classes(problem, optimum.solution).values()), tuple(optimum.rotations.values()))
+        for optimum in exploration.optima
+    }
     assert len(classes) == len(exploration.optima)
 
 
@@ -650,11 +659,12 @@ def test_the_polish_finds_a_cheaper_class_than_the_planned_local_search(monkeypa
     assert polished.best.cost < planned.best.cost * (1 - 0.01)
     assert polished.best.guess.startswith("polish: ")
     assert polished.best.classes not in {optimum.classes for optimum in planned.optima}
-    # The polish stops after POLISH_PATIENCE solves without a cheaper optimum: the cheapest
-    # coarse optimum was found at most that many solves before the end (its refined cost may
-    # rank another class first only by the refinement's own change, well under 1 %).
+    # The polish stops after POLISH_PATIENCE flips and reroutes without a cheaper optimum (the
+    # turns, at most TURNS_PER_BASE per base polished, do not count): the cheapest coarse optimum
+    # was found at most that many solves before the end (its refined cost may rank another class
+    # first only by the refinement's own change, well under 1 %).
     coarse_best = min(optimum.found for optimum in polished.optima if optimum.guess == polished.best.guess)
-    assert polished.tried - coarse_best <= patience
+    assert polished.tried - coarse_best <= patience + exploration.TURNS_PER_BASE * len(polished.polished)
     assert len(polished.polished) == len(set(polished.polished)) >= 2
     # Its agent moves take part: one of the classes found comes from a mirrored or straightened
     # agent (here r3 mirrored).
@@ -721,3 +731,81 @@ def test_solves_given_up_at_their_time_limit_are_counted_and_reported(tmp_path, 
     given_up = summary["exploration"]["timed_out"]
     assert given_up >= 1 and summary["exploration"]["converged"] + given_up <= summary["exploration"]["guesses"]
     assert f", {given_up} given up at their time limit" in capsys.readouterr().out
+
+
+# The campaign's four-unicycle swap 019 of seed 7 (benchmarks/campaign.py, generate_case(7, 19)),
+# whose cheapest optimum known (the independent multi-start reference of issue 21, 8.4294541 at
+# K = 60) has a0 and a1 turned the other way, in the pair class of the plain solve's optimum.
+CAMPAIGN_019 = """
+# Campaign scenario 19 of seed 7: SE2, 4 agents, swap, graph edges.
+name = "campaign-019"
+group = "SE2"
+horizon = 14.775911131279342
+metric = "identity"
+
+[formation]
+graph = "edges"
+safety_distance = 0.6856376909795163
+
+[[agent]]
+name = "a0"
+start = [0.458111834958854, 0.35572359302968004, 0.21317398386362507]
+goal = [-0.20821849781739532, -1.6962480580489812, 2.0467576980263242]
+sigma = 0.6912602480386518
+
+[[agent]]
+name = "a1"
+start = [-0.9074930599264885, 1.6749518189927317, -1.990724371326222]
+goal = [0.458111834958854, 0.35572359302968004, 1.0968912551243601]
+sigma = 1.3886832077474576
+
+[[agent]]
+name = "a2"
+start = [-1.36269729683345, -0.29642097791983346, 0.005674820596215824]
+goal = [-0.9074930599264885, 1.6749518189927317, -0.6265461833440944]
+sigma = 1.3877790913656234
+
+[[agent]]
+name = "a3"
+start = [-0.20821849781739532, -1.6962480580489812, 0.20397918538555704]
+goal = [-1.36269729683345, -0.29642097791983346, -1.531021568486311]
+sigma = 0.6455455037496598
+
+[[edge]]
+agents = ["a0", "a1"]
+safety_distance = 0.5087421739604806
+
+[[edge]]
+agents = ["a0", "a2"]
+
+[[edge]]
+agents = ["a0", "a3"]
+
+[[edge]]
+agents = ["a1", "a2"]
+
+[[edge]]
+agents = ["a1", "a3"]
+"""
+#: The independent reference's optimum of CAMPAIGN_019 at K = 60, to the 8 digits it was recorded
+#: with (benchmarks/_out/optima-reference-seed7.json).
+CAMPAIGN_019_REFERENCE = 8.4294541
+
+
+@pytest.mark.slow
+def test_turning_agents_the_other_way_reaches_the_swap_class_the_other_families_could_not(monkeypatch):
+    problem = parse_scenario(tomllib.loads(CAMPAIGN_019), source="campaign 019").problem
+    result = explore(problem, count=16, intervals=60)
+    best = result.best
+    assert best.cost == pytest.approx(CAMPAIGN_019_REFERENCE, rel=1e-7)
+    assert best.rotations == {"a0": -1, "a1": -1, "a2": 0, "a3": 0}
+    # Every optimum with every agent the short way is dearer by more than 6 %.
+    short_way = [item.cost for item in result.optima if not any(item.rotations.values())]
+    assert min(short_way) > 1.06 * best.cost
+    # Without the turned moves (seeds and polish) the same search ends 6.5 % above, at 8.9798
+    # (every agent the short way), where it ended before the rotation classes: no flip or reroute
+    # turns an agent the other way.
+    monkeypatch.setattr(search, "turned_guess", lambda *arguments, **keywords: None)
+    monkeypatch.setattr(seeds, "turned_guess", lambda *arguments, **keywords: None)
+    without = explore(problem, count=16, intervals=60)
+    assert without.best.cost > 1.06 * best.cost
