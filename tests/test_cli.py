@@ -552,9 +552,12 @@ def test_a_run_killed_at_any_moment_leaves_the_previous_result_whole(tmp_path):
     first = lieswarm_process("solve", str(EXAMPLE), *QUICK, "--out", str(out))
     assert first.wait(timeout=300) == 0, first.stderr.read()
     before = folder_bytes(out)
-    # A different grid and the plots: a result unlike the first, and a write that lasts.
+    # A different grid, the plots and the animation: a result unlike the first, and a write that
+    # lasts (about 4 s), so that the kills at 0.5 s and 1.5 s land before the folder's swap (with
+    # the plots alone the whole run took 1.7 s on a quiet machine, and a kill at 1.5 s could land
+    # after it: the folder then rightly held the new result whole).
     second = ["solve", str(EXAMPLE), "--method", "direct", "--intervals", "30", "--explore", "0", "--quiet"]
-    second += ["--plot", "--out", str(out)]
+    second += ["--plot", "--animate", "--out", str(out)]
     for moment in (0.5, 1.5, "solving", "writing"):
         process = lieswarm_process(*second)
         assert kill_when(process, moment, out, signal.SIGKILL), f"the run ended before {moment}"
@@ -567,7 +570,7 @@ def test_a_run_killed_at_any_moment_leaves_the_previous_result_whole(tmp_path):
     process = lieswarm_process(*second)
     assert process.wait(timeout=300) == 0, process.stderr.read()
     assert siblings(tmp_path) == []
-    assert sorted(folder_bytes(out)) == sorted([*OUTPUT_FILES[:4], *OUTPUT_FILES[5:8]])
+    assert sorted(folder_bytes(out)) == sorted([*OUTPUT_FILES[:4], *OUTPUT_FILES[5:9]])
     assert json.loads((out / "summary.json").read_text())["intervals"] == 30
 
 
