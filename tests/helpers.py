@@ -84,3 +84,15 @@ def spring_class(power: int = 2):
             return 0.5 * self.stiffness * (xp.sum_squares(delta) - self.rest_length**2) ** power
 
     return Spring
+
+
+class StepClock:
+    """A clock that moves by one unit (a second, or a unit of work) at each reading: a test's
+    "more work than budget" then does not depend on the machine's speed."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        self.now += 1.0
+        return self.now

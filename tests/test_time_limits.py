@@ -13,24 +13,13 @@ import threading
 
 import pytest
 
-from helpers import EXAMPLE
+from helpers import EXAMPLE, StepClock
 from lieswarm import Status, load_scenario, runtime, solve
 from lieswarm.cli import main
 from lieswarm.explore import ExploreOptions, Search
 from lieswarm.solution import SolveError
 from lieswarm.solvers import indirect
 from lieswarm.testing import circle_swap, three_unicycles
-
-
-class StepClock:
-    """A clock that moves by one second at each reading."""
-
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        self.now += 1.0
-        return self.now
 
 
 def test_a_tiny_limit_returns_a_time_limit_status_that_says_what_was_cut():

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import pytest
 
+from helpers import StepClock
 from lieswarm import explore as exploration_module
 from lieswarm import pipeline
 from lieswarm.explore import ExploreOptions, Search
@@ -15,17 +16,6 @@ from lieswarm.solvers import direct
 from lieswarm.testing import circle_swap, three_unicycles
 
 K = 30
-
-
-class StepClock:
-    """A clock that moves by one unit at each reading."""
-
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        self.now += 1.0
-        return self.now
 
 
 @pytest.fixture(scope="module")
