@@ -28,6 +28,9 @@ _SOURCES = {
     "Formation": "lieswarm.model.formation",
     "CollisionBarrier": "lieswarm.model.potentials",
     "PairPotential": "lieswarm.model.potentials",
+    "AgentPotential": "lieswarm.model.potentials",
+    "ObstacleBarrier": "lieswarm.model.potentials",
+    "Obstacle": "lieswarm.model.obstacles",
     "FormationProblem": "lieswarm.model.problem",
     "ProblemError": "lieswarm.model.problem",
     "solve": "lieswarm.pipeline",
@@ -69,7 +72,10 @@ if TYPE_CHECKING:
     from lieswarm.io.scenario import load_scenario as load_scenario
     from lieswarm.model.agents import Agent as Agent
     from lieswarm.model.formation import Formation as Formation
+    from lieswarm.model.obstacles import Obstacle as Obstacle
+    from lieswarm.model.potentials import AgentPotential as AgentPotential
     from lieswarm.model.potentials import CollisionBarrier as CollisionBarrier
+    from lieswarm.model.potentials import ObstacleBarrier as ObstacleBarrier
     from lieswarm.model.potentials import PairPotential as PairPotential
     from lieswarm.model.problem import FormationProblem as FormationProblem
     from lieswarm.model.problem import ProblemError as ProblemError

@@ -1,5 +1,7 @@
-"""Pair potentials between two agents, written once for every kind of number (theory §3).
+"""Potentials, written once for every kind of number (theory §3 and §9).
 
+A :class:`PairPotential` acts on an edge of the formation graph (two agents); an
+:class:`AgentPotential` acts on one agent alone (a static obstacle, a wall, a no-fly band).
 A potential is a frozen dataclass. Its numeric fields listed in ``parameter_fields`` may
 be replaced by CasADi symbols (:meth:`PairPotential.substitute`), so that a built solver is
 reused when only those numbers change.
@@ -17,6 +19,20 @@ with Python arithmetic and :mod:`lieswarm.backend` functions::
             xp = namespace_of(g_i, g_j)
             delta = group_i.position(g_i) - group_j.position(g_j)
             return 0.5 * self.stiffness * (xp.sum_squares(delta) - self.rest_length**2) ** 2
+
+and a single-agent potential the same way, from :class:`AgentPotential` (``value(g, group)``),
+for instance a wall ``y >= 0`` kept by a barrier::
+
+    @dataclass(frozen=True)
+    class Wall(AgentPotential):
+        sigma: float = 1.0
+        parameter_fields = ("sigma",)
+
+        def margin(self, g, group):
+            return group.position(g)[1]
+
+        def value(self, g, group):
+            return self.sigma / (2 * self.margin(g, group))
 """
 
 from __future__ import annotations
@@ -30,31 +46,29 @@ import numpy as np
 
 from lieswarm.backend import namespace_of
 
-__all__ = ["CollisionBarrier", "PairPotential", "is_collision_barrier"]
+__all__ = [
+    "AgentPotential",
+    "CollisionBarrier",
+    "ObstacleBarrier",
+    "PairPotential",
+    "Potential",
+    "barrier_of_margin",
+    "barrier_slopes",
+    "is_collision_barrier",
+    "is_obstacle_barrier",
+]
 
 
-class PairPotential(abc.ABC):
-    """A potential ``V(g_i, g_j)`` acting on one edge of the formation graph."""
+class Potential:
+    """What pair and single-agent potentials share: parameters, structure and checks."""
 
     #: Numeric fields that may change without rebuilding a solver.
     parameter_fields: ClassVar[tuple[str, ...]] = ()
 
-    @abc.abstractmethod
-    def value(self, g_i, g_j, group_i, group_j):
-        """``V`` for configurations ``g_i``, ``g_j`` (matrices of any backend kind)."""
-
-    def margin(self, g_i, g_j, group_i, group_j):
-        """For a barrier, ``φ`` with domain ``φ > 0``; ``None`` for a smooth potential."""
-        return None
-
-    @property
-    def is_barrier(self) -> bool:
-        return type(self).margin is not PairPotential.margin
-
     def parameters(self) -> np.ndarray:
         return np.array([float(getattr(self, name)) for name in self.parameter_fields])
 
-    def substitute(self, values) -> PairPotential:
+    def substitute(self, values) -> Potential:
         """A copy whose parameter fields take ``values`` (numbers or symbols)."""
         replacements = {name: values[index] for index, name in enumerate(self.parameter_fields)}
         return dataclasses.replace(self, **replacements)
@@ -76,6 +90,53 @@ class PairPotential(abc.ABC):
 
     def describe(self) -> str:
         return type(self).__name__
+
+
+class PairPotential(Potential):
+    """A potential ``V(g_i, g_j)`` acting on one edge of the formation graph."""
+
+    @abc.abstractmethod
+    def value(self, g_i, g_j, group_i, group_j):
+        """``V`` for configurations ``g_i``, ``g_j`` (matrices of any backend kind)."""
+
+    def margin(self, g_i, g_j, group_i, group_j):
+        """For a barrier, ``φ`` with domain ``φ > 0``; ``None`` for a smooth potential."""
+        return None
+
+    @property
+    def is_barrier(self) -> bool:
+        return type(self).margin is not PairPotential.margin
+
+
+class AgentPotential(Potential):
+    """A potential ``V(g)`` acting on one agent alone: a static obstacle, a wall (theory §9)."""
+
+    @abc.abstractmethod
+    def value(self, g, group):
+        """``V`` for the configuration ``g`` (a matrix of any backend kind) of an agent of ``group``."""
+
+    def margin(self, g, group):
+        """For a barrier, ``ψ`` with domain ``ψ > 0``; ``None`` for a smooth potential."""
+        return None
+
+    @property
+    def is_barrier(self) -> bool:
+        return type(self).margin is not AgentPotential.margin
+
+    def clearance(self, position: np.ndarray) -> float | None:
+        """The distance from a position (NumPy, ``(d,)``) to the keep-out boundary, where it means one."""
+        return None
+
+
+def barrier_of_margin(sigma, margin):
+    """``V = σ / (2 φ)``: the barrier of theory §3 and §9 as a function of its margin (any backend)."""
+    return sigma / (2 * margin)
+
+
+def barrier_slopes(sigma, margin: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``V``, ``dV/dφ`` and ``d²V/dφ²`` of :func:`barrier_of_margin` at NumPy margins."""
+    value = barrier_of_margin(sigma, margin)
+    return value, -value / margin, 2 * value / margin**2
 
 
 def _is_number(value: Any) -> bool:
@@ -120,12 +181,11 @@ class CollisionBarrier(PairPotential):
 
     def of_margin(self, margin):
         """``V`` as a function of the margin ``φ`` (any backend)."""
-        return self.sigma / (2 * margin)
+        return barrier_of_margin(self.sigma, margin)
 
     def slopes_of_margin(self, margin: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``V``, ``dV/dφ`` and ``d²V/dφ²`` at NumPy margins (the derivatives of :meth:`of_margin`)."""
-        value = self.of_margin(margin)
-        return value, -value / margin, 2 * value / margin**2
+        return barrier_slopes(self.sigma, margin)
 
     def check(self) -> list[str]:
         problems = []
@@ -146,6 +206,88 @@ class CollisionBarrier(PairPotential):
     def describe(self) -> str:
         sigma = "later agent's" if self.sigma is None else f"{float(self.sigma):g}"
         return f"CollisionBarrier(d={float(self.safety_distance):g}, sigma={sigma})"
+
+
+#: How far an SO(3) obstacle's centre may be from unit length.
+UNIT_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class ObstacleBarrier(AgentPotential):
+    """``V = σ / (2 ψ)`` with ``ψ = |p - c|² - r²``: a static obstacle (theory §9).
+
+    ``p`` is the group's :meth:`~lieswarm.groups.MatrixLieGroup.position`, as for the pairs: the
+    translation for SE(2)/SE(3) (a disc or a ball of radius ``r`` around ``c``), the pointing
+    direction ``R e₁`` for SO(3) (``c`` a unit direction, ``r`` a chord below 2: a keep-out cone
+    of half-angle ``2 asin(r/2)`` around ``c``).
+
+    Parameters
+    ----------
+    center
+        ``c`` ``(d,)``, as a tuple of floats.
+    radius
+        ``r > 0``.
+    sigma
+        ``σ > 0``.
+    """
+
+    center: tuple[float, ...]
+    radius: float
+    sigma: float = 1.0
+    parameter_fields: ClassVar[tuple[str, ...]] = ("radius", "sigma")
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", tuple(float(value) for value in np.ravel(self.center)))
+
+    def margin(self, g, group):
+        xp = namespace_of(g)
+        delta = group.position(g) - xp.constant(np.asarray(self.center))
+        return xp.sum_squares(delta) - self.radius**2
+
+    def value(self, g, group):
+        return barrier_of_margin(self.sigma, self.margin(g, group))
+
+    def slopes_of_margin(self, margin: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``V``, ``dV/dψ`` and ``d²V/dψ²`` at NumPy margins."""
+        return barrier_slopes(self.sigma, margin)
+
+    def clearance(self, position: np.ndarray) -> float:
+        """``|p - c| - r``: negative inside the keep-out region."""
+        return float(np.linalg.norm(np.asarray(position, dtype=float) - np.asarray(self.center)) - self.radius)
+
+    def check_for(self, group) -> list[str]:
+        """:meth:`check`, and the centre's fit to ``group``'s positions."""
+        problems = self.check()
+        dimension = group.position_dimension
+        if len(self.center) != dimension:
+            problems.append(f"center: expected {dimension} numbers for {group.name}, got {len(self.center)}")
+        elif group.position_kind == "direction":
+            length = float(np.linalg.norm(self.center))
+            if abs(length - 1.0) > UNIT_TOLERANCE:
+                problems.append(f"center: expected a unit direction for {group.name}, got length {length:.9g}")
+            elif _is_number(self.radius) and self.radius >= 2:
+                problems.append(f"radius: expected a chord below 2 on {group.name}, got {self.radius!r}")
+        return problems
+
+    def check(self) -> list[str]:
+        problems = []
+        if not all(np.isfinite(self.center)):
+            problems.append(f"center: expected finite numbers, got {list(self.center)}")
+        for name in ("radius", "sigma"):
+            value = getattr(self, name)
+            if not _is_number(value) or not np.isfinite(value) or value <= 0:
+                problems.append(f"{name}: expected a positive number, got {value!r}")
+        return problems
+
+    def describe(self) -> str:
+        center = ", ".join(f"{value:g}" for value in self.center)
+        return f"ObstacleBarrier(center=[{center}], r={float(self.radius):g}, sigma={float(self.sigma):g})"
+
+
+def is_obstacle_barrier(potential: AgentPotential) -> bool:
+    """Whether ``potential`` is lieswarm's own :class:`ObstacleBarrier` (a ball around a point,
+    whose side the exploration's windings and the guesses' detours know)."""
+    return type(potential) is ObstacleBarrier
 
 
 def is_collision_barrier(potential: PairPotential) -> bool:

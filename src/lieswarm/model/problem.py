@@ -12,9 +12,10 @@ import numpy as np
 
 from lieswarm.model.agents import Agent
 from lieswarm.model.formation import Formation
-from lieswarm.model.potentials import CollisionBarrier, PairPotential
+from lieswarm.model.obstacles import Obstacle
+from lieswarm.model.potentials import AgentPotential, CollisionBarrier, PairPotential
 
-__all__ = ["FormationProblem", "Interaction", "ProblemError", "ValidationIssue", "hamiltonian"]
+__all__ = ["FormationProblem", "Interaction", "ObstacleTerm", "ProblemError", "ValidationIssue", "hamiltonian"]
 
 
 #: The largest position coordinate and control scale (displacement / horizon) accepted: the
@@ -56,10 +57,19 @@ class Interaction:
     potential: PairPotential
 
 
+@dataclass(frozen=True)
+class ObstacleTerm:
+    """A single-agent potential on agent ``agent`` from obstacle ``obstacle`` (indices into the problem's lists)."""
+
+    agent: int
+    obstacle: int
+    potential: AgentPotential
+
+
 class FormationProblem:
     """Agents, the formation graph and the horizon ``T``: minimise theory §4's ``J``.
 
-    ``J = sum_i ∫ C_i(u_i) dt + ∫ sum_{(i,j) ∈ E, i<j} V_ij(g_i, g_j) dt`` subject to
+    ``J = sum_i ∫ C_i(u_i) dt + ∫ sum_{(i,j) ∈ E, i<j} V_ij(g_i, g_j) + sum_{i,o} V_io(g_i) dt`` subject to
     ``ġ_i = g_i u_i`` with fixed ``g_i(0)`` and ``g_i(T)``.
 
     Parameters
@@ -72,6 +82,9 @@ class FormationProblem:
     formation
         Which pairs interact. Default: the complete graph with
         ``CollisionBarrier(safety_distance=1.0)`` and the paper's σ convention.
+    obstacles
+        Static obstacles (:class:`~lieswarm.model.obstacles.Obstacle`): single-agent potentials
+        added to the running cost, ``V_io(g_i)`` for each agent ``i`` an obstacle acts on (theory §9).
 
     Notes
     -----
@@ -80,7 +93,13 @@ class FormationProblem:
     Solvers call :meth:`check` first.
     """
 
-    def __init__(self, agents: Sequence[Agent], horizon: float, formation: Formation | None = None):
+    def __init__(
+        self,
+        agents: Sequence[Agent],
+        horizon: float,
+        formation: Formation | None = None,
+        obstacles: Sequence[Obstacle] = (),
+    ):
         self.agents: tuple[Agent, ...] = tuple(agents)
         for index, agent in enumerate(self.agents):
             if not isinstance(agent, Agent):
@@ -99,6 +118,10 @@ class FormationProblem:
             again = names.index(duplicates[0], first + 1)
             raise ValueError(f"agents[{again}].name: expected a unique name, {duplicates[0]!r} is also agents[{first}]")
         self.formation = formation if formation is not None else Formation.complete(names)
+        self.obstacles: tuple[Obstacle, ...] = tuple(obstacles)
+        for index, obstacle in enumerate(self.obstacles):
+            if not isinstance(obstacle, Obstacle) or not isinstance(obstacle.potential, AgentPotential):
+                raise ValueError(f"obstacles[{index}]: expected an Obstacle with an AgentPotential, got {obstacle!r}")
         self._index = {agent.name: index for index, agent in enumerate(self.agents)}
 
     # --- structure -----------------------------------------------------------------------
@@ -139,6 +162,29 @@ class FormationProblem:
         """
         interactions = tuple(item for item in self.interactions if item.first in free or item.second in free)
         return interactions, tuple(item for item in interactions if item.potential.is_barrier)
+
+    @cached_property
+    def obstacle_terms(self) -> tuple[ObstacleTerm, ...]:
+        """Every (agent, obstacle) the obstacle acts on, agent by agent, obstacles in file order."""
+        return tuple(
+            ObstacleTerm(agent, index, obstacle.potential)
+            for agent in range(self.size)
+            for index, obstacle in enumerate(self.obstacles)
+            if obstacle.acts_on(self.agents[agent].name)
+        )
+
+    def obstacle_terms_with(self, free) -> tuple[tuple[ObstacleTerm, ...], tuple[ObstacleTerm, ...]]:
+        """The obstacle terms of the agents in ``free``, and the barriers among them."""
+        terms = tuple(item for item in self.obstacle_terms if item.agent in free)
+        return terms, tuple(item for item in terms if item.potential.is_barrier)
+
+    @property
+    def obstacle_barriers(self) -> tuple[ObstacleTerm, ...]:
+        return tuple(item for item in self.obstacle_terms if item.potential.is_barrier)
+
+    def obstacle_label(self, term: ObstacleTerm) -> str:
+        """The label ``"agent@obstacle"`` of an obstacle term in the outputs."""
+        return f"{self.agents[term.agent].name}@{self.obstacles[term.obstacle].name}"
 
     def others(self, free) -> tuple[int, ...]:
         """The agents not in ``free``, in problem order (those that follow given motions)."""
@@ -190,12 +236,13 @@ class FormationProblem:
 
     # --- the cost functional ----------------------------------------------------------------
     def potential_energy(self, configurations: Sequence, free=None) -> object:
-        """``V(g) = sum over interactions of V_ij(g_i, g_j)`` for one configuration per agent.
+        """``V(g) = sum over interactions of V_ij(g_i, g_j) + sum of V_io(g_i)`` for one configuration per agent.
 
         With ``free``, only the interactions that involve an agent of ``free``
-        (:meth:`interactions_with`).
+        (:meth:`interactions_with`) and the obstacle terms of ``free``.
         """
         interactions = self.interactions if free is None else self.interactions_with(free)[0]
+        terms = self.obstacle_terms if free is None else self.obstacle_terms_with(free)[0]
         total = 0
         for item in interactions:
             total = total + item.potential.value(
@@ -204,6 +251,8 @@ class FormationProblem:
                 self.agents[item.first].group,
                 self.agents[item.second].group,
             )
+        for term in terms:
+            total = total + term.potential.value(configurations[term.agent], self.agents[term.agent].group)
         return total
 
     def kinetic_energy(self, controls: Sequence, free=None) -> object:
@@ -237,6 +286,11 @@ class FormationProblem:
             )
             for item in barriers
         ]
+
+    def obstacle_margins(self, configurations: Sequence, free=None) -> list:
+        """``ψ`` of every obstacle barrier, in the order of :attr:`obstacle_barriers` (of ``free``'s, with ``free``)."""
+        barriers = self.obstacle_barriers if free is None else self.obstacle_terms_with(free)[1]
+        return [term.potential.margin(configurations[term.agent], self.agents[term.agent].group) for term in barriers]
 
     def separation(self, configurations: Sequence, first: int, second: int) -> float:
         """Distance between the positions of two agents (NumPy)."""
@@ -318,10 +372,44 @@ class FormationProblem:
                         "leave this pair out of the formation graph",
                     )
                 )
+        issues.extend(self._obstacle_issues())
         if not issues:
             issues.extend(self._scales())
         if not issues:
             issues.extend(self._boundary_feasibility())
+        return issues
+
+    def _obstacle_issues(self) -> list[ValidationIssue]:
+        issues = []
+        names: dict[str, int] = {}
+        for index, obstacle in enumerate(self.obstacles):
+            label = f"obstacle[{index}]"
+            if obstacle.name in names:
+                issues.append(
+                    ValidationIssue(
+                        f"{label}.name",
+                        f"expected a unique name, {obstacle.name!r} is also obstacle[{names[obstacle.name]}]",
+                    )
+                )
+            names.setdefault(obstacle.name, index)
+            for name in obstacle.agents or ():
+                if name not in self._index:
+                    issues.append(
+                        ValidationIssue(f"{label}.agents", f"names unknown agent {name!r}; agents are {self.names}")
+                    )
+            acted = [agent for agent in self.agents if obstacle.acts_on(agent.name)]
+            checker = getattr(obstacle.potential, "check_for", None)
+            groups = {agent.group.name: agent.group for agent in acted}
+            problems = (
+                sorted({problem for group in groups.values() for problem in checker(group)})
+                if checker is not None and groups
+                else obstacle.potential.check()
+            )
+            issues.extend(ValidationIssue(label, problem) for problem in problems)
+            if obstacle.potential.is_barrier and any(agent.group.position_dimension == 0 for agent in acted):
+                issues.append(
+                    ValidationIssue(label, "a barrier needs agents with positions; name the agents it acts on")
+                )
         return issues
 
     def _scales(self) -> list[ValidationIssue]:
@@ -380,6 +468,15 @@ class FormationProblem:
                 issues.append(
                     ValidationIssue(label, f"expected sigma of at most {LARGEST_SCALE:g}, got {float(sigma):.3g}")
                 )
+        for index, obstacle in enumerate(self.obstacles):
+            sigma = getattr(obstacle.potential, "sigma", None)
+            if sigma is not None and not float(sigma) <= LARGEST_SCALE:
+                issues.append(
+                    ValidationIssue(
+                        f"obstacle[{index}].sigma",
+                        f"expected sigma of at most {LARGEST_SCALE:g}, got {float(sigma):.3g}",
+                    )
+                )
         return issues
 
     def _boundary_feasibility(self) -> list[ValidationIssue]:
@@ -400,6 +497,19 @@ class FormationProblem:
                             f"{detail} (phi = {margin:.6g} <= 0): expected phi > 0",
                         )
                     )
+            for term, margin in zip(self.obstacle_barriers, self.obstacle_margins(configurations), strict=True):
+                margin = float(margin)
+                if not margin > 0:
+                    agent, obstacle = self.agents[term.agent], self.obstacles[term.obstacle]
+                    clearance = term.potential.clearance(agent.position(configurations[term.agent]))
+                    detail = f" (clearance {clearance:.6g})" if clearance is not None else ""
+                    issues.append(
+                        ValidationIssue(
+                            f"agent[{term.agent}].{label}",
+                            f"{agent.name!r} is inside obstacle {obstacle.name!r} at the {label}{detail}, "
+                            f"psi = {margin:.6g} <= 0: expected psi > 0",
+                        )
+                    )
         return issues
 
     def check(self) -> None:
@@ -410,28 +520,37 @@ class FormationProblem:
 
     # --- derived problems ----------------------------------------------------------------------
     def with_agents(self, agents: Sequence[Agent]) -> FormationProblem:
-        return FormationProblem(agents, self.horizon, self.formation)
+        return FormationProblem(agents, self.horizon, self.formation, self.obstacles)
 
     def with_horizon(self, horizon: float) -> FormationProblem:
-        return FormationProblem(self.agents, horizon, self.formation)
+        return FormationProblem(self.agents, horizon, self.formation, self.obstacles)
+
+    def with_obstacles(self, obstacles: Sequence[Obstacle]) -> FormationProblem:
+        return FormationProblem(self.agents, self.horizon, self.formation, obstacles)
 
     def transformed(self, element: np.ndarray) -> FormationProblem:
-        """Every start and goal moved by the left action ``g ↦ element · g``."""
-        return self.with_agents(
-            [agent.with_boundary(start=element @ agent.start, goal=element @ agent.goal) for agent in self.agents]
-        )
+        """Every start and goal, and every obstacle's centre, moved by the left action ``g ↦ element · g``."""
+        agents = [agent.with_boundary(start=element @ agent.start, goal=element @ agent.goal) for agent in self.agents]
+        group = self.agents[0].group if self.agents else None
+        obstacles = [obstacle.transformed(group, element) for obstacle in self.obstacles] if group else []
+        return FormationProblem(agents, self.horizon, self.formation, obstacles)
 
     def structure_key(self) -> tuple:
         """What a built solver depends on, apart from boundary values, T and parameters."""
         return (
             tuple(agent.structure_key() for agent in self.agents),
             tuple((item.first, item.second, item.potential.structure_key()) for item in self.interactions),
+            tuple((term.agent, term.obstacle, term.potential.structure_key()) for term in self.obstacle_terms),
         )
 
     def parameter_vector(self) -> np.ndarray:
-        """All potential parameters, in interaction order."""
+        """All potential parameters, in interaction order, then the obstacle terms'."""
         values = [item.potential.parameters() for item in self.interactions]
+        values += [term.potential.parameters() for term in self.obstacle_terms]
         return np.concatenate(values) if values else np.zeros(0)
 
     def __repr__(self) -> str:
-        return f"FormationProblem({self.size} agents, {len(self.pairs)} interacting pairs, T={self.horizon:g})"
+        obstacles = f", {len(self.obstacles)} obstacles" if self.obstacles else ""
+        return (
+            f"FormationProblem({self.size} agents, {len(self.pairs)} interacting pairs{obstacles}, T={self.horizon:g})"
+        )
