@@ -2,12 +2,14 @@
 
 from lieswarm.explore.patterns import cheapest_flips as cheapest_flips
 from lieswarm.explore.patterns import filler_patterns as filler_patterns
+from lieswarm.explore.patterns import item_label as item_label
 from lieswarm.explore.patterns import natural_sides as natural_sides
 from lieswarm.explore.patterns import pairs_by_closeness as pairs_by_closeness
 from lieswarm.explore.patterns import planning_orders as planning_orders
 from lieswarm.explore.patterns import ranked_patterns as ranked_patterns
 from lieswarm.explore.patterns import required_pairs as required_pairs
 from lieswarm.explore.patterns import side_patterns as side_patterns
+from lieswarm.explore.patterns import side_relative as side_relative
 from lieswarm.explore.patterns import solution_sides as solution_sides
 from lieswarm.explore.results import Exploration as Exploration
 from lieswarm.explore.results import Optimum as Optimum

@@ -5,6 +5,11 @@ side ±1, the sign of ``Δv × Δ`` at its closest approach in the pair's windin
 (:func:`solution_sides`): the two signs are the pair's two winding classes. The functions here
 choose the assignments an exploration seeds from, in order of price where they are too many to
 enumerate (:func:`natural_sides`, :func:`ranked_patterns`).
+
+An agent near an obstacle's way (:func:`~lieswarm.guesses.conflicting_obstacles`) is a side
+item too, ``(i, N + o)`` for agent ``i`` and obstacle ``o`` of a problem of ``N`` agents: a
+pair whose partner stands at the obstacle's centre (:func:`side_relative`), with the same two
+sides; the functions here take both kinds alike.
 """
 
 from __future__ import annotations
@@ -14,21 +19,54 @@ import itertools
 
 import numpy as np
 
-from lieswarm.guesses import CLEARANCE, geodesic_guess, pair_safety_distances, positions_of
+from lieswarm.guesses import CLEARANCE, OBSTACLE_CLEARANCE, geodesic_guess, pair_safety_distances, positions_of
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import winding_plane
 
 __all__ = [
     "cheapest_flips",
     "filler_patterns",
+    "item_label",
     "natural_sides",
     "pairs_by_closeness",
     "planning_orders",
     "ranked_patterns",
     "required_pairs",
     "side_patterns",
+    "side_relative",
     "solution_sides",
 ]
+
+
+def side_relative(problem: FormationProblem, positions, item: tuple[int, int]) -> np.ndarray:
+    """``Δ`` ``(M, 2)`` of a side item on its winding plane
+    (:func:`~lieswarm.numerics.windings.winding_plane`): ``p_j − p_i`` for a pair ``(i, j)``,
+    ``c_o − p_i`` for an agent and an obstacle ``(i, N + o)``; ``positions`` ``(M, d)`` per agent."""
+    first, second = item
+    group_i, p_i = problem.agents[first].group, positions[first]
+    if second < problem.size:
+        group_j, p_j = problem.agents[second].group, positions[second]
+    else:
+        center = np.asarray(problem.obstacles[second - problem.size].potential.center, dtype=float)
+        group_j, p_j = group_i, np.repeat(center[None, :], len(p_i), axis=0)
+    return (p_j - p_i) @ winding_plane(group_i, group_j, p_i, p_j).T
+
+
+def item_label(problem: FormationProblem, item: tuple[int, int]) -> str:
+    """``"a-b"`` for a pair, ``"agent@obstacle"`` for an agent and an obstacle."""
+    first, second = item
+    if second < problem.size:
+        return problem.pair_label(first, second)
+    return f"{problem.agents[first].name}@{problem.obstacles[second - problem.size].name}"
+
+
+def _clearance(problem: FormationProblem, item: tuple[int, int], distances: dict) -> float:
+    """The clearance the detours keep for a side item: CLEARANCE safety distances for a pair,
+    OBSTACLE_CLEARANCE radii for an obstacle."""
+    first, second = item
+    if second < problem.size:
+        return CLEARANCE * (distances.get(item) or 1.0)
+    return OBSTACLE_CLEARANCE * float(problem.obstacles[second - problem.size].potential.radius)
 
 
 def natural_sides(problem: FormationProblem, pairs: list[tuple[int, int]]) -> tuple[dict, dict]:
@@ -51,12 +89,10 @@ def natural_sides(problem: FormationProblem, pairs: list[tuple[int, int]]) -> tu
     distances = pair_safety_distances(problem)
     penalties = {}
     for first, second in pairs:
-        group_i, group_j = problem.agents[first].group, problem.agents[second].group
-        plane = winding_plane(group_i, group_j, positions[first], positions[second])
         # The side lives in the pair's winding plane, so the miss is measured there too, and
         # between the samples (two agents on one line may meet between two of them).
-        miss = _closest_to_origin((positions[second] - positions[first]) @ plane.T)
-        clearance = CLEARANCE * (distances.get((first, second)) or 1.0)
+        miss = _closest_to_origin(side_relative(problem, positions, (first, second)))
+        clearance = _clearance(problem, (first, second), distances)
         # Rounded to 6 digits, as in pairs_by_closeness: mirror-image pairs must rank in pair order,
         # not by their last digits.
         penalties[(first, second)] = float(f"{(clearance + miss) ** 2 - max(0.0, clearance - miss) ** 2:.6g}")
@@ -152,15 +188,13 @@ def side_patterns(
 
 
 def solution_sides(problem: FormationProblem, configurations, pairs) -> dict:
-    """The side (±1) each conflicting pair passes on in a solution: the sign of Δv × Δ at the
-    pair's closest approach, in the pair's winding plane (:func:`lieswarm.numerics.windings.winding_plane`),
-    the quantity the detour guesses are steered by."""
+    """The side (±1) each conflicting pair (or agent and obstacle) passes on in a solution: the
+    sign of Δv × Δ at the pair's closest approach, in the pair's winding plane
+    (:func:`side_relative`), the quantity the detour guesses are steered by."""
     sides = {}
+    positions = positions_of(problem, configurations)
     for first, second in pairs:
-        group_i, group_j = problem.agents[first].group, problem.agents[second].group
-        p_i = group_i.positions(configurations[first])
-        p_j = group_j.positions(configurations[second])
-        relative = (p_j - p_i) @ winding_plane(group_i, group_j, p_i, p_j).T
+        relative = side_relative(problem, positions, (first, second))
         k = int(np.clip(np.argmin(np.linalg.norm(relative, axis=1)), 1, len(relative) - 2))
         drift = relative[k + 1] - relative[k - 1]
         cross = drift[0] * relative[k][1] - drift[1] * relative[k][0]
@@ -169,15 +203,20 @@ def solution_sides(problem: FormationProblem, configurations, pairs) -> dict:
 
 
 def pairs_by_closeness(problem: FormationProblem, configurations, pairs) -> list:
-    """Conflicting pairs, the closest (in a solution) first."""
+    """Conflicting pairs (and agents near obstacles), the closest (in a solution) first."""
     distances = []
     for first, second in pairs:
         p_i = problem.agents[first].group.positions(configurations[first])
-        p_j = problem.agents[second].group.positions(configurations[second])
+        if second < problem.size:
+            gap = np.min(np.linalg.norm(problem.agents[second].group.positions(configurations[second]) - p_i, axis=1))
+        else:
+            # An agent and an obstacle: the gap between the agent and the obstacle's surface.
+            potential = problem.obstacles[second - problem.size].potential
+            gap = np.min(np.linalg.norm(p_i - np.asarray(potential.center)[None, :], axis=1)) - potential.radius
         # To 6 digits, ties in pair order: the mirror images of a symmetric team have the same
         # distances up to the NLP tolerance, and the order must not depend on which solver
         # (or rounding) produced them.
-        distances.append((float(f"{np.min(np.linalg.norm(p_j - p_i, axis=1)):.6g}"), (first, second)))
+        distances.append((float(f"{gap:.6g}"), (first, second)))
     return [pair for _, pair in sorted(distances)]
 
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lieswarm.numerics.windings import class_difference
+from lieswarm.numerics.windings import class_difference, obstacle_side
 from lieswarm.solution import Solution
 
 __all__ = ["TABLE_PAIRS", "TABLE_WIDTH", "Exploration", "Optimum"]
@@ -28,7 +28,8 @@ class Optimum:
     solution: Solution
     windings: dict[str, float]
     #: The class key (:func:`~lieswarm.numerics.windings.signature`): the pairs' winding
-    #: classes in pair order, then the agents' rotation classes in agent order.
+    #: classes in pair order, the agent-obstacle classes, then the agents' rotation classes in
+    #: agent order.
     classes: tuple[int, ...]
     guess: str
     #: Position of the guess that found it: it breaks exact cost ties (mirror images).
@@ -37,6 +38,9 @@ class Optimum:
     note: str = ""
     #: Each agent's rotation class (:func:`~lieswarm.numerics.windings.rotation_classes`), by name.
     rotations: dict[str, int] = field(default_factory=dict)
+    #: Each agent's winding about each obstacle with a centre
+    #: (:func:`~lieswarm.numerics.windings.obstacle_windings`), keyed ``"agent@obstacle"``.
+    obstacle_windings: dict[str, float] = field(default_factory=dict)
 
     @property
     def cost(self) -> float:
@@ -48,6 +52,19 @@ class Optimum:
             "windings": {label: None if np.isnan(value) else value for label, value in self.windings.items()},
             "classes": list(self.classes[: len(self.windings)]),
             "rotations": dict(self.rotations),
+            **(
+                {
+                    "obstacle_windings": {
+                        label: None if np.isnan(value) else value for label, value in self.obstacle_windings.items()
+                    },
+                    "obstacle_classes": list(
+                        self.classes[len(self.windings) : len(self.windings) + len(self.obstacle_windings)]
+                    ),
+                    "obstacle_sides": {label: obstacle_side(value) for label, value in self.obstacle_windings.items()},
+                }
+                if self.obstacle_windings
+                else {}
+            ),
             "status": self.solution.status.value,
             "intervals": self.solution.intervals,
             # Not refined: its cost is on the coarse grid, comparable only with other coarse costs.
@@ -140,6 +157,8 @@ def _fitted_difference(optimum: Optimum, reference: Optimum, room: int) -> str:
             limit=limit,
             rotations=optimum.rotations,
             reference_rotations=reference.rotations,
+            obstacles=optimum.obstacle_windings,
+            reference_obstacles=reference.obstacle_windings,
         )
 
     for limit in range(TABLE_PAIRS, 1, -1):

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from lieswarm import runtime
-from lieswarm.explore.patterns import pairs_by_closeness, solution_sides
+from lieswarm.explore.patterns import item_label, pairs_by_closeness, solution_sides
 from lieswarm.explore.results import Exploration, Optimum
 from lieswarm.explore.seeds import (
     default_exploration,
@@ -56,6 +56,7 @@ from lieswarm.explore.seeds import (
 )
 from lieswarm.guesses import (
     Guess,
+    conflicting_obstacles,
     conflicting_pairs,
     flipped_guess,
     inside_domain,
@@ -65,7 +66,14 @@ from lieswarm.guesses import (
     turned_guess,
 )
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.windings import pair_windings, rotation_angles, rotation_classes, signature, signature_of
+from lieswarm.numerics.windings import (
+    obstacle_windings,
+    pair_windings,
+    rotation_angles,
+    rotation_classes,
+    signature,
+    signature_of,
+)
 from lieswarm.solution import Solution, Status
 from lieswarm.solvers import direct
 from lieswarm.solvers.common import DEFAULT_SOLVER, ProgressCallback
@@ -299,7 +307,9 @@ class Search:
         )
         self.known_class = None if options.known is None else signature(problem, options.known)
         self.memo: dict = {}
-        self.pairs = conflicting_pairs(problem, self.times)
+        #: The side items the local search and the polish flip: the conflicting pairs, then the
+        #: agents near an obstacle's way (:mod:`lieswarm.explore.patterns`).
+        self.pairs = conflicting_pairs(problem, self.times) + conflicting_obstacles(problem, self.times)
         self.full_budget = {} if options.max_iterations is None else {"max_iterations": options.max_iterations}
         self.coarse_cap = min(EXPLORE_MAX_ITERATIONS, options.max_iterations or EXPLORE_MAX_ITERATIONS)
         solved = self.seeded(options.count) if options.builtin else None
@@ -335,7 +345,7 @@ class Search:
         self.polish_solves = 0
         # A barrier without a safety distance is flipped at the scale conflicting_pairs assumes for it.
         self.distances = {pair: distance or 1.0 for pair, distance in pair_safety_distances(problem).items()}
-        self.conflicting_agents = sorted({index for pair in self.pairs for index in pair})
+        self.conflicting_agents = sorted({index for pair in self.pairs for index in pair if index < problem.size})
 
     def seeded(self, limit: int) -> int | None:
         """How many of ``limit`` solves start from the seeds, or None for all of them: with many
@@ -520,7 +530,7 @@ class Search:
             if candidate is None:
                 continue
             self.visited.add(signature_of(problem, candidate.configurations))
-            candidate.description = f"flip {problem.pair_label(*pair)}"
+            candidate.description = f"flip {item_label(problem, pair)}"
             solution = self.attempt(candidate)
             if solution is not None and solution.cost < base.cost * (1 - 1e-9):
                 break
@@ -604,7 +614,7 @@ class Search:
         # can turn an agent on paper (a bent path's tangent) where its solve returns to the
         # base's rotation: its class is the moved pairs' with the base's rotations, so that such
         # moves do not pass for new classes and crowd out the others.
-        pairs = len(base.windings)
+        pairs = len(base.windings) + len(base.obstacle_windings)
 
         def moved_class(configurations) -> tuple[int, ...]:
             return signature_of(problem, configurations)[:pairs] + base.classes[pairs:]
@@ -720,9 +730,12 @@ class _BudgetSpent(Exception):
 
 
 def _optimum(problem: FormationProblem, solution: Solution, key: tuple[int, ...], guess: str, found: int) -> Optimum:
-    """The optimum of ``solution``, its class ``key``, windings and rotation classes."""
+    """The optimum of ``solution``, its class ``key``, windings (pairs' and obstacles') and rotation classes."""
     rotations = rotation_classes(problem, solution.configurations)
-    return Optimum(solution, pair_windings(problem, solution), key, guess, found, rotations=rotations)
+    obstacles = obstacle_windings(problem, solution.configurations)
+    return Optimum(
+        solution, pair_windings(problem, solution), key, guess, found, rotations=rotations, obstacle_windings=obstacles
+    )
 
 
 def _coarse_note(optimum: Optimum, kept: list[Optimum], margin: float) -> str:

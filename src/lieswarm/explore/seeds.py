@@ -1,7 +1,8 @@
 """The guesses an exploration starts from (:func:`exploration_guesses`), in order:
 
 1. one detour guess per pass-left/pass-right assignment of the *conflicting* pairs (those whose
-   geodesics meet): every assignment when there are few; else the pairs' natural sides (those
+   geodesics meet) and of the agents near an obstacle's way (the side items of
+   :mod:`lieswarm.explore.patterns`: :func:`~lieswarm.guesses.conflicting_obstacles`): every assignment when there are few; else the pairs' natural sides (those
    their geodesics pass on) and the assignments that flip the cheapest sets of pairs from them
    (:func:`~lieswarm.explore.natural_sides`) in order of price for half of the budget (counted
    in guesses, so an assignment that repeats a covered class gives its place to the next one),
@@ -38,6 +39,7 @@ from lieswarm.explore.patterns import (
 )
 from lieswarm.guesses import (
     Guess,
+    conflicting_obstacles,
     conflicting_pairs,
     detour_guess,
     geodesic_guess,
@@ -84,18 +86,20 @@ TURNED_SEEDS = 2
 def default_exploration(problem: FormationProblem) -> int:
     """How many guesses plain ``solve`` explores, while that is cheap.
 
-    Every side assignment of up to three conflicting pairs (8 guesses at most, the two
-    roundabouts added when there are fewer than two conflicts) for teams of up to 12; none
-    beyond (one solve, from the cheapest of the detour and roundabout guesses: at 25 agents
-    two more guesses cost five times the solve, 94 s against 17 s, for the same answer). The
-    built-in exploration also solves from the plain solve's own guess when no guess did. One
-    agent, or no interaction, has a single class.
+    Every side assignment of up to three conflicts, conflicting pairs and agents near an
+    obstacle's way (8 guesses at most, the two roundabouts added when there are fewer than two
+    conflicts) for teams of up to 12; none beyond (one solve, from the cheapest of the detour
+    and roundabout guesses: at 25 agents two more guesses cost five times the solve, 94 s
+    against 17 s, for the same answer). The built-in exploration also solves from the plain
+    solve's own guess when no guess did. One agent away from every obstacle, or no
+    interaction and no obstacle near, has a single class.
     """
-    if problem.size <= 1 or not problem.barrier_interactions:
+    times = np.linspace(0.0, problem.horizon, 31)
+    near = conflicting_obstacles(problem, times) if problem.obstacles and problem.size <= 12 else []
+    if not near and (problem.size <= 1 or not problem.barrier_interactions):
         return 0
     if problem.size <= 12:
-        times = np.linspace(0.0, problem.horizon, 31)
-        conflicts = len(conflicting_pairs(problem, times))
+        conflicts = len(conflicting_pairs(problem, times)) + len(near)
         # All side assignments of up to three conflicting pairs (the all-same-side ones are the
         # roundabouts); with fewer conflicts, the two roundabouts as well.
         return 2 ** min(conflicts, 3) + (2 if conflicts < 2 else 0)
@@ -204,7 +208,8 @@ class _SeedList:
 
     def __init__(self, problem: FormationProblem, times: np.ndarray, memo: dict | None):
         self.problem, self.times, self.memo = problem, times, memo
-        self.pairs = conflicting_pairs(problem, times)
+        #: The side items: the conflicting pairs, then the agents near an obstacle's way.
+        self.pairs = conflicting_pairs(problem, times) + conflicting_obstacles(problem, times)
         self.guesses: list[Guess] = []
         #: The classes covered so far (:func:`~lieswarm.numerics.windings.signature_of`).
         self.seen: set[tuple[int, ...]] = set()

@@ -11,6 +11,7 @@ from lieswarm.guesses import (
     agent_energies,
     detour_guess,
     guess_margins,
+    obstacle_potential_along,
     relaxed_guess,
     roundabout_guess,
 )
@@ -24,14 +25,16 @@ __all__ = ["RELAXED_AGENTS", "default_guess", "guess_cost", "resample_guess"]
 
 def guess_cost(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> float:
     """The discrete objective of a guess: ``sum h C(u_k)`` with the actuated part of
-    ``log(g_k^{-1} g_{k+1}) / h``, plus the trapezoid rule of the potentials.
+    ``log(g_k^{-1} g_{k+1}) / h``, plus the trapezoid rule of the potentials (the pairs' and
+    the obstacles').
 
     ``configurations`` holds ``(K+1, N, N)`` per agent, on ``K`` equal intervals of the horizon.
     """
     count = configurations[0].shape[0]
     h = problem.horizon / (count - 1)
     kinetic = float(agent_energies(problem, configurations, h).sum())
-    return kinetic + trapezoid(evaluator_of(problem).potential(configurations), h)
+    potential = evaluator_of(problem).potential(configurations) + obstacle_potential_along(problem, configurations)
+    return kinetic + trapezoid(potential, h)
 
 
 #: Whole teams of more than this many agents also try the point-mass relaxation of the cheapest

@@ -19,7 +19,15 @@ import numpy as np
 from lieswarm import runtime
 from lieswarm.groups import SO3
 from lieswarm.groups.batched import batch
-from lieswarm.guesses.guess import CLEARANCE, Guess, inside_domain, pair_safety_distances, positions_of
+from lieswarm.guesses.guess import (
+    CLEARANCE,
+    OBSTACLE_CLEARANCE,
+    Guess,
+    ball_terms,
+    inside_domain,
+    pair_safety_distances,
+    positions_of,
+)
 from lieswarm.guesses.paths import geodesic_guess, lift_positions, perpendicular, unit, velocities
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import winding_plane
@@ -36,8 +44,10 @@ def detour_guess(
     fixed: dict[int, np.ndarray] | None = None,
     pair_sides: dict[tuple[int, int], int] | None = None,
     memo: dict | None = None,
+    obstacle_sides: dict[tuple[int, int], int] | None = None,
 ) -> Guess:
-    """Geodesics with lateral detours, planned one agent at a time.
+    """Geodesics with lateral detours, planned one agent at a time, around the agents placed
+    before and around the obstacles (:func:`~lieswarm.guesses.ball_terms`).
 
     Parameters
     ----------
@@ -60,6 +70,13 @@ def detour_guess(
         left at their defaults): an agent's detour depends only on the agents planned before
         it, their sides and the pair sides among them, so a call that shares that prefix
         with an earlier one reuses its plans. The guesses are the same as without it.
+    obstacle_sides
+        ``{(i, N + o): ±1}``: agent ``i`` must pass obstacle ``o`` (``N`` agents) on that side,
+        the sign of ``Δv × Δ`` with ``Δ = c_o − p_i`` as for a pair with a partner standing at
+        the centre (+1: the agent goes round the obstacle's left, as seen along its way).
+        Every agent clears every obstacle it is subject to by
+        :data:`~lieswarm.guesses.OBSTACLE_CLEARANCE` radii inside the horizon, on the side its
+        path is nearer to unless told.
 
     On grids coarser than :data:`PLANNING_INTERVALS`, where a detour that meets another
     agent may only lack knots (moves between knots are limited to half a safety distance),
@@ -67,6 +84,7 @@ def detour_guess(
     taken at the given knots.
     """
     memo = memo if base is None and not fixed else None
+    pair_sides = {**(pair_sides or {}), **(obstacle_sides or {})}
     guess = _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo)
     intervals = len(times) - 1
     if 0 < intervals < PLANNING_INTERVALS and not inside_domain(problem, guess.configurations):
@@ -113,6 +131,7 @@ def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo
     distances = pair_safety_distances(problem)
     placed: list[int] = list(fixed)
     planned = list(positions)
+    balls = _ball_entries(problem, positions, times, pair_sides)
     for position, index in enumerate(order):
         if positions[index] is None:
             placed.append(index)
@@ -128,7 +147,9 @@ def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo
                 tuple(sides[member] for member in prefix),
                 tuple(
                     sorted(
-                        (pair, side) for pair, side in pair_sides.items() if pair[0] in members and pair[1] in members
+                        (pair, side)
+                        for pair, side in pair_sides.items()
+                        if pair[0] in members and (pair[1] in members or pair[1] >= count)
                     )
                 ),
             )
@@ -148,6 +169,7 @@ def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo
             for other in placed
             if tuple(sorted((index, other))) in distances and planned[other] is not None
         ]
+        others += balls.get(index, [])
         if others:
             on_sphere = isinstance(problem.agents[index].group, SO3)
             planned[index] = _clear_agent(positions[index], others, times, sides[index], on_sphere=on_sphere)
@@ -162,6 +184,26 @@ def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo
     ]
     label = "detour(order=" + ",".join(problem.agents[i].name for i in order) + ")"
     return Guess(configurations, label)
+
+
+def _ball_entries(problem: FormationProblem, positions, times: np.ndarray, sides: dict) -> dict[int, list[tuple]]:
+    """Per agent, the entries of :func:`_clear_agent` for the obstacles it must clear: the
+    centre standing still ``(M, dim)``, the radius, the side asked for in ``sides`` (key
+    ``(i, N + o)``, 0 when none), the winding plane and the clearance profile
+    (:func:`_required_clearance` with :data:`~lieswarm.guesses.OBSTACLE_CLEARANCE`)."""
+    entries: dict[int, list[tuple]] = {}
+    for term in ball_terms(problem):
+        index = term.agent
+        if positions[index] is None:
+            continue
+        center = np.repeat(np.asarray(term.potential.center, dtype=float)[None, :], len(times), axis=0)
+        radius = float(term.potential.radius)
+        group = problem.agents[index].group
+        plane = winding_plane(group, group, positions[index], center)
+        side = sides.get((index, problem.size + term.obstacle), 0)
+        clearance = _required_clearance(times, radius, OBSTACLE_CLEARANCE)
+        entries.setdefault(index, []).append((center, radius, side, plane, clearance))
+    return entries
 
 
 def _clear_agent(
@@ -191,6 +233,8 @@ def _clear_agent(
     ``Δv`` the relative velocity of the base paths at their closest approach). The two signs
     are the pair's two winding classes: this is how guesses of every pass-left/pass-right
     combination are made, in 3-D as in 2-D. Sides that cannot all be met are dropped.
+    A fifth element, a clearance profile ``(M,)``, replaces :func:`_required_clearance`'s
+    (an obstacle's: its centre is the "other path", standing still).
     """
     if not others:
         return positions
@@ -199,15 +243,20 @@ def _clear_agent(
     # one fewer, and so on (few sided entries in practice: the conflicting pairs of one agent).
     for size in range(len(sided), -1, -1):
         for kept in itertools.combinations(sided, size):
-            trial = [entry if index in kept else entry[:2] for index, entry in enumerate(others)]
+            trial = [entry if index in kept else _unsided(entry) for index, entry in enumerate(others)]
             result = _clear_agent_once(positions, trial, times, default_side, cross_offsets, along_offsets, on_sphere)
             if result is not positions:
                 return result
         if len(sided) > 4:
             break  # too many combinations: fall back to no sides at once
     return _clear_agent_once(
-        positions, [entry[:2] for entry in others], times, default_side, cross_offsets, along_offsets, on_sphere
+        positions, [_unsided(entry) for entry in others], times, default_side, cross_offsets, along_offsets, on_sphere
     )
+
+
+def _unsided(entry: tuple) -> tuple:
+    """An entry of :func:`_clear_agent` without its side (its plane and clearance profile kept)."""
+    return (entry[0], entry[1], 0, *entry[3:]) if len(entry) > 2 else entry
 
 
 def _clear_agent_once(positions, others, times, default_side, cross_offsets, along_offsets, on_sphere):
@@ -216,6 +265,9 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
     runtime.charge(CLEARING_WORK_PER_CALL + CLEARING_WORK_PER_STEP * (count - 1) * len(others))
     length = float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
     largest = max(entry[1] for entry in others)
+    # Moves between knots stay under half a safety distance of the other agents (so as not to
+    # jump across one); an obstacle alone allows half its radius.
+    pace = max((entry[1] for entry in others if len(entry) < 5), default=largest)
     tangents, normals = _frames(positions, times, on_sphere)
     # Lateral detours first (they keep the timing); along-track offsets only when needed.
     attempts = [(1.0, 1), (1.0, along_offsets), (2.0, along_offsets)]
@@ -229,8 +281,9 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
         for entry in others:
             other, distance = entry[0], entry[1]
             side = entry[2] if len(entry) > 2 else 0
+            required = entry[4] if len(entry) > 4 else _required_clearance(times, distance)
             relative = other - positions
-            if np.min(np.linalg.norm(relative, axis=1)) > cross_reach + along_reach + CLEARANCE * distance:
+            if np.min(np.linalg.norm(relative, axis=1)) > cross_reach + along_reach + float(required.max()):
                 continue
             a = np.einsum("kd,kd->k", relative, tangents)
             b = np.einsum("kd,kd->k", relative, normals)
@@ -240,7 +293,7 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
                 + (cross[None, None, :] - b[:, None, None]) ** 2
                 + rest[:, None, None]
             )
-            feasible &= gaps >= (_required_clearance(times, distance) ** 2)[:, None, None]
+            feasible &= gaps >= (required**2)[:, None, None]
             if side:
                 # The class of the pair is the side of the origin that the relative path
                 # Δ(t) = p_other - p passes in the pair's winding plane (lieswarm.numerics.windings:
@@ -253,7 +306,7 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
                     plane @ (relative[closest + 1] - relative[closest - 1]) / (times[closest + 1] - times[closest - 1])
                 )
                 if np.linalg.norm(drift) > 1e-6:
-                    near = distance_k < 2.0 * CLEARANCE * distance
+                    near = distance_k < 2.0 * float(required.max())
                     near[0] = near[-1] = False
 
                     def cross2(u, v):
@@ -265,7 +318,7 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
                         - cross[None, None, :] * cross2(drift, normals @ plane.T)[:, None, None]
                     )
                     feasible &= ~(near[:, None, None] & (side * value < 0))
-        chosen = _cheapest_offsets(feasible, along, cross, largest, default_side)
+        chosen = _cheapest_offsets(feasible, along, cross, pace, default_side)
         if chosen is not None:
             chosen_r, chosen_s = chosen
             return positions + along[chosen_r][:, None] * tangents + cross[chosen_s][:, None] * normals
@@ -342,12 +395,12 @@ class _MinPlus:
         return candidates.min(axis=-1), self.shifts[candidates.argmin(axis=-1)]
 
 
-def _required_clearance(times: np.ndarray, distance: float) -> np.ndarray:
-    """Clearance demanded at each knot: CLEARANCE·d inside, relaxed towards d at both ends
+def _required_clearance(times: np.ndarray, distance: float, clearance: float = CLEARANCE) -> np.ndarray:
+    """Clearance demanded at each knot: ``clearance``·d inside, relaxed towards d at both ends
     (where start and goal, valid but possibly close, fix the positions)."""
     fraction = (times - times[0]) / (times[-1] - times[0])
     ramp = np.minimum(1.0, 4.0 * np.minimum(fraction, 1.0 - fraction))
-    return distance * (1.02 + (CLEARANCE - 1.02) * ramp)
+    return distance * (1.02 + (clearance - 1.02) * ramp)
 
 
 def _frames(positions: np.ndarray, times: np.ndarray, on_sphere: bool = False) -> tuple[np.ndarray, np.ndarray]:

@@ -12,16 +12,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from lieswarm.groups.batched import batch
-from lieswarm.model.problem import FormationProblem
+from lieswarm.model.potentials import is_obstacle_barrier
+from lieswarm.model.problem import FormationProblem, ObstacleTerm
 from lieswarm.numerics.forces import evaluator_of
 
 __all__ = [
     "CLEARANCE",
+    "OBSTACLE_CLEARANCE",
     "Guess",
     "agent_energies",
+    "ball_terms",
     "controls_from_configurations",
     "guess_margins",
     "inside_domain",
+    "obstacle_margins_along",
+    "obstacle_potential_along",
     "pair_safety_distances",
     "positions_of",
 ]
@@ -30,6 +35,11 @@ __all__ = [
 # A pair is "clear" in the guess when its distance is at least this multiple of its
 # safety distance. 1.5 leaves the barrier value moderate (φ = 1.25 d²) at closest approach.
 CLEARANCE = 1.5
+#: An agent is "clear" of an obstacle in the guess when its distance from the centre is at least
+#: this multiple of the keep-out radius: ψ = 0.44 r² at closest approach. Less than the pairs'
+#: CLEARANCE, so that a gap between two obstacles a little wider than their radii stays open
+#: to the detours (two balls of radius 1 whose surfaces are 1 apart).
+OBSTACLE_CLEARANCE = 1.2
 
 
 @dataclass
@@ -52,13 +62,61 @@ def positions_of(problem: FormationProblem, configurations: Sequence[np.ndarray]
 
 
 def guess_margins(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> np.ndarray:
-    """Barrier margins ``φ`` ``(n_barrier, M)`` along a guess."""
-    return evaluator_of(problem).margins(configurations)
+    """Barrier margins along a guess ``(n_barrier + n_obstacle_barrier, M)``: the pairs' ``φ``
+    (in the order of the problem's barrier interactions), then the obstacles' ``ψ``
+    (:func:`obstacle_margins_along`)."""
+    count = len(configurations[0]) if len(configurations) else 0
+    pairs = np.asarray(evaluator_of(problem).margins(configurations), dtype=float).reshape(-1, count)
+    if not problem.obstacle_barriers:
+        return pairs
+    return np.vstack([pairs, obstacle_margins_along(problem, configurations)])
+
+
+def ball_terms(problem: FormationProblem) -> list[ObstacleTerm]:
+    """The obstacle terms whose potential is lieswarm's own
+    :class:`~lieswarm.model.potentials.ObstacleBarrier` on an agent with positions: the
+    obstacles with a centre and a radius, which the detours go round and the windings see."""
+    return [
+        term
+        for term in problem.obstacle_terms
+        if is_obstacle_barrier(term.potential) and problem.agents[term.agent].group.position_dimension
+    ]
+
+
+def obstacle_margins_along(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> np.ndarray:
+    """``ψ`` ``(n_obstacle_barrier, M)`` of every obstacle barrier along a guess, in the order of
+    :attr:`~lieswarm.model.problem.FormationProblem.obstacle_barriers` (``|p − c|² − r²`` for an
+    :class:`~lieswarm.model.potentials.ObstacleBarrier`, the potential's own ``margin`` at each
+    knot otherwise)."""
+    count = len(configurations[0]) if len(configurations) else 0
+    rows = []
+    for term in problem.obstacle_barriers:
+        group, path = problem.agents[term.agent].group, np.asarray(configurations[term.agent], dtype=float)
+        if is_obstacle_barrier(term.potential) and group.position_dimension:
+            delta = group.positions(path) - np.asarray(term.potential.center)[None, :]
+            rows.append(np.einsum("kd,kd->k", delta, delta) - term.potential.radius**2)
+        else:
+            rows.append(np.array([float(term.potential.margin(g, group)) for g in path]))
+    return np.array(rows, dtype=float).reshape(len(rows), count)
+
+
+def obstacle_potential_along(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> np.ndarray:
+    """``Σ_io V_io`` ``(M,)`` of every obstacle term along a guess (NumPy, knot by knot)."""
+    count = len(configurations[0]) if len(configurations) else 0
+    total = np.zeros(count)
+    for term in problem.obstacle_terms:
+        group, path = problem.agents[term.agent].group, np.asarray(configurations[term.agent], dtype=float)
+        if is_obstacle_barrier(term.potential) and group.position_dimension:
+            delta = group.positions(path) - np.asarray(term.potential.center)[None, :]
+            total += term.potential.slopes_of_margin(np.einsum("kd,kd->k", delta, delta) - term.potential.radius**2)[0]
+        else:
+            total += np.array([float(term.potential.value(g, group)) for g in path])
+    return total
 
 
 def inside_domain(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> bool:
-    """Whether every pair stays inside its barrier's domain between start and goal (the inner
-    knots of ``(M, n, n)`` configurations per agent)."""
+    """Whether every pair and every agent-obstacle term stays inside its barrier's domain
+    between start and goal (the inner knots of ``(M, n, n)`` configurations per agent)."""
     margins = guess_margins(problem, configurations)[:, 1:-1]
     return not margins.size or float(margins.min()) > 0
 

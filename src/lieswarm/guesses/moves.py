@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lieswarm.guesses.guess import CLEARANCE, Guess, positions_of
+from lieswarm.guesses.guess import CLEARANCE, OBSTACLE_CLEARANCE, Guess, positions_of
 from lieswarm.guesses.paths import lift_positions, perpendicular, straight_path, velocities
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import quaternion_lift, winding_plane
@@ -41,9 +41,12 @@ def flipped_guess(
     base
         Configurations ``(M, n, n)`` per agent.
     pair
-        ``(i, j)``, agent indices.
+        ``(i, j)``, agent indices; or ``(i, N + o)``, agent ``i`` and obstacle ``o`` of a
+        problem of ``N`` agents (a side item of :mod:`lieswarm.explore.patterns`): the agent
+        alone makes the whole move around the centre, to
+        :data:`~lieswarm.guesses.OBSTACLE_CLEARANCE` radii.
     distance
-        The pair's safety distance.
+        The pair's safety distance (not used for an obstacle).
 
     Returns
     -------
@@ -54,10 +57,19 @@ def flipped_guess(
         approach (there is no side to pass on).
     """
     first, second = pair
-    groups = [problem.agents[first].group, problem.agents[second].group]
+    positions = positions_of(problem, base.configurations)
+    obstacle = second >= problem.size
+    if obstacle:
+        # An agent and an obstacle: the partner stands at the centre, and the agent makes the
+        # whole move around it.
+        potential = problem.obstacles[second - problem.size].potential
+        groups = [problem.agents[first].group] * 2
+        positions = [*positions[: problem.size], np.repeat(np.asarray(potential.center)[None, :], len(times), axis=0)]
+        second, distance = problem.size, OBSTACLE_CLEARANCE / CLEARANCE * float(potential.radius)
+    else:
+        groups = [problem.agents[first].group, problem.agents[second].group]
     if len(times) < 3 or not all(group.positions_are_translations for group in groups):
         return None
-    positions = positions_of(problem, base.configurations)
     plane = winding_plane(groups[0], groups[1], positions[first], positions[second])  # (2, dim)
     relative = (positions[second] - positions[first]) @ plane.T
     knot = 1 + int(np.argmin(np.linalg.norm(relative[1:-1], axis=1)))
@@ -75,11 +87,12 @@ def flipped_guess(
     profile = _bump(times, times[knot], width)
     bump = (profile / max(1.0, float(profile.max())))[:, None] * shift[None, :]
     configurations = list(base.configurations)
-    for index, sign in ((first, -0.5), (second, 0.5)):
+    for index, sign in ((first, -1.0),) if obstacle else ((first, -0.5), (second, 0.5)):
         configurations[index] = lift_positions(
             problem.agents[index].group, base.configurations[index], positions[index] + sign * bump, times
         )
-    return Guess(configurations, f"{base.description}, {problem.pair_label(first, second)} flipped")
+    label = f"{problem.agents[first].name}@{problem.obstacles[pair[1] - problem.size].name}" if obstacle else None
+    return Guess(configurations, f"{base.description}, {label or problem.pair_label(first, second)} flipped")
 
 
 def rerouted_guess(

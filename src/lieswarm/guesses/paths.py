@@ -13,10 +13,12 @@ import numpy as np
 
 from lieswarm.groups import SE2, SE3, SO3, MatrixLieGroup
 from lieswarm.groups.batched import batch
-from lieswarm.guesses.guess import CLEARANCE, Guess, positions_of
+from lieswarm.guesses.guess import CLEARANCE, OBSTACLE_CLEARANCE, Guess, ball_terms, positions_of
 from lieswarm.model.problem import FormationProblem
 
 __all__ = [
+    "closest_distance",
+    "conflicting_obstacles",
     "conflicting_pairs",
     "drive_path",
     "geodesic_guess",
@@ -135,6 +137,31 @@ def conflicting_pairs(problem: FormationProblem, times: np.ndarray) -> list[tupl
         if np.min(np.linalg.norm(positions[first] - positions[second], axis=1)) < 2.0 * CLEARANCE * distance:
             pairs.append((first, second))
     return pairs
+
+
+def conflicting_obstacles(problem: FormationProblem, times: np.ndarray) -> list[tuple[int, int]]:
+    """``(i, N + o)`` for each agent ``i`` whose straight path (:func:`geodesic_guess`) comes
+    within twice :data:`~lieswarm.guesses.OBSTACLE_CLEARANCE` radii of the centre of obstacle
+    ``o`` (``N`` agents; :func:`~lieswarm.guesses.ball_terms`): the agent-obstacle terms whose
+    pass-left/pass-right choice matters, in the order of the problem's obstacle terms. Other
+    obstacles are far from the agent's way and each has one class that the guesses reach."""
+    positions = positions_of(problem, geodesic_guess(problem, times).configurations)
+    items = []
+    for term in ball_terms(problem):
+        center = np.asarray(term.potential.center, dtype=float)
+        distance = closest_distance(positions[term.agent] - center[None, :])
+        if distance < 2.0 * OBSTACLE_CLEARANCE * float(term.potential.radius):
+            items.append((term.agent, problem.size + term.obstacle))
+    return items
+
+
+def closest_distance(path: np.ndarray) -> float:
+    """The smallest distance from the origin to the polyline ``path`` ``(M, d)`` (between its
+    points too: a fast path may step over the point nearest to the origin)."""
+    start, step = path[:-1], np.diff(path, axis=0)
+    lengths = np.einsum("kd,kd->k", step, step)
+    fraction = np.clip(-np.einsum("kd,kd->k", start, step) / np.where(lengths > 0, lengths, 1.0), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(start + fraction[:, None] * step, axis=1)))
 
 
 def unit(vector: np.ndarray) -> np.ndarray:

@@ -9,8 +9,14 @@ Positions are planar for SE(2); SE(3) uses the projection on the x-y plane; SO(3
 agents use their pointing directions projected on the plane normal to the pair's mean pointing
 direction over the motion (``docs/theory.md``).
 
+An agent and an obstacle with a centre (:class:`~lieswarm.model.potentials.ObstacleBarrier`)
+wind like a pair whose second agent stands at the centre: the winding of ``c − p_i`` in the same
+plane (:func:`obstacle_windings`), labelled ``"agent@obstacle"``; which side of the obstacle the
+agent passes is its class.
+
 The pair windings do not see an agent that turns the other way: each agent also has a rotation
-class (:func:`rotation_classes`), and the class key (:func:`signature`) holds both.
+class (:func:`rotation_classes`), and the class key (:func:`signature`) holds the pairs', the
+obstacles' and the rotations'.
 """
 
 from __future__ import annotations
@@ -20,11 +26,15 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from lieswarm.groups import SO3
+from lieswarm.model.potentials import is_obstacle_barrier
 from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution
 
 __all__ = [
     "class_difference",
+    "obstacle_classes",
+    "obstacle_side",
+    "obstacle_windings",
     "pair_windings",
     "quaternion_lift",
     "rotation_angles",
@@ -110,11 +120,68 @@ def _relatives(problem: FormationProblem, configurations: Sequence[np.ndarray]):
 
 
 def _classes(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> dict[str, int]:
+    return _classes_of(_relatives(problem, configurations))
+
+
+def _classes_of(relatives) -> dict[str, int]:
     # An undefined winding has a single class, 0.
     return {
         label: 0 if relative is None else int(round(_turns(relative) - _boundary_turn(relative)))  # noqa: RUF046 (NumPy scalar)
-        for label, relative in _relatives(problem, configurations)
+        for label, relative in relatives
     }
+
+
+def _obstacle_relatives(problem: FormationProblem, configurations: Sequence[np.ndarray]):
+    """``("agent@obstacle", c − p_i (M, 2) or None)`` for every term of an obstacle with a centre
+    (an :class:`~lieswarm.model.potentials.ObstacleBarrier`) on an agent with positions: the
+    pair's relative vector with a partner standing at the centre, on the pair's winding plane
+    (:func:`winding_plane` of the agent's group with itself: x-y for SE(3), normal to the mean of
+    ``p_i`` and ``c`` for SO(3)); None where the projection degenerates, as for the pairs."""
+    for term in problem.obstacle_terms:
+        group = problem.agents[term.agent].group
+        if not is_obstacle_barrier(term.potential) or not group.position_dimension:
+            continue
+        positions = group.positions(np.asarray(configurations[term.agent], dtype=float))
+        center = np.repeat(np.asarray(term.potential.center, dtype=float)[None, :], len(positions), axis=0)
+        offset = center - positions
+        relative = offset @ winding_plane(group, group, positions, center).T
+        if np.any(np.linalg.norm(relative, axis=1) <= _DEGENERATE_PROJECTION * np.linalg.norm(offset, axis=1)):
+            relative = None
+        yield problem.obstacle_label(term), relative
+
+
+def obstacle_windings(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> dict[str, float]:
+    """The winding (turns) of every agent about every obstacle with a centre that acts on it,
+    keyed ``"agent@obstacle"``: the net turn of ``c − p_i`` on the pair's winding plane
+    (:func:`winding_plane`), as for a pair whose partner stands at the centre; NaN where it is
+    undefined. An agent passing an obstacle without looping has ``|w| < 1``: ``w < 0`` (clockwise)
+    when it goes round the obstacle's left, as seen along its way (:func:`obstacle_side`).
+
+    Parameters
+    ----------
+    configurations
+        One ``(M, n, n)`` array per agent, in the problem's agent order.
+    """
+    return {
+        label: float("nan") if relative is None else _turns(relative)
+        for label, relative in _obstacle_relatives(problem, configurations)
+    }
+
+
+def obstacle_classes(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> dict[str, int]:
+    """The integer class ``n = round(w − w₀)`` of every agent-obstacle winding
+    (:func:`obstacle_windings`), keyed ``"agent@obstacle"``: passing on the left and on the right
+    are two classes."""
+    return _classes_of(_obstacle_relatives(problem, configurations))
+
+
+def obstacle_side(winding: float) -> str:
+    """``"left"`` or ``"right"``: the side of the obstacle an agent with this winding
+    (:func:`obstacle_windings`) goes round, as seen along its way (clockwise is the left);
+    ``"undefined"`` for NaN."""
+    if np.isnan(winding):
+        return "undefined"
+    return "left" if winding < 0 else "right"
 
 
 def pair_windings(problem: FormationProblem, solution: Solution) -> dict[str, float]:
@@ -201,15 +268,18 @@ def _heading_turn(path: np.ndarray) -> float:
 
 
 def signature(problem: FormationProblem, solution: Solution) -> tuple[int, ...]:
-    """The class key: the classes of all pairs in pair order, then every agent's rotation class
-    (:func:`rotation_classes`) in agent order. Equal signatures, same homotopy class."""
+    """The class key: the classes of all pairs in pair order, then the agent-obstacle classes
+    (:func:`obstacle_classes`) in the order of the problem's obstacle terms, then every agent's
+    rotation class (:func:`rotation_classes`) in agent order. Equal signatures, same homotopy
+    class."""
     return signature_of(problem, _full_configurations(problem, solution))
 
 
 def signature_of(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> tuple[int, ...]:
     """:func:`signature` of trajectories given as one ``(M, N, N)`` array per agent."""
     pairs = tuple(_classes(problem, configurations).values())
-    return pairs + tuple(rotation_classes(problem, configurations).values())
+    obstacles = tuple(obstacle_classes(problem, configurations).values())
+    return pairs + obstacles + tuple(rotation_classes(problem, configurations).values())
 
 
 _QUATERNIONS = SO3()
@@ -268,6 +338,8 @@ def class_difference(
     limit: int = 6,
     rotations: Mapping[str, int] | None = None,
     reference_rotations: Mapping[str, int] | None = None,
+    obstacles: Mapping[str, float] | None = None,
+    reference_obstacles: Mapping[str, float] | None = None,
 ) -> str:
     """How the homotopy class of ``windings`` differs from that of ``reference``, in words.
 
@@ -277,6 +349,10 @@ def class_difference(
     ``"3 pairs flipped: a1-a4, a2-a4, a4-a7; a1-a2 +1 turn"``, or ``"same class"``. An agent
     whose rotation class (:func:`rotation_classes`) differs by one *turns the other way*
     (``"a2 turns the other way"``); by more, its whole turns are counted (``"a2 +2 turns round"``).
+    An agent whose winding about an obstacle (:func:`obstacle_windings`) changed by one turn, passing
+    without looping in both, goes round the obstacle's other side, told as the side it takes
+    (``"a2 passes pillar-1 on the left"``, :func:`obstacle_side`); other changes in whole turns
+    (``"a2 round pillar-1 +1 turn"``).
 
     Parameters
     ----------
@@ -289,13 +365,18 @@ def class_difference(
     rotations, reference_rotations : Mapping[str, int], optional
         Every agent's rotation class, keyed by name, for both (agents missing from either are
         not compared); without them the text tells the pairs only.
+    obstacles, reference_obstacles : Mapping[str, float], optional
+        The agent-obstacle windings (turns), keyed ``"agent@obstacle"`` as
+        :func:`obstacle_windings` gives them, for both (labels missing from either are not
+        compared).
 
     Returns
     -------
     str
         One line: the flipped pairs, then the pairs whose winding changed by whole turns, then
-        the pairs whose winding is undefined in one of the two, then the agents that turn the
-        other way or round more; ``"same class"`` when none.
+        the pairs whose winding is undefined in one of the two, then the obstacles passed on
+        the other side or wound round, then the agents that turn the other way or round more;
+        ``"same class"`` when none.
 
     Raises
     ------
@@ -327,8 +408,34 @@ def class_difference(
         parts.append(_listed(turned, limit))
     if undefined:
         parts.append(f"winding undefined in one: {_listed(undefined, limit)}")
+    parts += _obstacle_parts(obstacles or {}, reference_obstacles or {}, limit)
     parts += _rotation_parts(rotations or {}, reference_rotations or {}, limit)
     return "; ".join(parts) or "same class"
+
+
+def _obstacle_parts(windings: Mapping[str, float], reference: Mapping[str, float], limit: int) -> list[str]:
+    """The agents passing an obstacle on its other side, then those winding round it, in words."""
+    sides, turned, undefined = [], [], []
+    for label, before in reference.items():
+        if label not in windings:
+            continue
+        after = windings[label]
+        agent, _, obstacle = label.partition("@")
+        if np.isnan(before) or np.isnan(after):
+            if not (np.isnan(before) and np.isnan(after)):
+                undefined.append(label)
+            continue
+        turns = int(np.rint(after - before))
+        if turns == 0:
+            continue
+        if abs(turns) == 1 and _passes(after) and _passes(before):
+            sides.append(f"{agent} passes {obstacle} on the {obstacle_side(after)}")
+        else:
+            turned.append(f"{agent} round {obstacle} {turns:+d} turn{'' if abs(turns) == 1 else 's'}")
+    parts = [_listed(items, limit) for items in (sides, turned) if items]
+    if undefined:
+        parts.append(f"obstacle winding undefined in one: {_listed(undefined, limit)}")
+    return parts
 
 
 def _rotation_parts(rotations: Mapping[str, int], reference: Mapping[str, int], limit: int) -> list[str]:
