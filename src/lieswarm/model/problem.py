@@ -56,6 +56,25 @@ class Interaction:
     second: int
     potential: PairPotential
 
+    @property
+    def members(self) -> tuple[int, int]:
+        """The agents it acts on, ``(first, second)``."""
+        return (self.first, self.second)
+
+    @property
+    def length_scale(self) -> float:
+        """The length of its margin's units (``φ`` is of order its square): the safety distance, or 1."""
+        return float(getattr(self.potential, "safety_distance", 1.0) or 1.0)
+
+    def value(self, matrices: Sequence, groups: Sequence, potential: PairPotential | None = None):
+        """``V`` of the members' configurations ``matrices`` on their ``groups`` (member order, any backend),
+        with ``potential`` in place of its own (e.g. one with symbolic parameters)."""
+        return (self.potential if potential is None else potential).value(*matrices, *groups)
+
+    def margin(self, matrices: Sequence, groups: Sequence, potential: PairPotential | None = None):
+        """``φ`` (None for a smooth potential), as :meth:`value`."""
+        return (self.potential if potential is None else potential).margin(*matrices, *groups)
+
 
 @dataclass(frozen=True)
 class ObstacleTerm:
@@ -64,6 +83,25 @@ class ObstacleTerm:
     agent: int
     obstacle: int
     potential: AgentPotential
+
+    @property
+    def members(self) -> tuple[int]:
+        """The agent it acts on, ``(agent,)``."""
+        return (self.agent,)
+
+    @property
+    def length_scale(self) -> float:
+        """The length of its margin's units (``ψ`` is of order its square): the keep-out radius, or 1."""
+        return float(getattr(self.potential, "radius", 1.0) or 1.0)
+
+    def value(self, matrices: Sequence, groups: Sequence, potential: AgentPotential | None = None):
+        """``V`` of the agent's configuration ``matrices[0]`` on ``groups[0]`` (any backend), with
+        ``potential`` in place of its own."""
+        return (self.potential if potential is None else potential).value(matrices[0], groups[0])
+
+    def margin(self, matrices: Sequence, groups: Sequence, potential: AgentPotential | None = None):
+        """``ψ`` (None for a smooth potential), as :meth:`value`."""
+        return (self.potential if potential is None else potential).margin(matrices[0], groups[0])
 
 
 class FormationProblem:
@@ -177,6 +215,19 @@ class FormationProblem:
         """The obstacle terms of the agents in ``free``, and the barriers among them."""
         terms = tuple(item for item in self.obstacle_terms if item.agent in free)
         return terms, tuple(item for item in terms if item.potential.is_barrier)
+
+    @property
+    def potential_terms(self) -> tuple:
+        """Every potential term: the :attr:`interactions`, then the :attr:`obstacle_terms`. Both
+        kinds have ``members``, ``potential``, ``value(matrices, groups)`` and ``margin(...)``."""
+        return self.interactions + self.obstacle_terms
+
+    def potential_terms_with(self, free) -> tuple[tuple, tuple]:
+        """:meth:`interactions_with` and :meth:`obstacle_terms_with` together: the terms that involve
+        an agent of ``free`` (pairs first), and the barriers among them (pairs first)."""
+        interactions, pair_barriers = self.interactions_with(free)
+        terms, obstacle_barriers = self.obstacle_terms_with(free)
+        return interactions + terms, pair_barriers + obstacle_barriers
 
     @property
     def obstacle_barriers(self) -> tuple[ObstacleTerm, ...]:

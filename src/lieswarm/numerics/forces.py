@@ -96,38 +96,46 @@ def left_trivialised_force(gradient, matrix, group, coordinates: np.ndarray | No
 
 
 class PotentialEvaluator:
-    """Potential values and barrier margins of some interactions, evaluated on many knots.
+    """Potential values and barrier margins of some potential terms, evaluated on many knots.
 
-    One CasADi function of the stacked coordinates of every agent, mapped over the knots: the
-    potential code is the same the solvers differentiate, and NumPy loops over knots are avoided.
+    The terms are pair interactions (:class:`~lieswarm.model.problem.Interaction`) and obstacle
+    terms (:class:`~lieswarm.model.problem.ObstacleTerm`) alike. One CasADi function of the
+    stacked coordinates of every agent, mapped over the knots: the potential code is the same the
+    solvers differentiate, and NumPy loops over knots are avoided.
 
     Parameters
     ----------
     problem
         The :class:`~lieswarm.model.problem.FormationProblem`.
+    terms
+        The terms to evaluate (default: all of the problem's, :attr:`~lieswarm.model.problem.FormationProblem.potential_terms`).
+
+    Attributes
+    ----------
+    terms
+        The rows of the values (first output of a call): the pairs, then the obstacle terms.
+    barriers
+        The rows of the margins (second output): the barrier terms among them, in their order.
     interactions
-        The interactions to evaluate (default: all of the problem's).
+        The pair interactions among :attr:`terms` (the first rows).
     """
 
-    def __init__(self, problem, interactions=None):
+    def __init__(self, problem, terms=None):
         # No reference to the problem is kept: evaluator_of's cache holds the problem weakly.
         self.groups = tuple(agent.group for agent in problem.agents)
-        self.interactions = tuple(problem.interactions if interactions is None else interactions)
-        self.barriers = tuple(item for item in self.interactions if item.potential.is_barrier)
-        layout = StateLayout(problem)
+        self.terms = tuple(problem.potential_terms if terms is None else terms)
+        self.interactions = tuple(item for item in self.terms if len(item.members) == 2)
+        self.barriers = tuple(item for item in self.terms if item.potential.is_barrier)
+        layout = StateLayout(problem, None)
         state = casadi.SX.sym("q", layout.state_size)
         configurations = layout.matrices(state)
         values, margins = [], []
-        for item in self.interactions:
-            arguments = (
-                configurations[item.first],
-                configurations[item.second],
-                problem.agents[item.first].group,
-                problem.agents[item.second].group,
-            )
-            values.append(item.potential.value(*arguments))
+        for item in self.terms:
+            matrices = [configurations[index] for index in item.members]
+            groups = [self.groups[index] for index in item.members]
+            values.append(item.value(matrices, groups))
             if item.potential.is_barrier:
-                margins.append(item.potential.margin(*arguments))
+                margins.append(item.margin(matrices, groups))
         self._function = casadi.Function(
             "potentials",
             [state],
@@ -151,23 +159,28 @@ class PotentialEvaluator:
         return np.vstack(blocks)
 
     def rows_with(self, index: int) -> list[int]:
-        """Rows of :attr:`interactions` (the first output of a call) that involve agent ``index``."""
-        return [row for row, item in enumerate(self.interactions) if index in (item.first, item.second)]
+        """Rows of :attr:`terms` (the first output of a call) that involve agent ``index``."""
+        return [row for row, item in enumerate(self.terms) if index in item.members]
 
-    def rows_of(self, interactions) -> list[int]:
-        """Rows of :attr:`interactions` holding the given interactions (the same objects)."""
-        wanted = {id(item) for item in interactions}
-        return [row for row, item in enumerate(self.interactions) if id(item) in wanted]
+    def barrier_rows_with(self, index: int) -> list[int]:
+        """Rows of :attr:`barriers` (the second output of a call) that involve agent ``index``."""
+        return [row for row, item in enumerate(self.barriers) if index in item.members]
 
-    def potential(self, configurations: Sequence[np.ndarray], interactions=None) -> np.ndarray:
-        """``V`` ``(M,)`` summed over ``interactions`` (default: all of :attr:`interactions`)."""
+    def rows_of(self, terms) -> list[int]:
+        """Rows of :attr:`terms` holding the given terms (the same objects)."""
+        wanted = {id(item) for item in terms}
+        return [row for row, item in enumerate(self.terms) if id(item) in wanted]
+
+    def potential(self, configurations: Sequence[np.ndarray], terms=None) -> np.ndarray:
+        """``V`` ``(M,)`` summed over ``terms`` (default: all of :attr:`terms`)."""
         values, _ = self(configurations)
-        rows = list(range(len(self.interactions))) if interactions is None else self.rows_of(interactions)
+        rows = list(range(len(self.terms))) if terms is None else self.rows_of(terms)
         count = len(configurations[0]) if len(configurations) else 0
         return values[rows].sum(axis=0) if rows else np.zeros(count)
 
     def margins(self, configurations: Sequence[np.ndarray], barriers=None) -> np.ndarray:
-        """``φ`` ``(n, M)`` of ``barriers`` (default: all of :attr:`barriers`), in their order here."""
+        """``φ`` or ``ψ`` ``(n, M)`` of ``barriers`` (default: all of :attr:`barriers`, pairs and
+        obstacles), in their order here."""
         _, margins = self(configurations)
         if barriers is None:
             return margins
@@ -175,8 +188,8 @@ class PotentialEvaluator:
         return margins[[row for row, item in enumerate(self.barriers) if id(item) in wanted]]
 
     def forces(self, configurations: Sequence[np.ndarray]) -> list[np.ndarray]:
-        """Each agent's left-trivialised force ``F_i`` of the summed potential (theory §5) at every
-        knot: per agent ``(M, n_i)``."""
+        """Each agent's left-trivialised force ``F_i`` of the summed potential (theory §5, pairs
+        and obstacles alike) at every knot: per agent ``(M, n_i)``."""
         if self._force_function is None:
             state, matrices, total = self._force_inputs
             rows = [
@@ -197,12 +210,12 @@ class PotentialEvaluator:
         return self._maps[key]
 
     def __call__(self, configurations: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """Per-interaction values ``(n_interactions, M)`` and barrier margins ``(n_barrier, M)``."""
+        """Per-term values ``(n_terms, M)`` and barrier margins ``(n_barrier, M)``."""
         stacked = self.stack(configurations)
         count = stacked.shape[1]
         values, margins = self._mapped(self._function, count)(stacked)
         return (
-            np.asarray(values).reshape(len(self.interactions), count),
+            np.asarray(values).reshape(len(self.terms), count),
             np.asarray(margins).reshape(len(self.barriers), count),
         )
 
@@ -211,7 +224,8 @@ _EVALUATORS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def evaluator_of(problem) -> PotentialEvaluator:
-    """The :class:`PotentialEvaluator` of every interaction of ``problem``, built once per problem.
+    """The :class:`PotentialEvaluator` of every potential term of ``problem`` (pairs and obstacles),
+    built once per problem.
 
     The cache holds the problem weakly: it lives as long as the problem does, and the problem
     carries no solver state.

@@ -14,7 +14,14 @@ from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.forces import evaluator_of
 from lieswarm.numerics.quadrature import trapezoid_increments
 from lieswarm.solution import Solution, Status
-from lieswarm.solvers.common import boundary_residual_of, poses_of, safety_stats, separation_report
+from lieswarm.solvers.common import (
+    boundary_residual_of,
+    merged_clearances,
+    obstacle_clearance_report,
+    poses_of,
+    safety_stats,
+    separation_report,
+)
 from lieswarm.solvers.nlp.transcription import Bound
 from lieswarm.solvers.policies import merge_paths
 
@@ -100,8 +107,8 @@ def assemble(
 ) -> Solution:
     """The solution of the free agents ``bound.free`` on the knots ``times`` ``(K+1,)`` from
     ``motion``, the others following ``fixed_configurations``. A converged status becomes a
-    numerical error when the cost is not finite, a pair is inside its safety distance at a knot
-    or the constraint residual is too large."""
+    numerical error when the cost is not finite, a pair is inside its safety distance or an agent
+    inside an obstacle at a knot, or the constraint residual is too large."""
     configurations, controls, cost, status = motion.configurations, motion.controls, motion.cost, motion.status
     steps = np.diff(times)
     agents = bound.layout.agents
@@ -110,7 +117,7 @@ def assemble(
         agent.name: float((steps * agent.energies(control)).sum())
         for agent, control in zip(agents, controls, strict=True)
     }
-    potential = trapezoid_potential(problem, bound.interactions, everyone, times)
+    potential = trapezoid_potential(problem, bound.terms, everyone, times)
     residual = max(boundary_residual_of(agents, configurations), dynamics_gap(agents, configurations, controls, steps))
     message = status.message
     if status is Status.CONVERGED:
@@ -119,7 +126,7 @@ def assemble(
         if not np.isfinite(cost):
             problems.append("the cost is not finite")
         if margins.size and float(margins.min()) <= 0:
-            problems.append("a pair is closer than its safety distance at a knot")
+            problems.append("a pair is closer than its safety distance, or an agent inside an obstacle, at a knot")
         # IPOPT's tol bounds the scaled constraint violation; 1e3 of slack covers the scaling.
         if residual > 1e3 * max(bound.tolerance, 1e-9):
             problems.append(f"constraint residual {residual:.1e} is too large")
@@ -142,12 +149,10 @@ def assemble(
     )
 
 
-def trapezoid_potential(
-    problem: FormationProblem, interactions, everyone: Sequence[np.ndarray], times: np.ndarray
-) -> float:
+def trapezoid_potential(problem: FormationProblem, terms, everyone: Sequence[np.ndarray], times: np.ndarray) -> float:
     """The trapezoid rule on the knots ``times`` ``(K+1,)`` (any spacing) of the potential of
-    ``interactions`` (the NLP's own), ``everyone`` holding every agent's ``(K+1, N, N)``."""
-    values = evaluator_of(problem).potential(everyone, interactions)
+    ``terms`` (the NLP's own pairs and obstacle terms), ``everyone`` holding every agent's ``(K+1, N, N)``."""
+    values = evaluator_of(problem).potential(everyone, terms)
     return float(trapezoid_increments(values, np.diff(times)).sum())
 
 
@@ -173,14 +178,16 @@ def check_between_knots(
     fixed: Sequence[int],
     fixed_configurations: Sequence[np.ndarray],
 ) -> None:
-    """Fail ``solution`` (in place) if a pair comes inside its safety distance between two knots.
+    """Fail ``solution`` (in place) if a pair comes inside its safety distance, or an agent inside
+    an obstacle, between two knots; record the obstacles' clearances along the motion
+    (``stats["obstacle_min_clearance"]``).
 
     The barrier and φ ≥ ε hold at the knots only. Along the motion itself, g_k exp(s h u_k) for
     0 < s < 1 (the given agents: geodesics between their knots), a pair can still pass through
     itself within one interval when a control is cheap enough for an agent to jump past another
     in one step. That is a collision of the motion, however good the knots look.
     """
-    barriers = problem.interactions_with(free)[1]
+    terms, barriers = problem.potential_terms_with(free)
     if not barriers:
         return
     times = solution.times
@@ -206,20 +213,35 @@ def check_between_knots(
     # own minimum over knots and these samples, which can be smaller.
     along = dict(solution.min_separation)
     for label, entry in separation_report(
-        problem, moments, sampled, sorted({(item.first, item.second) for item in barriers})
+        problem, moments, sampled, sorted({(item.first, item.second) for item in barriers if len(item.members) == 2})
     ).items():
         if label not in along or entry["distance"] < along[label]["distance"]:
             along[label] = entry
     solution.stats["min_separation_along_motion"] = along
+    obstacle_terms = [item for item in terms if len(item.members) == 1]
+    if obstacle_terms:
+        everyone = merge_paths(problem, free, solution.configurations, fixed, fixed_configurations)
+        solution.stats["obstacle_min_clearance"] = merged_clearances(
+            obstacle_clearance_report(problem, times, everyone, obstacle_terms),
+            obstacle_clearance_report(problem, moments, sampled, obstacle_terms),
+        )
     margins = evaluator_of(problem).margins(sampled, barriers)
     if not margins.size or float(margins.min()) > 0:
         return
     row, column = np.unravel_index(int(np.argmin(margins)), margins.shape)
     item = barriers[row]
     moment = float(moments[column])
+    solution.status = Status.COLLIDES_BETWEEN_KNOTS
+    if len(item.members) == 1:
+        name = problem.obstacles[item.obstacle].name
+        agent = problem.agents[item.agent]
+        solution.message = (
+            f"{Status.COLLIDES_BETWEEN_KNOTS.message} ({agent.name} enters obstacle {name!r} at t = {moment:.4g}: "
+            f"psi = {float(margins[row, column]):.3g})"
+        )
+        return
     distance = problem.separation([path[column] for path in sampled], item.first, item.second)
     safety = float(getattr(item.potential, "safety_distance", 0.0))
-    solution.status = Status.COLLIDES_BETWEEN_KNOTS
     solution.message = (
         f"{Status.COLLIDES_BETWEEN_KNOTS.message} (pair {problem.pair_label(item.first, item.second)} comes "
         f"{distance:.6g} apart at t = {moment:.4g}, inside its safety distance {safety:g})"
@@ -262,7 +284,7 @@ def with_idle(
     for index, path in zip(free, configurations, strict=True):
         everyone[index] = path
     interactions, _ = problem.interactions_with(free)
-    potential = trapezoid_potential(problem, interactions, everyone, times)
+    potential = trapezoid_potential(problem, problem.potential_terms_with(free)[0], everyone, times)
     status = Status.CONVERGED if part is None else part.status
     agents = [problem.agents[index] for index in free]
     pairs = sorted({(item.first, item.second) for item in interactions})

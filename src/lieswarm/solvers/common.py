@@ -21,7 +21,9 @@ __all__ = [
     "finish",
     "knot_fractions",
     "knot_times",
+    "merged_clearances",
     "merged_times",
+    "obstacle_clearance_report",
     "safety_stats",
     "separation_report",
 ]
@@ -119,11 +121,54 @@ def separation_report(
     return report
 
 
+def obstacle_clearance_report(
+    problem: FormationProblem,
+    times: np.ndarray,
+    configurations: Sequence[np.ndarray | None],
+    terms: Sequence | None = None,
+) -> dict[str, dict[str, float | str]]:
+    """Smallest clearance of every obstacle over the samples ``times`` ``(M,)``: ``{obstacle name:
+    {"clearance", "agent", "time"}}`` with the clearance the potential's
+    :meth:`~lieswarm.model.potentials.AgentPotential.clearance` (``|p − c| − r`` for an
+    :class:`~lieswarm.model.potentials.ObstacleBarrier`), over the agents it acts on.
+
+    ``configurations`` holds ``(M, N, N)`` per agent of the problem (None: not sampled);
+    ``terms``: the obstacle terms to report (default: all of the problem's). A potential without a
+    clearance (a user's wall) is left out."""
+    report: dict[str, dict[str, float | str]] = {}
+    for term in problem.obstacle_terms if terms is None else terms:
+        if len(term.members) != 1 or configurations[term.agent] is None:
+            continue
+        agent = problem.agents[term.agent]
+        positions = agent.group.positions(np.asarray(configurations[term.agent]))
+        clearances = [term.potential.clearance(position) for position in positions]
+        if not clearances or clearances[0] is None:
+            continue
+        k = int(np.argmin(clearances))
+        name = problem.obstacles[term.obstacle].name
+        if name not in report or clearances[k] < report[name]["clearance"]:
+            report[name] = {"clearance": float(clearances[k]), "agent": agent.name, "time": float(times[k])}
+    return report
+
+
+def merged_clearances(*reports: dict | None) -> dict[str, dict[str, float | str]]:
+    """The smallest entry of each obstacle over several :func:`obstacle_clearance_report` results."""
+    merged: dict[str, dict[str, float | str]] = {}
+    for report in reports:
+        for name, entry in (report or {}).items():
+            if name not in merged or entry["clearance"] < merged[name]["clearance"]:
+                merged[name] = dict(entry)
+    return merged
+
+
 def safety_stats(problem: FormationProblem, barriers) -> dict:
     """``safety_distance`` (the largest d of ``barriers``) and ``pair_safety_distances``
-    (``{pair label: d}``, the largest of each pair's barriers) for a solution's stats."""
+    (``{pair label: d}``, the largest of each pair's barriers) for a solution's stats; obstacle
+    terms among ``barriers`` are left out (their radii are the scenario's)."""
     pairs: dict[str, float] = {}
     for item in barriers:
+        if len(item.members) != 2:
+            continue
         label = problem.pair_label(item.first, item.second)
         pairs[label] = max(pairs.get(label, 0.0), float(getattr(item.potential, "safety_distance", 0.0)))
     return {"safety_distance": max(pairs.values(), default=0.0), "pair_safety_distances": pairs}

@@ -44,7 +44,9 @@ class EulerPoincare:
     free
         Agents whose conditions are solved (default: all). The others are given trajectories:
         their coordinates enter as a time-dependent parameter (the prioritized mode), and only
-        interactions with a free agent count.
+        interactions with a free agent count. The obstacles' potentials of the free agents enter
+        ``V`` beside the pairs' (theory §9), and so their forces enter ``F_i`` through the same
+        formula.
     """
 
     def __init__(self, problem: FormationProblem, free: Sequence[int] | None = None):
@@ -53,7 +55,11 @@ class EulerPoincare:
         self.fixed = problem.others(self.free)
         self.layout = StateLayout(problem, self.free)
         self.fixed_layout = StateLayout(problem, self.fixed)
-        self.interactions, self.barriers = problem.interactions_with(self.free)
+        self.interactions = problem.interactions_with(self.free)[0]
+        #: The potential terms with a free agent, and their barriers: the pairs', then the
+        #: obstacles' (the rows of :meth:`evaluate`'s margins in this order).
+        self.terms, self.barriers = problem.potential_terms_with(self.free)
+        self.obstacle_rows = [row for row, item in enumerate(self.barriers) if len(item.members) == 1]
         self.state_slices: list[slice] = []
         self.costate_slices: list[slice] = []
         offset = 0
@@ -76,7 +82,8 @@ class EulerPoincare:
         return stacked
 
     def potential(self, configurations):
-        """``V`` of the interactions with a free agent, for one configuration per agent of the problem."""
+        """``V`` of the interactions with a free agent and of its obstacles, for one configuration per
+        agent of the problem."""
         return self.problem.potential_energy(configurations, self.free)
 
     def _build(self) -> None:
@@ -92,7 +99,9 @@ class EulerPoincare:
         for position, matrix in enumerate(self.fixed_layout.matrices(fixed)):
             configurations[self.fixed[position]] = matrix
         potential = self.potential(configurations)
-        margins = self.problem.margins(configurations, self.free)
+        margins = self.problem.margins(configurations, self.free) + self.problem.obstacle_margins(
+            configurations, self.free
+        )
         derivative = []
         kinetic = 0
         controls = []
@@ -199,7 +208,8 @@ class EulerPoincare:
         return self._maps[key]
 
     def evaluate(self, y: np.ndarray, fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """``ẏ`` ``(n, m)`` and margins ``(n_barrier, m)`` at ``m`` points ``y`` ``(n, m)``."""
+        """``ẏ`` ``(n, m)`` and margins ``(n_barrier, m)`` (``φ`` of the pairs, then ``ψ`` of the
+        obstacles: :attr:`barriers`) at ``m`` points ``y`` ``(n, m)``."""
         count = y.shape[1]
         fixed = np.zeros((self.n_fixed, count)) if fixed is None else fixed
         derivative, margins = self._mapped("rhs", self.rhs_function, count)(y, fixed)

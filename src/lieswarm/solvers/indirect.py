@@ -38,6 +38,7 @@ from lieswarm.solvers.certificate import certify, refined_mesh
 from lieswarm.solvers.common import (
     boundary_residual_of,
     finish,
+    obstacle_clearance_report,
     poses_of,
     safety_stats,
     separation_report,
@@ -418,15 +419,16 @@ UNCOVERED_SAMPLES = 2001
 
 
 def _uncovered_cost(problem, conditions, moving, mesh, fixed_at):
-    """``t -> ∫₀ᵗ V`` of the interactions of ``conditions`` that no moving agent takes part in
-    (between held idle agents, or with the given agents), as a piecewise-cubic integral of a
-    dense sample; None when there are none. Such interactions are weak by construction."""
+    """``t -> ∫₀ᵗ V`` of the potential terms of ``conditions`` that no moving agent takes part in
+    (between held idle agents, or with the given agents, and the obstacles on held idle agents), as
+    a piecewise-cubic integral of a dense sample; None when there are none. Such terms are weak
+    by construction (or constant: a resting agent's obstacle potential)."""
     moving_indices = {conditions.free[position] for position in moving}
-    own = {id(item) for item in conditions.interactions}
+    own = {id(item) for item in conditions.terms}
     rows = [
         row
-        for row, item in enumerate(evaluator_of(problem).interactions)
-        if id(item) in own and not ({item.first, item.second} & moving_indices)
+        for row, item in enumerate(evaluator_of(problem).terms)
+        if id(item) in own and not (set(item.members) & moving_indices)
     ]
     if not rows:
         return None
@@ -504,6 +506,9 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
             "hamiltonian": hamiltonian.tolist(),
             "hamiltonian_times": dense[samples].tolist(),
             **safety_stats(problem, conditions.barriers),
+            "obstacle_min_clearance": obstacle_clearance_report(
+                problem, dense, everyone, [item for item in conditions.terms if len(item.members) == 1]
+            ),
         },
     )
 

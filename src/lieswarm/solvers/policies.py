@@ -9,7 +9,7 @@ import numpy as np
 
 from lieswarm.groups import SE2, SE3
 from lieswarm.guesses import geodesic_guess, positions_of
-from lieswarm.model.potentials import is_collision_barrier
+from lieswarm.model.potentials import is_collision_barrier, is_obstacle_barrier
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.forces import evaluator_of
 from lieswarm.solvers.common import DEFAULT_SOLVER, MAX_INTERVALS
@@ -252,7 +252,7 @@ def idle_agents(
         at_rest = list(everyone)
         at_rest[index] = path
         margins = evaluator(at_rest)[1]
-        met = [row for row, item in enumerate(evaluator.barriers) if index in (item.first, item.second)]
+        met = evaluator.barrier_rows_with(index)
         if met and not float(margins[met].min()) > 0:
             continue  # the motion meets the parked agent: no bound on its forces, not idle
         forces = evaluator.forces(at_rest)[index]
@@ -273,17 +273,23 @@ LOCAL_FRAME_RATIO = 10.0
 
 
 def local_frame(problem: FormationProblem) -> np.ndarray | None:
-    """The translation ``(N, N)`` to the team's centroid (of starts and goals), when every agent
-    is on the same affine group (SE(2) or SE(3)), every interaction is a collision barrier (a
-    function of relative positions only; a user's potential may depend on where the team is),
-    and the centroid lies more than :data:`LOCAL_FRAME_RATIO` times the team's extent (at least
-    1) from the origin; else None."""
+    """The translation ``(N, N)`` to the team's centroid (of starts and goals, and obstacles'
+    centres), when every agent is on the same affine group (SE(2) or SE(3)), every interaction is
+    a collision barrier (a function of relative positions only; a user's potential may depend on
+    where the team is), every obstacle an :class:`~lieswarm.model.potentials.ObstacleBarrier` (whose
+    centre moves with the frame), and the centroid lies more than :data:`LOCAL_FRAME_RATIO` times
+    the team's extent (at least 1) from the origin; else None."""
     kinds = {type(agent.group) for agent in problem.agents}
     if len(kinds) != 1 or kinds.pop() not in (SE2, SE3):
         return None
     if not all(is_collision_barrier(item.potential) for item in problem.interactions):
         return None
-    points = np.array([agent.position(g) for agent in problem.agents for g in (agent.start, agent.goal)])
+    if not all(is_obstacle_barrier(obstacle.potential) for obstacle in problem.obstacles):
+        return None
+    points = np.array(
+        [agent.position(g) for agent in problem.agents for g in (agent.start, agent.goal)]
+        + [obstacle.center for obstacle in problem.obstacles]
+    )
     centroid = points.mean(axis=0)
     extent = max(float(np.max(np.linalg.norm(points - centroid, axis=1))), 1.0)
     if not np.linalg.norm(centroid) > LOCAL_FRAME_RATIO * extent:
@@ -300,7 +306,7 @@ def tunnelling_grid(problem: FormationProblem, per_interval: float = 1.0) -> int
     The barrier acts at the knots only; to swap sides between two knots a pair would have to
     move at least 2d relative to each other in one interval, so a grid this fine (``per_interval
     < 2``, with room for motion faster than the geodesics') cannot let agents pass through each
-    other.
+    other. An agent and an obstacle of radius r count alike, with the agent's own motion and 2r.
     """
     times = np.linspace(0.0, problem.horizon, 65)
     positions = positions_of_geodesics(problem, times)
@@ -314,6 +320,13 @@ def tunnelling_grid(problem: FormationProblem, per_interval: float = 1.0) -> int
         with np.errstate(over="ignore", divide="ignore"):
             ratio = relative / (per_interval * distance)
         # A subnormal d overflows the ratio: no grid is fine enough, which the cap says.
+        needed = max(needed, int(np.ceil(min(ratio, MAX_INTERVALS))))
+    for term in problem.obstacle_barriers:
+        path = positions[term.agent]
+        if path is None or not is_obstacle_barrier(term.potential):
+            continue
+        with np.errstate(over="ignore", divide="ignore"):
+            ratio = np.linalg.norm(np.diff(path, axis=0), axis=1).sum() / (per_interval * term.length_scale)
         needed = max(needed, int(np.ceil(min(ratio, MAX_INTERVALS))))
     return needed
 
@@ -334,12 +347,13 @@ GRADING = 0.99
 
 def boundary_grading(problem: FormationProblem) -> float:
     """The grading of the direct method's grid for ``problem``: :data:`GRADING` when a barrier
-    pair starts or ends with a margin ``φ/d²`` below :data:`GRADED_MARGIN`, else 0 (uniform)."""
+    pair starts or ends with a margin ``φ/d²`` below :data:`GRADED_MARGIN`, or an agent next to an
+    obstacle with ``ψ/r²`` below it, else 0 (uniform)."""
     evaluator = evaluator_of(problem)
     if not evaluator.barriers:
         return 0.0
     margins = evaluator.margins([np.stack([agent.start, agent.goal]) for agent in problem.agents])  # (n, 2)
-    squares = np.array([float(getattr(item.potential, "safety_distance", 1.0)) for item in evaluator.barriers]) ** 2
+    squares = np.array([item.length_scale for item in evaluator.barriers]) ** 2
     with np.errstate(divide="ignore", invalid="ignore"):
         # A zero (or underflowing) d has no layer: its margin counts as infinite.
         relative = np.where(squares[:, None] > 0, margins / squares[:, None], np.inf)

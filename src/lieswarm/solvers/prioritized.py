@@ -18,6 +18,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -63,7 +64,8 @@ __all__ = [
 
 
 def restricted_problem(problem: FormationProblem, indices: Sequence[int]) -> FormationProblem:
-    """The agents ``indices`` (kept in problem order) with the interactions among them.
+    """The agents ``indices`` (kept in problem order) with the interactions among them and every
+    obstacle, acting on those of its agents that are kept (theory §9: an obstacle couples nobody).
 
     Potentials keep the σ resolved in the full problem, so the paper's convention refers to the
     original order.
@@ -76,7 +78,13 @@ def restricted_problem(problem: FormationProblem, indices: Sequence[int]) -> For
             key = (problem.agents[item.first].name, problem.agents[item.second].name)
             grouped.setdefault(key, []).append(item.potential)
     formation = Formation.from_edges(names, [(a, b, tuple(p)) for (a, b), p in grouped.items()])
-    return FormationProblem([problem.agents[index] for index in indices], problem.horizon, formation)
+    obstacles = [
+        replace(obstacle, agents=tuple(name for name in names if obstacle.acts_on(name)))
+        if obstacle.agents is not None
+        else obstacle
+        for obstacle in problem.obstacles
+    ]
+    return FormationProblem([problem.agents[index] for index in indices], problem.horizon, formation, obstacles)
 
 
 def default_order(problem: FormationProblem) -> list[int]:

@@ -127,13 +127,9 @@ class PairwiseTranscription(Transcription):
         terminal = casadi.Function("terminal", [x, p, fixed_state], [casadi.SX(0), residual])
         configurations = self.configurations_of(problem, free_configurations, fixed_state)
         total = 0
-        for item, potential in zip(self.interactions, self.substituted_potentials(p), strict=True):
-            total = total + potential.value(
-                configurations[item.first],
-                configurations[item.second],
-                problem.agents[item.first].group,
-                problem.agents[item.second].group,
-            )
+        for item, potential in zip(self.terms, self.substituted_potentials(p), strict=True):
+            matrices = [configurations[index] for index in item.members]
+            total = total + item.value(matrices, [problem.agents[index].group for index in item.members], potential)
         force_function = knot_force_function(layout, x, p, fixed_state, free_configurations, total)
         return stage, terminal, force_function
 
@@ -150,7 +146,11 @@ class PairwiseTranscription(Transcription):
         return self.global_parameter_count + knots[:, None] * self.n_fixed + np.arange(part.start, part.stop)[None, :]
 
     def _pair_entries(self, problem):
-        """Group the (interaction, knot) entries by kind (same formula and free pattern).
+        """Group the (term, knot) entries by kind (same formula and free pattern).
+
+        The terms are the pairs, then the obstacle terms (one agent each), numbered in that order;
+        the selections name pair entries only: every obstacle entry is in the Hessian and gets
+        its row (one agent's term, so few and cheap).
 
         Each kind holds its entries as arrays, interaction after interaction and knot after
         knot: ``variables`` ``(count, width)`` (indices in ``w``), ``others`` (indices in ``p``
@@ -173,24 +173,25 @@ class PairwiseTranscription(Transcription):
             chosen[[k for k in range(K + 1) if (number, k) in selection]] = True
             return chosen
 
-        for number, item in enumerate(self.interactions):
+        for number, item in enumerate(self.terms):
             count = len(item.potential.parameter_fields)
             parameters = np.arange(parameter_offset, parameter_offset + count)
             parameter_offset += count
-            free_first, free_second = item.first in self.free, item.second in self.free
-            groups = (problem.agents[item.first].group, problem.agents[item.second].group)
-            key = (item.potential.structure_key(), free_first, free_second, groups[0], groups[1])
+            free = tuple(index in self.free for index in item.members)
+            groups = tuple(problem.agents[index].group for index in item.members)
+            key = (item.potential.structure_key(), free, groups)
             if key not in kinds:
-                kinds[key] = {"item": item, "groups": groups, "free": (free_first, free_second), "parts": []}
+                kinds[key] = {"item": item, "groups": groups, "free": free, "parts": []}
             variables, others = [], []
-            for agent_index, is_free in ((item.first, free_first), (item.second, free_second)):
+            for agent_index, is_free in zip(item.members, free, strict=True):
                 if is_free:
                     variables.append(self._variable_indices(agent_index))
                 else:
                     others.append(self._fixed_indices(agent_index))
             barrier = barrier_number.get(id(item))
+            is_pair = len(item.members) == 2
             rows = (
-                knots_in(self.row_selection, number) & (knots >= 1)
+                knots_in(self.row_selection if is_pair else None, number) & (knots >= 1)
                 if barrier is not None
                 else np.zeros(K + 1, dtype=bool)
             )
@@ -200,7 +201,7 @@ class PairwiseTranscription(Transcription):
                     "others": np.concatenate(others, axis=1) if others else np.zeros((K + 1, 0), dtype=int),
                     "parameters": np.tile(parameters, (K + 1, 1)),
                     "weight": weights,
-                    "hessian": knots_in(self.selection, number),
+                    "hessian": knots_in(self.selection if is_pair else None, number),
                     "knot": knots,
                     "barrier": np.full(K + 1, -1 if barrier is None else barrier),
                     "floor": np.full(K + 1, -1 if barrier is None else floor_offset + barrier),
@@ -218,11 +219,10 @@ class PairwiseTranscription(Transcription):
         return result
 
     def _pair_functions(self, kind):
-        item, (group_i, group_j) = kind["item"], kind["groups"]
-        free_first, free_second = kind["free"]
-        size_i, size_j = group_i.coordinate_basis.shape[0], group_j.coordinate_basis.shape[0]
-        sizes = [size for size, is_free in ((size_i, free_first), (size_j, free_second)) if is_free]
-        other_sizes = [size for size, is_free in ((size_i, free_first), (size_j, free_second)) if not is_free]
+        item, groups, free = kind["item"], kind["groups"], kind["free"]
+        all_sizes = [group.coordinate_basis.shape[0] for group in groups]
+        sizes = [size for size, is_free in zip(all_sizes, free, strict=True) if is_free]
+        other_sizes = [size for size, is_free in zip(all_sizes, free, strict=True) if not is_free]
         variables = casadi.SX.sym("v", sum(sizes))
         others = casadi.SX.sym("o", sum(other_sizes))
         parameters = casadi.SX.sym("k", len(item.potential.parameter_fields))
@@ -232,7 +232,7 @@ class PairwiseTranscription(Transcription):
         nu = casadi.SX.sym("nu")
         floor = casadi.SX.sym("floor")
         pieces, cursor, other_cursor = [], 0, 0
-        for group, size, is_free in ((group_i, size_i, free_first), (group_j, size_j, free_second)):
+        for group, size, is_free in zip(groups, all_sizes, free, strict=True):
             if is_free:
                 coordinates = variables[cursor : cursor + size]
                 cursor += size
@@ -246,8 +246,8 @@ class PairwiseTranscription(Transcription):
             )
             pieces.append(matrix)
         potential = item.potential.substitute([parameters[k] for k in range(parameters.numel())])
-        value = potential.value(pieces[0], pieces[1], group_i, group_j)
-        margin = potential.margin(pieces[0], pieces[1], group_i, group_j) if item.potential.is_barrier else None
+        value = item.value(pieces, groups, potential)
+        margin = item.margin(pieces, groups, potential) if item.potential.is_barrier else None
         if margin is not None:
             value = casadi.if_else(margin > 0, value, np.inf)
         cost = weight * h * value

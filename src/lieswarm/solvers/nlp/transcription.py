@@ -5,10 +5,11 @@ With ``K`` intervals of steps ``h_k`` (``h = T/K``, or the graded grid of
 
 * configurations ``g_k`` at the knots and constant controls ``u_k`` on the intervals;
 * the exact update ``g_{k+1} = g_k exp(h_k u_k)`` (closed-form exp), as equality constraints;
-* cost ``sum_k h_k C(u_k)`` plus the trapezoid rule on the pair potentials at the knots;
+* cost ``sum_k h_k C(u_k)`` plus the trapezoid rule on the pair potentials and the obstacle
+  potentials (theory §9) at the knots;
 * ``g_0`` fixed, ``log(g_goal^{-1} g_K) = 0`` (one equation per degree of freedom);
-* ``φ_ij ≥ ε`` at every free knot, alongside the barrier, whose value is +inf outside
-  ``φ > 0`` so that IPOPT's line search never accepts a point outside the domain.
+* ``φ_ij ≥ ε`` and ``ψ_io ≥ ε`` at every free knot, alongside the barrier, whose value is +inf
+  outside ``φ > 0`` so that IPOPT's line search never accepts a point outside the domain.
 
 :class:`Transcription` holds what every transcription shares (decision vector, parameter
 vector, the numbers in and out); :class:`DirectTranscription` builds the NLP from one SX stage
@@ -46,8 +47,9 @@ __all__ = [
     "shared_stages",
 ]
 
-# φ ≥ MARGIN_FLOOR · d² at every free knot. The barrier σ/(2φ) keeps optimal solutions far
-# from this floor; it only guards iterates. 1e-6 d² is a separation of d(1 + 5e-7).
+# φ ≥ MARGIN_FLOOR · d² (ψ ≥ MARGIN_FLOOR · r² for an obstacle) at every free knot. The barrier
+# σ/(2φ) keeps optimal solutions far from this floor; it only guards iterates. 1e-6 d² is a
+# separation of d(1 + 5e-7).
 MARGIN_FLOOR = 1e-6
 
 #: Built transcriptions, and stage functions, kept per cache (least recently used dropped).
@@ -177,8 +179,8 @@ class Transcription:
     free
         The agents in the NLP (default: all); the others are given motions, NLP parameters.
     constrained
-        Positions, among the free agents' barrier interactions, of those that also get the
-        inequality ``φ ≥ ε`` (default: all).
+        Positions, among the free agents' barrier terms (pairs, then obstacle terms), of those
+        that also get the inequality ``φ ≥ ε`` (default: all).
     grading
         The grid (:func:`~lieswarm.solvers.common.knot_fractions`; 0: uniform). Its steps are
         ``h_k = h s_k`` with ``h = T/K`` the parameter and the scales ``s_k`` ``(K,)`` fixed here.
@@ -212,7 +214,8 @@ class Transcription:
         self.fixed = problem.others(self.free)
         self.layout = layout = StateLayout(problem, self.free)
         self.fixed_layout = StateLayout(problem, self.fixed)
-        self.interactions, all_barriers = problem.interactions_with(self.free)
+        self.interactions = problem.interactions_with(self.free)[0]
+        self.terms, all_barriers = problem.potential_terms_with(self.free)
         self.constrained = tuple(range(len(all_barriers))) if constrained is None else tuple(constrained)
         self.barriers = tuple(all_barriers[index] for index in self.constrained)
         self.all_barriers = all_barriers
@@ -221,7 +224,7 @@ class Transcription:
         self.nu = nu = layout.control_size
         self.nz = nz = nx + nu
         self.nb = nb = len(self.barriers)
-        self.n_potential_parameters = int(sum(len(item.potential.parameter_fields) for item in self.interactions))
+        self.n_potential_parameters = int(sum(len(item.potential.parameter_fields) for item in self.terms))
         self.global_parameter_count = 1 + nx + self.n_potential_parameters + nb + nx
         self.parameter_count = self.global_parameter_count + self.n_fixed * (K + 1)
         self.variable_count = K * nz + nx
@@ -245,12 +248,12 @@ class Transcription:
         return configurations
 
     def substituted_potentials(self, p) -> list:
-        """The interactions' potentials with their parameters read from the global parameters ``p``."""
+        """The potentials of :attr:`terms` with their parameters read from the global parameters ``p``."""
         offset = 1 + self.nx
         potential_parameters = p[offset : offset + self.n_potential_parameters]
         potentials = []
         cursor = 0
-        for item in self.interactions:
+        for item in self.terms:
             count = len(item.potential.parameter_fields)
             potentials.append(item.potential.substitute([potential_parameters[cursor + k] for k in range(count)]))
             cursor += count
@@ -288,9 +291,9 @@ class Transcription:
         layout = bound.layout
         h = problem.horizon / self.intervals
         goal = layout.stack_states([agent.goal for agent in layout.agents])
-        floors = [MARGIN_FLOOR * float(getattr(item.potential, "safety_distance", 1.0)) ** 2 for item in bound.barriers]
+        floors = [MARGIN_FLOOR * item.length_scale**2 for item in bound.barriers]
         start = layout.stack_states([agent.start for agent in layout.agents])
-        potential_parameters = [item.potential.parameters() for item in bound.interactions]
+        potential_parameters = [item.potential.parameters() for item in bound.terms]
         pieces = [[h], goal, *potential_parameters, floors, start]
         if self.fixed:
             if len(fixed_configurations) != len(self.fixed):
@@ -337,7 +340,7 @@ class Transcription:
 
 
 class Bound:
-    """A transcription's structure with one problem's agents and interactions."""
+    """A transcription's structure with one problem's agents and potential terms."""
 
     def __init__(self, transcription: Transcription, problem: FormationProblem):
         self.problem = problem
@@ -345,7 +348,8 @@ class Bound:
         self.fixed = transcription.fixed
         self.layout = StateLayout(problem, transcription.free)
         self.fixed_layout = StateLayout(problem, transcription.fixed)
-        self.interactions, all_barriers = problem.interactions_with(self.free)
+        self.interactions = problem.interactions_with(self.free)[0]
+        self.terms, all_barriers = problem.potential_terms_with(self.free)
         self.barriers = tuple(all_barriers[index] for index in transcription.constrained)
         self.all_barriers = all_barriers
         self.nb = transcription.nb
@@ -372,6 +376,7 @@ class DirectTranscription(Transcription):
     Notes
     -----
     Constraint rows: ``[gap_0; start]`` (start rows only for FATROP), then ``[gap_k; φ(x_k) - ε]``
+    (``φ`` stacks the pairs' margins, then the obstacles' ``ψ``)
     for ``k = 1..K-1``, then ``[φ(x_K) - ε; log(g_goal^{-1} g_K)]``, where
     ``gap_k = x_{k+1} - F(x_k, u_k)``.
     """
@@ -470,12 +475,12 @@ class DirectTranscription(Transcription):
         configurations = self.configurations_of(problem, free_configurations, fixed_state)
         total = 0
         margins = []
-        for item, potential in zip(self.interactions, self.substituted_potentials(p), strict=True):
-            g_i, g_j = configurations[item.first], configurations[item.second]
-            group_i, group_j = problem.agents[item.first].group, problem.agents[item.second].group
-            value = potential.value(g_i, g_j, group_i, group_j)
+        for item, potential in zip(self.terms, self.substituted_potentials(p), strict=True):
+            matrices = [configurations[index] for index in item.members]
+            groups = [problem.agents[index].group for index in item.members]
+            value = item.value(matrices, groups, potential)
             if item.potential.is_barrier:
-                margin = potential.margin(g_i, g_j, group_i, group_j)
+                margin = item.margin(matrices, groups, potential)
                 # +inf outside the domain: IPOPT's line search then rejects the trial point.
                 value = casadi.if_else(margin > 0, value, np.inf)
                 if any(item is self.barriers[k] for k in range(len(self.barriers))):
