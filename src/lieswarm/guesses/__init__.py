@@ -10,8 +10,6 @@ from lieswarm.guesses.guess import ball_terms as ball_terms
 from lieswarm.guesses.guess import controls_from_configurations as controls_from_configurations
 from lieswarm.guesses.guess import guess_margins as guess_margins
 from lieswarm.guesses.guess import inside_domain as inside_domain
-from lieswarm.guesses.guess import obstacle_margins_along as obstacle_margins_along
-from lieswarm.guesses.guess import obstacle_potential_along as obstacle_potential_along
 from lieswarm.guesses.guess import pair_safety_distances as pair_safety_distances
 from lieswarm.guesses.guess import positions_of as positions_of
 from lieswarm.guesses.moves import flipped_guess as flipped_guess

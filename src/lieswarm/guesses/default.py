@@ -11,7 +11,6 @@ from lieswarm.guesses import (
     agent_energies,
     detour_guess,
     guess_margins,
-    obstacle_potential_along,
     relaxed_guess,
     roundabout_guess,
 )
@@ -33,8 +32,7 @@ def guess_cost(problem: FormationProblem, configurations: Sequence[np.ndarray]) 
     count = configurations[0].shape[0]
     h = problem.horizon / (count - 1)
     kinetic = float(agent_energies(problem, configurations, h).sum())
-    potential = evaluator_of(problem).potential(configurations) + obstacle_potential_along(problem, configurations)
-    return kinetic + trapezoid(potential, h)
+    return kinetic + trapezoid(evaluator_of(problem).potential(configurations), h)
 
 
 #: Whole teams of more than this many agents also try the point-mass relaxation of the cheapest

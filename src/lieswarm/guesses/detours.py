@@ -44,7 +44,6 @@ def detour_guess(
     fixed: dict[int, np.ndarray] | None = None,
     pair_sides: dict[tuple[int, int], int] | None = None,
     memo: dict | None = None,
-    obstacle_sides: dict[tuple[int, int], int] | None = None,
 ) -> Guess:
     """Geodesics with lateral detours, planned one agent at a time, around the agents placed
     before and around the obstacles (:func:`~lieswarm.guesses.ball_terms`).
@@ -64,19 +63,20 @@ def detour_guess(
         already placed, and the guess keeps them.
     pair_sides
         ``{(i, j): ±1}`` for pairs ``i < j``: when the later-planned agent of the pair is
-        planned, it must pass the other on that side (see :func:`_clear_agent`).
+        planned, it must pass the other on that side (see :func:`_clear_agent`). A key
+        ``(i, N + o)`` (``N`` agents) asks agent ``i`` to pass obstacle ``o`` on that side, the
+        sign of ``Δv × Δ`` with ``Δ = c_o − p_i`` as for a pair whose partner stands at the
+        centre (+1: the agent goes round the obstacle's left, as seen along its way).
     memo
         A dict kept by the caller across calls for one problem (and ``base`` and ``fixed``
         left at their defaults): an agent's detour depends only on the agents planned before
         it, their sides and the pair sides among them, so a call that shares that prefix
         with an earlier one reuses its plans. The guesses are the same as without it.
-    obstacle_sides
-        ``{(i, N + o): ±1}``: agent ``i`` must pass obstacle ``o`` (``N`` agents) on that side,
-        the sign of ``Δv × Δ`` with ``Δ = c_o − p_i`` as for a pair with a partner standing at
-        the centre (+1: the agent goes round the obstacle's left, as seen along its way).
-        Every agent clears every obstacle it is subject to by
-        :data:`~lieswarm.guesses.OBSTACLE_CLEARANCE` radii inside the horizon, on the side its
-        path is nearer to unless told.
+
+    Every agent clears every obstacle with a centre that acts on it
+    (:func:`~lieswarm.guesses.ball_terms`) by :data:`~lieswarm.guesses.OBSTACLE_CLEARANCE`
+    radii inside the horizon (relaxed towards one radius at both ends, as for the pairs), on
+    the side its path is nearer to unless ``pair_sides`` says.
 
     On grids coarser than :data:`PLANNING_INTERVALS`, where a detour that meets another
     agent may only lack knots (moves between knots are limited to half a safety distance),
@@ -84,7 +84,6 @@ def detour_guess(
     taken at the given knots.
     """
     memo = memo if base is None and not fixed else None
-    pair_sides = {**(pair_sides or {}), **(obstacle_sides or {})}
     guess = _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo)
     intervals = len(times) - 1
     if 0 < intervals < PLANNING_INTERVALS and not inside_domain(problem, guess.configurations):

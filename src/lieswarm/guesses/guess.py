@@ -25,8 +25,6 @@ __all__ = [
     "controls_from_configurations",
     "guess_margins",
     "inside_domain",
-    "obstacle_margins_along",
-    "obstacle_potential_along",
     "pair_safety_distances",
     "positions_of",
 ]
@@ -62,14 +60,9 @@ def positions_of(problem: FormationProblem, configurations: Sequence[np.ndarray]
 
 
 def guess_margins(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> np.ndarray:
-    """Barrier margins along a guess ``(n_barrier + n_obstacle_barrier, M)``: the pairs' ``φ``
-    (in the order of the problem's barrier interactions), then the obstacles' ``ψ``
-    (:func:`obstacle_margins_along`)."""
-    count = len(configurations[0]) if len(configurations) else 0
-    pairs = np.asarray(evaluator_of(problem).margins(configurations), dtype=float).reshape(-1, count)
-    if not problem.obstacle_barriers:
-        return pairs
-    return np.vstack([pairs, obstacle_margins_along(problem, configurations)])
+    """Barrier margins along a guess ``(n_barrier, M)``: the pairs' ``φ``, then the obstacles' ``ψ``
+    (the rows of :func:`~lieswarm.numerics.forces.evaluator_of`'s margins)."""
+    return evaluator_of(problem).margins(configurations)
 
 
 def ball_terms(problem: FormationProblem) -> list[ObstacleTerm]:
@@ -81,37 +74,6 @@ def ball_terms(problem: FormationProblem) -> list[ObstacleTerm]:
         for term in problem.obstacle_terms
         if is_obstacle_barrier(term.potential) and problem.agents[term.agent].group.position_dimension
     ]
-
-
-def obstacle_margins_along(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> np.ndarray:
-    """``ψ`` ``(n_obstacle_barrier, M)`` of every obstacle barrier along a guess, in the order of
-    :attr:`~lieswarm.model.problem.FormationProblem.obstacle_barriers` (``|p − c|² − r²`` for an
-    :class:`~lieswarm.model.potentials.ObstacleBarrier`, the potential's own ``margin`` at each
-    knot otherwise)."""
-    count = len(configurations[0]) if len(configurations) else 0
-    rows = []
-    for term in problem.obstacle_barriers:
-        group, path = problem.agents[term.agent].group, np.asarray(configurations[term.agent], dtype=float)
-        if is_obstacle_barrier(term.potential) and group.position_dimension:
-            delta = group.positions(path) - np.asarray(term.potential.center)[None, :]
-            rows.append(np.einsum("kd,kd->k", delta, delta) - term.potential.radius**2)
-        else:
-            rows.append(np.array([float(term.potential.margin(g, group)) for g in path]))
-    return np.array(rows, dtype=float).reshape(len(rows), count)
-
-
-def obstacle_potential_along(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> np.ndarray:
-    """``Σ_io V_io`` ``(M,)`` of every obstacle term along a guess (NumPy, knot by knot)."""
-    count = len(configurations[0]) if len(configurations) else 0
-    total = np.zeros(count)
-    for term in problem.obstacle_terms:
-        group, path = problem.agents[term.agent].group, np.asarray(configurations[term.agent], dtype=float)
-        if is_obstacle_barrier(term.potential) and group.position_dimension:
-            delta = group.positions(path) - np.asarray(term.potential.center)[None, :]
-            total += term.potential.slopes_of_margin(np.einsum("kd,kd->k", delta, delta) - term.potential.radius**2)[0]
-        else:
-            total += np.array([float(term.potential.value(g, group)) for g in path])
-    return total
 
 
 def inside_domain(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> bool:
