@@ -24,7 +24,7 @@ from lieswarm import animation, plotting, runtime
 from lieswarm.explore import search as explore_search
 from lieswarm.explore.results import TABLE_WIDTH
 from lieswarm.io import outputs
-from lieswarm.io.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
+from lieswarm.io.scenario import Scenario, ScenarioError, describe_obstacles, dump_scenario, load_scenario
 from lieswarm.model.problem import ProblemError
 from lieswarm.numerics import equations
 from lieswarm.pipeline import solve, solve_options
@@ -216,6 +216,7 @@ def summarize(scenario: Scenario) -> str:
             f"    {problem.pair_label(interaction.first, interaction.second)}: {interaction.potential.describe()}, "
             f"separation {start_distance:.4g} at start, {goal_distance:.4g} at goal"
         )
+    lines.extend(describe_obstacles(problem))
     splitting = agent.splitting
     if splitting.holds:
         lines.append("  splitting [s,s]⊆s, [s,r]⊆r, [r,r]⊆s: holds (the paper's (u, λ) form applies)")

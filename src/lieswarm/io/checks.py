@@ -12,7 +12,9 @@ import os
 import numpy as np
 
 from lieswarm.groups import MatrixLieGroup
-from lieswarm.io.schema import ScenarioFile
+from lieswarm.io.schema import ScenarioFile, obstacle_label
+from lieswarm.model.obstacles import Obstacle
+from lieswarm.model.potentials import UNIT_TOLERANCE
 
 __all__ = [
     "check_actuated",
@@ -21,6 +23,7 @@ __all__ = [
     "check_edges",
     "check_metric",
     "check_name",
+    "check_obstacles",
     "check_poses",
     "check_solver",
 ]
@@ -170,3 +173,76 @@ def check_solver(table: ScenarioFile, names: dict[str, int]) -> tuple[tuple[str,
         elif sorted(priority) != sorted(names):
             errors.append(f"solver.priority: expected every agent exactly once, got {list(priority)}")
     return priority, errors
+
+
+def check_obstacles(
+    table: ScenarioFile, group: MatrixLieGroup, names: dict[str, int], poses: list[dict[str, np.ndarray]]
+) -> tuple[list[Obstacle], list[str]]:
+    """The ``[[obstacle]]`` tables as :class:`~lieswarm.model.obstacles.Obstacle` balls (theory §9),
+    and their errors, each naming the obstacle (``obstacle "pillar-1".radius: ...``).
+
+    A centre holds the group's position (SE2: ``[x, y]``; SE3: ``[x, y, z]``; SO3: a unit
+    direction, to :data:`~lieswarm.model.potentials.UNIT_TOLERANCE`); an SO3 radius is a chord
+    below 2; ``agents`` names known agents; no agent (of those it acts on) starts or ends inside
+    (``poses``: each agent's valid ``start`` and ``goal``, from :func:`check_poses`).
+    """
+    obstacles: list[Obstacle] = []
+    errors: list[str] = []
+    seen: dict[str, int] = {}
+    dimension, kind = group.position_dimension, group.position_kind
+    axes = ["x", "y", "z"][:dimension]
+    for index, entry in enumerate(table.obstacle):
+        name = entry.name or f"obstacle-{index + 1}"
+        label = obstacle_label(name)
+        found = len(errors)
+        if name in seen:
+            errors.append(
+                f"{label}.name: expected a unique name, obstacles {seen[name] + 1} and {index + 1} are both {name!r}"
+            )
+        seen.setdefault(name, index)
+        center = np.asarray(entry.center, dtype=float)
+        if center.shape != (dimension,):
+            errors.append(
+                f"{label}.center: expected {dimension} numbers [{', '.join(axes)}] for {group.name}, got {center.size}"
+            )
+        elif kind == "direction":
+            length = float(np.linalg.norm(center))
+            if abs(length - 1.0) > UNIT_TOLERANCE:
+                errors.append(
+                    f"{label}.center: expected a unit direction for {group.name} (length within {UNIT_TOLERANCE:g} "
+                    f"of 1), got length {length:.9g}"
+                )
+        if kind == "direction" and entry.radius >= 2:
+            errors.append(
+                f"{label}.radius: expected a chord length < 2 on the unit sphere for {group.name}, got {entry.radius:g}"
+            )
+        if entry.agents is not None:
+            unknown = [agent for agent in entry.agents if agent not in names]
+            if unknown:
+                errors.append(f"{label}.agents: names unknown agent {unknown[0]!r}; agents are {list(names)}")
+            elif not entry.agents:
+                errors.append(f"{label}.agents: expected at least one agent name (leave it out for every agent)")
+        if len(errors) > found:
+            continue
+        obstacle = Obstacle.ball(name, center, entry.radius, entry.sigma, entry.agents)
+        errors += _inside(obstacle, label, table, group, poses)
+        obstacles.append(obstacle)
+    return obstacles, errors
+
+
+def _inside(obstacle: Obstacle, label: str, table: ScenarioFile, group, poses) -> list[str]:
+    """Errors for the starts and goals inside ``obstacle`` (of the agents it acts on)."""
+    errors = []
+    radius = obstacle.potential.radius
+    for index, agent in enumerate(table.agent):
+        if not obstacle.acts_on(agent.name) or index >= len(poses):
+            continue
+        for key, pose in poses[index].items():
+            position = group.position(group.from_pose(pose))
+            distance = float(np.linalg.norm(np.asarray(position, dtype=float) - obstacle.center))
+            if not distance > radius:
+                errors.append(
+                    f"{label}.radius: expected agent[{index}].{key} ({agent.name!r}) outside, farther than "
+                    f"r = {radius:g} from the centre, got {distance:.6g}"
+                )
+    return errors

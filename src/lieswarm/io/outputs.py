@@ -33,6 +33,7 @@ from lieswarm.io.scenario import SolverSettings
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import pair_windings, winding_classes
 from lieswarm.solution import Solution, jsonable
+from lieswarm.solvers.common import merged_clearances, obstacle_clearance_report
 from lieswarm.solvers.prioritized import restricted_problem
 
 try:
@@ -47,6 +48,7 @@ __all__ = [
     "OutputFolderError",
     "exchange_paths",
     "explorations_of",
+    "obstacle_min_clearance",
     "replacement_refusal",
     "request_fields",
     "unwritable_reason",
@@ -438,6 +440,8 @@ def write_outputs(
             label: None if np.isnan(value) else value for label, value in pair_windings(problem, solution).items()
         }
         summary["winding_classes"] = winding_classes(problem, solution)
+        if problem.obstacles:
+            summary = _with_clearances(summary, problem, solution)
     explorations = explorations_of(solution)
     if "groups" in solution.stats:
         summary["groups"] = [dict(entry) for entry in solution.stats["groups"]]
@@ -473,6 +477,30 @@ def write_outputs(
     if scenario_source is not None:
         (directory / "scenario.toml").write_bytes(scenario_source)
     return summary
+
+
+def obstacle_min_clearance(problem: FormationProblem, solution: Solution) -> dict[str, dict]:
+    """``summary.json``'s ``obstacle_min_clearance``: per obstacle, the smallest ``|p − c| − r``
+    over the agents it acts on, which agent and when: at the solution's samples, and along the
+    motion where the solve sampled it more densely (``stats["obstacle_min_clearance"]``: between
+    the direct method's knots, the indirect solution's dense sample)."""
+    names = list(problem.names)
+    configurations = [None] * problem.size
+    for name, path in zip(solution.agent_names, solution.configurations, strict=True):
+        configurations[names.index(name)] = path
+    at_samples = obstacle_clearance_report(problem, solution.times, configurations)
+    return merged_clearances(at_samples, solution.stats.get("obstacle_min_clearance"))
+
+
+def _with_clearances(summary: dict, problem: FormationProblem, solution: Solution) -> dict:
+    """``summary`` with ``obstacle_min_clearance`` beside the pair separations."""
+    result = {}
+    for key, value in summary.items():
+        result[key] = value
+        if key == "pair_min_separation":
+            result["obstacle_min_clearance"] = obstacle_min_clearance(problem, solution)
+    result.setdefault("obstacle_min_clearance", obstacle_min_clearance(problem, solution))
+    return result
 
 
 def explorations_of(solution: Solution) -> list[tuple[str | None, Any]]:

@@ -21,7 +21,7 @@ from lieswarm.io import checks
 from lieswarm.io.schema import ScenarioError, ScenarioFile, read_tables
 from lieswarm.model.agents import Agent
 from lieswarm.model.formation import Formation
-from lieswarm.model.potentials import CollisionBarrier
+from lieswarm.model.potentials import CollisionBarrier, is_obstacle_barrier
 from lieswarm.model.problem import FormationProblem
 from lieswarm.solvers.common import DEFAULT_SOLVER, METHODS, NLP_SOLVERS
 
@@ -31,6 +31,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "SolverSettings",
+    "describe_obstacles",
     "dump_scenario",
     "load_scenario",
     "parse_scenario",
@@ -99,7 +100,8 @@ def parse_scenario(data: dict, *, source: str | None = None, normalize_quaternio
     names, name_errors = checks.check_agent_names(table)
     edge_overrides, edge_errors = checks.check_edges(table, names)
     priority, solver_errors = checks.check_solver(table, names)
-    errors += name_errors + edge_errors + checks.check_chords(table) + solver_errors
+    obstacles, obstacle_errors = checks.check_obstacles(table, group, names, poses)
+    errors += name_errors + edge_errors + checks.check_chords(table) + solver_errors + obstacle_errors
     if errors:
         raise ScenarioError(errors, source)
 
@@ -117,7 +119,7 @@ def parse_scenario(data: dict, *, source: str | None = None, normalize_quaternio
         for index, agent in enumerate(table.agent)
     ]
     formation = _build_formation(table, agents, edge_overrides)
-    problem = FormationProblem(agents, table.horizon, formation)
+    problem = FormationProblem(agents, table.horizon, formation, obstacles)
     issues = problem.validate()
     if issues:
         raise ScenarioError([str(issue) for issue in issues], source)
@@ -195,6 +197,25 @@ def load_scenario(path: str | Path, *, normalize_quaternions: bool = False) -> S
     return parse_scenario(data, source=str(path), normalize_quaternions=normalize_quaternions)
 
 
+def describe_obstacles(problem: FormationProblem) -> list[str]:
+    """``lieswarm check``'s lines on the obstacles: each one's potential and agents, and the
+    clearance of each agent it acts on at its start and goal (none without obstacles)."""
+    if not problem.obstacles:
+        return []
+    lines = [f"  obstacles ({len(problem.obstacles)}):"]
+    for index, obstacle in enumerate(problem.obstacles):
+        acted = "every agent" if obstacle.agents is None else ", ".join(obstacle.agents)
+        lines.append(f"    {obstacle.name}: {obstacle.potential.describe()}, acting on {acted}")
+        for term in problem.obstacle_terms:
+            if term.obstacle != index:
+                continue
+            agent = problem.agents[term.agent]
+            start, goal = (term.potential.clearance(agent.position(g)) for g in (agent.start, agent.goal))
+            if start is not None:
+                lines.append(f"      {agent.name}: clearance {start:.4g} at start, {goal:.4g} at goal")
+    return lines
+
+
 # --- writing ------------------------------------------------------------------------------------
 def _toml_value(value: Any) -> str:
     if isinstance(value, bool):
@@ -243,6 +264,19 @@ def dump_scenario(scenario: Scenario) -> str:
         for key in ("safety_distance", "sigma"):
             if edge.get(key) is not None:
                 lines.append(f"{key} = {_toml_value(edge[key])}")
+    for obstacle in scenario.problem.obstacles:
+        if not is_obstacle_barrier(obstacle.potential):
+            raise ValueError(
+                f"obstacle {obstacle.name!r}: a scenario file holds ObstacleBarrier balls only, "
+                f"not {type(obstacle.potential).__name__}"
+            )
+        barrier = obstacle.potential
+        lines += ["", "[[obstacle]]", f"name = {_toml_value(obstacle.name)}"]
+        lines.append(f"center = {_toml_value(list(barrier.center))}")
+        lines.append(f"radius = {_toml_value(barrier.radius)}")
+        lines.append(f"sigma = {_toml_value(barrier.sigma)}")
+        if obstacle.agents is not None:
+            lines.append(f"agents = {_toml_value(list(obstacle.agents))}")
     settings = scenario.solver
     lines += [
         "",

@@ -21,9 +21,12 @@ __all__ = [
     "AgentTable",
     "EdgeTable",
     "FormationTable",
+    "ObstacleTable",
     "ScenarioError",
     "ScenarioFile",
     "SolverTable",
+    "obstacle_label",
+    "obstacle_names",
     "read_tables",
 ]
 
@@ -84,6 +87,35 @@ class EdgeTable(Table):
     sigma: Positive | None = None
 
 
+class ObstacleTable(Table):
+    """One ``[[obstacle]]`` (theory §9)."""
+
+    name: Annotated[str, Field(min_length=1)] | None = None
+    center: list[FiniteFloat]
+    radius: Positive
+    sigma: Positive = 1.0
+    agents: list[str] | None = None
+
+
+def obstacle_label(name: str) -> str:
+    """How error lines name an obstacle: ``obstacle "pillar-1"``."""
+    escaped = name.replace("\\", "\\\\").replace('"', '\\"')
+    return f'obstacle "{escaped}"'
+
+
+def obstacle_names(data: dict) -> list[str]:
+    """The name of each ``[[obstacle]]`` of the raw document: its own, else ``"obstacle-<n>"``
+    (counted from 1 in file order)."""
+    tables = data.get("obstacle") if isinstance(data, dict) else None
+    if not isinstance(tables, list):
+        return []
+    names = []
+    for index, table in enumerate(tables):
+        name = table.get("name") if isinstance(table, dict) else None
+        names.append(name if isinstance(name, str) and name else f"obstacle-{index + 1}")
+    return names
+
+
 class SolverTable(Table):
     """``[solver]``."""
 
@@ -109,6 +141,7 @@ class ScenarioFile(Table):
     formation: FormationTable = Field(default_factory=FormationTable)
     agent: Annotated[list[AgentTable], Field(min_length=1)]
     edge: list[EdgeTable] = Field(default_factory=list)
+    obstacle: list[ObstacleTable] = Field(default_factory=list)
     solver: SolverTable = Field(default_factory=SolverTable)
 
     @field_validator("metric")
@@ -145,8 +178,14 @@ def read_tables(data: dict, source: str | None = None) -> ScenarioFile:
         return ScenarioFile.model_validate(data)
     except ValidationError as error:
         lines = []
+        names = obstacle_names(data)
         for item in error.errors():
-            where = _format_location(item["loc"], last_is_key=item["type"] == "extra_forbidden")
+            location = item["loc"]
+            where = _format_location(location, last_is_key=item["type"] == "extra_forbidden")
+            if len(location) >= 2 and location[0] == "obstacle" and isinstance(location[1], int) and names:
+                # An obstacle is named by its name (or default name), as everywhere else.
+                rest = _format_location(location[2:], last_is_key=item["type"] == "extra_forbidden")
+                where = obstacle_label(names[location[1]]) + ("" if rest == "(file)" else "." + rest)
             line = f"{where}: {_pydantic_message(item)}"
             if line not in lines:
                 lines.append(line)
@@ -201,6 +240,7 @@ _ALLOWED_KEYS = {
     "formation": list(FormationTable.model_fields),
     "agent": list(AgentTable.model_fields),
     "edge": list(EdgeTable.model_fields),
+    "obstacle": list(ObstacleTable.model_fields),
     "solver": list(SolverTable.model_fields),
 }
 
