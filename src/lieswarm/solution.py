@@ -148,6 +148,9 @@ class Certificate:
     #: solution's own direct cost (:func:`lieswarm.solvers.certificate.sampled_direct_cost`),
     #: measured when ``direct_indirect_gap`` alone is above its tolerance; None otherwise.
     sampled_gap: float | None = None
+    #: The smallest obstacle margin ψ = |p − c|² − r² (theory §9) along the motion; +inf without
+    #: obstacle barriers.
+    min_obstacle_margin: float = float("inf")
 
     @property
     def certified(self) -> bool:
@@ -156,7 +159,7 @@ class Certificate:
 
     #: Figures that are +inf when no pair has a barrier: null in JSON, like summary.json's
     #: top-level ``min_separation``.
-    _UNBOUNDED = ("min_separation", "min_margin")
+    _UNBOUNDED = ("min_separation", "min_margin", "min_obstacle_margin")
 
     def to_dict(self, strict: bool = True) -> dict[str, Any]:
         data = {item.name: getattr(self, item.name) for item in fields(self)}

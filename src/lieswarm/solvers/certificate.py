@@ -35,13 +35,14 @@ __all__ = [
 #: Richardson extrapolation of K and 2K agreed to 1e-7 (theory §6); 1e-5 allows coarser grids. The
 #: same tolerance holds for the sampled form of the gap (:func:`sampled_direct_cost`, in :func:`certify`).
 #: ``min_margin``: every pair must stay outside its safety distance (φ > 0) along the continuous
-#: solution.
+#: solution; ``min_obstacle_margin``: every agent outside every obstacle (ψ > 0, theory §9).
 CERTIFICATE_TOLERANCES = {
     "bvp_residual": 1e-6,
     "boundary_residual": 1e-8,
     "hamiltonian_drift": 1e-6,
     "direct_indirect_gap": 1e-5,
     "min_margin": 0.0,
+    "min_obstacle_margin": 0.0,
 }
 
 
@@ -154,7 +155,7 @@ def certify(
     measured = collocation_residuals(conditions, result, fixed_at)
     drift = float(np.max(np.abs(hamiltonian - hamiltonian[0])) / max(1.0, abs(hamiltonian[0])))
     _, margins = conditions.evaluate(y_dense, fixed_dense)
-    min_margin = float(margins.min()) if margins.size else float("inf")
+    min_margin, min_obstacle_margin = _smallest_margins(margins, conditions.obstacle_rows)
     separation = min((entry["distance"] for entry in indirect_solution.min_separation.values()), default=float("inf"))
     residual = conditions.boundary(result.y[:, 0], result.y[:, -1], problem)[0]
     extrapolated = (4.0 * fine.cost - coarse.cost) / 3.0
@@ -185,6 +186,8 @@ def certify(
             failures.append(f"{name} {value:.2e} > {limit:.0e}")
     if not (min_margin > CERTIFICATE_TOLERANCES["min_margin"]):
         failures.append(f"min_margin {min_margin:.3e} <= 0: a pair comes closer than its safety distance")
+    if not (min_obstacle_margin > CERTIFICATE_TOLERANCES["min_obstacle_margin"]):
+        failures.append(f"min_obstacle_margin {min_obstacle_margin:.3e} <= 0: an agent enters an obstacle")
     # The evidence is only as good as its inputs: the Richardson stages must be converged direct
     # solves, on K and 2K, and the collocation must have met its tolerance.
     for label, stage, count in (
@@ -208,9 +211,22 @@ def certify(
         sampled_gap=sampled_gap,
         min_separation=float(separation),
         min_margin=min_margin,
+        min_obstacle_margin=min_obstacle_margin,
         tolerances=dict(CERTIFICATE_TOLERANCES),
         failures=failures,
         direct_intervals=[int(coarse.intervals), int(fine.intervals)],
+    )
+
+
+def _smallest_margins(margins: np.ndarray, obstacle_rows) -> tuple[float, float]:
+    """The smallest pair margin φ and the smallest obstacle margin ψ of ``margins`` ``(n_barrier, M)``
+    (the obstacles' at ``obstacle_rows``), +inf where there is none."""
+    obstacle = np.zeros(len(margins), dtype=bool)
+    obstacle[list(obstacle_rows)] = True
+    pairs, obstacles = margins[~obstacle], margins[obstacle]
+    return (
+        float(pairs.min()) if pairs.size else float("inf"),
+        float(obstacles.min()) if obstacles.size else float("inf"),
     )
 
 
@@ -232,6 +248,7 @@ def combined_certificate(parts: dict[str, Solution]) -> Certificate | None:
         sampled_gap=max((c.sampled_gap for c in certificates if c.sampled_gap is not None), default=None),
         min_separation=min(c.min_separation for c in certificates),
         min_margin=min(c.min_margin for c in certificates),
+        min_obstacle_margin=min(c.min_obstacle_margin for c in certificates),
         tolerances=dict(certificates[0].tolerances),
         failures=[
             f"{name}: {failure}"

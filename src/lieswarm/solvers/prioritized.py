@@ -40,6 +40,7 @@ from lieswarm.solvers.common import (
     finish,
     merged_times,
     motion_fields,
+    obstacle_clearance_report,
     safety_stats,
     separation_report,
 )
@@ -595,6 +596,7 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
             "nlp_solver": next(iter(stages.values())).stats.get("nlp_solver") if stages else None,
             "agent_costs": {name: stage.cost for name, stage in stages.items()},
             **safety_stats(problem, problem.barrier_interactions),
+            "obstacle_min_clearance": obstacle_clearance_report(problem, dense, dense_configurations),
         },
         stages=stages,
     )
