@@ -17,6 +17,9 @@ Checks (theory §2-§4, §6, §8):
 - ``cost``: ``J`` recomputed against the cost in ``solution.npz`` and ``summary.json``;
 - ``separation``: every pair with a barrier stays at least its safety distance apart on
   :data:`SAMPLES_PER_INTERVAL` samples of every interval;
+- ``obstacle clearance`` (scenarios with obstacles, theory §9): every agent stays at least the
+  keep-out radius from the centre of every obstacle that acts on it, on the same samples (the
+  cost re-check adds the obstacles' ``σ / (2ψ)``);
 - ``hamiltonian`` (indirect results): ``H = sum C - V`` constant along the motion;
 - ``merged`` (a team solved as independent groups on different meshes, a prioritized result):
   the rows above are checked on the groups' or agents' own solutions, which ``solution.npz``
@@ -39,7 +42,7 @@ import scipy.interpolate
 from lieswarm.groups import MatrixLieGroup
 from lieswarm.groups.batched import batch
 from lieswarm.io.scenario import Scenario, load_scenario
-from lieswarm.model.potentials import CollisionBarrier
+from lieswarm.model.potentials import CollisionBarrier, ObstacleBarrier
 
 __all__ = [
     "SAMPLES_PER_INTERVAL",
@@ -192,11 +195,23 @@ class _Barrier:
 
 
 @dataclass(frozen=True)
+class _Obstacle:
+    """``V = σ / (2 (|p - c|² - r²))`` on agent ``agent`` (theory §9)."""
+
+    agent: int
+    center: np.ndarray
+    radius: float
+    sigma: float
+    label: str
+
+
+@dataclass(frozen=True)
 class _Team:
     agents: tuple[_Agent, ...]
     barriers: tuple[_Barrier, ...]
     horizon: float
     nlp_tolerance: float
+    obstacles: tuple[_Obstacle, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -336,15 +351,25 @@ def _read_team(scenario: Scenario, source: str) -> _Team:
         barriers.append(
             _Barrier(item.first, item.second, float(item.potential.safety_distance), float(item.potential.sigma), label)
         )
+    obstacles = []
+    for obstacle in problem.obstacles:
+        if type(obstacle.potential) is not ObstacleBarrier:
+            raise VerifyError(f"{source}: verify knows obstacle balls only, got {obstacle.potential.describe()}")
+        barrier = obstacle.potential
+        for index, name in enumerate(names):
+            if obstacle.agents is None or name in obstacle.agents:
+                center = np.array(barrier.center, dtype=float)
+                label = f"{name}@{obstacle.name}"
+                obstacles.append(_Obstacle(index, center, float(barrier.radius), float(barrier.sigma), label))
     for agent in agents:
         if agent.group.name not in ("SE2", "SO3", "SE3"):
             raise VerifyError(f"{source}: verify knows SE2, SO3 and SE3, not {agent.group.name}")
     tolerance = scenario.solver.tolerance if scenario.solver.tolerance is not None else 1e-10
-    return _Team(agents, tuple(barriers), float(problem.horizon), float(tolerance))
+    return _Team(agents, tuple(barriers), float(problem.horizon), float(tolerance), tuple(obstacles))
 
 
 def _restrict(team: _Team, names: Sequence[str]) -> _Team:
-    """The agents ``names`` (in team order) with the barriers among them."""
+    """The agents ``names`` (in team order) with the barriers among them and their obstacles."""
     keep = [index for index, agent in enumerate(team.agents) if agent.name in names]
     position = {index: new for new, index in enumerate(keep)}
     barriers = tuple(
@@ -352,7 +377,12 @@ def _restrict(team: _Team, names: Sequence[str]) -> _Team:
         for item in team.barriers
         if item.first in position and item.second in position
     )
-    return dataclasses.replace(team, agents=tuple(team.agents[index] for index in keep), barriers=barriers)
+    obstacles = tuple(
+        dataclasses.replace(item, agent=position[item.agent]) for item in team.obstacles if item.agent in position
+    )
+    return dataclasses.replace(
+        team, agents=tuple(team.agents[index] for index in keep), barriers=barriers, obstacles=obstacles
+    )
 
 
 def _match(team: _Team, saved: _Saved, source: str, label: str = "solution.npz:") -> None:
@@ -515,14 +545,20 @@ def _kinetic(agent: _Agent, controls: np.ndarray) -> np.ndarray:
 
 
 def _potential(team: _Team, configurations: Sequence[np.ndarray]) -> np.ndarray:
-    """``V = sum σ / (2 φ)``, ``φ = |p_i - p_j|² - d²`` ``(M,)``; +inf where some φ <= 0."""
+    """``V = sum σ / (2 φ)``, ``φ = |p_i - p_j|² - d²``, plus the obstacles' ``σ / (2 ψ)``,
+    ``ψ = |p_i - c|² - r²`` ``(M,)``; +inf where some φ or ψ <= 0."""
     total = np.zeros(configurations[0].shape[0])
+    terms = []
     for barrier in team.barriers:
         first, second = team.agents[barrier.first], team.agents[barrier.second]
         delta = _positions(first, configurations[barrier.first]) - _positions(second, configurations[barrier.second])
-        margin = np.sum(delta**2, axis=1) - barrier.distance**2
+        terms.append((np.sum(delta**2, axis=1) - barrier.distance**2, barrier.sigma))
+    for obstacle in team.obstacles:
+        delta = _positions(team.agents[obstacle.agent], configurations[obstacle.agent]) - obstacle.center
+        terms.append((np.sum(delta**2, axis=1) - obstacle.radius**2, obstacle.sigma))
+    for margin, sigma in terms:
         with np.errstate(divide="ignore"):
-            total = total + np.where(margin > 0, barrier.sigma / (2.0 * np.where(margin > 0, margin, 1.0)), np.inf)
+            total = total + np.where(margin > 0, sigma / (2.0 * np.where(margin > 0, margin, 1.0)), np.inf)
     return total
 
 
@@ -640,6 +676,20 @@ def _separation_check(team: _Team, dense) -> Check:
     return Check("separation", worst[1], worst[2], ">=", worst[3])
 
 
+def _clearance_check(team: _Team, dense) -> Check:
+    """The agent closest to an obstacle's keep-out radius (smallest |p - c| / r) on the dense samples."""
+    dense_times, configurations, _ = dense
+    worst = (math.inf, math.inf, 0.0, "")
+    for obstacle in team.obstacles:
+        delta = _positions(team.agents[obstacle.agent], configurations[obstacle.agent]) - obstacle.center
+        distance = np.linalg.norm(delta, axis=1)
+        k = int(np.argmin(np.where(np.isnan(distance), -np.inf, distance)))
+        ratio = distance[k] / obstacle.radius
+        if not ratio >= worst[0]:
+            worst = (ratio, float(distance[k]), obstacle.radius, f"{obstacle.label}, t = {dense_times[k]:.4g}")
+    return Check("obstacle clearance", worst[1], worst[2], ">=", worst[3])
+
+
 def _hamiltonian_check(team: _Team, saved: _Saved) -> Check:
     """``H = sum C(u) - V(g)`` at the knots, where both are saved: ``max |H_k - H_0| / max(1, |H_0|)``."""
     hamiltonian = -_potential(team, saved.configurations)
@@ -667,7 +717,7 @@ def verify_result(directory: str | Path, scenario: str | Path | Scenario | None 
     -------
     Verification
         One :class:`Check` per row: ``on the group``, ``dynamics``, ``boundary``, ``cost``,
-        ``separation`` and, for indirect results, ``hamiltonian``.
+        ``separation``, with obstacles ``obstacle clearance``, and, for indirect results, ``hamiltonian``.
 
     Raises
     ------
@@ -698,6 +748,8 @@ def _motion_checks(team: _Team, saved: _Saved) -> tuple[list[Check], float, floa
         _boundary_check(team, saved),
         _separation_check(team, dense),
     ]
+    if team.obstacles:
+        checks.append(_clearance_check(team, dense))
     if saved.method == "indirect" and saved.continuous:
         checks.append(_hamiltonian_check(team, saved))
     return checks, *_cost(team, saved, dense)
@@ -775,4 +827,5 @@ def _checks_of_plans(team: _Team, saved: _Saved) -> list[Check]:
     dense = (dense_times, configurations, controls)
     cost, tolerance = _cost(team, saved, dense)
     checks = [min(found, key=_margin) for found in rows.values()]
-    return [*checks, _cost_check(saved.costs, cost, tolerance), _separation_check(team, dense), merged]
+    clearance = [_clearance_check(team, dense)] if team.obstacles else []
+    return [*checks, _cost_check(saved.costs, cost, tolerance), _separation_check(team, dense), *clearance, merged]
