@@ -110,11 +110,12 @@ def _configuration(agent, tag: str):
 
 
 def _force_expressions(problem: FormationProblem, index: int):
-    """``(F_i)_a`` for every basis direction ``a`` of agent ``index``, one term per interaction.
+    """``(F_i)_a`` for every basis direction ``a`` of agent ``index``, one term per potential term
+    (each interaction of the agent, then each obstacle acting on it, theory §9).
 
     Returns ``(terms, margins)``: ``terms[a]`` lists the simplified contribution of each
-    interaction, written with the symbol ``φ`` of its barrier where there is one;
-    ``margins`` maps those symbols to their expressions.
+    term, written with the symbol of its barrier's margin where there is one (``φ_i,j`` of a
+    pair, ``ψ_i,o`` of an obstacle); ``margins`` maps those symbols to their expressions.
     """
     agent = problem.agents[index]
     configurations = {k: _configuration(problem.agents[k], problem.agents[k].name) for k in range(problem.size)}
@@ -125,30 +126,36 @@ def _force_expressions(problem: FormationProblem, index: int):
     at_configuration = dict(zip(entries, configurations[index], strict=True))
     terms: list[list] = [[] for _ in range(agent.group.dimension)]
     margins: dict = {}
-    for item in problem.interactions:
-        if index not in (item.first, item.second):
+    for item in problem.potential_terms:
+        if index not in item.members:
             continue
         potential = item.potential
         symbolic = potential.substitute([_rational(getattr(potential, name)) for name in potential.parameter_fields])
-        groups = (problem.agents[item.first].group, problem.agents[item.second].group)
+        groups = [problem.agents[member].group for member in item.members]
         margin_symbol = None
         margin_expression = None
         if potential.is_barrier:
             # Rational, so that it matches the forces' rational denominators and prints cleanly.
             margin_expression = _exact(
-                symbolic.margin(configurations[item.first], configurations[item.second], *groups)
+                item.margin([configurations[member] for member in item.members], groups, symbolic)
             )
-            names = f"{problem.agents[item.first].name},{problem.agents[item.second].name}"
-            margin_symbol = sympy.Symbol(f"φ_{names}")
+            margin_symbol = sympy.Symbol(_margin_name(problem, item))
             margins[margin_symbol] = margin_expression
         free = dict(configurations)
         free[index] = entries
-        value = symbolic.value(free[item.first], free[item.second], *groups)
+        value = item.value([free[member] for member in item.members], groups, symbolic)
         gradient = sympy.Matrix([sympy.diff(value, entry) for entry in entries]).xreplace(at_configuration)
         force = left_trivialised_force(gradient, configurations[index], agent.group, entry_matrix(agent.group))
         for a in range(agent.group.dimension):
             terms[a].append(_simplify(force[a], margin_expression, margin_symbol))
     return terms, margins
+
+
+def _margin_name(problem: FormationProblem, item) -> str:
+    """``φ_i,j`` for a pair's barrier, ``ψ_i,o`` (agent, obstacle) for an obstacle's."""
+    if len(item.members) == 2:
+        return f"φ_{problem.agents[item.first].name},{problem.agents[item.second].name}"
+    return f"ψ_{problem.agents[item.agent].name},{problem.obstacles[item.obstacle].name}"
 
 
 def _simplify(expression, margin=None, symbol=None):
@@ -199,8 +206,9 @@ def _configuration_names(definitions: dict, margin_definitions: dict, latex: dic
     """LaTeX names of the margin and configuration symbols in the definitions, added to
     ``latex``; returns the notes on what rotation-entry symbols stand for."""
     for symbol in margin_definitions:
-        first, second = symbol.name.removeprefix("φ_").split(",")
-        latex[symbol] = f"\\varphi_{{\\mathrm{{{_latex_text(first)}}},\\mathrm{{{_latex_text(second)}}}}}"
+        letter = "\\varphi" if symbol.name.startswith("φ_") else "\\psi"
+        first, second = symbol.name[2:].split(",", 1)
+        latex[symbol] = f"{letter}_{{\\mathrm{{{_latex_text(first)}}},\\mathrm{{{_latex_text(second)}}}}}"
     owners = set()
     for name in {
         str(s)
