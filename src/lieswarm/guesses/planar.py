@@ -43,8 +43,9 @@ def symmetry_plane(problem: FormationProblem) -> tuple[np.ndarray, float, list[i
 
     The reflection through the plane, composed with each body's own reflection through the plane
     normal to its axis, then maps the problem onto itself. None unless every agent is an SE(3)
-    body, some pair interacts, and the boundary positions fix one plane (positions on one line
-    leave a continuum of them, and no single reflection).
+    body, some pair interacts, the boundary positions fix one plane (positions on one line
+    leave a continuum of them, and no single reflection) and every obstacle is a ball centred
+    on that plane.
     """
     if not problem.interactions or not all(isinstance(agent.group, SE3) for agent in problem.agents):
         return None
@@ -58,6 +59,11 @@ def symmetry_plane(problem: FormationProblem) -> tuple[np.ndarray, float, list[i
     offset = float(normal @ centroid)
     if np.max(np.abs(points @ normal - offset)) > PLANE_TOLERANCE * extent:
         return None
+    for obstacle in problem.obstacles:
+        # An obstacle off the plane (or one without a centre) breaks the reflection symmetry;
+        # one centred on it keeps it, and a push off the plane then moves away from its centre.
+        if obstacle.center is None or abs(float(normal @ obstacle.center) - offset) > PLANE_TOLERANCE * extent:
+            return None
     axes = []
     for agent in problem.agents:
         axis = _body_axis(np.array([agent.start, agent.goal]), normal)
@@ -104,8 +110,8 @@ def nudged_out_of_plane(
     when the problem has no such plane or the motion already leaves it (``fixed_paths``: the
     other agents, in problem order, which must be planar too).
 
-    The push is along the normal only, so no pair's distance falls: a guess in the barriers'
-    domain stays in it.
+    The push is along the normal only, so no pair's distance falls, nor any agent's distance from
+    an obstacle's centre (on the plane): a guess in the barriers' domain stays in it.
     """
     plane = symmetry_plane(problem)
     if plane is None or not in_plane([*paths, *fixed_paths], plane, [*free, *problem.others(free)]):
