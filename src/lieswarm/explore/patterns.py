@@ -21,7 +21,7 @@ import numpy as np
 
 from lieswarm.guesses import CLEARANCE, OBSTACLE_CLEARANCE, geodesic_guess, pair_safety_distances, positions_of
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.windings import winding_plane
+from lieswarm.numerics.windings import obstacle_plane, winding_plane
 
 __all__ = [
     "cheapest_flips",
@@ -39,16 +39,16 @@ __all__ = [
 
 
 def side_relative(problem: FormationProblem, positions, item: tuple[int, int]) -> np.ndarray:
-    """``Δ`` ``(M, 2)`` of a side item on its winding plane
-    (:func:`~lieswarm.numerics.windings.winding_plane`): ``p_j − p_i`` for a pair ``(i, j)``,
-    ``c_o − p_i`` for an agent and an obstacle ``(i, N + o)``; ``positions`` ``(M, d)`` per agent."""
+    """``Δ`` ``(M, 2)`` of a side item on its winding plane: ``p_j − p_i`` for a pair ``(i, j)``
+    (:func:`~lieswarm.numerics.windings.winding_plane`), ``c_o − p_i`` for an agent and an obstacle
+    ``(i, N + o)`` (:func:`~lieswarm.numerics.windings.obstacle_plane`); ``positions`` ``(M, d)``
+    per agent."""
     first, second = item
     group_i, p_i = problem.agents[first].group, positions[first]
-    if second < problem.size:
-        group_j, p_j = problem.agents[second].group, positions[second]
-    else:
+    if second >= problem.size:
         center = np.asarray(problem.obstacles[second - problem.size].potential.center, dtype=float)
-        group_j, p_j = group_i, np.repeat(center[None, :], len(p_i), axis=0)
+        return (center[None, :] - p_i) @ obstacle_plane(group_i, center).T
+    group_j, p_j = problem.agents[second].group, positions[second]
     return (p_j - p_i) @ winding_plane(group_i, group_j, p_i, p_j).T
 
 

@@ -30,7 +30,7 @@ from lieswarm.guesses.guess import (
 )
 from lieswarm.guesses.paths import geodesic_guess, lift_positions, perpendicular, unit, velocities
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.windings import winding_plane
+from lieswarm.numerics.windings import obstacle_plane, winding_plane
 
 __all__ = ["CLEARING_WORK_PER_CALL", "CLEARING_WORK_PER_STEP", "PLANNING_INTERVALS", "detour_guess"]
 
@@ -198,7 +198,7 @@ def _ball_entries(problem: FormationProblem, positions, times: np.ndarray, sides
         center = np.repeat(np.asarray(term.potential.center, dtype=float)[None, :], len(times), axis=0)
         radius = float(term.potential.radius)
         group = problem.agents[index].group
-        plane = winding_plane(group, group, positions[index], center)
+        plane = obstacle_plane(group, center[0])
         side = sides.get((index, problem.size + term.obstacle), 0)
         clearance = _required_clearance(times, radius, OBSTACLE_CLEARANCE)
         entries.setdefault(index, []).append((center, radius, side, plane, clearance))

@@ -12,7 +12,7 @@ import numpy as np
 from lieswarm.guesses.guess import CLEARANCE, OBSTACLE_CLEARANCE, Guess, positions_of
 from lieswarm.guesses.paths import lift_positions, perpendicular, straight_path, velocities
 from lieswarm.model.problem import FormationProblem
-from lieswarm.numerics.windings import quaternion_lift, winding_plane
+from lieswarm.numerics.windings import obstacle_plane, quaternion_lift, winding_plane
 
 __all__ = ["flipped_guess", "rerouted_guess", "turned_guess"]
 
@@ -70,7 +70,11 @@ def flipped_guess(
         groups = [problem.agents[first].group, problem.agents[second].group]
     if len(times) < 3 or not all(group.positions_are_translations for group in groups):
         return None
-    plane = winding_plane(groups[0], groups[1], positions[first], positions[second])  # (2, dim)
+    plane = (
+        obstacle_plane(groups[0], positions[second][0])
+        if obstacle
+        else winding_plane(groups[0], groups[1], positions[first], positions[second])
+    )  # (2, dim)
     relative = (positions[second] - positions[first]) @ plane.T
     knot = 1 + int(np.argmin(np.linalg.norm(relative[1:-1], axis=1)))
     velocity = velocities(relative, times)[knot]

@@ -33,6 +33,7 @@ from lieswarm.solution import Solution
 __all__ = [
     "class_difference",
     "obstacle_classes",
+    "obstacle_plane",
     "obstacle_side",
     "obstacle_windings",
     "pair_windings",
@@ -72,6 +73,17 @@ def winding_plane(group_i, group_j, p_i: np.ndarray, p_j: np.ndarray) -> np.ndar
         e2 = np.cross(axis, e1)
         return np.stack([e1, e2])
     return np.eye(dimension)[:2]
+
+
+def obstacle_plane(group, center: np.ndarray) -> np.ndarray:
+    """The ``(2, dim)`` projection onto the plane in which an agent's winding about an obstacle
+    centred at ``center`` ``(dim,)`` is measured: :func:`winding_plane` of a pair whose two
+    members stand at the centre. The plane itself for SE(2), x-y for SE(3); for SO(3) the plane
+    normal to the centre's direction, on which ``c − p`` turns as ``p`` goes round ``c`` on the
+    sphere (the same plane for every motion, so that start and goal fix the winding up to an
+    integer)."""
+    points = np.asarray(center, dtype=float)[None, :]
+    return winding_plane(group, group, points, points)
 
 
 def _planar(problem: FormationProblem, first: int, second: int, configurations: Sequence[np.ndarray]) -> np.ndarray:
@@ -135,8 +147,8 @@ def _obstacle_relatives(problem: FormationProblem, configurations: Sequence[np.n
     """``("agent@obstacle", c − p_i (M, 2) or None)`` for every term of an obstacle with a centre
     (an :class:`~lieswarm.model.potentials.ObstacleBarrier`) on an agent with positions: the
     pair's relative vector with a partner standing at the centre, on the pair's winding plane
-    (:func:`winding_plane` of the agent's group with itself: x-y for SE(3), normal to the mean of
-    ``p_i`` and ``c`` for SO(3)); None where the projection degenerates, as for the pairs."""
+    (:func:`obstacle_plane`: x-y for SE(3), normal to ``c`` for SO(3)); None where the projection
+    degenerates, as for the pairs."""
     for term in problem.obstacle_terms:
         group = problem.agents[term.agent].group
         if not is_obstacle_barrier(term.potential) or not group.position_dimension:
@@ -144,7 +156,7 @@ def _obstacle_relatives(problem: FormationProblem, configurations: Sequence[np.n
         positions = group.positions(np.asarray(configurations[term.agent], dtype=float))
         center = np.repeat(np.asarray(term.potential.center, dtype=float)[None, :], len(positions), axis=0)
         offset = center - positions
-        relative = offset @ winding_plane(group, group, positions, center).T
+        relative = offset @ obstacle_plane(group, center[0]).T
         if np.any(np.linalg.norm(relative, axis=1) <= _DEGENERATE_PROJECTION * np.linalg.norm(offset, axis=1)):
             relative = None
         yield problem.obstacle_label(term), relative
@@ -152,8 +164,8 @@ def _obstacle_relatives(problem: FormationProblem, configurations: Sequence[np.n
 
 def obstacle_windings(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> dict[str, float]:
     """The winding (turns) of every agent about every obstacle with a centre that acts on it,
-    keyed ``"agent@obstacle"``: the net turn of ``c − p_i`` on the pair's winding plane
-    (:func:`winding_plane`), as for a pair whose partner stands at the centre; NaN where it is
+    keyed ``"agent@obstacle"``: the net turn of ``c − p_i`` on the obstacle's winding plane
+    (:func:`obstacle_plane`), as for a pair whose partner stands at the centre; NaN where it is
     undefined. An agent passing an obstacle without looping has ``|w| < 1``: ``w < 0`` (clockwise)
     when it goes round the obstacle's left, as seen along its way (:func:`obstacle_side`).
 
