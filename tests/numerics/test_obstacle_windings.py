@@ -80,5 +80,5 @@ def test_so3_pointing_round_a_keep_out_cone_on_either_side():
     # Any rotation of the whole scene (SO(3) acts on the pointing directions and the centre).
     element = np.asarray(SO3().exp(np.array([0.4, -1.2, 0.7])), dtype=float)
     moved = problem.transformed(element)
-    for side, path in paths.items():
+    for path in paths.values():
         assert signature_of(moved, [element[None] @ path[0]]) == signature_of(problem, path)

@@ -63,7 +63,7 @@ def item_label(problem: FormationProblem, item: tuple[int, int]) -> str:
 def _clearance(problem: FormationProblem, item: tuple[int, int], distances: dict) -> float:
     """The clearance the detours keep for a side item: CLEARANCE safety distances for a pair,
     OBSTACLE_CLEARANCE radii for an obstacle."""
-    first, second = item
+    second = item[1]
     if second < problem.size:
         return CLEARANCE * (distances.get(item) or 1.0)
     return OBSTACLE_CLEARANCE * float(problem.obstacles[second - problem.size].potential.radius)
