@@ -5,7 +5,7 @@ import pytest
 
 from lieswarm.explore import exploration_guesses
 from lieswarm.groups import SE2, SE3, SO3
-from lieswarm.guesses import ball_terms, detour_guess, separate_paths
+from lieswarm.guesses import PointMassRelaxation, ball_terms, detour_guess, relaxed_guess, separate_paths
 from lieswarm.guesses.default import default_guess
 from lieswarm.model.agents import Agent
 from lieswarm.model.formation import Formation
@@ -139,3 +139,23 @@ def test_separate_paths_pushes_a_path_out_of_an_obstacle():
     assert _smallest_ratio(problem, repaired) >= 1.0
     # The side is kept: the line passed north of the centre (y = 0.1 > 0).
     assert agent.group.positions(repaired[0])[30][1] > 0
+
+
+def test_the_point_mass_relaxation_holds_the_obstacles_barriers_and_their_gradient():
+    problem = _field("SE2", 3)
+    times = np.linspace(0.0, problem.horizon, 21)
+    base = default_guess(problem, times)
+    relaxation = PointMassRelaxation.of(problem, times, base)
+    assert relaxation is not None and relaxation.balls[0].size == len(problem.obstacle_terms)
+    x = relaxation.initial + np.random.default_rng(1).normal(scale=1e-3, size=relaxation.initial.shape)
+    _, gradient = relaxation.value_and_gradient(x)
+    direction = np.random.default_rng(2).normal(size=x.shape)
+    step = 1e-6
+    # Central differences: O(step²) truncation against rounding of O(1e-16 |value| / step).
+    slope = (
+        relaxation.value_and_gradient(x + step * direction)[0] - relaxation.value_and_gradient(x - step * direction)[0]
+    ) / (2 * step)
+    assert slope == pytest.approx(gradient @ direction, rel=1e-6)
+    relaxed = relaxed_guess(problem, times, base)
+    if relaxed is not None:
+        assert _smallest_ratio(problem, relaxed.configurations) > 1.0

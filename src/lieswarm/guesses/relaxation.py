@@ -12,7 +12,7 @@ from lieswarm import runtime
 from lieswarm.groups import SE2, SE3
 from lieswarm.guesses.guess import Guess, agent_energies, guess_margins, positions_of
 from lieswarm.guesses.paths import lift_positions
-from lieswarm.model.potentials import CollisionBarrier, is_collision_barrier
+from lieswarm.model.potentials import CollisionBarrier, barrier_slopes, is_collision_barrier, is_obstacle_barrier
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.blas import one_blas_thread
 
@@ -69,8 +69,10 @@ def relaxed_guess(
     costs about 9430 (the optimum 9418.9) against 19073 for the roundabout, and the solve takes
     9 IPOPT iterations instead of 96.
 
-    Applies when every agent is on SE(2), or every agent on SE(3), and every interaction is
-    lieswarm's collision barrier (then the relaxation's barrier is the problem's own). Agents
+    Applies when every agent is on SE(2), or every agent on SE(3), every interaction is
+    lieswarm's collision barrier and every obstacle lieswarm's obstacle barrier (then the
+    relaxation's barriers are the problem's own: the obstacles' ``σ/(2ψ)`` of the moving agents
+    join the trapezoid rule). Agents
     whose path in ``base`` is shorter than :data:`RELAXATION_STILL` of the smallest safety
     distance stay where they are.
 
@@ -125,6 +127,14 @@ class PointMassRelaxation:
     h: float
     incidence: scipy.sparse.csr_matrix  # (pairs, N): +1 for the first agent, -1 for the second
     barrier: CollisionBarrier  # one barrier whose parameters are columns (pairs, 1)
+    #: The obstacle terms of moving agents: each one's row among the moving agents ``(T,)``, the
+    #: centres ``(T, dim)``, radii ``(T,)`` and σ ``(T,)``.
+    balls: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] = (
+        np.zeros(0, dtype=int),
+        np.zeros((0, 0)),
+        np.zeros(0),
+        np.zeros(0),
+    )
 
     def __post_init__(self):
         # (moving agents, pairs): carries the pair forces onto the variables.
@@ -145,6 +155,8 @@ class PointMassRelaxation:
         if not items or len(kinds) != 1 or kinds.pop() not in (SE2, SE3):
             return None
         if not all(is_collision_barrier(item.potential) for item in items):
+            return None
+        if not all(is_obstacle_barrier(obstacle.potential) for obstacle in problem.obstacles):
             return None
         positions = np.stack(positions_of(problem, base.configurations))  # (N, M, dim)
         steps = np.diff(positions, axis=1)
@@ -170,7 +182,15 @@ class PointMassRelaxation:
         barrier = items[0].potential.substitute(
             [np.array([[float(getattr(item.potential, name))] for item in items]) for name in fields]
         )
-        return cls(np.ascontiguousarray(np.moveaxis(positions, 2, 0)), moving, masses, h, incidence, barrier)
+        rows = np.cumsum(moving) - 1
+        terms = [term for term in problem.obstacle_terms if moving[term.agent]]
+        balls = (
+            np.array([rows[term.agent] for term in terms], dtype=int),
+            np.array([term.potential.center for term in terms], dtype=float).reshape(len(terms), -1),
+            np.array([float(term.potential.radius) for term in terms]),
+            np.array([float(term.potential.sigma) for term in terms]),
+        )
+        return cls(np.ascontiguousarray(np.moveaxis(positions, 2, 0)), moving, masses, h, incidence, barrier, balls)
 
     @property
     def initial(self) -> np.ndarray:
@@ -211,4 +231,15 @@ class PointMassRelaxation:
         coefficient = 2 * weights * (slopes + curvatures * below)
         for axis in range(dimension):
             gradient[axis] += self._gather @ (coefficient * relative[axis])
+        rows, centers, radii, sigmas = self.balls
+        if rows.size:
+            # The obstacles' barriers σ/(2ψ), ψ = |p − c|² − r², continued below the floor alike.
+            offset = current[:, self.moving][:, rows] - centers.T[:, :, None]  # (dim, T, M)
+            margin = np.einsum("dtk,dtk->tk", offset, offset) - (radii**2)[:, None]
+            clipped = np.maximum(margin, RELAXATION_FLOOR * (radii**2)[:, None])
+            below = margin - clipped
+            values, slopes, curvatures = barrier_slopes(sigmas[:, None], clipped)
+            total += float((weights * (values + below * (slopes + 0.5 * curvatures * below))).sum())
+            coefficient = 2 * weights * (slopes + curvatures * below)  # (T, M)
+            np.add.at(gradient, (slice(None), rows), coefficient[None] * offset)
         return total, gradient[:, :, 1:-1].ravel()
