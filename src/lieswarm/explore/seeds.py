@@ -2,8 +2,9 @@
 
 1. one detour guess per pass-left/pass-right assignment of the *conflicting* pairs (those whose
    geodesics meet) and of the agents near an obstacle's way (the side items of
-   :mod:`lieswarm.explore.patterns`: :func:`~lieswarm.guesses.conflicting_obstacles`): every assignment when there are few; else the pairs' natural sides (those
-   their geodesics pass on) and the assignments that flip the cheapest sets of pairs from them
+   :mod:`lieswarm.explore.patterns`: :func:`~lieswarm.guesses.conflicting_obstacles`): every
+   assignment when there are few; else the pairs' natural sides (those their geodesics pass on)
+   and the assignments that flip the cheapest sets of pairs from them
    (:func:`~lieswarm.explore.natural_sides`) in order of price for half of the budget (counted
    in guesses, so an assignment that repeats a covered class gives its place to the next one),
    then all-left, all-right and seeded random ones. A guess must pass the pairs that make its

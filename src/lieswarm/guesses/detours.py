@@ -235,6 +235,7 @@ def _clear_agent(
     A fifth element, a clearance profile ``(M,)``, replaces :func:`_required_clearance`'s
     (an obstacle's: its centre is the "other path", standing still).
     """
+    others = _within_reach(positions, others)
     if not others:
         return positions
     sided = [index for index, entry in enumerate(others) if len(entry) > 2 and entry[2]]
@@ -251,6 +252,22 @@ def _clear_agent(
     return _clear_agent_once(
         positions, [_unsided(entry) for entry in others], times, default_side, cross_offsets, along_offsets, on_sphere
     )
+
+
+def _within_reach(positions: np.ndarray, others: list[tuple]) -> list[tuple]:
+    """``others`` without the obstacles (entries with a clearance profile) farther from the path
+    than the widest offsets of :func:`_clear_agent_once` reach: they constrain nothing, and an
+    agent whose obstacles are all far keeps its path without a dynamic program."""
+    if not others:
+        return others
+    length = float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
+    largest = max(entry[1] for entry in others)
+    reach = 2.0 * (max(3.0 * largest, 0.5 * length) + max(2.0 * largest, 0.2 * length))
+    return [
+        entry
+        for entry in others
+        if len(entry) < 5 or np.min(np.linalg.norm(entry[0] - positions, axis=1)) <= reach + float(entry[4].max())
+    ]
 
 
 def _unsided(entry: tuple) -> tuple:
