@@ -186,7 +186,7 @@ class PointMassRelaxation:
         terms = [term for term in problem.obstacle_terms if moving[term.agent]]
         balls = (
             np.array([rows[term.agent] for term in terms], dtype=int),
-            np.array([term.potential.center for term in terms], dtype=float).reshape(len(terms), -1),
+            np.array([term.potential.center for term in terms], dtype=float).reshape(len(terms), positions.shape[2]),
             np.array([float(term.potential.radius) for term in terms]),
             np.array([float(term.potential.sigma) for term in terms]),
         )
