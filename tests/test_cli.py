@@ -610,3 +610,86 @@ def test_two_runs_into_one_folder_at_once_never_mix(tmp_path):
     assert len(rows) == 1 + 3 * (int(grids[winner]) + 1)
     assert Solution.load(out / "solution.npz").intervals == int(grids[winner])
     assert siblings(tmp_path) == []
+
+
+OBSTACLE_SCENARIO = """\
+group = "SE2"
+horizon = 4.0
+
+[[agent]]
+name = "a"
+start = [-2.0, 0.0, 0.0]
+goal = [2.0, 1.0, 0.0]
+
+[[agent]]
+name = "b"
+start = [2.0, 0.0, 3.141592653589793]
+goal = [-2.0, -1.0, 3.141592653589793]
+
+[[obstacle]]
+name = "pillar-1"
+center = [0.0, 2.0]
+radius = 0.5
+
+[[obstacle]]
+center = [0.0, -2.2]
+radius = 0.4
+agents = ["b"]
+"""
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "line"),
+    [
+        (
+            "center = [0.0, 2.0]",
+            "center = [-2.0, 0.3]",
+            "obstacle \"pillar-1\".radius: expected agent[0].start ('a') outside, farther than r = 0.5 from the "
+            "centre, got 0.3",
+        ),
+        (
+            "center = [0.0, 2.0]",
+            "center = [0.0]",
+            'obstacle "pillar-1".center: expected 2 numbers [x, y] for SE2, got 1',
+        ),
+        ("radius = 0.4", "radius = -0.4", 'obstacle "obstacle-2".radius: expected a number > 0.0, got -0.4'),
+        (
+            'agents = ["b"]',
+            'agents = ["c"]',
+            "obstacle \"obstacle-2\".agents: names unknown agent 'c'; agents are ['a', 'b']",
+        ),
+    ],
+    ids=["start-inside", "center-length", "radius", "unknown-agent"],
+)
+def test_a_bad_obstacle_exits_2_with_one_line_through_check_and_solve(tmp_path, capsys, old, new, line):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(OBSTACLE_SCENARIO.replace(old, new))
+    out = tmp_path / "run"
+    for command in (["check", str(bad)], ["solve", str(bad), "--out", str(out)]):
+        capsys.readouterr()
+        assert main(command) == 2
+        captured = capsys.readouterr()
+        assert captured.err.strip().splitlines() == [f"{bad}: {line}"]
+        assert "Traceback" not in captured.err
+    assert not out.exists()
+
+
+def test_a_solve_with_obstacles_reports_their_clearances_and_verifies(tmp_path, capsys):
+    path = tmp_path / "pillars.toml"
+    path.write_text(OBSTACLE_SCENARIO)
+    out = tmp_path / "run"
+    assert main(["solve", str(path), "--out", str(out), "--intervals", "60", "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["certificate"]["certified"]
+    assert summary["certificate"]["min_obstacle_margin"] > 0
+    keys = list(summary)
+    assert keys.index("obstacle_min_clearance") == keys.index("pair_min_separation") + 1
+    clearances = summary["obstacle_min_clearance"]
+    assert set(clearances) == {"pillar-1", "obstacle-2"}
+    assert clearances["obstacle-2"]["agent"] == "b"
+    assert all(0 < entry["clearance"] < 3 and 0 <= entry["time"] <= 4 for entry in clearances.values())
+    capsys.readouterr()
+    assert main(["verify", str(out)]) == 0
+    table = capsys.readouterr().out
+    row = next(line for line in table.splitlines() if line.startswith("obstacle clearance"))
+    assert "pass" in row and "@" in row

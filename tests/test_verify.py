@@ -386,3 +386,50 @@ def test_verify_shares_no_code_with_the_solvers():
         "lieswarm.io.scenario",
         "lieswarm.model.potentials",
     }
+
+
+#: The SE(2) side step with a pillar above a's way and one below b's (acting on b only).
+OBSTACLES = (
+    SCENARIOS["SE2"]
+    + """[[obstacle]]
+name = "pillar"
+center = [0.0, 2.0]
+radius = 0.5
+[[obstacle]]
+name = "low"
+center = [0.0, -2.2]
+radius = 0.4
+agents = ["b"]
+"""
+)
+
+
+@pytest.fixture(scope="module")
+def obstacle_results(tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("obstacles")
+    source = root / "pillars.toml"
+    source.write_text(OBSTACLES)
+    scenario = lieswarm.load_scenario(source)
+    folders = {}
+    for method in ("direct", "indirect", "prioritized"):
+        solution = lieswarm.solve(scenario, method=method, intervals=INTERVALS, explore=0)
+        assert solution.converged, (method, solution.message)
+        folders[method] = root / method
+        write_outputs(solution, folders[method], scenario.name, problem=scenario.problem)
+        shutil.copy(source, folders[method] / "scenario.toml")
+    return folders
+
+
+@pytest.mark.parametrize("method", ["direct", "indirect", "prioritized"])
+def test_obstacle_clearances_are_checked_and_their_potentials_costed(obstacle_results, method, tmp_path):
+    verification = verify_result(obstacle_results[method])
+    assert verification.passed, verification.table()
+    clearance = next(check for check in verification.checks if check.name == "obstacle clearance")
+    assert clearance.relation == ">=" and clearance.value > clearance.tolerance
+    # The same motion against a scenario whose pillar sits on a's way (its start and goal still
+    # outside): the clearance fails, and so does the cost (V = +inf inside).
+    moved = tmp_path / "moved.toml"
+    moved.write_text(OBSTACLES.replace("center = [0.0, 2.0]", "center = [0.0, 0.5]"))
+    verification = verify_result(obstacle_results[method], moved)
+    assert "obstacle clearance" in verification.failures
+    assert "cost" in verification.failures

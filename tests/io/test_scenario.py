@@ -839,6 +839,161 @@ MALFORMED = [
 ]
 
 
+PILLAR = 'name = "pillar-1"\ncenter = [4.0, 1.5]\nradius = 0.5'
+
+
+def with_obstacles(*tables: str, base: str = BASE) -> str:
+    """``base`` with [[obstacle]] tables appended (BASE's agents pass (4, 1.5) 1.5 away)."""
+    return base + "".join(f"\n[[obstacle]]\n{table}\n" for table in tables)
+
+
+def pillar(*replacements) -> str:
+    return with_obstacles(edit(PILLAR, *replacements))
+
+
+SO3_SUN = 'name = "sun"\ncenter = [0.0, 0.0, 1.0]\nradius = 0.5'
+
+# Every bad [[obstacle]] of issue 22, each named by the obstacle (its name, or "obstacle-<n>").
+MALFORMED += [
+    (
+        "obstacle-start-inside",
+        pillar(("center = [4.0, 1.5]", "center = [0.2, 0.1]")),
+        'obstacle "pillar-1".radius',
+        ["agent[0].start", "'a1'", "outside", "r = 0.5"],
+        1,
+    ),
+    (
+        "obstacle-goal-inside",
+        pillar(("center = [4.0, 1.5]", "center = [8.0, 3.2]")),
+        'obstacle "pillar-1".radius',
+        ["agent[1].goal", "'a2'", "outside"],
+        1,
+    ),
+    (
+        "obstacle-center-length",
+        pillar(("center = [4.0, 1.5]", "center = [4.0, 1.5, 0.0]")),
+        'obstacle "pillar-1".center',
+        ["expected 2 numbers [x, y] for SE2", "got 3"],
+        1,
+    ),
+    (
+        "obstacle-radius-zero",
+        pillar(("radius = 0.5", "radius = 0.0")),
+        'obstacle "pillar-1".radius',
+        ["expected a number > 0", "got 0.0"],
+        1,
+    ),
+    (
+        "obstacle-radius-negative",
+        pillar(("radius = 0.5", "radius = -1.0")),
+        'obstacle "pillar-1".radius',
+        ["> 0", "-1.0"],
+        1,
+    ),
+    (
+        "obstacle-radius-missing",
+        pillar(("\nradius = 0.5", "")),
+        'obstacle "pillar-1".radius',
+        ["required", "missing"],
+        1,
+    ),
+    (
+        "obstacle-sigma-zero",
+        pillar(("radius = 0.5", "radius = 0.5\nsigma = 0.0")),
+        'obstacle "pillar-1".sigma',
+        ["expected a number > 0"],
+        1,
+    ),
+    (
+        "obstacle-unknown-agent",
+        pillar(("radius = 0.5", 'radius = 0.5\nagents = ["a1", "a9"]')),
+        'obstacle "pillar-1".agents',
+        ["unknown agent 'a9'", "'a1', 'a2', 'a3'"],
+        1,
+    ),
+    (
+        "obstacle-unknown-key",
+        pillar(("radius = 0.5", 'radius = 0.5\ncolour = "red"')),
+        'obstacle "pillar-1".colour',
+        ["unknown field", "center, radius, sigma, agents"],
+        1,
+    ),
+    (
+        "obstacle-duplicate-name",
+        with_obstacles(PILLAR, edit(PILLAR, ("center = [4.0, 1.5]", "center = [2.0, 1.5]"))),
+        'obstacle "pillar-1".name',
+        ["expected a unique name", "obstacles 1 and 2"],
+        1,
+    ),
+    (
+        "obstacle-default-name",
+        with_obstacles(PILLAR, "center = [2.0, 1.5, 9.0]\nradius = 0.5"),
+        'obstacle "obstacle-2".center',
+        ["expected 2 numbers"],
+        1,
+    ),
+    (
+        "obstacle-so3-not-unit",
+        with_obstacles(edit(SO3_SUN, ("[0.0, 0.0, 1.0]", "[0.0, 0.0, 1.1]")), base=SO3_BASE),
+        'obstacle "sun".center',
+        ["expected a unit direction for SO3", "1e-06", "1.1"],
+        1,
+    ),
+    (
+        "obstacle-so3-chord",
+        with_obstacles(edit(SO3_SUN, ("radius = 0.5", "radius = 2.0")), base=SO3_BASE),
+        'obstacle "sun".radius',
+        ["chord length < 2", "got 2"],
+        1,
+    ),
+]
+
+
+def test_obstacle_cases_are_valid_without_the_defect(tmp_path):
+    for name, text in (("se2", pillar()), ("so3", with_obstacles(SO3_SUN, base=SO3_BASE))):
+        assert len(load_scenario(write(tmp_path, text, f"{name}.toml")).problem.obstacles) == 1
+
+
+def test_obstacles_land_where_they_should_and_round_trip(tmp_path):
+    text = with_obstacles(PILLAR, 'center = [6.0, 4.5]\nradius = 0.25\nsigma = 2.5\nagents = ["a3", "a2"]')
+    scenario = load_scenario(write(tmp_path, text))
+    first, second = scenario.problem.obstacles
+    assert (first.name, first.potential.center, first.potential.radius, first.potential.sigma, first.agents) == (
+        "pillar-1",
+        (4.0, 1.5),
+        0.5,
+        1.0,
+        None,
+    )
+    assert (second.name, second.potential.center, second.potential.radius, second.potential.sigma) == (
+        "obstacle-2",
+        (6.0, 4.5),
+        0.25,
+        2.5,
+    )
+    assert second.agents == ("a3", "a2")
+    assert [(term.agent, term.obstacle) for term in scenario.problem.obstacle_terms] == [
+        (0, 0),
+        (1, 0),
+        (1, 1),
+        (2, 0),
+        (2, 1),
+    ]
+    again = assert_round_trip(scenario, tmp_path)
+    assert again.problem.obstacles == scenario.problem.obstacles
+
+
+def test_check_lists_the_obstacles_and_each_agents_clearance_at_start_and_goal(tmp_path, capsys):
+    path = write(tmp_path, pillar(("radius = 0.5", 'radius = 0.5\nagents = ["a1"]')))
+    code, out, err = run_check(capsys, str(path))
+    assert code == 0 and err == []
+    assert "  obstacles (1):" in out
+    assert "    pillar-1: ObstacleBarrier(center=[4, 1.5], r=0.5, sigma=1), acting on a1" in out
+    # |(0, 0) - (4, 1.5)| - 0.5 = 3.772, and the same from (8, 0).
+    assert "      a1: clearance 3.772 at start, 3.772 at goal" in out
+    assert "a2: clearance" not in out
+
+
 def find_line(errors: list[str], field: str, words: list[str]) -> str:
     matches = [line for line in errors if line.startswith(f"{field}: ") and all(word in line for word in words)]
     assert matches, f"no error line for {field!r} with {words}; got {errors}"

@@ -1,4 +1,5 @@
-"""The force formula of theory §5 on every backend, the batched evaluator's cache, and the quadrature rules."""
+"""The force formula of theory §5 on every backend (pair and obstacle potentials, §9), the batched
+evaluator's cache, and the quadrature rules."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import sympy
 
 from lieswarm import Agent, CollisionBarrier, Formation, FormationProblem
 from lieswarm.groups import SE2, SE3, SO3
+from lieswarm.model.obstacles import Obstacle
 from lieswarm.numerics.forces import (
     batched_tangent_rows,
     coordinate_matrix,
@@ -24,20 +26,36 @@ from lieswarm.numerics.forces import (
 from lieswarm.numerics.quadrature import cumulative_simpson, simpson, trapezoid, trapezoid_increments
 
 
-def pair(group, seed: int = 0) -> FormationProblem:
+def pair(group, seed: int = 0, obstacle: bool = False) -> FormationProblem:
+    """Two agents at random configurations with a barrier between them; with ``obstacle``, also an
+    obstacle 0.5 from agent a's start (on SO(3), a direction that close to its pointing direction),
+    of radius 0.2, acting on a only, and one acting on both far from them (σ = 3)."""
     rng = np.random.default_rng(seed)
     agents = [
         Agent(name, group, group.exp(rng.normal(size=group.dimension)), group.exp(rng.normal(size=group.dimension)))
         for name in ("a", "b")
     ]
     barrier = CollisionBarrier(safety_distance=0.1)
-    return FormationProblem(agents, 1.0, Formation.from_edges(["a", "b"], [("a", "b", (barrier,))]))
+    obstacles = []
+    if obstacle:
+        position = agents[0].position(agents[0].start)
+        offset = rng.normal(size=position.size)
+        center = position + 0.5 * offset / np.linalg.norm(offset)
+        if group.position_kind == "direction":
+            center = center / np.linalg.norm(center)
+        far = -position if group.position_kind == "direction" else position + 10.0
+        obstacles = [Obstacle.ball("near", center, 0.2, agents=["a"]), Obstacle.ball("far", far, 0.3, sigma=3.0)]
+    problem = FormationProblem(agents, 1.0, Formation.from_edges(["a", "b"], [("a", "b", (barrier,))]), obstacles)
+    assert not [issue for issue in problem.validate() if issue.field.startswith("obstacle")]
+    return problem
 
 
+@pytest.mark.parametrize("obstacle", [False, True], ids=["pairs", "obstacles"])
 @pytest.mark.parametrize("group", [SE2(), SO3(), SE3()], ids=lambda group: group.name)
-def test_the_force_is_the_derivative_along_right_translations(group):
-    """``F_a = d/dε V(g exp(ε E_a))`` (central differences), from the CasADi coordinate gradient."""
-    problem = pair(group)
+def test_the_force_is_the_derivative_along_right_translations(group, obstacle):
+    """``F_a = d/dε V(g exp(ε E_a))`` (central differences), from the CasADi coordinate gradient:
+    the pair's barrier, and with ``obstacle`` the obstacles' too (one force formula, theory §9)."""
+    problem = pair(group, obstacle=obstacle)
     agents = problem.agents
     coordinates = casadi.SX.sym("q", coordinate_matrix(group).shape[0])
     moving = casadi.DM.eye(group.matrix_size)
@@ -124,11 +142,13 @@ def test_quadrature_rules():
     assert running[0] == 0.0 and running[-1] == pytest.approx(4.0, rel=1e-12)
 
 
+@pytest.mark.parametrize("obstacle", [False, True], ids=["pairs", "obstacles"])
 @pytest.mark.parametrize("group", [SE2(), SO3(), SE3()], ids=lambda group: group.name)
-def test_the_evaluators_forces_are_the_derivatives_along_right_translations(group):
+def test_the_evaluators_forces_are_the_derivatives_along_right_translations(group, obstacle):
     """``PotentialEvaluator.forces`` at several knots against central differences of ``V`` on the
-    group, for both agents (the same tolerances as the single-configuration test above)."""
-    problem = pair(group, seed=1)
+    group, for both agents (the same tolerances as the single-configuration test above), with
+    and without obstacles."""
+    problem = pair(group, seed=1, obstacle=obstacle)
     rng = np.random.default_rng(2)
     paths = [
         np.stack([agent.start @ group.exp(0.1 * rng.normal(size=group.dimension)) for _ in range(5)])

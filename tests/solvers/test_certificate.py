@@ -16,6 +16,7 @@ import pytest
 
 from lieswarm import Agent, Formation, FormationProblem
 from lieswarm.groups import SE2
+from lieswarm.model.obstacles import Obstacle
 from lieswarm.solution import Status
 from lieswarm.solvers import direct, indirect, policies, prioritized
 from lieswarm.solvers.certificate import CERTIFICATE_TOLERANCES, sampled_direct_cost
@@ -29,6 +30,7 @@ FAILURE_PREFIXES = {
     "hamiltonian_drift": "hamiltonian_drift",
     "direct_indirect_gap": "direct_indirect_gap",
     "min_margin": "min_margin",
+    "min_obstacle_margin": "min_obstacle_margin",
     "direct_K": "direct stage at K ",
     "direct_2K": "direct stage at 2K ",
     "bvp_status": "the boundary-value solver",
@@ -247,3 +249,17 @@ def test_a_prioritized_plan_starting_just_outside_its_safety_distance_is_certifi
     certificate = solution.stages["agent:a"].certificate
     assert certificate.direct_indirect_gap > CERTIFICATE_TOLERANCES["direct_indirect_gap"]
     assert certificate.sampled_gap <= CERTIFICATE_TOLERANCES["direct_indirect_gap"] / 10
+
+
+def test_an_agent_pushed_inside_an_obstacle_is_refused_by_name(evidence):
+    # The same motions checked against a pillar centred where agent a is at mid-horizon (its
+    # start and goal stay outside): ψ < 0 there. σ = 1e-14 keeps the obstacle's share of H
+    # negligible, as for the pair above, so that only the obstacle's margin check fails.
+    middle = evidence.solution.configurations[0][len(evidence.solution.times) // 2]
+    center = evidence.problem.agents[0].position(middle)
+    guarded = evidence.problem.with_obstacles([Obstacle.ball("pillar", center, 0.3, sigma=1e-14)])
+    certificate = certify(evidence, problem=guarded, conditions=EulerPoincare(guarded))
+    assert not certificate.certified
+    assert failed_checks(certificate) == {"min_obstacle_margin"}
+    assert certificate.min_obstacle_margin < 0
+    assert certificate.min_margin == certify(evidence).min_margin
