@@ -135,7 +135,7 @@ def test_text_blocks_are_what_the_command_line_prints(block):
         match = re.match(r"^e\d+\.toml: ([^:]+): \S", line)
         assert match, f"{block.label}: {line!r} is not of the form FILE: FIELD: message"
         field = match.group(1)
-        known = field == "invalid TOML" or "unknown field" in line or re.split(r"[.\[]", field)[0] in keys
+        known = field == "invalid TOML" or "unknown field" in line or re.split(r"[.\[ ]", field)[0] in keys
         assert known, line
 
 
@@ -203,6 +203,12 @@ def _documented_error_files() -> dict[str, str]:
         "e4": _edited(
             se2, ("start = [-1.5, -2.598076211353316, 1.0471975511965976]", "start = [3.0, 0.5, 1.0471975511965976]")
         ),
+        "e17": se2
+        + '\n[[obstacle]]\nname = "pillar-1"\ncenter = [0.0, 0.0, 1.0]\nradius = 0.7\n'
+        + '\n[[obstacle]]\ncenter = [0.0, 0.0]\nradius = 0.7\nagents = ["a4"]\n',
+        "e18": se2 + '\n[[obstacle]]\nname = "pillar-1"\ncenter = [2.5, 0.0]\nradius = 0.7\n',
+        "e19": so3 + '\n[[obstacle]]\nname = "sun"\ncenter = [0.0, 0.0, 1.1]\nradius = 0.5\n',
+        "e20": se2 + '\n[[obstacle]]\nname = "pillar-1"\ncenter = [0.0, 0.0]\nradius = 0.0\n',
     }
 
 
