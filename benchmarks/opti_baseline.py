@@ -16,9 +16,10 @@ What it is
   with a Taylor branch for ``|w| < 1e-3`` (the unused branch gets a safe argument, so neither the
   value nor its derivatives ever divide by zero);
 * cost ``Σ_i Σ_k h ½ u_kᵀ M_i u_k`` plus the trapezoid rule of the pair barriers
-  ``σ_ij / (2 φ_ij)``, ``φ_ij = |p_i - p_j|² - d_ij²``, over the knots;
+  ``σ_ij / (2 φ_ij)``, ``φ_ij = |p_i - p_j|² - d_ij²``, and of the static obstacles' barriers
+  ``σ_o / (2 ψ_io)``, ``ψ_io = |p_i - c_o|² - r_o²`` (theory §9), over the knots;
 * start poses fixed, goal poses imposed at ``k = K`` (the goal heading on the caller's branch),
-  and ``φ_ij ≥ 1e-6 d_ij²`` at every knot ``k = 1..K``;
+  and ``φ_ij ≥ 1e-6 d_ij²``, ``ψ_io ≥ 1e-6 r_o²`` at every knot ``k = 1..K``;
 * IPOPT, ``tol = 1e-10``, adaptive barrier strategy.
 
 Started from the same guess, it reaches the same cost as ``direct.solve`` to about 1e-8 relative
@@ -47,7 +48,7 @@ from collections.abc import Sequence
 import casadi
 import numpy as np
 
-from lieswarm.model.potentials import CollisionBarrier
+from lieswarm.model.potentials import CollisionBarrier, is_obstacle_barrier
 
 __all__ = ["DEFAULT_IPOPT_OPTIONS", "solve_opti"]
 
@@ -90,6 +91,12 @@ def _check_problem(problem) -> None:
                 f"interaction {item.first}-{item.second}: the Opti baseline handles CollisionBarrier "
                 f"potentials only, got {type(item.potential).__name__}"
             )
+    for obstacle in problem.obstacles:
+        if not is_obstacle_barrier(obstacle.potential):
+            raise ValueError(
+                f"obstacle {obstacle.name!r}: the Opti baseline handles ObstacleBarrier balls only, "
+                f"got {type(obstacle.potential).__name__}"
+            )
 
 
 def solve_opti(
@@ -109,7 +116,7 @@ def solve_opti(
     ----------
     problem
         A :class:`lieswarm.FormationProblem` of SE(2) unicycles (actuated ``(0, 1)``) with
-        collision-barrier interactions.
+        collision-barrier interactions and obstacle balls (``ObstacleBarrier``).
     intervals
         ``K``; ``h = T/K``.
     initial_poses
@@ -194,6 +201,10 @@ def solve_opti(
         (item.first, item.second, float(item.potential.safety_distance), float(item.potential.sigma))
         for item in problem.barrier_interactions
     ]
+    obstacles = [
+        (term.agent, *term.potential.center, float(term.potential.radius), float(term.potential.sigma))
+        for term in problem.obstacle_barriers
+    ]
     for k in range(K + 1):
         weight = h / 2 if k in (0, K) else h
         for i, j, d, sigma in pairs:
@@ -201,6 +212,11 @@ def solve_opti(
             cost = cost + weight * sigma / (2 * phi)
             if k >= 1:
                 opti.subject_to(phi >= MARGIN_FLOOR * d**2)
+        for i, cx, cy, r, sigma in obstacles:
+            psi = (x[i][k] - cx) ** 2 + (y[i][k] - cy) ** 2 - r**2
+            cost = cost + weight * sigma / (2 * psi)
+            if k >= 1:
+                opti.subject_to(psi >= MARGIN_FLOOR * r**2)
     opti.minimize(cost)
 
     # --- initial guess, every scalar ------------------------------------------------------------
