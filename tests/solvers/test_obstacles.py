@@ -19,7 +19,7 @@ from lieswarm.model.obstacles import Obstacle
 from lieswarm.model.potentials import AgentPotential, barrier_of_margin
 from lieswarm.solvers import direct, indirect, policies, prioritized
 from lieswarm.solvers.prioritized import restricted_problem
-from lieswarm.testing import free_unicycle, side_stepping_unicycles
+from lieswarm.testing import free_unicycle, se3_body_pair, side_stepping_unicycles, so3_pointer_pair
 
 #: A unicycle driving 3 along x in T = 2 (trace metric, M = diag(2, 1)): the straight line at
 #: v = 1.5 costs ½ · 1 · 1.5² · 2.
@@ -220,3 +220,39 @@ def test_a_user_written_wall_is_taken_by_both_methods():
     assert solution.certificate.min_obstacle_margin > 0
     # The wall has no clearance (only ObstacleBarrier balls report one).
     assert solution.stats["obstacle_min_clearance"] == {}
+
+
+@pytest.mark.parametrize("pair_rows", ["all", "near"])
+def test_the_mapped_pair_transcription_takes_the_obstacles_like_the_stage_one(pair_rows):
+    """Big teams' transcription (solvers/nlp/pairwise.py) maps the obstacle terms like the pairs:
+    the same discrete optimum as the stage-structured NLP, to IPOPT's tolerance (1e-10, with room)."""
+    problem = pillar_beside_the_side_step()
+    structured = direct.solve(problem, intervals=60, pair_rows="all", derivatives="structured")
+    mapped = direct.solve(problem, intervals=60, pair_rows=pair_rows, derivatives="pairwise")
+    assert structured.converged and mapped.converged
+    assert mapped.cost == pytest.approx(structured.cost, rel=1e-8)
+    # The obstacles are in that optimum: it is not the obstacle-free one.
+    free = direct.solve(problem.with_obstacles([]), intervals=60, pair_rows="all", derivatives="structured")
+    assert mapped.cost > free.cost + 1e-3
+
+
+def sun_cone() -> Obstacle:
+    """A keep-out cone (chord 0.3) around a direction above the SO(3) pointers' sweep in the xy-plane."""
+    direction = np.array([np.cos(0.6), np.sin(0.6), 0.5])
+    return Obstacle.ball("sun", direction / np.linalg.norm(direction), 0.3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("problem", "obstacle"),
+    [(so3_pointer_pair(), sun_cone()), (se3_body_pair(), Obstacle.ball("ball", (2.0, -0.9, 0.3), 0.5))],
+    ids=["SO3-cone", "SE3-ball"],
+)
+def test_pointers_and_bodies_are_certified_outside_their_obstacles(problem, obstacle):
+    guarded = problem.with_obstacles([obstacle])
+    solution = indirect.solve(guarded, intervals=60)
+    assert solution.certified, solution.certificate.failures
+    assert solution.certificate.min_obstacle_margin > 0
+    assert solution.stats["obstacle_min_clearance"][obstacle.name]["clearance"] > 0
+    # The obstacle is felt: the same pair without it is cheaper.
+    assert indirect.solve(problem, intervals=60).cost < solution.cost
