@@ -9,7 +9,7 @@ import pytest
 import scipy.integrate
 import sympy
 
-from lieswarm import Agent, Formation, FormationProblem
+from lieswarm import Agent, Formation, FormationProblem, Obstacle
 from lieswarm.groups import SE2, SE3, SO3
 from lieswarm.numerics import equations
 from lieswarm.solution import Status
@@ -284,16 +284,28 @@ def test_so3_pointing_forces_are_written_with_their_barrier_in_rationals():
     assert "u¹ = 1/2·μ₁" in text  # a fraction times a symbol, unambiguous
 
 
+@pytest.mark.parametrize("obstacle", [False, True], ids=["pairs", "obstacle"])
 @pytest.mark.parametrize("group", [SO3(), SE3()], ids=["SO3", "SE3"])
-def test_printed_forces_of_3d_agents_match_central_differences_on_the_group(group):
+def test_printed_forces_of_3d_agents_match_central_differences_on_the_group(group, obstacle):
     # The symbolic F (in rotation-matrix entries and positions) evaluated at random
-    # configurations equals the left-trivialised derivative of the potential.
+    # configurations equals the left-trivialised derivative of the potential, with an obstacle
+    # (a cone on SO(3), a ball on SE(3)) 0.4 from b0 among its terms (theory §9).
     rng = np.random.default_rng(4)
     tangent = [rng.normal(scale=0.8, size=group.dimension) for _ in range(3)]
     matrices = [group.exp(vector) for vector in tangent]
     agents = [Agent(f"b{k}", group, matrices[k], matrices[k]) for k in range(3)]
     distance = 0.3 if group.name == "SO3" else 0.2
-    problem = FormationProblem(agents, 1.0, Formation.complete([a.name for a in agents], safety_distance=distance))
+    obstacles = []
+    if obstacle:
+        center = group.position(matrices[0]) + np.array([0.0, 0.4, 0.0])
+        if group.name == "SO3":
+            center = center / np.linalg.norm(center)
+        obstacles = [Obstacle.ball("o", center, 0.2, sigma=2.0)]
+    problem = FormationProblem(
+        agents, 1.0, Formation.complete([a.name for a in agents], safety_distance=distance), obstacles
+    )
+    if obstacle:
+        assert "ψ_b0,o" in {str(symbol) for symbol in equations.derive(problem, 0).margin_definitions}
     values = {}
     for agent, matrix in zip(agents, matrices, strict=True):
         for row in range(3):
