@@ -222,18 +222,28 @@ def test_a_user_written_wall_is_taken_by_both_methods():
     assert solution.stats["obstacle_min_clearance"] == {}
 
 
-@pytest.mark.parametrize("pair_rows", ["all", "near"])
-def test_the_mapped_pair_transcription_takes_the_obstacles_like_the_stage_one(pair_rows):
-    """Big teams' transcription (solvers/nlp/pairwise.py) maps the obstacle terms like the pairs:
-    the same discrete optimum as the stage-structured NLP, to IPOPT's tolerance (1e-10, with room)."""
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {"pair_rows": "all", "derivatives": "pairwise"},
+        {"pair_rows": "near", "derivatives": "pairwise"},
+        {"derivatives": "automatic"},
+        {"solver": "fatrop"},
+    ],
+    ids=["pairwise-all", "pairwise-near", "automatic", "fatrop"],
+)
+def test_every_transcription_takes_the_obstacles_like_the_stage_one(settings):
+    """Big teams' mapped-pair transcription (solvers/nlp/pairwise.py), CasADi's own derivatives and
+    FATROP's structure take the obstacle terms like the stage-structured NLP: the same discrete
+    optimum, to IPOPT's tolerance (1e-10, with room)."""
     problem = pillar_beside_the_side_step()
     structured = direct.solve(problem, intervals=60, pair_rows="all", derivatives="structured")
-    mapped = direct.solve(problem, intervals=60, pair_rows=pair_rows, derivatives="pairwise")
-    assert structured.converged and mapped.converged
-    assert mapped.cost == pytest.approx(structured.cost, rel=1e-8)
+    other = direct.solve(problem, intervals=60, **settings)
+    assert structured.converged and other.converged
+    assert other.cost == pytest.approx(structured.cost, rel=1e-8)
     # The obstacles are in that optimum: it is not the obstacle-free one.
     free = direct.solve(problem.with_obstacles([]), intervals=60, pair_rows="all", derivatives="structured")
-    assert mapped.cost > free.cost + 1e-3
+    assert other.cost > free.cost + 1e-3
 
 
 def sun_cone() -> Obstacle:
