@@ -693,3 +693,7 @@ def test_a_solve_with_obstacles_reports_their_clearances_and_verifies(tmp_path, 
     table = capsys.readouterr().out
     row = next(line for line in table.splitlines() if line.startswith("obstacle clearance"))
     assert "pass" in row and "@" in row
+    # `lieswarm equations` writes each obstacle's force with its margin ψ.
+    assert main(["equations", str(path)]) == 0
+    printed = capsys.readouterr().out
+    assert "ψ_a,pillar-1 = " in printed and "ψ_b,obstacle-2 = " in printed and "ψ_a,obstacle-2" not in printed

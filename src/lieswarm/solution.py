@@ -79,7 +79,8 @@ _MESSAGES = {
         "pair apart, lengthen the horizon or reduce the safety distance"
     ),
     Status.COLLIDES_BETWEEN_KNOTS: (
-        "the NLP converged, but the motion brings a pair inside its safety distance between two knots, "
+        "the NLP converged, but the motion brings a pair inside its safety distance (or an agent inside an "
+        "obstacle) between two knots, "
         "where the barrier is not evaluated: use more intervals, or weigh the cheapest control more in "
         "the metric (a cheap control lets an agent jump past another within one interval)"
     ),

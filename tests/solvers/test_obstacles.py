@@ -17,6 +17,7 @@ from lieswarm.groups import SE2
 from lieswarm.guesses import Guess
 from lieswarm.model.obstacles import Obstacle
 from lieswarm.model.potentials import AgentPotential, barrier_of_margin
+from lieswarm.solution import Status
 from lieswarm.solvers import direct, indirect, policies, prioritized
 from lieswarm.solvers.prioritized import restricted_problem
 from lieswarm.testing import free_unicycle, se3_body_pair, side_stepping_unicycles, so3_pointer_pair
@@ -266,3 +267,22 @@ def test_pointers_and_bodies_are_certified_outside_their_obstacles(problem, obst
     assert solution.stats["obstacle_min_clearance"][obstacle.name]["clearance"] > 0
     # The obstacle is felt: the same pair without it is cheaper.
     assert indirect.solve(problem, intervals=60).cost < solution.cost
+
+
+def test_a_direct_motion_through_an_obstacle_between_its_knots_is_refused():
+    """On K = 2 the knots (x = 0, 1.5, 3) clear a peg at x = 0.75 on the way; the motion itself,
+    g_k exp(s h u_k), drives through it: never `converged`."""
+    problem = free_unicycle((3.0, 0.0, 0.0)).with_obstacles([Obstacle.ball("peg", (0.75, 0.0), 0.1, sigma=1e-3)])
+    solution = direct.solve(problem, intervals=2)
+    assert solution.status is Status.COLLIDES_BETWEEN_KNOTS
+    assert "solo enters obstacle 'peg'" in solution.message
+    assert solution.stats["obstacle_min_clearance"]["peg"]["clearance"] < 0
+    # A pillar three times its size, on 40 intervals, from a path bent around it: jumping it in
+    # one interval (0.6 at 12 m/s) would cost more than going round, and the motion stays outside.
+    problem = problem.with_obstacles([Obstacle.ball("pillar", (0.75, 0.0), 0.3, sigma=1e-3)])
+    s = np.linspace(0.0, 1.0, 41)
+    x, y = 3.0 * s, 0.8 * np.sin(np.pi * s)
+    heading = np.arctan2(np.gradient(y), np.gradient(x))
+    bent = Guess([np.stack([SE2().from_pose(pose) for pose in np.column_stack([x, y, heading])])], "bent")
+    around = direct.solve(problem, intervals=40, guess=bent)
+    assert around.converged and around.stats["obstacle_min_clearance"]["pillar"]["clearance"] > 0

@@ -212,7 +212,7 @@ def solve_subset(
     stage-structured derivatives with all rows and the mapped-pair ones with ``"near"``.
 
     ``between_knots``: a converged solution whose motion brings a pair inside its safety
-    distance between two knots ends as ``collides_between_knots`` (off for intermediate
+    distance, or an agent inside an obstacle, between two knots ends as ``collides_between_knots`` (off for intermediate
     coarse solves, whose warm starts are repaired instead).
 
     Idle agents (start = goal, and every force on them along the starting trajectory so weak
