@@ -238,11 +238,10 @@ def _inside(obstacle: Obstacle, label: str, table: ScenarioFile, group, poses) -
         if not obstacle.acts_on(agent.name) or index >= len(poses):
             continue
         for key, pose in poses[index].items():
-            position = group.position(group.from_pose(pose))
-            distance = float(np.linalg.norm(np.asarray(position, dtype=float) - obstacle.center))
-            if not distance > radius:
+            clearance = obstacle.potential.clearance(group.position(group.from_pose(pose)))
+            if not clearance > 0:
                 errors.append(
                     f"{label}.radius: expected agent[{index}].{key} ({agent.name!r}) outside, farther than "
-                    f"r = {radius:g} from the centre, got {distance:.6g}"
+                    f"r = {radius:g} from the centre, got {clearance + radius:.6g}"
                 )
     return errors
