@@ -4,11 +4,14 @@ A certificate proves that an answer is an extremal, not that it is the best: tea
 have many local optima (each pair passes left or right, the team turns one way or the other).
 :func:`explore` solves the direct problem from a deterministic list of initial guesses that
 cover those classes (:mod:`lieswarm.explore.seeds`), on a coarse grid; keeps one optimum per
-class, the pairs' windings and the agents' rotations (:mod:`lieswarm.numerics.windings`); refines the distinct ones at the requested
+class, the pairs' windings, the agents' windings about the obstacles and the agents' rotations
+(:mod:`lieswarm.numerics.windings`); refines the distinct ones at the requested
 grid; and returns them sorted by cost. The cheapest is then the answer (certified by the
 indirect method when asked).
 
-With more than three conflicting pairs and a budget of six or more, half of the budget seeds
+The side items are the conflicting pairs and the agents near an obstacle's way
+(:mod:`lieswarm.explore.patterns`): "pairs" below means both. With more than three conflicting
+pairs and a budget of six or more, half of the budget seeds
 from that list and the rest is a best-first local search over classes: from the cheapest optimum
 not expanded yet, one conflicting pair's side is flipped at a time (closest pairs first); a
 cheaper optimum restarts the search from it, a pass that finds none moves on to the next.
