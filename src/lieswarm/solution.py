@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["NPZ_DATE", "Certificate", "Solution", "SolveError", "Status", "jsonable"]
+__all__ = ["NPZ_DATE", "Certificate", "Solution", "SolveError", "Status", "jsonable", "write_npz"]
 
 
 class Status(enum.Enum):
@@ -321,7 +321,7 @@ class Solution:
             stage_arrays = stage._to_arrays(timings)
             for key, value in stage_arrays.items():
                 arrays[f"stage.{stage_name}.{key}"] = value
-        _write_npz(path, arrays)
+        write_npz(path, arrays)
 
     def _to_arrays(self, timings: bool = True) -> dict[str, np.ndarray]:
         buffer = io.BytesIO()
@@ -401,7 +401,7 @@ class Solution:
 NPZ_DATE = (1980, 1, 1, 0, 0, 0)
 
 
-def _write_npz(path: Any, arrays: dict[str, np.ndarray]) -> None:
+def write_npz(path: Any, arrays: dict[str, np.ndarray]) -> None:
     """``numpy.savez_compressed(path, **arrays)`` with the fixed date :data:`NPZ_DATE` on each
     entry (a file object, or a path to which ``.npz`` is added when missing, as numpy does)."""
     if not hasattr(path, "write"):

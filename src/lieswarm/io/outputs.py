@@ -1,5 +1,6 @@
 """What ``lieswarm solve`` writes: ``summary.json``, ``trajectory.csv``, ``solution.npz``,
-``scenario.toml`` and ``alternatives.json``, and the output folder they go into.
+``scenario.toml``, ``alternatives.json`` and ``alternatives.npz``, the output folder they go into,
+and :func:`load_result`, which reads a result back (``lieswarm plot`` and ``animate``).
 
 A run's folder is replaced whole and at once (:class:`OutputFolder`): the outputs are written
 into a hidden sibling, ``.NAME.tmp-<pid>-<hex>``, which is swapped into place at the end, so that
@@ -16,12 +17,14 @@ import ctypes
 import dataclasses
 import errno
 import functools
+import io
 import json
 import os
 import re
 import secrets
 import shutil
 import sys
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -29,10 +32,10 @@ import numpy as np
 
 from lieswarm import runtime
 from lieswarm.groups import GROUPS
-from lieswarm.io.scenario import SolverSettings
+from lieswarm.io.scenario import Scenario, SolverSettings, load_scenario
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import pair_windings, winding_classes
-from lieswarm.solution import Solution, jsonable
+from lieswarm.solution import Solution, jsonable, write_npz
 from lieswarm.solvers.prioritized import restricted_problem
 
 try:
@@ -41,12 +44,18 @@ except ImportError:  # pragma: no cover - Windows: no advisory locks, runs are n
     fcntl = None
 
 __all__ = [
+    "ANIMATION_FORMATS",
+    "FIGURES",
+    "FIGURE_FORMATS",
     "OUTPUT_FILES",
     "TIMING_KEYS",
     "OutputFolder",
     "OutputFolderError",
+    "ResultError",
+    "SavedResult",
     "exchange_paths",
     "explorations_of",
+    "load_result",
     "replacement_refusal",
     "request_fields",
     "unwritable_reason",
@@ -55,17 +64,23 @@ __all__ = [
     "write_trajectory_csv",
 ]
 
-#: Every file ``lieswarm solve`` may write into its output directory.
+#: The figures ``lieswarm plot`` and ``solve --plot`` write, by name (``NAME.FORMAT``).
+FIGURES = ("trajectories", "controls", "separations", "certificate", "alternatives")
+#: The file formats of the figures; the first is the default.
+FIGURE_FORMATS = ("png", "pdf", "svg")
+#: The animation's file formats (``animation.FORMAT``); the first is the default.
+ANIMATION_FORMATS = ("gif", "mp4")
+
+#: Every file ``lieswarm solve`` (and ``plot``, ``animate``) may write into its output directory.
 OUTPUT_FILES = (
     "summary.json",
     "trajectory.csv",
     "solution.npz",
     "scenario.toml",
     "alternatives.json",
-    "trajectories.png",
-    "controls.png",
-    "separations.png",
-    "animation.gif",
+    "alternatives.npz",
+    *(f"{name}.{kind}" for name in FIGURES for kind in FIGURE_FORMATS),
+    *(f"animation.{kind}" for kind in ANIMATION_FORMATS),
 )
 
 #: The ``summary.json`` keys that hold clock readings in seconds, at any depth: ``timings``,
@@ -414,8 +429,9 @@ def write_outputs(
     scenario_source: bytes | None = None,
 ) -> dict:
     """Write ``summary.json``, ``trajectory.csv`` and ``solution.npz`` into ``directory``; with an
-    exploration, also ``alternatives.json`` (the other optima found, by cost); with
-    ``scenario_source`` (the scenario file's bytes), ``scenario.toml``.
+    exploration, also ``alternatives.json`` (the other optima found, by cost) and
+    ``alternatives.npz`` (their motions, :func:`write_alternatives`); with ``scenario_source``
+    (the scenario file's bytes), ``scenario.toml``.
 
     Two runs of one solve write the same bytes, ``summary.json``'s :data:`TIMING_KEYS` aside:
     ``solution.npz`` holds no timings (``Solution.save(timings=False)``), ``summary.json`` has them.
@@ -442,6 +458,7 @@ def write_outputs(
     if "groups" in solution.stats:
         summary["groups"] = [dict(entry) for entry in solution.stats["groups"]]
     alternatives = []
+    motions = []
     for label, exploration in explorations:
         report = {
             "guesses": exploration.tried,
@@ -457,15 +474,14 @@ def write_outputs(
         else:
             next(entry for entry in summary["groups"] if "+".join(entry["agents"]) == label)["exploration"] = report
         chosen = exploration.best
-        alternatives += [
-            {**({"group": label} if label is not None else {}), **optimum.to_dict()}
-            for optimum in exploration.optima
-            if optimum is not chosen
-        ]
+        others = [optimum for optimum in exploration.optima if optimum is not chosen]
+        alternatives += [{**({"group": label} if label is not None else {}), **optimum.to_dict()} for optimum in others]
+        motions += [optimum.solution for optimum in others]
     if explorations:
         (directory / "alternatives.json").write_text(
             json.dumps(jsonable(alternatives), indent=2, allow_nan=False) + "\n"
         )
+        write_alternatives(motions, directory / "alternatives.npz")
     summary.update(extra or {})
     (directory / "summary.json").write_text(json.dumps(jsonable(summary), indent=2, allow_nan=False) + "\n")
     write_trajectory_csv(solution, directory / "trajectory.csv")
@@ -473,6 +489,96 @@ def write_outputs(
     if scenario_source is not None:
         (directory / "scenario.toml").write_bytes(scenario_source)
     return summary
+
+
+def write_alternatives(solutions: list[Solution], path: Path) -> None:
+    """The motions of the optima in ``alternatives.json``, in its order: entry ``k`` is
+    ``alternative_k``, the bytes of ``Solution.save`` (without its stages and timings)."""
+    arrays = {}
+    for index, solution in enumerate(solutions):
+        buffer = io.BytesIO()
+        dataclasses.replace(solution, stages={}).save(buffer, timings=False)
+        arrays[f"alternative_{index}"] = np.frombuffer(buffer.getvalue(), dtype=np.uint8)
+    write_npz(path, arrays)
+
+
+class ResultError(ValueError):
+    """A result folder that cannot be read back: one line naming the file."""
+
+
+@dataclasses.dataclass
+class SavedResult:
+    """A result read back from its folder by :func:`load_result`.
+
+    Attributes
+    ----------
+    directory
+        The folder.
+    solution
+        ``solution.npz``.
+    scenario
+        ``scenario.toml``, loaded.
+    summary
+        ``summary.json`` (empty when missing).
+    alternatives
+        The other optima of the exploration, cheapest first: each ``(entry of alternatives.json,
+        its Solution from alternatives.npz)``; empty without them.
+    """
+
+    directory: Path
+    solution: Solution
+    scenario: Scenario
+    summary: dict[str, Any]
+    alternatives: list[tuple[dict[str, Any], Solution]]
+
+
+def load_result(directory: str | Path) -> SavedResult:
+    """Read back the result ``lieswarm solve`` wrote into ``directory``, without solving.
+
+    Raises
+    ------
+    ResultError
+        A missing folder, a missing or unreadable ``solution.npz`` or ``scenario.toml``.
+    ScenarioError
+        An invalid ``scenario.toml``.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise ResultError(f"RESULT_DIR: no such directory: {str(directory)!r}")
+    path = directory / "solution.npz"
+    if not path.is_file():
+        raise ResultError(f"{path}: missing (not a folder written by lieswarm solve)")
+    try:
+        solution = Solution.load(path)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as error:
+        raise ResultError(f"{path}: cannot read: {error}") from None
+    source = directory / "scenario.toml"
+    if not source.is_file():
+        raise ResultError(f"{source}: missing")
+    scenario = load_scenario(source)
+    summary = _read_optional_json(directory / "summary.json", {})
+    entries = _read_optional_json(directory / "alternatives.json", [])
+    alternatives = []
+    motions = directory / "alternatives.npz"
+    if entries and motions.is_file():
+        try:
+            with np.load(motions, allow_pickle=False) as data:
+                for index, entry in enumerate(entries):
+                    key = f"alternative_{index}"
+                    if key in data.files:
+                        alternatives.append((entry, Solution.load(io.BytesIO(data[key].tobytes()))))
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as error:
+            raise ResultError(f"{motions}: cannot read: {error}") from None
+    return SavedResult(directory, solution, scenario, summary, alternatives)
+
+
+def _read_optional_json(path: Path, default: Any) -> Any:
+    if not path.is_file():
+        return default
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as error:
+        raise ResultError(f"{path}: cannot read: {error}") from None
 
 
 def explorations_of(solution: Solution) -> list[tuple[str | None, Any]]:

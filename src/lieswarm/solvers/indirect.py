@@ -501,6 +501,8 @@ def _solution_from_bvp(problem, conditions, result, fixed_at, status, elapsed) -
             "bvp_message": str(result.message),
             "mesh_nodes": len(mesh),
             "bvp_max_rms_residual": float(np.max(result.rms_residuals)) if len(result.rms_residuals) else 0.0,
+            # solve_bvp's RMS residual on each interval of the mesh (the certificate figure draws it).
+            "bvp_rms_residuals": np.asarray(result.rms_residuals, dtype=float).tolist(),
             "hamiltonian": hamiltonian.tolist(),
             "hamiltonian_times": dense[samples].tolist(),
             **safety_stats(problem, conditions.barriers),
