@@ -112,8 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--force", action="store_true", help="replace an output directory that holds another scenario's result"
     )
     solve.add_argument("--quiet", action="store_true", help="no progress display")
-    solve.add_argument("--plot", action="store_true", help="also write trajectories/controls/separations PNGs")
-    solve.add_argument("--animate", action="store_true", help="also write an animation.gif")
+    solve.add_argument("--plot", action="store_true", help="also write the figures as PNGs (what lieswarm plot writes)")
+    solve.add_argument("--animate", action="store_true", help="also write animation.gif (what lieswarm animate writes)")
 
     equations = commands.add_parser("equations", help="print each agent's reduced equations, derived symbolically")
     _add_scenario_argument(equations)
@@ -125,7 +125,53 @@ def build_parser() -> argparse.ArgumentParser:
     )
     verify.add_argument("result", metavar="RESULT_DIR", help="a folder written by lieswarm solve")
     verify.add_argument("--scenario", metavar="FILE", help="the scenario file (default RESULT_DIR/scenario.toml)")
+    _add_picture_commands(commands)
     return parser
+
+
+def _add_picture_commands(commands) -> None:
+    """``lieswarm plot`` and ``lieswarm animate``: pictures of a saved result, without solving."""
+    plot = commands.add_parser(
+        "plot",
+        help="write the figures of a saved result (trajectories, controls, separations, certificate, alternatives)",
+        description="Write the figures of a result folder from its solution.npz and scenario.toml, without solving.",
+    )
+    plot.add_argument("result", metavar="RESULT_DIR", help="a folder written by lieswarm solve")
+    plot.add_argument(
+        "--format", choices=outputs.FIGURE_FORMATS, default=outputs.FIGURE_FORMATS[0], help="file format (default png)"
+    )
+    animate = commands.add_parser(
+        "animate",
+        help="write an animation of a saved result (GIF or MP4)",
+        description="Animate a result folder's motion from its solution.npz and scenario.toml, without solving.",
+    )
+    animate.add_argument("result", metavar="RESULT_DIR", help="a folder written by lieswarm solve")
+    animate.add_argument(
+        "--out", metavar="FILE", help="FILE.gif or FILE.mp4 (default RESULT_DIR/animation.gif)", type=_animation_file
+    )
+    animate.add_argument(
+        "--fps",
+        type=_frames_per_second,
+        default=animation.DEFAULT_FPS,
+        metavar="N",
+        help="frames per second (default 20)",
+    )
+
+
+def _animation_file(text: str) -> str:
+    if Path(text).suffix.lstrip(".").lower() not in outputs.ANIMATION_FORMATS:
+        raise argparse.ArgumentTypeError(f"expected a file ending in .gif or .mp4, got {text!r}")
+    return text
+
+
+def _frames_per_second(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of frames per second > 0, got {text!r}") from None
+    if not (value > 0 and np.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected a number of frames per second > 0, got {text!r}")
+    return value
 
 
 def _positive_int(minimum: int):
@@ -354,17 +400,60 @@ def _command_solve(arguments) -> int:
             summary = outputs.write_outputs(
                 solution, staging, scenario.name, extra=extra, problem=scenario.problem, scenario_source=source
             )
-            if arguments.plot:
-                plotting.plot_solution(solution, staging)
-            if arguments.animate:
-                animation.animate(solution, staging / "animation.gif")
+            pictures = _write_pictures(arguments, staging)
             folder.commit()
         except OSError as error:
             # What the check before solving cannot see (a full disk, a read-only or virtual file system).
             sys.stderr.write(f"{where}: cannot write the outputs into {str(out)!r}: {error.strerror or error}\n")
             return EXIT_INVALID
-    _print_result(arguments, scenario, settings, solution, summary, out)
+    _print_result(arguments, scenario, settings, solution, summary, out, pictures)
     return EXIT_OK if solution.converged and (solution.certificate is None or solution.certified) else EXIT_FAILED
+
+
+def _write_pictures(arguments, directory: Path) -> list[Path]:
+    """``solve --plot`` and ``--animate``: what ``lieswarm plot`` and ``animate`` write, from the
+    result just written into ``directory`` and read back from it."""
+    if not (arguments.plot or arguments.animate):
+        return []
+    result = outputs.load_result(directory)
+    written = plotting.plot_result(result) if arguments.plot else []
+    if arguments.animate:
+        written.append(animation.animate(result.solution, directory / "animation.gif", problem=result.scenario.problem))
+    return written
+
+
+def _command_plot(arguments) -> int:
+    try:
+        result = outputs.load_result(arguments.result)
+    except outputs.ResultError as error:
+        sys.stderr.write(f"{error}\n")
+        return EXIT_INVALID
+    try:
+        written = plotting.plot_result(result, format=arguments.format)
+    except OSError as error:
+        sys.stderr.write(f"RESULT_DIR: cannot write the figures into {arguments.result!r}: {error.strerror or error}\n")
+        return EXIT_INVALID
+    print(f"wrote {arguments.result}/" + ", ".join(path.name for path in written))
+    return EXIT_OK
+
+
+def _command_animate(arguments) -> int:
+    try:
+        result = outputs.load_result(arguments.result)
+    except outputs.ResultError as error:
+        sys.stderr.write(f"{error}\n")
+        return EXIT_INVALID
+    out = Path(arguments.out) if arguments.out else result.directory / "animation.gif"
+    if not out.parent.is_dir():
+        sys.stderr.write(f"--out: no such directory: {str(out.parent)!r}\n")
+        return EXIT_INVALID
+    try:
+        animation.animate(result.solution, out, problem=result.scenario.problem, fps=arguments.fps)
+    except OSError as error:
+        sys.stderr.write(f"--out: cannot write {str(out)!r}: {error.strerror or error}\n")
+        return EXIT_INVALID
+    print(f"wrote {out}")
+    return EXIT_OK
 
 
 def _load_with_source(arguments) -> tuple[Scenario, bytes]:
@@ -389,7 +478,9 @@ def _load_with_source(arguments) -> tuple[Scenario, bytes]:
     return scenario, after
 
 
-def _print_result(arguments, scenario: Scenario, settings, solution, summary: dict, out: Path) -> None:
+def _print_result(
+    arguments, scenario: Scenario, settings, solution, summary: dict, out: Path, pictures: Sequence[Path] = ()
+) -> None:
     """What ``lieswarm solve`` prints on stdout after writing the outputs."""
     method, intervals = settings.method, settings.intervals
     separation = f"min separation {solution.smallest_separation:.6g}"
@@ -441,12 +532,9 @@ def _print_result(arguments, scenario: Scenario, settings, solution, summary: di
     if not solution.converged:
         print(f"  {solution.message}")
     written = "summary.json, trajectory.csv, solution.npz, scenario.toml" + (
-        ", alternatives.json" if explorations else ""
+        ", alternatives.json, alternatives.npz" if explorations else ""
     )
-    if arguments.plot:
-        written += ", trajectories.png, controls.png, separations.png"
-    if arguments.animate:
-        written += ", animation.gif"
+    written += "".join(f", {path.name}" for path in pictures)
     print(f"  wrote {out}/{written}")
 
 
@@ -506,6 +594,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "solve": _command_solve,
         "equations": _command_equations,
         "verify": _command_verify,
+        "plot": _command_plot,
+        "animate": _command_animate,
     }
     try:
         # SIGINT and SIGTERM stop the run at the solver's next iteration (lieswarm.runtime).

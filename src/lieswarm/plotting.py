@@ -299,7 +299,9 @@ def draw_plane(ax, scene: Scene, *, headings: bool = True, discs: bool = True) -
     solution = scene.solution
     extent = np.ptp(np.vstack([p[:, :2] for p in scene.positions]), axis=0).max() or 1.0
     for obstacle, centre, radius in scene.obstacles():
-        ax.add_patch(plt.Circle(centre[:2], radius, facecolor="0.75", edgecolor="0.35", lw=0.8, zorder=1))
+        ax.add_patch(
+            plt.Circle(centre[:2], radius, facecolor="0.75", edgecolor="0.35", lw=0.8, zorder=1, gid="obstacle")
+        )
         ax.annotate(obstacle.name, centre[:2], ha="center", va="center", fontsize=6, color="0.2", zorder=5)
     for index, name in enumerate(solution.agent_names):
         points, colour = scene.positions[index], scene.colour(name)
@@ -407,7 +409,7 @@ def draw_sphere(ax, scene: Scene, *, discs: bool = True) -> None:
     for axis in np.eye(3):
         curve(cap_circle(axis, np.sqrt(2.0), 90), color="0.6", lw=0.4)  # the great circles of the axes
     for obstacle, centre, radius in scene.obstacles():
-        curve(cap_circle(centre, radius), color="0.3", lw=1.0)
+        curve(cap_circle(centre, radius), color="0.3", lw=1.0, gid="obstacle")
         ax.text(*(1.05 * centre / np.linalg.norm(centre)), obstacle.name, fontsize=6, color="0.2")
     solution = scene.solution
     for index, name in enumerate(solution.agent_names):
@@ -551,13 +553,13 @@ def _draw_pair_distances(ax, scene: Scene, safety_distance: float | None) -> Non
         handles.append((solid, striped))
         labels.append(label)
         if own_lines and distances[label]:
-            ax.axhline(distances[label], color=colours[0], ls="--", lw=0.8)
+            ax.axhline(distances[label], color=colours[0], ls="--", lw=0.8, gid="safety")
     d = safety_distance or safety_distance_of(solution)
     if own_lines:
         handles.append(ax.plot([], [], color="k", ls="--", lw=0.8)[0])
         labels.append("each pair's safety distance")
     elif d:
-        handles.append(ax.axhline(d, color="k", ls="--", lw=0.8))
+        handles.append(ax.axhline(d, color="k", ls="--", lw=0.8, gid="safety"))
         labels.append("safety distance d")
     ax.set_ylabel("chord |p_i − p_j|" if scene.kind == "sphere" else "distance |p_i − p_j|")
     if not pairs:
