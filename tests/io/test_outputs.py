@@ -14,11 +14,14 @@ import numpy as np
 import pytest
 
 from lieswarm import runtime
+from lieswarm.explore.results import Exploration, Optimum
 from lieswarm.io import outputs
 from lieswarm.io.outputs import (
     OUTPUT_FILES,
     OutputFolder,
     OutputFolderError,
+    ResultError,
+    load_result,
     replacement_refusal,
     without_timings,
     write_outputs,
@@ -233,3 +236,49 @@ def test_the_stages_of_a_saved_solution_hold_no_timings_either(tmp_path):
     merged.save(tmp_path / "without.npz", timings=False)
     assert Solution.load(tmp_path / "with.npz").stages["direct"].timings == fine.timings != {}
     assert Solution.load(tmp_path / "without.npz").stages["direct"].timings == {}
+
+
+def test_a_result_is_read_back_with_the_motions_of_its_alternatives(tmp_path):
+    # Two optima of one exploration: the chosen one is solution.npz, the other alternatives.json
+    # and, with its motion, alternatives.npz (what the alternatives figure draws from a saved result).
+    problem = free_unicycle([1.0, 0.5, 0.3])
+    chosen, other = (direct.solve(problem, intervals=intervals) for intervals in (10, 6))
+    chosen.exploration = Exploration(
+        optima=[Optimum(chosen, {}, (), "first"), Optimum(other, {}, (), "second", note="left coarse")],
+        tried=2,
+        converged=2,
+        coarse_intervals=6,
+    )
+    write_outputs(chosen, tmp_path / "run", "solo", scenario_source=SOLO_SCENARIO.encode())
+    assert "alternatives.npz" in OUTPUT_FILES
+    with zipfile.ZipFile(tmp_path / "run" / "alternatives.npz") as archive:
+        assert {info.date_time for info in archive.infolist()} == {NPZ_DATE}
+    result = load_result(tmp_path / "run")
+    assert result.solution.cost == chosen.cost and result.summary["scenario"] == "solo"
+    assert result.scenario.name == "solo"
+    ((entry, motion),) = result.alternatives
+    assert entry["guess"] == "second" and entry["cost"] == motion.cost == other.cost
+    np.testing.assert_array_equal(motion.configurations[0], other.configurations[0])
+
+
+SOLO_SCENARIO = (
+    'name = "solo"\ngroup = "SE2"\nhorizon = 2.0\n[formation]\ngraph = "edges"\n'
+    '[[agent]]\nname = "solo"\nstart = [0.0, 0.0, 0.0]\ngoal = [1.0, 0.5, 0.3]\n'
+)
+
+
+def test_a_folder_that_is_not_a_result_is_named_in_one_line(tmp_path):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "solution.npz").write_bytes(b"not a zip")
+    write_outputs(direct.solve(free_unicycle([1.0, 0.5, 0.3]), intervals=6), tmp_path / "bare", "solo")
+    cases = [
+        ("missing", "RESULT_DIR: no such directory"),
+        ("empty", "solution.npz: missing"),
+        ("broken", "solution.npz: cannot read"),
+        ("bare", "scenario.toml: missing"),
+    ]
+    for name, message in cases:
+        with pytest.raises(ResultError, match=message) as raised:
+            load_result(tmp_path / name)
+        assert "\n" not in str(raised.value)
