@@ -514,8 +514,8 @@ def test_two_runs_of_one_scenario_give_the_same_bytes_with_the_exploration_on(tm
         process = lieswarm_process("solve", str(EXAMPLE), "--intervals", "40", "--quiet", "--out", str(folder))
         assert process.wait(timeout=300) == 0, process.stderr.read()
     first, second = (folder_bytes(folder) for folder in folders)
-    assert sorted(first) == sorted(OUTPUT_FILES[:5])
-    for name in ("trajectory.csv", "solution.npz", "alternatives.json", "scenario.toml"):
+    assert sorted(first) == sorted(OUTPUT_FILES[:6])
+    for name in ("trajectory.csv", "solution.npz", "alternatives.json", "alternatives.npz", "scenario.toml"):
         assert first[name] == second[name], name
     summaries = [json.loads(files["summary.json"]) for files in (first, second)]
     assert summaries[0]["certificate"]["certified"] and summaries[0]["exploration"]["guesses"] >= 2

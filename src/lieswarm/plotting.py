@@ -279,7 +279,9 @@ def _legend(figure, scene: Scene, extra: Sequence = ()) -> None:
         return
     handles = [Line2D([], [], color=scene.colour(name), label=name) for name in names] if len(names) <= 12 else []
     handles += list(extra)
-    figure.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 7), frameon=False)
+    # About seven short entries fit across WIDE inches, five across a COLUMN.
+    across = 7 if figure.get_figwidth() > 1.5 * COLUMN else 5
+    figure.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), across), frameon=False)
 
 
 def _boundary_handles() -> list:
@@ -567,7 +569,15 @@ def _draw_pair_distances(ax, scene: Scene, safety_distance: float | None) -> Non
     if len(pairs) > 10:
         handles, labels = handles[len(pairs) :], labels[len(pairs) :]
     if handles:
-        ax.legend(handles, labels, loc="best", ncol=2, handler_map={tuple: HandlerTuple(ndivide=1)})
+        # Below the panels, where no line runs.
+        ax.figure.legend(
+            handles,
+            labels,
+            loc="outside lower center",
+            ncol=3,
+            frameon=False,
+            handler_map={tuple: HandlerTuple(ndivide=1)},
+        )
 
 
 def certificate_plans(solution: Solution) -> list[Solution]:
@@ -604,6 +614,9 @@ def plot_certificate(solution: Solution, path: str | Path | None = None, *, prob
             axes[1].axhline(tolerances["bvp_residual"], color="k", ls="--", lw=0.8, label="tolerance")
             axes[1].legend(loc="best")
         axes[0].set_ylabel("H(t) − H(0)")
+        if len(plans) > 1 and solution.method == "prioritized":
+            note = "a plan against moving agents: dH/dt = −∂V/∂t"
+            axes[0].text(0.02, 0.95, note, transform=axes[0].transAxes, va="top", fontsize=6.5, color="0.3")
         axes[0].ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
         axes[1].set_ylabel("collocation residual\n(RMS per mesh interval)")
         axes[2].set_ylabel("|u_direct − u|")
