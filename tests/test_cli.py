@@ -570,7 +570,9 @@ def test_a_run_killed_at_any_moment_leaves_the_previous_result_whole(tmp_path):
     process = lieswarm_process(*second)
     assert process.wait(timeout=300) == 0, process.stderr.read()
     assert siblings(tmp_path) == []
-    assert sorted(folder_bytes(out)) == sorted([*OUTPUT_FILES[:4], *OUTPUT_FILES[5:9]])
+    written = ["summary.json", "trajectory.csv", "solution.npz", "scenario.toml", "animation.gif"]
+    written += ["trajectories.png", "controls.png", "separations.png"]  # a direct result: no certificate
+    assert sorted(folder_bytes(out)) == sorted(written) and set(written) <= set(OUTPUT_FILES)
     assert json.loads((out / "summary.json").read_text())["intervals"] == 30
 
 

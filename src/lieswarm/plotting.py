@@ -334,9 +334,10 @@ def draw_plane(ax, scene: Scene, *, headings: bool = True, discs: bool = True) -
     ax.set_ylabel("y")
 
 
-def draw_space(ax, scene: Scene, *, frames: bool = True) -> None:
+def draw_space(ax, scene: Scene, *, frames: bool = True) -> float:
     """SE(3) paths in 3-D with body frames at regular times (x axis long, y and z short; not with
-    ``frames=False``) and the obstacles' keep-out balls."""
+    ``frames=False``) and the obstacles' keep-out balls. Returns how much the heights are
+    stretched (1 when the axes are to scale): a flat team's box keeps some height."""
     solution = scene.solution
     everything = np.vstack(scene.positions)
     size = np.ptp(everything, axis=0).max() or 1.0
@@ -357,7 +358,8 @@ def draw_space(ax, scene: Scene, *, frames: bool = True) -> None:
     for _, centre, radius in scene.obstacles():
         low, high = np.minimum(low, centre - radius), np.maximum(high, centre + radius)
     # A flat team keeps some height: its climbs stay visible.
-    ax.set_box_aspect(np.maximum(high - low, 0.35 * size), zoom=1.1)
+    box = np.maximum(high - low, 0.35 * size)
+    ax.set_box_aspect(box, zoom=1.1)
     ax.locator_params(nbins=4)
     ax.set_xlim(low[0], high[0])
     ax.set_ylim(low[1], high[1])
@@ -366,6 +368,7 @@ def draw_space(ax, scene: Scene, *, frames: bool = True) -> None:
     ax.set_ylabel("y", labelpad=-8)
     ax.set_zlabel("z", labelpad=-8)
     ax.tick_params(pad=-3)
+    return float(box[2] / max(high[2] - low[2], 1e-12))
 
 
 def _wire_sphere(ax, centre: np.ndarray, radius: float) -> None:
@@ -380,11 +383,20 @@ def _wire_sphere(ax, centre: np.ndarray, radius: float) -> None:
     )
 
 
+#: The sphere is seen from this many degrees above the mean pointing direction, so that a circle
+#: about the pole (an obstacle at the zenith) is not seen edge-on when the paths keep to the equator.
+VIEW_TILT = 20.0
+
+
 def view_direction(scene: Scene) -> np.ndarray:
-    """The unit vector from the sphere's centre towards the viewer: the mean pointing direction."""
+    """The unit vector from the sphere's centre towards the viewer: the mean pointing direction,
+    tilted up by :data:`VIEW_TILT` degrees."""
     mean = np.vstack(scene.positions).mean(axis=0)
     norm = np.linalg.norm(mean)
-    return mean / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
+    mean = mean / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
+    elevation = np.radians(min(np.degrees(np.arcsin(np.clip(mean[2], -1, 1))) + VIEW_TILT, 90.0))
+    azimuth = np.arctan2(mean[1], mean[0])
+    return np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
 
 
 def draw_sphere(ax, scene: Scene, *, discs: bool = True) -> None:
@@ -452,8 +464,9 @@ def plot_trajectories(
         if scene.kind == "space":
             figure = plt.figure(figsize=(WIDE, 3.6), layout="constrained")
             space = figure.add_subplot(1, 2, 1, projection="3d")
-            draw_space(space, scene)
-            space.set_title("3-D, body frames at regular times")
+            stretch = draw_space(space, scene)
+            scale = f", heights ×{stretch:.2g}" if stretch > 1.05 else ""
+            space.set_title(f"3-D, body frames at regular times{scale}")
             top = figure.add_subplot(1, 2, 2)
             draw_plane(top, scene, headings=show_headings)
             top.set_title("top view, discs of d/2 at the closest approach")
