@@ -154,6 +154,18 @@ def test_separations_draw_each_pairs_own_safety_distance(tmp_path):
     matplotlib.pyplot.close(figure)
 
 
+def test_the_alternatives_stand_beside_the_chosen_one_with_their_costs(tmp_path, solved):
+    solution, problem = solved
+    coarse = direct.solve(crossing(problem.agents[0].group), intervals=8)
+    entry = {"cost": coarse.cost, "intervals": 8, "refined": False, "windings": {"a0-a1": 0.5}}
+    figure = plotting.plot_alternatives(solution, [(entry, coarse)], tmp_path / "alternatives.png", problem=problem)
+    titles = [ax.get_title() for ax in figure.axes]
+    assert titles[0] == f"1. J = {solution.cost:.6g}\nchosen (K=16)"
+    assert titles[1].startswith(f"2. J = {coarse.cost:.6g}\nK=8, coarse grid\n")
+    assert drawn(tmp_path / "alternatives.png")
+    matplotlib.pyplot.close(figure)
+
+
 def test_a_direct_result_has_no_certificate_figure(tmp_path, solved):
     solution, problem = solved
     written = plotting.plot_solution(solution, tmp_path, problem=problem)

@@ -689,7 +689,7 @@ def plot_alternatives(
         reference = shown[0][1]
         for panel, (entry, motion) in enumerate(shown, 1):
             ax = figure.add_subplot(1, len(shown), panel, **({"projection": "3d"} if sphere else {}))
-            view = Scene(motion, problem, eye=view_direction(scene))
+            view = Scene(motion, problem, eye=view_direction(scene) if sphere else None)
             view.colours = scene.colours
             (draw_sphere if sphere else draw_plane)(ax, view, **({} if sphere else {"discs": False, "headings": False}))
             ax.set_title(_alternative_title(panel, entry, motion, reference, problem))
