@@ -359,7 +359,8 @@ def draw_space(ax, scene: Scene, *, frames: bool = True) -> float:
         low, high = np.minimum(low, centre - radius), np.maximum(high, centre + radius)
     # A flat team keeps some height: its climbs stay visible.
     box = np.maximum(high - low, 0.35 * size)
-    ax.set_box_aspect(box, zoom=1.1)
+    stretch = float(box[2] / max(high[2] - low[2], 1e-12))
+    ax.set_box_aspect(box.copy(), zoom=1.1)  # matplotlib rescales the array it is given
     ax.locator_params(nbins=4)
     ax.set_xlim(low[0], high[0])
     ax.set_ylim(low[1], high[1])
@@ -368,7 +369,7 @@ def draw_space(ax, scene: Scene, *, frames: bool = True) -> float:
     ax.set_ylabel("y", labelpad=-8)
     ax.set_zlabel("z", labelpad=-8)
     ax.tick_params(pad=-3)
-    return float(box[2] / max(high[2] - low[2], 1e-12))
+    return stretch
 
 
 def _wire_sphere(ax, centre: np.ndarray, radius: float) -> None:
