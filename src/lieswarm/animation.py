@@ -15,8 +15,8 @@ import numpy as np
 
 from lieswarm.io.outputs import ANIMATION_FORMATS
 from lieswarm.model.problem import FormationProblem
-from lieswarm.plotting import Scene, cap_circle, draw_plane, draw_space, draw_sphere, pyplot, style
 from lieswarm.solution import Solution
+from lieswarm.views import Scene, cap_circle, draw_plane, draw_space, draw_sphere, pyplot, style
 
 __all__ = ["DEFAULT_FPS", "FRAME_DPI", "FRAME_INCHES", "animate", "frame_count", "frame_times"]
 
