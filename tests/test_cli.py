@@ -514,8 +514,8 @@ def test_two_runs_of_one_scenario_give_the_same_bytes_with_the_exploration_on(tm
         process = lieswarm_process("solve", str(EXAMPLE), "--intervals", "40", "--quiet", "--out", str(folder))
         assert process.wait(timeout=300) == 0, process.stderr.read()
     first, second = (folder_bytes(folder) for folder in folders)
-    assert sorted(first) == sorted(OUTPUT_FILES[:5])
-    for name in ("trajectory.csv", "solution.npz", "alternatives.json", "scenario.toml"):
+    assert sorted(first) == sorted(OUTPUT_FILES[:6])
+    for name in ("trajectory.csv", "solution.npz", "alternatives.json", "alternatives.npz", "scenario.toml"):
         assert first[name] == second[name], name
     summaries = [json.loads(files["summary.json"]) for files in (first, second)]
     assert summaries[0]["certificate"]["certified"] and summaries[0]["exploration"]["guesses"] >= 2
@@ -570,7 +570,9 @@ def test_a_run_killed_at_any_moment_leaves_the_previous_result_whole(tmp_path):
     process = lieswarm_process(*second)
     assert process.wait(timeout=300) == 0, process.stderr.read()
     assert siblings(tmp_path) == []
-    assert sorted(folder_bytes(out)) == sorted([*OUTPUT_FILES[:4], *OUTPUT_FILES[5:9]])
+    written = ["summary.json", "trajectory.csv", "solution.npz", "scenario.toml", "animation.gif"]
+    written += ["trajectories.png", "controls.png", "separations.png"]  # a direct result: no certificate
+    assert sorted(folder_bytes(out)) == sorted(written) and set(written) <= set(OUTPUT_FILES)
     assert json.loads((out / "summary.json").read_text())["intervals"] == 30
 
 
