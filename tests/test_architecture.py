@@ -31,6 +31,7 @@ LAYERS = {
     "lieswarm.cli": 9,
     "lieswarm.plotting": 9,
     "lieswarm.animation": 9,
+    "lieswarm.report": 9,
     "lieswarm.parallel": 9,
     "lieswarm.verify": 9,
     "lieswarm.__main__": 10,

@@ -9,6 +9,7 @@ interrupted`` on stderr, the output folder as it was).
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import os
 import signal
 import sys
@@ -20,9 +21,10 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
-from lieswarm import animation, plotting, runtime
+from lieswarm import animation, plotting, report, runtime
 from lieswarm.explore import search as explore_search
 from lieswarm.explore.results import TABLE_WIDTH
+from lieswarm.io import examples as builtin_examples
 from lieswarm.io import outputs
 from lieswarm.io.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
 from lieswarm.model.problem import ProblemError
@@ -66,6 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="lieswarm",
         description="Optimal, collision-free motions for teams of agents on matrix Lie groups.",
     )
+    parser.add_argument("--version", action="version", version=f"lieswarm {package_version()}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_OneLineParser)
     commands.required = True
 
@@ -125,7 +128,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     verify.add_argument("result", metavar="RESULT_DIR", help="a folder written by lieswarm solve")
     verify.add_argument("--scenario", metavar="FILE", help="the scenario file (default RESULT_DIR/scenario.toml)")
+    _add_report_commands(commands)
     return parser
+
+
+def package_version() -> str:
+    """The installed package's version (``importlib.metadata``); ``unknown`` when it is not installed."""
+    try:
+        return importlib.metadata.version("lieswarm")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def _add_report_commands(commands) -> None:
+    """``report``, ``examples`` and ``example``."""
+    page = commands.add_parser(
+        "report",
+        help="write one self-contained HTML page of a saved result (figures, certificate, an interactive view)",
+    )
+    page.add_argument("result", metavar="RESULT_DIR", help="a folder written by lieswarm solve")
+    page.add_argument("--out", metavar="FILE", help="the page to write (default RESULT_DIR/report.html)")
+    commands.add_parser("examples", help="list the built-in example scenarios, one line each")
+    example = commands.add_parser("example", help="write a built-in example scenario to a file, to start from")
+    example.add_argument("name", metavar="NAME", help="an example's name, as lieswarm examples lists them")
+    example.add_argument("--out", metavar="FILE", help="the file to write (default NAME.toml)")
+    example.add_argument("--force", action="store_true", help="replace FILE if it exists")
 
 
 def _positive_int(minimum: int):
@@ -498,6 +525,34 @@ def _command_verify(arguments) -> int:
     return EXIT_OK if verification.passed else EXIT_FAILED
 
 
+def _command_report(arguments) -> int:
+    try:
+        path = report.write_report(arguments.result, arguments.out)
+    except report.ReportError as error:
+        sys.stderr.write(f"{error}\n")
+        return EXIT_INVALID
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
+def _command_examples(arguments) -> int:
+    known = builtin_examples.examples()
+    width = max(len(item.name) for item in known)
+    for item in known:
+        print(f"{item.name:<{width}}  {item.description}")
+    return EXIT_OK
+
+
+def _command_example(arguments) -> int:
+    try:
+        path = builtin_examples.write_example(arguments.name, arguments.out, force=arguments.force)
+    except builtin_examples.ExampleError as error:
+        sys.stderr.write(f"{error}\n")
+        return EXIT_INVALID
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     arguments = parser.parse_args(argv)
@@ -506,6 +561,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "solve": _command_solve,
         "equations": _command_equations,
         "verify": _command_verify,
+        "report": _command_report,
+        "examples": _command_examples,
+        "example": _command_example,
     }
     try:
         # SIGINT and SIGTERM stop the run at the solver's next iteration (lieswarm.runtime).

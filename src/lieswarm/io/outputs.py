@@ -66,6 +66,7 @@ OUTPUT_FILES = (
     "controls.png",
     "separations.png",
     "animation.gif",
+    "report.html",
 )
 
 #: The ``summary.json`` keys that hold clock readings in seconds, at any depth: ``timings``,

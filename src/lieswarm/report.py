@@ -1,0 +1,731 @@
+"""``lieswarm report``: one self-contained HTML page of a saved result.
+
+The page needs no network to open: plotly's JavaScript is embedded once, the static figures are
+PNG data URIs. It shows the scenario, the verdict and certificate table, cost, energies and
+separations, the alternatives the exploration found, the reduced equations, the static figures
+and an interactive view of the motion (a time slider and a play button; 3-D for SE(3), on the
+unit sphere for SO(3); hovering shows agent, time and pose). plotly is imported on first use.
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import html
+import io
+import json
+import os
+import re
+import string
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lieswarm import plotting
+from lieswarm.groups import GROUPS
+from lieswarm.io.scenario import Scenario, load_scenario
+from lieswarm.model.problem import FormationProblem
+from lieswarm.numerics import equations
+from lieswarm.numerics.windings import class_difference
+from lieswarm.solution import Solution
+from lieswarm.solvers.prioritized import restricted_problem
+
+__all__ = [
+    "MAX_FRAMES",
+    "ReportError",
+    "SavedResult",
+    "interactive_figure",
+    "load_result",
+    "render_report",
+    "static_figures",
+    "write_report",
+]
+
+#: Frames of the interactive view at most: a smooth slider, and a page of a few MB.
+MAX_FRAMES = 121
+#: Body axes drawn for SE(3), as a fraction of the scene's size.
+AXIS_FRACTION = 0.12
+#: Points on a drawn circle (safety discs, obstacles, keep-out circles on the sphere).
+CIRCLE_POINTS = 48
+
+
+class ReportError(ValueError):
+    """A result folder that cannot be reported on, or a report that cannot be written (one line)."""
+
+
+@dataclass
+class SavedResult:
+    """A result folder written by ``lieswarm solve``, read back.
+
+    Parameters
+    ----------
+    directory
+        The folder.
+    solution
+        ``solution.npz``.
+    scenario
+        ``scenario.toml``.
+    problem
+        The scenario's problem, restricted to the agents the solution holds (a failed
+        prioritized plan holds the agents planned up to the failure only).
+    summary
+        ``summary.json``.
+    alternatives
+        ``alternatives.json`` (the other optima the exploration found); empty without it.
+    """
+
+    directory: Path
+    solution: Solution
+    scenario: Scenario
+    problem: FormationProblem
+    summary: dict[str, Any]
+    alternatives: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _read_json(path: Path, expected: type) -> Any:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise ReportError(f"{path}: cannot read it: {error.strerror or error}") from None
+    except ValueError as error:
+        raise ReportError(f"{path}: not valid JSON ({error})") from None
+    if not isinstance(data, expected):
+        raise ReportError(f"{path}: expected a JSON {expected.__name__}")
+    return data
+
+
+def load_result(directory: str | Path) -> SavedResult:
+    """Read the result folder ``directory``.
+
+    Raises
+    ------
+    ReportError
+        A missing folder or file, an unreadable one, or a scenario that does not name the
+        solution's agents.
+    ScenarioError
+        An invalid ``scenario.toml``.
+    """
+    folder = Path(directory)
+    if not folder.is_dir():
+        raise ReportError(f"{folder}: no such result folder (give a folder written by lieswarm solve)")
+    for name in ("solution.npz", "summary.json", "scenario.toml"):
+        if not (folder / name).is_file():
+            raise ReportError(f"{folder / name}: missing (give a folder written by lieswarm solve)")
+    try:
+        solution = Solution.load(folder / "solution.npz")
+    except (OSError, ValueError, KeyError) as error:
+        raise ReportError(f"{folder / 'solution.npz'}: cannot read it ({error})") from None
+    summary = _read_json(folder / "summary.json", dict)
+    alternatives_path = folder / "alternatives.json"
+    alternatives = _read_json(alternatives_path, list) if alternatives_path.is_file() else []
+    scenario = load_scenario(folder / "scenario.toml")
+    names = scenario.problem.names
+    missing = [name for name in solution.agent_names if name not in names]
+    if missing:
+        raise ReportError(f"{folder / 'scenario.toml'}: has no agent {missing[0]!r}, which solution.npz holds")
+    problem = scenario.problem
+    if list(solution.agent_names) != list(names):
+        problem = restricted_problem(problem, [names.index(name) for name in solution.agent_names])
+    return SavedResult(folder, solution, scenario, problem, summary, alternatives)
+
+
+def static_figures(result: SavedResult) -> list[tuple[str, bytes]]:
+    """The static figures of ``result``, each a caption and its PNG bytes."""
+    solution = result.solution
+    makers = [
+        ("trajectories", plotting.plot_trajectories),
+        ("controls", plotting.plot_controls),
+        ("separations", plotting.plot_separations),
+    ]
+    if solution.stats.get("hamiltonian") is not None:
+        makers.append(("Hamiltonian drift and costates", plotting.plot_diagnostics))
+    plt = plotting.pyplot()
+    figures = []
+    for caption, maker in makers:
+        figure = maker(solution)
+        buffer = io.BytesIO()
+        figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+        plt.close(figure)
+        figures.append((caption, buffer.getvalue()))
+    return figures
+
+
+def _frame_indices(times: np.ndarray) -> np.ndarray:
+    """At most :data:`MAX_FRAMES` knot indices, the nearest knots to evenly spread times (an
+    indirect solution's mesh is finer where the motion bends), the first and last included."""
+    samples = np.linspace(times[0], times[-1], min(len(times), MAX_FRAMES))
+    nearest = np.clip(np.searchsorted(times, samples), 1, len(times) - 1)
+    nearest -= samples - times[nearest - 1] < times[nearest] - samples
+    return np.unique(nearest)
+
+
+def _points(solution: Solution, index: int) -> np.ndarray:
+    """Agent ``index``'s drawn points ``(M, 2)`` or ``(M, 3)``: the SE(2) position, the SE(3)
+    position, the SO(3) pointing direction (body x-axis, on the unit sphere)."""
+    group = solution.group_names[index]
+    configurations = solution.configurations[index]
+    if group == "SO3":
+        return configurations[:, :, 0]
+    size = configurations.shape[1]
+    return configurations[:, : size - 1, size - 1]
+
+
+def _colour(rgba: Sequence[float], alpha: float = 1.0) -> str:
+    red, green, blue = (round(255 * float(value)) for value in rgba[:3])
+    return f"rgba({red},{green},{blue},{alpha:g})"
+
+
+def _hover_text(solution: Solution, index: int) -> list[str]:
+    """One hover line per knot: agent, time and pose (the group's pose coordinates)."""
+    group = GROUPS.get(solution.group_names[index])
+    poses = solution.poses[index]
+    labels = group.pose_labels if group is not None else [f"q{i}" for i in range(poses.shape[1])]
+    name = html.escape(solution.agent_names[index])
+    return [
+        f"<b>{name}</b><br>t = {time:.3f}<br>"
+        + "<br>".join(f"{label} = {value:.4g}" for label, value in zip(labels, pose, strict=False))
+        for time, pose in zip(solution.times, poses, strict=True)
+    ]
+
+
+def _circle(center: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    angles = np.linspace(0, 2 * np.pi, CIRCLE_POINTS)
+    return center[0] + radius * np.cos(angles), center[1] + radius * np.sin(angles)
+
+
+def _sphere_circle(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The points ``(CIRCLE_POINTS, 3)`` of the unit sphere at the angle ``angle`` from the direction ``axis``."""
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    first = np.cross(axis, np.eye(3)[int(np.argmin(np.abs(axis)))])
+    first /= np.linalg.norm(first)
+    second = np.cross(axis, first)
+    turns = np.linspace(0, 2 * np.pi, CIRCLE_POINTS)[:, None]
+    return np.cos(angle) * axis + np.sin(angle) * (np.cos(turns) * first + np.sin(turns) * second)
+
+
+def _chord_angle(chord: float) -> float:
+    """The angle at the sphere's centre between two unit directions ``chord`` apart."""
+    return 2 * float(np.arcsin(min(chord / 2, 1.0)))
+
+
+def _kind(solution: Solution) -> str:
+    """``plane`` (SE(2), and 2-D custom positions), ``space`` (SE(3)) or ``sphere`` (SO(3))."""
+    if set(solution.group_names) == {"SO3"}:
+        return "sphere"
+    dimension = max(_points(solution, index).shape[1] for index in range(len(solution.agent_names)))
+    return "space" if dimension >= 3 else "plane"
+
+
+@dataclass(frozen=True)
+class _View:
+    """What every trace of the interactive view shares."""
+
+    solution: Solution
+    kind: str
+    colours: list
+    #: The safety distance d (None without barriers): SE(2) agents carry discs of radius d/2,
+    #: SO(3) directions keep-out circles of half the angle a chord d subtends, so that two touch at d.
+    safety: float | None
+    #: The length of the drawn body axes.
+    scale: float
+    #: Per agent, the hover text at every knot (:func:`_hover_text`).
+    hover: list[list[str]]
+
+
+def _obstacle_traces(problem: FormationProblem, kind: str) -> list:
+    """The obstacles with a centre: discs (SE(2)), balls (SE(3)), keep-out circles on the sphere (SO(3))."""
+    traces = []
+    for obstacle in problem.obstacles:
+        center = obstacle.center
+        if center is None:
+            continue
+        radius = float(obstacle.potential.radius)
+        style = {"name": f"obstacle {html.escape(obstacle.name)}", "hoverinfo": "name", "showlegend": False}
+        if kind == "plane":
+            x, y = _circle(center, radius)
+            traces.append(_trace("scatter", x=x, y=y, fill="toself", mode="lines", line={"color": "grey"}, **style))
+        elif kind == "space":
+            u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 24), np.linspace(0, np.pi, 12))
+            traces.append(
+                _trace(
+                    "surface",
+                    x=center[0] + radius * np.cos(u) * np.sin(v),
+                    y=center[1] + radius * np.sin(u) * np.sin(v),
+                    z=center[2] + radius * np.cos(v),
+                    colorscale=[[0, "grey"], [1, "grey"]],
+                    showscale=False,
+                    opacity=0.4,
+                    **style,
+                )
+            )
+        else:
+            ring = _sphere_circle(center, _chord_angle(radius))
+            line = {"color": "grey", "width": 6}
+            traces.append(
+                _trace("scatter3d", x=ring[:, 0], y=ring[:, 1], z=ring[:, 2], mode="lines", line=line, **style)
+            )
+    return traces
+
+
+def _path_trace(view: _View, index: int):
+    """Agent ``index``'s whole path, faint, hovering agent, time and pose at every knot."""
+    points = _points(view.solution, index)
+    style = {
+        "mode": "lines",
+        "name": html.escape(view.solution.agent_names[index]),
+        "legendgroup": str(index),
+        "line": {"color": _colour(view.colours[index], 0.6), "width": 3},
+        "text": view.hover[index],
+        "hovertemplate": "%{text}<extra></extra>",
+    }
+    if view.kind == "plane":
+        return _trace("scatter", x=points[:, 0], y=points[:, 1], **style)
+    return _trace("scatter3d", x=points[:, 0], y=points[:, 1], z=points[:, 2], **style)
+
+
+def _segments(starts: np.ndarray, ends: np.ndarray) -> tuple[list, list, list]:
+    """Line segments from each row of ``starts`` to the same row of ``ends``, as one trace's
+    coordinates (segments apart, separated by gaps)."""
+    coordinates: tuple[list, list, list] = ([], [], [])
+    for start, end in zip(starts, ends, strict=True):
+        for axis, values in enumerate(coordinates):
+            values.extend([float(start[axis]), float(end[axis]), None])
+    return coordinates
+
+
+def _moving_traces(view: _View, index: int, knot: int) -> list:
+    """Agent ``index`` at ``knot``: its marker (hovering agent, time and pose) and its safety
+    disc (SE(2)), body axes (SE(3)) or keep-out circle and body y-axis (SO(3))."""
+    solution = view.solution
+    point = _points(solution, index)[knot]
+    colour = _colour(view.colours[index])
+    style = {
+        "name": html.escape(solution.agent_names[index]),
+        "legendgroup": str(index),
+        "showlegend": False,
+        "text": [view.hover[index][knot]],
+        "hovertemplate": "%{text}<extra></extra>",
+    }
+    outline = {"color": colour, "width": 2 if view.kind == "plane" else 5}
+    if view.kind == "plane":
+        heading = solution.group_names[index] == "SE2"
+        marker = {"size": 16, "color": colour, "symbol": "triangle-up" if heading else "circle"}
+        if heading:
+            # plotly turns a marker clockwise from north; a heading θ is counterclockwise from x.
+            marker["angle"] = 90.0 - float(np.degrees(solution.poses[index][knot, 2]))
+        traces = [_trace("scatter", x=[point[0]], y=[point[1]], mode="markers", marker=marker, **style)]
+        if view.safety:
+            x, y = _circle(point, view.safety / 2)
+            traces.append(
+                _trace(
+                    "scatter", x=x, y=y, mode="lines", fill="toself", line=outline, hoverinfo="skip", **_quiet(style)
+                )
+            )
+        return traces
+    rotation = solution.configurations[index][knot][:3, :3]
+    marker = _trace(
+        "scatter3d",
+        x=[point[0]],
+        y=[point[1]],
+        z=[point[2]],
+        mode="markers",
+        marker={"size": 6, "color": colour},
+        **style,
+    )
+    if view.kind == "space":
+        x, y, z = _segments(np.repeat(point[None], 3, axis=0), point[None] + view.scale * rotation.T)
+    else:
+        ring = _sphere_circle(point, _chord_angle(view.safety) / 2) if view.safety else np.empty((0, 3))
+        # The body y-axis, a tangent of the sphere at the pointing direction: the roll.
+        x, y, z = _segments(point[None], point[None] + view.scale * rotation[:, 1][None])
+        x, y, z = [*x, *ring[:, 0].tolist()], [*y, *ring[:, 1].tolist()], [*z, *ring[:, 2].tolist()]
+    axes = _trace("scatter3d", x=x, y=y, z=z, mode="lines", line=outline, hoverinfo="skip", **_quiet(style))
+    return [marker, axes]
+
+
+def _quiet(style: dict[str, Any]) -> dict[str, Any]:
+    """``style`` without its hover text (for shapes that only show where an agent is)."""
+    return {key: value for key, value in style.items() if key not in ("text", "hovertemplate")}
+
+
+def _scene_scale(solution: Solution, kind: str) -> float:
+    if kind == "sphere":
+        return 0.25
+    points = np.vstack([_points(solution, index) for index in range(len(solution.agent_names))])
+    return AXIS_FRACTION * float(np.max(np.ptp(points, axis=0)) or 1.0)
+
+
+def _ranges(view: _View, problem: FormationProblem) -> list[list[float]]:
+    """Each axis's range: every path, safety disc, body axis and obstacle inside, with a margin."""
+    if view.kind == "sphere":
+        return [[-1.3, 1.3]] * 3
+    points = np.vstack([_points(view.solution, index) for index in range(len(view.solution.agent_names))])
+    low, high = points.min(axis=0), points.max(axis=0)
+    reach = max((view.safety or 0.0) / 2, view.scale if view.kind == "space" else 0.0)
+    for obstacle in problem.obstacles:
+        if obstacle.center is not None and len(obstacle.center) == len(low):
+            low = np.minimum(low, obstacle.center - obstacle.potential.radius)
+            high = np.maximum(high, obstacle.center + obstacle.potential.radius)
+    margin = reach + 0.05 * float(np.max(high - low) or 1.0)
+    return [[float(a - margin), float(b + margin)] for a, b in zip(low, high, strict=True)]
+
+
+def _sphere_trace():
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 48), np.linspace(0, np.pi, 24))
+    return _trace(
+        "surface",
+        x=np.cos(u) * np.sin(v),
+        y=np.sin(u) * np.sin(v),
+        z=np.cos(v),
+        colorscale=[[0, "rgb(225,228,235)"], [1, "rgb(245,246,250)"]],
+        showscale=False,
+        opacity=0.55,
+        hoverinfo="skip",
+        name="unit sphere",
+    )
+
+
+def _animation_controls(times: Sequence[float]) -> dict[str, Any]:
+    """A play/pause button and a time slider, one step per frame."""
+    still = {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}
+    playing = {
+        "mode": "immediate",
+        "fromcurrent": True,
+        "frame": {"duration": 60, "redraw": True},
+        "transition": {"duration": 0},
+    }
+    names = [f"{time:.4g}" for time in times]
+    return {
+        "updatemenus": [
+            {
+                "type": "buttons",
+                "direction": "left",
+                "x": 0.0,
+                "y": 0.0,
+                "xanchor": "left",
+                "yanchor": "top",
+                "pad": {"t": 40, "r": 10},
+                "showactive": False,
+                "buttons": [
+                    {"label": "▶ play", "method": "animate", "args": [None, playing]},
+                    {"label": "❚❚ pause", "method": "animate", "args": [[None], still]},
+                ],
+            }
+        ],
+        "sliders": [
+            {
+                "active": 0,
+                "x": 0.18,
+                "len": 0.82,
+                "y": 0.0,
+                "yanchor": "top",
+                "pad": {"t": 30},
+                "currentvalue": {"prefix": "t = ", "font": {"size": 14}},
+                "steps": [{"label": name, "method": "animate", "args": [[name], still]} for name in names],
+            }
+        ],
+    }
+
+
+def interactive_figure(result: SavedResult):
+    """The motion of ``result`` as a plotly figure with a time slider and a play button.
+
+    SE(2) agents are triangles pointing along their headings with their safety discs (radius
+    d/2); SE(3) agents carry their body axes in a 3-D scene; SO(3) pointing directions move on the
+    unit sphere with their keep-out circles and body y-axes. Hovering a path or an agent shows
+    the agent, the time and the pose.
+
+    Returns
+    -------
+    dict
+        A plotly figure (``data``, ``layout``, ``frames``: at most :data:`MAX_FRAMES`, named by
+        their times), for ``plotly.io.to_html`` or ``plotly.graph_objects.Figure``.
+    """
+    solution = result.solution
+    kind = _kind(solution)
+    count = len(solution.agent_names)
+    safety = plotting.safety_distance_of(solution)
+    hover = [_hover_text(solution, index) for index in range(count)]
+    view = _View(solution, kind, plotting.agent_colours(count), safety, _scene_scale(solution, kind), hover)
+    static = [_sphere_trace()] if kind == "sphere" else []
+    static += [_path_trace(view, index) for index in range(count)] + _obstacle_traces(result.problem, kind)
+    knots = _frame_indices(solution.times)
+
+    def moving(knot: int) -> list:
+        return [trace for index in range(count) for trace in _moving_traces(view, index, knot)]
+
+    first = moving(int(knots[0]))
+    indices = list(range(len(static), len(static) + len(first)))
+    frames = [{"data": moving(int(knot)), "traces": indices, "name": f"{solution.times[knot]:.4g}"} for knot in knots]
+    layout = {
+        "height": 640,
+        "margin": {"l": 40, "r": 20, "t": 40, "b": 110},
+        "legend": {"title": {"text": "agents"}},
+        "hovermode": "closest",
+        "title": {"text": f"{html.escape(result.scenario.name)}: the motion", "x": 0.01},
+        **_animation_controls(solution.times[knots]),
+    }
+    # Fixed ranges: the view stays put while the agents move.
+    ranges = _ranges(view, result.problem)
+    if kind == "plane":
+        layout["xaxis"] = {"title": {"text": "x"}, "range": ranges[0], "autorange": False}
+        layout["yaxis"] = {"title": {"text": "y"}, "range": ranges[1], "scaleanchor": "x", "scaleratio": 1}
+    else:
+        titles = ("pointing x", "pointing y", "pointing z") if kind == "sphere" else ("x", "y", "z")
+        axes = {
+            f"{axis}axis": {"title": {"text": text}, "range": span, "autorange": False}
+            for axis, text, span in zip("xyz", titles, ranges, strict=True)
+        }
+        sizes = np.array([high - low for low, high in ranges])
+        # A flat team keeps some height, so that its climbs and body axes show.
+        ratio = dict(zip("xyz", np.maximum(sizes / sizes.max(), 0.35).tolist(), strict=True))
+        layout["scene"] = {"aspectmode": "manual", "aspectratio": ratio, **axes}
+    return {"data": static + first, "layout": layout, "frames": frames}
+
+
+def _trace(kind: str, **properties) -> dict[str, Any]:
+    """A plotly trace as a plain dict (plotly's own objects validate every property: seconds per report)."""
+    return {"type": kind, **properties}
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[Any]], classes: Sequence[str] = ()) -> str:
+    """An HTML table; cells are escaped, a row's class (``pass``/``fail``) colours it."""
+    head = "".join(f"<th>{html.escape(str(cell))}</th>" for cell in header)
+    body = []
+    for number, row in enumerate(rows):
+        style = f' class="{classes[number]}"' if number < len(classes) and classes[number] else ""
+        body.append(f"<tr{style}>" + "".join(f"<td>{html.escape(str(cell))}</td>" for cell in row) + "</tr>")
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+
+
+def _numbers(values: Sequence[float]) -> str:
+    return "[" + ", ".join(f"{float(value) + 0.0:.6g}" for value in values) + "]"
+
+
+def _number(value: Any, digits: int = 10) -> str:
+    return f"{value:.{digits}g}" if isinstance(value, int | float) else "—" if value is None else str(value)
+
+
+def _scenario_section(result: SavedResult) -> str:
+    scenario, problem = result.scenario, result.problem
+    group = problem.agents[0].group
+    facts = (
+        f"<p>group <b>{html.escape(group.name)}</b>, horizon T = {problem.horizon:g}, metric "
+        f"{html.escape(str(scenario.metric))}, actuated "
+        f"{html.escape(', '.join(group.basis_names[index] for index in problem.agents[0].actuated))}; "
+        f"poses are [{html.escape(', '.join(group.pose_labels))}].</p>"
+    )
+    agents = _table(
+        ("agent", "start", "goal", "σ"),
+        [
+            (agent.name, _numbers(agent.start_pose), _numbers(agent.goal_pose), f"{agent.sigma:g}")
+            for agent in problem.agents
+        ],
+    )
+    pairs = _table(
+        ("pair", "potential"),
+        [(problem.pair_label(item.first, item.second), item.potential.describe()) for item in problem.interactions],
+    )
+    parts = [
+        facts,
+        agents,
+        f"<h3>Interacting pairs ({len(problem.interactions)}, graph {html.escape(scenario.graph)})</h3>",
+        pairs,
+    ]
+    if problem.obstacles:
+        rows = [
+            (
+                item.name,
+                "—" if item.center is None else _numbers(item.center),
+                _number(getattr(item.potential, "radius", None)),
+                ", ".join(item.agents or ("every agent",)),
+            )
+            for item in problem.obstacles
+        ]
+        parts += ["<h3>Obstacles</h3>", _table(("obstacle", "centre", "radius", "acts on"), rows)]
+    return "\n".join(parts)
+
+
+def _certificate_rows(certificate: dict[str, Any]) -> tuple[list[tuple], list[str]]:
+    """One row per figure with its tolerance, marked ``fail`` when a failure names it."""
+    failures = certificate.get("failures") or []
+    rows, classes = [], []
+    for name, tolerance in (certificate.get("tolerances") or {}).items():
+        failed = any(re.search(rf"\b{re.escape(name)}\b", failure) for failure in failures)
+        bound = "> " if name == "min_margin" else "≤ "
+        rows.append(
+            (
+                name.replace("_", " "),
+                _number(certificate.get(name), 3),
+                bound + f"{tolerance:g}",
+                "fails" if failed else "passes",
+            )
+        )
+        classes.append("fail" if failed else "pass")
+    return rows, classes
+
+
+def _verdict_section(result: SavedResult) -> str:
+    solution, summary = result.solution, result.summary
+    certificate = summary.get("certificate")
+    if solution.certificate is not None:
+        verdict = solution.certificate.verdict()
+        tone = "pass" if solution.certified else "fail"
+    elif summary.get("requested_method", solution.method) != "direct":
+        verdict, tone = f"not certified: {solution.status.value} (no continuous solution to check)", "fail"
+    else:
+        verdict, tone = "direct method: no certificate (solve with --method indirect for one)", "neutral"
+    parts = [
+        f'<p class="verdict {tone}">{html.escape(verdict)}</p>',
+        f"<p>{html.escape(solution.method)} solution, status <b>{html.escape(solution.status.value)}</b>"
+        + ("" if solution.converged else f": {html.escape(solution.message)}")
+        + f"; K = {summary.get('intervals', solution.intervals)}, {solution.iterations} iterations"
+        + (
+            f", solved in {summary['solve_time_s']:.3g} s"
+            if isinstance(summary.get("solve_time_s"), int | float)
+            else ""
+        )
+        + ".</p>",
+    ]
+    if isinstance(certificate, dict):
+        rows, classes = _certificate_rows(certificate)
+        extra = [
+            ("direct cost (K)", _number(certificate.get("direct_cost")), "", ""),
+            ("direct cost extrapolated", _number(certificate.get("direct_cost_extrapolated")), "", ""),
+            ("indirect cost", _number(certificate.get("indirect_cost")), "", ""),
+        ]
+        parts.append(_table(("certificate", "value", "tolerance", "check"), rows + extra, classes))
+        for failure in certificate.get("failures") or []:
+            parts.append(f'<p class="fail">{html.escape(failure)}</p>')
+    return "\n".join(parts)
+
+
+def _cost_section(result: SavedResult) -> str:
+    solution = result.solution
+    energies = _table(
+        ("term", "value"),
+        [("J (total cost)", _number(solution.cost)), ("potential ∫ΣV", _number(solution.potential))]
+        + [(f"energy ∫C of {name}", _number(value)) for name, value in solution.energies.items()],
+    )
+    pair_distances = dict(solution.stats.get("pair_safety_distances") or {})
+    safety = plotting.safety_distance_of(solution)
+    rows = [
+        (label, _number(entry["distance"], 6), _number(entry["time"], 4), _number(pair_distances.get(label, safety), 6))
+        for label, entry in solution.min_separation.items()
+    ]
+    separations = _table(("pair", "closest distance", "at t", "safety distance"), rows)
+    along = result.summary.get("min_separation_along_motion")
+    note = (
+        f"<p>Between the knots (the motion g<sub>k</sub> exp(s h u<sub>k</sub>), sampled) the closest distance is {along:.6g}.</p>"
+        if isinstance(along, int | float)
+        else ""
+    )
+    return f"{energies}\n<h3>Separations</h3>\n{separations}\n{note}"
+
+
+def _alternatives_section(result: SavedResult) -> str:
+    if not result.alternatives:
+        return "<p>No exploration ran (or it found a single optimum): no alternatives.</p>"
+    reference = result.summary.get("windings") or {}
+    chosen = (
+        "chosen",
+        _number(result.solution.cost),
+        result.solution.intervals,
+        result.solution.status.value,
+        "reference",
+        "",
+        "",
+    )
+    rows = [chosen]
+    for rank, entry in enumerate(sorted(result.alternatives, key=lambda item: item.get("cost", np.inf)), 2):
+        windings = {label: np.nan if value is None else value for label, value in (entry.get("windings") or {}).items()}
+        difference = class_difference(windings, reference) if windings and set(windings) == set(reference) else "—"
+        rows.append(
+            (
+                rank,
+                _number(entry.get("cost")),
+                entry.get("intervals", ""),
+                entry.get("status", ""),
+                difference,
+                entry.get("guess", ""),
+                entry.get("note", ""),
+            )
+        )
+    prefix = "<p>Every distinct local optimum the exploration found (alternatives.json), by cost. Unrefined ones have their cost on the coarse grid.</p>"
+    return prefix + _table(("rank", "J", "K", "status", "class against the chosen", "guess", "note"), rows)
+
+
+def _figures_section(result: SavedResult) -> str:
+    parts = []
+    for caption, png in static_figures(result):
+        data = base64.b64encode(png).decode("ascii")
+        parts.append(
+            f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+        )
+    return "\n".join(parts)
+
+
+def _template() -> string.Template:
+    return string.Template(resources.files("lieswarm").joinpath("templates", "report.html").read_text(encoding="utf-8"))
+
+
+def render_report(result: SavedResult) -> str:
+    """The report of ``result``: one HTML page that opens without network."""
+    figure = interactive_figure(result)
+    # plotly.js once, inline; no MathJax, no map tiles: nothing is fetched when the page opens.
+    import plotly.io  # plotly is imported on first use only
+
+    view = plotly.io.to_html(
+        figure,
+        validate=False,
+        full_html=False,
+        include_plotlyjs=True,
+        include_mathjax=False,
+        auto_play=False,
+        div_id="motion",
+        config={"displaylogo": False, "responsive": True},
+    )
+    return _template().substitute(
+        title=html.escape(result.scenario.name),
+        scenario=_scenario_section(result),
+        verdict=_verdict_section(result),
+        cost=_cost_section(result),
+        alternatives=_alternatives_section(result),
+        view=view,
+        figures=_figures_section(result),
+        equations=html.escape(equations.render_text(result.problem)),
+    )
+
+
+def write_report(directory: str | Path, out: str | Path | None = None) -> Path:
+    """Write the report of the result folder ``directory`` to ``out`` (default ``directory/report.html``).
+
+    Raises
+    ------
+    ReportError
+        See :func:`load_result`; also an ``out`` that is a folder or cannot be written. Nothing
+        is written then: the page goes to a hidden sibling first, renamed into place when whole.
+    ScenarioError
+        An invalid ``scenario.toml``.
+    """
+    result = load_result(directory)
+    path = Path(out) if out is not None else Path(directory) / "report.html"
+    if path.is_dir():
+        raise ReportError(f"{path}: is a folder: give a file name (e.g. {str(path / 'report.html')!r})")
+    if not path.parent.is_dir():
+        raise ReportError(f"{path}: its folder {str(path.parent)!r} does not exist")
+    page = render_report(result)
+    temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        temporary.write_text(page, encoding="utf-8")
+        os.replace(temporary, path)
+    except OSError as error:
+        with contextlib.suppress(OSError):
+            temporary.unlink(missing_ok=True)
+        raise ReportError(f"{path}: cannot write it: {error.strerror or error}") from None
+    return path
