@@ -634,7 +634,8 @@ def _alternatives_section(result: SavedResult) -> str:
     chosen = (
         "chosen",
         _number(result.solution.cost),
-        result.solution.intervals,
+        # The grid asked for (an indirect solution's own mesh is finer).
+        result.summary.get("intervals", result.solution.intervals),
         result.solution.status.value,
         "reference",
         "",

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["Example", "ExampleError", "example", "examples", "write_example"]
+__all__ = ["Example", "ExampleError", "description_of", "example", "examples", "write_example"]
 
 
 class ExampleError(ValueError):
@@ -45,7 +45,7 @@ _FULL_STOP = re.compile(r"\.(?=\s|$)")
 _ABBREVIATIONS = ("e.g", "i.e", "cf", "etc", "vs")
 
 
-def _description(text: str) -> str:
+def description_of(text: str) -> str:
     """The first sentence of the leading ``#`` comment block of ``text``, on one line."""
     lines = []
     for line in text.splitlines():
@@ -69,7 +69,7 @@ def examples() -> list[Example]:
     for entry in _folder().iterdir():
         if entry.name.endswith(".toml") and entry.is_file():
             text = entry.read_text(encoding="utf-8")
-            found.append(Example(entry.name.removesuffix(".toml"), _description(text), text))
+            found.append(Example(entry.name.removesuffix(".toml"), description_of(text), text))
     return sorted(found, key=lambda item: item.name)
 
 

@@ -1,0 +1,169 @@
+"""``lieswarm report``: one self-contained page, its interactive view, and bad input refused."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import os
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from lieswarm import report
+from lieswarm.cli import main
+from lieswarm.io import outputs
+from lieswarm.numerics import equations
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def solved(folder: Path, example: str, *options: str) -> Path:
+    """``folder`` holding the result of ``lieswarm solve`` on ``example`` (direct, few intervals)."""
+    arguments = ["solve", str(EXAMPLES / f"{example}.toml"), "--method", "direct", "--intervals", "24"]
+    assert main([*arguments, *options, "--out", str(folder), "--quiet"]) == 0
+    return folder
+
+
+@pytest.fixture(scope="module")
+def unicycles(tmp_path_factory) -> Path:
+    # The built-in exploration runs, so that the folder has alternatives.json.
+    return solved(tmp_path_factory.mktemp("report") / "unicycles", "three_unicycles")
+
+
+@pytest.fixture(scope="module")
+def page(unicycles) -> str:
+    assert main(["report", str(unicycles)]) == 0
+    return (unicycles / "report.html").read_text(encoding="utf-8")
+
+
+def test_the_page_opens_without_network(page):
+    # Nothing is fetched: no script, style sheet or image from elsewhere; plotly's code is inline, once.
+    assert not re.search(r"<script[^>]*\bsrc=", page)
+    assert not re.search(r"<link[^>]*\bhref=", page)
+    assert not re.search(r"<img[^>]*\bsrc=\"(?!data:image/png;base64,)", page)
+    assert page.count("plotly.js v") == 1 and "Plotly.newPlot" in page
+
+
+def test_the_page_holds_verdict_costs_separations_alternatives_and_equations(page, unicycles):
+    summary = json.loads((unicycles / "summary.json").read_text())
+    alternatives = json.loads((unicycles / "alternatives.json").read_text())
+    assert alternatives, "the exploration found a single optimum: the alternatives table is not tested"
+    assert "direct method: no certificate" in page
+    assert f"{summary['cost']:.10g}" in page
+    for name, energy in summary["energy"].items():
+        assert f"energy ∫C of {name}</td><td>{energy:.10g}" in page
+    for label, entry in summary["pair_min_separation"].items():
+        assert f"<td>{label}</td><td>{entry['distance']:.6g}</td>" in page
+    section = page.split('id="alternatives"')[1].split("<h2")[0]
+    assert section.count("<tr>") == 1 + 1 + len(alternatives)  # the header, the chosen optimum, the others
+    for entry in alternatives:
+        assert f"{entry['cost']:.10g}" in section
+    problem = report.load_result(unicycles).problem
+    text = equations.render_text(problem)
+    assert f"<pre>{html.escape(text)}</pre>" in page
+
+
+def test_the_static_figures_are_embedded_pictures_that_are_not_blank(page):
+    images = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,([^"]+)"', page)
+    assert [caption for caption, _ in images] == ["trajectories", "controls", "separations"]
+    for _, data in images:
+        picture = np.asarray(Image.open(io.BytesIO(base64.b64decode(data))).convert("L"), dtype=float)
+        assert min(picture.shape) > 200 and picture.std() > 5
+
+
+def test_the_interactive_view_moves_the_agents_through_evenly_spread_times(unicycles):
+    result = report.load_result(unicycles)
+    solution = result.solution
+    figure = report.interactive_figure(result)
+    frames = figure["frames"]
+    assert 2 <= len(frames) <= report.MAX_FRAMES
+    times = np.array([float(frame["name"]) for frame in frames])
+    assert times[0] == solution.times[0] and times[-1] == pytest.approx(solution.times[-1], rel=1e-4)
+    # Each frame is the knot nearest to evenly spread times: off by at most one knot spacing.
+    spacing = np.max(np.diff(solution.times))
+    assert np.all(np.abs(np.diff(times) - (times[-1] - times[0]) / (len(times) - 1)) <= spacing + 1e-9)
+    slider = figure["layout"]["sliders"][0]
+    assert [step["args"][0][0] for step in slider["steps"]] == [frame["name"] for frame in frames]
+    assert [button["label"] for button in figure["layout"]["updatemenus"][0]["buttons"]] == ["▶ play", "❚❚ pause"]
+    for frame in (frames[0], frames[len(frames) // 2], frames[-1]):
+        knot = int(np.argmin(np.abs(solution.times - float(frame["name"]))))
+        markers = [trace for trace in frame["data"] if trace.get("mode") == "markers"]
+        assert len(markers) == len(solution.agent_names)
+        assert len(frame["traces"]) == len(frame["data"])
+        for index, marker in enumerate(markers):
+            x, y, heading = solution.poses[index][knot]
+            assert (marker["x"][0], marker["y"][0]) == pytest.approx((x, y), abs=1e-12)
+            # plotly turns markers clockwise from north.
+            assert marker["marker"]["angle"] == pytest.approx(90 - np.degrees(heading))
+            assert marker["text"][0].startswith(f"<b>{solution.agent_names[index]}</b><br>t = ")
+            assert f"theta = {heading:.4g}" in marker["text"][0]
+
+
+def test_a_report_written_into_the_result_folder_does_not_stop_a_new_solve_there(unicycles, page):
+    assert (unicycles / "report.html").is_file()
+    assert outputs.replacement_refusal(unicycles, "three-unicycles") is None
+
+
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(unicycles, page, tmp_path, capsys):
+    broken = shutil.copytree(unicycles, tmp_path / "broken")
+    (broken / "solution.npz").write_bytes(b"not a zip file")
+    missing = shutil.copytree(unicycles, tmp_path / "missing")
+    (missing / "scenario.toml").unlink()
+    other = shutil.copytree(unicycles, tmp_path / "other")
+    scenario = (other / "scenario.toml").read_text()
+    (other / "scenario.toml").write_text(scenario.replace('name = "a3"', 'name = "b3"'))
+    folders = (broken, missing, other, unicycles, tmp_path)
+    before = {path: sorted(os.listdir(path)) for path in folders}
+    cases = [
+        (["report", str(tmp_path / "nowhere")], "no such result folder"),
+        (["report", str(missing)], "scenario.toml: missing"),
+        (["report", str(broken)], "solution.npz: cannot read it"),
+        (["report", str(other)], "has no agent 'a3'"),
+        (["report", str(unicycles), "--out", str(tmp_path / "no" / "report.html")], "does not exist"),
+        (["report", str(unicycles), "--out", str(tmp_path)], "is a folder"),
+    ]
+    for arguments, fragment in cases:
+        assert main(arguments) == 2, arguments
+        error = capsys.readouterr().err
+        assert error.count("\n") == 1 and fragment in error, (arguments, error)
+        assert "Traceback" not in error
+    assert {path: sorted(os.listdir(path)) for path in folders} == before
+
+
+def test_circles_on_the_sphere_are_at_the_asked_angle():
+    axis = np.array([0.3, -0.5, 0.8])
+    ring = report._sphere_circle(axis, 0.4)
+    assert np.allclose(np.linalg.norm(ring, axis=1), 1.0)
+    assert np.allclose(ring @ (axis / np.linalg.norm(axis)), np.cos(0.4))
+    # Two unit directions a chord c apart are 2 asin(c / 2) apart at the centre.
+    assert report._chord_angle(np.sqrt(2)) == pytest.approx(np.pi / 2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("example", "kind"), [("three_pointers_so3", "sphere"), ("four_drones_se3", "space")])
+def test_so3_moves_on_the_unit_sphere_and_se3_in_space(example, kind, tmp_path):
+    folder = solved(tmp_path / "result", example, "--explore", "0")
+    result = report.load_result(folder)
+    figure = report.interactive_figure(result)
+    assert {trace["type"] for trace in figure["data"]} <= {"scatter3d", "surface"}
+    scene = figure["layout"]["scene"]
+    for frame in figure["frames"]:
+        knot = int(np.argmin(np.abs(result.solution.times - float(frame["name"]))))
+        markers = [trace for trace in frame["data"] if trace.get("mode") == "markers"]
+        for index, marker in enumerate(markers):
+            point = np.array([marker["x"][0], marker["y"][0], marker["z"][0]])
+            configuration = result.solution.configurations[index][knot]
+            expected = configuration[:3, 0] if kind == "sphere" else configuration[:3, 3]
+            assert point == pytest.approx(expected, abs=1e-12)
+            for axis, value in zip("xyz", point, strict=True):
+                low, high = scene[f"{axis}axis"]["range"]
+                assert low < value < high
+    assert main(["report", str(folder), "--out", str(tmp_path / "page.html")]) == 0
+    page = (tmp_path / "page.html").read_text()
+    assert page.count("<img ") == 3 and "scatter3d" in page
