@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from lieswarm import report
+from lieswarm import plotting, report
 from lieswarm.cli import main
 from lieswarm.io import outputs
 from lieswarm.numerics import equations
@@ -69,9 +69,11 @@ def test_the_page_holds_verdict_costs_separations_alternatives_and_equations(pag
     assert f"<pre>{html.escape(text)}</pre>" in page
 
 
-def test_the_static_figures_are_embedded_pictures_that_are_not_blank(page):
+def test_the_static_figures_are_embedded_pictures_that_are_not_blank(page, unicycles):
     images = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,([^"]+)"', page)
-    assert [caption for caption, _ in images] == ["trajectories", "controls", "separations"]
+    result = report.load_result(unicycles)
+    expected = plotting.applicable_figures(result.solution, result.saved.alternatives)
+    assert [caption for caption, _ in images] == expected and "alternatives" in expected
     for _, data in images:
         picture = np.asarray(Image.open(io.BytesIO(base64.b64decode(data))).convert("L"), dtype=float)
         assert min(picture.shape) > 200 and picture.std() > 5
@@ -121,9 +123,9 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(unicycles, page, tmp
     folders = (broken, missing, other, unicycles, tmp_path)
     before = {path: sorted(os.listdir(path)) for path in folders}
     cases = [
-        (["report", str(tmp_path / "nowhere")], "no such result folder"),
+        (["report", str(tmp_path / "nowhere")], "no such directory"),
         (["report", str(missing)], "scenario.toml: missing"),
-        (["report", str(broken)], "solution.npz: cannot read it"),
+        (["report", str(broken)], "solution.npz: cannot read"),
         (["report", str(other)], "has no agent 'a3'"),
         (["report", str(unicycles), "--out", str(tmp_path / "no" / "report.html")], "does not exist"),
         (["report", str(unicycles), "--out", str(tmp_path)], "is a folder"),
@@ -136,13 +138,17 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(unicycles, page, tmp
     assert {path: sorted(os.listdir(path)) for path in folders} == before
 
 
-def test_circles_on_the_sphere_are_at_the_asked_angle():
-    axis = np.array([0.3, -0.5, 0.8])
-    ring = report._sphere_circle(axis, 0.4)
-    assert np.allclose(np.linalg.norm(ring, axis=1), 1.0)
-    assert np.allclose(ring @ (axis / np.linalg.norm(axis)), np.cos(0.4))
-    # Two unit directions a chord c apart are 2 asin(c / 2) apart at the centre.
-    assert report._chord_angle(np.sqrt(2)) == pytest.approx(np.pi / 2)
+def test_keep_out_circles_of_two_directions_a_chord_apart_touch():
+    chord = 0.5
+    first = np.array([1.0, 0.0, 0.0])
+    # The unit direction at chord 0.5 from the first, in the x-y plane.
+    angle = 2 * np.arcsin(chord / 2)
+    second = np.array([np.cos(angle), np.sin(angle), 0.0])
+    rings = [plotting.cap_circle(direction, report.touching_chord(chord), 401) for direction in (first, second)]
+    gaps = np.linalg.norm(rings[0][:, None] - rings[1][None], axis=2)
+    # Sampled circles: they touch within the spacing of their points (2π/400 of a small circle).
+    assert gaps.min() < 1e-3
+    assert report.touching_chord(2.0) == pytest.approx(np.sqrt(2))
 
 
 @pytest.mark.slow
@@ -166,4 +172,4 @@ def test_so3_moves_on_the_unit_sphere_and_se3_in_space(example, kind, tmp_path):
                 assert low < value < high
     assert main(["report", str(folder), "--out", str(tmp_path / "page.html")]) == 0
     page = (tmp_path / "page.html").read_text()
-    assert page.count("<img ") == 3 and "scatter3d" in page
+    assert page.count("<img ") == len(plotting.applicable_figures(result.solution)) and "scatter3d" in page

@@ -12,11 +12,11 @@ from __future__ import annotations
 import base64
 import contextlib
 import html
-import io
 import json
 import os
 import re
 import string
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -27,7 +27,8 @@ import numpy as np
 
 from lieswarm import plotting
 from lieswarm.groups import GROUPS
-from lieswarm.io.scenario import Scenario, load_scenario
+from lieswarm.io import outputs
+from lieswarm.io.scenario import Scenario
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics import equations
 from lieswarm.numerics.windings import class_difference
@@ -37,11 +38,12 @@ from lieswarm.solvers.prioritized import restricted_problem
 __all__ = [
     "MAX_FRAMES",
     "ReportError",
-    "SavedResult",
+    "ReportInput",
     "interactive_figure",
     "load_result",
     "render_report",
     "static_figures",
+    "touching_chord",
     "write_report",
 ]
 
@@ -58,47 +60,38 @@ class ReportError(ValueError):
 
 
 @dataclass
-class SavedResult:
-    """A result folder written by ``lieswarm solve``, read back.
+class ReportInput:
+    """What the report shows: a result folder written by ``lieswarm solve``, read back.
 
     Parameters
     ----------
-    directory
-        The folder.
-    solution
-        ``solution.npz``.
-    scenario
-        ``scenario.toml``.
+    saved
+        The folder as :func:`lieswarm.io.outputs.load_result` reads it (for the figures).
     problem
         The scenario's problem, restricted to the agents the solution holds (a failed
         prioritized plan holds the agents planned up to the failure only).
-    summary
-        ``summary.json``.
     alternatives
-        ``alternatives.json`` (the other optima the exploration found); empty without it.
+        ``alternatives.json``: the other optima the exploration found; empty without it.
     """
 
-    directory: Path
-    solution: Solution
-    scenario: Scenario
+    saved: outputs.ReportInput
     problem: FormationProblem
-    summary: dict[str, Any]
     alternatives: list[dict[str, Any]] = field(default_factory=list)
 
+    @property
+    def solution(self) -> Solution:
+        return self.saved.solution
 
-def _read_json(path: Path, expected: type) -> Any:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise ReportError(f"{path}: cannot read it: {error.strerror or error}") from None
-    except ValueError as error:
-        raise ReportError(f"{path}: not valid JSON ({error})") from None
-    if not isinstance(data, expected):
-        raise ReportError(f"{path}: expected a JSON {expected.__name__}")
-    return data
+    @property
+    def scenario(self) -> Scenario:
+        return self.saved.scenario
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        return self.saved.summary
 
 
-def load_result(directory: str | Path) -> SavedResult:
+def load_result(directory: str | Path) -> ReportInput:
     """Read the result folder ``directory``.
 
     Raises
@@ -109,49 +102,34 @@ def load_result(directory: str | Path) -> SavedResult:
     ScenarioError
         An invalid ``scenario.toml``.
     """
-    folder = Path(directory)
-    if not folder.is_dir():
-        raise ReportError(f"{folder}: no such result folder (give a folder written by lieswarm solve)")
-    for name in ("solution.npz", "summary.json", "scenario.toml"):
-        if not (folder / name).is_file():
-            raise ReportError(f"{folder / name}: missing (give a folder written by lieswarm solve)")
     try:
-        solution = Solution.load(folder / "solution.npz")
-    except (OSError, ValueError, KeyError) as error:
-        raise ReportError(f"{folder / 'solution.npz'}: cannot read it ({error})") from None
-    summary = _read_json(folder / "summary.json", dict)
-    alternatives_path = folder / "alternatives.json"
-    alternatives = _read_json(alternatives_path, list) if alternatives_path.is_file() else []
-    scenario = load_scenario(folder / "scenario.toml")
-    names = scenario.problem.names
-    missing = [name for name in solution.agent_names if name not in names]
+        saved = outputs.load_result(directory)
+    except outputs.ResultError as error:
+        raise ReportError(str(error)) from None
+    path = saved.directory / "alternatives.json"
+    alternatives = []
+    if path.is_file():
+        try:
+            alternatives = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as error:
+            raise ReportError(f"{path}: cannot read: {error}") from None
+        if not isinstance(alternatives, list) or not all(isinstance(entry, dict) for entry in alternatives):
+            raise ReportError(f"{path}: expected a list of optima")
+    names = saved.scenario.problem.names
+    missing = [name for name in saved.solution.agent_names if name not in names]
     if missing:
-        raise ReportError(f"{folder / 'scenario.toml'}: has no agent {missing[0]!r}, which solution.npz holds")
-    problem = scenario.problem
-    if list(solution.agent_names) != list(names):
-        problem = restricted_problem(problem, [names.index(name) for name in solution.agent_names])
-    return SavedResult(folder, solution, scenario, problem, summary, alternatives)
+        raise ReportError(f"{saved.directory / 'scenario.toml'}: has no agent {missing[0]!r}, which solution.npz holds")
+    problem = saved.scenario.problem
+    if list(saved.solution.agent_names) != list(names):
+        problem = restricted_problem(problem, [names.index(name) for name in saved.solution.agent_names])
+    return ReportInput(saved, problem, alternatives)
 
 
-def static_figures(result: SavedResult) -> list[tuple[str, bytes]]:
-    """The static figures of ``result``, each a caption and its PNG bytes."""
-    solution = result.solution
-    makers = [
-        ("trajectories", plotting.plot_trajectories),
-        ("controls", plotting.plot_controls),
-        ("separations", plotting.plot_separations),
-    ]
-    if solution.stats.get("hamiltonian") is not None:
-        makers.append(("Hamiltonian drift and costates", plotting.plot_diagnostics))
-    plt = plotting.pyplot()
-    figures = []
-    for caption, maker in makers:
-        figure = maker(solution)
-        buffer = io.BytesIO()
-        figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
-        plt.close(figure)
-        figures.append((caption, buffer.getvalue()))
-    return figures
+def static_figures(result: ReportInput) -> list[tuple[str, bytes]]:
+    """The static figures of ``result`` (those ``lieswarm plot`` writes), each its name and PNG bytes."""
+    with tempfile.TemporaryDirectory(prefix="lieswarm-report-") as folder:
+        paths = plotting.plot_result(result.saved, folder, "png")
+        return [(path.stem, path.read_bytes()) for path in paths]
 
 
 def _frame_indices(times: np.ndarray) -> np.ndarray:
@@ -161,17 +139,6 @@ def _frame_indices(times: np.ndarray) -> np.ndarray:
     nearest = np.clip(np.searchsorted(times, samples), 1, len(times) - 1)
     nearest -= samples - times[nearest - 1] < times[nearest] - samples
     return np.unique(nearest)
-
-
-def _points(solution: Solution, index: int) -> np.ndarray:
-    """Agent ``index``'s drawn points ``(M, 2)`` or ``(M, 3)``: the SE(2) position, the SE(3)
-    position, the SO(3) pointing direction (body x-axis, on the unit sphere)."""
-    group = solution.group_names[index]
-    configurations = solution.configurations[index]
-    if group == "SO3":
-        return configurations[:, :, 0]
-    size = configurations.shape[1]
-    return configurations[:, : size - 1, size - 1]
 
 
 def _colour(rgba: Sequence[float], alpha: float = 1.0) -> str:
@@ -197,26 +164,17 @@ def _circle(center: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     return center[0] + radius * np.cos(angles), center[1] + radius * np.sin(angles)
 
 
-def _sphere_circle(axis: np.ndarray, angle: float) -> np.ndarray:
-    """The points ``(CIRCLE_POINTS, 3)`` of the unit sphere at the angle ``angle`` from the direction ``axis``."""
-    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
-    first = np.cross(axis, np.eye(3)[int(np.argmin(np.abs(axis)))])
-    first /= np.linalg.norm(first)
-    second = np.cross(axis, first)
-    turns = np.linspace(0, 2 * np.pi, CIRCLE_POINTS)[:, None]
-    return np.cos(angle) * axis + np.sin(angle) * (np.cos(turns) * first + np.sin(turns) * second)
-
-
-def _chord_angle(chord: float) -> float:
-    """The angle at the sphere's centre between two unit directions ``chord`` apart."""
-    return 2 * float(np.arcsin(min(chord / 2, 1.0)))
+def touching_chord(chord: float) -> float:
+    """The chord of half the angle that ``chord`` subtends at the sphere's centre: two circles of
+    it around two directions touch when the directions are ``chord`` apart."""
+    return 2 * float(np.sin(np.arcsin(min(chord / 2, 1.0)) / 2))
 
 
 def _kind(solution: Solution) -> str:
     """``plane`` (SE(2), and 2-D custom positions), ``space`` (SE(3)) or ``sphere`` (SO(3))."""
     if set(solution.group_names) == {"SO3"}:
         return "sphere"
-    dimension = max(_points(solution, index).shape[1] for index in range(len(solution.agent_names)))
+    dimension = max(plotting.positions_of(solution, index).shape[1] for index in range(len(solution.agent_names)))
     return "space" if dimension >= 3 else "plane"
 
 
@@ -263,7 +221,7 @@ def _obstacle_traces(problem: FormationProblem, kind: str) -> list:
                 )
             )
         else:
-            ring = _sphere_circle(center, _chord_angle(radius))
+            ring = plotting.cap_circle(center, radius, CIRCLE_POINTS)
             line = {"color": "grey", "width": 6}
             traces.append(
                 _trace("scatter3d", x=ring[:, 0], y=ring[:, 1], z=ring[:, 2], mode="lines", line=line, **style)
@@ -273,7 +231,7 @@ def _obstacle_traces(problem: FormationProblem, kind: str) -> list:
 
 def _path_trace(view: _View, index: int):
     """Agent ``index``'s whole path, faint, hovering agent, time and pose at every knot."""
-    points = _points(view.solution, index)
+    points = plotting.positions_of(view.solution, index)
     style = {
         "mode": "lines",
         "name": html.escape(view.solution.agent_names[index]),
@@ -301,7 +259,7 @@ def _moving_traces(view: _View, index: int, knot: int) -> list:
     """Agent ``index`` at ``knot``: its marker (hovering agent, time and pose) and its safety
     disc (SE(2)), body axes (SE(3)) or keep-out circle and body y-axis (SO(3))."""
     solution = view.solution
-    point = _points(solution, index)[knot]
+    point = plotting.positions_of(solution, index)[knot]
     colour = _colour(view.colours[index])
     style = {
         "name": html.escape(solution.agent_names[index]),
@@ -339,7 +297,9 @@ def _moving_traces(view: _View, index: int, knot: int) -> list:
     if view.kind == "space":
         x, y, z = _segments(np.repeat(point[None], 3, axis=0), point[None] + view.scale * rotation.T)
     else:
-        ring = _sphere_circle(point, _chord_angle(view.safety) / 2) if view.safety else np.empty((0, 3))
+        ring = (
+            plotting.cap_circle(point, touching_chord(view.safety), CIRCLE_POINTS) if view.safety else np.empty((0, 3))
+        )
         # The body y-axis, a tangent of the sphere at the pointing direction: the roll.
         x, y, z = _segments(point[None], point[None] + view.scale * rotation[:, 1][None])
         x, y, z = [*x, *ring[:, 0].tolist()], [*y, *ring[:, 1].tolist()], [*z, *ring[:, 2].tolist()]
@@ -355,7 +315,7 @@ def _quiet(style: dict[str, Any]) -> dict[str, Any]:
 def _scene_scale(solution: Solution, kind: str) -> float:
     if kind == "sphere":
         return 0.25
-    points = np.vstack([_points(solution, index) for index in range(len(solution.agent_names))])
+    points = np.vstack([plotting.positions_of(solution, index) for index in range(len(solution.agent_names))])
     return AXIS_FRACTION * float(np.max(np.ptp(points, axis=0)) or 1.0)
 
 
@@ -363,7 +323,7 @@ def _ranges(view: _View, problem: FormationProblem) -> list[list[float]]:
     """Each axis's range: every path, safety disc, body axis and obstacle inside, with a margin."""
     if view.kind == "sphere":
         return [[-1.3, 1.3]] * 3
-    points = np.vstack([_points(view.solution, index) for index in range(len(view.solution.agent_names))])
+    points = np.vstack([plotting.positions_of(view.solution, index) for index in range(len(view.solution.agent_names))])
     low, high = points.min(axis=0), points.max(axis=0)
     reach = max((view.safety or 0.0) / 2, view.scale if view.kind == "space" else 0.0)
     for obstacle in problem.obstacles:
@@ -431,7 +391,7 @@ def _animation_controls(times: Sequence[float]) -> dict[str, Any]:
     }
 
 
-def interactive_figure(result: SavedResult):
+def interactive_figure(result: ReportInput):
     """The motion of ``result`` as a plotly figure with a time slider and a play button.
 
     SE(2) agents are triangles pointing along their headings with their safety discs (radius
@@ -510,7 +470,7 @@ def _number(value: Any, digits: int = 10) -> str:
     return f"{value:.{digits}g}" if isinstance(value, int | float) else "—" if value is None else str(value)
 
 
-def _scenario_section(result: SavedResult) -> str:
+def _scenario_section(result: ReportInput) -> str:
     scenario, problem = result.scenario, result.problem
     group = problem.agents[0].group
     facts = (
@@ -569,7 +529,7 @@ def _certificate_rows(certificate: dict[str, Any]) -> tuple[list[tuple], list[st
     return rows, classes
 
 
-def _verdict_section(result: SavedResult) -> str:
+def _verdict_section(result: ReportInput) -> str:
     solution, summary = result.solution, result.summary
     certificate = summary.get("certificate")
     if solution.certificate is not None:
@@ -604,7 +564,7 @@ def _verdict_section(result: SavedResult) -> str:
     return "\n".join(parts)
 
 
-def _cost_section(result: SavedResult) -> str:
+def _cost_section(result: ReportInput) -> str:
     solution = result.solution
     energies = _table(
         ("term", "value"),
@@ -627,7 +587,7 @@ def _cost_section(result: SavedResult) -> str:
     return f"{energies}\n<h3>Separations</h3>\n{separations}\n{note}"
 
 
-def _alternatives_section(result: SavedResult) -> str:
+def _alternatives_section(result: ReportInput) -> str:
     if not result.alternatives:
         return "<p>No exploration ran (or it found a single optimum): no alternatives.</p>"
     reference = result.summary.get("windings") or {}
@@ -660,7 +620,7 @@ def _alternatives_section(result: SavedResult) -> str:
     return prefix + _table(("rank", "J", "K", "status", "class against the chosen", "guess", "note"), rows)
 
 
-def _figures_section(result: SavedResult) -> str:
+def _figures_section(result: ReportInput) -> str:
     parts = []
     for caption, png in static_figures(result):
         data = base64.b64encode(png).decode("ascii")
@@ -675,7 +635,7 @@ def _template() -> string.Template:
     return string.Template(resources.files("lieswarm").joinpath("templates", "report.html").read_text(encoding="utf-8"))
 
 
-def render_report(result: SavedResult) -> str:
+def render_report(result: ReportInput) -> str:
     """The report of ``result``: one HTML page that opens without network."""
     figure = interactive_figure(result)
     # plotly.js once, inline; no MathJax, no map tiles: nothing is fetched when the page opens.
