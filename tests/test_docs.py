@@ -99,13 +99,42 @@ def _commands(block: Block) -> list[list[str]]:
     return commands
 
 
-@pytest.mark.parametrize("block", _params("bash") + _params("console"))
+#: Documents whose shell blocks are steps of one session: they run in order, in one folder.
+SEQUENTIAL = ("quickstart.md",)
+
+
+@pytest.mark.parametrize(
+    "block", [param for param in _params("bash") + _params("console") if param.values[0].path.name not in SEQUENTIAL]
+)
 def test_shell_blocks_run_their_lieswarm_commands(block, tmp_path, monkeypatch, capsys):
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
     shutil.copy(ROOT / "examples" / "three_unicycles.toml", tmp_path / "scenario.toml")
     monkeypatch.chdir(tmp_path)
+    _run_commands(block, capsys)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SEQUENTIAL)
+def test_a_sessions_steps_run_in_order_in_an_empty_folder(name, tmp_path, monkeypatch, capsys):
+    # A new user's folder: nothing from the checkout, the examples come from the package.
+    monkeypatch.chdir(tmp_path)
+    shell = [block for block in BLOCKS if block.path.name == name and block.language in ("bash", "console")]
+    assert shell
+    for block in shell:
+        _run_commands(block, capsys)
+    # Every file the page names in the result folder is there.
+    page = (ROOT / "docs" / name).read_text()
+    for result in sorted(set(re.findall(r"`(results/[\w-]+)/`", page))):
+        for file in re.findall(r"`([\w-]+\.(?:png|gif|html|json|csv|npz))`", page):
+            assert (tmp_path / result / file).is_file(), f"{name}: {result}/{file} missing"
+
+
+def _run_commands(block: Block, capsys) -> None:
     for arguments in _commands(block):
-        code = main(arguments)
+        try:
+            code = main(arguments)
+        except SystemExit as exit:  # `lieswarm --version` ends through argparse, as --help does
+            code = exit.code
         assert code == 0, f"lieswarm {shlex.join(arguments)} exited with {code}: {capsys.readouterr().err}"
 
 
