@@ -279,7 +279,9 @@ def _legend(figure, scene: Scene, extra: Sequence = ()) -> None:
         return
     handles = [Line2D([], [], color=scene.colour(name), label=name) for name in names] if len(names) <= 12 else []
     handles += list(extra)
-    figure.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 7), frameon=False)
+    # About seven short entries fit across WIDE inches, five across a COLUMN.
+    across = 7 if figure.get_figwidth() > 1.5 * COLUMN else 5
+    figure.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), across), frameon=False)
 
 
 def _boundary_handles() -> list:
@@ -299,7 +301,9 @@ def draw_plane(ax, scene: Scene, *, headings: bool = True, discs: bool = True) -
     solution = scene.solution
     extent = np.ptp(np.vstack([p[:, :2] for p in scene.positions]), axis=0).max() or 1.0
     for obstacle, centre, radius in scene.obstacles():
-        ax.add_patch(plt.Circle(centre[:2], radius, facecolor="0.75", edgecolor="0.35", lw=0.8, zorder=1))
+        ax.add_patch(
+            plt.Circle(centre[:2], radius, facecolor="0.75", edgecolor="0.35", lw=0.8, zorder=1, gid="obstacle")
+        )
         ax.annotate(obstacle.name, centre[:2], ha="center", va="center", fontsize=6, color="0.2", zorder=5)
     for index, name in enumerate(solution.agent_names):
         points, colour = scene.positions[index], scene.colour(name)
@@ -407,7 +411,7 @@ def draw_sphere(ax, scene: Scene, *, discs: bool = True) -> None:
     for axis in np.eye(3):
         curve(cap_circle(axis, np.sqrt(2.0), 90), color="0.6", lw=0.4)  # the great circles of the axes
     for obstacle, centre, radius in scene.obstacles():
-        curve(cap_circle(centre, radius), color="0.3", lw=1.0)
+        curve(cap_circle(centre, radius), color="0.3", lw=1.0, gid="obstacle")
         ax.text(*(1.05 * centre / np.linalg.norm(centre)), obstacle.name, fontsize=6, color="0.2")
     solution = scene.solution
     for index, name in enumerate(solution.agent_names):
@@ -551,13 +555,13 @@ def _draw_pair_distances(ax, scene: Scene, safety_distance: float | None) -> Non
         handles.append((solid, striped))
         labels.append(label)
         if own_lines and distances[label]:
-            ax.axhline(distances[label], color=colours[0], ls="--", lw=0.8)
+            ax.axhline(distances[label], color=colours[0], ls="--", lw=0.8, gid="safety")
     d = safety_distance or safety_distance_of(solution)
     if own_lines:
         handles.append(ax.plot([], [], color="k", ls="--", lw=0.8)[0])
         labels.append("each pair's safety distance")
     elif d:
-        handles.append(ax.axhline(d, color="k", ls="--", lw=0.8))
+        handles.append(ax.axhline(d, color="k", ls="--", lw=0.8, gid="safety"))
         labels.append("safety distance d")
     ax.set_ylabel("chord |p_i − p_j|" if scene.kind == "sphere" else "distance |p_i − p_j|")
     if not pairs:
@@ -565,7 +569,15 @@ def _draw_pair_distances(ax, scene: Scene, safety_distance: float | None) -> Non
     if len(pairs) > 10:
         handles, labels = handles[len(pairs) :], labels[len(pairs) :]
     if handles:
-        ax.legend(handles, labels, loc="best", ncol=2, handler_map={tuple: HandlerTuple(ndivide=1)})
+        # Below the panels, where no line runs.
+        ax.figure.legend(
+            handles,
+            labels,
+            loc="outside lower center",
+            ncol=3,
+            frameon=False,
+            handler_map={tuple: HandlerTuple(ndivide=1)},
+        )
 
 
 def certificate_plans(solution: Solution) -> list[Solution]:
@@ -602,6 +614,9 @@ def plot_certificate(solution: Solution, path: str | Path | None = None, *, prob
             axes[1].axhline(tolerances["bvp_residual"], color="k", ls="--", lw=0.8, label="tolerance")
             axes[1].legend(loc="best")
         axes[0].set_ylabel("H(t) − H(0)")
+        if len(plans) > 1 and solution.method == "prioritized":
+            note = "a plan against moving agents: dH/dt = −∂V/∂t"
+            axes[0].text(0.02, 0.95, note, transform=axes[0].transAxes, va="top", fontsize=6.5, color="0.3")
         axes[0].ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
         axes[1].set_ylabel("collocation residual\n(RMS per mesh interval)")
         axes[2].set_ylabel("|u_direct − u|")
