@@ -278,3 +278,9 @@ def test_the_names_the_docs_cite_exist():
     cited = {name for page in pages for name in re.findall(r"`(lieswarm(?:\.\w+)+)", page.read_text())}
     missing = sorted(name for name in cited if not _resolves(name))
     assert cited and not missing, missing
+
+
+def test_the_pictures_the_docs_show_exist():
+    shown = [(page, target) for page in DOCUMENTS for target in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", page.read_text())]
+    missing = [f"{page.name}: {target}" for page, target in shown if not (page.parent / target).is_file()]
+    assert shown and not missing, missing

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import dataclasses
 import html
 import io
 import json
@@ -18,6 +19,7 @@ from PIL import Image
 from lieswarm import plotting, report
 from lieswarm.cli import main
 from lieswarm.io import outputs
+from lieswarm.model.obstacles import Obstacle
 from lieswarm.numerics import equations
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -105,6 +107,22 @@ def test_the_interactive_view_moves_the_agents_through_evenly_spread_times(unicy
             assert marker["marker"]["angle"] == pytest.approx(90 - np.degrees(heading))
             assert marker["text"][0].startswith(f"<b>{solution.agent_names[index]}</b><br>t = ")
             assert f"theta = {heading:.4g}" in marker["text"][0]
+
+
+def test_obstacles_are_drawn_where_they_are_and_listed_in_the_scenario(unicycles):
+    result = report.load_result(unicycles)
+    rock = Obstacle.ball("rock", (0.5, -2.0), 0.4)
+    with_rock = dataclasses.replace(result, problem=result.problem.with_obstacles([rock]))
+    figure = report.interactive_figure(with_rock)
+    (trace,) = [trace for trace in figure["data"] if trace.get("name") == "obstacle rock"]
+    outline = np.column_stack([trace["x"], trace["y"]])
+    assert np.allclose(np.linalg.norm(outline - [0.5, -2.0], axis=1), 0.4)
+    x_range, y_range = figure["layout"]["xaxis"]["range"], figure["layout"]["yaxis"]["range"]
+    assert x_range[0] < 0.1 and x_range[1] > 0.9 and y_range[0] < -2.4 < 2.4 < y_range[1]
+    section = report.render_report(with_rock).split('id="scenario"')[1]
+    assert (
+        "<h3>Obstacles</h3>" in section and "<td>rock</td><td>[0.5, -2]</td><td>0.4</td><td>every agent</td>" in section
+    )
 
 
 def test_a_report_written_into_the_result_folder_does_not_stop_a_new_solve_there(unicycles, page):

@@ -443,7 +443,10 @@ def interactive_figure(result: ReportInput):
         sizes = np.array([high - low for low, high in ranges])
         # A flat team keeps some height, so that its climbs and body axes show.
         ratio = dict(zip("xyz", np.maximum(sizes / sizes.max(), 0.35).tolist(), strict=True))
-        layout["scene"] = {"aspectmode": "manual", "aspectratio": ratio, **axes}
+        # A little closer than plotly's default camera: the scene fills more of the view.
+        eye = {"x": 1.5, "y": 1.1, "z": 0.9} if kind == "sphere" else {"x": 1.05, "y": -1.35, "z": 0.75}
+        camera = {"eye": eye}
+        layout["scene"] = {"aspectmode": "manual", "aspectratio": ratio, "camera": camera, **axes}
     return {"data": static + first, "layout": layout, "frames": frames}
 
 
