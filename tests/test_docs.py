@@ -124,9 +124,12 @@ def test_a_sessions_steps_run_in_order_in_an_empty_folder(name, tmp_path, monkey
         _run_commands(block, capsys)
     # Every file the page names in the result folder is there.
     page = (ROOT / "docs" / name).read_text()
+    files = r"[\w-]+\.(?:png|gif|html|json|csv|npz)"
     for result in sorted(set(re.findall(r"`(results/[\w-]+)/`", page))):
-        for file in re.findall(r"`([\w-]+\.(?:png|gif|html|json|csv|npz))`", page):
+        for file in re.findall(rf"`({files})`", page):
             assert (tmp_path / result / file).is_file(), f"{name}: {result}/{file} missing"
+    for path in re.findall(rf"`(results/[\w-]+/{files})`", page):
+        assert (tmp_path / path).is_file(), f"{name}: {path} missing"
 
 
 def _run_commands(block: Block, capsys) -> None:
