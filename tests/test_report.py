@@ -109,6 +109,15 @@ def test_the_interactive_view_moves_the_agents_through_evenly_spread_times(unicy
             assert f"theta = {heading:.4g}" in marker["text"][0]
 
 
+@pytest.mark.slow
+def test_a_failed_solve_is_reported_as_such(tmp_path, capsys):
+    arguments = ["solve", str(EXAMPLES / "three_unicycles.toml"), "--method", "direct", "--intervals", "20"]
+    assert main([*arguments, "--max-iterations", "2", "--explore", "0", "--out", str(tmp_path), "--quiet"]) == 1
+    page = report.render_report(report.load_result(tmp_path))
+    assert '<p class="verdict fail">not converged: iteration_limit</p>' in page
+    assert "hit the iteration limit" in page
+
+
 def test_obstacles_are_drawn_where_they_are_and_listed_in_the_scenario(unicycles):
     result = report.load_result(unicycles)
     rock = Obstacle.ball("rock", (0.5, -2.0), 0.4)

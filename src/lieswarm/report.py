@@ -540,6 +540,8 @@ def _verdict_section(result: ReportInput) -> str:
         tone = "pass" if solution.certified else "fail"
     elif summary.get("requested_method", solution.method) != "direct":
         verdict, tone = f"not certified: {solution.status.value} (no continuous solution to check)", "fail"
+    elif not solution.converged:
+        verdict, tone = f"not converged: {solution.status.value}", "fail"
     else:
         verdict, tone = "direct method: no certificate (solve with --method indirect for one)", "neutral"
     parts = [
