@@ -625,12 +625,25 @@ def _alternatives_section(result: ReportInput) -> str:
     return prefix + _table(("rank", "J", "K", "status", "class against the chosen", "guess", "note"), rows)
 
 
+#: What each figure shows, under it in the page.
+CAPTIONS = {
+    "trajectories": "The paths: starts (circles), goals (squares), headings or body frames along them, "
+    "each agent's disc of radius d/2 at its closest approach.",
+    "controls": "The controls u(t) of every agent, one panel per actuated direction.",
+    "separations": "Every interacting pair's distance against its safety distance.",
+    "certificate": "The certificate's evidence: H(t) − H(0), the collocation residual along the mesh, "
+    "and the direct solutions' distance to the continuous one.",
+    "alternatives": "The chosen optimum beside the next ones the exploration found.",
+}
+
+
 def _figures_section(result: ReportInput) -> str:
     parts = []
-    for caption, png in static_figures(result):
+    for name, png in static_figures(result):
         data = base64.b64encode(png).decode("ascii")
+        caption = CAPTIONS.get(name, name)
         parts.append(
-            f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
+            f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{data}">'
             f"<figcaption>{html.escape(caption)}</figcaption></figure>"
         )
     return "\n".join(parts)
