@@ -37,7 +37,7 @@ FLAGS = (
     "--window-size=1200,1000",
 )
 #: The view's bottom margin in pixels, where the slider and play button are (report.py's layout).
-SLIDER_MARGIN = 110
+SLIDER_MARGIN = 140
 #: Seconds to wait for plotly to draw the view (a loaded shared machine is slow).
 DRAW_TIMEOUT = 60
 

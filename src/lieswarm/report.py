@@ -368,7 +368,7 @@ def _animation_controls(times: Sequence[float]) -> dict[str, Any]:
                 "y": 0.0,
                 "xanchor": "left",
                 "yanchor": "top",
-                "pad": {"t": 40, "r": 10},
+                "pad": {"t": 62, "r": 10},
                 "showactive": False,
                 "buttons": [
                     {"label": "▶ play", "method": "animate", "args": [None, playing]},
@@ -383,7 +383,7 @@ def _animation_controls(times: Sequence[float]) -> dict[str, Any]:
                 "len": 0.82,
                 "y": 0.0,
                 "yanchor": "top",
-                "pad": {"t": 30},
+                "pad": {"t": 52},
                 "currentvalue": {"prefix": "t = ", "font": {"size": 14}},
                 "steps": [{"label": name, "method": "animate", "args": [[name], still]} for name in names],
             }
@@ -423,7 +423,7 @@ def interactive_figure(result: ReportInput):
     frames = [{"data": moving(int(knot)), "traces": indices, "name": f"{solution.times[knot]:.4g}"} for knot in knots]
     layout = {
         "height": 640,
-        "margin": {"l": 40, "r": 20, "t": 40, "b": 110},
+        "margin": {"l": 40, "r": 20, "t": 40, "b": 140},
         "legend": {"title": {"text": "agents"}},
         "hovermode": "closest",
         "title": {"text": f"{html.escape(result.scenario.name)}: the motion", "x": 0.01},
