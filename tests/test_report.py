@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from lieswarm import plotting, report
+from lieswarm import plotting, report, views
 from lieswarm.cli import main
 from lieswarm.io import outputs
 from lieswarm.model.obstacles import Obstacle
@@ -171,7 +171,7 @@ def test_keep_out_circles_of_two_directions_a_chord_apart_touch():
     # The unit direction at chord 0.5 from the first, in the x-y plane.
     angle = 2 * np.arcsin(chord / 2)
     second = np.array([np.cos(angle), np.sin(angle), 0.0])
-    rings = [plotting.cap_circle(direction, report.touching_chord(chord), 401) for direction in (first, second)]
+    rings = [views.cap_circle(direction, report.touching_chord(chord), 401) for direction in (first, second)]
     gaps = np.linalg.norm(rings[0][:, None] - rings[1][None], axis=2)
     # Sampled circles: they touch within the spacing of their points (2π/400 of a small circle).
     assert gaps.min() < 1e-3

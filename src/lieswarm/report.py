@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from lieswarm import plotting
+from lieswarm import plotting, views
 from lieswarm.groups import GROUPS
 from lieswarm.io import outputs
 from lieswarm.io.scenario import Scenario
@@ -174,7 +174,7 @@ def _kind(solution: Solution) -> str:
     """``plane`` (SE(2), and 2-D custom positions), ``space`` (SE(3)) or ``sphere`` (SO(3))."""
     if set(solution.group_names) == {"SO3"}:
         return "sphere"
-    dimension = max(plotting.positions_of(solution, index).shape[1] for index in range(len(solution.agent_names)))
+    dimension = max(views.positions_of(solution, index).shape[1] for index in range(len(solution.agent_names)))
     return "space" if dimension >= 3 else "plane"
 
 
@@ -221,7 +221,7 @@ def _obstacle_traces(problem: FormationProblem, kind: str) -> list:
                 )
             )
         else:
-            ring = plotting.cap_circle(center, radius, CIRCLE_POINTS)
+            ring = views.cap_circle(center, radius, CIRCLE_POINTS)
             line = {"color": "grey", "width": 6}
             traces.append(
                 _trace("scatter3d", x=ring[:, 0], y=ring[:, 1], z=ring[:, 2], mode="lines", line=line, **style)
@@ -231,7 +231,7 @@ def _obstacle_traces(problem: FormationProblem, kind: str) -> list:
 
 def _path_trace(view: _View, index: int):
     """Agent ``index``'s whole path, faint, hovering agent, time and pose at every knot."""
-    points = plotting.positions_of(view.solution, index)
+    points = views.positions_of(view.solution, index)
     style = {
         "mode": "lines",
         "name": html.escape(view.solution.agent_names[index]),
@@ -259,7 +259,7 @@ def _moving_traces(view: _View, index: int, knot: int) -> list:
     """Agent ``index`` at ``knot``: its marker (hovering agent, time and pose) and its safety
     disc (SE(2)), body axes (SE(3)) or keep-out circle and body y-axis (SO(3))."""
     solution = view.solution
-    point = plotting.positions_of(solution, index)[knot]
+    point = views.positions_of(solution, index)[knot]
     colour = _colour(view.colours[index])
     style = {
         "name": html.escape(solution.agent_names[index]),
@@ -297,9 +297,7 @@ def _moving_traces(view: _View, index: int, knot: int) -> list:
     if view.kind == "space":
         x, y, z = _segments(np.repeat(point[None], 3, axis=0), point[None] + view.scale * rotation.T)
     else:
-        ring = (
-            plotting.cap_circle(point, touching_chord(view.safety), CIRCLE_POINTS) if view.safety else np.empty((0, 3))
-        )
+        ring = views.cap_circle(point, touching_chord(view.safety), CIRCLE_POINTS) if view.safety else np.empty((0, 3))
         # The body y-axis, a tangent of the sphere at the pointing direction: the roll.
         x, y, z = _segments(point[None], point[None] + view.scale * rotation[:, 1][None])
         x, y, z = [*x, *ring[:, 0].tolist()], [*y, *ring[:, 1].tolist()], [*z, *ring[:, 2].tolist()]
@@ -315,7 +313,7 @@ def _quiet(style: dict[str, Any]) -> dict[str, Any]:
 def _scene_scale(solution: Solution, kind: str) -> float:
     if kind == "sphere":
         return 0.25
-    points = np.vstack([plotting.positions_of(solution, index) for index in range(len(solution.agent_names))])
+    points = np.vstack([views.positions_of(solution, index) for index in range(len(solution.agent_names))])
     return AXIS_FRACTION * float(np.max(np.ptp(points, axis=0)) or 1.0)
 
 
@@ -323,7 +321,7 @@ def _ranges(view: _View, problem: FormationProblem) -> list[list[float]]:
     """Each axis's range: every path, safety disc, body axis and obstacle inside, with a margin."""
     if view.kind == "sphere":
         return [[-1.3, 1.3]] * 3
-    points = np.vstack([plotting.positions_of(view.solution, index) for index in range(len(view.solution.agent_names))])
+    points = np.vstack([views.positions_of(view.solution, index) for index in range(len(view.solution.agent_names))])
     low, high = points.min(axis=0), points.max(axis=0)
     reach = max((view.safety or 0.0) / 2, view.scale if view.kind == "space" else 0.0)
     for obstacle in problem.obstacles:
@@ -408,9 +406,9 @@ def interactive_figure(result: ReportInput):
     solution = result.solution
     kind = _kind(solution)
     count = len(solution.agent_names)
-    safety = plotting.safety_distance_of(solution)
+    safety = views.safety_distance_of(solution)
     hover = [_hover_text(solution, index) for index in range(count)]
-    view = _View(solution, kind, plotting.agent_colours(count), safety, _scene_scale(solution, kind), hover)
+    view = _View(solution, kind, views.agent_colours(count), safety, _scene_scale(solution, kind), hover)
     static = [_sphere_trace()] if kind == "sphere" else []
     static += [_path_trace(view, index) for index in range(count)] + _obstacle_traces(result.problem, kind)
     knots = _frame_indices(solution.times)
@@ -577,7 +575,7 @@ def _cost_section(result: ReportInput) -> str:
         + [(f"energy ∫C of {name}", _number(value)) for name, value in solution.energies.items()],
     )
     pair_distances = dict(solution.stats.get("pair_safety_distances") or {})
-    safety = plotting.safety_distance_of(solution)
+    safety = views.safety_distance_of(solution)
     rows = [
         (label, _number(entry["distance"], 6), _number(entry["time"], 4), _number(pair_distances.get(label, safety), 6))
         for label, entry in solution.min_separation.items()
