@@ -83,6 +83,7 @@ OUTPUT_FILES = (
     "alternatives.npz",
     *(f"{name}.{kind}" for name in FIGURES for kind in FIGURE_FORMATS),
     *(f"animation.{kind}" for kind in ANIMATION_FORMATS),
+    "report.html",
 )
 
 #: The ``summary.json`` keys that hold clock readings in seconds, at any depth: ``timings``,
