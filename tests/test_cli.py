@@ -646,8 +646,8 @@ agents = ["b"]
         (
             "center = [0.0, 2.0]",
             "center = [-2.0, 0.3]",
-            "obstacle \"pillar-1\".radius: expected agent[0].start ('a') outside, farther than r = 0.5 from the "
-            "centre, got 0.3",
+            "agent[0].start: 'a' is inside obstacle \"pillar-1\" (0.3 from its centre, radius 0.5): "
+            "expected a start farther than the radius from the centre",
         ),
         (
             "center = [0.0, 2.0]",

@@ -858,15 +858,15 @@ MALFORMED += [
     (
         "obstacle-start-inside",
         pillar(("center = [4.0, 1.5]", "center = [0.2, 0.1]")),
-        'obstacle "pillar-1".radius',
-        ["agent[0].start", "'a1'", "outside", "r = 0.5"],
+        "agent[0].start",
+        ["'a1'", "inside", 'obstacle "pillar-1"', "radius 0.5"],
         1,
     ),
     (
         "obstacle-goal-inside",
         pillar(("center = [4.0, 1.5]", "center = [8.0, 3.2]")),
-        'obstacle "pillar-1".radius',
-        ["agent[1].goal", "'a2'", "outside"],
+        "agent[1].goal",
+        ["'a2'", "inside", 'obstacle "pillar-1"'],
         1,
     ),
     (

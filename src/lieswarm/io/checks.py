@@ -241,7 +241,7 @@ def _inside(obstacle: Obstacle, label: str, table: ScenarioFile, group, poses) -
             clearance = obstacle.potential.clearance(group.position(group.from_pose(pose)))
             if not clearance > 0:
                 errors.append(
-                    f"{label}.radius: expected agent[{index}].{key} ({agent.name!r}) outside, farther than "
-                    f"r = {radius:g} from the centre, got {clearance + radius:.6g}"
+                    f"agent[{index}].{key}: {agent.name!r} is inside {label} ({clearance + radius:.6g} from its "
+                    f"centre, radius {radius:g}): expected a {key} farther than the radius from the centre"
                 )
     return errors
