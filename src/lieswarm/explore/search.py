@@ -47,6 +47,7 @@ from lieswarm import runtime
 from lieswarm.explore.patterns import pairs_by_closeness, solution_sides
 from lieswarm.explore.results import Exploration, Optimum
 from lieswarm.explore.seeds import (
+    FRUITLESS_PATTERNS,
     default_exploration,
     exploration_guesses,
     iter_exploration_guesses,
@@ -71,6 +72,7 @@ from lieswarm.solvers import direct
 from lieswarm.solvers.common import DEFAULT_SOLVER, ProgressCallback
 
 __all__ = [
+    "BUILTIN_TURNS",
     "DEFAULT_PRICE",
     "DEFAULT_REFINE_WITHIN",
     "EXPLORE_MAX_ITERATIONS",
@@ -131,6 +133,13 @@ POLISH_PER_BASE = 2
 TURNS_PER_BASE = 1
 POLISH_PATIENCE = 8
 POLISH_LIMIT = 32
+#: The built-in exploration's turns: after its first seeds it solves the cheapest optimum so far
+#: (the single solve's, or a coarse one) with BUILTIN_TURNS of its agents turned the other way
+#: (:func:`~lieswarm.guesses.turned_guess`), those that then turn least first, as the polish
+#: ranks them. No side assignment changes an agent's rotation class, and the polish, which
+#: turns agents, rarely runs within the default's price: before, 11 of the 33 misses of the
+#: default on the optima benchmark (seeds 7 and 8) had an agent turning the other way.
+BUILTIN_TURNS = 1
 #: The built-in exploration's price, in single solves: :func:`lieswarm.solve` measures its single
 #: solve's work first (:func:`lieswarm.runtime.work`), and its exploration then gets
 #: ``DEFAULT_PRICE - 1`` of them (``budget``), one of which is kept for refining the cheapest
@@ -333,6 +342,10 @@ class Search:
         self.polished: list[tuple[int, ...]] = []
         self.polished_costs: list[float] = []
         self.polish_solves = 0
+        #: Flips in a row of the local search that gave no new guess.
+        self.fruitless = 0
+        #: The classes whose optima the built-in exploration's turns (:meth:`turn_cheapest`) started from.
+        self.turned: set[tuple[int, ...]] = set()
         # A barrier without a safety distance is flipped at the scale conflicting_pairs assumes for it.
         self.distances = {pair: distance or 1.0 for pair, distance in pair_safety_distances(problem).items()}
         self.conflicting_agents = sorted({index for pair in self.pairs for index in pair})
@@ -397,22 +410,28 @@ class Search:
                 solved=self.seeded(self.prefix),
             )
         )
-        self.phase(first, count if builtin else self.prefix)
+        self.phase(first, count if builtin else self.prefix, turn=True)
         # The built-in default never ends above a single solve: it also starts where one does
         # (and from the plain guess on this grid, another candidate of the same list).
         for guess in (self.plain, self.single_start):
             if guess is not None and guess.description not in self.attempted:
                 self.attempt(guess)
+        self.turn_cheapest()
         extra = self.polish_after(count if builtin else self.prefix)
         if not builtin:
             self.phase([guess for guess in self.guesses if guess.description not in self.attempted], count, extra)
             self.polish_after(count)
 
-    def phase(self, listed: Iterable[Guess], limit: int, extra: int = 0) -> None:
-        """The seeds, then (with many conflicting pairs) a local search over classes that flips
-        one pair's side at a time; ``extra`` solves already made by a polish do not count."""
+    def phase(self, listed: Iterable[Guess], limit: int, extra: int = 0, turn: bool = False) -> None:
+        """The seeds, then (with ``turn``) the built-in exploration's turns (:meth:`turn_cheapest`),
+        then (with many conflicting pairs) a local search over classes that flips one pair's side
+        at a time; ``extra`` solves already made by a polish or the turns do not count."""
         solved = self.seeded(limit)
         pending = iter(listed) if solved is None else itertools.islice(listed, solved)
+        if turn and self.options.known is not None and solved is not None:
+            before = self.tried
+            self.turn_cheapest()
+            extra += self.tried - before
         while self.tried < limit + extra:
             self.check_budget()
             guess = next(pending, None)
@@ -420,7 +439,54 @@ class Search:
                 break
             self.attempt(guess)
         if solved is not None:
+            if turn:
+                before = self.tried
+                self.turn_cheapest()
+                extra += self.tried - before
             self.flip_search(limit + extra)
+
+    def turn_cheapest(self) -> None:
+        """The cheapest optimum so far (the ``known`` single solve's or a coarse one), unless its
+        class was turned before, solved with its :data:`BUILTIN_TURNS` first agents turned the
+        other way, ranked as the polish ranks turns (:meth:`polish_candidates`), in classes not
+        met yet."""
+        base, key = self.cheapest_motion()
+        if base is None or key in self.turned:
+            return
+        self.turned.add(key)
+        problem = self.problem
+        # An agent turned the other way turns 2π minus its angle (SE(2): |Δθ|; SO(3), SE(3): φ):
+        # the largest angle first is the least turn first, and only the guesses solved are built.
+        angles = rotation_angles(problem, base.configurations)
+        ranked = sorted(range(problem.size), key=lambda agent: (-angles[problem.agents[agent].name], agent))
+        solved = 0
+        for agent in ranked:
+            if solved >= BUILTIN_TURNS:
+                break
+            runtime.charge(MOVE_WORK * problem.size)
+            move = turned_guess(problem, self.times, base, agent)
+            if move is None or not inside_domain(problem, move.configurations):
+                continue
+            key = signature_of(problem, move.configurations)
+            if key in self.by_class or key in self.visited:
+                continue
+            self.visited.add(key)
+            solved += 1
+            move.description = f"{base.description}, {problem.agents[agent].name} turned the other way"
+            self.attempt(move)
+
+    def cheapest_motion(self) -> tuple[Guess | None, tuple[int, ...] | None]:
+        """The motion of the cheapest optimum so far on the coarse grid and its class: the
+        ``known`` solution's (resampled) when it is at most the cheapest coarse optimum's cost,
+        else that optimum's; ``(None, None)`` before any."""
+        known = self.options.known
+        coarse = min(self.by_class.values(), key=lambda item: item.cost, default=None)
+        if known is not None and known.converged and (coarse is None or known.cost <= coarse.cost):
+            motion = Guess(known.configurations, "the single solve")
+            return direct.resample_guess(self.problem, motion, self.coarse), self.known_class
+        if coarse is None:
+            return None, None
+        return Guess(coarse.solution.configurations, f"#{coarse.found}"), coarse.classes
 
     def polish_after(self, limit: int) -> int:
         """The polish, where a local search ran; returns its solves, which come on top of the budget."""
@@ -498,11 +564,15 @@ class Search:
         """Best first: flip the pairs of the cheapest optimum not expanded yet, closest pairs
         first; an improvement restarts from the new cheapest, a stall moves on to the next."""
         self.visited.update(self.by_class)
+        self.fruitless = 0
         while self.tried < limit:
             base = _next_base(self.by_class.values(), self.expanded, self.expanded_costs)
             if base is None:
                 break
-            self.flip_pairs_of(base, limit)
+            try:
+                self.flip_pairs_of(base, limit)
+            except _FlipsFruitless:
+                break
 
     def flip_pairs_of(self, base: Optimum, limit: int) -> None:
         """Solve ``base`` with one pair's side flipped at a time, until one is cheaper or ``limit`` solves."""
@@ -511,6 +581,10 @@ class Search:
         for pair in pairs_by_closeness(problem, base.solution.configurations, pairs):
             if self.tried >= limit:
                 break
+            if self.options.builtin and self.fruitless >= FRUITLESS_PATTERNS:
+                # The planner cannot realise these flips here (seeds.FRUITLESS_PATTERNS): the
+                # rest of the price goes to the polish, which moves the optima themselves.
+                raise _FlipsFruitless
             self.check_budget()
             pattern = dict(sides)
             pattern[pair] = -pattern[pair]
@@ -518,7 +592,9 @@ class Search:
                 problem, self.times, pattern, pairs, self.visited, required=[pair], memo=self.memo, planned=self.planned
             )
             if candidate is None:
+                self.fruitless += 1
                 continue
+            self.fruitless = 0
             self.visited.add(signature_of(problem, candidate.configurations))
             candidate.description = f"flip {problem.pair_label(*pair)}"
             solution = self.attempt(candidate)
@@ -713,6 +789,10 @@ class Search:
 
 class _SearchSpent(Exception):
     """The search's time (``search_time_limit``) is spent: no further guess is solved."""
+
+
+class _FlipsFruitless(Exception):
+    """The built-in local search's flips gave no new guess :data:`~lieswarm.explore.seeds.FRUITLESS_PATTERNS` times in a row."""
 
 
 class _BudgetSpent(Exception):

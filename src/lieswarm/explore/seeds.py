@@ -53,6 +53,7 @@ from lieswarm.solvers import direct, prioritized
 from lieswarm.solvers.common import DEFAULT_SOLVER
 
 __all__ = [
+    "FRUITLESS_PATTERNS",
     "PATTERN_ORDERS",
     "RANDOM_TRIES",
     "SEED",
@@ -79,6 +80,12 @@ PATTERN_ORDERS = 4
 #: campaign's four-unicycle swap 019 of seed 7 the cheapest optimum known has two agents
 #: turned). Two, so that the side assignments and roundabouts keep their places in small budgets.
 TURNED_SEEDS = 2
+#: The built-in exploration stops planning side assignments (of the price order, then of the
+#: filler) after this many in a row gave no new guess: the detour planner cannot realise them
+#: there (their guesses land in covered classes), and each costs up to :data:`PATTERN_ORDERS`
+#: plans. On the campaign's four-unicycle swap 011 of seed 8, 15 of 16 assignments gave none,
+#: 3.8 of the 4 single solves the search may spend, and the search solved 2 guesses.
+FRUITLESS_PATTERNS = 3
 
 
 def default_exploration(problem: FormationProblem) -> int:
@@ -180,7 +187,7 @@ def iter_exploration_guesses(
     """The guesses of :func:`exploration_guesses` (same arguments), each built when it is asked
     for: a search that stops early (its price spent) does not plan the guesses it never solves."""
     rng = np.random.default_rng(seed)
-    seeds = _SeedList(problem, times, memo)
+    seeds = _SeedList(problem, times, memo, patience=FRUITLESS_PATTERNS if builtin else None)
     pairs = seeds.pairs
     budget = count if len(pairs) >= 2 and 2 ** len(pairs) >= count else (max(count - 2, 1) if count >= 4 else count)
     natural = natural_sides(problem, pairs) if pairs and 2 ** len(pairs) > budget else None
@@ -202,8 +209,10 @@ class _SeedList:
     and the next guess takes its place. Each ``add_`` method yields the guesses it appends.
     """
 
-    def __init__(self, problem: FormationProblem, times: np.ndarray, memo: dict | None):
+    def __init__(self, problem: FormationProblem, times: np.ndarray, memo: dict | None, patience: int | None = None):
         self.problem, self.times, self.memo = problem, times, memo
+        #: Side assignments in a row without a new guess after which :meth:`take` stops (None: never).
+        self.patience = patience
         self.pairs = conflicting_pairs(problem, times)
         self.guesses: list[Guess] = []
         #: The classes covered so far (:func:`~lieswarm.numerics.windings.signature_of`).
@@ -236,8 +245,9 @@ class _SeedList:
     def take(self, patterns, until: int, natural: tuple[dict, dict] | None) -> Iterator[Guess]:
         """The guesses of ``patterns`` (lists of ±1) that land in new classes, until ``until`` are listed."""
         problem = self.problem
+        fruitless = 0
         for values in patterns:
-            if len(self.guesses) >= until:
+            if len(self.guesses) >= until or (self.patience is not None and fruitless >= self.patience):
                 return
             self.consumed.add(tuple(values))
             pattern = dict(zip(self.pairs, values, strict=True))
@@ -248,7 +258,10 @@ class _SeedList:
                 if not guess.description.startswith("roundabout"):
                     guess.description = f"detour sides {label}"
                 self.seen.add(signature_of(problem, guess.configurations))
+                fruitless = 0
                 yield self.append(guess)
+            else:
+                fruitless += 1
 
     def add_plain_and_roundabouts(self, count: int, plain: Guess | None) -> Iterator[Guess]:
         """The plain solve's own guess, where its class is not covered yet (a side assignment can
