@@ -276,8 +276,7 @@ class _SeedList:
                 yield self.append(plain)
         for direction in (+1, -1):
             if len(self.guesses) < count:
-                guess = roundabout_guess(problem, self.times, direction, 0.7)
-                guess.description = f"roundabout {'+' if direction > 0 else '-'}"
+                guess = _roundabout(problem, self.times, direction, self.memo)
                 key = signature_of(problem, guess.configurations)
                 if (key not in self.seen or len(self.pairs) < 2) and self.inside(guess):
                     self.seen.add(key)
@@ -375,8 +374,7 @@ def sided_guess(
     if len(required) >= 2 and len(required) == len(pairs) and len(uniform) == 1:
         # Side +1 (left) for every pair is the team turning clockwise (negative windings).
         direction = -uniform.pop()
-        guess = roundabout_guess(problem, times, direction, 0.7)
-        guess.description = f"roundabout {'+' if direction > 0 else '-'}"
+        guess = _roundabout(problem, times, direction, memo)
         if (
             inside_domain(problem, guess.configurations)
             and signature_of(problem, guess.configurations) not in covered
@@ -384,6 +382,20 @@ def sided_guess(
         ):
             return guess
     return fallback
+
+
+def _roundabout(problem: FormationProblem, times: np.ndarray, direction: int, memo: dict | None) -> Guess:
+    """The seeds' roundabout of ``direction`` on ``times`` (:func:`~lieswarm.guesses.roundabout_guess`
+    at 0.7 of the radius), kept in ``memo`` when given: the one-sided assignments of
+    :func:`sided_guess` ask for it again and again."""
+    key = ("roundabout", direction, len(times), float(times[0]), float(times[-1]))
+    kept = memo.get(key) if memo is not None else None
+    if kept is None:
+        kept = roundabout_guess(problem, times, direction, 0.7)
+        if memo is not None:
+            memo[key] = kept
+    # A copy: the caller names it and may change its paths, and the memo must not see it.
+    return Guess([np.array(path) for path in kept.configurations], f"roundabout {'+' if direction > 0 else '-'}")
 
 
 def _random_guess(problem: FormationProblem, times: np.ndarray, rng: np.random.Generator, number: int) -> Guess:

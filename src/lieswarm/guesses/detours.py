@@ -102,7 +102,7 @@ CLEARING_WORK_PER_STEP = 1.4e-4
 def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo=None) -> Guess:
     """:func:`detour_guess` on the grid ``times`` as given (``memo``: see there)."""
     pair_sides = dict(pair_sides or {})
-    base = base or geodesic_guess(problem, times)
+    base = base or _geodesics(problem, times, memo)
     fixed = dict(fixed or {})
     base = Guess([fixed.get(index, path) for index, path in enumerate(base.configurations)], base.description)
     count = problem.size
@@ -162,6 +162,20 @@ def _planned_detours(problem, times, order, sides, base, fixed, pair_sides, memo
     ]
     label = "detour(order=" + ",".join(problem.agents[i].name for i in order) + ")"
     return Guess(configurations, label)
+
+
+def _geodesics(problem: FormationProblem, times: np.ndarray, memo: dict | None) -> Guess:
+    """:func:`~lieswarm.guesses.geodesic_guess` on ``times``, kept in ``memo`` (when given) for
+    the next plan on the same grid: the exploration plans dozens of detours from the same
+    geodesics, and building them (drive paths, group geodesics) cost 9 % of its time."""
+    if memo is None:
+        return geodesic_guess(problem, times)
+    key = ("geodesics", len(times), float(times[0]), float(times[-1]))
+    if key not in memo:
+        memo[key] = geodesic_guess(problem, times)
+    kept = memo[key]
+    # Copies: a caller may change a guess's paths in place, and the memo must not see it.
+    return Guess([np.array(path) for path in kept.configurations], kept.description)
 
 
 def _clear_agent(
