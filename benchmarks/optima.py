@@ -22,7 +22,9 @@ reference settings), written after every case; ``--reuse-reference`` takes the s
 fingerprint matches and computes only the others (so an interrupted run resumes).
 
 Then, on the current code, K = 60, method "direct": the default ``solve`` (its built-in
-exploration), ``explore=16`` and a single solve (``explore=0``), with their times; a method
+exploration), ``explore=16`` and a single solve (``explore=0``), with their times (the default's
+price is the ratio of the shorter of two runs each of the default and the single solve, and
+also its ratio on the work clock ``lieswarm.runtime.work``, which is the same on every run); a method
 "reaches" the reference when it converged within 1e-6 (relative) of it. Each miss gets its gap
 and the pairs whose winding class differs from the reference's, and the agents whose rotation
 class (:func:`rotation_classes`: turning the other way round) differs. Results per seed go to
@@ -60,7 +62,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import campaign
 import reference
-from lieswarm import Agent, Formation, FormationProblem, pipeline
+from lieswarm import Agent, Formation, FormationProblem, pipeline, runtime
 from lieswarm.explore import explore
 from lieswarm.groups import SE2
 from lieswarm.io.scenario import parse_scenario
@@ -77,6 +79,8 @@ SEARCHES = ("broad", "diverse", "fine")
 # The stored references use the first alone: on seed 7 it took 27 s a case on average and the 64
 # independent starts 31 s (the shared 2-core machine), about 50 min a seed for both.
 DEFAULT_SEARCHES = ("broad",)
+# Runs of the default and of the single solve per case: their price is the ratio of the shortest.
+PRICE_REPEATS = 2
 TARGETS = {"default_reach": 0.95, "default_gap": 0.02, "explore16_reach": 0.98, "ratio_max": 8.0, "ratio_median": 4.0}
 
 
@@ -407,11 +411,30 @@ def measured(problem: FormationProblem, solution, seconds: float, record: dict) 
     return entry
 
 
+def metered(function, *arguments, **keywords):
+    """``function``'s value, its wall time and its work (:func:`lieswarm.runtime.work`, the
+    deterministic clock the default's price is measured on)."""
+    before = runtime.work()
+    value, seconds = timed(function, *arguments, **keywords)
+    return value, seconds, runtime.work() - before
+
+
 def measure(name: str, problem: FormationProblem, record: dict, intervals: int) -> dict:
-    """The default, ``explore=16`` and the single solve on one case, against its reference."""
-    default, default_s = timed(pipeline.solve, problem, method="direct", intervals=intervals)
+    """The default, ``explore=16`` and the single solve on one case, against its reference.
+
+    The default and the single solve run twice each, interleaved, and their price is the ratio
+    of the shorter wall times (:data:`PRICE_REPEATS`): on a shared machine one run of a 0.05 s
+    solve can take three times another. The work-clock ratio is the same on every run."""
+    walls: dict[str, list[float]] = {"default": [], "single": []}
+    for _ in range(PRICE_REPEATS):
+        single, single_s, single_work = metered(
+            pipeline.solve, problem, method="direct", intervals=intervals, explore=0
+        )
+        default, default_s, default_work = metered(pipeline.solve, problem, method="direct", intervals=intervals)
+        walls["single"].append(single_s)
+        walls["default"].append(default_s)
+    default_s, single_s = min(walls["default"]), min(walls["single"])
     sixteen, sixteen_s = timed(pipeline.solve, problem, method="direct", intervals=intervals, explore=16)
-    single, single_s = timed(pipeline.solve, problem, method="direct", intervals=intervals, explore=0)
     return {
         "case": name,
         "group": record["group"],
@@ -425,7 +448,9 @@ def measure(name: str, problem: FormationProblem, record: dict, intervals: int) 
         "explore16": measured(problem, sixteen, sixteen_s, record),
         "single": measured(problem, single, single_s, record),
         "default_ratio": default_s / single_s,
+        "default_work_ratio": default_work / single_work,
         "explore16_ratio": sixteen_s / single_s,
+        "default_tried": default.exploration.tried if default.exploration is not None else 0,
     }
 
 
@@ -433,6 +458,7 @@ def summary_of(rows: list[dict]) -> dict:
     count = len(rows)
     gaps = [row["default"].get("gap", 0.0) for row in rows]
     ratios = [row["default_ratio"] for row in rows]
+    works = [row.get("default_work_ratio", float("nan")) for row in rows]
     return {
         "cases": count,
         "default_reach": sum(row["default"]["reaches"] for row in rows) / count,
@@ -441,6 +467,8 @@ def summary_of(rows: list[dict]) -> dict:
         "single_reach": sum(row["single"]["reaches"] for row in rows) / count,
         "default_ratio_median": statistics.median(ratios),
         "default_ratio_max": max(ratios),
+        "default_work_ratio_median": statistics.median(works),
+        "default_work_ratio_max": max(works),
         "found_by": {key: sum(row["found_by"] == key for row in rows) for key in ("independent", "broad", "both")},
     }
 
@@ -467,7 +495,7 @@ def run_seed(arguments) -> None:
         print(
             f"{name:>34} N={problem.size} best={row['best']:.8g} ({row['found_by']})  "
             f"default {'ok ' if row['default']['reaches'] else 'MISS'} ({row['default']['time_s']:.2f} s, "
-            f"{row['default_ratio']:.1f}x)  explore16 {'ok ' if row['explore16']['reaches'] else 'MISS'} "
+            f"{row['default_ratio']:.1f}x, work {row['default_work_ratio']:.1f}x)  explore16 {'ok ' if row['explore16']['reaches'] else 'MISS'} "
             f"({row['explore16']['time_s']:.2f} s)  single {'ok ' if row['single']['reaches'] else 'miss'} "
             f"({row['single']['time_s']:.2f} s)",
             flush=True,
@@ -494,14 +522,14 @@ def markdown(out: Path, seeds: list[int]) -> str:
     """The tables for RESULTS.md from ``optima-seed{S}.json`` of each seed."""
     lines = [
         "| seed | cases | default reaches | max gap | `--explore 16` reaches | price median | price max | "
-        "reference found by (independent / broad / both) |",
-        "|---|---|---|---|---|---|---|---|",
+        "work-clock price median | max | reference found by (independent / broad / both) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     misses, expensive = [], []
     for seed in seeds:
         path = results_path(out, seed)
         if not path.exists():
-            lines.append(f"| {seed} | not measured | | | | | | |")
+            lines.append(f"| {seed} | not measured | | | | | | | | |")
             continue
         document = json.loads(path.read_text())
         summary, rows = document["summary"], document["rows"]
@@ -510,13 +538,16 @@ def markdown(out: Path, seeds: list[int]) -> str:
             f"| {seed} | {summary['cases']} | {percent(summary['default_reach'])} | "
             f"{percent(summary['default_max_gap'])} | {percent(summary['explore16_reach'])} | "
             f"{summary['default_ratio_median']:.1f}× | {summary['default_ratio_max']:.1f}× | "
+            f"{summary.get('default_work_ratio_median', float('nan')):.1f}× | "
+            f"{summary.get('default_work_ratio_max', float('nan')):.1f}× | "
             f"{by['independent']} / {by['broad']} / {by['both']} |"
         )
         for row in rows:
             if row["default_ratio"] > TARGETS["ratio_max"]:
                 expensive.append(
                     f"- seed {seed}, {row['case']} ({row['agents']} agents): {row['default']['time_s']:.2f} s against "
-                    f"{row['single']['time_s']:.2f} s ({row['default_ratio']:.1f}×)"
+                    f"{row['single']['time_s']:.2f} s ({row['default_ratio']:.1f}×; work clock "
+                    f"{row.get('default_work_ratio', float('nan')):.1f}×)"
                 )
             for method in ("default", "explore16"):
                 entry = row[method]

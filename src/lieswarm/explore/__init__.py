@@ -11,6 +11,7 @@ from lieswarm.explore.patterns import side_patterns as side_patterns
 from lieswarm.explore.patterns import solution_sides as solution_sides
 from lieswarm.explore.results import Exploration as Exploration
 from lieswarm.explore.results import Optimum as Optimum
+from lieswarm.explore.search import BUILTIN_TURNS as BUILTIN_TURNS
 from lieswarm.explore.search import DEFAULT_PRICE as DEFAULT_PRICE
 from lieswarm.explore.search import DEFAULT_REFINE_WITHIN as DEFAULT_REFINE_WITHIN
 from lieswarm.explore.search import EXPLORE_MAX_ITERATIONS as EXPLORE_MAX_ITERATIONS
@@ -27,6 +28,7 @@ from lieswarm.explore.search import ExploreOptions as ExploreOptions
 from lieswarm.explore.search import Search as Search
 from lieswarm.explore.search import coarse_grid as coarse_grid
 from lieswarm.explore.search import explore as explore
+from lieswarm.explore.seeds import FRUITLESS_PATTERNS as FRUITLESS_PATTERNS
 from lieswarm.explore.seeds import PATTERN_ORDERS as PATTERN_ORDERS
 from lieswarm.explore.seeds import RANDOM_TRIES as RANDOM_TRIES
 from lieswarm.explore.seeds import SEED as SEED

@@ -25,7 +25,12 @@ cheaper optimum (at most :data:`POLISH_LIMIT` solves). Its solves come on top of
 The built-in exploration of :func:`lieswarm.solve` has a price (:data:`DEFAULT_PRICE`, in
 single solves): its ``budget`` is measured on the work clock :func:`lieswarm.runtime.work`, which
 counts the solves' iterations and the guesses' planning, not seconds, so that a priced search
-stops at the same guess on every run and machine (``Exploration.budget_spent``).
+stops at the same guess on every run and machine (``Exploration.budget_spent``). Since its
+polish rarely runs within that price, it turns agents itself (:data:`BUILTIN_TURNS`): first the
+single solve's, before the seeds (with a local search to come), then the cheapest optimum's
+after them; and its seeds and flips give up side assignments the detour planner cannot realise
+(:data:`~lieswarm.explore.seeds.FRUITLESS_PATTERNS` in a row without a new guess), so that the
+price goes to solves.
 
 Everything is seeded, so a run gives the same table every time, with one exception: a coarse
 solve given up at its time limit (:data:`EXPLORE_TIME_PACE`; ``Exploration.timed_out`` counts

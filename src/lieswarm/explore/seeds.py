@@ -8,7 +8,8 @@
    then all-left, all-right and seeded random ones. A guess must pass the pairs that make its
    assignment (the flipped ones; all of them when all pass on one side) on their requested
    sides: other planning orders are tried when it does not, and the roundabout for one-sided
-   assignments (:func:`sided_guess`);
+   assignments (:func:`sided_guess`). The built-in exploration gives up each of the two lists
+   after :data:`FRUITLESS_PATTERNS` assignments in a row gave no new guess;
 2. the plain solve's own guess (the cheapest of the detours and roundabouts) when it starts in
    a class not covered yet, then the roundabout: the whole team turning around its centre,
    both ways;
