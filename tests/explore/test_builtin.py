@@ -50,6 +50,7 @@ def test_the_builtin_exploration_reaches_an_agent_turned_the_other_way(monkeypat
     problem = parse_scenario(tomllib.loads(ATTITUDES), source="attitudes").problem
     turned = pipeline.solve(problem, method="direct", intervals=K)
     monkeypatch.setattr(search_module, "BUILTIN_TURNS", 0)
+    monkeypatch.setattr(search_module, "SMALL_TEAM_TURNS", 0)
     unturned = pipeline.solve(problem, method="direct", intervals=K)
     assert turned.converged and unturned.converged
     # Without the turn every optimum keeps the short ways round; with it a1 goes the long way,

@@ -23,6 +23,7 @@ from lieswarm.explore.search import POLISH_PER_BASE as POLISH_PER_BASE
 from lieswarm.explore.search import POLISH_RELAXATION_ITERATIONS as POLISH_RELAXATION_ITERATIONS
 from lieswarm.explore.search import REFINE_FLOOR as REFINE_FLOOR
 from lieswarm.explore.search import REFINE_SAFETY as REFINE_SAFETY
+from lieswarm.explore.search import SMALL_TEAM_TURNS as SMALL_TEAM_TURNS
 from lieswarm.explore.search import TURNS_PER_BASE as TURNS_PER_BASE
 from lieswarm.explore.search import ExploreOptions as ExploreOptions
 from lieswarm.explore.search import Search as Search

@@ -91,6 +91,7 @@ __all__ = [
     "REFINED_PAST_BUDGET",
     "REFINE_FLOOR",
     "REFINE_SAFETY",
+    "SMALL_TEAM_TURNS",
     "TURNS_PER_BASE",
     "ExploreOptions",
     "Search",
@@ -145,6 +146,10 @@ POLISH_LIMIT = 32
 #: turns agents, rarely runs within the default's price: before, 11 of the 33 misses of the
 #: default on the optima benchmark (seeds 7 and 8) had an agent turning the other way.
 BUILTIN_TURNS = 1
+#: The turns per optimum where no local search follows the seeds (up to three conflicting
+#: pairs): those teams solve all their seeds well within the price. Two: on the campaign's three
+#: SO(3) attitudes 025 of seed 8 the cheaper class turns the second agent of the ranking.
+SMALL_TEAM_TURNS = 2
 #: The built-in exploration's price, in single solves: :func:`lieswarm.solve` measures its single
 #: solve's work first (:func:`lieswarm.runtime.work`), and its exploration then gets
 #: ``DEFAULT_PRICE - 1`` of them (``budget``), one of which is kept for refining the cheapest
@@ -452,9 +457,9 @@ class Search:
 
     def turn_cheapest(self) -> None:
         """The cheapest optimum so far (the ``known`` single solve's or a coarse one), unless its
-        class was turned before, solved with its :data:`BUILTIN_TURNS` first agents turned the
-        other way, ranked as the polish ranks turns (:meth:`polish_candidates`), in classes not
-        met yet."""
+        class was turned before, solved with its :data:`BUILTIN_TURNS` (:data:`SMALL_TEAM_TURNS`
+        without a local search) first agents turned the other way, ranked as the polish ranks
+        turns (:meth:`polish_candidates`), in classes not met yet."""
         base, key = self.cheapest_motion()
         if base is None or key in self.turned:
             return
@@ -464,9 +469,12 @@ class Search:
         # the largest angle first is the least turn first, and only the guesses solved are built.
         angles = rotation_angles(problem, base.configurations)
         ranked = sorted(range(problem.size), key=lambda agent: (-angles[problem.agents[agent].name], agent))
+        # Without a local search (few conflicting pairs) the seeds are few and the price is
+        # rarely spent: every agent may turn.
+        allowed = BUILTIN_TURNS if self.seeded(self.options.count) is not None else SMALL_TEAM_TURNS
         solved = 0
         for agent in ranked:
-            if solved >= BUILTIN_TURNS:
+            if solved >= allowed:
                 break
             runtime.charge(MOVE_WORK * problem.size)
             move = turned_guess(problem, self.times, base, agent)
