@@ -1,7 +1,8 @@
-"""Static obstacles (issue 22): a warehouse-like SE(2) team among pillars, lieswarm's direct and
-indirect methods against the peer baseline with the same obstacles, in the same run.
+"""Static obstacles (issue 22): the warehouse example (or a hall of six lanes), lieswarm's direct
+and indirect methods against the peer baseline with the same obstacles, in the same run.
 
-The team: six unicycles crossing a hall in six lanes 1.5 apart (d = 1), in alternate directions,
+The default case is ``examples/warehouse.toml`` (six unicycles on crossing lanes, three pillars of
+radius 0.6, d = 0.8). ``--case hall``: six unicycles crossing a hall in six lanes 1.5 apart (d = 1), in alternate directions,
 with four pillars (r = 0.3, σ = 1) between the lanes, each an agent's neighbour as it passes. The
 baseline (``opti_baseline.py``: a scalar-by-scalar ``casadi.Opti`` transcription of the same
 discrete problem, obstacles included) and lieswarm's ``direct.solve`` start from the same initial
@@ -16,6 +17,7 @@ Usage::
 
     python benchmarks/obstacles.py                 # K = 200, 5 repeats (3 of the indirect method)
     python benchmarks/obstacles.py --repeats 1     # one quick run
+    python benchmarks/obstacles.py --case hall     # the six-lane hall with four pillars
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from lieswarm import Agent, Formation, FormationProblem, Obstacle
+from lieswarm import Agent, Formation, FormationProblem, Obstacle, load_scenario
 from lieswarm.groups import SE2
 from lieswarm.solvers import direct, indirect
 from lieswarm.solvers.common import poses_of
@@ -59,6 +61,14 @@ def warehouse(horizon: float = 8.0) -> FormationProblem:
     return FormationProblem(agents, horizon, Formation.complete(names, safety_distance=1.0), pillars)
 
 
+#: The warehouse example, in the repository's examples folder.
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "warehouse.toml"
+CASES = {
+    "example": ("warehouse example, 6 unicycles, 3 pillars", lambda: load_scenario(EXAMPLE).problem),
+    "hall": ("hall of six lanes, 6 unicycles, 4 pillars", warehouse),
+}
+
+
 def measure_baseline(problem, intervals, guess, repeats, max_wall):
     h = problem.horizon / intervals
     poses = np.stack(poses_of(problem.agents, guess.configurations))
@@ -76,8 +86,9 @@ def measure_baseline(problem, intervals, guess, repeats, max_wall):
     ]
 
 
-def run(intervals: int, repeats: int, indirect_repeats: int, max_wall: float) -> dict:
-    problem = warehouse()
+def run(case: str, intervals: int, repeats: int, indirect_repeats: int, max_wall: float) -> dict:
+    label, build = CASES[case]
+    problem = build()
     problem.check()
     times = np.linspace(0.0, problem.horizon, intervals + 1)
     guess = direct.default_guess(problem, times)
@@ -90,7 +101,7 @@ def run(intervals: int, repeats: int, indirect_repeats: int, max_wall: float) ->
     baseline_times = [item["total_s"] for item in baseline]
     ratio = statistics.median(baseline_times) / statistics.median(our_times)
     record = {
-        "case": "warehouse, 6 unicycles, 4 pillars",
+        "case": label,
         "agents": problem.size,
         "obstacles": len(problem.obstacles),
         "intervals": intervals,
@@ -131,7 +142,7 @@ def run(intervals: int, repeats: int, indirect_repeats: int, max_wall: float) ->
         "same_guess_relative_cost_difference": abs(same.cost - baseline[0]["cost"]) / abs(baseline[0]["cost"]),
     }
     print(
-        f"warehouse K={intervals}: lieswarm direct {record['lieswarm_direct']['median_s']:.3f} s (J={ours.cost:.10g}, "
+        f"{label}, K={intervals}: lieswarm direct {record['lieswarm_direct']['median_s']:.3f} s (J={ours.cost:.10g}, "
         f"{ours.status.value}), from the baseline's guess {record['lieswarm_direct_same_guess']['median_s']:.3f} s; "
         f"indirect {record['lieswarm_indirect']['median_s']:.3f} s (J={continuous.cost:.10g}, certified "
         f"{continuous.certified}); baseline {record['baseline']['median_s']:.3f} s (J={baseline[0]['cost']:.10g}, "
@@ -145,11 +156,12 @@ def run(intervals: int, repeats: int, indirect_repeats: int, max_wall: float) ->
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--case", choices=sorted(CASES), default="example")
     parser.add_argument("--intervals", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--max-wall", type=float, default=900.0, help="baseline IPOPT wall-time cap (s)")
     arguments = parser.parse_args()
-    record = run(arguments.intervals, arguments.repeats, min(arguments.repeats, 3), arguments.max_wall)
+    record = run(arguments.case, arguments.intervals, arguments.repeats, min(arguments.repeats, 3), arguments.max_wall)
     out = Path(__file__).resolve().parent / "_out"
     out.mkdir(exist_ok=True)
     machine = {"python": platform.python_version(), "machine": platform.machine(), "processor": platform.processor()}
