@@ -8,8 +8,9 @@ false), and one that raises comes back as a failed solution whose message quotes
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -17,20 +18,41 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from lieswarm import pipeline
+from lieswarm.io.scenario import Scenario
 from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution, SolveError, Status
 
-__all__ = ["solve_many"]
+__all__ = ["RUNTIME", "failed_solution", "local_client", "solve_many", "solve_one"]
 
 #: The options of :func:`lieswarm.pipeline.solve` that are not settings of the solve itself.
-RUNTIME = ("callback", "throw")
+RUNTIME = ("callback", "throw", "warm_start")
 
 
-def _solve_one(problem: FormationProblem, options: dict[str, Any]) -> Solution:
+def solve_one(problem: FormationProblem | Scenario, options: dict[str, Any]) -> Solution:
+    """:func:`lieswarm.pipeline.solve` on a worker, its result made light to send back: no
+    interpolant of the BVP state and no exploration (their summaries stay in ``stats``)."""
     solution = pipeline.solve(problem, **options)
     solution.interpolant = None  # a spline of the BVP state: large, and not needed remotely
     solution.exploration = None
     return solution
+
+
+@contextlib.contextmanager
+def local_client(workers: int | None = None) -> Iterator[Any]:
+    """A ``dask.distributed.Client`` on a new local cluster of ``workers`` single-threaded
+    processes (default: one per core), closed when the block ends."""
+    from dask.distributed import Client, LocalCluster  # Dask is imported on use: about a second
+
+    count = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None)
+    try:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
 
 
 def solve_many(
@@ -61,7 +83,7 @@ def solve_many(
     list[Solution]
         In the order of ``problems``.
     """
-    from dask.distributed import Client, LocalCluster, as_completed  # Dask is imported on use: about a second
+    from dask.distributed import as_completed  # Dask is imported on use: about a second
 
     # Invalid input is an error here, before any worker starts, not a failed result later.
     for position, problem in enumerate(problems):
@@ -74,8 +96,6 @@ def solve_many(
             raise ValueError(f"problems[{position}]: {error}") from error
     if progress is not None and progress is not False and progress is not True and not callable(progress):
         raise ValueError(f"progress: expected True, False, None or a callable (done, total), got {progress!r}")
-    own = client is None
-    cluster = None
     bar = None
     if progress is True:
         bar = Progress(
@@ -83,14 +103,12 @@ def solve_many(
         )
         task = bar.add_task("solves", total=len(problems))
         progress = lambda done, total: bar.update(task, completed=done)  # noqa: E731
-    if own:
-        count = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None)
-        client = Client(cluster)
-    try:
+    with contextlib.ExitStack() as stack:
+        if client is None:
+            client = stack.enter_context(local_client(workers))
         if bar is not None:
-            bar.start()  # inside the try: stopped however the solves end
-        futures = [client.submit(_solve_one, problem, options, pure=False) for problem in problems]
+            stack.enter_context(bar)  # stopped however the solves end
+        futures = [client.submit(solve_one, problem, options, pure=False) for problem in problems]
         index = {future.key: position for position, future in enumerate(futures)}
         results: list[Solution | None] = [None] * len(futures)
         for done, future in enumerate(as_completed(futures), start=1):
@@ -98,19 +116,16 @@ def solve_many(
             try:
                 results[position] = future.result()
             except Exception as error:  # a crash in one solve must not lose the others
-                results[position] = _failed(problems[position], error)
+                results[position] = failed_solution(problems[position], error)
             if callable(progress):
                 progress(done, len(futures))
         return results
-    finally:
-        if bar is not None:
-            bar.stop()
-        if own:
-            client.close()
-            cluster.close()
 
 
-def _failed(problem: FormationProblem, error: Exception) -> Solution:
+def failed_solution(problem: FormationProblem, error: Exception) -> Solution:
+    """The solution a solve that raised ``error`` stands for: its own, for a
+    :class:`~lieswarm.solution.SolveError` (``throw=True``), else an empty one with status
+    ``worker_error`` whose message quotes the error."""
     if isinstance(error, SolveError):  # throw=True: the solution with its own status
         return error.solution
     status = Status.WORKER_ERROR

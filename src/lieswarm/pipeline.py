@@ -92,6 +92,7 @@ def solve(
     *,
     callback: ProgressCallback | None = None,
     throw: bool = False,
+    warm_start: Solution | None = None,
     **overrides: Any,
 ) -> Solution:
     """Solve a scenario or a problem with ``method`` (``"direct"``, ``"indirect"`` or ``"prioritized"``).
@@ -109,6 +110,11 @@ def solve(
         Called with an ``IterationInfo`` at every solver iteration.
     throw
         Raise :class:`~lieswarm.solution.SolveError` when the solve does not succeed.
+    warm_start
+        A solution of a problem with the same agents (a neighbouring point of a sweep): the
+        direct solve on K starts from it and no exploration runs, so that the result follows
+        its class (continuation). Ignored by ``prioritized`` and by teams solved as
+        independent groups.
     **overrides
         ``method`` (default ``"indirect"``), ``intervals`` (200), ``solver`` (``"ipopt"``),
         ``tolerance`` (1e-10), ``priority`` (agent names in planning order; default: the last
@@ -137,7 +143,7 @@ def solve(
     """
     problem, settings = solve_options(scenario_or_problem, **overrides)
     with runtime.handling_signals(signal.SIGINT), runtime.limit(settings.time_limit) as budget, pinned_blas_threads():
-        solution = _solve_problem(problem, settings, callback)
+        solution = _solve_problem(problem, settings, callback, warm_start)
     if budget.cut:
         mark_time_limit(solution, settings.time_limit, budget.cut)
     return finish(solution, throw)
@@ -164,7 +170,12 @@ def mark_time_limit(solution: Solution, seconds: float, cut: list[str]) -> None:
     )
 
 
-def _solve_problem(problem: FormationProblem, settings: SolverSettings, callback: ProgressCallback | None) -> Solution:
+def _solve_problem(
+    problem: FormationProblem,
+    settings: SolverSettings,
+    callback: ProgressCallback | None,
+    warm_start: Solution | None = None,
+) -> Solution:
     """:func:`solve` of a problem with checked ``settings`` (a failed solve is returned, not raised)."""
     problem.check()
     method, intervals, explore = settings.method, settings.intervals, settings.explore
@@ -179,6 +190,10 @@ def _solve_problem(problem: FormationProblem, settings: SolverSettings, callback
         options["tolerance"] = settings.tolerance
     if settings.max_iterations is not None:
         options["max_iterations"] = int(settings.max_iterations)
+    if warm_start is not None and method != "prioritized":
+        solution = (direct if method == "direct" else indirect).solve(problem, warm_start=warm_start, **options)
+        solution.timings["wall_s"] = time.perf_counter() - started
+        return solution
     exploration = None
     count = explore
     refine_within = None
