@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 from rich.live import Live
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeRemainingColumn
+from rich.progress import Progress as RichProgress
 from rich.table import Table
 
 from lieswarm import animation, plotting, runtime
@@ -29,6 +31,10 @@ from lieswarm.model.problem import ProblemError
 from lieswarm.numerics import equations
 from lieswarm.pipeline import solve, solve_options
 from lieswarm.solvers.common import METHODS, NLP_SOLVERS
+from lieswarm.sweeps import report as sweep_report
+from lieswarm.sweeps.run import SweepError, run_sweep
+from lieswarm.sweeps.spec import load_sweep
+from lieswarm.sweeps.store import Store, StoreError
 from lieswarm.verify import VerifyError, verify_result
 
 EXIT_OK = 0
@@ -125,7 +131,36 @@ def build_parser() -> argparse.ArgumentParser:
     )
     verify.add_argument("result", metavar="RESULT_DIR", help="a folder written by lieswarm solve")
     verify.add_argument("--scenario", metavar="FILE", help="the scenario file (default RESULT_DIR/scenario.toml)")
+    _add_sweep_commands(commands)
     return parser
+
+
+def _add_sweep_commands(commands) -> None:
+    """The ``sweep`` and ``sweep-report`` commands (docs/sweeps.md)."""
+    sweep = commands.add_parser(
+        "sweep",
+        help="solve every point of a sweep file on a Dask cluster, each run stored in SQLite (resumable)",
+        description="Solve the points of a sweep file not stored in the database yet; see docs/sweeps.md.",
+    )
+    sweep.add_argument("sweep_file", metavar="SWEEP.toml", help="the sweep file (TOML)")
+    sweep.add_argument("--db", required=True, metavar="FILE.sqlite", help="the database (created when missing)")
+    sweep.add_argument(
+        "--workers",
+        type=_positive_int(1),
+        metavar="N",
+        help="worker processes of the local cluster, one thread each (default: one per core)",
+    )
+    sweep.add_argument(
+        "--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (e.g. tcp://host:8786) instead"
+    )
+    sweep.add_argument("--retry-failed", action="store_true", help="solve again the points whose stored run failed")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    report = commands.add_parser(
+        "sweep-report",
+        help="write a sweep database's runs as runs.csv, figures and an HTML page",
+    )
+    report.add_argument("database", metavar="FILE.sqlite", help="a database written by lieswarm sweep")
+    report.add_argument("--out", metavar="DIR", help="output directory (default: FILE-report/ beside the database)")
 
 
 def _positive_int(minimum: int):
@@ -498,6 +533,89 @@ def _command_verify(arguments) -> int:
     return EXIT_OK if verification.passed else EXIT_FAILED
 
 
+class _SweepProgress:
+    """The sweep's progress bar on stderr (rich): runs done of those to do, failed and running
+    counts, and the time left."""
+
+    def __init__(self, enabled: bool):
+        self.bar = None
+        if enabled:
+            console = Console(stderr=True, force_terminal=True if _force_progress() else None)
+            self.bar = RichProgress(
+                TextColumn("sweep"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[failed]} failed, {task.fields[running]} running"),
+                TimeRemainingColumn(),
+                console=console,
+            )
+            self.task = self.bar.add_task("runs", total=None, failed=0, running=0)
+
+    def __enter__(self):
+        if self.bar is not None:
+            self.bar.start()
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.stop()
+
+    def __call__(self, state) -> None:
+        if self.bar is not None:
+            self.bar.update(
+                self.task, total=state.total, completed=state.done, failed=state.failed, running=state.running
+            )
+
+
+def _command_sweep(arguments) -> int:
+    if arguments.scheduler is not None and arguments.workers is not None:
+        sys.stderr.write("--workers: not used with --scheduler (the cluster has its own workers)\n")
+        return EXIT_INVALID
+    sweep = load_sweep(arguments.sweep_file)
+    try:
+        with _SweepProgress(not arguments.quiet) as progress:
+            result = run_sweep(
+                sweep,
+                arguments.db,
+                workers=arguments.workers,
+                scheduler=arguments.scheduler,
+                retry_failed=arguments.retry_failed,
+                progress=progress,
+            )
+    except StoreError as error:
+        sys.stderr.write(f"--db: {error}\n")
+        return EXIT_INVALID
+    except SweepError as error:
+        sys.stderr.write(f"{error}\n")
+        return EXIT_INVALID
+    with Store(arguments.db) as store:
+        failed = sum(run.failed for run in store.runs() if run.key in {point.key for point in sweep.points})
+    print(
+        f"{arguments.sweep_file}: {result.points} points: {result.skipped} already stored, {result.solved} solved now "
+        f"({result.failed} failed, {result.warm_started} warm-started from a neighbour); {failed} failed in all; "
+        f"runs in {arguments.db}"
+    )
+    return EXIT_OK if failed == 0 else EXIT_FAILED
+
+
+def _command_sweep_report(arguments) -> int:
+    database = Path(arguments.database)
+    if not database.is_file():
+        sys.stderr.write(f"database: {str(database)!r} does not exist\n")
+        return EXIT_INVALID
+    out = Path(arguments.out) if arguments.out else database.with_name(database.stem + "-report")
+    try:
+        written = sweep_report.write_report(database, out)
+    except StoreError as error:
+        sys.stderr.write(f"database: {error}\n")
+        return EXIT_INVALID
+    except OSError as error:
+        sys.stderr.write(f"--out: cannot write into {str(out)!r}: {error.strerror or error}\n")
+        return EXIT_INVALID
+    print(f"{database}: wrote {out}/" + ", ".join(path.name for path in written))
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     arguments = parser.parse_args(argv)
@@ -506,6 +624,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "solve": _command_solve,
         "equations": _command_equations,
         "verify": _command_verify,
+        "sweep": _command_sweep,
+        "sweep-report": _command_sweep_report,
     }
     try:
         # SIGINT and SIGTERM stop the run at the solver's next iteration (lieswarm.runtime).
