@@ -552,16 +552,16 @@ class _SweepProgress:
             self.task = self.bar.add_task("runs", total=None, failed=0, running=0)
 
     def __enter__(self):
-        if self.bar is not None:
-            self.bar.start()
         return self
 
     def __exit__(self, *exc):
-        if self.bar is not None:
+        if self.bar is not None and self.bar.live.is_started:
             self.bar.stop()
 
     def __call__(self, state) -> None:
         if self.bar is not None:
+            if not self.bar.live.is_started:  # from the first report on: after the cluster is up
+                self.bar.start()
             self.bar.update(
                 self.task, total=state.total, completed=state.done, failed=state.failed, running=state.running
             )

@@ -39,6 +39,8 @@ __all__ = ["PointResult", "SweepError", "SweepProgress", "SweepResult", "pieces"
 
 #: How often (seconds) the client looks at the cluster between finished runs, for the progress.
 POLL_S = 0.5
+#: How long (seconds) to try reaching a scheduler given by its address.
+CONNECT_TIMEOUT_S = 10
 
 
 class SweepError(ValueError):
@@ -156,19 +158,19 @@ def run_sweep(
     lieswarm.sweeps.store.StoreError
         When ``database`` is not a sweep's database.
     """
-    with Store(database) as store:
-        stored = store.statuses()
-        todo = {
-            point.index for point in sweep.points if point.key not in stored or (retry_failed and not stored[point.key])
-        }
-        state = SweepProgress(total=len(todo), skipped=len(sweep.points) - len(todo))
+    stored = Store.stored(database)
+    todo = {
+        point.index for point in sweep.points if point.key not in stored or (retry_failed and not stored[point.key])
+    }
+    state = SweepProgress(total=len(todo), skipped=len(sweep.points) - len(todo))
+    if not todo:
+        return SweepResult(len(sweep.points), state.skipped, 0, 0, 0)
+    # The cluster first: a scheduler that cannot be reached leaves no database behind.
+    with _cluster(client, workers, scheduler) as active, Store(database) as store:
         if progress is not None:
             progress(state)
-        if not todo:
-            return SweepResult(len(sweep.points), state.skipped, 0, 0, 0)
-        with _cluster(client, workers, scheduler) as active:
-            count = len(active.scheduler_info().get("workers", {})) or 1
-            return _solve(sweep, store, active, _todo_chains(sweep, todo, count), (state, progress))
+        count = len(active.scheduler_info().get("workers", {})) or 1
+        return _solve(sweep, store, active, _todo_chains(sweep, todo, count), (state, progress))
 
 
 @contextlib.contextmanager
@@ -184,7 +186,7 @@ def _cluster(client, workers: int | None, scheduler: str | None) -> Iterator[Any
     from dask.distributed import Client  # imported on use: about a second
 
     try:
-        remote = Client(scheduler, timeout="10s")
+        remote = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
     except (OSError, TimeoutError, ValueError) as error:
         raise SweepError(f"--scheduler: cannot connect to {scheduler!r}: {error}") from None
     try:

@@ -114,6 +114,14 @@ class Store:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    @classmethod
+    def stored(cls, path: str | Path) -> dict[str, bool]:
+        """:meth:`statuses` of the database at ``path``, without creating it when missing."""
+        if not Path(path).exists():
+            return {}
+        with cls(path) as store:
+            return store.statuses()
+
     def statuses(self) -> dict[str, bool]:
         """Each stored key and whether its run converged."""
         return {key: bool(converged) for key, converged in self.connection.execute("SELECT key, converged FROM runs")}
