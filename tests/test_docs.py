@@ -28,6 +28,7 @@ import pytest
 from lieswarm.cli import build_parser, main, summarize
 from lieswarm.io.scenario import ScenarioError, load_scenario, parse_scenario
 from lieswarm.io.schema import ScenarioFile
+from lieswarm.sweeps.spec import parse_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -66,7 +67,7 @@ BLOCKS = [block for path in DOCUMENTS for block in blocks_of(path)]
 
 
 def _solves(block: Block) -> bool:
-    return "solve(" in block.text or "lieswarm solve" in block.text
+    return "solve(" in block.text or "lieswarm solve" in block.text or "lieswarm sweep " in block.text
 
 
 def _params(language: str):
@@ -118,6 +119,9 @@ def test_the_readme_runs_the_main_job():
 @pytest.mark.parametrize("block", _params("toml"))
 def test_toml_blocks_parse_and_scenarios_load(block):
     data = tomllib.loads(block.text)
+    if "grid" in data or "random" in data:  # a sweep file (docs/sweeps.md), its scenario among the examples
+        parse_sweep(data, source=block.label, base=ROOT / "examples")
+        return
     assert set(data) <= set(ScenarioFile.model_fields), block.label
     if any(data.get("agent", [])):  # the layout sketch's tables are empty
         parse_scenario(data, source=block.label)
