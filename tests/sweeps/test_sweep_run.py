@@ -300,3 +300,28 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_code_2(tmp_path):
         and both.stderr == "--workers: not used with --scheduler (the cluster has its own workers)\n"
     )
     assert not (tmp_path / "runs.sqlite").exists()
+
+
+@pytest.mark.slow
+def test_a_solve_that_raises_gives_a_worker_error_row(tmp_path, monkeypatch):
+    from dask.distributed import Client
+
+    from lieswarm import parallel
+
+    solve_one = parallel.solve_one
+
+    def raising_at_t10(scenario, options):
+        if scenario.problem.horizon == 10.0:
+            raise MemoryError("no room for the BVP")
+        return solve_one(scenario, options)
+
+    monkeypatch.setattr(parallel, "solve_one", raising_at_t10)
+    sweep = load_sweep(sweep_file(tmp_path, GRID.replace('"formation.sigma" = [0.5, 1.0, 2.0, 4.0]', "")))
+    # Threads in this process: the replaced solve_one is the one they call.
+    with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as client:
+        result = run_sweep(sweep, tmp_path / "runs.sqlite", client=client)
+    assert (result.solved, result.failed) == (3, 1)
+    stored = {row["parameters"]["horizon"]: row for row in rows(tmp_path / "runs.sqlite")}
+    assert stored[10.0]["status"] == "worker_error" and stored[10.0]["cost"] is None
+    assert "MemoryError: no room for the BVP" in json.loads(stored[10.0]["summary"])["message"]
+    assert stored[8.0]["converged"] and stored[12.0]["converged"]

@@ -277,8 +277,14 @@ def _store(store: Store, point: Point, result: PointResult) -> None:
     staging = store.staging(point.key)
     extra = outputs.request_fields(solution, scenario.solver)
     extra["sweep"] = {"parameters": point.parameters, "warm_start": result.warm, "worker": result.worker}
+    moved = solution.times.size > 0  # a solve that raised has no motion, hence no windings
     summary = outputs.write_outputs(
-        solution, staging, scenario.name, extra=extra, problem=scenario.problem, scenario_source=point.text.encode()
+        solution,
+        staging,
+        scenario.name,
+        extra=extra,
+        problem=scenario.problem if moved else None,
+        scenario_source=point.text.encode(),
     )
     certificate_due = scenario.solver.method != "direct"
     store.record(
