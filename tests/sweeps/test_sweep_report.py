@@ -13,8 +13,8 @@ from lieswarm.sweeps.report import CSV_COLUMNS, write_report
 from lieswarm.sweeps.store import Run, Store
 
 
-def test_the_report_of_a_two_parameter_grid(tmp_path):
-    database = tmp_path / "runs.sqlite"
+def fill(database):
+    """Six runs of a 2 x 3 grid, the fifth failed and the sixth not certified."""
     with Store(database) as store:
         position = 0
         for horizon in (8.0, 10.0):
@@ -42,6 +42,11 @@ def test_the_report_of_a_two_parameter_grid(tmp_path):
                     folder,
                 )
                 position += 1
+
+
+def test_the_report_of_a_two_parameter_grid(tmp_path):
+    database = tmp_path / "runs.sqlite"
+    fill(database)
     written = write_report(database, tmp_path / "report")
     names = [path.name for path in written]
     assert names == [
@@ -61,3 +66,17 @@ def test_the_report_of_a_two_parameter_grid(tmp_path):
     # Self-contained: every figure embedded, no file referenced.
     assert page.count('src="data:image/png;base64,') == 4 and "6 runs: 5 converged, 4 certified, 1 failed" in page
     assert all(path.stat().st_size > 1000 for path in written if path.suffix == ".png")
+
+
+def test_the_command_line_writes_the_report_beside_the_database(tmp_path, capsys):
+    from lieswarm.cli import main
+
+    assert main(["sweep-report", str(tmp_path / "none.sqlite")]) == 2
+    assert capsys.readouterr().err == f"database: {str(tmp_path / 'none.sqlite')!r} does not exist\n"
+    assert not (tmp_path / "none.sqlite").exists()
+    fill(tmp_path / "runs.sqlite")
+    assert main(["sweep-report", str(tmp_path / "runs.sqlite")]) == 0
+    assert "wrote" in capsys.readouterr().out and (tmp_path / "runs-report" / "index.html").is_file()
+    (tmp_path / "text.sqlite").write_text("plain text, not a database " * 20)
+    assert main(["sweep-report", str(tmp_path / "text.sqlite")]) == 2
+    assert capsys.readouterr().err.startswith("database: ")
