@@ -123,6 +123,12 @@ def test_a_grid_on_two_workers_gives_the_rows_of_the_points_solved_one_by_one(lo
             "trajectory.csv",
         ]
     assert seen[-1].done == 12 and seen[-1].running == 0
+    # Each worker builds each NLP solver of the one structure once: K and 2K cold, K with
+    # IPOPT's warm-start options; every later point reuses them.
+    built: dict[str, int] = {}
+    for row in stored:
+        built[row["worker"]] = built.get(row["worker"], 0) + json.loads(row["summary"])["sweep"]["built_solvers"]
+    assert all(0 < count <= 3 for count in built.values()), built
     # The same call again: every point is stored, none is solved.
     again = run_sweep(sweep, tmp_path / "runs.sqlite", client=client)
     assert (again.skipped, again.solved) == (12, 0)

@@ -35,7 +35,16 @@ from lieswarm.solution import Solution
 from lieswarm.sweeps.spec import Point, Sweep
 from lieswarm.sweeps.store import Run, Store
 
-__all__ = ["PointResult", "SweepError", "SweepProgress", "SweepResult", "pieces", "run_sweep", "solve_point"]
+__all__ = [
+    "PointResult",
+    "SweepError",
+    "SweepProgress",
+    "SweepResult",
+    "built_solvers",
+    "pieces",
+    "run_sweep",
+    "solve_point",
+]
 
 #: How often (seconds) the client looks at the cluster between finished runs, for the progress.
 POLL_S = 0.5
@@ -55,6 +64,8 @@ class PointResult:
     solution: Solution
     worker: str | None
     warm: bool
+    #: How many NLP solvers the task built (0 when its worker had them all for this structure).
+    built: int = 0
 
 
 @dataclass(frozen=True)
@@ -98,7 +109,12 @@ def solve_point(scenario: Scenario, previous: PointResult | Solution | None = No
         solution = parallel.solve_one(scenario, options)
     except Exception as error:  # one point's crash is its row, not the sweep's end
         solution = parallel.failed_solution(scenario.problem, error)
-    return PointResult(solution, _worker_address(), usable)
+    return PointResult(solution, _worker_address(), usable, built_solvers(solution))
+
+
+def built_solvers(solution: Solution) -> int:
+    """The NLP solvers built for ``solution`` and its stages (their ``stats["built"]``)."""
+    return int(bool(solution.stats.get("built"))) + sum(built_solvers(stage) for stage in solution.stages.values())
 
 
 def _worker_address() -> str:
@@ -276,7 +292,12 @@ def _store(store: Store, point: Point, result: PointResult) -> None:
     solution, scenario = result.solution, point.scenario
     staging = store.staging(point.key)
     extra = outputs.request_fields(solution, scenario.solver)
-    extra["sweep"] = {"parameters": point.parameters, "warm_start": result.warm, "worker": result.worker}
+    extra["sweep"] = {
+        "parameters": point.parameters,
+        "warm_start": result.warm,
+        "worker": result.worker,
+        "built_solvers": result.built,
+    }
     moved = solution.times.size > 0  # a solve that raised has no motion, hence no windings
     summary = outputs.write_outputs(
         solution,
