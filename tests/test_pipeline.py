@@ -250,3 +250,19 @@ def test_six_bodies_swapping_in_one_plane_are_certified_off_it():
     solution = pipeline.solve(se3_circle_swap(6), intervals=100)
     assert solution.certified, solution.message
     assert solution.cost < 0.92 * 36.94
+
+
+def test_a_warm_start_replaces_the_exploration_and_follows_its_class():
+    # Continuation (a sweep's neighbouring point): σ from 1 to 1.5 started from the σ = 1 optimum.
+    first = pipeline.solve(three_unicycles(), method="indirect", intervals=20)
+    nearby = three_unicycles()
+    nearby = FormationProblem(
+        nearby.agents, nearby.horizon, Formation.complete(nearby.names, safety_distance=1.0, sigma=1.5)
+    )
+    warm = pipeline.solve(nearby, method="indirect", intervals=20, warm_start=first)
+    cold = pipeline.solve(nearby, method="indirect", intervals=20)
+    assert warm.stats["warm_started"] and warm.exploration is None and cold.exploration is not None
+    assert "warm_started" not in cold.stats
+    assert warm.certified and cold.certified
+    # The same optimum: equal to the BVP's tolerance (scipy's solve_bvp default, 1e-6 relative).
+    assert warm.cost == pytest.approx(cold.cost, rel=1e-6)

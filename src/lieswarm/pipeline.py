@@ -113,8 +113,8 @@ def solve(
     warm_start
         A solution of a problem with the same agents (a neighbouring point of a sweep): the
         direct solve on K starts from it and no exploration runs, so that the result follows
-        its class (continuation). Ignored by ``prioritized`` and by teams solved as
-        independent groups.
+        its class (continuation); ``stats["warm_started"]`` says so. Ignored by
+        ``prioritized`` and by teams solved as independent groups.
     **overrides
         ``method`` (default ``"indirect"``), ``intervals`` (200), ``solver`` (``"ipopt"``),
         ``tolerance`` (1e-10), ``priority`` (agent names in planning order; default: the last
@@ -193,6 +193,7 @@ def _solve_problem(
     if warm_start is not None and method != "prioritized":
         solution = (direct if method == "direct" else indirect).solve(problem, warm_start=warm_start, **options)
         solution.timings["wall_s"] = time.perf_counter() - started
+        solution.stats["warm_started"] = True
         return solution
     exploration = None
     count = explore

@@ -59,7 +59,7 @@ class SweepError(ValueError):
 @dataclass(frozen=True)
 class PointResult:
     """What a worker sends back: the solution, the worker's address, and whether the solve
-    started from a neighbour's solution."""
+    started from a neighbour's solution (:func:`lieswarm.pipeline.solve`'s ``stats["warm_started"]``)."""
 
     solution: Solution
     worker: str | None
@@ -109,7 +109,8 @@ def solve_point(scenario: Scenario, previous: PointResult | Solution | None = No
         solution = parallel.solve_one(scenario, options)
     except Exception as error:  # one point's crash is its row, not the sweep's end
         solution = parallel.failed_solution(scenario.problem, error)
-    return PointResult(solution, _worker_address(), usable, built_solvers(solution))
+    warm_started = bool(solution.stats.get("warm_started"))  # pipeline.solve may not use it (prioritized)
+    return PointResult(solution, _worker_address(), warm_started, built_solvers(solution))
 
 
 def built_solvers(solution: Solution) -> int:
