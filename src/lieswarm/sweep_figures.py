@@ -56,7 +56,8 @@ def _sort_key(value) -> tuple:
 
 def plot_parameter(runs: Sequence[Run], parameter: str, path: str | Path | None = None):
     """Cost and minimum separation against ``parameter``, one line per value of the other swept
-    parameters; a failed run is a gap in its line and a cross on the axis."""
+    parameters (points where several runs share a value); a failed run is a gap in its line and
+    a cross on the axis."""
     plt = pyplot()
     others = [name for name in swept_parameters(runs) if name != parameter]
     figure, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
@@ -66,9 +67,11 @@ def plot_parameter(runs: Sequence[Run], parameter: str, path: str | Path | None 
         numeric = all(isinstance(run.parameters.get(parameter), (int, float)) for run in members)
         if numeric:
             xs = [float(run.parameters[parameter]) for run in members]
+        # Several runs at one value (random teams): points, not a line through them.
+        style = "-" if len(set(xs)) == len(xs) else "none"
         for axis, field in zip(axes, ("cost", "min_separation"), strict=True):
             values = [_number(getattr(run, field)) if run.converged else math.nan for run in members]
-            axis.plot(xs, values, marker="o", label=label or None)
+            axis.plot(xs, values, marker="o", linestyle=style, label=label or None)
             failed = [x for x, run in zip(xs, members, strict=True) if not run.converged]
             if failed:
                 axis.plot(failed, [0.0] * len(failed), "x", color="tab:red")
