@@ -4,10 +4,13 @@
 16; the indirect method on K = 200 with the built-in exploration, each point cold:
 ``continuation = false``) is swept by :func:`lieswarm.sweeps.run.run_sweep` on a local cluster of
 ``--workers`` single-threaded processes, and solved by a serial loop of
-:func:`lieswarm.pipeline.solve` over the same points in this process, in the same run. The
-cluster is started (and its workers have imported lieswarm) before the sweep's clock starts: the
-runs per minute of a long sweep; the cluster's start-up is reported beside it. Target: at least
-1.7x on 2 workers.
+:func:`lieswarm.pipeline.solve` over the same points in this process, in ``--rounds``
+alternating rounds of the same run. The cluster is started (and its workers have imported
+lieswarm) before the sweep's clock starts: the runs per minute of a long sweep; the cluster's
+start-up is reported beside it. Target: at least 1.7x on 2 workers. The CPU time of both sides
+(this process's for the loop, the tasks' ``cpu_s`` for the sweep) and the load average before
+each side are reported too: on a machine shared with other jobs the wall times measure the
+share of the cores each side got as much as the code.
 
 **Continuation.** Along a σ grid of ``--sigmas`` values (0.25 to 16, geometric) of the same
 example, each point solved cold and warm-started from its neighbour's solution (what a sweep's
@@ -29,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import shutil
 import tempfile
@@ -71,41 +75,58 @@ def _import_lieswarm() -> bool:
     return True
 
 
-def throughput(workers: int) -> dict:
-    """The sweep on ``workers`` processes against the serial loop over the same points."""
+def throughput(workers: int, rounds: int) -> dict:
+    """The sweep on ``workers`` processes against the serial loop over the same points, in
+    ``rounds`` alternating rounds (serial, sweep, serial, sweep ...: a change of the machine's
+    load between them shows), with the CPU time of both sides beside the wall times."""
     folder = Path(tempfile.mkdtemp(prefix="lieswarm-sweep-"))
     sweep = load_sweep(write_sweep(folder, GRID))
+    points = len(sweep.points)
     started = time.perf_counter()
+    entries = []
     with local_client(workers) as client:
         client.run(_import_lieswarm)  # each worker imports lieswarm before the clock
         startup = time.perf_counter() - started
-        began = time.perf_counter()
-        result = run_sweep(sweep, folder / "runs.sqlite", client=client)
-        parallel_s = time.perf_counter() - began
-    with Store(folder / "runs.sqlite") as store:
-        runs = {run.key: run for run in store.runs()}
-    began = time.perf_counter()
-    serial = [pipeline.solve(point.scenario) for point in sweep.points]
-    serial_s = time.perf_counter() - began
-    deviation = max(
-        abs(runs[point.key].cost - solution.cost) / abs(solution.cost)
-        for point, solution in zip(sweep.points, serial, strict=True)
-        if solution.converged and runs[point.key].cost is not None
-    )
+        for round_ in range(rounds):
+            load = os.getloadavg()[0]
+            began, cpu = time.perf_counter(), time.process_time()
+            serial = [pipeline.solve(point.scenario) for point in sweep.points]
+            serial_s, serial_cpu = time.perf_counter() - began, time.process_time() - cpu
+            middle = os.getloadavg()[0]
+            database = folder / f"runs-{round_}.sqlite"
+            began = time.perf_counter()
+            result = run_sweep(sweep, database, client=client)
+            sweep_s = time.perf_counter() - began
+            with Store(database) as store:
+                runs = {run.key: run for run in store.runs()}
+            sweep_cpu = sum(json.loads(run.summary)["sweep"]["cpu_s"] or 0.0 for run in runs.values())
+            deviation = max(
+                abs(runs[point.key].cost - solution.cost) / abs(solution.cost)
+                for point, solution in zip(sweep.points, serial, strict=True)
+                if solution.converged and runs[point.key].cost is not None
+            )
+            entries.append(
+                {
+                    "serial_s": serial_s,
+                    "sweep_s": sweep_s,
+                    "ratio": serial_s / sweep_s,
+                    "serial_runs_per_min": 60 * points / serial_s,
+                    "sweep_runs_per_min": 60 * points / sweep_s,
+                    "serial_cpu_s": serial_cpu,
+                    "sweep_worker_cpu_s": sweep_cpu,
+                    "load_before_serial": load,
+                    "load_before_sweep": middle,
+                    "load_after": os.getloadavg()[0],
+                    "failed": result.failed,
+                    "max_cost_deviation": deviation,
+                }
+            )
     shutil.rmtree(folder, ignore_errors=True)
-    points = len(sweep.points)
     return {
         "points": points,
         "workers": workers,
-        "failed": result.failed,
         "cluster_start_s": startup,
-        "sweep_s": parallel_s,
-        "serial_s": serial_s,
-        "sweep_runs_per_min": 60 * points / parallel_s,
-        "serial_runs_per_min": 60 * points / serial_s,
-        "ratio": serial_s / parallel_s,
-        "ratio_with_start": serial_s / (parallel_s + startup),
-        "max_cost_deviation": deviation,
+        "rounds": entries,
         "target": THROUGHPUT_TARGET,
     }
 
@@ -151,18 +172,23 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--sigmas", type=int, default=12, help="values on the continuation's σ grid")
+    parser.add_argument("--rounds", type=int, default=2, help="alternating rounds of the serial loop and the sweep")
     parser.add_argument("--only", choices=("throughput", "continuation"))
     arguments = parser.parse_args()
     results = {"machine": {"python": platform.python_version(), "processor": platform.processor()}}
     if arguments.only in (None, "throughput"):
-        results["throughput"] = entry = throughput(arguments.workers)
-        print(
-            f"throughput: {entry['points']} points on {entry['workers']} workers {entry['sweep_s']:.1f} s "
-            f"({entry['sweep_runs_per_min']:.1f} runs/min) against serial {entry['serial_s']:.1f} s "
-            f"({entry['serial_runs_per_min']:.1f} runs/min): {entry['ratio']:.2f}x (target >= {THROUGHPUT_TARGET}x; "
-            f"{entry['ratio_with_start']:.2f}x with the cluster's start of {entry['cluster_start_s']:.1f} s); "
-            f"costs within {entry['max_cost_deviation']:.1e}; {entry['failed']} failed"
-        )
+        results["throughput"] = report = throughput(arguments.workers, arguments.rounds)
+        for number, entry in enumerate(report["rounds"], 1):
+            print(
+                f"throughput round {number}: {report['points']} points, serial {entry['serial_s']:.1f} s "
+                f"({entry['serial_runs_per_min']:.1f} runs/min, CPU {entry['serial_cpu_s']:.1f} s, load "
+                f"{entry['load_before_serial']:.1f}) against the sweep on {report['workers']} workers "
+                f"{entry['sweep_s']:.1f} s ({entry['sweep_runs_per_min']:.1f} runs/min, workers' CPU "
+                f"{entry['sweep_worker_cpu_s']:.1f} s, load {entry['load_before_sweep']:.1f}): {entry['ratio']:.2f}x "
+                f"(target >= {THROUGHPUT_TARGET}x); costs within {entry['max_cost_deviation']:.1e}; "
+                f"{entry['failed']} failed"
+            )
+        print(f"  the cluster's start: {report['cluster_start_s']:.1f} s (not in the sweep's time)")
     if arguments.only in (None, "continuation"):
         results["continuation"] = report = continuation(arguments.sigmas)
         for label in ("explore_0", "builtin_exploration"):

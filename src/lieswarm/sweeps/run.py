@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import math
 import socket
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from datetime import UTC, datetime
@@ -66,6 +67,9 @@ class PointResult:
     warm: bool
     #: How many NLP solvers the task built (0 when its worker had them all for this structure).
     built: int = 0
+    #: The CPU time (seconds) of the task's thread: unlike the wall time, it does not grow with
+    #: the load other processes put on the machine.
+    cpu_s: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -105,12 +109,14 @@ def solve_point(scenario: Scenario, previous: PointResult | Solution | None = No
         and list(warm.group_names) == [agent.group.name for agent in scenario.problem.agents]
     )
     options = {"warm_start": warm} if usable else {}
+    started = time.thread_time()
     try:
         solution = parallel.solve_one(scenario, options)
     except Exception as error:  # one point's crash is its row, not the sweep's end
         solution = parallel.failed_solution(scenario.problem, error)
     warm_started = bool(solution.stats.get("warm_started"))  # pipeline.solve may not use it (prioritized)
-    return PointResult(solution, _worker_address(), warm_started, built_solvers(solution))
+    cpu = time.thread_time() - started
+    return PointResult(solution, _worker_address(), warm_started, built_solvers(solution), cpu)
 
 
 def built_solvers(solution: Solution) -> int:
@@ -298,6 +304,7 @@ def _store(store: Store, point: Point, result: PointResult) -> None:
         "warm_start": result.warm,
         "worker": result.worker,
         "built_solvers": result.built,
+        "cpu_s": _finite(result.cpu_s),
     }
     moved = solution.times.size > 0  # a solve that raised has no motion, hence no windings
     summary = outputs.write_outputs(
