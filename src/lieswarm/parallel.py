@@ -9,6 +9,7 @@ false), and one that raises comes back as a failed solution whose message quotes
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -44,15 +45,22 @@ def local_client(workers: int | None = None) -> Iterator[Any]:
     from dask.distributed import Client, LocalCluster  # Dask is imported on use: about a second
 
     count = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None)
+    # Errors only from Dask's loggers: a run stopped by the user cancels its tasks, each of which
+    # would log a warning otherwise; what a solve does is in its result.
+    cluster = LocalCluster(
+        n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
+    )
     try:
         client = Client(cluster)
         try:
             yield client
         finally:
-            client.close()
+            # A failure to close (a timeout while workers stop) must not hide how the block ended.
+            with contextlib.suppress(Exception):
+                client.close()
     finally:
-        cluster.close()
+        with contextlib.suppress(Exception):
+            cluster.close()
 
 
 def solve_many(

@@ -200,9 +200,9 @@ def test_the_client_interrupted_then_run_again_completes_the_sweep_without_solvi
         time.sleep(0.05)
     child.send_signal(signal.SIGINT)
     _, stderr = child.communicate(timeout=120)
-    assert child.returncode == 130 and "lieswarm: interrupted" in stderr and "Traceback" not in stderr
+    assert child.returncode == 130 and "lieswarm: interrupted" in stderr and "Traceback" not in stderr, stderr
     first = rows(database)
-    assert 3 <= len(first) < 12, "the sweep ended before the interrupt: nothing was tested"
+    assert 3 <= len(first) < 12, f"{len(first)} rows: the sweep ended before the interrupt, nothing was tested"
     again = lieswarm("sweep", str(path), "--db", str(database), "--workers", "2", "--quiet")
     assert again.returncode == 0, again.stderr
     assert f"12 points: {len(first)} already stored, {12 - len(first)} solved now" in again.stdout

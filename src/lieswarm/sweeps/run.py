@@ -20,18 +20,19 @@ already committed stay, and the same call again solves the rest.
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import socket
+import tempfile
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from lieswarm import parallel, runtime
 from lieswarm.io import outputs
-from lieswarm.io.scenario import Scenario
 from lieswarm.solution import Solution
 from lieswarm.sweeps.spec import Point, Sweep
 from lieswarm.sweeps.store import Run, Store
@@ -70,6 +71,9 @@ class PointResult:
     #: The CPU time (seconds) of the task's thread: unlike the wall time, it does not grow with
     #: the load other processes put on the machine.
     cpu_s: float = float("nan")
+    #: The run's folder as ``lieswarm solve`` writes it, by file name, rendered on the worker so
+    #: that the client only writes bytes (:func:`render_outputs`).
+    files: dict[str, bytes] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -97,10 +101,12 @@ class SweepResult:
     warm_started: int
 
 
-def solve_point(scenario: Scenario, previous: PointResult | Solution | None = None) -> PointResult:
+def solve_point(point: Point, previous: PointResult | Solution | None = None) -> PointResult:
     """Solve one point on a worker (a Dask task): :func:`lieswarm.pipeline.solve` of its
     scenario, warm-started from ``previous`` (a neighbour's result or stored solution) when that
-    converged with the same agents. Never raises: an exception becomes a failed solution."""
+    converged with the same agents, and its folder rendered. Never raises: an exception becomes
+    a failed solution."""
+    scenario = point.scenario
     warm = previous.solution if isinstance(previous, PointResult) else previous
     usable = (
         warm is not None
@@ -114,9 +120,40 @@ def solve_point(scenario: Scenario, previous: PointResult | Solution | None = No
         solution = parallel.solve_one(scenario, options)
     except Exception as error:  # one point's crash is its row, not the sweep's end
         solution = parallel.failed_solution(scenario.problem, error)
-    warm_started = bool(solution.stats.get("warm_started"))  # pipeline.solve may not use it (prioritized)
     cpu = time.thread_time() - started
-    return PointResult(solution, _worker_address(), warm_started, built_solvers(solution), cpu)
+    warm_started = bool(solution.stats.get("warm_started"))  # pipeline.solve may not use it (prioritized)
+    result = PointResult(solution, _worker_address(), warm_started, built_solvers(solution), cpu)
+    try:
+        files = render_outputs(point, result)
+    except Exception as error:  # a result the writers cannot take is a failed row too
+        result = replace(result, solution=parallel.failed_solution(scenario.problem, error))
+        files = render_outputs(point, result)
+    return replace(result, files=files)
+
+
+def render_outputs(point: Point, result: PointResult) -> dict[str, bytes]:
+    """The files of the run's folder (:func:`lieswarm.io.outputs.write_outputs`, its summary
+    with a ``sweep`` entry), by name."""
+    solution, scenario = result.solution, point.scenario
+    extra = outputs.request_fields(solution, scenario.solver)
+    extra["sweep"] = {
+        "parameters": point.parameters,
+        "warm_start": result.warm,
+        "worker": result.worker,
+        "built_solvers": result.built,
+        "cpu_s": _finite(result.cpu_s),
+    }
+    moved = solution.times.size > 0  # a solve that raised has no motion, hence no windings
+    with tempfile.TemporaryDirectory(prefix="lieswarm-run-") as folder:
+        outputs.write_outputs(
+            solution,
+            folder,
+            scenario.name,
+            extra=extra,
+            problem=scenario.problem if moved else None,
+            scenario_source=point.text.encode(),
+        )
+        return {path.name: path.read_bytes() for path in sorted(Path(folder).iterdir())}
 
 
 def built_solvers(solution: Solution) -> int:
@@ -246,7 +283,7 @@ def _solve(sweep: Sweep, store: Store, client, chains, reporting) -> SweepResult
     for before, piece in chains:
         previous = _stored_solution(store, points[before]) if before is not None else None
         for index in piece:
-            future = client.submit(solve_point, points[index].scenario, previous, pure=False)
+            future = client.submit(solve_point, points[index], previous, pure=False)
             waiting[future.key] = points[index]
             futures.append(future)
             previous = future
@@ -265,6 +302,7 @@ def _solve(sweep: Sweep, store: Store, client, chains, reporting) -> SweepResult
                 result = future.result()
             except Exception as error:  # a task Dask gave up on (its workers kept dying)
                 result = PointResult(parallel.failed_solution(point.scenario.problem, error), None, False)
+                result = replace(result, files=render_outputs(point, result))
             with runtime.deferred_interrupts():
                 _store(store, point, result)
             warm += result.warm
@@ -275,12 +313,14 @@ def _solve(sweep: Sweep, store: Store, client, chains, reporting) -> SweepResult
 
 
 def _running(client, waiting: dict[str, Point]) -> int:
-    """How many of the sweep's tasks a worker is running now."""
+    """How many of the sweep's tasks the workers are running now (the scheduler also counts
+    those queued on a worker: at most one per worker thread runs)."""
     try:
         processing = client.processing()
+        threads = sum(worker.get("nthreads", 1) for worker in client.scheduler_info()["workers"].values())
     except Exception:  # the count is for the display only
         return 0
-    return sum(key in waiting for keys in processing.values() for key in keys)
+    return min(threads, sum(key in waiting for keys in processing.values() for key in keys))
 
 
 def _stored_solution(store: Store, point: Point) -> Solution | None:
@@ -295,27 +335,14 @@ def _stored_solution(store: Store, point: Point) -> Solution | None:
 
 
 def _store(store: Store, point: Point, result: PointResult) -> None:
-    """Write the run's folder as ``lieswarm solve`` does, then its row."""
-    solution, scenario = result.solution, point.scenario
+    """Write the run's folder (rendered by its worker), then its row."""
+    solution = result.solution
     staging = store.staging(point.key)
-    extra = outputs.request_fields(solution, scenario.solver)
-    extra["sweep"] = {
-        "parameters": point.parameters,
-        "warm_start": result.warm,
-        "worker": result.worker,
-        "built_solvers": result.built,
-        "cpu_s": _finite(result.cpu_s),
-    }
-    moved = solution.times.size > 0  # a solve that raised has no motion, hence no windings
-    summary = outputs.write_outputs(
-        solution,
-        staging,
-        scenario.name,
-        extra=extra,
-        problem=scenario.problem if moved else None,
-        scenario_source=point.text.encode(),
-    )
-    certificate_due = scenario.solver.method != "direct"
+    for name, content in result.files.items():
+        (staging / name).write_bytes(content)
+    summary_text = result.files["summary.json"].decode()
+    summary = json.loads(summary_text)
+    certificate_due = point.scenario.solver.method != "direct"
     store.record(
         Run(
             key=point.key,
@@ -329,7 +356,7 @@ def _store(store: Store, point: Point, result: PointResult) -> None:
             solve_time_s=_finite(summary.get("solve_time_s")),
             worker=result.worker,
             finished_at=datetime.now(UTC).isoformat(timespec="seconds"),
-            summary=(staging / "summary.json").read_text(),
+            summary=summary_text,
         ),
         staging,
     )
