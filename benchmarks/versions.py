@@ -60,7 +60,8 @@ def write_cases(folder: Path, selection: str) -> list[dict]:
     from optima import SEED, random_scenario
 
     cases = []
-    examples = sorted((HERE.parent / "examples").glob("*.toml"))
+    # sweep_*.toml are sweep files, not scenarios (lieswarm.io.examples.SWEEP_PREFIX).
+    examples = sorted(path for path in (HERE.parent / "examples").glob("*.toml") if not path.name.startswith("sweep_"))
     for path in examples:
         for method in ("direct", "indirect"):
             cases.append({"name": f"{path.stem} {method}", "file": str(path), "options": {"method": method}})

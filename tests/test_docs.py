@@ -100,13 +100,45 @@ def _commands(block: Block) -> list[list[str]]:
     return commands
 
 
-@pytest.mark.parametrize("block", _params("bash") + _params("console"))
+#: Documents whose shell blocks are steps of one session: they run in order, in one folder.
+SEQUENTIAL = ("quickstart.md",)
+
+
+@pytest.mark.parametrize(
+    "block", [param for param in _params("bash") + _params("console") if param.values[0].path.name not in SEQUENTIAL]
+)
 def test_shell_blocks_run_their_lieswarm_commands(block, tmp_path, monkeypatch, capsys):
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
     shutil.copy(ROOT / "examples" / "three_unicycles.toml", tmp_path / "scenario.toml")
     monkeypatch.chdir(tmp_path)
+    _run_commands(block, capsys)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SEQUENTIAL)
+def test_a_sessions_steps_run_in_order_in_an_empty_folder(name, tmp_path, monkeypatch, capsys):
+    # A new user's folder: nothing from the checkout, the examples come from the package.
+    monkeypatch.chdir(tmp_path)
+    shell = [block for block in BLOCKS if block.path.name == name and block.language in ("bash", "console")]
+    assert shell
+    for block in shell:
+        _run_commands(block, capsys)
+    # Every file the page names in the result folder is there.
+    page = (ROOT / "docs" / name).read_text()
+    files = r"[\w-]+\.(?:png|gif|html|json|csv|npz)"
+    for result in sorted(set(re.findall(r"`(results/[\w-]+)/`", page))):
+        for file in re.findall(rf"`({files})`", page):
+            assert (tmp_path / result / file).is_file(), f"{name}: {result}/{file} missing"
+    for path in re.findall(rf"`(results/[\w-]+/{files})`", page):
+        assert (tmp_path / path).is_file(), f"{name}: {path} missing"
+
+
+def _run_commands(block: Block, capsys) -> None:
     for arguments in _commands(block):
-        code = main(arguments)
+        try:
+            code = main(arguments)
+        except SystemExit as exit:  # `lieswarm --version` ends through argparse, as --help does
+            code = exit.code
         assert code == 0, f"lieswarm {shlex.join(arguments)} exited with {code}: {capsys.readouterr().err}"
 
 
@@ -139,7 +171,7 @@ def test_text_blocks_are_what_the_command_line_prints(block):
         match = re.match(r"^e\d+\.toml: ([^:]+): \S", line)
         assert match, f"{block.label}: {line!r} is not of the form FILE: FIELD: message"
         field = match.group(1)
-        known = field == "invalid TOML" or "unknown field" in line or re.split(r"[.\[]", field)[0] in keys
+        known = field == "invalid TOML" or "unknown field" in line or re.split(r"[.\[ ]", field)[0] in keys
         assert known, line
 
 
@@ -207,6 +239,12 @@ def _documented_error_files() -> dict[str, str]:
         "e4": _edited(
             se2, ("start = [-1.5, -2.598076211353316, 1.0471975511965976]", "start = [3.0, 0.5, 1.0471975511965976]")
         ),
+        "e17": se2
+        + '\n[[obstacle]]\nname = "pillar-1"\ncenter = [0.0, 0.0, 1.0]\nradius = 0.7\n'
+        + '\n[[obstacle]]\ncenter = [0.0, 0.0]\nradius = 0.7\nagents = ["a4"]\n',
+        "e18": se2 + '\n[[obstacle]]\nname = "pillar-1"\ncenter = [2.5, 0.0]\nradius = 0.7\n',
+        "e19": so3 + '\n[[obstacle]]\nname = "sun"\ncenter = [0.0, 0.0, 1.1]\nradius = 0.5\n',
+        "e20": se2 + '\n[[obstacle]]\nname = "pillar-1"\ncenter = [0.0, 0.0]\nradius = 0.0\n',
     }
 
 
@@ -253,3 +291,9 @@ def test_the_names_the_docs_cite_exist():
     cited = {name for page in pages for name in re.findall(r"`(lieswarm(?:\.\w+)+)", page.read_text())}
     missing = sorted(name for name in cited if not _resolves(name))
     assert cited and not missing, missing
+
+
+def test_the_pictures_the_docs_show_exist():
+    shown = [(page, target) for page in DOCUMENTS for target in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", page.read_text())]
+    missing = [f"{page.name}: {target}" for page, target in shown if not (page.parent / target).is_file()]
+    assert shown and not missing, missing

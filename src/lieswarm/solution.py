@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["NPZ_DATE", "Certificate", "Solution", "SolveError", "Status", "jsonable"]
+__all__ = ["NPZ_DATE", "Certificate", "Solution", "SolveError", "Status", "jsonable", "write_npz"]
 
 
 class Status(enum.Enum):
@@ -79,7 +79,8 @@ _MESSAGES = {
         "pair apart, lengthen the horizon or reduce the safety distance"
     ),
     Status.COLLIDES_BETWEEN_KNOTS: (
-        "the NLP converged, but the motion brings a pair inside its safety distance between two knots, "
+        "the NLP converged, but the motion brings a pair inside its safety distance (or an agent inside an "
+        "obstacle) between two knots, "
         "where the barrier is not evaluated: use more intervals, or weigh the cheapest control more in "
         "the metric (a cheap control lets an agent jump past another within one interval)"
     ),
@@ -148,6 +149,9 @@ class Certificate:
     #: solution's own direct cost (:func:`lieswarm.solvers.certificate.sampled_direct_cost`),
     #: measured when ``direct_indirect_gap`` alone is above its tolerance; None otherwise.
     sampled_gap: float | None = None
+    #: The smallest obstacle margin ψ = |p − c|² − r² (theory §9) along the motion; +inf without
+    #: obstacle barriers.
+    min_obstacle_margin: float = float("inf")
 
     @property
     def certified(self) -> bool:
@@ -156,7 +160,7 @@ class Certificate:
 
     #: Figures that are +inf when no pair has a barrier: null in JSON, like summary.json's
     #: top-level ``min_separation``.
-    _UNBOUNDED = ("min_separation", "min_margin")
+    _UNBOUNDED = ("min_separation", "min_margin", "min_obstacle_margin")
 
     def to_dict(self, strict: bool = True) -> dict[str, Any]:
         data = {item.name: getattr(self, item.name) for item in fields(self)}
@@ -321,7 +325,7 @@ class Solution:
             stage_arrays = stage._to_arrays(timings)
             for key, value in stage_arrays.items():
                 arrays[f"stage.{stage_name}.{key}"] = value
-        _write_npz(path, arrays)
+        write_npz(path, arrays)
 
     def _to_arrays(self, timings: bool = True) -> dict[str, np.ndarray]:
         buffer = io.BytesIO()
@@ -401,7 +405,7 @@ class Solution:
 NPZ_DATE = (1980, 1, 1, 0, 0, 0)
 
 
-def _write_npz(path: Any, arrays: dict[str, np.ndarray]) -> None:
+def write_npz(path: Any, arrays: dict[str, np.ndarray]) -> None:
     """``numpy.savez_compressed(path, **arrays)`` with the fixed date :data:`NPZ_DATE` on each
     entry (a file object, or a path to which ``.npz`` is added when missing, as numpy does)."""
     if not hasattr(path, "write"):

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lieswarm.plotting import pyplot
 from lieswarm.sweeps.store import Run
+from lieswarm.views import pyplot
 
 __all__ = ["plot_certification", "plot_parameter", "plot_solve_times", "swept_parameters"]
 

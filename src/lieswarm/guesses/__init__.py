@@ -3,8 +3,10 @@
 from lieswarm.guesses.detours import PLANNING_INTERVALS as PLANNING_INTERVALS
 from lieswarm.guesses.detours import detour_guess as detour_guess
 from lieswarm.guesses.guess import CLEARANCE as CLEARANCE
+from lieswarm.guesses.guess import OBSTACLE_CLEARANCE as OBSTACLE_CLEARANCE
 from lieswarm.guesses.guess import Guess as Guess
 from lieswarm.guesses.guess import agent_energies as agent_energies
+from lieswarm.guesses.guess import ball_terms as ball_terms
 from lieswarm.guesses.guess import controls_from_configurations as controls_from_configurations
 from lieswarm.guesses.guess import guess_margins as guess_margins
 from lieswarm.guesses.guess import inside_domain as inside_domain
@@ -13,6 +15,7 @@ from lieswarm.guesses.guess import positions_of as positions_of
 from lieswarm.guesses.moves import flipped_guess as flipped_guess
 from lieswarm.guesses.moves import rerouted_guess as rerouted_guess
 from lieswarm.guesses.moves import turned_guess as turned_guess
+from lieswarm.guesses.paths import conflicting_obstacles as conflicting_obstacles
 from lieswarm.guesses.paths import conflicting_pairs as conflicting_pairs
 from lieswarm.guesses.paths import drive_path as drive_path
 from lieswarm.guesses.paths import geodesic_guess as geodesic_guess

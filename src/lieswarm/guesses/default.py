@@ -24,7 +24,8 @@ __all__ = ["RELAXED_AGENTS", "default_guess", "guess_cost", "resample_guess"]
 
 def guess_cost(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> float:
     """The discrete objective of a guess: ``sum h C(u_k)`` with the actuated part of
-    ``log(g_k^{-1} g_{k+1}) / h``, plus the trapezoid rule of the potentials.
+    ``log(g_k^{-1} g_{k+1}) / h``, plus the trapezoid rule of the potentials (the pairs' and
+    the obstacles').
 
     ``configurations`` holds ``(K+1, N, N)`` per agent, on ``K`` equal intervals of the horizon.
     """

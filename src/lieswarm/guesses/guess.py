@@ -12,13 +12,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from lieswarm.groups.batched import batch
-from lieswarm.model.problem import FormationProblem
+from lieswarm.model.potentials import is_obstacle_barrier
+from lieswarm.model.problem import FormationProblem, ObstacleTerm
 from lieswarm.numerics.forces import evaluator_of
 
 __all__ = [
     "CLEARANCE",
+    "OBSTACLE_CLEARANCE",
     "Guess",
     "agent_energies",
+    "ball_terms",
     "controls_from_configurations",
     "guess_margins",
     "inside_domain",
@@ -30,6 +33,11 @@ __all__ = [
 # A pair is "clear" in the guess when its distance is at least this multiple of its
 # safety distance. 1.5 leaves the barrier value moderate (φ = 1.25 d²) at closest approach.
 CLEARANCE = 1.5
+#: An agent is "clear" of an obstacle in the guess when its distance from the centre is at least
+#: this multiple of the keep-out radius: ψ = 0.44 r² at closest approach. Less than the pairs'
+#: CLEARANCE, so that a gap between two obstacles a little wider than their radii stays open
+#: to the detours (two balls of radius 1 whose surfaces are 1 apart).
+OBSTACLE_CLEARANCE = 1.2
 
 
 @dataclass
@@ -52,13 +60,25 @@ def positions_of(problem: FormationProblem, configurations: Sequence[np.ndarray]
 
 
 def guess_margins(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> np.ndarray:
-    """Barrier margins ``φ`` ``(n_barrier, M)`` along a guess."""
+    """Barrier margins along a guess ``(n_barrier, M)``: the pairs' ``φ``, then the obstacles' ``ψ``
+    (the rows of :func:`~lieswarm.numerics.forces.evaluator_of`'s margins)."""
     return evaluator_of(problem).margins(configurations)
 
 
+def ball_terms(problem: FormationProblem) -> list[ObstacleTerm]:
+    """The obstacle terms whose potential is lieswarm's own
+    :class:`~lieswarm.model.potentials.ObstacleBarrier` on an agent with positions: the
+    obstacles with a centre and a radius, which the detours go round and the windings see."""
+    return [
+        term
+        for term in problem.obstacle_terms
+        if is_obstacle_barrier(term.potential) and problem.agents[term.agent].group.position_dimension
+    ]
+
+
 def inside_domain(problem: FormationProblem, configurations: Sequence[np.ndarray]) -> bool:
-    """Whether every pair stays inside its barrier's domain between start and goal (the inner
-    knots of ``(M, n, n)`` configurations per agent)."""
+    """Whether every pair and every agent-obstacle term stays inside its barrier's domain
+    between start and goal (the inner knots of ``(M, n, n)`` configurations per agent)."""
     margins = guess_margins(problem, configurations)[:, 1:-1]
     return not margins.size or float(margins.min()) > 0
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,7 @@ from lieswarm.solvers.common import (
     finish,
     merged_times,
     motion_fields,
+    obstacle_clearance_report,
     safety_stats,
     separation_report,
 )
@@ -63,7 +65,8 @@ __all__ = [
 
 
 def restricted_problem(problem: FormationProblem, indices: Sequence[int]) -> FormationProblem:
-    """The agents ``indices`` (kept in problem order) with the interactions among them.
+    """The agents ``indices`` (kept in problem order) with the interactions among them and every
+    obstacle, acting on those of its agents that are kept (theory §9: an obstacle couples nobody).
 
     Potentials keep the σ resolved in the full problem, so the paper's convention refers to the
     original order.
@@ -76,7 +79,13 @@ def restricted_problem(problem: FormationProblem, indices: Sequence[int]) -> For
             key = (problem.agents[item.first].name, problem.agents[item.second].name)
             grouped.setdefault(key, []).append(item.potential)
     formation = Formation.from_edges(names, [(a, b, tuple(p)) for (a, b), p in grouped.items()])
-    return FormationProblem([problem.agents[index] for index in indices], problem.horizon, formation)
+    obstacles = [
+        replace(obstacle, agents=tuple(name for name in names if obstacle.acts_on(name)))
+        if obstacle.agents is not None
+        else obstacle
+        for obstacle in problem.obstacles
+    ]
+    return FormationProblem([problem.agents[index] for index in indices], problem.horizon, formation, obstacles)
 
 
 def default_order(problem: FormationProblem) -> list[int]:
@@ -587,6 +596,7 @@ def _combine_continuous(problem, refined, order, intervals, stages) -> Solution:
             "nlp_solver": next(iter(stages.values())).stats.get("nlp_solver") if stages else None,
             "agent_costs": {name: stage.cost for name, stage in stages.items()},
             **safety_stats(problem, problem.barrier_interactions),
+            "obstacle_min_clearance": obstacle_clearance_report(problem, dense, dense_configurations),
         },
         stages=stages,
     )

@@ -11,8 +11,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from lieswarm import sweep_figures
-from lieswarm.plotting import pyplot
 from lieswarm.sweeps.store import COLUMNS, Run, Store
+from lieswarm.views import pyplot
 
 __all__ = ["CSV_COLUMNS", "write_csv", "write_report"]
 
