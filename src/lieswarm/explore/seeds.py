@@ -10,7 +10,8 @@
    then all-left, all-right and seeded random ones. A guess must pass the pairs that make its
    assignment (the flipped ones; all of them when all pass on one side) on their requested
    sides: other planning orders are tried when it does not, and the roundabout for one-sided
-   assignments (:func:`sided_guess`);
+   assignments (:func:`sided_guess`). The built-in exploration gives up each of the two lists
+   after :data:`FRUITLESS_PATTERNS` assignments in a row gave no new guess;
 2. the plain solve's own guess (the cheapest of the detours and roundabouts) when it starts in
    a class not covered yet, then the roundabout: the whole team turning around its centre,
    both ways;
@@ -56,6 +57,7 @@ from lieswarm.solvers import direct, prioritized
 from lieswarm.solvers.common import DEFAULT_SOLVER
 
 __all__ = [
+    "FRUITLESS_PATTERNS",
     "PATTERN_ORDERS",
     "RANDOM_TRIES",
     "SEED",
@@ -82,6 +84,12 @@ PATTERN_ORDERS = 4
 #: campaign's four-unicycle swap 019 of seed 7 the cheapest optimum known has two agents
 #: turned). Two, so that the side assignments and roundabouts keep their places in small budgets.
 TURNED_SEEDS = 2
+#: The built-in exploration stops planning side assignments (of the price order, then of the
+#: filler) after this many in a row gave no new guess: the detour planner cannot realise them
+#: there (their guesses land in covered classes), and each costs up to :data:`PATTERN_ORDERS`
+#: plans. On the campaign's four-unicycle swap 011 of seed 8, 15 of 16 assignments gave none,
+#: 3.8 of the 4 single solves the search may spend, and the search solved 2 guesses.
+FRUITLESS_PATTERNS = 3
 
 
 def default_exploration(problem: FormationProblem) -> int:
@@ -185,7 +193,7 @@ def iter_exploration_guesses(
     """The guesses of :func:`exploration_guesses` (same arguments), each built when it is asked
     for: a search that stops early (its price spent) does not plan the guesses it never solves."""
     rng = np.random.default_rng(seed)
-    seeds = _SeedList(problem, times, memo)
+    seeds = _SeedList(problem, times, memo, patience=FRUITLESS_PATTERNS if builtin else None)
     pairs = seeds.pairs
     budget = count if len(pairs) >= 2 and 2 ** len(pairs) >= count else (max(count - 2, 1) if count >= 4 else count)
     natural = natural_sides(problem, pairs) if pairs and 2 ** len(pairs) > budget else None
@@ -207,8 +215,10 @@ class _SeedList:
     and the next guess takes its place. Each ``add_`` method yields the guesses it appends.
     """
 
-    def __init__(self, problem: FormationProblem, times: np.ndarray, memo: dict | None):
+    def __init__(self, problem: FormationProblem, times: np.ndarray, memo: dict | None, patience: int | None = None):
         self.problem, self.times, self.memo = problem, times, memo
+        #: Side assignments in a row without a new guess after which :meth:`take` stops (None: never).
+        self.patience = patience
         #: The side items: the conflicting pairs, then the agents near an obstacle's way.
         self.pairs = conflicting_pairs(problem, times) + conflicting_obstacles(problem, times)
         self.guesses: list[Guess] = []
@@ -242,8 +252,9 @@ class _SeedList:
     def take(self, patterns, until: int, natural: tuple[dict, dict] | None) -> Iterator[Guess]:
         """The guesses of ``patterns`` (lists of ±1) that land in new classes, until ``until`` are listed."""
         problem = self.problem
+        fruitless = 0
         for values in patterns:
-            if len(self.guesses) >= until:
+            if len(self.guesses) >= until or (self.patience is not None and fruitless >= self.patience):
                 return
             self.consumed.add(tuple(values))
             pattern = dict(zip(self.pairs, values, strict=True))
@@ -254,7 +265,10 @@ class _SeedList:
                 if not guess.description.startswith("roundabout"):
                     guess.description = f"detour sides {label}"
                 self.seen.add(signature_of(problem, guess.configurations))
+                fruitless = 0
                 yield self.append(guess)
+            else:
+                fruitless += 1
 
     def add_plain_and_roundabouts(self, count: int, plain: Guess | None) -> Iterator[Guess]:
         """The plain solve's own guess, where its class is not covered yet (a side assignment can
@@ -269,8 +283,7 @@ class _SeedList:
                 yield self.append(plain)
         for direction in (+1, -1):
             if len(self.guesses) < count:
-                guess = roundabout_guess(problem, self.times, direction, 0.7)
-                guess.description = f"roundabout {'+' if direction > 0 else '-'}"
+                guess = _roundabout(problem, self.times, direction, self.memo)
                 key = signature_of(problem, guess.configurations)
                 if (key not in self.seen or len(self.pairs) < 2) and self.inside(guess):
                     self.seen.add(key)
@@ -368,8 +381,7 @@ def sided_guess(
     if len(required) >= 2 and len(required) == len(pairs) and len(uniform) == 1:
         # Side +1 (left) for every pair is the team turning clockwise (negative windings).
         direction = -uniform.pop()
-        guess = roundabout_guess(problem, times, direction, 0.7)
-        guess.description = f"roundabout {'+' if direction > 0 else '-'}"
+        guess = _roundabout(problem, times, direction, memo)
         if (
             inside_domain(problem, guess.configurations)
             and signature_of(problem, guess.configurations) not in covered
@@ -377,6 +389,20 @@ def sided_guess(
         ):
             return guess
     return fallback
+
+
+def _roundabout(problem: FormationProblem, times: np.ndarray, direction: int, memo: dict | None) -> Guess:
+    """The seeds' roundabout of ``direction`` on ``times`` (:func:`~lieswarm.guesses.roundabout_guess`
+    at 0.7 of the radius), kept in ``memo`` when given: the one-sided assignments of
+    :func:`sided_guess` ask for it again and again."""
+    key = ("roundabout", direction, len(times), float(times[0]), float(times[-1]))
+    kept = memo.get(key) if memo is not None else None
+    if kept is None:
+        kept = roundabout_guess(problem, times, direction, 0.7)
+        if memo is not None:
+            memo[key] = kept
+    # A copy: the caller names it and may change its paths, and the memo must not see it.
+    return Guess([np.array(path) for path in kept.configurations], f"roundabout {'+' if direction > 0 else '-'}")
 
 
 def _random_guess(problem: FormationProblem, times: np.ndarray, rng: np.random.Generator, number: int) -> Guess:
