@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["Example", "ExampleError", "description_of", "example", "examples", "write_example"]
+__all__ = ["SWEEP_PREFIX", "Example", "ExampleError", "description_of", "example", "examples", "write_example"]
 
 
 class ExampleError(ValueError):
@@ -63,11 +63,15 @@ def _folder():
     return resources.files("lieswarm").joinpath("examples")
 
 
+#: Sweep files (docs/sweeps.md) sit beside the scenarios they sweep; they are not examples.
+SWEEP_PREFIX = "sweep_"
+
+
 def examples() -> list[Example]:
-    """Every built-in example, by name."""
+    """Every built-in example, by name (the sweep files, ``sweep_*.toml``, left out)."""
     found = []
     for entry in _folder().iterdir():
-        if entry.name.endswith(".toml") and entry.is_file():
+        if entry.name.endswith(".toml") and entry.is_file() and not entry.name.startswith(SWEEP_PREFIX):
             text = entry.read_text(encoding="utf-8")
             found.append(Example(entry.name.removesuffix(".toml"), description_of(text), text))
     return sorted(found, key=lambda item: item.name)
