@@ -650,6 +650,9 @@ def test_the_polish_finds_a_cheaper_class_than_the_planned_local_search(monkeypa
 
     problem = five_agent_crossing_18()
     budget = default_exploration(problem)
+    # The built-in turns (a class move of their own, tested in test_builtin.py) off in both runs,
+    # so that the planned search's solves are its seeds and flips alone.
+    monkeypatch.setattr(exploration, "BUILTIN_TURNS", 0)
     polished = explore(problem, count=budget, intervals=30, builtin=True, refine_within=0.02)
     patience = exploration.POLISH_PATIENCE
     monkeypatch.setattr(exploration, "POLISH_PATIENCE", 0)

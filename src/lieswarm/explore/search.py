@@ -29,9 +29,8 @@ The built-in exploration of :func:`lieswarm.solve` has a price (:data:`DEFAULT_P
 single solves): its ``budget`` is measured on the work clock :func:`lieswarm.runtime.work`, which
 counts the solves' iterations and the guesses' planning, not seconds, so that a priced search
 stops at the same guess on every run and machine (``Exploration.budget_spent``). Since its
-polish rarely runs within that price, it turns agents itself (:data:`BUILTIN_TURNS`): first the
-single solve's, before the seeds (with a local search to come), then the cheapest optimum's
-after them; and its seeds and flips give up side assignments the detour planner cannot realise
+polish rarely runs within that price, it turns agents itself (:data:`BUILTIN_TURNS`): the
+cheapest optimum's after the seeds and the local search, while the price lasts; and its seeds and flips give up side assignments the detour planner cannot realise
 (:data:`~lieswarm.explore.seeds.FRUITLESS_PATTERNS` in a row without a new guess), so that the
 price goes to solves.
 
@@ -433,7 +432,7 @@ class Search:
                 solved=self.seeded(self.prefix),
             )
         )
-        self.phase(first, count if builtin else self.prefix, turn=True)
+        self.phase(first, count if builtin else self.prefix)
         # The built-in default never ends above a single solve: it also starts where one does
         # (and from the plain guess on this grid, another candidate of the same list).
         for guess in (self.plain, self.single_start):
@@ -445,16 +444,13 @@ class Search:
             self.phase([guess for guess in self.guesses if guess.description not in self.attempted], count, extra)
             self.polish_after(count)
 
-    def phase(self, listed: Iterable[Guess], limit: int, extra: int = 0, turn: bool = False) -> None:
-        """The seeds, then (with ``turn``) the built-in exploration's turns (:meth:`turn_cheapest`),
-        then (with many conflicting pairs) a local search over classes that flips one pair's side
-        at a time; ``extra`` solves already made by a polish or the turns do not count."""
+    def phase(self, listed: Iterable[Guess], limit: int, extra: int = 0) -> None:
+        """The seeds, then (with many conflicting pairs) a local search over classes that flips one
+        pair's side at a time; ``extra`` solves already made by a polish do not count. The
+        built-in exploration's turns (:meth:`turn_cheapest`) come after it, while its price lasts:
+        where a local search runs, its flips come first."""
         solved = self.seeded(limit)
         pending = iter(listed) if solved is None else itertools.islice(listed, solved)
-        if turn and self.options.known is not None and solved is not None:
-            before = self.tried
-            self.turn_cheapest()
-            extra += self.tried - before
         while self.tried < limit + extra:
             self.check_budget()
             guess = next(pending, None)
@@ -462,10 +458,6 @@ class Search:
                 break
             self.attempt(guess)
         if solved is not None:
-            if turn:
-                before = self.tried
-                self.turn_cheapest()
-                extra += self.tried - before
             self.flip_search(limit + extra)
 
     def turn_cheapest(self) -> None:
