@@ -21,6 +21,7 @@ from lieswarm.cli import main
 from lieswarm.io import outputs
 from lieswarm.model.obstacles import Obstacle
 from lieswarm.numerics import equations
+from lieswarm.solvers import certificate
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -200,3 +201,32 @@ def test_so3_moves_on_the_unit_sphere_and_se3_in_space(example, kind, tmp_path):
     assert main(["report", str(folder), "--out", str(tmp_path / "page.html")]) == 0
     page = (tmp_path / "page.html").read_text()
     assert page.count("<img ") == len(plotting.applicable_figures(result.solution)) and "scatter3d" in page
+
+
+def test_the_certificate_table_takes_each_bound_from_the_certificate():
+    tolerances = dict(certificate.CERTIFICATE_TOLERANCES)
+    rows, classes = report.certificate_rows({"tolerances": tolerances, "failures": ["min_obstacle_margin -1 <= 0"]})
+    bounds = {row[0]: row[2] for row in rows}
+    for name, tolerance in tolerances.items():
+        sign = ">" if name in certificate.LOWER_BOUNDS else "≤"
+        assert bounds[name.replace("_", " ")] == f"{sign} {tolerance:g}"
+    assert bounds["min obstacle margin"] == "> 0" and bounds["min margin"] == "> 0"
+    assert bounds["bvp residual"] == "≤ 1e-06"
+    assert [row[3] for row in rows if row[0] == "min obstacle margin"] == ["fails"]
+    assert classes.count("fail") == 1
+
+
+def test_the_alternatives_table_follows_the_terminal_order(page, unicycles):
+    alternatives = json.loads((unicycles / "alternatives.json").read_text())
+    section = page.split('id="alternatives"')[1].split("<h2")[0]
+    # alternatives.json's order is Exploration.optima's (refined by cost, then the coarse ones).
+    positions = [
+        section.index(f"<td>{rank}</td><td>{entry['cost']:.10g}</td>") for rank, entry in enumerate(alternatives, 2)
+    ]
+    assert positions == sorted(positions)
+    refined = [entry for entry in alternatives if entry.get("refined", True)]
+    if len(refined) < len(alternatives):
+        assert section.index("not refined: costs on the coarse grid") > section.index(
+            f"{refined[-1]['cost']:.10g}" if refined else "reference"
+        )
+    assert "<th>class against rank 1</th>" in section

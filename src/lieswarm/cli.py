@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib.metadata
 import os
+import shutil
 import signal
 import sys
 from collections.abc import Sequence
@@ -537,7 +538,7 @@ def _print_result(
     for label, exploration in explorations:
         print(
             f"  {'' if label is None else f'group {label}: '}explored {exploration.tried} guesses on "
-            f"K={exploration.coarse_intervals}: {exploration.converged} converged, {len(exploration.optima)} distinct optima"
+            f"K={exploration.coarse_intervals}: {exploration.converged} converged, {exploration.optima_count()}"
             + (
                 f", {exploration.timed_out} given up at their time limit (which depends on the machine's speed)"
                 if exploration.timed_out
@@ -553,8 +554,12 @@ def _print_result(
         )
         # The table's header alone says nothing when no guess converged.
         if exploration.optima:
-            for line in exploration.table(rows=TABLE_ROWS, width=TABLE_WIDTH - 2).splitlines():
+            # The terminal's width (COLUMNS when set), TABLE_WIDTH when the output is not a terminal.
+            width = shutil.get_terminal_size((TABLE_WIDTH, 24)).columns
+            for line in exploration.table(rows=TABLE_ROWS, width=width - 2).splitlines():
                 print("  " + line)
+            if solution.method != "direct":
+                print(f"  costs: the direct method's on each K; J above is the {solution.method} solution's")
         if len(exploration.optima) > TABLE_ROWS:
             print(f"  ... {len(exploration.optima) - TABLE_ROWS} more in alternatives.json")
     if not solution.converged:

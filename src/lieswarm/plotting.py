@@ -68,6 +68,7 @@ __all__ = [
     "safety_distance_of",
     "save_figure",
     "style",
+    "verdict_word",
 ]
 
 #: Width of a figure that fills one column of a two-column paper (inches).
@@ -175,9 +176,14 @@ def plot_trajectories(
         else:
             figure, top = plt.subplots(figsize=(COLUMN, 3.6), layout="constrained")
             draw_plane(top, scene, headings=show_headings)
-        figure.suptitle(title or f"{solution.method}: J = {solution.cost:.6g} ({solution.status.value})")
+        figure.suptitle(title or f"{solution.method}: J = {solution.cost:.6g} ({verdict_word(solution)})")
         _legend(figure, scene, _boundary_handles())
         return save_figure(figure, path)
+
+
+def verdict_word(solution: Solution) -> str:
+    """``certified`` when the solution's certificate passed, else its status (``converged``, ...)."""
+    return "certified" if solution.certified else solution.status.value
 
 
 def _plane_options(scene: Scene, show_headings: bool) -> dict:
@@ -392,6 +398,9 @@ def plot_alternatives(
             view.colours = scene.colours
             (draw_sphere if sphere else draw_plane)(ax, view, **({} if sphere else {"discs": False, "headings": False}))
             ax.set_title(_alternative_title(panel, entry, motion, reference, problem))
+        total = len(alternatives) + 1
+        which = f"all {total}" if len(shown) == total else f"the cheapest {len(shown)} of {total}"
+        figure.suptitle(f"{which} distinct optima of the exploration (alternatives.json has them all)")
         _legend(figure, scene)
         return save_figure(figure, path)
 

@@ -33,12 +33,14 @@ from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics import equations
 from lieswarm.numerics.windings import class_difference
 from lieswarm.solution import Solution
+from lieswarm.solvers.certificate import LOWER_BOUNDS
 from lieswarm.solvers.prioritized import restricted_problem
 
 __all__ = [
     "MAX_FRAMES",
     "ReportError",
     "ReportInput",
+    "certificate_rows",
     "interactive_figure",
     "load_result",
     "render_report",
@@ -511,13 +513,15 @@ def _scenario_section(result: ReportInput) -> str:
     return "\n".join(parts)
 
 
-def _certificate_rows(certificate: dict[str, Any]) -> tuple[list[tuple], list[str]]:
-    """One row per figure with its tolerance, marked ``fail`` when a failure names it."""
+def certificate_rows(certificate: dict[str, Any]) -> tuple[list[tuple], list[str]]:
+    """One row per figure of ``certificate`` (a ``summary.json`` certificate) with its bound, ``> t``
+    for :data:`~lieswarm.solvers.certificate.LOWER_BOUNDS` and ``≤ t`` for the others, marked
+    ``fail`` when a failure names it; and each row's class (``pass``/``fail``)."""
     failures = certificate.get("failures") or []
     rows, classes = [], []
     for name, tolerance in (certificate.get("tolerances") or {}).items():
         failed = any(re.search(rf"\b{re.escape(name)}\b", failure) for failure in failures)
-        bound = "> " if name == "min_margin" else "≤ "
+        bound = "> " if name in LOWER_BOUNDS else "≤ "
         rows.append(
             (
                 name.replace("_", " "),
@@ -555,7 +559,7 @@ def _verdict_section(result: ReportInput) -> str:
         + ".</p>",
     ]
     if isinstance(certificate, dict):
-        rows, classes = _certificate_rows(certificate)
+        rows, classes = certificate_rows(certificate)
         extra = [
             ("direct cost (K)", _number(certificate.get("direct_cost")), "", ""),
             ("direct cost extrapolated", _number(certificate.get("direct_cost_extrapolated")), "", ""),
@@ -591,21 +595,35 @@ def _cost_section(result: ReportInput) -> str:
 
 
 def _alternatives_section(result: ReportInput) -> str:
+    """The exploration's optima as the terminal table (``Exploration.table``) lists them: in
+    ``alternatives.json``'s order (refined by cost, then those left on the coarse grid), with each
+    optimum's direct cost on its own K; rank 1 is the chosen optimum."""
     if not result.alternatives:
         return "<p>No exploration ran (or it found a single optimum): no alternatives.</p>"
     reference = result.summary.get("windings") or {}
+    certificate = result.summary.get("certificate")
+    # The terminal's rank 1 is the exploration's optimum: the direct cost on K (the certificate's
+    # direct cost when an indirect solution was built on it).
+    chosen_cost = certificate.get("direct_cost") if isinstance(certificate, dict) else None
     chosen = (
-        "chosen",
-        _number(result.solution.cost),
+        1,
+        _number(result.solution.cost if chosen_cost is None else chosen_cost),
         # The grid asked for (an indirect solution's own mesh is finer).
         result.summary.get("intervals", result.solution.intervals),
         result.solution.status.value,
         "reference",
-        "",
+        "the chosen optimum",
         "",
     )
-    rows = [chosen]
-    for rank, entry in enumerate(sorted(result.alternatives, key=lambda item: item.get("cost", np.inf)), 2):
+    rows, classes = [chosen], [""]
+    refined_intervals = chosen[2]
+    for rank, entry in enumerate(result.alternatives, 2):
+        if refined_intervals is not None and entry.get("intervals") != refined_intervals:
+            rows.append(
+                ("", "", "", "", "not refined: costs on the coarse grid, comparable only among themselves", "", "")
+            )
+            classes.append("neutral")
+            refined_intervals = None
         windings = {label: np.nan if value is None else value for label, value in (entry.get("windings") or {}).items()}
         difference = class_difference(windings, reference) if windings and set(windings) == set(reference) else "—"
         rows.append(
@@ -619,8 +637,15 @@ def _alternatives_section(result: ReportInput) -> str:
                 entry.get("note", ""),
             )
         )
-    prefix = "<p>Every distinct local optimum the exploration found (alternatives.json), by cost. Unrefined ones have their cost on the coarse grid.</p>"
-    return prefix + _table(("rank", "J", "K", "status", "class against the chosen", "guess", "note"), rows)
+        classes.append("")
+    prefix = (
+        "<p>Every distinct local optimum the exploration found (alternatives.json), in the order of the "
+        "terminal's table: those refined on the requested grid by cost, then those left on the coarse grid. "
+        "Costs are the direct method's on each optimum's K"
+        + ("" if result.solution.method == "direct" else f"; the {html.escape(result.solution.method)} J is above")
+        + ".</p>"
+    )
+    return prefix + _table(("rank", "cost", "K", "status", "class against rank 1", "guess", "note"), rows, classes)
 
 
 #: What each figure shows, under it in the page.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from lieswarm.explore.results import TABLE_WIDTH, Exploration, Optimum
+from lieswarm.explore.results import SINGLE_SOLVE, TABLE_WIDTH, Exploration, Optimum
 from lieswarm.solution import Status
 
 LABELS = [f"a{i}-a{j}" for i in range(1, 11) for j in range(i + 1, 11)]
@@ -87,3 +87,19 @@ def test_an_agent_turned_the_other_way_is_told_and_its_rotation_class_saved():
     # alternatives.json: the pairs' classes, and the agents' rotation classes by name apart.
     assert saved["classes"] == [-1 if label == "a2-a3" else 0 for label in LABELS]
     assert saved["rotations"] == turned.rotations
+
+
+def test_a_wide_terminal_shows_the_guess_and_note_whole():
+    note = "coarse cost more than 0.5% above the cheapest"
+    optima = [optimum(100.0, set()), optimum(101.0, {"a1-a2"}, intervals=25, note=note, guess="detour sides LRLLR")]
+    narrow, wide = (exploration(*optima).table(width=width) for width in (70, 198))
+    assert f"detour sides LRLLR [{note}]" in wide and "…" not in wide
+    assert "…" in narrow or "detour" not in narrow
+
+
+def test_the_count_of_optima_says_which_came_from_the_single_solve():
+    plain = exploration(optimum(100.0, set()), optimum(101.0, {"a1-a2"}))
+    assert plain.optima_count() == "2 distinct optima"
+    extra = exploration(optimum(100.0, set()), optimum(101.0, {"a1-a2"}, guess=SINGLE_SOLVE))
+    extra.converged = 1
+    assert extra.optima_count() == "2 distinct optima (including 1 from the single solve, not one of the guesses)"

@@ -9,10 +9,13 @@ import numpy as np
 from lieswarm.numerics.windings import class_difference, obstacle_side
 from lieswarm.solution import Solution
 
-__all__ = ["TABLE_PAIRS", "TABLE_WIDTH", "Exploration", "Optimum"]
+__all__ = ["SINGLE_SOLVE", "TABLE_PAIRS", "TABLE_WIDTH", "Exploration", "Optimum"]
 
 #: The exploration table's width in columns: one optimum per line in a 100-column terminal.
 TABLE_WIDTH = 100
+#: The guess of an optimum that only the single solve found (:func:`~lieswarm.explore.search.explore`'s
+#: ``known``), in no guess's class.
+SINGLE_SOLVE = "the single solve"
 #: The most pairs the table names in each part of a class difference ("... and 4 more").
 TABLE_PAIRS = 6
 _DIFFERENCE_HEADER = "class against rank 1"
@@ -101,6 +104,13 @@ class Exploration:
         grid (``note`` says why: every refinement failed, a margin, a mirror image) are never the
         answer: their motion was not checked between the requested grid's knots."""
         return next((optimum for optimum in self.optima if not optimum.note), None)
+
+    def optima_count(self) -> str:
+        """``"N distinct optima"``, saying how many came from the single solve (which is not one of
+        the ``tried`` guesses) when it added its own class."""
+        text = f"{len(self.optima)} distinct optima"
+        single = sum(optimum.guess == SINGLE_SOLVE for optimum in self.optima)
+        return text + (f" (including {single} from the single solve, not one of the guesses)" if single else "")
 
     def table(self, *, rows: int | None = None, width: int = TABLE_WIDTH) -> str:
         """The optima, one line each: rank, cost, grid K, status, how the class differs from rank

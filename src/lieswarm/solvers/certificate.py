@@ -19,6 +19,7 @@ from lieswarm.solvers.euler_poincare import EulerPoincare
 
 __all__ = [
     "CERTIFICATE_TOLERANCES",
+    "LOWER_BOUNDS",
     "certify",
     "collocation_residuals",
     "combined_certificate",
@@ -44,6 +45,9 @@ CERTIFICATE_TOLERANCES = {
     "min_margin": 0.0,
     "min_obstacle_margin": 0.0,
 }
+#: The figures of :data:`CERTIFICATE_TOLERANCES` that must stay above their tolerance (> 0); every
+#: other figure must not exceed its tolerance (≤).
+LOWER_BOUNDS = ("min_margin", "min_obstacle_margin")
 
 
 #: Where in each mesh interval [x, x + h] the residual is measured, as fractions of h: the
@@ -184,10 +188,15 @@ def certify(
                 failures.append(f"{name} {value:.2e} > {limit:.0e} (against the sampled solution: {sampled_gap:.2e})")
         elif not (value <= limit):
             failures.append(f"{name} {value:.2e} > {limit:.0e}")
-    if not (min_margin > CERTIFICATE_TOLERANCES["min_margin"]):
-        failures.append(f"min_margin {min_margin:.3e} <= 0: a pair comes closer than its safety distance")
-    if not (min_obstacle_margin > CERTIFICATE_TOLERANCES["min_obstacle_margin"]):
-        failures.append(f"min_obstacle_margin {min_obstacle_margin:.3e} <= 0: an agent enters an obstacle")
+    margins = {"min_margin": min_margin, "min_obstacle_margin": min_obstacle_margin}
+    meanings = {
+        "min_margin": "a pair comes closer than its safety distance",
+        "min_obstacle_margin": "an agent enters an obstacle",
+    }
+    for name in LOWER_BOUNDS:
+        limit = CERTIFICATE_TOLERANCES[name]
+        if not (margins[name] > limit):
+            failures.append(f"{name} {margins[name]:.3e} <= {limit:g}: {meanings[name]}")
     # The evidence is only as good as its inputs: the Richardson stages must be converged direct
     # solves, on K and 2K, and the collocation must have met its tolerance.
     for label, stage, count in (
