@@ -13,6 +13,7 @@ import pytest
 from lieswarm import cli
 from lieswarm.groups import SE2, SE3, SO3
 from lieswarm.io import outputs
+from lieswarm.io.scenario import load_scenario
 from lieswarm.solvers import direct, indirect
 
 matplotlib = pytest.importorskip("matplotlib")
@@ -302,3 +303,57 @@ def test_plot_refuses_a_folder_it_cannot_read_in_one_line(tmp_path, capsys):
         assert message in error and error.count("\n") == 1, error
     assert not list(empty.iterdir())
     assert not (tmp_path / "missing").exists()
+
+
+def test_the_closest_pairs_discs_are_drawn_at_one_instant(solved):
+    solution, problem = solved
+    if solution.group_names[0] == "SO3":
+        pytest.skip("the sphere has caps (lines), not discs")
+    scene = plotting.Scene(solution, problem)
+    label, first, second, knot, distance = scene.closest_pair()
+    figure = plotting.plot_trajectories(solution, problem=problem)
+    discs = [patch for patch in figure.axes[-1].patches if patch.get_gid() == "disc"]
+    # Both agents' positions at the same knot, d/2 each: the discs touch exactly when the pair is at d.
+    expected = [scene.positions[index][knot, :2] for index in (first, second)]
+    np.testing.assert_allclose([disc.center for disc in discs], expected, atol=1e-12)
+    assert [disc.radius for disc in discs] == [distance / 2] * 2
+    assert label in figure.axes[-1].get_title() and f"t = {solution.times[knot]:.3g} s" in figure.axes[-1].get_title()
+    matplotlib.pyplot.close(figure)
+
+
+def test_a_start_under_a_goal_stays_visible():
+    # A hollow start circle larger than the filled goal square: the square fits inside the ring.
+    assert plotting.START_MARK["mfc"] == "none" and plotting.START_MARK["ms"] > 1.5 * plotting.GOAL_MARK["ms"]
+
+
+def test_a_big_team_names_only_its_closest_pairs_and_the_safety_line_has_its_own_style(tmp_path):
+    scenario = tmp_path / "six.toml"
+    agents = "".join(
+        f'[[agent]]\nname = "a{k}"\nstart = [{np.cos(2 * np.pi * k / 6) * 3:.4f}, {np.sin(2 * np.pi * k / 6) * 3:.4f}, 0.0]\n'
+        f"goal = [{-np.cos(2 * np.pi * k / 6) * 3:.4f}, {-np.sin(2 * np.pi * k / 6) * 3:.4f}, 0.0]\n"
+        for k in range(6)
+    )
+    scenario.write_text('name = "six"\ngroup = "SE2"\nhorizon = 6.0\n[formation]\nsafety_distance = 0.5\n' + agents)
+    solution = direct.solve(load_scenario(scenario).problem, intervals=12)
+    figure = plotting.plot_separations(solution)
+    texts = [text.get_text() for text in figure.legends[0].texts]
+    pairs = len(solution.min_separation)
+    assert pairs == 15 and f"{pairs - plotting.NAMED_CURVES} other pairs" in texts and "safety distance d" in texts
+    named = texts[: plotting.NAMED_CURVES]
+    closest = {label: entry["distance"] for label, entry in solution.min_separation.items()}
+    # The named pairs are the closest (the knots' minima: within 1e-6 of the recorded minima, the
+    # ties of this symmetric swap aside).
+    assert max(closest[label] for label in named) <= min(v for k, v in closest.items() if k not in named) + 1e-6
+    (safety,) = [line for line in figure.axes[0].get_lines() if line.get_gid() == "safety"]
+    others = [line for line in figure.axes[0].get_lines() if line.get_gid() != "safety"]
+    assert all(
+        (line.get_color(), line.get_linestyle()) != (safety.get_color(), safety.get_linestyle()) for line in others
+    )
+    matplotlib.pyplot.close(figure)
+
+
+def test_titles_say_certified_when_the_certificate_passed(solved):
+    solution, _ = solved
+    assert plotting.verdict_word(solution) == solution.status.value
+    certified = type("Certified", (), {"certified": True, "status": solution.status})()
+    assert plotting.verdict_word(certified) == "certified"

@@ -25,6 +25,8 @@ from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import class_difference, pair_windings
 from lieswarm.solution import Solution
 from lieswarm.views import (
+    GOAL_MARK,
+    START_MARK,
     STYLE,
     Scene,
     agent_colours,
@@ -137,8 +139,8 @@ def _boundary_handles() -> list:
     from matplotlib.lines import Line2D  # matplotlib is imported on use only
 
     return [
-        Line2D([], [], ls="", marker="o", color="0.3", label="start"),
-        Line2D([], [], ls="", marker="s", color="0.3", label="goal"),
+        Line2D([], [], **START_MARK, color="0.3", label="start"),
+        Line2D([], [], **GOAL_MARK, color="0.3", label="goal"),
     ]
 
 
@@ -163,19 +165,24 @@ def plot_trajectories(
             return ax.figure
         if scene.kind == "space":
             figure = plt.figure(figsize=(WIDE, 3.6), layout="constrained")
+            # Room between the panels: the constrained layout does not see the 3-D panel's z label.
+            figure.get_layout_engine().set(wspace=0.12)
             space = figure.add_subplot(1, 2, 1, projection="3d")
             stretch = draw_space(space, scene)
             scale = f", heights ×{stretch:.2g}" if stretch > 1.05 else ""
             space.set_title(f"3-D, body frames at regular times{scale}")
             top = figure.add_subplot(1, 2, 2)
             draw_plane(top, scene, headings=show_headings)
-            top.set_title("top view, discs of d/2 at the closest approach")
+            top.set_title("top view" + (f"\n{scene.closest_note()}" if scene.closest_note() else ""))
         elif scene.kind == "sphere":
             figure = plt.figure(figsize=(COLUMN, 3.6), layout="constrained")
-            draw_sphere(figure.add_subplot(projection="3d"), scene)
+            sphere = figure.add_subplot(projection="3d")
+            draw_sphere(sphere, scene)
+            sphere.set_title(scene.closest_note().replace("discs of d/2", "keep-out caps"), fontsize=7)
         else:
             figure, top = plt.subplots(figsize=(COLUMN, 3.6), layout="constrained")
             draw_plane(top, scene, headings=show_headings)
+            top.set_title(scene.closest_note(), fontsize=7)
         figure.suptitle(title or f"{solution.method}: J = {solution.cost:.6g} ({verdict_word(solution)})")
         _legend(figure, scene, _boundary_handles())
         return save_figure(figure, path)
@@ -242,18 +249,50 @@ def plot_separations(
         axes = np.atleast_1d(axes)
         _draw_pair_distances(axes[0], scene, safety_distance)
         if clearances:
-            styles = ["-", "--", "-.", ":"]
-            names = [obstacle.name for obstacle, _, _ in scene.obstacles()]
-            for label, index, clearance in clearances:
-                line = styles[names.index(label.split("@", 1)[1]) % len(styles)]
-                colour = scene.colour(solution.agent_names[index])
-                axes[1].plot(solution.times, clearance, color=colour, ls=line, lw=1.0, label=label)
-            axes[1].axhline(0.0, color="k", ls="--", lw=0.8)
-            axes[1].set_ylabel("clearance |p − c| − r")
-            if len(clearances) <= 8:
-                axes[1].legend(loc="best", ncol=2)
+            _draw_clearances(axes[1], scene, clearances)
         axes[-1].set_xlabel("t [s]")
         return save_figure(figure, path)
+
+
+#: Above this many curves, a separations panel names only the :data:`NAMED_CURVES` closest (in the
+#: agents' colours, in the legend) and draws the others as thin grey lines.
+MANY_CURVES = 8
+NAMED_CURVES = 4
+#: The safety lines: solid black, a style no pair or clearance curve has.
+SAFETY_LINE = {"color": "k", "ls": "-", "lw": 1.6}
+#: A curve left unnamed in a crowded panel.
+OTHER_LINE = {"color": "0.72", "lw": 0.6}
+
+
+def _named(minima: Sequence[float]) -> set[int]:
+    """The indices of the curves to name: all, or the :data:`NAMED_CURVES` smallest ``minima``
+    when there are more than :data:`MANY_CURVES`."""
+    if len(minima) <= MANY_CURVES:
+        return set(range(len(minima)))
+    return {int(k) for k in np.argsort(minima, kind="stable")[:NAMED_CURVES]}
+
+
+def _draw_clearances(ax, scene: Scene, clearances: list) -> None:
+    """Each agent's clearance to each obstacle; the line style tells the obstacle (legend)."""
+    solution = scene.solution
+    styles = ["-", "--", "-.", ":"]
+    names = [obstacle.name for obstacle, _, _ in scene.obstacles()]
+    named = _named([float(np.min(clearance)) for _, _, clearance in clearances])
+    for number, (label, index, clearance) in enumerate(clearances):
+        if number in named:
+            line = styles[names.index(label.split("@", 1)[1]) % len(styles)]
+            colour = scene.colour(solution.agent_names[index])
+            ax.plot(solution.times, clearance, color=colour, ls=line, lw=1.0, label=label, zorder=3)
+        else:
+            ax.plot(solution.times, clearance, **OTHER_LINE, zorder=2)
+    if len(named) < len(clearances):
+        ax.plot([], [], **OTHER_LINE, label=f"{len(clearances) - len(named)} other clearances")
+    ax.axhline(0.0, **SAFETY_LINE, label="obstacle surface", gid="safety")
+    ax.set_ylabel("clearance |p − c| − r")
+    title = "agent@obstacle, the line style per obstacle"
+    if len(named) < len(clearances):
+        title = f"the {len(named)} closest, " + title
+    ax.legend(loc="best", ncol=2, title=title, title_fontsize=6.5, fontsize=6.5)
 
 
 def _draw_pair_distances(ax, scene: Scene, safety_distance: float | None) -> None:
@@ -263,29 +302,38 @@ def _draw_pair_distances(ax, scene: Scene, safety_distance: float | None) -> Non
     own_lines = safety_distance is None and len(set(distances.values())) > 1
     from matplotlib.legend_handler import HandlerTuple  # matplotlib is imported on use only
 
+    separations = [
+        np.linalg.norm(scene.positions[first] - scene.positions[second], axis=1) for _, first, second in pairs
+    ]
+    named = _named([float(np.min(distance)) for distance in separations])
     handles, labels = [], []
-    for label, first, second in pairs:
-        distance = np.linalg.norm(scene.positions[first] - scene.positions[second], axis=1)
+    for (label, first, second), distance in zip(pairs, separations, strict=True):
         colours = [scene.colour(solution.agent_names[index]) for index in (first, second)]
+        if own_lines and distances[label]:
+            ax.axhline(distances[label], color=colours[0], ls=SAFETY_LINE["ls"], lw=0.9, gid="safety")
+        if label not in {pairs[k][0] for k in named}:
+            ax.plot(solution.times, distance, **OTHER_LINE, zorder=2)
+            continue
         # The first agent's colour, striped with the second's: a pair reads as its two agents.
-        (solid,) = ax.plot(solution.times, distance, color=colours[0], lw=1.4)
-        (striped,) = ax.plot(solution.times, distance, color=colours[1], lw=1.4, ls=(0, (2, 2)))
+        (solid,) = ax.plot(solution.times, distance, color=colours[0], lw=1.4, zorder=3)
+        (striped,) = ax.plot(solution.times, distance, color=colours[1], lw=1.4, ls=(0, (2, 2)), zorder=3)
         handles.append((solid, striped))
         labels.append(label)
-        if own_lines and distances[label]:
-            ax.axhline(distances[label], color=colours[0], ls="--", lw=0.8, gid="safety")
+    if len(named) < len(pairs):
+        handles.append(ax.plot([], [], **OTHER_LINE)[0])
+        labels.append(f"{len(pairs) - len(named)} other pairs")
     d = safety_distance or safety_distance_of(solution)
     if own_lines:
-        handles.append(ax.plot([], [], color="k", ls="--", lw=0.8)[0])
-        labels.append("each pair's safety distance")
+        handles.append(ax.plot([], [], color="0.3", ls=SAFETY_LINE["ls"], lw=0.9)[0])
+        labels.append("each pair's safety distance (its colour)")
     elif d:
-        handles.append(ax.axhline(d, color="k", ls="--", lw=0.8, gid="safety"))
+        handles.append(ax.axhline(d, **SAFETY_LINE, gid="safety"))
         labels.append("safety distance d")
     ax.set_ylabel("chord |p_i − p_j|" if scene.kind == "sphere" else "distance |p_i − p_j|")
     if not pairs:
         ax.text(0.5, 0.5, "no interacting pairs", transform=ax.transAxes, ha="center", va="center")
-    if len(pairs) > 10:
-        handles, labels = handles[len(pairs) :], labels[len(pairs) :]
+    if len(named) < len(pairs):
+        ax.set_title(f"the {len(named)} closest of {len(pairs)} pairs named", fontsize=7)
     if handles:
         # Below the panels, where no line runs.
         ax.figure.legend(

@@ -18,7 +18,9 @@ from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution
 
 __all__ = [
+    "GOAL_MARK",
     "MARKS",
+    "START_MARK",
     "STYLE",
     "VIEW_TILT",
     "Scene",
@@ -53,6 +55,10 @@ STYLE = {
 }
 #: Heading marks and body frames along each path: at this many regular times inside the horizon.
 MARKS = 7
+#: A start: a hollow circle, larger than the goal's filled square, so that where agents swap
+#: places both stay visible (the square inside the circle).
+START_MARK = {"marker": "o", "ms": 6.5, "mfc": "none", "mew": 1.1, "ls": ""}
+GOAL_MARK = {"marker": "s", "ms": 3.2, "ls": ""}
 
 
 def pyplot():
@@ -179,6 +185,28 @@ class Scene:
             return None
         return best[1], best[2]
 
+    def closest_pair(self) -> tuple[str, int, int, int, float] | None:
+        """The pair that comes nearest to its safety distance d (smallest distance / d), with the
+        knot where it does: ``(label, index, index, knot, d)``; None without a pair with a d."""
+        best = None
+        for label, first, second in self.pairs():
+            safety = self.pair_distance(label)
+            if not safety:
+                continue
+            distance = np.linalg.norm(self.positions[first] - self.positions[second], axis=1)
+            knot = int(np.argmin(distance))
+            if best is None or distance[knot] / safety < best[0]:
+                best = (distance[knot] / safety, (label, first, second, knot, safety))
+        return None if best is None else best[1]
+
+    def closest_note(self) -> str:
+        """What the discs (caps) drawn by :func:`draw_plane` and :func:`draw_sphere` show."""
+        closest = self.closest_pair()
+        if closest is None:
+            return ""
+        label, _, _, knot, _ = closest
+        return f"discs of d/2: closest pair {label}, both at t = {self.solution.times[knot]:.3g} s"
+
     def obstacles(self) -> list:
         """The problem's obstacles that have a place to draw (a centre): ``(obstacle, centre, radius)``."""
         if self.problem is None:
@@ -207,9 +235,10 @@ def mark_knots(times: np.ndarray, count: int = MARKS) -> np.ndarray:
 
 
 def draw_plane(ax, scene: Scene, *, headings: bool = True, discs: bool = True) -> None:
-    """The paths in the x-y plane (SE(3) seen from above): starts, goals, heading marks at regular
-    times, each agent's disc of radius d/2 at its closest approach (two discs touch at distance d),
-    and the obstacles' keep-out discs."""
+    """The paths in the x-y plane (SE(3) seen from above): starts (hollow circles), goals (small
+    squares, visible inside a start circle where agents swap places), heading marks at regular
+    times, the discs of radius d/2 of the closest pair's two agents at the same instant
+    (:meth:`Scene.closest_pair`; two discs touch at distance d), and the obstacles' keep-out discs."""
     plt = pyplot()
     solution = scene.solution
     extent = np.ptp(np.vstack([p[:, :2] for p in scene.positions]), axis=0).max() or 1.0
@@ -221,8 +250,8 @@ def draw_plane(ax, scene: Scene, *, headings: bool = True, discs: bool = True) -
     for index, name in enumerate(solution.agent_names):
         points, colour = scene.positions[index], scene.colour(name)
         ax.plot(points[:, 0], points[:, 1], "-", color=colour, zorder=3)
-        ax.plot(points[0, 0], points[0, 1], "o", color=colour, ms=4, zorder=4)
-        ax.plot(points[-1, 0], points[-1, 1], "s", color=colour, ms=4, zorder=4)
+        ax.plot(points[0, 0], points[0, 1], **START_MARK, color=colour, zorder=5)
+        ax.plot(points[-1, 0], points[-1, 1], **GOAL_MARK, color=colour, zorder=6)
         if headings:
             knots = mark_knots(solution.times)
             forward = solution.configurations[index][knots, :2, 0]
@@ -238,10 +267,15 @@ def draw_plane(ax, scene: Scene, *, headings: bool = True, discs: bool = True) -
                 width=0.006,
                 zorder=4,
             )
-        closest = scene.closest_approach(index) if discs else None
-        if closest is not None:
-            knot, distance = closest
-            ax.add_patch(plt.Circle(points[knot, :2], distance / 2, color=colour, alpha=0.22, lw=0, zorder=2))
+    closest = scene.closest_pair() if discs else None
+    if closest is not None:
+        # Both agents of the pair at the same instant: two discs that touch at distance d.
+        _, first, second, knot, distance = closest
+        for index in (first, second):
+            colour, centre = scene.colour(solution.agent_names[index]), scene.positions[index][knot, :2]
+            ax.add_patch(plt.Circle(centre, distance / 2, facecolor=colour, alpha=0.25, lw=0, zorder=2, gid="disc"))
+            ax.add_patch(plt.Circle(centre, distance / 2, fill=False, edgecolor=colour, lw=0.6, zorder=2))
+            ax.plot(*centre, ".", color=colour, ms=3, zorder=4)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x")
     ax.set_ylabel("y")
@@ -260,8 +294,8 @@ def draw_space(ax, scene: Scene, *, frames: bool = True) -> float:
     for index, name in enumerate(solution.agent_names):
         points, colour = scene.positions[index], scene.colour(name)
         ax.plot(*points.T, color=colour)
-        ax.plot(*points[0], "o", color=colour, ms=4)
-        ax.plot(*points[-1], "s", color=colour, ms=4)
+        ax.plot(*points[0], **START_MARK, color=colour)
+        ax.plot(*points[-1], **GOAL_MARK, color=colour)
         for knot in mark_knots(solution.times) if frames else ():
             rotation = solution.configurations[index][knot, :3, :3]
             for axis, (length, width) in enumerate(((0.09, 1.4), (0.05, 0.7), (0.05, 0.7))):
@@ -270,10 +304,13 @@ def draw_space(ax, scene: Scene, *, frames: bool = True) -> float:
     low, high = everything.min(axis=0), everything.max(axis=0)
     for _, centre, radius in scene.obstacles():
         low, high = np.minimum(low, centre - radius), np.maximum(high, centre + radius)
+    # A margin so that the starts and goals at the box's corners are drawn whole.
+    low, high = low - 0.04 * size, high + 0.04 * size
     # A flat team keeps some height: its climbs stay visible.
     box = np.maximum(high - low, 0.35 * size)
     stretch = float(box[2] / max(high[2] - low[2], 1e-12))
-    ax.set_box_aspect(box.copy(), zoom=1.1)  # matplotlib rescales the array it is given
+    # zoom 0.95: the box's near corners and tick labels stay inside the axes (1.1 cut them off).
+    ax.set_box_aspect(box.copy(), zoom=0.95)  # matplotlib rescales the array it is given
     ax.locator_params(nbins=4)
     ax.set_xlim(low[0], high[0])
     ax.set_ylim(low[1], high[1])
@@ -315,7 +352,8 @@ def view_direction(scene: Scene) -> np.ndarray:
 
 def draw_sphere(ax, scene: Scene, *, discs: bool = True) -> None:
     """SO(3) pointing directions on a shaded unit sphere, seen from their mean direction: the paths
-    (dotted behind the sphere), starts, goals, each agent's keep-out cap at its closest approach
+    (dotted behind the sphere), starts, goals, the keep-out caps of the closest pair's two agents
+    at the same instant (:meth:`Scene.closest_pair`)
     (angular radius half that of chord d: two caps touch at chord d) and the obstacles' cones
     (the circle at chord r around their direction)."""
     eye = view_direction(scene) if scene.eye is None else scene.eye
@@ -343,13 +381,15 @@ def draw_sphere(ax, scene: Scene, *, discs: bool = True) -> None:
     for index, name in enumerate(solution.agent_names):
         points, colour = scene.positions[index], scene.colour(name)
         curve(points, color=colour)
-        for knot, marker in ((0, "o"), (-1, "s")):
-            ax.plot(*points[knot], marker, color=colour, ms=4, alpha=1.0 if points[knot] @ eye >= 0 else 0.4)
-        closest = scene.closest_approach(index) if discs else None
-        if closest is not None:
-            knot, chord = closest
-            half = 2.0 * np.sin(np.arcsin(chord / 2.0) / 2.0)  # chord of half the keep-out angle
-            curve(cap_circle(points[knot], half), color=colour, lw=0.8, alpha=0.8)
+        for knot, mark in ((0, START_MARK), (-1, GOAL_MARK)):
+            ax.plot(*points[knot], **mark, color=colour, alpha=1.0 if points[knot] @ eye >= 0 else 0.4)
+    closest = scene.closest_pair() if discs else None
+    if closest is not None:
+        _, first, second, knot, chord = closest
+        half = 2.0 * np.sin(np.arcsin(chord / 2.0) / 2.0)  # chord of half the keep-out angle
+        for index in (first, second):
+            colour = scene.colour(solution.agent_names[index])
+            curve(cap_circle(scene.positions[index][knot], half), color=colour, lw=0.9, alpha=0.9)
     ax.set_box_aspect((1, 1, 1), zoom=1.35)
     for setter in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
         setter(-1.0, 1.0)
