@@ -97,3 +97,12 @@ def test_animate_refuses_bad_input_in_one_line(tmp_path, capsys):
         assert message in error and error.count("\n") == 1, error
     assert not list(empty.iterdir())
     assert cli.EXIT_INVALID == 2
+
+
+def test_the_triangle_fits_inside_its_safety_disc():
+    # The warehouse: a 12 m scene, discs of d/2 = 0.4 m; the triangle's tip (1.6 sizes ahead) and its
+    # back corners (0.8 behind, 0.8 aside: 1.13 sizes out) stay inside the disc.
+    size = animation.triangle_size(12.0, 0.4)
+    assert 1.6 * size < 0.4 and np.hypot(0.8, 0.8) * size < 0.4
+    assert animation.triangle_size(6.0, 5.0) == pytest.approx(0.035 * 6.0)
+    assert animation.triangle_size(6.0, None) == pytest.approx(0.035 * 6.0)

@@ -18,7 +18,7 @@ from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution
 from lieswarm.views import Scene, cap_circle, draw_plane, draw_space, draw_sphere, pyplot, style
 
-__all__ = ["DEFAULT_FPS", "FRAME_DPI", "FRAME_INCHES", "animate", "frame_count", "frame_times"]
+__all__ = ["DEFAULT_FPS", "FRAME_DPI", "FRAME_INCHES", "animate", "frame_count", "frame_times", "triangle_size"]
 
 #: Frames per second unless asked otherwise (``--fps``).
 DEFAULT_FPS = 20
@@ -185,6 +185,14 @@ def _stage(scene: Scene, times: np.ndarray):
     return figure, movers, clock
 
 
+def triangle_size(extent: float, radius: float | None) -> float:
+    """The scale of an agent's triangle (tip 1.6, back 0.8 of it from the agent, half-width 0.8):
+    3.5 % of the scene's ``extent``, but no more than fits inside the agent's safety disc of
+    ``radius`` d/2 (tip at 0.72 of it), so that the disc shows around the triangle."""
+    size = 0.035 * extent
+    return size if radius is None else min(size, 0.45 * radius)
+
+
 def _trail_start(times: np.ndarray, frame: int) -> int:
     return int(np.searchsorted(times, times[frame] - TRAIL * (times[-1] - times[0])))
 
@@ -202,7 +210,6 @@ def _plane_movers(ax, scene: Scene, matrices, times):
     ax.set_ylim(high[0] - margin, high[1] + margin)
     ax.set_aspect("equal", adjustable="box")
     extent = np.ptp(np.vstack([p[:, :2] for p in scene.positions]), axis=0).max() or 1.0
-    size = 0.035 * extent
     movers = []
     for index, name in enumerate(scene.solution.agent_names):
         colour = scene.colour(name)
@@ -215,12 +222,13 @@ def _plane_movers(ax, scene: Scene, matrices, times):
         (trail,) = ax.plot([], [], "-", color=colour, lw=1.6, animated=True)
         closest = scene.closest_approach(index)
         radius = closest[1] / 2 if closest else None
+        size = triangle_size(extent, radius)
         disc = plt.Circle((0, 0), radius or size, color=colour, alpha=0.25 if radius else 0.0, lw=0, animated=True)
         ax.add_patch(disc)
         triangle = plt.Polygon(np.zeros((3, 2)), closed=True, color=colour, animated=True)
         ax.add_patch(triangle)
 
-        def move(frame, points=points, forward=forward, trail=trail, disc=disc, triangle=triangle):
+        def move(frame, points=points, forward=forward, trail=trail, disc=disc, triangle=triangle, size=size):
             start = _trail_start(times, frame)
             trail.set_data(points[start : frame + 1, 0], points[start : frame + 1, 1])
             disc.center = tuple(points[frame])
