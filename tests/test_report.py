@@ -104,10 +104,20 @@ def test_the_interactive_view_moves_the_agents_through_evenly_spread_times(unicy
         for index, marker in enumerate(markers):
             x, y, heading = solution.poses[index][knot]
             assert (marker["x"][0], marker["y"][0]) == pytest.approx((x, y), abs=1e-12)
-            # plotly turns markers clockwise from north.
-            assert marker["marker"]["angle"] == pytest.approx(90 - np.degrees(heading))
             assert marker["text"][0].startswith(f"<b>{solution.agent_names[index]}</b><br>t = ")
             assert f"theta = {heading:.4g}" in marker["text"][0]
+        # Each agent's heading: a narrow triangle from its position towards its angle θ.
+        triangles = [trace for trace in frame["data"] if trace.get("meta") == "heading"]
+        assert len(triangles) == len(solution.agent_names)
+        for index, triangle in enumerate(triangles):
+            x, y, heading = solution.poses[index][knot]
+            corners = np.column_stack([triangle["x"], triangle["y"]])
+            tip, base = corners[0], corners[1:3].mean(axis=0)
+            assert np.arctan2(*(tip - base)[::-1]) == pytest.approx(np.angle(np.exp(1j * heading)), abs=1e-9)
+            # The tip is the one corner far from the others: the shape points one way only.
+            assert np.linalg.norm(tip - base) > 2 * np.linalg.norm(corners[1] - corners[2])
+            along = tip - (x, y)
+            assert along[0] * np.sin(heading) - along[1] * np.cos(heading) == pytest.approx(0, abs=1e-9)
 
 
 @pytest.mark.slow
@@ -201,6 +211,14 @@ def test_so3_moves_on_the_unit_sphere_and_se3_in_space(example, kind, tmp_path):
     assert main(["report", str(folder), "--out", str(tmp_path / "page.html")]) == 0
     page = (tmp_path / "page.html").read_text()
     assert page.count("<img ") == len(plotting.applicable_figures(result.solution)) and "scatter3d" in page
+
+
+def test_a_heading_triangle_turned_by_120_degrees_differs():
+    first = report.heading_triangle(np.zeros(2), 0.3, 1.0)
+    turned = report.heading_triangle(np.zeros(2), 0.3 + 2 * np.pi / 3, 1.0)
+    # An equilateral marker about its centre would map onto itself; this one does not.
+    assert not np.allclose(sorted(map(tuple, first[:3].round(9))), sorted(map(tuple, turned[:3].round(9))))
+    np.testing.assert_allclose(first[0], [np.cos(0.3), np.sin(0.3)])
 
 
 def test_the_certificate_table_takes_each_bound_from_the_certificate():

@@ -41,6 +41,7 @@ __all__ = [
     "ReportError",
     "ReportInput",
     "certificate_rows",
+    "heading_triangle",
     "interactive_figure",
     "load_result",
     "render_report",
@@ -272,17 +273,30 @@ def _moving_traces(view: _View, index: int, knot: int) -> list:
     }
     outline = {"color": colour, "width": 2 if view.kind == "plane" else 5}
     if view.kind == "plane":
-        heading = solution.group_names[index] == "SE2"
-        marker = {"size": 16, "color": colour, "symbol": "triangle-up" if heading else "circle"}
-        if heading:
-            # plotly turns a marker clockwise from north; a heading θ is counterclockwise from x.
-            marker["angle"] = 90.0 - float(np.degrees(solution.poses[index][knot, 2]))
+        marker = {"size": 7, "color": colour, "symbol": "circle"}
         traces = [_trace("scatter", x=[point[0]], y=[point[1]], mode="markers", marker=marker, **style)]
         if view.safety:
             x, y = _circle(point, view.safety / 2)
             traces.append(
                 _trace(
                     "scatter", x=x, y=y, mode="lines", fill="toself", line=outline, hoverinfo="skip", **_quiet(style)
+                )
+            )
+        # Over the disc, so that the disc's fill does not veil it.
+        if solution.group_names[index] == "SE2":
+            corners = heading_triangle(point[:2], solution.poses[index][knot, 2], _heading_length(view))
+            traces.append(
+                _trace(
+                    "scatter",
+                    x=corners[:, 0],
+                    y=corners[:, 1],
+                    mode="lines",
+                    fill="toself",
+                    fillcolor=colour,
+                    line={"color": colour, "width": 1},
+                    hoverinfo="skip",
+                    meta="heading",
+                    **_quiet(style),
                 )
             )
         return traces
@@ -305,6 +319,24 @@ def _moving_traces(view: _View, index: int, knot: int) -> list:
         x, y, z = [*x, *ring[:, 0].tolist()], [*y, *ring[:, 1].tolist()], [*z, *ring[:, 2].tolist()]
     axes = _trace("scatter3d", x=x, y=y, z=z, mode="lines", line=outline, hoverinfo="skip", **_quiet(style))
     return [marker, axes]
+
+
+def heading_triangle(point: np.ndarray, heading: float, length: float) -> np.ndarray:
+    """A narrow isosceles triangle ``(4, 2)`` (closed: the tip again last) pointing along
+    ``heading`` (radians, counterclockwise from x) from ``point`` ``(2,)``: its tip ``length``
+    ahead, its base ``length / 3`` behind and ``length / 2`` wide. Unlike an equilateral marker it
+    looks different turned by 120°."""
+    ahead = np.array([np.cos(heading), np.sin(heading)])
+    side = np.array([-ahead[1], ahead[0]])
+    tip = point + length * ahead
+    back = point - length / 3 * ahead
+    return np.array([tip, back + length / 4 * side, back - length / 4 * side, tip])
+
+
+def _heading_length(view: _View) -> float:
+    """The heading triangle's length: inside the agent's safety disc (0.8 of d/2), else half the
+    body axes' length."""
+    return 0.8 * view.safety / 2 if view.safety else 0.5 * view.scale
 
 
 def _quiet(style: dict[str, Any]) -> dict[str, Any]:
