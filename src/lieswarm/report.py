@@ -682,8 +682,8 @@ def _alternatives_section(result: ReportInput) -> str:
 
 #: What each figure shows, under it in the page.
 CAPTIONS = {
-    "trajectories": "The paths: starts (circles), goals (squares), headings or body frames along them, "
-    "each agent's disc of radius d/2 at its closest approach.",
+    "trajectories": "The paths: starts (hollow circles), goals (squares), headings or body frames along "
+    "them, the discs of radius d/2 of the closest pair's two agents at the same instant.",
     "controls": "The controls u(t) of every agent, one panel per actuated direction.",
     "separations": "Every interacting pair's distance against its safety distance.",
     "certificate": "The certificate's evidence: H(t) − H(0), the collocation residual along the mesh, "
