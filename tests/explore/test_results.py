@@ -102,4 +102,4 @@ def test_the_count_of_optima_says_which_came_from_the_single_solve():
     assert plain.optima_count() == "2 distinct optima"
     extra = exploration(optimum(100.0, set()), optimum(101.0, {"a1-a2"}, guess=SINGLE_SOLVE))
     extra.converged = 1
-    assert extra.optima_count() == "2 distinct optima (including 1 from the single solve, not one of the guesses)"
+    assert extra.optima_count() == "2 distinct optima (1 from the single solve, not a guess)"

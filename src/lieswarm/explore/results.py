@@ -110,7 +110,7 @@ class Exploration:
         the ``tried`` guesses) when it added its own class."""
         text = f"{len(self.optima)} distinct optima"
         single = sum(optimum.guess == SINGLE_SOLVE for optimum in self.optima)
-        return text + (f" (including {single} from the single solve, not one of the guesses)" if single else "")
+        return text + (f" ({single} from the single solve, not a guess)" if single else "")
 
     def table(self, *, rows: int | None = None, width: int = TABLE_WIDTH) -> str:
         """The optima, one line each: rank, cost, grid K, status, how the class differs from rank
