@@ -71,7 +71,10 @@ def example_figures(stem: str, label: str, options: tuple[str, ...], scratch: Pa
 
 def main(names: list[str]) -> None:
     FIGURES.mkdir(exist_ok=True)
-    stems = names or sorted(path.stem for path in (ROOT / "examples").glob("*.toml"))
+    # sweep_*.toml are sweep files, not scenarios (lieswarm.io.examples.SWEEP_PREFIX).
+    stems = names or sorted(
+        path.stem for path in (ROOT / "examples").glob("*.toml") if not path.name.startswith("sweep_")
+    )
     runs = [(stem, "default", ()) for stem in stems] + [variant for variant in VARIANTS if variant[0] in stems]
     with tempfile.TemporaryDirectory() as scratch:
         for stem, label, options in runs:

@@ -27,6 +27,7 @@ LAYERS = {
     "lieswarm.solvers": 5,
     "lieswarm.explore": 6,
     "lieswarm.io": 7,
+    "lieswarm.sweeps": 7,
     "lieswarm.pipeline": 8,
     "lieswarm.cli": 9,
     "lieswarm.plotting": 9,
@@ -35,6 +36,9 @@ LAYERS = {
     "lieswarm.report": 9,
     "lieswarm.parallel": 9,
     "lieswarm.verify": 9,
+    "lieswarm.sweeps.run": 9,
+    "lieswarm.sweeps.report": 9,
+    "lieswarm.sweep_figures": 9,
     "lieswarm.__main__": 10,
     "lieswarm": 10,
 }

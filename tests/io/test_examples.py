@@ -18,7 +18,9 @@ PACKAGED = ROOT / "src" / "lieswarm" / "examples"
 def test_the_repositorys_examples_folder_is_the_packaged_one():
     # examples/ is a link, so that README commands (examples/three_unicycles.toml) keep working.
     assert (ROOT / "examples").resolve() == PACKAGED.resolve()
-    repository = {path.name for path in (ROOT / "examples").glob("*.toml")}
+    repository = {
+        path.name for path in (ROOT / "examples").glob("*.toml") if not path.name.startswith(examples.SWEEP_PREFIX)
+    }
     assert repository == {f"{item.name}.toml" for item in examples.examples()}
     assert {"three_unicycles.toml", "three_agent_crossing.toml"} <= repository
 
