@@ -33,12 +33,15 @@ from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics import equations
 from lieswarm.numerics.windings import class_difference
 from lieswarm.solution import Solution
+from lieswarm.solvers.certificate import LOWER_BOUNDS
 from lieswarm.solvers.prioritized import restricted_problem
 
 __all__ = [
     "MAX_FRAMES",
     "ReportError",
     "ReportInput",
+    "certificate_rows",
+    "heading_triangle",
     "interactive_figure",
     "load_result",
     "render_report",
@@ -270,17 +273,30 @@ def _moving_traces(view: _View, index: int, knot: int) -> list:
     }
     outline = {"color": colour, "width": 2 if view.kind == "plane" else 5}
     if view.kind == "plane":
-        heading = solution.group_names[index] == "SE2"
-        marker = {"size": 16, "color": colour, "symbol": "triangle-up" if heading else "circle"}
-        if heading:
-            # plotly turns a marker clockwise from north; a heading θ is counterclockwise from x.
-            marker["angle"] = 90.0 - float(np.degrees(solution.poses[index][knot, 2]))
+        marker = {"size": 7, "color": colour, "symbol": "circle"}
         traces = [_trace("scatter", x=[point[0]], y=[point[1]], mode="markers", marker=marker, **style)]
         if view.safety:
             x, y = _circle(point, view.safety / 2)
             traces.append(
                 _trace(
                     "scatter", x=x, y=y, mode="lines", fill="toself", line=outline, hoverinfo="skip", **_quiet(style)
+                )
+            )
+        # Over the disc, so that the disc's fill does not veil it.
+        if solution.group_names[index] == "SE2":
+            corners = heading_triangle(point[:2], solution.poses[index][knot, 2], _heading_length(view))
+            traces.append(
+                _trace(
+                    "scatter",
+                    x=corners[:, 0],
+                    y=corners[:, 1],
+                    mode="lines",
+                    fill="toself",
+                    fillcolor=colour,
+                    line={"color": colour, "width": 1},
+                    hoverinfo="skip",
+                    meta="heading",
+                    **_quiet(style),
                 )
             )
         return traces
@@ -303,6 +319,24 @@ def _moving_traces(view: _View, index: int, knot: int) -> list:
         x, y, z = [*x, *ring[:, 0].tolist()], [*y, *ring[:, 1].tolist()], [*z, *ring[:, 2].tolist()]
     axes = _trace("scatter3d", x=x, y=y, z=z, mode="lines", line=outline, hoverinfo="skip", **_quiet(style))
     return [marker, axes]
+
+
+def heading_triangle(point: np.ndarray, heading: float, length: float) -> np.ndarray:
+    """A narrow isosceles triangle ``(4, 2)`` (closed: the tip again last) pointing along
+    ``heading`` (radians, counterclockwise from x) from ``point`` ``(2,)``: its tip ``length``
+    ahead, its base ``length / 3`` behind and ``length / 2`` wide. Unlike an equilateral marker it
+    looks different turned by 120°."""
+    ahead = np.array([np.cos(heading), np.sin(heading)])
+    side = np.array([-ahead[1], ahead[0]])
+    tip = point + length * ahead
+    back = point - length / 3 * ahead
+    return np.array([tip, back + length / 4 * side, back - length / 4 * side, tip])
+
+
+def _heading_length(view: _View) -> float:
+    """The heading triangle's length: inside the agent's safety disc (0.8 of d/2), else half the
+    body axes' length."""
+    return 0.8 * view.safety / 2 if view.safety else 0.5 * view.scale
 
 
 def _quiet(style: dict[str, Any]) -> dict[str, Any]:
@@ -511,13 +545,15 @@ def _scenario_section(result: ReportInput) -> str:
     return "\n".join(parts)
 
 
-def _certificate_rows(certificate: dict[str, Any]) -> tuple[list[tuple], list[str]]:
-    """One row per figure with its tolerance, marked ``fail`` when a failure names it."""
+def certificate_rows(certificate: dict[str, Any]) -> tuple[list[tuple], list[str]]:
+    """One row per figure of ``certificate`` (a ``summary.json`` certificate) with its bound, ``> t``
+    for :data:`~lieswarm.solvers.certificate.LOWER_BOUNDS` and ``≤ t`` for the others, marked
+    ``fail`` when a failure names it; and each row's class (``pass``/``fail``)."""
     failures = certificate.get("failures") or []
     rows, classes = [], []
     for name, tolerance in (certificate.get("tolerances") or {}).items():
         failed = any(re.search(rf"\b{re.escape(name)}\b", failure) for failure in failures)
-        bound = "> " if name == "min_margin" else "≤ "
+        bound = "> " if name in LOWER_BOUNDS else "≤ "
         rows.append(
             (
                 name.replace("_", " "),
@@ -555,7 +591,7 @@ def _verdict_section(result: ReportInput) -> str:
         + ".</p>",
     ]
     if isinstance(certificate, dict):
-        rows, classes = _certificate_rows(certificate)
+        rows, classes = certificate_rows(certificate)
         extra = [
             ("direct cost (K)", _number(certificate.get("direct_cost")), "", ""),
             ("direct cost extrapolated", _number(certificate.get("direct_cost_extrapolated")), "", ""),
@@ -591,21 +627,35 @@ def _cost_section(result: ReportInput) -> str:
 
 
 def _alternatives_section(result: ReportInput) -> str:
+    """The exploration's optima as the terminal table (``Exploration.table``) lists them: in
+    ``alternatives.json``'s order (refined by cost, then those left on the coarse grid), with each
+    optimum's direct cost on its own K; rank 1 is the chosen optimum."""
     if not result.alternatives:
         return "<p>No exploration ran (or it found a single optimum): no alternatives.</p>"
     reference = result.summary.get("windings") or {}
+    certificate = result.summary.get("certificate")
+    # The terminal's rank 1 is the exploration's optimum: the direct cost on K (the certificate's
+    # direct cost when an indirect solution was built on it).
+    chosen_cost = certificate.get("direct_cost") if isinstance(certificate, dict) else None
     chosen = (
-        "chosen",
-        _number(result.solution.cost),
+        1,
+        _number(result.solution.cost if chosen_cost is None else chosen_cost),
         # The grid asked for (an indirect solution's own mesh is finer).
         result.summary.get("intervals", result.solution.intervals),
         result.solution.status.value,
         "reference",
-        "",
+        "the chosen optimum",
         "",
     )
-    rows = [chosen]
-    for rank, entry in enumerate(sorted(result.alternatives, key=lambda item: item.get("cost", np.inf)), 2):
+    rows, classes = [chosen], [""]
+    refined_intervals = chosen[2]
+    for rank, entry in enumerate(result.alternatives, 2):
+        if refined_intervals is not None and entry.get("intervals") != refined_intervals:
+            rows.append(
+                ("", "", "", "", "not refined: costs on the coarse grid, comparable only among themselves", "", "")
+            )
+            classes.append("neutral")
+            refined_intervals = None
         windings = {label: np.nan if value is None else value for label, value in (entry.get("windings") or {}).items()}
         difference = class_difference(windings, reference) if windings and set(windings) == set(reference) else "—"
         rows.append(
@@ -619,14 +669,21 @@ def _alternatives_section(result: ReportInput) -> str:
                 entry.get("note", ""),
             )
         )
-    prefix = "<p>Every distinct local optimum the exploration found (alternatives.json), by cost. Unrefined ones have their cost on the coarse grid.</p>"
-    return prefix + _table(("rank", "J", "K", "status", "class against the chosen", "guess", "note"), rows)
+        classes.append("")
+    prefix = (
+        "<p>Every distinct local optimum the exploration found (alternatives.json), in the order of the "
+        "terminal's table: those refined on the requested grid by cost, then those left on the coarse grid. "
+        "Costs are the direct method's on each optimum's K"
+        + ("" if result.solution.method == "direct" else f"; the {html.escape(result.solution.method)} J is above")
+        + ".</p>"
+    )
+    return prefix + _table(("rank", "cost", "K", "status", "class against rank 1", "guess", "note"), rows, classes)
 
 
 #: What each figure shows, under it in the page.
 CAPTIONS = {
-    "trajectories": "The paths: starts (circles), goals (squares), headings or body frames along them, "
-    "each agent's disc of radius d/2 at its closest approach.",
+    "trajectories": "The paths: starts (hollow circles), goals (squares), headings or body frames along "
+    "them, the discs of radius d/2 of the closest pair's two agents at the same instant.",
     "controls": "The controls u(t) of every agent, one panel per actuated direction.",
     "separations": "Every interacting pair's distance against its safety distance.",
     "certificate": "The certificate's evidence: H(t) − H(0), the collocation residual along the mesh, "
