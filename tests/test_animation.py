@@ -5,18 +5,19 @@ from __future__ import annotations
 
 import itertools
 
+import matplotlib
 import numpy as np
+import PIL.Image as Image
 import pytest
 
 from lieswarm import cli
 from lieswarm.groups import SE2, SE3, SO3
 from lieswarm.solvers import direct
 
-pytest.importorskip("matplotlib").use("Agg")
-Image = pytest.importorskip("PIL.Image")
+matplotlib.use("Agg")
 
-from lieswarm import animation  # noqa: E402
-from pictures import crossing, run, with_obstacle  # noqa: E402
+from lieswarm import animation
+from pictures import crossing, run, with_obstacle
 
 
 @pytest.fixture(scope="module", params=[SE2(), SO3(), SE3()], ids=["SE2", "SO3", "SE3"])
@@ -56,7 +57,8 @@ def test_a_gif_has_its_frames_its_size_and_moves(tmp_path, solved):
 
 
 def test_an_mp4_has_its_frames(tmp_path):
-    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    import imageio_ffmpeg
+
     problem = crossing(SE2())
     solution = direct.solve(problem, intervals=16)
     path = animation.animate(solution, tmp_path / "motion.mp4", fps=2.5)

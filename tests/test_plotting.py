@@ -7,7 +7,9 @@ from __future__ import annotations
 import json
 import shutil
 
+import matplotlib
 import numpy as np
+import PIL.Image as Image
 import pytest
 
 from lieswarm import cli
@@ -16,12 +18,10 @@ from lieswarm.io import outputs
 from lieswarm.io.scenario import load_scenario
 from lieswarm.solvers import direct, indirect
 
-matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")
-Image = pytest.importorskip("PIL.Image")
 
-from lieswarm import animation, plotting  # noqa: E402
-from pictures import crossing, run, with_obstacle  # noqa: E402
+from lieswarm import animation, plotting
+from pictures import crossing, run, with_obstacle
 
 GROUPS = [SE2(), SO3(), SE3()]
 IDS = ["SE2", "SO3", "SE3"]
@@ -305,10 +305,13 @@ def test_plot_refuses_a_folder_it_cannot_read_in_one_line(tmp_path, capsys):
     assert not (tmp_path / "missing").exists()
 
 
-def test_the_closest_pairs_discs_are_drawn_at_one_instant(solved):
-    solution, problem = solved
-    if solution.group_names[0] == "SO3":
-        pytest.skip("the sphere has caps (lines), not discs")
+@pytest.mark.parametrize("group", [SE2(), SE3()], ids=["SE2", "SE3"])
+def test_the_closest_pairs_discs_are_drawn_at_one_instant(group):
+    # SE(2) and SE(3) draw discs in the plane (the top view); the sphere draws caps as lines.
+    problem = crossing(group)
+    solution = direct.solve(problem, intervals=16)
+    assert solution.converged, solution.message
+    problem = with_obstacle(problem)
     scene = plotting.Scene(solution, problem)
     label, first, second, knot, distance = scene.closest_pair()
     figure = plotting.plot_trajectories(solution, problem=problem)

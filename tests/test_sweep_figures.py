@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import matplotlib
 import pytest
 
-matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")
 
-from lieswarm import sweep_figures  # noqa: E402
-from lieswarm.sweeps.store import Run  # noqa: E402
+from lieswarm import sweep_figures
+from lieswarm.sweeps.store import Run
 
 
 def run_at(position: int, horizon: float, sigma: float, converged: bool = True) -> Run:

@@ -5,10 +5,6 @@ from __future__ import annotations
 import csv
 import json
 
-import pytest
-
-pytest.importorskip("matplotlib")
-
 from lieswarm.sweeps.report import CSV_COLUMNS, write_report
 from lieswarm.sweeps.store import Run, Store
 
