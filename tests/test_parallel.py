@@ -83,3 +83,29 @@ def test_solve_many_shows_a_progress_bar_when_asked(capsys):
     assert "1/1" in capsys.readouterr().err
     with pytest.raises(ValueError, match=r"progress: expected True, False, None or a callable"):
         solve_many([free_unicycle([2.0, 1.0, 0.0], 2.0)], client=client, progress="yes")
+
+
+def test_an_interrupted_client_call_logs_no_traceback_of_distributeds_own(capsys):
+    # distributed's sync() cancel callback can raise a NameError when SIGINT ends a blocking
+    # call; tornado logs it with its traceback. Only that record is dropped.
+    import logging
+
+    from lieswarm.parallel import interrupt_quiet_client
+
+    logger = logging.getLogger("tornado.application")
+    handler = logging.StreamHandler()
+    logger.addHandler(handler)
+    try:
+        message = "Exception in callback functools.partial(<function sync.<locals>.cancel at 0x7f12>)"
+        try:
+            raise NameError("cannot access free variable 'future'")
+        except NameError:
+            with interrupt_quiet_client():
+                logger.error(message, exc_info=True)
+                logger.error("another callback failed", exc_info=True)
+            logger.error(message, exc_info=True)
+    finally:
+        logger.removeHandler(handler)
+    err = capsys.readouterr().err
+    assert err.count("sync.<locals>.cancel") == 1  # the one logged after the block
+    assert "another callback failed" in err

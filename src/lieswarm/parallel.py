@@ -23,7 +23,7 @@ from lieswarm.io.scenario import Scenario
 from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution, SolveError, Status
 
-__all__ = ["RUNTIME", "failed_solution", "local_client", "solve_many", "solve_one"]
+__all__ = ["RUNTIME", "failed_solution", "interrupt_quiet_client", "local_client", "solve_many", "solve_one"]
 
 #: The options of :func:`lieswarm.pipeline.solve` that are not settings of the solve itself.
 RUNTIME = ("callback", "throw", "warm_start")
@@ -36,6 +36,29 @@ def solve_one(problem: FormationProblem | Scenario, options: dict[str, Any]) -> 
     solution.interpolant = None  # a spline of the BVP state: large, and not needed remotely
     solution.exploration = None
     return solution
+
+
+class _CancelledSyncFilter(logging.Filter):
+    """Drops the error distributed logs when an interrupt ends a blocking client call: its
+    ``sync`` helper's ``cancel`` callback reads a variable not set yet (a NameError) and tornado
+    logs that traceback, though nothing failed but the interrupt the command reports itself."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        error = record.exc_info[1] if record.exc_info else None
+        return not (isinstance(error, NameError) and "sync.<locals>.cancel" in record.getMessage())
+
+
+@contextlib.contextmanager
+def interrupt_quiet_client() -> Iterator[None]:
+    """Within the block, an interrupted client call prints no traceback of distributed's own
+    (:class:`_CancelledSyncFilter` on tornado's application logger)."""
+    logger = logging.getLogger("tornado.application")
+    quiet = _CancelledSyncFilter()
+    logger.addFilter(quiet)
+    try:
+        yield
+    finally:
+        logger.removeFilter(quiet)
 
 
 @contextlib.contextmanager

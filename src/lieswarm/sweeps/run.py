@@ -226,7 +226,7 @@ def run_sweep(
     if not todo:
         return SweepResult(len(sweep.points), state.skipped, 0, 0, 0)
     # The cluster first: a scheduler that cannot be reached leaves no database behind.
-    with _cluster(client, workers, scheduler) as active, Store(database) as store:
+    with parallel.interrupt_quiet_client(), _cluster(client, workers, scheduler) as active, Store(database) as store:
         if progress is not None:
             progress(state)
         count = len(active.scheduler_info().get("workers", {})) or 1
