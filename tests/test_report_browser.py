@@ -1,14 +1,13 @@
 """The report in a real browser: headless Chromium driven through selenium.
 
 Debian's ``chromium`` and ``chromium-driver`` (``.ci/run`` installs them). Without them the test
-fails, saying how to install them: it is skipped only where ``LIESWARM_SKIP_BROWSER=1`` says so,
-which CI never sets.
+fails, saying how to install them; it is never skipped (its tests are slow: ``pytest -m "not slow"``
+leaves them out while developing).
 """
 
 from __future__ import annotations
 
 import io
-import os
 import shutil
 import time
 from pathlib import Path
@@ -44,13 +43,11 @@ DRAW_TIMEOUT = 60
 
 def browser(user_data: Path):
     """A headless Chromium with a new empty profile, its console logged; fails if it is missing."""
-    if os.environ.get("LIESWARM_SKIP_BROWSER") == "1":
-        pytest.skip("LIESWARM_SKIP_BROWSER=1")
     missing = [str(path) for path in (CHROMIUM, CHROMEDRIVER) if not path.exists()]
     if missing:
         pytest.fail(
             f"{', '.join(missing)} missing: install Debian's browser and its driver with "
-            "`apt-get install chromium chromium-driver` (.ci/run does), or set LIESWARM_SKIP_BROWSER=1 to skip"
+            "`apt-get install chromium chromium-driver` (.ci/run does)"
         )
     from selenium import webdriver  # selenium is a test extra, needed here only
     from selenium.webdriver.chrome.service import Service
