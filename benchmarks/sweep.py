@@ -4,13 +4,15 @@
 16; the indirect method on K = 200 with the built-in exploration, each point cold:
 ``continuation = false``) is swept by :func:`lieswarm.sweeps.run.run_sweep` on a local cluster of
 ``--workers`` single-threaded processes, and solved by a serial loop of
-:func:`lieswarm.pipeline.solve` over the same points in this process, in ``--rounds``
-alternating rounds of the same run. The cluster is started (and its workers have imported
-lieswarm) before the sweep's clock starts: the runs per minute of a long sweep; the cluster's
-start-up is reported beside it. Target: at least 1.7x on 2 workers. The CPU time of both sides
-(this process's for the loop, the tasks' ``cpu_s`` for the sweep) and the load average before
-each side are reported too: on a machine shared with other jobs the wall times measure the
-share of the cores each side got as much as the code.
+:func:`lieswarm.pipeline.solve` over the same points in a process of its own (a cluster's
+threads in the loop's interpreter would slow it: they compete for its GIL), in ``--rounds``
+alternating rounds of the same run; the median ratio is judged. Both sides have solved the first
+point once before their clocks start, so every solver is built: the runs per minute of a long
+sweep; the cluster's start-up is reported beside it. Target: at least 1.7x on 2 workers. The
+CPU time of both sides (the loop's process; the tasks' ``cpu_s`` and the worker processes' own)
+and the machine's steal time (``/proc/stat``: the hypervisor running other guests) are reported
+too: on a shared host the wall times measure the share of the cores each side got as much as
+the code.
 
 **Continuation.** Along a σ grid of ``--sigmas`` values (0.25 to 16, geometric) of the same
 example, each point solved cold and warm-started from its neighbour's solution (what a sweep's
@@ -25,6 +27,7 @@ Writes ``benchmarks/_out/sweep.json``.
 Usage::
 
     python benchmarks/sweep.py                  # both, 2 workers
+    python benchmarks/sweep.py --only throughput --rounds 5
     python benchmarks/sweep.py --only continuation --sigmas 8
 """
 
@@ -32,9 +35,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import shutil
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -69,54 +76,94 @@ def write_sweep(folder: Path, text: str) -> Path:
     return path
 
 
-def _import_lieswarm() -> bool:
-    import lieswarm.pipeline  # noqa: F401 (what the first task of a worker would import)
+def warm_up(point) -> float:
+    """Solve ``point`` once (the default solve: every solver of its structure built) and
+    return the seconds it took; each side of the throughput runs it before its clock."""
+    began = time.perf_counter()
+    pipeline.solve(point.scenario)
+    return time.perf_counter() - began
 
-    return True
+
+def cpu_counters() -> dict[str, float]:
+    """The machine's CPU seconds since boot by kind (``/proc/stat``): ``steal`` is the time the
+    hypervisor ran other guests while this one had work."""
+    fields = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
+    values = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
+    ticks = os.sysconf("SC_CLK_TCK")
+    return {name: int(value) / ticks for name, value in zip(fields, values, strict=False)}
+
+
+def machine_share(before: dict[str, float], after: dict[str, float]) -> dict[str, float]:
+    """The CPU seconds by kind between two :func:`cpu_counters`."""
+    return {name: after[name] - before[name] for name in before}
+
+
+def serial_loop(sweep_path: Path) -> dict:
+    """The serial side, run in its own process (``--serial-loop``) so that no thread of the
+    cluster shares its interpreter: every point solved with :func:`lieswarm.pipeline.solve`."""
+    points = load_sweep(sweep_path).points
+    warm_up(points[0])
+    counters = cpu_counters()
+    began, cpu = time.perf_counter(), time.process_time()
+    costs = [pipeline.solve(point.scenario).cost for point in points]
+    return {
+        "seconds": time.perf_counter() - began,
+        "cpu_s": time.process_time() - cpu,
+        "machine": machine_share(counters, cpu_counters()),
+        "costs": {point.key: cost for point, cost in zip(points, costs, strict=True)},
+    }
+
+
+def _process_cpu() -> float:
+    times = os.times()
+    return times.user + times.system
 
 
 def throughput(workers: int, rounds: int) -> dict:
     """The sweep on ``workers`` processes against the serial loop over the same points, in
     ``rounds`` alternating rounds (serial, sweep, serial, sweep ...: a change of the machine's
-    load between them shows), with the CPU time of both sides beside the wall times."""
+    load between them shows). Both sides have built their solvers before their clocks start
+    (:func:`warm_up` on each worker and in the serial process): the runs per minute of a long
+    sweep. Beside the wall times: the CPU time of both sides and the machine's steal time."""
     folder = Path(tempfile.mkdtemp(prefix="lieswarm-sweep-"))
-    sweep = load_sweep(write_sweep(folder, GRID))
+    sweep_path = write_sweep(folder, GRID)
+    sweep = load_sweep(sweep_path)
     points = len(sweep.points)
     started = time.perf_counter()
     entries = []
     with local_client(workers) as client:
-        client.run(_import_lieswarm)  # each worker imports lieswarm before the clock
+        client.run(warm_up, sweep.points[0])
         startup = time.perf_counter() - started
         for round_ in range(rounds):
-            load = os.getloadavg()[0]
-            began, cpu = time.perf_counter(), time.process_time()
-            serial = [pipeline.solve(point.scenario) for point in sweep.points]
-            serial_s, serial_cpu = time.perf_counter() - began, time.process_time() - cpu
-            middle = os.getloadavg()[0]
+            command = [sys.executable, __file__, "--serial-loop", str(sweep_path)]
+            serial = json.loads(subprocess.run(command, check=True, capture_output=True, text=True).stdout)
             database = folder / f"runs-{round_}.sqlite"
+            counters, workers_cpu = cpu_counters(), client.run(_process_cpu)
             began = time.perf_counter()
             result = run_sweep(sweep, database, client=client)
             sweep_s = time.perf_counter() - began
+            machine = machine_share(counters, cpu_counters())
+            workers_cpu = sum(client.run(_process_cpu)[address] - value for address, value in workers_cpu.items())
             with Store(database) as store:
                 runs = {run.key: run for run in store.runs()}
-            sweep_cpu = sum(json.loads(run.summary)["sweep"]["cpu_s"] or 0.0 for run in runs.values())
+            tasks_cpu = sum(json.loads(run.summary)["sweep"]["cpu_s"] or 0.0 for run in runs.values())
             deviation = max(
-                abs(runs[point.key].cost - solution.cost) / abs(solution.cost)
-                for point, solution in zip(sweep.points, serial, strict=True)
-                if solution.converged and runs[point.key].cost is not None
+                abs(runs[key].cost - cost) / abs(cost)
+                for key, cost in serial["costs"].items()
+                if math.isfinite(cost) and runs[key].cost is not None
             )
             entries.append(
                 {
-                    "serial_s": serial_s,
+                    "serial_s": serial["seconds"],
                     "sweep_s": sweep_s,
-                    "ratio": serial_s / sweep_s,
-                    "serial_runs_per_min": 60 * points / serial_s,
+                    "ratio": serial["seconds"] / sweep_s,
+                    "serial_runs_per_min": 60 * points / serial["seconds"],
                     "sweep_runs_per_min": 60 * points / sweep_s,
-                    "serial_cpu_s": serial_cpu,
-                    "sweep_worker_cpu_s": sweep_cpu,
-                    "load_before_serial": load,
-                    "load_before_sweep": middle,
-                    "load_after": os.getloadavg()[0],
+                    "serial_cpu_s": serial["cpu_s"],
+                    "sweep_tasks_cpu_s": tasks_cpu,
+                    "sweep_workers_cpu_s": workers_cpu,
+                    "serial_steal_s": serial["machine"]["steal"],
+                    "sweep_steal_s": machine["steal"],
                     "failed": result.failed,
                     "max_cost_deviation": deviation,
                 }
@@ -127,6 +174,7 @@ def throughput(workers: int, rounds: int) -> dict:
         "workers": workers,
         "cluster_start_s": startup,
         "rounds": entries,
+        "median_ratio": statistics.median(entry["ratio"] for entry in entries),
         "target": THROUGHPUT_TARGET,
     }
 
@@ -172,23 +220,30 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--sigmas", type=int, default=12, help="values on the continuation's σ grid")
-    parser.add_argument("--rounds", type=int, default=2, help="alternating rounds of the serial loop and the sweep")
+    parser.add_argument("--rounds", type=int, default=3, help="alternating rounds of the serial loop and the sweep")
     parser.add_argument("--only", choices=("throughput", "continuation"))
+    parser.add_argument("--serial-loop", type=Path, help=argparse.SUPPRESS)  # the serial side's own process
     arguments = parser.parse_args()
+    if arguments.serial_loop is not None:
+        print(json.dumps(serial_loop(arguments.serial_loop)))
+        return 0
     results = {"machine": {"python": platform.python_version(), "processor": platform.processor()}}
     if arguments.only in (None, "throughput"):
         results["throughput"] = report = throughput(arguments.workers, arguments.rounds)
         for number, entry in enumerate(report["rounds"], 1):
             print(
                 f"throughput round {number}: {report['points']} points, serial {entry['serial_s']:.1f} s "
-                f"({entry['serial_runs_per_min']:.1f} runs/min, CPU {entry['serial_cpu_s']:.1f} s, load "
-                f"{entry['load_before_serial']:.1f}) against the sweep on {report['workers']} workers "
-                f"{entry['sweep_s']:.1f} s ({entry['sweep_runs_per_min']:.1f} runs/min, workers' CPU "
-                f"{entry['sweep_worker_cpu_s']:.1f} s, load {entry['load_before_sweep']:.1f}): {entry['ratio']:.2f}x "
-                f"(target >= {THROUGHPUT_TARGET}x); costs within {entry['max_cost_deviation']:.1e}; "
-                f"{entry['failed']} failed"
+                f"({entry['serial_runs_per_min']:.1f} runs/min, CPU {entry['serial_cpu_s']:.1f} s, machine's steal "
+                f"{entry['serial_steal_s']:.1f} s) against the sweep on {report['workers']} workers "
+                f"{entry['sweep_s']:.1f} s ({entry['sweep_runs_per_min']:.1f} runs/min, CPU of the tasks "
+                f"{entry['sweep_tasks_cpu_s']:.1f} s, of the workers {entry['sweep_workers_cpu_s']:.1f} s, steal "
+                f"{entry['sweep_steal_s']:.1f} s): {entry['ratio']:.2f}x; costs within "
+                f"{entry['max_cost_deviation']:.1e}; {entry['failed']} failed"
             )
-        print(f"  the cluster's start: {report['cluster_start_s']:.1f} s (not in the sweep's time)")
+        print(
+            f"  median ratio {report['median_ratio']:.2f}x (target >= {THROUGHPUT_TARGET}x); the cluster's start "
+            f"and warm-up: {report['cluster_start_s']:.1f} s (not in the sweep's time)"
+        )
     if arguments.only in (None, "continuation"):
         results["continuation"] = report = continuation(arguments.sigmas)
         for label in ("explore_0", "builtin_exploration"):

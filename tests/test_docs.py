@@ -5,6 +5,7 @@
   in a temporary directory holding a copy of ``examples/`` (and ``scenario.toml``, a copy of the
   first example); set-up commands (venv, pip, pytest) are not run;
 - ``toml`` blocks are parsed, and those that define agents load as scenarios;
+- ``yaml`` blocks (the workers' Dask settings) equal :data:`lieswarm.parallel.WORKER_CONFIG`;
 - ``text`` blocks are ``lieswarm check``'s output for the scenario just above them, compared
   line for line, or error messages in the documented ``FILE: FIELD: message`` form, each
   reproduced exactly from a file made out of the complete examples;
@@ -24,7 +25,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+import yaml
 
+from lieswarm import parallel
 from lieswarm.cli import build_parser, main, summarize
 from lieswarm.io.scenario import ScenarioError, load_scenario, parse_scenario
 from lieswarm.io.schema import ScenarioFile
@@ -79,7 +82,7 @@ def _params(language: str):
 
 
 def test_every_block_has_a_language_this_file_checks():
-    assert BLOCKS and {block.language for block in BLOCKS} <= {"python", "bash", "console", "toml", "text", ""}
+    assert BLOCKS and {block.language for block in BLOCKS} <= {"python", "bash", "console", "toml", "text", "yaml", ""}
 
 
 @pytest.mark.parametrize("block", _params("python"))
@@ -157,6 +160,22 @@ def test_toml_blocks_parse_and_scenarios_load(block):
     assert set(data) <= set(ScenarioFile.model_fields), block.label
     if any(data.get("agent", [])):  # the layout sketch's tables are empty
         parse_scenario(data, source=block.label)
+
+
+def _flattened(settings: dict, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in settings.items():
+        if isinstance(value, dict):
+            flat |= _flattened(value, f"{prefix}{key}.")
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+@pytest.mark.parametrize("block", _params("yaml"))
+def test_yaml_blocks_are_the_local_clusters_worker_settings(block):
+    # The one YAML block, docs/sweeps.md's worker settings, must say what the local cluster uses.
+    assert _flattened(yaml.safe_load(block.text)) == parallel.WORKER_CONFIG
 
 
 @pytest.mark.parametrize("block", _params("text"))

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
-from lieswarm.parallel import solve_many
+from lieswarm import parallel
+from lieswarm.parallel import local_client, solve_many
 from lieswarm.solvers import direct
 from lieswarm.testing import free_unicycle, three_unicycles
 
@@ -109,3 +112,20 @@ def test_an_interrupted_client_call_logs_no_traceback_of_distributeds_own(capsys
     err = capsys.readouterr().err
     assert err.count("sync.<locals>.cancel") == 1  # the one logged after the block
     assert "another callback failed" in err
+
+
+@pytest.mark.slow
+def test_the_local_cluster_turns_off_dasks_costly_worker_defaults_and_a_cluster_with_them_is_named(monkeypatch):
+    from dask.distributed import Client, LocalCluster
+
+    # Dask's nanny sets its variables in this process's environment too: undone after the test.
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+
+    with local_client(1) as client:
+        assert parallel.slow_worker_settings(client) is None
+        # The settings reach the worker processes, not only this one's configuration.
+        workers = client.scheduler_info()["workers"]
+        assert client.run(os.environ.get, "MALLOC_TRIM_THRESHOLD_") == dict.fromkeys(workers)
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster, Client(cluster) as plain:
+        advice = parallel.slow_worker_settings(plain)
+    assert advice is not None and "MALLOC_TRIM_THRESHOLD_=65536 and the profiler" in advice, advice

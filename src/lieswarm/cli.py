@@ -14,6 +14,7 @@ import os
 import shutil
 import signal
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -716,13 +717,18 @@ class _SweepProgress:
             )
 
 
+def _print_slow_workers_warning(message, category, *_) -> None:
+    sys.stderr.write(f"warning: {message}\n")
+
+
 def _command_sweep(arguments) -> int:
     if arguments.scheduler is not None and arguments.workers is not None:
         sys.stderr.write("--workers: not used with --scheduler (the cluster has its own workers)\n")
         return EXIT_INVALID
     sweep = load_sweep(arguments.sweep_file)
     try:
-        with _SweepProgress(not arguments.quiet) as progress:
+        with _SweepProgress(not arguments.quiet) as progress, warnings.catch_warnings():
+            warnings.showwarning = _print_slow_workers_warning
             result = run_sweep(
                 sweep,
                 arguments.db,

@@ -23,10 +23,38 @@ from lieswarm.io.scenario import Scenario
 from lieswarm.model.problem import FormationProblem
 from lieswarm.solution import Solution, SolveError, Status
 
-__all__ = ["RUNTIME", "failed_solution", "interrupt_quiet_client", "local_client", "solve_many", "solve_one"]
+__all__ = [
+    "RUNTIME",
+    "WORKER_CONFIG",
+    "failed_solution",
+    "interrupt_quiet_client",
+    "local_client",
+    "solve_many",
+    "solve_one",
+]
 
 #: The options of :func:`lieswarm.pipeline.solve` that are not settings of the solve itself.
 RUNTIME = ("callback", "throw", "warm_start")
+
+
+#: The Dask settings of a local cluster's workers, each measured by ``benchmarks/sweep.py`` on a
+#: 24-point sweep (the workers' CPU time against the tasks' own):
+#:
+#: - Dask's nanny starts each worker process with ``MALLOC_TRIM_THRESHOLD_=65536``, which makes
+#:   glibc return freed memory at once and turns off its adaptive mmap threshold: IPOPT and CasADi
+#:   then fault pages back in on every iteration, and a solve takes about 30 % more CPU. Unset,
+#:   glibc's defaults apply, as in a serial ``lieswarm solve``.
+#: - The statistical profiler (for the dashboard, which a sweep does not start) samples the task's
+#:   thread every 10 ms: about 20 % more CPU per task, half of it in the task's own thread.
+#: - The event-loop watchdog (``tick``, every 20 ms), the system monitor (every 0.5 s) and the
+#:   memory monitor (every 0.1 s) wake the worker's other thread to compete for the GIL: a few %.
+WORKER_CONFIG = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 
 def solve_one(problem: FormationProblem | Scenario, options: dict[str, Any]) -> Solution:
@@ -65,14 +93,22 @@ def interrupt_quiet_client() -> Iterator[None]:
 def local_client(workers: int | None = None) -> Iterator[Any]:
     """A ``dask.distributed.Client`` on a new local cluster of ``workers`` single-threaded
     processes (default: one per core), closed when the block ends."""
+    import dask
     from dask.distributed import Client, LocalCluster  # Dask is imported on use: about a second
 
     count = workers or os.cpu_count() or 1
     # Errors only from Dask's loggers: a run stopped by the user cancels its tasks, each of which
     # would log a warning otherwise; what a solve does is in its result.
-    cluster = LocalCluster(
-        n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
-    )
+    with dask.config.set(WORKER_CONFIG):
+        cluster = LocalCluster(
+            n_workers=count,
+            threads_per_worker=1,
+            processes=True,
+            silence_logs=logging.ERROR,
+            # No dashboard; the scheduler's HTTP server (health, metrics) on a free port, not on
+            # 8787, where a second cluster would warn that the port is taken.
+            scheduler_kwargs={"dashboard": False, "dashboard_address": ":0"},
+        )
     try:
         client = Client(cluster)
         try:
@@ -84,6 +120,34 @@ def local_client(workers: int | None = None) -> Iterator[Any]:
     finally:
         with contextlib.suppress(Exception):
             cluster.close()
+
+
+class SlowWorkersWarning(UserWarning):
+    """The workers of a given cluster run with settings that slow every solve (:data:`WORKER_CONFIG`)."""
+
+
+def _settings_of_this_worker() -> list[str]:
+    """Which of :data:`WORKER_CONFIG`'s costly defaults the calling worker process runs with."""
+    import dask
+
+    costly = []
+    if "MALLOC_TRIM_THRESHOLD_" in os.environ:
+        costly.append(f"MALLOC_TRIM_THRESHOLD_={os.environ['MALLOC_TRIM_THRESHOLD_']}")
+    if dask.config.get("distributed.worker.profile.enabled", default=False):
+        costly.append("the profiler")
+    return costly
+
+
+def slow_worker_settings(client) -> str | None:
+    """A one-line advice when the workers of ``client``'s cluster run with Dask's defaults that
+    :data:`WORKER_CONFIG` turns off (a cluster started with ``dask worker``), else None."""
+    costly = sorted({setting for settings in client.run(_settings_of_this_worker).values() for setting in settings})
+    if not costly:
+        return None
+    return (
+        f"the cluster's workers run with {' and '.join(costly)}, which cost about 20-50 % of each solve's time; "
+        "start them with the settings of docs/sweeps.md, 'Worker settings'"
+    )
 
 
 def solve_many(

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import sqlite3
@@ -18,11 +19,14 @@ import pytest
 
 from helpers import EXAMPLE
 from lieswarm import pipeline
+from lieswarm.parallel import local_client
 from lieswarm.sweeps.run import pieces, run_sweep
 from lieswarm.sweeps.spec import load_sweep
 from lieswarm.sweeps.store import Store
 
 SRC = Path(__file__).resolve().parents[2] / "src"
+#: Its YAML block is the workers' settings a user gives a cluster of their own.
+SWEEPS_DOC = SRC.parent / "docs" / "sweeps.md"
 ENVIRONMENT = {**os.environ, "PYTHONPATH": str(SRC)}
 #: A 12-point grid of the three-unicycle example on a coarse grid without exploration: each
 #: solve (direct on K = 20, the BVP and its certificate) takes a fraction of a second.
@@ -66,12 +70,7 @@ def lieswarm(*arguments: str, **options) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="module")
 def client():
     """A local cluster of two single-threaded worker processes, shared by the tests of this module."""
-    from dask.distributed import Client, LocalCluster
-
-    with (
-        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
-        Client(cluster) as connected,
-    ):
+    with local_client(2) as connected:
         yield connected
 
 
@@ -249,6 +248,8 @@ def test_a_scheduler_and_two_workers_started_apart_give_the_rows_of_the_local_cl
         while not address_file.exists() and time.monotonic() < deadline:
             time.sleep(0.1)
         address = json.loads(address_file.read_text())["address"]
+        settings = tmp_path / "lieswarm-workers.yaml"
+        settings.write_text(re.search(r"```yaml\n(.*?)```", SWEEPS_DOC.read_text(), re.S).group(1))
         for _ in range(2):
             started.append(
                 subprocess.Popen(
@@ -263,7 +264,7 @@ def test_a_scheduler_and_two_workers_started_apart_give_the_rows_of_the_local_cl
                         "1",
                         "--no-dashboard",
                     ],
-                    env=ENVIRONMENT,
+                    env={**ENVIRONMENT, "DASK_CONFIG": str(settings)},
                     stdout=subprocess.DEVNULL,
                     stderr=subprocess.DEVNULL,
                 )
@@ -274,6 +275,7 @@ def test_a_scheduler_and_two_workers_started_apart_give_the_rows_of_the_local_cl
             waiting.wait_for_workers(2, timeout=60)
         result = lieswarm("sweep", str(path), "--db", str(tmp_path / "remote.sqlite"), "--scheduler", address)
         assert result.returncode == 0, result.stderr
+        assert "warning" not in result.stderr, result.stderr  # the workers run with docs/sweeps.md's settings
     finally:
         for process in reversed(started):
             process.terminate()

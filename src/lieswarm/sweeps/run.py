@@ -25,6 +25,7 @@ import math
 import socket
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -250,6 +251,9 @@ def _cluster(client, workers: int | None, scheduler: str | None) -> Iterator[Any
     except (OSError, TimeoutError, ValueError) as error:
         raise SweepError(f"--scheduler: cannot connect to {scheduler!r}: {error}") from None
     try:
+        advice = parallel.slow_worker_settings(remote)
+        if advice is not None:
+            warnings.warn(advice, parallel.SlowWorkersWarning, stacklevel=4)
         yield remote
     finally:
         remote.close()
