@@ -11,8 +11,10 @@ which is how symmetric scenarios (where every agent would meet at the centre) ar
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -28,7 +30,7 @@ from lieswarm.guesses.guess import (
     pair_safety_distances,
     positions_of,
 )
-from lieswarm.guesses.paths import geodesic_guess, lift_positions, perpendicular, unit, velocities
+from lieswarm.guesses.paths import geodesic_guess, lift_positions, perpendicular, units, velocities
 from lieswarm.model.problem import FormationProblem
 from lieswarm.numerics.windings import obstacle_plane, winding_plane
 
@@ -111,7 +113,10 @@ def detour_guess(
 PLANNING_INTERVALS = 40
 #: The work one pass of clearing an agent charges to :func:`lieswarm.runtime.work` (modelled
 #: seconds): per pass, and per grid interval per agent it clears. Fitted on 2051 passes of the
-#: optima benchmark's crossings and circle swaps (2 cores, 2026-12-20).
+#: optima benchmark's crossings and circle swaps (2 cores, 2026-12-20) by a planner that took
+#: 1.5-1.7x the time of today's, which gives the same passes: the charge is kept, so that the
+#: priced search stops at the same guess whatever the planner's speed, and a pass now takes
+#: about 60 % of the time it is charged.
 CLEARING_WORK_PER_CALL = 6.4e-3
 CLEARING_WORK_PER_STEP = 1.4e-4
 
@@ -299,6 +304,7 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
     # jump across one); an obstacle alone allows half its radius.
     pace = max((entry[1] for entry in others if len(entry) < 5), default=largest)
     tangents, normals = _frames(positions, times, on_sphere)
+    constraints = [_constraint(entry, positions, times, tangents, normals) for entry in others]
     # Lateral detours first (they keep the timing); along-track offsets only when needed.
     attempts = [(1.0, 1), (1.0, along_offsets), (2.0, along_offsets)]
     for scale, along_count in attempts:
@@ -308,51 +314,82 @@ def _clear_agent_once(positions, others, times, default_side, cross_offsets, alo
         cross = np.linspace(-cross_reach, cross_reach, cross_offsets)
         along = np.linspace(-along_reach, along_reach, along_offsets) if along_count > 1 else np.zeros(1)
         feasible = np.ones((count, along_offsets, cross_offsets), dtype=bool)
-        for entry in others:
-            other, distance = entry[0], entry[1]
-            side = entry[2] if len(entry) > 2 else 0
-            required = entry[4] if len(entry) > 4 else _required_clearance(times, distance)
-            relative = other - positions
-            if np.min(np.linalg.norm(relative, axis=1)) > cross_reach + along_reach + float(required.max()):
+        for constraint in constraints:
+            if constraint.nearest > cross_reach + along_reach + constraint.widest:
                 continue
-            a = np.einsum("kd,kd->k", relative, tangents)
-            b = np.einsum("kd,kd->k", relative, normals)
-            rest = np.maximum(np.einsum("kd,kd->k", relative, relative) - a**2 - b**2, 0.0)
             gaps = (
-                (along[None, :, None] - a[:, None, None]) ** 2
-                + (cross[None, None, :] - b[:, None, None]) ** 2
-                + rest[:, None, None]
+                (along[None, :, None] - constraint.a[:, None, None]) ** 2
+                + (cross[None, None, :] - constraint.b[:, None, None]) ** 2
+                + constraint.rest[:, None, None]
             )
-            feasible &= gaps >= (required**2)[:, None, None]
-            if side:
-                # The class of the pair is the side of the origin that the relative path
-                # Δ(t) = p_other - p passes in the pair's winding plane (lieswarm.numerics.windings:
-                # the plane itself in 2-D, x-y for SE(3), normal to the mean pointing for
-                # SO(3)): the sign of Δv × Δ there, near the closest approach.
-                plane = entry[3] if len(entry) > 3 else np.eye(positions.shape[1])[:2]
-                distance_k = np.linalg.norm(relative, axis=1)
-                closest = int(np.clip(np.argmin(distance_k), 1, count - 2))
-                drift = (
-                    plane @ (relative[closest + 1] - relative[closest - 1]) / (times[closest + 1] - times[closest - 1])
+            feasible &= gaps >= (constraint.required**2)[:, None, None]
+            if constraint.side_terms is not None:
+                near, offset, along_rate, cross_rate = constraint.side_terms
+                value = (
+                    offset[:, None, None]
+                    - along[None, :, None] * along_rate[:, None, None]
+                    - cross[None, None, :] * cross_rate[:, None, None]
                 )
-                if np.linalg.norm(drift) > 1e-6:
-                    near = distance_k < 2.0 * float(required.max())
-                    near[0] = near[-1] = False
-
-                    def cross2(u, v):
-                        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-
-                    value = (
-                        cross2(drift, relative @ plane.T)[:, None, None]
-                        - along[None, :, None] * cross2(drift, tangents @ plane.T)[:, None, None]
-                        - cross[None, None, :] * cross2(drift, normals @ plane.T)[:, None, None]
-                    )
-                    feasible &= ~(near[:, None, None] & (side * value < 0))
+                feasible &= ~(near[:, None, None] & (constraint.side * value < 0))
         chosen = _cheapest_offsets(feasible, along, cross, pace, default_side)
         if chosen is not None:
             chosen_r, chosen_s = chosen
             return positions + along[chosen_r][:, None] * tangents + cross[chosen_s][:, None] * normals
     return positions
+
+
+@dataclass(frozen=True)
+class _Constraint:
+    """One other path (or obstacle) of :func:`_clear_agent_once` in the agent's moving frame:
+    the parts of its clearance test that do not depend on the grid of offsets."""
+
+    a: np.ndarray  # (M,) the other's offset along the tangent
+    b: np.ndarray  # (M,) and along the normal
+    rest: np.ndarray  # (M,) the squared distance out of the tangent-normal plane
+    required: np.ndarray  # (M,) the clearance at each knot
+    nearest: float
+    widest: float
+    side: int
+    #: With a side: the knots near the other path, and the side test's value and its rates of
+    #: change with the along and cross offsets (``None`` without a side or without drift).
+    side_terms: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
+
+
+def _constraint(entry: tuple, positions, times, tangents, normals) -> _Constraint:
+    """The :class:`_Constraint` of one entry of :func:`_clear_agent`'s ``others``."""
+    count = len(times)
+    other, distance = entry[0], entry[1]
+    side = entry[2] if len(entry) > 2 else 0
+    required = entry[4] if len(entry) > 4 else _required_clearance(times, distance)
+    relative = other - positions
+    a = np.einsum("kd,kd->k", relative, tangents)
+    b = np.einsum("kd,kd->k", relative, normals)
+    rest = np.maximum(np.einsum("kd,kd->k", relative, relative) - a**2 - b**2, 0.0)
+    terms = None
+    if side:
+        # The class of the pair is the side of the origin that the relative path
+        # Δ(t) = p_other - p passes in the pair's winding plane (lieswarm.numerics.windings:
+        # the plane itself in 2-D, x-y for SE(3), normal to the mean pointing for
+        # SO(3)): the sign of Δv × Δ there, near the closest approach.
+        plane = entry[3] if len(entry) > 3 else np.eye(positions.shape[1])[:2]
+        distance_k = np.linalg.norm(relative, axis=1)
+        closest = int(np.clip(np.argmin(distance_k), 1, count - 2))
+        drift = plane @ (relative[closest + 1] - relative[closest - 1]) / (times[closest + 1] - times[closest - 1])
+        if np.linalg.norm(drift) > 1e-6:
+            near = distance_k < 2.0 * float(required.max())
+            near[0] = near[-1] = False
+
+            def cross2(u, v):
+                return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+            terms = (
+                near,
+                cross2(drift, relative @ plane.T),
+                cross2(drift, tangents @ plane.T),
+                cross2(drift, normals @ plane.T),
+            )
+    nearest = float(np.min(np.linalg.norm(relative, axis=1)))
+    return _Constraint(a, b, rest, required, nearest, float(required.max()), side, terms)
 
 
 def _cheapest_offsets(
@@ -367,6 +404,8 @@ def _cheapest_offsets(
     feasible.
     """
     count, along_offsets, cross_offsets = feasible.shape
+    if not feasible[1:-1].any(axis=(1, 2)).all():  # a knot between the ends that nothing clears
+        return None
     along_step = along[1] - along[0] if len(along) > 1 else 1.0
     cross_step = cross[1] - cross[0]
     centre = (along_offsets // 2, cross_offsets // 2)
@@ -386,12 +425,16 @@ def _cheapest_offsets(
     along_shifts = range(-reach_along, reach_along + 1)
     back_cross = np.zeros((count, along_offsets, cross_offsets), dtype=np.int16)
     back_along = np.zeros((count, cross_offsets, along_offsets), dtype=np.int16)
-    cross_pass = _MinPlus(cross_offsets, cross_shifts, cross_step, scale)
-    along_pass = _MinPlus(along_offsets, along_shifts, along_step, scale)
+    cross_pass = _min_plus(cross_offsets, cross_shifts, cross_step, scale)
+    along_pass = _min_plus(along_offsets, along_shifts, along_step, scale) if along_offsets > 1 else None
     for k in range(1, count):
         partial, back_cross[k] = cross_pass(cost)
-        best, back_along[k] = along_pass(partial.T)
-        cost = np.where(feasible[k], best.T + size, np.inf)
+        if along_pass is not None:  # lateral offsets only: no shift along, nothing to minimise
+            partial, back_along[k] = along_pass(partial.T)
+            partial = partial.T
+        cost = np.where(feasible[k], partial + size, np.inf)
+        if k < count - 1 and not np.isfinite(cost).any():  # no sequence reaches this knot
+            return None
     if not np.isfinite(cost[centre]):
         return None
     chosen_r, chosen_s = np.zeros(count, dtype=int), np.zeros(count, dtype=int)
@@ -422,7 +465,14 @@ class _MinPlus:
 
     def __call__(self, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         candidates = cost[..., self.sources] + self.weights
-        return candidates.min(axis=-1), self.shifts[candidates.argmin(axis=-1)]
+        chosen = candidates.argmin(axis=-1)
+        return np.take_along_axis(candidates, chosen[..., None], axis=-1)[..., 0], self.shifts[chosen]
+
+
+@functools.lru_cache(maxsize=64)
+def _min_plus(size: int, shifts: range, step: float, scale: float) -> _MinPlus:
+    """A :class:`_MinPlus` pass, built once per grid and reach (the planner's grids repeat)."""
+    return _MinPlus(size, shifts, step, scale)
 
 
 def _required_clearance(times: np.ndarray, distance: float, clearance: float = CLEARANCE) -> np.ndarray:
@@ -442,16 +492,18 @@ def _frames(positions: np.ndarray, times: np.ndarray, on_sphere: bool = False) -
     velocity = velocities(positions, times)
     chord = positions[-1] - positions[0]
     fallback = chord if np.linalg.norm(chord) > 1e-9 else np.eye(positions.shape[1])[0]
-    tangents, normals = [], []
-    for point, vector in zip(positions, velocity, strict=True):
-        direction = vector if np.linalg.norm(vector) > 1e-9 * max(1.0, np.linalg.norm(fallback)) else fallback
-        tangents.append(unit(direction))
-        if on_sphere:
-            normal = unit(np.cross(point, direction))
-            normals.append(normal if np.linalg.norm(normal) > 0 else perpendicular(direction, 1))
-        else:
-            normals.append(perpendicular(direction, 1))
-    return np.array(tangents), np.array(normals)
+    speeds = np.linalg.norm(velocity, axis=1)
+    still = speeds <= 1e-9 * max(1.0, np.linalg.norm(fallback))
+    directions = np.where(still[:, None], fallback, velocity)
+    tangents = units(directions)
+    if positions.shape[1] == 2:  # the left normal, as perpendicular(direction, 1)
+        planar = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
+        return tangents, planar
+    normals = np.array([perpendicular(direction, 1) for direction in directions])
+    if on_sphere:
+        radial = units(np.cross(positions, directions))
+        normals = np.where(np.linalg.norm(radial, axis=1)[:, None] > 0, radial, normals)
+    return tangents, normals
 
 
 def _refined_times(times: np.ndarray, factor: int) -> np.ndarray:

@@ -27,6 +27,7 @@ __all__ = [
     "perpendicular",
     "straight_path",
     "unit",
+    "units",
     "velocities",
 ]
 
@@ -167,6 +168,13 @@ def closest_distance(path: np.ndarray) -> float:
 def unit(vector: np.ndarray) -> np.ndarray:
     norm = np.linalg.norm(vector)
     return vector / norm if norm > 1e-12 else np.zeros_like(vector)
+
+
+def units(vectors: np.ndarray) -> np.ndarray:
+    """:func:`unit` of each row of ``vectors`` ``(M, d)``."""
+    norms = np.linalg.norm(vectors, axis=1)
+    long = norms > 1e-12
+    return np.where(long[:, None], vectors / np.where(long, norms, 1.0)[:, None], 0.0)
 
 
 def perpendicular(direction: np.ndarray, side: int) -> np.ndarray:
