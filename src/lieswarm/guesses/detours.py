@@ -465,8 +465,7 @@ class _MinPlus:
 
     def __call__(self, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         candidates = cost[..., self.sources] + self.weights
-        chosen = candidates.argmin(axis=-1)
-        return np.take_along_axis(candidates, chosen[..., None], axis=-1)[..., 0], self.shifts[chosen]
+        return candidates.min(axis=-1), self.shifts[candidates.argmin(axis=-1)]
 
 
 @functools.lru_cache(maxsize=64)
