@@ -52,7 +52,7 @@ import numpy as np
 
 from lieswarm import runtime
 from lieswarm.explore.patterns import item_label, pairs_by_closeness, solution_sides
-from lieswarm.explore.results import Exploration, Optimum
+from lieswarm.explore.results import SINGLE_SOLVE, Exploration, Optimum
 from lieswarm.explore.seeds import (
     FRUITLESS_PATTERNS,
     default_exploration,
@@ -500,7 +500,7 @@ class Search:
         known = self.options.known
         coarse = min(self.by_class.values(), key=lambda item: item.cost, default=None)
         if known is not None and known.converged and (coarse is None or known.cost <= coarse.cost):
-            motion = Guess(known.configurations, "the single solve")
+            motion = Guess(known.configurations, SINGLE_SOLVE)
             return direct.resample_guess(self.problem, motion, self.coarse), self.known_class
         if coarse is None:
             return None, None
@@ -766,7 +766,7 @@ class Search:
                 margin = min(options.refine_within, max(REFINE_FLOOR, REFINE_SAFETY * shift))
             guess = optimum.guess
             if solution is options.known:
-                guess = f"the single solve (and {guess})"
+                guess = f"{SINGLE_SOLVE} (and {guess})"
             else:
                 solution.stats["guess"] = guess
             key = signature(self.problem, solution)
@@ -774,7 +774,7 @@ class Search:
                 refined[key] = _optimum(self.problem, solution, key, guess, optimum.found)
         known = options.known
         if known is not None and known.converged and self.known_class not in refined:
-            refined[self.known_class] = _optimum(self.problem, known, self.known_class, "the single solve", 0)
+            refined[self.known_class] = _optimum(self.problem, known, self.known_class, SINGLE_SOLVE, 0)
         optima = _ranked(refined.values())
         return optima + [item for item in unrefined if item.classes not in refined]
 
