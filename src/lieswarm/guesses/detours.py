@@ -114,9 +114,9 @@ PLANNING_INTERVALS = 40
 #: The work one pass of clearing an agent charges to :func:`lieswarm.runtime.work` (modelled
 #: seconds): per pass, and per grid interval per agent it clears. Fitted on 2051 passes of the
 #: optima benchmark's crossings and circle swaps (2 cores, 2026-12-20) by a planner that took
-#: 1.5-1.7x the time of today's, which gives the same passes: the charge is kept, so that the
+#: 1.8-2x the time of today's, which gives the same passes: the charge is kept, so that the
 #: priced search stops at the same guess whatever the planner's speed, and a pass now takes
-#: about 60 % of the time it is charged.
+#: about half the time it is charged.
 CLEARING_WORK_PER_CALL = 6.4e-3
 CLEARING_WORK_PER_STEP = 1.4e-4
 
