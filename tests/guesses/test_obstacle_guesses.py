@@ -102,6 +102,7 @@ def _smallest_ratio(problem: FormationProblem, configurations) -> float:
     return min(ratios)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("group_name", ["SE2", "SE3", "SO3"])
 @pytest.mark.parametrize("seed", range(6))
 def test_default_and_exploration_guesses_stay_out_of_every_obstacle(group_name, seed):

@@ -194,6 +194,7 @@ def head_on_at(separation: float) -> FormationProblem:
     return FormationProblem(agents, 5.0, Formation.complete(["a", "b"], safety_distance=1.0))
 
 
+@pytest.mark.slow
 def test_a_pair_that_starts_just_outside_its_safety_distance_is_certified_against_the_sampled_solution(monkeypatch):
     # Starts 1.02 d apart (φ(0) = 0.04), on uniform grids (the graded grid that the direct
     # method gives such a pair turned off): the barrier's steep layer at t = 0 keeps K = 400 and
@@ -239,6 +240,7 @@ def test_the_graded_grid_brings_a_pair_starting_just_outside_its_safety_distance
     assert refused.sampled_gap == pytest.approx(1e-4, rel=0.05)
 
 
+@pytest.mark.slow
 def test_a_prioritized_plan_starting_just_outside_its_safety_distance_is_certified():
     # The same pair planned one agent at a time: agent a, planned against b's continuous
     # motion, fails the plain gap at its escalated grids (1.6e-4, measured) and meets the

@@ -691,6 +691,7 @@ def test_assembled_sparse_blocks_reject_a_repeated_entry():
         blocks.matrix(4, 4)
 
 
+@pytest.mark.slow
 def test_six_bodies_swapping_in_one_plane_leave_it_and_converge():
     # Six SE(3) bodies swapping across a circle in z = 0. Planar motions are invariant (the team
     # is symmetric under the reflection through the plane), and the best planar one is a saddle:
@@ -706,6 +707,7 @@ def test_six_bodies_swapping_in_one_plane_leave_it_and_converge():
     assert max(float(np.max(np.abs(path[:, 2, 3]))) for path in solution.configurations) > 0.5
 
 
+@pytest.mark.slow
 def test_a_planar_team_turned_out_of_the_horizontal_converges_to_the_same_cost():
     # Four bodies in z = 0, and the same team carried by one rigid motion into a tilted plane:
     # left invariance gives one optimum; the nudge follows the plane's normal. Before it, the

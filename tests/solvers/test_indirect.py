@@ -62,6 +62,7 @@ def test_indirect_cost_is_the_quadrature_of_the_running_cost(example):
     assert quadrature == pytest.approx(solution.cost, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_prioritized_mode_is_certified_and_never_beats_the_cooperative_optimum(example, example_prioritized):
     _, cooperative = example
     _, solution = example_prioritized
@@ -186,6 +187,7 @@ def test_potential_force_matches_central_differences_on_the_group():
     ],
     ids=["SO3", "SE3"],
 )
+@pytest.mark.slow
 def test_two_agent_so3_and_se3_problems_are_certified(group, starts, goals, distance):
     agents = [
         Agent(f"b{k}", group, np.array(start), np.array(goal))
@@ -265,6 +267,7 @@ def test_general_form_is_printed_where_the_splitting_fails():
     assert "splitting does not hold" in text and "μ̇" in text
 
 
+@pytest.mark.slow
 def test_so3_pointing_forces_are_written_with_their_barrier_in_rationals():
     # SO(3)'s pose map carries float constants; the printed forces must still reduce to powers
     # of φ (the pointing barrier), with no float artefacts such as "8.0".
@@ -284,6 +287,7 @@ def test_so3_pointing_forces_are_written_with_their_barrier_in_rationals():
     assert "u¹ = 1/2·μ₁" in text  # a fraction times a symbol, unambiguous
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("obstacle", [False, True], ids=["pairs", "obstacle"])
 @pytest.mark.parametrize("group", [SO3(), SE3()], ids=["SO3", "SE3"])
 def test_printed_forces_of_3d_agents_match_central_differences_on_the_group(group, obstacle):
