@@ -514,6 +514,24 @@ def run_seed(arguments) -> None:
 # ---------------------------------------------------------------- the reports
 
 
+def _gap(entry: dict) -> str:
+    return f"+{percent(entry['gap'])}" if "gap" in entry else "(no gap)"
+
+
+def short_reason(reason: str) -> str:
+    """:func:`class_difference`'s text without the pairs' and agents' names: ``"2 pairs, 1 turn"``."""
+    if reason.startswith("not converged"):
+        return reason
+    parts = []
+    if not reason.startswith("same winding classes"):
+        count = int(reason.split()[0])
+        parts.append(f"{count} pair{'s' if count > 1 else ''} flipped")
+    if "turn" in reason:
+        count = int(reason.split("; ")[-1].split()[0])
+        parts.append(f"{count} agent{'s' if count > 1 else ''} turned")
+    return ", ".join(parts) or "another optimum of the same class"
+
+
 def percent(value: float) -> str:
     return f"{100 * value:.1f} %"
 
@@ -549,21 +567,28 @@ def markdown(out: Path, seeds: list[int]) -> str:
                     f"{row['single']['time_s']:.2f} s ({row['default_ratio']:.1f}×; work clock "
                     f"{row.get('default_work_ratio', float('nan')):.1f}×)"
                 )
-            for method in ("default", "explore16"):
-                entry = row[method]
-                if not entry["reaches"]:
-                    gap = f"+{percent(entry['gap'])}" if "gap" in entry else "—"
-                    misses.append(
-                        f"- seed {seed}, {row['case']} ({row['group']}, {row['agents']} agents), {method}: "
-                        f"{entry['cost']:.6g} against {row['best']:.6g} ({gap}; reference by {row['found_by']}): "
-                        f"{entry.get('reason', '')}"
-                    )
+        for method, label in (("default", "default"), ("explore16", "`--explore 16`")):
+            missed = [
+                f"{row['case']} {_gap(row[method])} ({short_reason(row[method].get('reason', ''))}; "
+                f"{row['agents']} agents, reference by {row['found_by']})"
+                for row in rows
+                if not row[method]["reaches"]
+            ]
+            if missed:
+                misses.append(f"- **seed {seed}, {label}** ({len(missed)}): " + "; ".join(missed))
     targets = (
         f"Targets: default reaches ≥ {percent(TARGETS['default_reach'])} and never > "
         f"{percent(TARGETS['default_gap'])} above; `--explore 16` ≥ {percent(TARGETS['explore16_reach'])}; "
         f"default ≤ {TARGETS['ratio_max']:g}× a single solve on every case, median ≤ {TARGETS['ratio_median']:g}×."
     )
-    lines += ["", targets, "", f"Misses ({len(misses)}):" if misses else "No misses.", "", *misses]
+    lines += [
+        "",
+        targets,
+        "",
+        "Misses: the gap above the reference, how the class differs from it." if misses else "No misses.",
+        "",
+        *misses,
+    ]
     bound = f"{TARGETS['ratio_max']:g}× a single solve"
     lines += ["", f"Over {bound} ({len(expensive)}):" if expensive else f"None over {bound}.", "", *expensive]
     return "\n".join(lines) + "\n"

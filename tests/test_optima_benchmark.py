@@ -167,6 +167,10 @@ def test_bookkeeping_of_the_benchmark():
     assert optima.found_by(None, 10.0) == (10.0, "broad")
     text = optima.class_difference({"a-b": 0, "a-c": -1, "b-c": 0}, {"a-b": -1, "a-c": -1, "b-c": 1})
     assert text == "2 pairs differ (reference→found): a-b 0→-1, b-c 0→1"
+    assert optima.short_reason(text) == "2 pairs flipped"
+    turned = optima.class_difference({"a-b": 0}, {"a-b": 1}, {"a": 0, "b": 1}, {"a": 1, "b": 0})
+    assert optima.short_reason(turned) == "1 pair flipped, 2 agents turned"
+    assert optima.short_reason(optima.class_difference({"a-b": 0}, {"a-b": 0})) == "another optimum of the same class"
     problem = TEAMS["SE2"]
     settings = {"starts": 64}
     assert optima.fingerprint(problem, settings) == optima.fingerprint(circle_swap(4), settings)
