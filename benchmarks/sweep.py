@@ -8,7 +8,9 @@
 threads in the loop's interpreter would slow it: they compete for its GIL), in ``--rounds``
 alternating rounds of the same run; the median ratio is judged. Both sides have solved the first
 point once before their clocks start, so every solver is built: the runs per minute of a long
-sweep; the cluster's start-up is reported beside it. Target: at least 1.7x on 2 workers. The
+sweep; the cluster's start-up is reported beside it. Target: at least 1.7x on 2 workers. Beside
+them, the points split between two plain processes started together (no Dask): what two busy cores
+of the machine give at best. The
 CPU time of both sides (the loop's process; the tasks' ``cpu_s`` and the worker processes' own)
 and the machine's steal time (``/proc/stat``: the hypervisor running other guests) are reported
 too: on a shared host the wall times measure the share of the cores each side got as much as
@@ -98,10 +100,12 @@ def machine_share(before: dict[str, float], after: dict[str, float]) -> dict[str
     return {name: after[name] - before[name] for name in before}
 
 
-def serial_loop(sweep_path: Path) -> dict:
+def serial_loop(sweep_path: Path, part: int | None = None) -> dict:
     """The serial side, run in its own process (``--serial-loop``) so that no thread of the
-    cluster shares its interpreter: every point solved with :func:`lieswarm.pipeline.solve`."""
+    cluster shares its interpreter: every point solved with :func:`lieswarm.pipeline.solve`
+    (with ``part`` 0 or 1, every other point from that one: half of the plain pair)."""
     points = load_sweep(sweep_path).points
+    points = points if part is None else points[part::2]
     warm_up(points[0])
     counters = cpu_counters()
     began, cpu = time.perf_counter(), time.process_time()
@@ -112,6 +116,19 @@ def serial_loop(sweep_path: Path) -> dict:
         "machine": machine_share(counters, cpu_counters()),
         "costs": {point.key: cost for point, cost in zip(points, costs, strict=True)},
     }
+
+
+def plain_pair(command: list[str]) -> list[dict]:
+    """The points split between two plain processes of :func:`serial_loop` started together (no
+    Dask): what two busy cores of this machine give at best, beside the sweep."""
+    children = [subprocess.Popen([*command, "--part", str(part)], stdout=subprocess.PIPE, text=True) for part in (0, 1)]
+    halves = []
+    for child in children:
+        output, _ = child.communicate()
+        if child.returncode:
+            raise RuntimeError(f"a half of the plain pair exited with {child.returncode}")
+        halves.append(json.loads(output))
+    return halves
 
 
 def _process_cpu() -> float:
@@ -137,6 +154,7 @@ def throughput(workers: int, rounds: int) -> dict:
         for round_ in range(rounds):
             command = [sys.executable, __file__, "--serial-loop", str(sweep_path)]
             serial = json.loads(subprocess.run(command, check=True, capture_output=True, text=True).stdout)
+            halves = plain_pair(command)
             database = folder / f"runs-{round_}.sqlite"
             counters, workers_cpu = cpu_counters(), client.run(_process_cpu)
             began = time.perf_counter()
@@ -163,6 +181,9 @@ def throughput(workers: int, rounds: int) -> dict:
                     "sweep_tasks_cpu_s": tasks_cpu,
                     "sweep_workers_cpu_s": workers_cpu,
                     "serial_steal_s": serial["machine"]["steal"],
+                    "pair_s": max(half["seconds"] for half in halves),
+                    "pair_ratio": serial["seconds"] / max(half["seconds"] for half in halves),
+                    "pair_cpu_s": sum(half["cpu_s"] for half in halves),
                     "sweep_steal_s": machine["steal"],
                     "failed": result.failed,
                     "max_cost_deviation": deviation,
@@ -175,6 +196,7 @@ def throughput(workers: int, rounds: int) -> dict:
         "cluster_start_s": startup,
         "rounds": entries,
         "median_ratio": statistics.median(entry["ratio"] for entry in entries),
+        "median_pair_ratio": statistics.median(entry["pair_ratio"] for entry in entries),
         "target": THROUGHPUT_TARGET,
     }
 
@@ -223,9 +245,10 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=3, help="alternating rounds of the serial loop and the sweep")
     parser.add_argument("--only", choices=("throughput", "continuation"))
     parser.add_argument("--serial-loop", type=Path, help=argparse.SUPPRESS)  # the serial side's own process
+    parser.add_argument("--part", type=int, choices=(0, 1), help=argparse.SUPPRESS)  # half of the plain pair
     arguments = parser.parse_args()
     if arguments.serial_loop is not None:
-        print(json.dumps(serial_loop(arguments.serial_loop)))
+        print(json.dumps(serial_loop(arguments.serial_loop, arguments.part)))
         return 0
     results = {"machine": {"python": platform.python_version(), "processor": platform.processor()}}
     if arguments.only in (None, "throughput"):
@@ -237,11 +260,13 @@ def main() -> int:
                 f"{entry['serial_steal_s']:.1f} s) against the sweep on {report['workers']} workers "
                 f"{entry['sweep_s']:.1f} s ({entry['sweep_runs_per_min']:.1f} runs/min, CPU of the tasks "
                 f"{entry['sweep_tasks_cpu_s']:.1f} s, of the workers {entry['sweep_workers_cpu_s']:.1f} s, steal "
-                f"{entry['sweep_steal_s']:.1f} s): {entry['ratio']:.2f}x; costs within "
+                f"{entry['sweep_steal_s']:.1f} s): {entry['ratio']:.2f}x; two plain processes (no Dask) "
+                f"{entry['pair_s']:.1f} s, CPU {entry['pair_cpu_s']:.1f} s: {entry['pair_ratio']:.2f}x; costs within "
                 f"{entry['max_cost_deviation']:.1e}; {entry['failed']} failed"
             )
         print(
-            f"  median ratio {report['median_ratio']:.2f}x (target >= {THROUGHPUT_TARGET}x); the cluster's start "
+            f"  median ratio {report['median_ratio']:.2f}x (target >= {THROUGHPUT_TARGET}x), two plain processes "
+            f"{report['median_pair_ratio']:.2f}x; the cluster's start "
             f"and warm-up: {report['cluster_start_s']:.1f} s (not in the sweep's time)"
         )
     if arguments.only in (None, "continuation"):
