@@ -26,9 +26,11 @@ from lieswarm.solution import Solution, SolveError, Status
 __all__ = [
     "RUNTIME",
     "WORKER_CONFIG",
+    "SlowWorkersWarning",
     "failed_solution",
     "interrupt_quiet_client",
     "local_client",
+    "slow_worker_settings",
     "solve_many",
     "solve_one",
 ]
