@@ -365,6 +365,7 @@ def _constraint(entry: tuple, positions, times, tangents, normals) -> _Constrain
     a = np.einsum("kd,kd->k", relative, tangents)
     b = np.einsum("kd,kd->k", relative, normals)
     rest = np.maximum(np.einsum("kd,kd->k", relative, relative) - a**2 - b**2, 0.0)
+    distances = np.linalg.norm(relative, axis=1)
     terms = None
     if side:
         # The class of the pair is the side of the origin that the relative path
@@ -372,11 +373,10 @@ def _constraint(entry: tuple, positions, times, tangents, normals) -> _Constrain
         # the plane itself in 2-D, x-y for SE(3), normal to the mean pointing for
         # SO(3)): the sign of Δv × Δ there, near the closest approach.
         plane = entry[3] if len(entry) > 3 else np.eye(positions.shape[1])[:2]
-        distance_k = np.linalg.norm(relative, axis=1)
-        closest = int(np.clip(np.argmin(distance_k), 1, count - 2))
+        closest = int(np.clip(np.argmin(distances), 1, count - 2))
         drift = plane @ (relative[closest + 1] - relative[closest - 1]) / (times[closest + 1] - times[closest - 1])
         if np.linalg.norm(drift) > 1e-6:
-            near = distance_k < 2.0 * float(required.max())
+            near = distances < 2.0 * float(required.max())
             near[0] = near[-1] = False
 
             def cross2(u, v):
@@ -388,8 +388,7 @@ def _constraint(entry: tuple, positions, times, tangents, normals) -> _Constrain
                 cross2(drift, tangents @ plane.T),
                 cross2(drift, normals @ plane.T),
             )
-    nearest = float(np.min(np.linalg.norm(relative, axis=1)))
-    return _Constraint(a, b, rest, required, nearest, float(required.max()), side, terms)
+    return _Constraint(a, b, rest, required, float(distances.min()), float(required.max()), side, terms)
 
 
 def _cheapest_offsets(
